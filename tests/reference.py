@@ -1,0 +1,84 @@
+"""A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
+
+It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
+1/256 pixel, int64 edge functions, top-left rule, float64 depth rounded to float32, then the
+lower face index on equal depth), so its counts must equal the kernel's pixel for pixel.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vbao_mesh.cameras import Cameras
+
+SUBPIXEL = 256
+EMPTY = np.iinfo(np.uint64).max
+
+
+def project(vertices: np.ndarray, cameras: Cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view."""
+    right, up, forward = (frame[view] for frame in cameras.frames())
+    scale = cameras.scales()[view]
+    width, height = cameras.resolution
+    p = vertices - cameras.eyes[view]
+    x = p[:, 0] * right[0] + p[:, 1] * right[1] + p[:, 2] * right[2]
+    y = p[:, 0] * up[0] + p[:, 1] * up[1] + p[:, 2] * up[2]
+    z = p[:, 0] * forward[0] + p[:, 1] * forward[1] + p[:, 2] * forward[2]
+    if cameras.orthographic:
+        sx, sy, depth = 0.5 * width + scale * x, 0.5 * height - scale * y, z
+    else:
+        sx, sy, depth = 0.5 * width + scale * (x / z), 0.5 * height - scale * (y / z), 1.0 / z
+    fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
+    return fixed, depth
+
+
+def top_left(dx: int, dy: int) -> bool:
+    return dy < 0 or (dy == 0 and dx > 0)
+
+
+def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view: int) -> np.ndarray:
+    """Face index seen by each pixel (H, W) int64, -1 for background."""
+    width, height = cameras.resolution
+    fixed, depth = project(vertices, cameras, view)
+    keys = np.full((height, width), EMPTY, dtype=np.uint64)
+    px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
+    py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
+    X, Y = np.meshgrid(px, py)
+    for o, (ia, ib, ic) in enumerate(faces):
+        a, b, c = fixed[ia], fixed[ib], fixed[ic]
+        area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        if area2 == 0:
+            continue
+        if area2 < 0:
+            b, c, ib, ic, area2 = c, b, ic, ib, -area2
+        corners = np.stack([a, b, c])
+        # pixels whose centre 256 i + 128 lies within the triangle's fixed-point extent
+        x0, y0 = np.maximum(0, -(-(corners.min(axis=0) - SUBPIXEL // 2) // SUBPIXEL))
+        x1, y1 = np.minimum([width - 1, height - 1], (corners.max(axis=0) - SUBPIXEL // 2) // SUBPIXEL)
+        if x0 > x1 or y0 > y1:
+            continue
+        window = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+        Xw, Yw = X[window], Y[window]
+        inside = np.ones_like(Xw, dtype=bool)
+        weights = []
+        for p, q in ((b, c), (c, a), (a, b)):
+            e = (q[0] - p[0]) * (Yw - p[1]) - (q[1] - p[1]) * (Xw - p[0])
+            inside &= e >= (0 if top_left(q[0] - p[0], q[1] - p[1]) else 1)
+            weights.append(e)
+        if not inside.any():
+            continue
+        e0, e1, e2 = (w[inside].astype(np.float64) for w in weights)
+        mix = e0 * depth[ia] + e1 * depth[ib] + e2 * depth[ic]
+        z = (mix / float(area2) if cameras.orthographic else float(area2) / mix).astype(np.float32)
+        candidate = (z.view(np.uint32).astype(np.uint64) << np.uint64(32)) | np.uint64(o)
+        region = keys[window]
+        region[inside] = np.minimum(region[inside], candidate)
+    return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
+
+
+def counts(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras) -> np.ndarray:
+    """Pixel counts a(v, o), dense (V, F) int64."""
+    result = np.zeros((len(cameras.eyes), len(faces)), dtype=np.int64)
+    for view in range(len(cameras.eyes)):
+        seen = item_buffer(vertices, faces, cameras, view)
+        result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
+    return result

@@ -1,0 +1,49 @@
+"""Small meshes with known properties, built in code."""
+from __future__ import annotations
+
+import numpy as np
+
+from vbao_mesh import sphere
+
+
+def cube(size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Closed axis-aligned cube of edge `size` centred at the origin, two triangles a side.
+
+    Faces 2s and 2s+1 make side s, in the order -x, +x, -y, +y, -z, +z.
+    """
+    h = size / 2.0
+    vertices = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces = [tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))]
+    return vertices, np.array(faces)
+
+
+def icosphere(level: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Closed unit sphere from the subdivided icosahedron: a convex mesh."""
+    points, faces = sphere.icosphere(level)
+    return points.copy(), faces.copy()
+
+
+def planar_grid(n: int = 6, jitter: float = 0.3, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """A flat unit square in z = 0 cut into 2 n^2 triangles with jittered inner vertices."""
+    rng = np.random.default_rng(seed)
+    u = np.linspace(-0.5, 0.5, n + 1)
+    x, y = np.meshgrid(u, u)
+    inner = (np.abs(x) < 0.5) & (np.abs(y) < 0.5)
+    step = 1.0 / n
+    x = x + inner * rng.uniform(-jitter, jitter, x.shape) * step
+    y = y + inner * rng.uniform(-jitter, jitter, y.shape) * step
+    vertices = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return vertices, faces
+
+
+def triangle_soup(n: int = 40, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """`n` random, overlapping, interpenetrating triangles in the unit ball."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-0.6, 0.6, (n, 1, 3))
+    vertices = (centres + rng.normal(0, 0.25, (n, 3, 3))).reshape(-1, 3)
+    return vertices, np.arange(3 * n).reshape(n, 3)

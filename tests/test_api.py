@@ -1,0 +1,111 @@
+"""vbao_mesh.compute: the occlusion map's properties and the errors it raises."""
+import numpy as np
+import pytest
+
+import shapes
+import vbao_mesh
+
+SMALL = dict(viewpoints=42, resolution=(160, 120))
+
+
+@pytest.fixture(scope="module")
+def cube_result():
+    return vbao_mesh.compute(*shapes.cube(), viewpoints=162, resolution=(200, 150),
+                             orthographic=True)
+
+
+def test_a_cubes_six_sides_get_equal_pmi(cube_result):
+    """The viewpoint sphere shares the cube's axis permutations and reflections."""
+    sides = np.kron(np.eye(6), np.ones((2, 1)))  # faces 2s, 2s+1 make side s
+    side_channel = vbao_mesh.information_channel(cube_result.counts() @ sides)
+    np.testing.assert_allclose(side_channel.pmi, side_channel.pmi.mean(), rtol=2e-3)
+    assert side_channel.seen.all()
+
+
+def test_the_result_has_every_public_array_with_its_shape(cube_result):
+    r, faces, views = cube_result, 12, 162
+    assert r.viewpoints.shape == r.eyes.shape == (views, 3) and r.target.shape == (3,)
+    for name in ("p_v", "vmi", "pmi_v", "a_v"):
+        assert getattr(r, name).shape == (views,), name
+    for name in ("p_o", "pmi", "seen", "ao_face"):
+        assert getattr(r, name).shape == (faces,), name
+    assert r.counts().shape == (views, faces) and r.ao_vertex(2).shape == (8,)
+    assert r.fovy == pytest.approx(2 * np.arcsin(1 / 3)) and r.mi > 0
+    np.testing.assert_allclose(np.linalg.norm(r.eyes - r.target, axis=1), 3 * r.radius)
+
+
+def test_pmi_is_invariant_under_translation_and_uniform_scale():
+    vertices, faces = shapes.triangle_soup(30, seed=2)
+    base = vbao_mesh.compute(vertices, faces, **SMALL)
+    exact = vbao_mesh.compute(vertices * 4.0, faces, **SMALL)  # powers of two scale exactly
+    np.testing.assert_array_equal(exact.counts().toarray(), base.counts().toarray())
+    moved = vbao_mesh.compute(vertices * 3.7 + [120.0, -45.0, 7.5], faces, **SMALL)
+    np.testing.assert_allclose(moved.pmi, base.pmi, rtol=2e-3)
+    np.testing.assert_allclose(moved.target, base.target * 3.7 + [120.0, -45.0, 7.5])
+
+
+def test_occlusion_is_pmi_normalised_and_inverted_with_unseen_faces_black():
+    """A cube hidden inside a box is seen by no view: its faces get NaN PMI and AO 0."""
+    outer, faces = shapes.cube(4.0)
+    inner, _ = shapes.cube(1.0)
+    r = vbao_mesh.compute(np.vstack([outer, inner]), np.vstack([faces, faces + 8]), **SMALL)
+    assert r.seen[:12].all() and not r.seen[12:].any() and r.unseen_faces == 12
+    assert np.isnan(r.pmi[12:]).all() and (r.ao_face[12:] == 0).all()
+    pmi = r.pmi[:12]
+    np.testing.assert_allclose(r.ao_face[:12], 1 - (pmi - pmi.min()) / (pmi.max() - pmi.min()))
+
+
+def test_a_concave_corner_is_darker_than_an_open_face():
+    """Inside an open box, the floor's corners see fewer views than the rim does."""
+    vertices, faces = shapes.cube(2.0)
+    open_box = faces[np.r_[0:6, 8:12]]  # drop the +y side
+    r = vbao_mesh.compute(vertices, open_box, **SMALL)
+    floor = [4, 5]  # the -y side
+    walls = [0, 1, 2, 3, 6, 7, 8, 9]
+    assert r.pmi[floor].mean() > r.pmi[walls].mean()
+
+
+def test_degenerate_faces_are_unseen_and_harmless():
+    vertices, faces = shapes.cube()
+    with_degenerate = np.vstack([faces, [[0, 0, 0], [1, 2, 2]]])
+    plain = vbao_mesh.compute(vertices, faces, **SMALL)
+    r = vbao_mesh.compute(vertices, with_degenerate, **SMALL)
+    np.testing.assert_array_equal(r.pmi[:12], plain.pmi)
+    assert not r.seen[12:].any()
+
+
+def test_importance_all_equal_differs_from_area_weights_only_by_view_balance():
+    vertices, faces = shapes.triangle_soup(20)
+    r = vbao_mesh.compute(vertices, faces, **SMALL)
+    uniform = r.reweighted(np.ones(42))
+    np.testing.assert_allclose(uniform.p_v, 1 / 42)
+    again = vbao_mesh.compute(vertices, faces, importance=np.ones(42), **SMALL)
+    np.testing.assert_array_equal(again.pmi, uniform.pmi)
+
+
+@pytest.mark.parametrize("vertices, faces, message", [
+    (np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]], "NaN or infinite"),
+    (np.array([[0, 0, np.inf], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]], "NaN or infinite"),
+    (np.eye(3), [[0, 1, 3]], "indices must lie in"),
+    (np.eye(3), [[0, -1, 2]], "indices must lie in"),
+    (np.eye(3), np.zeros((0, 3), int), "no faces"),
+    (np.ones((3, 3)), [[0, 1, 2]], "zero extent"),
+    (np.array([[0, 0, 0], [1, 1, 1], [2, 2, 2.0]]), [[0, 1, 2]], "zero area"),
+    (np.eye(4)[:, :2], [[0, 1, 2]], r"shape \(N, 3\)"),
+])
+def test_bad_meshes_raise_a_clear_value_error(vertices, faces, message):
+    with pytest.raises(ValueError, match=message):
+        vbao_mesh.compute(vertices, np.asarray(faces), **SMALL)
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(viewpoints=100), "one of the counts"),
+    (dict(distance=1.0), "distance"),
+    (dict(distance=np.nan), "distance"),
+    (dict(resolution=(0, 0)), "resolution"),
+    (dict(importance=np.ones(5)), "one value per viewpoint"),
+    (dict(device="no such device"), "no OpenCL device"),
+])
+def test_absurd_options_raise_a_clear_value_error(options, message):
+    with pytest.raises(ValueError, match=message):
+        vbao_mesh.compute(*shapes.cube(), **{**SMALL, **options})

@@ -1,0 +1,19 @@
+"""The `vbao` command line: the front door prints a summary, bad input is one line and exit 2."""
+import subprocess
+import sys
+
+from vbao_mesh.cli import main
+
+
+def test_demo_prints_a_summary_of_the_bundled_mesh(capsys):
+    assert main(["demo", "--viewpoints", "42", "--resolution", "160x120"]) == 0
+    out = capsys.readouterr().out
+    assert "faces 10000, views 42" in out and "I(V,O) =" in out and "unseen faces" in out
+
+
+def test_an_invalid_viewpoint_count_is_one_line_and_exit_2():
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh.cli", "demo", "--viewpoints", "100"],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert run.stderr.count("\n") == 1 and "12, 42, 162" in run.stderr
+    assert "Traceback" not in run.stderr

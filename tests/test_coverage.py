@@ -1,0 +1,195 @@
+"""SPEC §3: the item buffer is exact, watertight, exclusive, two-sided and deterministic."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import reference
+import shapes
+from vbao_mesh import raster
+from vbao_mesh.cameras import Cameras, bounding_sphere
+from vbao_mesh.raster import coverage, item_buffers
+from vbao_mesh.sphere import viewpoint_directions
+
+
+def around(vertices, faces, count=12, resolution=(61, 47), orthographic=False):
+    centre, radius = bounding_sphere(vertices, faces)
+    return Cameras.around(centre, radius, viewpoint_directions(count), 3.0, resolution,
+                          orthographic)
+
+
+def kernel_counts(vertices, faces, cameras: Cameras) -> np.ndarray:
+    return coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
+                    cameras.resolution, orthographic=cameras.orthographic).toarray()
+
+
+def facing_camera(resolution=(64, 64), pixels_per_unit=8.0, orthographic=True) -> Cameras:
+    """One camera on +z looking at the origin; x right, y up, `pixels_per_unit` at z = 0."""
+    height = resolution[1]
+    eye = height / pixels_per_unit  # the image spans half the angle the eye could see
+    if orthographic:  # half-height = |eye - target| sin(fovy / 2)
+        fovy = 2 * np.arcsin(height / 2 / pixels_per_unit / eye)
+    else:             # half-height at the target plane = eye tan(fovy / 2)
+        fovy = 2 * np.arctan(height / 2 / pixels_per_unit / eye)
+    return Cameras(np.array([[0.0, 0.0, eye]]), np.zeros(3), fovy, resolution, orthographic)
+
+
+SHAPES = {"cube": shapes.cube(), "icosphere": shapes.icosphere(1),
+          "soup": shapes.triangle_soup(), "grid": shapes.planar_grid()}
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("name", SHAPES)
+def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic):
+    vertices, faces = SHAPES[name]
+    cameras = around(vertices, faces, 12, (61, 47), orthographic)
+    expected = reference.counts(vertices, faces, cameras)
+    assert expected.sum() > 0
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), expected)
+
+
+@pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
+def test_item_buffer_equals_the_reference_at_any_aspect_and_partial_tiles(resolution):
+    vertices, faces = shapes.triangle_soup(25, seed=3)
+    cameras = around(vertices, faces, 12, resolution)
+    expected = np.stack([reference.item_buffer(vertices, faces, cameras, v) for v in range(12)])
+    np.testing.assert_array_equal(item_buffers(vertices, faces, cameras), expected)
+
+
+def test_a_closed_mesh_loses_and_doubles_no_pixel():
+    """Front faces alone, back faces alone and the whole sphere cover the same silhouette."""
+    vertices, faces = shapes.icosphere(2)
+    cameras = around(vertices, faces, 12, (101, 77))
+    corners = vertices[faces]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    whole = kernel_counts(vertices, faces, cameras).sum(axis=1)
+    for view, eye in enumerate(cameras.eyes):
+        one = Cameras(eye[None], cameras.target, cameras.fovy, cameras.resolution)
+        front = ((corners.mean(axis=1) - eye) * normals).sum(axis=1) < 0
+        assert kernel_counts(vertices, faces[front], one).sum() == whole[view]
+        assert kernel_counts(vertices, faces[~front], one).sum() == whole[view]
+
+
+@pytest.mark.parametrize("orthographic", [True, False], ids=["orthographic", "perspective"])
+def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(orthographic):
+    """Grid vertices and cell diagonals pass exactly through pixel centres: covering each
+    triangle alone adds up to covering the grid, which is the half-open square of centres."""
+    n, cell = 5, 8
+    u = (np.arange(n + 1) * cell + 0.5 - 32) / cell  # units; pixel centres at 8 px per unit
+    x, y = np.meshgrid(u, -u)
+    vertices = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    camera = facing_camera(orthographic=orthographic)
+    union = kernel_counts(vertices, faces, camera).sum()
+    alone = sum(kernel_counts(vertices, faces[[o]], camera).sum() for o in range(len(faces)))
+    assert alone == union
+    if orthographic:
+        assert union == (n * cell) ** 2
+
+
+def test_jittered_grid_covers_as_many_pixels_as_its_outline():
+    vertices, faces = shapes.planar_grid(8, jitter=0.4)
+    outline_vertices = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]])
+    camera = around(vertices, faces, 12, (90, 70))
+    grid = kernel_counts(vertices, faces, camera).sum(axis=1)
+    outline = kernel_counts(outline_vertices, np.array([[0, 1, 2], [0, 2, 3]]), camera).sum(axis=1)
+    np.testing.assert_array_equal(grid, outline)
+
+
+def test_faces_are_two_sided():
+    vertices, faces = shapes.planar_grid(3)
+    camera = facing_camera(orthographic=False)
+    flipped = faces[:, ::-1]
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, camera),
+                                  kernel_counts(vertices, flipped, camera))
+    assert kernel_counts(vertices, faces, camera).sum() > 0
+
+
+def test_equal_depth_goes_to_the_lower_face_index():
+    vertices, faces = shapes.cube()
+    doubled = np.concatenate([faces, faces])
+    counts = kernel_counts(vertices, doubled, around(vertices, faces))
+    assert counts[:, 12:].sum() == 0
+    np.testing.assert_array_equal(counts[:, :12], kernel_counts(vertices, faces, around(vertices, faces)))
+
+
+def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch, tmp_path):
+    vertices, faces = shapes.triangle_soup(60, seed=11)
+    cameras = around(vertices, faces, 42, (75, 50))
+    first = kernel_counts(vertices, faces, cameras)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), first)
+    monkeypatch.setattr(raster, "MAX_BATCH", 5)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), first)
+    np.savez(tmp_path / "scene.npz", vertices=vertices, faces=faces, eyes=cameras.eyes,
+             target=cameras.target, fovy=cameras.fovy)
+    script = (
+        "import numpy as np, sys; from vbao_mesh.raster import coverage; "
+        f"s = np.load({str(tmp_path / 'scene.npz')!r}); "
+        "c = coverage(s['vertices'], s['faces'], s['eyes'], s['target'], float(s['fovy']), (75, 50)); "
+        f"np.save({str(tmp_path / 'one.npy')!r}, c.toarray())")
+    env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="1")
+    subprocess.run([sys.executable, "-c", script], check=True, env=env)
+    np.testing.assert_array_equal(np.load(tmp_path / "one.npy"), first)
+
+
+def test_degenerate_faces_cover_nothing_and_change_nothing():
+    vertices, faces = shapes.cube()
+    vertices = np.vstack([vertices, [[0.0, 0.0, 0.0], [0.2, 0.2, 0.2], [0.4, 0.4, 0.4]]])
+    degenerate = np.array([[0, 0, 0], [1, 1, 2], [8, 9, 10], [3, 5, 5]])  # points, lines
+    cameras = around(vertices, faces)
+    plain = kernel_counts(vertices, faces, cameras)
+    counts = kernel_counts(vertices, np.concatenate([faces, degenerate]), cameras)
+    np.testing.assert_array_equal(counts[:, :12], plain)
+    assert counts[:, 12:].sum() == 0
+
+
+def test_face_indices_beyond_2_to_the_24_are_counted():
+    """An 8-bit RGB colour-ID buffer would stop at 2^24 faces; ours must not."""
+    vertices, faces = shapes.cube()
+    padding = np.zeros((2**24 + 5, 3), dtype=np.uint32)  # degenerate faces first
+    full = around(vertices, faces, 12, (48, 36))
+    cameras = Cameras(full.eyes[:2], full.target, full.fovy, full.resolution)
+    counts = coverage(vertices, np.concatenate([padding, faces.astype(np.uint32)]), cameras.eyes,
+                      cameras.target, cameras.fovy, cameras.resolution)
+    np.testing.assert_array_equal(counts[:, len(padding):].toarray(),
+                                  kernel_counts(vertices, faces, cameras))
+
+
+def test_a_4096_square_image_counts_an_exact_square():
+    side = 4000  # pixels; corners on pixel centres, 1 unit = 1 pixel
+    h = (side / 2)
+    vertices = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]]) + [0.5, 0.5, 0]
+    camera = facing_camera((4096, 4096), pixels_per_unit=1.0)
+    counts = kernel_counts(vertices, np.array([[0, 1, 2], [0, 2, 3]]), camera)
+    assert counts.sum() == side * side
+
+
+def test_progress_is_called_as_views_complete(monkeypatch):
+    vertices, faces = shapes.cube()
+    cameras = around(vertices, faces, 42, (32, 24))
+    monkeypatch.setattr(raster, "MAX_BATCH", 10)
+    calls = []
+    coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy, (32, 24),
+             progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(10, 42), (20, 42), (30, 42), (40, 42), (42, 42)]
+
+
+def test_a_vertex_behind_the_camera_is_refused():
+    vertices, faces = shapes.cube()
+    camera = facing_camera()
+    with pytest.raises(ValueError, match="behind a camera"):
+        coverage(vertices + [0, 0, 10.0], faces, camera.eyes, camera.target, camera.fovy, (64, 64))
+
+
+@pytest.mark.parametrize("resolution", [(0, 0), (10, -1), (20000, 10)])
+def test_impossible_resolutions_are_refused(resolution):
+    vertices, faces = shapes.cube()
+    with pytest.raises(ValueError, match="resolution"):
+        coverage(vertices, faces, [[0, 0, 5.0]], [0, 0, 0], 0.5, resolution)

@@ -1,0 +1,36 @@
+"""The engine on a real scanned mesh, the Stanford dragon (22,866 faces) from ../shared/models."""
+import numpy as np
+import pytest
+
+import reference
+import vbao_mesh
+from vbao_mesh.cameras import Cameras
+from vbao_mesh.meshfile import read_arrays
+
+
+@pytest.fixture(scope="module")
+def dragon(model_path):
+    return read_arrays(model_path("dragon.ply"))
+
+
+def test_kernel_counts_equal_the_reference_on_a_real_mesh(dragon):
+    vertices, faces = dragon
+    centre, radius = vbao_mesh.bounding_sphere(vertices, faces)
+    directions = vbao_mesh.viewpoint_directions(12)[[0, 7]]
+    cameras = Cameras.around(centre, radius, directions, 3.0, (160, 120))
+    got = vbao_mesh.coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
+                             cameras.resolution).toarray()
+    np.testing.assert_array_equal(got, reference.counts(vertices, faces, cameras))
+
+
+def test_the_dragon_map_is_sound(dragon):
+    vertices, faces = dragon
+    r = vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=(320, 240))
+    assert r.blind_views.size == 0 and (r.a_v > 0).all() and r.p_v.sum() == pytest.approx(1)
+    assert r.mi == pytest.approx(np.nansum(r.p_o * r.pmi), rel=1e-9)  # I(V,O) = I(O,V)
+    assert r.unseen_faces < 0.05 * len(faces)
+    assert np.isfinite(r.pmi[r.seen]).all() and (r.pmi[r.seen] >= -1e-9).all()
+    assert r.ao_face.min() == 0 and r.ao_face.max() == 1
+    ao = r.ao_vertex(smooth=2)
+    assert ao.shape == (len(vertices),) and 0 <= ao.min() and ao.max() <= 1
+    assert np.unique(np.round(r.ao_face[r.seen], 6)).size > 0.5 * r.seen.sum()  # continuous

@@ -1,0 +1,15 @@
+"""vbao-mesh: viewpoint-based ambient occlusion (González, Sbert, Feixas, IEEE CG&A 2008).
+
+`compute` rasterises a mesh from a sphere of viewpoints with OpenCL kernels (PoCL on the CPU by
+default), builds the viewpoint information channel and returns PMI, VMI and the occlusion map.
+"""
+from .api import Result, compute
+from .cameras import Cameras, bounding_sphere
+from .channel import Channel, information_channel
+from .raster import coverage
+from .sphere import COUNTS as VIEWPOINT_COUNTS
+from .sphere import viewpoint_directions
+
+__all__ = ["Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bounding_sphere", "compute",
+           "coverage", "information_channel", "viewpoint_directions"]
+__version__ = "0.1.0"

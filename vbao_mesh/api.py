@@ -1,0 +1,115 @@
+"""`compute`: from a triangle mesh to the viewpoint channel and its occlusion map."""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from .cameras import Cameras, bounding_sphere
+from .channel import Channel, information_channel
+from .mesh import checked_mesh
+from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from .raster import Progress, Rasteriser, checked_resolution
+from .sphere import viewpoint_directions
+
+
+@dataclass(frozen=True)
+class Result:
+    """Everything `compute` found, for V viewpoints and F faces.
+
+    viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
+    the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
+    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1].
+    """
+
+    viewpoints: np.ndarray
+    eyes: np.ndarray
+    target: np.ndarray
+    radius: float
+    distance: float
+    fovy: float
+    resolution: tuple[int, int]
+    orthographic: bool
+    channel: Channel
+    ao_face: np.ndarray
+    seconds: float
+    device: str
+    vertices: np.ndarray = dataclasses.field(repr=False)
+    faces: np.ndarray = dataclasses.field(repr=False)
+    pixel_counts: scipy.sparse.csr_array = dataclasses.field(repr=False)
+
+    p_v = property(lambda self: self.channel.p_v, doc="p(v), shape (V,)")
+    p_o = property(lambda self: self.channel.p_o, doc="p(o), shape (F,)")
+    a_v = property(lambda self: self.channel.a_v, doc="pixels each view sees, shape (V,)")
+    vmi = property(lambda self: self.channel.vmi, doc="I(v, O) in bits, shape (V,)")
+    mi = property(lambda self: self.channel.mi, doc="I(V, O) in bits")
+    pmi = property(lambda self: self.channel.pmi, doc="I(o, V) in bits, NaN where unseen, (F,)")
+    pmi_v = property(lambda self: self.channel.pmi_v, doc="PMI(v), formula 11, shape (V,)")
+    seen = property(lambda self: self.channel.seen, doc="faces with p(o) > 0, shape (F,)")
+
+    @property
+    def blind_views(self) -> np.ndarray:
+        """Indices of views that see no face (p(v) = 0)."""
+        return self.channel.blind_views
+
+    @property
+    def unseen_faces(self) -> int:
+        """How many faces no viewpoint sees."""
+        return int((~self.seen).sum())
+
+    @property
+    def best_view(self) -> int:
+        """Index of the view that sees the most PMI (highest PMI(v), the paper's Figure 6)."""
+        return int(np.argmax(self.pmi_v))
+
+    def cameras(self) -> Cameras:
+        """The cameras of every view."""
+        return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
+
+    def counts(self) -> scipy.sparse.csr_array:
+        """Pixel counts a(v, o) as a sparse (V, F) array."""
+        return self.pixel_counts
+
+    def ao_vertex(self, smooth: int = 0) -> np.ndarray:
+        """AO per vertex (N,): area-weighted face-to-vertex transfer, then `smooth` passes."""
+        values = face_to_vertex(self.vertices, self.faces, self.ao_face)
+        return smooth_vertex_values(self.faces, values, smooth)
+
+    def reweighted(self, importance: np.ndarray | None) -> "Result":
+        """The same views and counts with another input distribution p(V) (None: projected area)."""
+        channel = information_channel(self.pixel_counts, importance)
+        return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
+
+
+def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
+            resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
+            orthographic: bool = False, importance: np.ndarray | None = None,
+            device: str | None = None, progress: Progress | None = None) -> Result:
+    """Viewpoint-based ambient occlusion of a triangle mesh.
+
+    vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
+    162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
+    radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
+    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
+    """
+    start = time.perf_counter()
+    vertices, faces = checked_mesh(vertices, faces)
+    directions = viewpoint_directions(viewpoints).copy()
+    resolution = checked_resolution(resolution)
+    if not (np.isfinite(distance) and distance > 1.0):
+        raise ValueError(f"distance must be a finite factor > 1 (in bounding-sphere radii), "
+                         f"got {distance}")
+    centre, radius = bounding_sphere(vertices, faces)
+    if not radius > 0:
+        raise ValueError("the mesh has zero extent: all its vertices coincide")
+    cameras = Cameras.around(centre, radius, directions, float(distance), resolution,
+                             bool(orthographic))
+    rasteriser = Rasteriser(vertices, faces, cameras, device)
+    counts = rasteriser.counts(progress)
+    channel = information_channel(counts, importance)
+    return Result(directions, cameras.eyes, cameras.target, radius, float(distance), cameras.fovy,
+                  resolution, bool(orthographic), channel, occlusion_from_pmi(channel.pmi),
+                  time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)

@@ -1,0 +1,66 @@
+"""Cameras around a mesh (SPEC §2): bounding sphere, eyes, orientation and projection scale."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mesh import used_vertices
+
+UP_HINT = np.array([0.0, 1.0, 0.0])
+UP_HINT_NEAR_POLE = np.array([0.0, 0.0, 1.0])
+POLE_COSINE = 0.99
+
+
+def bounding_sphere(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (3,) of the AABB of the vertices that faces use, and radius max |x - c|."""
+    used = vertices[used_vertices(faces, len(vertices))]
+    centre = (used.min(axis=0) + used.max(axis=0)) / 2.0
+    return centre, float(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))
+
+
+def fovy_for_distance(distance: float) -> float:
+    """Vertical field of view (radians) at which the bounding sphere touches the image rows."""
+    return 2.0 * float(np.arcsin(1.0 / distance))
+
+
+@dataclass(frozen=True)
+class Cameras:
+    """Pinhole (or orthographic) cameras looking at `target`, one per row of `eyes`.
+
+    eyes (V, 3), target (3,), fovy in radians, resolution (W, H) in pixels. Orthographic views
+    use rays parallel to the view direction and an image half-height of |eye - target| sin(fovy/2),
+    which is the bounding-sphere radius R for the cameras of `around`.
+    """
+
+    eyes: np.ndarray
+    target: np.ndarray
+    fovy: float
+    resolution: tuple[int, int]
+    orthographic: bool = False
+
+    @staticmethod
+    def around(centre: np.ndarray, radius: float, directions: np.ndarray, distance: float,
+               resolution: tuple[int, int], orthographic: bool = False) -> "Cameras":
+        """Cameras at e_v = c + k R u_v for unit directions u_v (V, 3) and distance factor k."""
+        eyes = centre[None, :] + distance * radius * directions
+        return Cameras(eyes, np.asarray(centre, dtype=np.float64), fovy_for_distance(distance),
+                       resolution, orthographic)
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Right, image-up and forward unit vectors, each (V, 3)."""
+        forward = self.target[None, :] - self.eyes
+        forward /= np.linalg.norm(forward, axis=1)[:, None]
+        near_pole = np.abs(forward @ UP_HINT) > POLE_COSINE
+        hint = np.where(near_pole[:, None], UP_HINT_NEAR_POLE, UP_HINT)
+        right = np.cross(forward, hint)
+        right /= np.linalg.norm(right, axis=1)[:, None]
+        return right, np.cross(right, forward), forward
+
+    def scales(self) -> np.ndarray:
+        """Pixels per unit of x/z (perspective) or of x (orthographic), shape (V,)."""
+        half_height = self.resolution[1] / 2.0
+        if self.orthographic:
+            reach = np.linalg.norm(self.eyes - self.target[None, :], axis=1)
+            return half_height / (reach * np.sin(self.fovy / 2.0))
+        return np.full(len(self.eyes), half_height / np.tan(self.fovy / 2.0))

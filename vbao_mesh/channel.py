@@ -1,0 +1,85 @@
+"""The viewpoint information channel V -> O and its inverse (SPEC §4); all logs are base 2.
+
+Everything is computed from the sparse pixel counts a(v, o) in one pass over their non-zeros,
+using q(v, o) = p(v) p(o|v): p(o) = sum_v q(v, o) and
+I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+
+@dataclass(frozen=True)
+class Channel:
+    """Channel measures for V views and F faces; NaN marks what is undefined.
+
+    a_v (V,) pixels each view sees; p_v (V,) view probabilities; p_o (F,) face probabilities;
+    vmi (V,) viewpoint mutual information I(v, O) in bits (NaN for blind views); mi = I(V, O);
+    pmi (F,) polygonal mutual information I(o, V) in bits (NaN where unseen); pmi_v (V,) the
+    PMI each view sees, formula 11; seen (F,) faces with p(o) > 0.
+    """
+
+    a_v: np.ndarray
+    p_v: np.ndarray
+    p_o: np.ndarray
+    vmi: np.ndarray
+    mi: float
+    pmi: np.ndarray
+    pmi_v: np.ndarray
+    seen: np.ndarray
+
+    @property
+    def blind_views(self) -> np.ndarray:
+        """Indices of views that see no face at all."""
+        return np.flatnonzero(self.a_v == 0)
+
+
+def view_probabilities(a_v: np.ndarray, importance: np.ndarray | None) -> np.ndarray:
+    """p(v): projected area a_v normalised, or the user's importances normalised to sum 1.
+
+    Blind views (a_v = 0) always get p(v) = 0.
+    """
+    if importance is None:
+        return a_v / a_v.sum()
+    weights = np.asarray(importance, dtype=np.float64)
+    if weights.shape != a_v.shape:
+        raise ValueError(f"importance must have one value per viewpoint ({len(a_v)}), "
+                         f"got shape {weights.shape}")
+    if not np.isfinite(weights).all() or (weights < 0).any():
+        raise ValueError("importance values must be finite and non-negative")
+    weights = np.where(a_v > 0, weights, 0.0)
+    if weights.sum() <= 0:
+        raise ValueError("importance gives no weight to any view that sees the mesh")
+    return weights / weights.sum()
+
+
+def information_channel(counts: scipy.sparse.csr_array,
+                        importance: np.ndarray | None = None) -> Channel:
+    """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,)."""
+    counts = scipy.sparse.csr_array(counts)
+    views, faces = counts.shape
+    rows = np.repeat(np.arange(views), np.diff(counts.indptr))
+    cols = counts.indices
+    a = counts.data.astype(np.float64)
+    a_v = np.bincount(rows, a, views)
+    if not a_v.any():
+        raise ValueError("no face covers any pixel in any view: the mesh has zero area")
+    p_v = view_probabilities(a_v, importance)
+
+    p_o_given_v = a / a_v[rows]
+    log_p_o_given_v = np.log2(p_o_given_v)
+    q = p_v[rows] * p_o_given_v
+    p_o = np.bincount(cols, q, faces)
+    seen = p_o > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pmi = np.bincount(cols, q * log_p_o_given_v, faces) / p_o - np.log2(p_o)
+        pmi[~seen] = np.nan
+        # A view of zero importance may see faces that no weighted view sees: its VMI is infinite.
+        vmi = np.bincount(rows, p_o_given_v * (log_p_o_given_v - np.log2(p_o[cols])), views)
+        vmi[a_v == 0] = np.nan
+        pmi_v = np.bincount(rows, np.where(q > 0, q / p_o[cols] * pmi[cols], 0.0), views)
+    mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
+    return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)

@@ -1,0 +1,47 @@
+"""Reading meshes with pymeshlab, turning every failure into one clear ValueError."""
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+
+
+def default_mesh_path() -> Path:
+    """The bundled default mesh: the Stanford dragon decimated to 10,000 faces."""
+    return Path(str(resources.files("vbao_mesh").joinpath("data/dragon.ply")))
+
+
+def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
+    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    meshset = pymeshlab.MeshSet()
+    try:
+        meshset.load_new_mesh(str(path))
+    except pymeshlab.PyMeshLabException as error:
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
+        raise ValueError(f"{path}: cannot read mesh ({reason})") from None
+    mesh = meshset.current_mesh()
+    if mesh.face_number() == 0:
+        raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
+                         "(a point cloud has nothing to occlude)")
+    return meshset
+
+
+def mesh_arrays(mesh: pymeshlab.Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) float64 and triangle faces (F, 3) of a pymeshlab mesh.
+
+    A mesh that still holds deleted elements is compacted first (nothing visible changes).
+    """
+    if not mesh.is_compact():
+        mesh.compact()
+    return mesh.vertex_matrix(), mesh.face_matrix()
+
+
+def read_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) and faces (F, 3) of the mesh file at `path`."""
+    meshset = load_meshset(path)  # the mesh lives only as long as its MeshSet
+    return mesh_arrays(meshset.current_mesh())

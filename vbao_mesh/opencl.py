@@ -1,0 +1,70 @@
+"""OpenCL device selection and kernel programs (PoCL on the CPU unless another device is named)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import pyopencl as cl
+
+POCL_PLATFORM = "Portable Computing Language"
+TILE = 16  # screen tile edge in pixels, shared by binning and fine rasterisation
+
+
+def kernel_source(name: str) -> str:
+    """Text of `kernels/<name>`, installed as the package data `vbao_mesh.kernels`."""
+    try:
+        return resources.files("vbao_mesh.kernels").joinpath(name).read_text()
+    except ModuleNotFoundError:  # running from a source tree that was not installed
+        return (Path(__file__).resolve().parent.parent / "kernels" / name).read_text()
+
+
+def available_devices() -> list[str]:
+    """'platform: device' names of every OpenCL device this machine offers."""
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error:
+        return []
+    return [f"{p.name}: {d.name}" for p in platforms for d in p.get_devices()]
+
+
+def _find_device(name: str | None) -> cl.Device:
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error as error:
+        raise RuntimeError(f"no OpenCL platform found ({error}); install pyopencl[pocl]") from None
+    devices = [(p, d) for p in platforms for d in p.get_devices()]
+    wanted = (name or os.environ.get("VBAO_DEVICE") or POCL_PLATFORM).lower()
+    for platform, device in devices:
+        if wanted in f"{platform.name}: {device.name}".lower():
+            return device
+    listed = "; ".join(available_devices()) or "none"
+    raise ValueError(f"no OpenCL device matches {wanted!r}; available: {listed}")
+
+
+@dataclass(frozen=True)
+class Runtime:
+    """A context, an in-order queue and the coverage kernels, by name, for one device."""
+
+    context: cl.Context
+    queue: cl.CommandQueue
+    kernels: dict[str, cl.Kernel]
+
+    @property
+    def device_name(self) -> str:
+        device = self.context.devices[0]
+        return f"{device.platform.name}: {device.name}"
+
+
+@lru_cache(maxsize=None)
+def runtime(device: str | None = None) -> Runtime:
+    """The cached runtime for the device whose 'platform: device' name contains `device`."""
+    found = _find_device(device)
+    if "cl_khr_fp64" not in found.extensions:
+        raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
+    context = cl.Context([found])
+    program = cl.Program(context, kernel_source("coverage.cl")).build(options=[f"-DTILE={TILE}"])
+    kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
+    return Runtime(context, cl.CommandQueue(context), kernels)

@@ -1,0 +1,174 @@
+"""Per-view face coverage: drives the stages of kernels/coverage.cl over batches of views."""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pyopencl as cl
+import scipy.sparse
+
+from .cameras import Cameras
+from .mesh import checked_mesh
+from .opencl import TILE, Runtime, runtime
+
+Progress = Callable[[int, int], None]
+MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates and short bboxes in range
+MAX_BATCH = 64            # views per launch
+BATCH_BYTES = 1 << 30     # device memory a batch may use
+CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
+GROUP = 64                # global sizes are padded to a multiple of this
+NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
+TILE_GROUP = 16           # tiles per work-group in fine rasterisation
+
+
+def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
+    """(W, H) as ints in 1..MAX_SIDE, or ValueError."""
+    try:
+        width, height = (int(v) for v in resolution)
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution must be (width, height), got {resolution!r}") from None
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise ValueError(f"resolution must be between 1x1 and {MAX_SIDE}x{MAX_SIDE} pixels, "
+                         f"got {width}x{height}")
+    return width, height
+
+
+def _padded(n: int) -> int:
+    return -(-n // GROUP) * GROUP
+
+
+class Rasteriser:
+    """The mesh on one OpenCL device, rasterised view batch by view batch.
+
+    vertices (N, 3) float64, faces (F, 3) uint32, both already checked.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
+                 device: str | None = None):
+        self.rt: Runtime = runtime(device)
+        self.cameras = cameras
+        self.width, self.height = checked_resolution(cameras.resolution)
+        self.tiles_x = -(-self.width // TILE)
+        self.tiles_y = -(-self.height // TILE)
+        self.n_vertices, self.n_faces = len(vertices), len(faces)
+        flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+        self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=faces)
+        right, up, forward = cameras.frames()
+        table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
+        table[:, 0:3], table[:, 3:6], table[:, 6:9], table[:, 9:12] = cameras.eyes, right, up, forward
+        table[:, 12] = cameras.scales()
+        self.camera_table = table
+
+    def batch_size(self, with_items: bool) -> int:
+        """Views per launch that keep a batch's buffers within BATCH_BYTES."""
+        per_view = (self.n_faces * 20 + self.n_vertices * 16 + self.tiles_x * self.tiles_y * 12
+                    + (self.width * self.height * 4 if with_items else 0))
+        return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
+
+    def batches(self, with_items: bool = False,
+                progress: Progress | None = None) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+        """Yield (counts (B, F) uint32, item buffers (B, H, W) uint32 or None) per view batch.
+
+        An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
+        """
+        total = len(self.camera_table)
+        size = self.batch_size(with_items)
+        for first in range(0, total, size):
+            yield self._rasterise(self.camera_table[first:first + size], with_items)
+            if progress is not None:
+                progress(min(first + size, total), total)
+
+    def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
+        """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
+        blocks = [scipy.sparse.csr_array(counts) for counts, _ in self.batches(progress=progress)]
+        return scipy.sparse.vstack(blocks, format="csr")
+
+    def _rasterise(self, table: np.ndarray, with_items: bool):
+        rt, queue, k = self.rt, self.rt.queue, self.rt.kernels
+        ctx, rw = rt.context, cl.mem_flags.READ_WRITE
+        views, nv, nf = len(table), np.uint32(self.n_vertices), np.uint32(self.n_faces)
+        width, height = np.int32(self.width), np.int32(self.height)
+        tx, ty = np.uint32(self.tiles_x), np.uint32(self.tiles_y)
+        ortho = np.int32(self.cameras.orthographic)
+        n_tiles = views * self.tiles_x * self.tiles_y
+
+        cameras = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                            hostbuf=np.ascontiguousarray(table))
+        screen = cl.Buffer(ctx, rw, 8 * views * self.n_vertices)
+        depth = cl.Buffer(ctx, rw, 8 * views * self.n_vertices)
+        status = np.zeros(1, np.int32)
+        status_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=status)
+        k['project_vertices'](queue, (_padded(self.n_vertices), views), None,
+                                 self.vertices, cameras, nv, width, height, ortho,
+                                 screen, depth, status_buf)
+        cl.enqueue_copy(queue, status, status_buf)
+        if status[0]:
+            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
+                             "(more than 2^19 pixels); move the cameras back")
+
+        bbox = cl.Buffer(ctx, rw, 8 * views * self.n_faces)
+        k['setup_triangles'](queue, (_padded(self.n_faces), views), None,
+                                self.faces, screen, nf, nv, width, height, bbox)
+
+        tile_count = np.zeros(n_tiles, np.uint32)
+        tile_count_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=tile_count)
+        k['bin_count'](queue, (_padded(self.n_faces), views), None,
+                          bbox, nf, tx, ty, tile_count_buf)
+        cl.enqueue_copy(queue, tile_count, tile_count_buf)
+        tile_start = np.zeros(n_tiles + 1, np.uint64)
+        np.cumsum(tile_count, out=tile_start[1:])
+        tile_start_buf = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                                   hostbuf=tile_start)
+        tile_faces = cl.Buffer(ctx, rw, 4 * max(1, int(tile_start[-1])))
+        cl.enqueue_fill_buffer(queue, tile_count_buf, np.uint32(0), 0, 4 * n_tiles)
+        k['bin_scatter'](queue, (_padded(self.n_faces), views), None,
+                            bbox, nf, tx, ty, tile_start_buf, tile_count_buf, tile_faces)
+
+        counts = np.zeros((views, self.n_faces), np.uint32)
+        counts_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=counts)
+        items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
+        items_buf = cl.Buffer(ctx, rw, items.nbytes if with_items else 4)
+        # A small work-group: each work-item holds a tile of keys, and PoCL keeps a group's
+        # private arrays together on its thread's stack.
+        k['rasterise_tiles'](queue, (_padded(self.tiles_x * self.tiles_y), views), (TILE_GROUP, 1),
+                                self.faces, screen, depth, bbox, tile_start_buf, tile_faces,
+                                nf, nv, width, height, tx, ty, ortho,
+                                counts_buf, np.int32(with_items), items_buf)
+        cl.enqueue_copy(queue, counts, counts_buf)
+        if with_items:
+            cl.enqueue_copy(queue, items, items_buf)
+        return counts, items
+
+
+def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
+             fovy: float, resolution: tuple[int, int], *, orthographic: bool = False,
+             device: str | None = None, progress: Progress | None = None) -> scipy.sparse.csr_array:
+    """Pixel counts a(v, o) of every face o in every view v, a sparse (V, F) uint32 array.
+
+    eyes (V, 3) and target (3,) in mesh units, fovy in radians, resolution (W, H) in pixels.
+    """
+    vertices, faces = checked_mesh(vertices, faces)
+    cameras = _checked_cameras(eyes, target, fovy, resolution, orthographic)
+    return Rasteriser(vertices, faces, cameras, device).counts(progress)
+
+
+def item_buffers(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, *,
+                 device: str | None = None) -> np.ndarray:
+    """Index of the face each pixel sees, (V, H, W) int64 with -1 for background."""
+    vertices, faces = checked_mesh(vertices, faces)
+    rasteriser = Rasteriser(vertices, faces, cameras, device)
+    buffers = np.concatenate([items for _, items in rasteriser.batches(with_items=True)])
+    return np.where(buffers == NO_FACE, -1, buffers.astype(np.int64))
+
+
+def _checked_cameras(eyes, target, fovy, resolution, orthographic) -> Cameras:
+    eyes = np.atleast_2d(np.asarray(eyes, dtype=np.float64))
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    if eyes.shape[1] != 3 or not np.isfinite(eyes).all() or not np.isfinite(target).all():
+        raise ValueError("eyes must be finite (V, 3) and target a finite 3-vector")
+    if not 0.0 < float(fovy) < np.pi:
+        raise ValueError(f"fovy must lie strictly between 0 and pi radians, got {fovy}")
+    if (np.linalg.norm(eyes - target, axis=1) == 0).any():
+        raise ValueError("an eye coincides with the target")
+    return Cameras(eyes, target, float(fovy), checked_resolution(resolution), bool(orthographic))
