@@ -77,7 +77,18 @@ inline int last_pixel(const int fixed)
     return fixed < HALF_PIXEL ? -1 : (fixed - HALF_PIXEL) / SUBPIXEL;
 }
 
+// True when the face has zero area in space (a point, or collinear corners): it covers nothing,
+// even where snapping to the pixel grid would give its projection some area.
+inline bool degenerate_in_space(__global const double *vertices, const uint ia, const uint ib,
+                                const uint ic)
+{
+    const double3 a = vload3(ia, vertices), b = vload3(ib, vertices), c = vload3(ic, vertices);
+    const double3 n = cross(b - a, c - a);
+    return n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
+}
+
 __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3]
+                              __global const double *vertices,    // [n_vertices][3]
                               __global const int2 *screen,        // [views][n_vertices]
                               const uint n_faces, const uint n_vertices,
                               const int width, const int height,
@@ -87,15 +98,15 @@ __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3
     const uint view = get_global_id(1);
     if (o >= n_faces) return;
     __global const int2 *s = screen + (size_t)view * n_vertices;
-    const int2 a = s[faces[3 * (size_t)o]];
-    const int2 b = s[faces[3 * (size_t)o + 1]];
-    const int2 c = s[faces[3 * (size_t)o + 2]];
+    const uint ia = faces[3 * (size_t)o], ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
+    const int2 a = s[ia], b = s[ib], c = s[ic];
     const long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
     const int x0 = first_pixel(min(a.x, min(b.x, c.x)));
     const int y0 = first_pixel(min(a.y, min(b.y, c.y)));
     const int x1 = min(width - 1, last_pixel(max(a.x, max(b.x, c.x))));
     const int y1 = min(height - 1, last_pixel(max(a.y, max(b.y, c.y))));
-    const bool empty = area2 == 0 || x0 > x1 || y0 > y1;
+    const bool empty = area2 == 0 || x0 > x1 || y0 > y1
+                       || degenerate_in_space(vertices, ia, ib, ic);
     bbox[(size_t)view * n_faces + o] = empty ? (short4)(1, 1, 0, 0)
                                              : (short4)(x0, y0, x1, y1);
 }

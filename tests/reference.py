@@ -44,6 +44,8 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     X, Y = np.meshgrid(px, py)
     for o, (ia, ib, ic) in enumerate(faces):
+        if not np.cross(vertices[ib] - vertices[ia], vertices[ic] - vertices[ia]).any():
+            continue  # zero area in space: covers nothing
         a, b, c = fixed[ia], fixed[ib], fixed[ic]
         area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
         if area2 == 0:

@@ -3,6 +3,7 @@
 `compute` rasterises a mesh from a sphere of viewpoints with OpenCL kernels (PoCL on the CPU by
 default), builds the viewpoint information channel and returns PMI, VMI and the occlusion map.
 """
+from . import meshlab
 from .api import Result, compute
 from .cameras import Cameras, bounding_sphere
 from .channel import Channel, information_channel
@@ -13,3 +14,5 @@ from .sphere import viewpoint_directions
 __all__ = ["Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bounding_sphere", "compute",
            "coverage", "information_channel", "viewpoint_directions"]
 __version__ = "0.1.0"
+
+meshlab.register()  # MeshSet.compute_scalar_by_viewpoint_ambient_occlusion

@@ -2,12 +2,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import sys
 import traceback
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
-from . import bench
-from .api import Result, compute
-from .meshfile import default_mesh_path, read_arrays
+from tqdm import tqdm
+
+from . import bench, meshlab, mlx
+from .meshfile import default_mesh_path, load_meshset, read_arrays
+from .output import check_target, save_mesh
 from .sphere import COUNTS
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
@@ -24,15 +30,6 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return width, height
 
 
-def summary(result: Result, faces: int) -> str:
-    """The few lines a person wants after a run."""
-    return (f"faces {faces}, views {len(result.viewpoints)}, "
-            f"{result.resolution[0]}x{result.resolution[1]} px, {result.seconds:.2f} s\n"
-            f"I(V,O) = {result.mi:.4f} bits; best viewpoint {result.best_view} "
-            f"(direction {', '.join(f'{x:+.3f}' for x in result.viewpoints[result.best_view])}); "
-            f"unseen faces {result.unseen_faces}")
-
-
 def add_channel_options(parser: argparse.ArgumentParser) -> None:
     """Options every computing subcommand shares, with units and defaults."""
     parser.add_argument("--viewpoints", type=int, default=162, metavar="N",
@@ -47,14 +44,125 @@ def add_channel_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, metavar="NAME",
                         help="OpenCL device whose 'platform: device' name contains NAME; "
                              "default PoCL on the CPU")
+    parser.add_argument("--smooth", type=int, default=meshlab.DEFAULT_SMOOTHING, metavar="N",
+                        help="vertex quality smoothing passes after the face-to-vertex transfer; "
+                             f"default {meshlab.DEFAULT_SMOOTHING}")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no summary (errors still go to stderr)")
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """Options of the subcommands that write meshes."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace existing output files (an input is never replaced)")
+    parser.add_argument("--json", action="store_true",
+                        help="print a machine-readable summary on stdout")
+
+
+def describe(report: dict) -> str:
+    """The few lines a person wants after a run, from the filter's report."""
+    direction = ", ".join(f"{x:+.3f}" for x in report["best_viewpoint_direction"])
+    width, height = report["resolution"]
+    return (f"faces {report['faces']}, views {report['viewpoints']}, {width}x{height} px, "
+            f"{report['seconds']:.2f} s\n"
+            f"I(V,O) = {report['mutual_information']:.4f} bits; best viewpoint "
+            f"{report['best_viewpoint']} (direction {direction}); "
+            f"unseen faces {report['unseen_faces']}")
+
+
+@contextlib.contextmanager
+def progress_bar(enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A progress(views_done, views_total) callback drawing a bar on stderr, or None."""
+    if not enabled:
+        yield None
+        return
+    with tqdm(unit="view", file=sys.stderr, leave=False, dynamic_ncols=True) as bar:
+        def update(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+        yield update
+
+
+def filter_options(args: argparse.Namespace) -> dict:
+    """Keyword arguments of meshlab.apply from the shared command-line options."""
+    return dict(viewpoints=args.viewpoints, resolution=args.resolution, distance=args.distance,
+                orthographic=args.ortho, smoothing=args.smooth, device=args.device)
+
+
+def wants_bar(args: argparse.Namespace) -> bool:
+    return not args.quiet and sys.stderr.isatty()
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    vertices, faces = read_arrays(default_mesh_path())
-    result = compute(vertices, faces, viewpoints=args.viewpoints, resolution=args.resolution,
-                     distance=args.distance, orthographic=args.ortho, device=args.device)
+    meshset = load_meshset(default_mesh_path())
+    with progress_bar(wants_bar(args)) as progress:
+        report = meshlab.apply(meshset, **filter_options(args), progress=progress)
     print(f"bundled mesh {default_mesh_path().name}")
-    print(summary(result, len(faces)))
+    print(describe(report))
+    return EXIT_OK
+
+
+def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
+    """(input, output) pairs from `INPUT OUTPUT` or `INPUT... -o DIR`, all checked up front."""
+    paths = [Path(p) for p in args.paths]
+    if args.output_dir is None:
+        if len(paths) != 2:
+            raise ValueError("give INPUT OUTPUT, or several inputs with -o DIR")
+        pairs = [(paths[0], paths[1])]
+    else:
+        folder = Path(args.output_dir)
+        pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
+        names = [out.name for _, out in pairs]
+        if len(set(names)) != len(names):
+            raise ValueError("two inputs would write the same output name in " + str(folder))
+    for source, target in pairs:
+        if not source.is_file():
+            raise ValueError(f"{source}: no such file")
+        check_target(target, [p for p, _ in pairs], args.force)
+    return pairs
+
+
+def run_ao(args: argparse.Namespace) -> int:
+    pairs = planned_outputs(args)
+    reports = []
+    for source, target in pairs:
+        meshset = load_meshset(source)
+        had_face_colour = meshset.current_mesh().has_face_color()
+        with progress_bar(wants_bar(args)) as progress:
+            report = meshlab.apply(meshset, **filter_options(args), progress=progress)
+        save_mesh(meshset, target, inputs=[p for p, _ in pairs], force=args.force,
+                  face_colour=had_face_colour)
+        reports.append({"input": str(source), "output": str(target), **report})
+        if not args.json and not args.quiet:
+            print(f"{source} -> {target}\n{describe(report)}")
+    if args.json:
+        print(json.dumps(reports if args.output_dir is not None else reports[0], indent=2))
+    return EXIT_OK
+
+
+def run_script(args: argparse.Namespace) -> int:
+    script = Path(args.script)
+    if not script.is_file():
+        raise ValueError(f"{script}: no such file")
+    try:
+        steps = mlx.parse_script(script.read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{script}: not a text file") from None
+    source, target = Path(args.input), Path(args.output)
+    check_target(target, [source, script], args.force)
+    meshset = load_meshset(source)
+    had_face_colour = meshset.current_mesh().has_face_color()
+    with progress_bar(wants_bar(args)) as progress:
+        reports = mlx.run_script(meshset, steps, progress=progress)
+    save_mesh(meshset, target, inputs=[source, script], force=args.force,
+              face_colour=had_face_colour)
+    if args.json:
+        print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
+                          "reports": reports}, indent=2))
+    elif not args.quiet:
+        print(f"{source} -> {target}: {len(steps)} steps")
+        for report in reports:
+            print(describe(report))
     return EXIT_OK
 
 
@@ -67,16 +175,55 @@ def run_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with errors as one line on stderr and exit code 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="vbao", description="Viewpoint-based ambient occlusion (González, Sbert, Feixas 2008).")
+    parser = Parser(
+        prog="vbao", description="Viewpoint-based ambient occlusion (González, Sbert, Feixas "
+        "2008): PMI per face in face quality, AO in vertex quality and grey vertex colour.")
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     demo = commands.add_parser("demo", help="run on the bundled dragon and print a summary",
-                               description="Compute the occlusion map of the bundled mesh.")
+                               description="Compute the occlusion map of the bundled mesh "
+                                           "(the Stanford dragon, 10,000 faces).")
     add_channel_options(demo)
     demo.set_defaults(run=run_demo)
+
+    convert = commands.add_parser(
+        "ao", help="compute the occlusion map of meshes and write them",
+        description="Read meshes (any format pymeshlab reads), compute viewpoint-based AO and "
+                    "write them by the output's extension; PLY keeps face quality (PMI, bits), "
+                    "vertex quality (AO, 0-1) and vertex colour (grey AO).")
+    convert.add_argument("paths", nargs="+", metavar="PATH",
+                         help="INPUT OUTPUT, or several INPUTs with -o DIR")
+    convert.add_argument("-o", "--output-dir", metavar="DIR",
+                         help="write each INPUT to DIR/<input name>.<format>")
+    convert.add_argument("--format", default="ply", metavar="EXT",
+                         help="output extension with -o DIR; default ply")
+    add_channel_options(convert)
+    add_output_options(convert)
+    convert.set_defaults(run=run_ao)
+
+    script = commands.add_parser(
+        "script", help="run a MeshLab .mlx filter script that may use our filter",
+        description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
+                    f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
+                    f"filter run by pymeshlab. Our filter's parameters: "
+                    + "; ".join(f"{name} ({kind}, default {default or 'empty'}): {text}"
+                                for name, (kind, default, text) in mlx.PARAMETERS.items()))
+    script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
+    script.add_argument("input", metavar="INPUT", help="mesh to read")
+    script.add_argument("output", metavar="OUTPUT", help="mesh to write")
+    script.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_output_options(script)
+    script.set_defaults(run=run_script)
 
     timing = commands.add_parser(
         "bench", help="time the paper's Table 1 grid",

@@ -4,21 +4,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
-from pathlib import Path
 
 import pyopencl as cl
 
+from .shipped import shipped_file
+
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 16  # screen tile edge in pixels, shared by binning and fine rasterisation
-
-
-def kernel_source(name: str) -> str:
-    """Text of `kernels/<name>`, installed as the package data `vbao_mesh.kernels`."""
-    try:
-        return resources.files("vbao_mesh.kernels").joinpath(name).read_text()
-    except ModuleNotFoundError:  # running from a source tree that was not installed
-        return (Path(__file__).resolve().parent.parent / "kernels" / name).read_text()
 
 
 def available_devices() -> list[str]:
@@ -65,6 +57,6 @@ def runtime(device: str | None = None) -> Runtime:
     if "cl_khr_fp64" not in found.extensions:
         raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
     context = cl.Context([found])
-    program = cl.Program(context, kernel_source("coverage.cl")).build(options=[f"-DTILE={TILE}"])
+    program = cl.Program(context, shipped_file("kernels", "coverage.cl").read_text()).build(options=[f"-DTILE={TILE}"])
     kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
     return Runtime(context, cl.CommandQueue(context), kernels)

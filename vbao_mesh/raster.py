@@ -109,7 +109,7 @@ class Rasteriser:
 
         bbox = cl.Buffer(ctx, rw, 8 * views * self.n_faces)
         k['setup_triangles'](queue, (_padded(self.n_faces), views), None,
-                                self.faces, screen, nf, nv, width, height, bbox)
+                                self.faces, self.vertices, screen, nf, nv, width, height, bbox)
 
         tile_count = np.zeros(n_tiles, np.uint32)
         tile_count_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=tile_count)

@@ -1,0 +1,143 @@
+"""`vbao ao` and `vbao script`: same numbers as the API, nothing lost, nothing overwritten, and
+every bad input one line on stderr with exit 2 and no output file."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+import pytest
+
+import vbao_mesh
+from vbao_mesh import cli, output
+from vbao_mesh.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.shipped import shipped_file
+
+TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
+FAST = ["--viewpoints", "42", "--resolution", "320x240"]
+
+
+def vbao(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vbao_mesh.cli", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def face_quality(path: Path) -> np.ndarray:
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(path))
+    return meshset.current_mesh().face_scalar_array()
+
+
+def test_api_filter_script_and_converter_give_the_same_pmi(tmp_path, capsys):
+    pmi = np.nan_to_num(vbao_mesh.compute(*read_arrays(default_mesh_path())).pmi)
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "ao.ply"), "--quiet"]) == 0
+    assert cli.main(["script", str(shipped_file("filters", "vbao.mlx")),
+                     str(default_mesh_path()), str(tmp_path / "script.ply"), "--quiet"]) == 0
+    np.testing.assert_allclose(face_quality(tmp_path / "ao.ply"), pmi, rtol=1e-6)
+    np.testing.assert_array_equal(face_quality(tmp_path / "script.ply"),
+                                  face_quality(tmp_path / "ao.ply"))
+
+
+def test_ply_output_carries_face_quality_vertex_quality_and_colour(tmp_path):
+    run = vbao("ao", default_mesh_path(), tmp_path / "out.ply", *FAST)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr == ""  # not a terminal: no progress bar
+    assert "I(V,O) =" in run.stdout and "best viewpoint" in run.stdout and "unseen" in run.stdout
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(tmp_path / "out.ply"))
+    mesh = meshset.current_mesh()
+    assert mesh.has_face_scalar() and mesh.has_vertex_scalar() and mesh.has_vertex_color()
+    assert not mesh.has_face_color()  # the input had none
+    assert 0 <= mesh.vertex_scalar_array().min() and mesh.vertex_scalar_array().max() <= 1
+
+
+@pytest.mark.parametrize("suffix", ["ply", "obj"])
+def test_the_textured_bunny_keeps_uvs_texture_and_normals(tmp_path, suffix):
+    source = pymeshlab.MeshSet()
+    source.load_new_mesh(str(TEXTURED))
+    before = source.current_mesh()
+    assert cli.main(["ao", str(TEXTURED), str(tmp_path / f"bunny.{suffix}"), *FAST, "--quiet"]) == 0
+    written = pymeshlab.MeshSet()
+    written.load_new_mesh(str(tmp_path / f"bunny.{suffix}"))
+    after = written.current_mesh()
+    np.testing.assert_allclose(after.wedge_tex_coord_matrix(), before.wedge_tex_coord_matrix())
+    np.testing.assert_allclose(after.vertex_normal_matrix(), before.vertex_normal_matrix(),
+                               atol=1e-12)
+    assert list(after.textures()) == ["TextureDouble_A.png"]
+    assert (tmp_path / "TextureDouble_A.png").is_file()
+
+
+def test_several_inputs_go_to_a_folder_with_a_json_summary(tmp_path, capsys):
+    cube = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "cube.obj"
+    assert cli.main(["ao", str(default_mesh_path()), str(cube), "-o", str(tmp_path), *FAST,
+                     "--json"]) == 0
+    import json
+    reports = json.loads(capsys.readouterr().out)
+    assert [Path(r["output"]).name for r in reports] == ["dragon.ply", "cube.ply"]
+    assert all(Path(r["output"]).is_file() for r in reports)
+    assert reports[0]["faces"] == 10000 and "mutual_information" in reports[0]
+
+
+def test_the_input_is_never_overwritten_and_outputs_need_force(tmp_path):
+    source = tmp_path / "in.ply"
+    source.write_bytes(default_mesh_path().read_bytes())
+    original = source.read_bytes()
+    run = vbao("ao", source, source, "--force", *FAST)
+    assert run.returncode == 2 and "is an input" in run.stderr
+    assert source.read_bytes() == original
+    target = tmp_path / "out.ply"
+    target.write_text("keep me")
+    run = vbao("ao", source, target, *FAST)
+    assert run.returncode == 2 and "--force" in run.stderr and target.read_text() == "keep me"
+    assert vbao("ao", source, target, "--force", *FAST).returncode == 0
+    assert target.read_bytes()[:3] == b"ply"
+
+
+def test_an_interrupted_write_leaves_nothing_behind(tmp_path):
+    def half_then_fail(path: Path) -> None:
+        path.write_text("half a mesh")
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        output.write_atomically(tmp_path / "out.ply", half_then_fail)
+    assert list(tmp_path.iterdir()) == []
+
+
+def ascii_obj(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+BAD_INPUTS = {
+    "missing file": lambda d: (d / "nope.ply", []),
+    "corrupt file": lambda d: ((d / "junk.ply"), [], (d / "junk.ply").write_bytes(os.urandom(300))),
+    "point cloud": lambda d: (ascii_obj(d, "points.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n"), []),
+    "NaN coordinates": lambda d: (ascii_obj(d, "nan.obj", "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), []),
+    "zero-area mesh": lambda d: (ascii_obj(d, "flat.obj", "v 0 0 0\nv 1 1 1\nv 2 2 2\nf 1 2 3\n"), []),
+    "resolution 0x0": lambda d: (default_mesh_path(), ["--resolution", "0x0"]),
+    "viewpoints 100": lambda d: (default_mesh_path(), ["--viewpoints", "100"]),
+    "distance 1": lambda d: (default_mesh_path(), ["--distance", "1"]),
+    "unknown format": lambda d: (default_mesh_path(), [], "out.xyzzy"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUTS)
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, case):
+    made = BAD_INPUTS[case](tmp_path)
+    source, options = made[0], made[1]
+    target = tmp_path / (made[2] if len(made) > 2 and isinstance(made[2], str) else "out.ply")
+    before = sorted(tmp_path.iterdir())
+    run = vbao("ao", source, target, *options)
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.count("\n") == 1 and run.stderr.startswith("vbao"), run.stderr
+    assert "Traceback" not in run.stderr
+    assert sorted(tmp_path.iterdir()) == before  # no output, no staging folder
+
+
+def test_help_explains_every_option_with_units_and_defaults():
+    text = vbao("ao", "--help").stdout
+    for words in ("--viewpoints", "default 162", "pixels", "default 1280x960", "radii",
+                  "--smooth", "--force", "--json", "--quiet", "-o DIR", "--device"):
+        assert words in text, words
+    assert vbao("--help").returncode == 0 and "script" in vbao("--help").stdout

@@ -1,0 +1,227 @@
+"""MeshLab filter scripts (.mlx) that mix our filter with stock MeshLab filters, run in order.
+
+Scripts come from strangers: they are parsed with defusedxml (no entity expansion, no external
+references), anything but a <FilterScript> is refused, and every step is checked before any
+runs: our filter against its parameter table, stock filters against the signature pymeshlab
+gives for them. Stock filters are executed by pymeshlab itself, one step at a time.
+"""
+from __future__ import annotations
+
+import functools
+import os
+import re
+import sys
+import tempfile
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+from pathlib import Path
+
+import defusedxml
+import defusedxml.ElementTree
+import pymeshlab
+
+from . import meshlab
+from .raster import Progress
+
+FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
+
+# Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
+PARAMETERS = {
+    "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
+    "width": ("RichInt", "1280", "Image width per view, pixels"),
+    "height": ("RichInt", "960", "Image height per view, pixels"),
+    "distance": ("RichFloat", "3", "Camera distance, bounding-sphere radii (> 1)"),
+    "orthographic": ("RichBool", "false", "Orthographic views"),
+    "smoothing": ("RichInt", str(meshlab.DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
+    "colorize": ("RichBool", "true", "Grey vertex colour from AO"),
+    "device": ("RichString", "", "OpenCL device name part; empty for PoCL"),
+}
+
+# How MeshLab writes each parameter type, and the pymeshlab types each may feed.
+_VALUE_SYNTAX = {
+    "RichBool": r"(?i:true|false)", "RichInt": r"[+-]?\d+", "RichEnum": r"\d+",
+    "RichMesh": r"\d+", "RichFloat": r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?",
+}
+_VALUE_SYNTAX["RichDynamicFloat"] = _VALUE_SYNTAX["RichAbsPerc"] = _VALUE_SYNTAX["RichFloat"]
+_FEEDS = {
+    "RichBool": ("bool",), "RichInt": ("int",), "RichMesh": ("int",),
+    "RichEnum": ("str", "int"), "RichFloat": ("float",), "RichDynamicFloat": ("float",),
+    "RichAbsPerc": ("PercentageValue", "PureValue", "float"),
+    "RichString": ("str",), "RichFileOpen": ("str",), "RichSaveFile": ("str",),
+    "RichOpenFile": ("str",), "RichColor": ("Color",), "RichPoint3f": ("numpy",),
+    "RichDirection": ("numpy",), "RichMatrix44f": ("numpy",), "RichPosition": ("numpy",),
+}
+_REPORTED_FAILURE = "Something really bad happened"
+
+
+@dataclass(frozen=True)
+class Step:
+    """One filter of a script: its 1-based position, name, parameters and XML text."""
+
+    position: int
+    name: str
+    params: dict[str, tuple[str, str]]  # name -> (MeshLab type, value)
+    xml: str
+
+    @property
+    def ours(self) -> bool:
+        return self.name == FILTER_NAME
+
+    def where(self) -> str:
+        return f"step {self.position} ({self.name!r})"
+
+
+def parse_script(text: str) -> list[Step]:
+    """The checked steps of a filter script, or ValueError naming what is wrong."""
+    try:
+        root = defusedxml.ElementTree.fromstring(text)
+    except defusedxml.DefusedXmlException as refused:
+        raise ValueError(f"refusing the script: {refused}") from None
+    except ElementTree.ParseError as error:
+        raise ValueError(f"not a well-formed filter script: {error}") from None
+    if root.tag != "FilterScript":
+        raise ValueError(f"not a MeshLab filter script: the root element is <{root.tag}>, "
+                         "not <FilterScript>")
+    steps = [_step(position, element) for position, element in enumerate(root, start=1)]
+    for step in steps:
+        _check_ours(step) if step.ours else _check_stock(step)
+    return steps
+
+
+def _step(position: int, element: ElementTree.Element) -> Step:
+    if element.tag not in ("filter", "xmlfilter") or not element.get("name"):
+        raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
+    params = {}
+    for param in element:
+        name = param.get("name")
+        if param.tag not in ("Param", "xmlparam") or not name:
+            raise ValueError(f"step {position} ({element.get('name')!r}): expected "
+                             f"<Param name=...>, got <{param.tag}>")
+        params[name] = (param.get("type", "RichString" if param.tag == "xmlparam" else ""),
+                        param.get("value", ""))
+    return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
+
+
+def _check_value(step: Step, name: str, kind: str, value: str) -> None:
+    if kind not in _FEEDS:
+        raise ValueError(f"{step.where()}: parameter {name!r} has unknown type {kind!r}")
+    syntax = _VALUE_SYNTAX.get(kind)  # structured values (colours, points) sit in other attributes
+    if syntax and not re.fullmatch(syntax, value.strip()):
+        raise ValueError(f"{step.where()}: parameter {name!r} is {kind} but its value is "
+                         f"{value!r}")
+
+
+def _check_ours(step: Step) -> None:
+    for name, (kind, value) in step.params.items():
+        if name not in PARAMETERS:
+            raise ValueError(f"{step.where()}: unknown parameter {name!r}; known: "
+                             f"{', '.join(PARAMETERS)}")
+        if kind != PARAMETERS[name][0]:
+            raise ValueError(f"{step.where()}: parameter {name!r} must be "
+                             f"{PARAMETERS[name][0]}, not {kind or 'untyped'}")
+        _check_value(step, name, kind, value)
+
+
+def python_filter_name(script_name: str) -> str:
+    """pymeshlab's method name for a MeshLab filter name, through pymeshlab's rename table."""
+    legacy = re.sub(r"[^a-z0-9]+", "_", script_name.lower()).strip("_")
+    return _renames().get(legacy, legacy)
+
+
+@functools.lru_cache(maxsize=None)
+def _renames() -> dict[str, str]:
+    table = Path(pymeshlab.__file__).with_name("keys.txt")
+    pairs = (line.split() for line in table.read_text().splitlines() if line.strip())
+    return {old: new for old, new in pairs}
+
+
+@functools.lru_cache(maxsize=None)
+def stock_signature(method: str) -> dict[str, str]:
+    """Parameter names (lower case) -> pymeshlab type names of a stock filter method."""
+    listing = _native_output(lambda: pymeshlab.print_filter_parameter_list(method))
+    return {m.group(1): m.group(2).strip()
+            for m in re.finditer(r"^\t(\w+) : (.+?)(?: = .*)?$", listing, re.MULTILINE)}
+
+
+def _check_stock(step: Step) -> None:
+    """Check names, types and values where pymeshlab tells the filter's signature.
+
+    A few MeshLab names are missing from pymeshlab's rename table; those are checked for value
+    syntax here and resolved by pymeshlab when they run.
+    """
+    method = python_filter_name(step.name)
+    signature = stock_signature(method) if hasattr(pymeshlab.MeshSet, method) else None
+    for name, (kind, value) in step.params.items():
+        _check_value(step, name, kind, value)
+        if signature is None:
+            continue
+        expected = signature.get(name.lower())
+        if expected is None:
+            raise ValueError(f"{step.where()}: unknown parameter {name!r}; pymeshlab's "
+                             f"{method} takes {', '.join(signature) or 'none'}")
+        if not any(expected.startswith(feed) for feed in _FEEDS[kind]):
+            raise ValueError(f"{step.where()}: parameter {name!r} is written as {kind} but "
+                             f"{method} takes {expected}")
+
+
+def _native_output(action) -> str:
+    """Run `action`, returning what native code printed on standard output and error."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    with tempfile.TemporaryFile(mode="w+") as sink:
+        saved = [os.dup(1), os.dup(2)]
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            action()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            for fd, original in zip((1, 2), saved):
+                os.dup2(original, fd)
+                os.close(original)
+        sink.seek(0)
+        return sink.read()
+
+
+def _our_options(step: Step) -> dict:
+    value = {name: step.params.get(name, (kind, default))[1]
+             for name, (kind, default, _) in PARAMETERS.items()}
+    return dict(viewpoints=int(value["viewpoints"]),
+                resolution=(int(value["width"]), int(value["height"])),
+                distance=float(value["distance"]),
+                orthographic=value["orthographic"].lower() == "true",
+                smoothing=int(value["smoothing"]),
+                colorize=value["colorize"].lower() == "true",
+                device=value["device"] or None)
+
+
+def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        script = Path(folder) / "step.mlx"
+        script.write_text(f"<FilterScript>{step.xml}</FilterScript>")
+        try:
+            printed = _native_output(lambda: (meshset.load_filter_script(str(script)),
+                                              meshset.apply_filter_script()))
+        except pymeshlab.PyMeshLabException as error:
+            reason = str(error).strip().splitlines()[0]
+            if _REPORTED_FAILURE in reason:
+                raise ValueError(f"{step.where()}: not a filter pymeshlab knows") from None
+            raise ValueError(f"{step.where()} failed: {reason}") from None
+        finally:
+            _native_output(meshset.clear_filter_script)
+    unknown = re.search(r"parameter (\S+) not required by filter", printed)
+    if unknown:
+        raise ValueError(f"{step.where()}: unknown parameter {unknown.group(1)!r}")
+
+
+def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
+               progress: Progress | None = None) -> list[dict]:
+    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs."""
+    reports = []
+    for step in steps:
+        if step.ours:
+            reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+        else:
+            _run_stock(meshset, step)
+    return reports
