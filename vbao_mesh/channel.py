@@ -83,3 +83,19 @@ def information_channel(counts: scipy.sparse.csr_array,
         pmi_v = np.bincount(rows, np.where(q > 0, q / p_o[cols] * pmi[cols], 0.0), views)
     mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
     return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)
+
+
+def joint_matrix(counts: scipy.sparse.csr_array, channel: Channel) -> scipy.sparse.csr_array:
+    """q(v, o) = p(v) p(o|v) = p(o) p(v|o), a sparse (V, F) array; views with p(v) = 0 drop out."""
+    scale = np.divide(channel.p_v, channel.a_v, out=np.zeros(len(channel.a_v)),
+                      where=channel.a_v > 0)
+    joint = scipy.sparse.csr_array(scipy.sparse.diags_array(scale) @ counts, dtype=np.float64)
+    joint.eliminate_zeros()
+    return joint
+
+
+def posterior_matrix(counts: scipy.sparse.csr_array, channel: Channel) -> scipy.sparse.csr_array:
+    """p(v|o) of the inverse channel O -> V, a sparse (V, F) array; unseen faces have no entries."""
+    posterior = joint_matrix(counts, channel)
+    posterior.data /= channel.p_o[posterior.indices]
+    return posterior
