@@ -47,3 +47,34 @@ def triangle_soup(n: int = 40, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
     centres = rng.uniform(-0.6, 0.6, (n, 1, 3))
     vertices = (centres + rng.normal(0, 0.25, (n, 3, 3))).reshape(-1, 3)
     return vertices, np.arange(3 * n).reshape(n, 3)
+
+
+def tiled_cube(n: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Closed cube of edge 1 centred at the origin, each side an n x n grid of quads (2 triangles
+    each), with shared vertices along the creases. Faces 2 n^2 s .. 2 n^2 (s + 1) - 1 make side s,
+    in the order -x, +x, -y, +y, -z, +z; `tiled_cube_crease_faces` marks those on a crease."""
+    u = np.linspace(-0.5, 0.5, n + 1)
+    a, b = (g.ravel() for g in np.meshgrid(u, u, indexing="ij"))
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    quads = np.stack([index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]],
+                     axis=-1).reshape(-1, 4)
+    grid = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    points, faces = [], []
+    for axis in range(3):
+        for sign in (-0.5, 0.5):
+            side = np.empty((len(a), 3))
+            side[:, axis] = sign
+            side[:, [k for k in range(3) if k != axis]] = np.stack([a, b], axis=1)
+            faces.append(grid + sum(len(p) for p in points))
+            points.append(side)
+    vertices, inverse = np.unique(np.round(np.concatenate(points), 12), axis=0,
+                                  return_inverse=True)
+    return vertices, inverse.ravel()[np.concatenate(faces)]
+
+
+def tiled_cube_crease_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Mask (F,) of the faces of `tiled_cube` with an edge on one of the cube's 12 creases."""
+    corners = vertices[faces]
+    midpoints = (corners + np.roll(corners, -1, axis=1)) / 2.0  # (F, 3 edges, 3)
+    return ((np.abs(midpoints) == 0.5).sum(axis=2) >= 2).any(axis=1)
+
