@@ -78,3 +78,13 @@ def tiled_cube_crease_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarr
     midpoints = (corners + np.roll(corners, -1, axis=1)) / 2.0  # (F, 3 edges, 3)
     return ((np.abs(midpoints) == 0.5).sum(axis=2) >= 2).any(axis=1)
 
+
+def box_with_hidden_plate(plate: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """A cube of edge 2 open at the top (+y side removed: faces 0-9 are the walls and floor) with
+    a square plate of edge `plate` floating just above the floor (faces 10-11): only views from
+    above, looking in through the opening, see the plate."""
+    vertices, faces = cube(2.0)
+    h = plate / 2.0
+    corners = np.array([[-h, -0.9, -h], [h, -0.9, -h], [h, -0.9, h], [-h, -0.9, h]])
+    box = faces[np.r_[0:6, 8:12]]
+    return np.vstack([vertices, corners]), np.vstack([box, [[8, 9, 10], [8, 10, 11]]])

@@ -14,6 +14,7 @@ from .mesh import checked_mesh
 from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 from .raster import Progress, Rasteriser, checked_resolution
 from .sphere import viewpoint_directions
+from .views import best_views
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,11 @@ class Result:
     def best_view(self) -> int:
         """Index of the view that sees the most PMI (highest PMI(v), the paper's Figure 6)."""
         return int(np.argmax(self.pmi_v))
+
+    def best_views(self, n: int = 1, by: str = "pmi") -> np.ndarray:
+        """The `n` best view indices, best first, by "pmi" (most PMI seen, formula 11), "vmi"
+        (least I(v, O), the most representative) or "saliency" (most viewpoint saliency)."""
+        return best_views(self, n, by)
 
     def cameras(self) -> Cameras:
         """The cameras of every view."""

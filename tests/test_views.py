@@ -1,0 +1,153 @@
+"""Viewpoint selection: rankings by PMI(v), VMI and saliency, the greedy representative set, the
+cameras handed out, and `vbao views`."""
+import json
+
+import numpy as np
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh.cli import main
+from vbao_mesh.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.saliency import viewpoint_saliency
+from vbao_mesh.views import (best_views, ranked_views, representative_views, view_camera,
+                             worst_views)
+
+SMALL = dict(viewpoints=42, resolution=(160, 120))
+SMALL_ARGS = ["--viewpoints", "42", "--resolution", "160x120"]
+
+
+@pytest.fixture(scope="module")
+def dragon():
+    return vbao_mesh.compute(*read_arrays(default_mesh_path()), **SMALL)
+
+
+@pytest.fixture(scope="module")
+def flat_grid():
+    """A flat grid in z = 0: the eight viewpoints with z = 0 see it edge-on and are blind."""
+    return vbao_mesh.compute(*shapes.planar_grid(4), **SMALL)
+
+
+def merged_vmi(result, views) -> float:
+    """I(v^, O) of the merged view, densely from its definition."""
+    counts = result.counts().toarray()[views].astype(float)
+    p_v = result.p_v[views]
+    p_o_given_merged = (p_v[:, None] * counts / result.a_v[views, None]).sum(axis=0) / p_v.sum()
+    seen = p_o_given_merged > 0
+    ratio = p_o_given_merged[seen] / result.p_o[seen]
+    return float((p_o_given_merged[seen] * np.log2(ratio)).sum())
+
+
+def test_a_view_that_sees_the_high_pmi_faces_ranks_above_one_that_does_not():
+    """In a box open at the top, a plate above the floor is seen only through the opening: it has
+    the highest PMI, the view from straight above sees it and ranks first, the one from below
+    does not see it and ranks in the lower half."""
+    r = vbao_mesh.compute(*shapes.box_with_hidden_plate(), **SMALL)
+    plate = [10, 11]
+    assert set(np.argsort(r.pmi)[-2:]) == set(plate)
+    above, below = int(np.argmax(r.viewpoints[:, 1])), int(np.argmin(r.viewpoints[:, 1]))
+    counts = r.counts().toarray()
+    assert counts[above, plate].all() and not counts[below, plate].any()
+    ranking = ranked_views(r, "pmi").tolist()
+    assert ranking[0] == above and ranking.index(below) >= 21
+    assert r.best_views(1).tolist() == [above] == [r.best_view]
+
+
+@pytest.mark.parametrize("by", ["pmi", "vmi", "saliency"])
+def test_rankings_sort_their_score_and_put_blind_views_last(flat_grid, by):
+    r = flat_grid
+    blind = r.blind_views.tolist()
+    assert blind == np.flatnonzero(r.viewpoints[:, 2] == 0).tolist() and len(blind) == 8
+    score = dict(pmi=r.pmi_v, vmi=-r.vmi, saliency=viewpoint_saliency(r))[by]
+    ranking = ranked_views(r, by)
+    assert sorted(ranking.tolist()) == list(range(42)) and set(ranking[-8:]) == set(blind)
+    assert (np.diff(score[ranking[:-8]]) <= 0).all()
+    np.testing.assert_array_equal(best_views(r, 5, by), ranking[:5])
+    np.testing.assert_array_equal(r.best_views(5, by), ranking[:5])
+    np.testing.assert_array_equal(worst_views(r, 3, by), ranking[:-8][::-1][:3])
+    assert len(worst_views(r, 42, by)) == 34  # only views that see the mesh can be worst
+
+
+def test_greedy_set_starts_at_minimum_vmi_and_its_merged_vmi_falls_with_every_view(dragon):
+    """Merging all the views gives p(O) itself, whose VMI is 0."""
+    views, vmi = representative_views(dragon, 42)
+    assert views[0] == np.argmin(dragon.vmi) and vmi[0] == pytest.approx(dragon.vmi.min())
+    assert sorted(views.tolist()) == list(range(42))
+    assert (np.diff(vmi) < 0).all()
+    assert vmi[-1] == pytest.approx(0.0, abs=1e-12)
+    for k in (2, 5, 17):
+        assert vmi[k - 1] == pytest.approx(merged_vmi(dragon, views[:k]), rel=1e-9)
+
+
+def test_each_greedy_step_picks_the_view_whose_merge_has_the_least_vmi(dragon):
+    views, vmi = representative_views(dragon, 3)
+    others = [v for v in range(42) if v not in views[:2]]
+    candidates = [merged_vmi(dragon, [*views[:2], v]) for v in others]
+    assert views[2] == others[int(np.argmin(candidates))]
+    assert vmi[2] == pytest.approx(min(candidates), rel=1e-9)
+
+
+def test_greedy_set_stops_once_the_merged_to_total_ratio_falls_below_the_threshold(dragon):
+    views, vmi = representative_views(dragon, 42, ratio=0.2)
+    ratios = vmi / dragon.mi
+    assert 1 < len(views) < 42
+    assert ratios[-1] < 0.2 and (ratios[:-1] >= 0.2).all()
+    np.testing.assert_array_equal(views, representative_views(dragon, 42)[0][:len(views)])
+
+
+def test_greedy_set_skips_views_without_weight(flat_grid):
+    views, _ = representative_views(flat_grid, 42)
+    assert len(views) == 34 and not set(views) & set(flat_grid.blind_views)
+
+
+def test_a_views_camera_renders_exactly_what_the_channel_counted(dragon):
+    r = dragon
+    view = int(r.best_views(1)[0])
+    camera = view_camera(r, view)
+    eye, target, up, forward = (np.array(camera[k]) for k in ("eye", "target", "up", "forward"))
+    np.testing.assert_allclose(forward, (target - eye) / np.linalg.norm(target - eye))
+    assert np.linalg.norm(up) == pytest.approx(1) and up @ forward == pytest.approx(0, abs=1e-12)
+    assert camera["fovy_deg"] == pytest.approx(np.degrees(camera["fovy_rad"]))
+    assert (camera["width"], camera["height"], camera["orthographic"]) == (160, 120, False)
+    assert camera["half_height"] is None
+    counts = vbao_mesh.coverage(r.vertices, r.faces, eye[None], target, camera["fovy_rad"],
+                                (camera["width"], camera["height"]))
+    np.testing.assert_array_equal(counts.toarray()[0], r.counts().toarray()[view])
+    json.dumps(camera)  # plain Python types only
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda r: ranked_views(r, "beauty"), "ranked by one of pmi, vmi, saliency"),
+    (lambda r: best_views(r, 0), r"integer in 1\.\.42"),
+    (lambda r: best_views(r, 43), r"integer in 1\.\.42"),
+    (lambda r: worst_views(r, 2.5), r"integer in 1\.\.42"),
+    (lambda r: representative_views(r, 3, ratio=1.5), r"ratio .* \[0, 1\]"),
+    (lambda r: representative_views(r, 3, ratio=np.nan), r"ratio .* \[0, 1\]"),
+    (lambda r: view_camera(r, 42), r"view index .* 0\.\.41"),
+])
+def test_bad_view_requests_raise_a_clear_value_error(flat_grid, call, message):
+    with pytest.raises(ValueError, match=message):
+        call(flat_grid)
+
+
+def test_vbao_views_json_lists_the_ranked_views_with_cameras(capsys):
+    assert main(["views", str(default_mesh_path()), "--n", "3", "--by", "vmi", "--json",
+                 *SMALL_ARGS]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["faces"], report["viewpoints"], report["by"]) == (10000, 42, "vmi")
+    views = report["views"]
+    assert [v["rank"] for v in views] == [1, 2, 3]
+    assert views[0]["vmi"] <= views[1]["vmi"] <= views[2]["vmi"]
+    assert set(views[0]["camera"]) == {"eye", "target", "up", "forward", "fovy_deg", "fovy_rad",
+                                       "width", "height", "orthographic", "half_height"}
+    assert views[0]["camera"]["width"] == 160
+
+
+def test_vbao_views_prints_a_table_and_refuses_a_bad_count(capsys):
+    assert main(["views", str(default_mesh_path()), *SMALL_ARGS]) == 0
+    out = capsys.readouterr().out
+    assert "views ranked by pmi (most PMI seen first)" in out and "vertical fov 38.9424 deg" in out
+    assert len([line for line in out.splitlines() if line[:4].strip().isdigit()]) == 4
+    assert main(["views", str(default_mesh_path()), "--n", "0", *SMALL_ARGS]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "1..42" in err
