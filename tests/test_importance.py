@@ -1,0 +1,102 @@
+"""Viewpoint importance (paper, Figure 7): the presets, the floor weight and weight files."""
+import numpy as np
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh.importance import FLOOR, importance_preset
+from vbao_mesh.views import best_views, representative_views
+
+SMALL = dict(viewpoints=42, resolution=(160, 120))
+
+
+@pytest.fixture(scope="module")
+def soup():
+    return vbao_mesh.compute(*shapes.triangle_soup(30, seed=3), **SMALL)
+
+
+@pytest.fixture(scope="module")
+def cube():
+    """Orthographic views of a cube: the view along +x sees the +x side (faces 2, 3) alone."""
+    return vbao_mesh.compute(*shapes.cube(), orthographic=True, **SMALL)
+
+
+def test_equal_importance_on_all_views_gives_the_plain_map(soup):
+    plain = soup.reweighted(importance_preset(soup, "all"))
+    np.testing.assert_allclose(plain.p_v, soup.p_v, rtol=1e-12)
+    np.testing.assert_allclose(plain.pmi, soup.pmi, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plain.ao_face, soup.ao_face, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_best_n_shares_all_but_the_floor_equally_over_the_greedy_set(soup, n):
+    p_v = importance_preset(soup, f"best:{n}")
+    chosen = representative_views(soup, n)[0]
+    assert chosen[0] == np.argmin(soup.vmi)
+    np.testing.assert_allclose(p_v[chosen], (1 - FLOOR) / n, rtol=1e-12)
+    rest = np.setdiff1d(np.arange(42), chosen)
+    np.testing.assert_allclose(p_v[rest], FLOOR / len(rest), rtol=1e-12)
+    assert p_v.sum() == pytest.approx(1, rel=1e-12) and FLOOR == 0.01
+
+
+def test_saliency_n_shares_the_importance_over_the_most_salient_views(soup):
+    p_v = importance_preset(soup, "saliency:3", floor=0.05)
+    salient = np.sort(best_views(soup, 3, "saliency"))
+    np.testing.assert_array_equal(np.flatnonzero(p_v > 0.1), salient)
+    np.testing.assert_allclose(np.sort(p_v)[-3:], 0.95 / 3, rtol=1e-12)
+
+
+def plus_x_weights(result, path) -> str:
+    """Write weight 1 on the view along +x and 0 elsewhere, as .npy or text by the suffix."""
+    weights = np.zeros(len(result.viewpoints))
+    weights[np.argmax(result.viewpoints[:, 0])] = 1.0
+    (np.save if path.suffix == ".npy" else np.savetxt)(path, weights)
+    return str(path)
+
+
+def test_the_important_view_lights_the_side_it_sees(cube, tmp_path):
+    """A one-hot weight file on the +x view: the +x side is white, the other sides nearly black."""
+    lit = cube.reweighted(importance_preset(cube, plus_x_weights(cube, tmp_path / "w.txt")))
+    assert lit.ao_face[[2, 3]].min() > 0.999
+    assert lit.ao_face[np.r_[0:2, 4:12]].max() < 0.01
+
+
+def test_the_floor_keeps_every_seen_face_defined(cube, tmp_path):
+    """Without the floor, the faces the important view does not see would drop out as unseen."""
+    path = plus_x_weights(cube, tmp_path / "w.npy")
+    floored = cube.reweighted(importance_preset(cube, path))
+    bare = cube.reweighted(importance_preset(cube, path, floor=0.0))
+    assert floored.unseen_faces == cube.unseen_faces == 0 and np.isfinite(floored.pmi).all()
+    assert bare.unseen_faces == 10
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("most", "unknown importance 'most'"),
+    ("best:0", r"N must be an integer in 1\.\.42"),
+    ("best:43", r"N must be an integer in 1\.\.42"),
+    ("saliency:-1", r"N must be an integer in 1\.\.42"),
+    ("best:two", r"N must be an integer in 1\.\.42"),
+])
+def test_bad_presets_raise_a_clear_value_error(soup, spec, message):
+    with pytest.raises(ValueError, match=message):
+        importance_preset(soup, spec)
+
+
+@pytest.mark.parametrize("content, message", [
+    ("1\n2\n3\n", "one value per viewpoint"),
+    ("1\n" * 41 + "-1\n", "non-negative"),
+    ("1\n" * 41 + "nan\n", "finite"),
+    ("0\n" * 42, "no weight"),
+    ("heavy\n" * 42, "cannot read importance weights"),
+])
+def test_bad_weight_files_raise_a_clear_value_error(soup, tmp_path, content, message):
+    path = tmp_path / "weights.txt"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=message):
+        importance_preset(soup, str(path))
+
+
+@pytest.mark.parametrize("floor", [-0.1, 1.0, np.nan])
+def test_a_floor_outside_zero_to_one_is_refused(soup, floor):
+    with pytest.raises(ValueError, match=r"floor weight must lie in \[0, 1\)"):
+        importance_preset(soup, "best:1", floor=floor)

@@ -1,0 +1,79 @@
+"""Viewpoint importance (paper, Figure 7): input distributions p(V) that light the mesh from chosen
+views. PMI recomputed with such a p(V) (`Result.reweighted`) is low, hence bright, on the faces the
+important views see.
+
+Views outside the chosen ones keep a floor: together they share `floor` of p(V) (default 1 %),
+split evenly among those that see the mesh, and the chosen views share the rest. Without it a
+face that only unimportant views see would have p(o) = 0, an undefined PMI, and turn black as if
+no view saw it; with it that face gets a high but defined PMI and stays comparable.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .channel import view_probabilities
+from .views import best_views, representative_views
+
+if TYPE_CHECKING:
+    from .api import Result
+
+FLOOR = 0.01
+PRESETS = "all, best:N, saliency:N or a file of one weight per viewpoint (text or .npy)"
+
+
+def floored(weights: np.ndarray, a_v: np.ndarray, floor: float) -> np.ndarray:
+    """p(V) (V,) from non-negative weights (V,): views that see the mesh with weight 0 share
+    `floor`, the weighted ones share 1 - floor in proportion to their weights, blind views get 0."""
+    p_v = view_probabilities(a_v, weights)
+    rest = (a_v > 0) & (p_v == 0)
+    if rest.any():
+        p_v = p_v * (1.0 - floor)
+        p_v[rest] = floor / rest.sum()
+    return p_v
+
+
+def read_weights(path: Path) -> np.ndarray:
+    """Weights from a .npy file or a text file with one number per line."""
+    try:
+        weights = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, ndmin=1)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path}: cannot read importance weights ({error})") from None
+    return np.asarray(weights, dtype=np.float64)
+
+
+def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> np.ndarray:
+    """p(V) (V,) summing to 1 for an importance spec, to give `Result.reweighted` or `compute`.
+
+    "all": the plain p(V), projected areas normalised (the paper's equal importance on every
+    view), so the map is exactly the plain one. "best:N": equal importance on the greedy
+    representative set of N views (`representative_views`; "best:1" is the minimum-VMI view).
+    "saliency:N": equal importance on the N views of most viewpoint saliency. Anything else is a
+    path to V weights (text, one per line, or .npy). Views outside the chosen ones keep `floor`
+    of p(V) in total (see the module docstring); for "all" the floor has nothing to do.
+    """
+    if not (np.isfinite(floor) and 0.0 <= floor < 1.0):
+        raise ValueError(f"the floor weight must lie in [0, 1), got {floor}")
+    views = len(result.viewpoints)
+    preset = re.fullmatch(r"(best|saliency):(.*)", spec)
+    if spec == "all":
+        weights = result.a_v.astype(np.float64)
+    elif preset:
+        kind, count = preset.groups()
+        if not re.fullmatch(r"\d+", count) or not 1 <= int(count) <= views:
+            raise ValueError(f"importance {spec!r}: N must be an integer in 1..{views}")
+        chosen = (representative_views(result, int(count))[0] if kind == "best"
+                  else best_views(result, int(count), by="saliency"))
+        weights = np.zeros(views)
+        weights[chosen] = 1.0
+    elif Path(spec).is_file():
+        weights = read_weights(Path(spec))
+    else:
+        raise ValueError(f"unknown importance {spec!r}: expected {PRESETS}")
+    try:
+        return floored(weights, result.a_v, floor)
+    except ValueError as error:
+        raise ValueError(f"importance {spec!r}: {error}") from None
