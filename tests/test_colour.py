@@ -1,0 +1,123 @@
+"""Colour ambient occlusion (paper, formula 12) and the equirectangular warp of an image onto the
+viewpoint sphere."""
+import numpy as np
+import PIL.Image
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh.colour import (colour_ambient_occlusion, colours_from_image, information_matrix,
+                              vertex_colours)
+from vbao_mesh.meshfile import default_mesh_path, read_arrays
+
+SMALL = dict(viewpoints=42, resolution=(160, 120))
+RED, BLUE = [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]
+
+
+@pytest.fixture(scope="module")
+def dragon():
+    """The bundled dragon at 42 views of 160 x 120: 66 faces stay unseen."""
+    return vbao_mesh.compute(*read_arrays(default_mesh_path()), **SMALL)
+
+
+@pytest.fixture(scope="module")
+def cube():
+    return vbao_mesh.compute(*shapes.cube(), orthographic=True, **SMALL)
+
+
+def test_the_information_matrix_holds_the_elements_of_i_o_v_and_sums_to_pmi(cube, dragon):
+    """I(o, v) = p(v|o) log2(p(v|o) / p(v)), checked densely, and sum_v I(o, v) = I(o, V)."""
+    counts = cube.counts().toarray()
+    posterior = cube.p_v[:, None] * counts / cube.a_v[:, None] / cube.p_o
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dense = np.where(counts > 0, posterior * np.log2(posterior / cube.p_v[:, None]), 0.0)
+    np.testing.assert_allclose(information_matrix(cube).toarray(), dense, rtol=1e-12, atol=1e-15)
+    pmi = information_matrix(dragon).sum(axis=0)
+    np.testing.assert_allclose(pmi[dragon.seen], dragon.pmi[dragon.seen], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("grey", [0.0, 0.25, 0.7])
+def test_a_uniform_colour_gives_the_grey_map_in_every_channel(dragon, grey):
+    colour = colour_ambient_occlusion(dragon, np.full((42, 3), grey))
+    assert dragon.unseen_faces == 66 and (colour[~dragon.seen] == 0).all()
+    for channel in colour.T:
+        np.testing.assert_allclose(channel, dragon.ao_face, atol=1e-10)
+    np.testing.assert_allclose(vertex_colours(dragon, colour, smooth=2),
+                               np.repeat(dragon.ao_vertex(smooth=2)[:, None], 3, axis=1),
+                               atol=1e-10)
+
+
+def test_the_three_channels_share_one_min_and_max(dragon):
+    """Lights (0.5, 0, 0) everywhere: I_R = PMI / 2 and I_G = I_B = PMI, normalised together over
+    [min PMI / 2, max PMI], so red is brighter than the grey map and green and blue darker."""
+    colour = colour_ambient_occlusion(dragon, np.tile([0.5, 0.0, 0.0], (42, 1)))
+    pmi = dragon.pmi[dragon.seen]
+    low, high = pmi.min() / 2, pmi.max()
+    np.testing.assert_allclose(colour[dragon.seen, 0], 1 - (pmi / 2 - low) / (high - low),
+                               atol=1e-10)
+    for channel in (1, 2):
+        np.testing.assert_allclose(colour[dragon.seen, channel], 1 - (pmi - low) / (high - low),
+                                   atol=1e-10)
+
+
+def test_two_colours_on_opposite_hemispheres_tint_the_faces_that_face_them(cube):
+    """Red light from x > 0, blue from x < 0, white on the x = 0 circle: the +x side is red, the
+    -x side blue, and the sides between, seen from both halves alike, are neutral."""
+    x = cube.viewpoints[:, 0]
+    colours = np.where(x[:, None] > 0, RED, np.where(x[:, None] < 0, BLUE, 1.0))
+    colour = colour_ambient_occlusion(cube, colours)
+    red, green, blue = colour.T
+    plus_x, minus_x, between = [2, 3], [0, 1], np.r_[4:12]
+    assert (red[plus_x] > blue[plus_x] + 0.5).all() and (red[plus_x] > green[plus_x] + 0.5).all()
+    assert (blue[minus_x] > red[minus_x] + 0.5).all()
+    assert (blue[minus_x] > green[minus_x] + 0.5).all()
+    np.testing.assert_allclose(red[between], blue[between], atol=0.02)
+    assert colour.min() == 0.0 and colour.max() == 1.0  # one min and max over all channels
+
+
+def test_the_equirectangular_warp_follows_the_documented_pixel_mapping():
+    """Column floor(W (atan2(x, z) + pi) / 2 pi) mod W, row floor(H acos(y) / pi): +Y on the top
+    row, +Z in the centre column, -X at W/4, +X at 3W/4, -Z on the seam at column 0."""
+    width, height = 8, 4
+    codes = np.arange(width * height).reshape(height, width)
+    image = PIL.Image.fromarray(np.stack([codes, codes, codes], -1).astype(np.uint8))
+    directions = np.array([[0, 1, 0], [0, -1, 0], [0, 0, 1], [-1, 0, 0], [1, 0, 0], [0, 0, -1],
+                           [0.5, 0.5, 0.5 * np.sqrt(2)]])
+    want = [(0, 4), (3, 4), (2, 4), (2, 2), (2, 6), (2, 0), (1, 4)]  # (row, column)
+    got = np.rint(colours_from_image(image, directions)[:, 0] * 255).astype(int)
+    assert got.tolist() == [codes[row, column] for row, column in want]
+
+
+def test_an_image_file_gives_one_colour_per_viewpoint(cube, tmp_path):
+    """A picture red on its left half (x < 0) and blue on its right half (x > 0)."""
+    pixels = np.zeros((32, 64, 3), dtype=np.uint8)
+    pixels[:, :32, 0] = 255
+    pixels[:, 32:, 2] = 255
+    path = tmp_path / "sky.png"
+    PIL.Image.fromarray(pixels).save(path)
+    colours = colours_from_image(path, cube.viewpoints)
+    x = cube.viewpoints[:, 0]
+    np.testing.assert_array_equal(colours[x < 0], np.tile(RED, ((x < 0).sum(), 1)))
+    np.testing.assert_array_equal(colours[x > 0], np.tile(BLUE, ((x > 0).sum(), 1)))
+    grey = tmp_path / "grey.png"
+    PIL.Image.fromarray(np.full((4, 8), 51, dtype=np.uint8)).save(grey)
+    np.testing.assert_allclose(colours_from_image(grey, cube.viewpoints), 0.2)
+
+
+@pytest.mark.parametrize("colours, message", [
+    (np.ones((41, 3)), r"shape \(42, 3\)"),
+    (np.ones(3), r"shape \(42, 3\)"),
+    (np.full((42, 3), 1.5), r"in \[0, 1\]"),
+    (np.full((42, 3), np.nan), r"in \[0, 1\]"),
+])
+def test_bad_colours_raise_a_clear_value_error(cube, colours, message):
+    with pytest.raises(ValueError, match=message):
+        colour_ambient_occlusion(cube, colours)
+
+
+def test_an_unreadable_image_raises_a_clear_value_error(cube, tmp_path):
+    text = tmp_path / "notes.png"
+    text.write_text("not a picture")
+    for path in (text, tmp_path / "missing.png"):
+        with pytest.raises(ValueError, match="cannot read image"):
+            colours_from_image(path, cube.viewpoints)
