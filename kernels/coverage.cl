@@ -182,12 +182,20 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
     const int tile_y1 = min(tile_y0 + TILE, height) - 1;
     __global const int2 *s = screen + (size_t)view * n_vertices;
     __global const double *d = depth + (size_t)view * n_vertices;
+    const size_t t = (size_t)view * tiles_x * tiles_y + tile;
+    const ulong first = tile_start[t], end = tile_start[t + 1];
+    if (first == end) {             // nothing binned here: background
+        if (write_items)
+            for (int y = tile_y0; y <= tile_y1; ++y)
+                for (int x = tile_x0; x <= tile_x1; ++x)
+                    items[((size_t)view * height + y) * width + x] = NO_FACE;
+        return;
+    }
 
     ulong key[TILE * TILE];
     for (int k = 0; k < TILE * TILE; ++k) key[k] = EMPTY_KEY;
 
-    const size_t t = (size_t)view * tiles_x * tiles_y + tile;
-    for (ulong k = tile_start[t]; k < tile_start[t + 1]; ++k) {
+    for (ulong k = first; k < end; ++k) {
         const uint o = tile_faces[k];
         const short4 r = bbox[(size_t)view * n_faces + o];
         const int x0 = max((int)r.x, tile_x0), x1 = min((int)r.z, tile_x1);
