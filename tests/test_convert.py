@@ -141,3 +141,18 @@ def test_help_explains_every_option_with_units_and_defaults():
                   "--smooth", "--force", "--json", "--quiet", "-o DIR", "--device"):
         assert words in text, words
     assert vbao("--help").returncode == 0 and "script" in vbao("--help").stdout
+
+
+def test_importance_and_colour_options_change_the_map(tmp_path):
+    from PIL import Image
+    sky = tmp_path / "sky.png"
+    pixels = np.zeros((8, 16, 3), np.uint8)
+    pixels[:4] = (255, 64, 0)   # warm light above, cool below
+    pixels[4:] = (0, 64, 255)
+    Image.fromarray(pixels).save(sky)
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "c.ply"), *FAST,
+                     "--colour", str(sky), "--importance", "saliency:3", "--quiet"]) == 0
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(tmp_path / "c.ply"))
+    colour = meshset.current_mesh().vertex_color_matrix()[:, :3]
+    assert np.abs(colour[:, 0] - colour[:, 2]).max() > 0.1  # not grey

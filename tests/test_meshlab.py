@@ -6,7 +6,9 @@ import pymeshlab
 import pytest
 import scipy.stats
 
+import shapes
 import vbao_mesh
+import vbao_mesh.saliency
 from vbao_mesh import meshlab
 from vbao_mesh.meshfile import default_mesh_path, load_meshset, mesh_arrays
 
@@ -97,3 +99,32 @@ def test_bad_smoothing_is_refused_before_anything_changes():
     with pytest.raises(ValueError, match="smoothing"):
         meshset.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=12, smoothing=-1,
                                                               resolution=(64, 48))
+
+
+def test_importance_colour_and_saliency_reach_the_mesh(tmp_path):
+    plain = load_meshset(default_mesh_path())
+    plain.compute_scalar_by_viewpoint_ambient_occlusion(**FAST)
+    everywhere = load_meshset(default_mesh_path())
+    white = np.full((42, 3), 0.6)
+    everywhere.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, importance="all", colour=white)
+    a, b = plain.current_mesh(), everywhere.current_mesh()
+    np.testing.assert_allclose(b.face_scalar_array(), a.face_scalar_array(), rtol=1e-9)
+    np.testing.assert_allclose(b.vertex_color_matrix(), a.vertex_color_matrix(), atol=1.01 / 255)
+    vertices, faces = mesh_arrays(a)
+    result = vbao_mesh.compute(vertices, faces, **FAST)
+    np.testing.assert_allclose(a.face_custom_scalar_attribute_array("saliency"),
+                               vbao_mesh.saliency.polygonal_saliency(result))
+    lit = load_meshset(default_mesh_path())
+    lit.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, importance="best:2")
+    assert not np.allclose(lit.current_mesh().face_scalar_array(), a.face_scalar_array())
+
+
+def test_select_unseen_selects_exactly_the_faces_no_view_sees():
+    outer, faces = shapes.cube(4.0)
+    inner, _ = shapes.cube(1.0)
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(np.vstack([outer, inner]), np.vstack([faces, faces + 8])))
+    report = meshset.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, select_unseen=True)
+    selected = meshset.current_mesh().face_selection_array()
+    assert report["unseen_faces"] == 12
+    np.testing.assert_array_equal(selected, np.arange(24) >= 12)

@@ -57,6 +57,13 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smooth", type=int, default=meshlab.DEFAULT_SMOOTHING, metavar="N",
                         help="vertex quality smoothing passes after the face-to-vertex transfer; "
                              f"default {meshlab.DEFAULT_SMOOTHING}")
+    parser.add_argument("--importance", metavar="SPEC",
+                        help="viewpoint importance p(V): all, best:N (the N most representative "
+                             "views), saliency:N (the N most salient) or a FILE of one weight per "
+                             "viewpoint; the other views keep 1%% in all; default: projected areas")
+    parser.add_argument("--colour", metavar="IMAGE",
+                        help="colour AO: light colours from an equirectangular IMAGE warped onto "
+                             "the viewpoint sphere; default grey AO")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar and no summary (errors still go to stderr)")
 
@@ -96,7 +103,8 @@ def progress_bar(enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
 def filter_options(args: argparse.Namespace) -> dict:
     """Keyword arguments of meshlab.apply from the shared command-line options."""
     return dict(viewpoints=args.viewpoints, resolution=args.resolution, distance=args.distance,
-                orthographic=args.ortho, smoothing=args.smooth, device=args.device)
+                orthographic=args.ortho, smoothing=args.smooth, importance=args.importance,
+                colour=args.colour, device=args.device)
 
 
 def wants_bar(args: argparse.Namespace) -> bool:

@@ -34,6 +34,10 @@ PARAMETERS = {
     "orthographic": ("RichBool", "false", "Orthographic views"),
     "smoothing": ("RichInt", str(meshlab.DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
     "colorize": ("RichBool", "true", "Grey vertex colour from AO"),
+    "importance": ("RichString", "", "p(V): empty, all, best:N, saliency:N or a weight file"),
+    "colour": ("RichString", "", "Equirectangular image of light colours; empty for grey"),
+    "saliency": ("RichBool", "true", "Store polygonal saliency in the face attribute saliency"),
+    "select_unseen": ("RichBool", "false", "Select the faces no viewpoint sees"),
     "device": ("RichString", "", "OpenCL device name part; empty for PoCL"),
 }
 
@@ -193,6 +197,9 @@ def _our_options(step: Step) -> dict:
                 orthographic=value["orthographic"].lower() == "true",
                 smoothing=int(value["smoothing"]),
                 colorize=value["colorize"].lower() == "true",
+                importance=value["importance"] or None, colour=value["colour"] or None,
+                saliency=value["saliency"].lower() == "true",
+                select_unseen=value["select_unseen"].lower() == "true",
                 device=value["device"] or None)
 
 
