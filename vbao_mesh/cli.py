@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from . import bench, meshlab, mlx
+from . import bench, clean, meshlab, mlx
 from .api import Result, compute
 from .meshfile import default_mesh_path, load_meshset, read_arrays
 from .output import check_target, save_mesh
@@ -155,6 +155,30 @@ def run_ao(args: argparse.Namespace) -> int:
             print(f"{source} -> {target}\n{describe(report)}")
     if args.json:
         print(json.dumps(reports if args.output_dir is not None else reports[0], indent=2))
+    return EXIT_OK
+
+
+def run_clean(args: argparse.Namespace) -> int:
+    source, target = Path(args.input), Path(args.output)
+    if not source.is_file():
+        raise ValueError(f"{source}: no such file")
+    check_target(target, [source], args.force)
+    meshset = load_meshset(source)
+    had_face_colour = meshset.current_mesh().has_face_color()
+    with progress_bar(wants_bar(args)) as progress:
+        report = clean.remove_hidden_faces(
+            meshset, viewpoints=args.viewpoints, resolution=args.resolution,
+            distance=args.distance, min_pixels=args.min_pixels,
+            keep_subpixel=args.keep_subpixel, verify=not args.no_verify, device=args.device,
+            progress=progress)
+    save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour)
+    if args.json:
+        print(json.dumps({"input": str(source), "output": str(target), **report}, indent=2))
+    elif not args.quiet:
+        print(f"{source} -> {target}: removed {report['faces_removed']} faces and "
+              f"{report['vertices_removed']} vertices, kept {report['faces_kept']} faces; "
+              f"{report['subpixel_removed']} removed faces are smaller than one pixel in every "
+              f"view (raise --resolution, or --keep-subpixel, to keep such faces)")
     return EXIT_OK
 
 
@@ -310,6 +334,29 @@ def build_parser() -> argparse.ArgumentParser:
                          help="print JSON (one object, the views in rank order) instead of a table")
     add_channel_options(ranking)
     ranking.set_defaults(run=run_views)
+
+    cleaner = commands.add_parser(
+        "clean", help="remove the faces no viewpoint sees",
+        description="Write INPUT without the faces seen in fewer than K pixels over all views "
+                    "(K = 1: only faces no view sees), nor at twice the resolution, and without "
+                    "the vertices only they used; the faces that stay keep every attribute. "
+                    "Faces too small to win a pixel look unseen: the report counts the removed "
+                    "faces smaller than one pixel in every view; a higher --resolution keeps "
+                    "more of them, --keep-subpixel keeps them all.")
+    cleaner.add_argument("input", metavar="INPUT", help="mesh to read")
+    cleaner.add_argument("output", metavar="OUTPUT", help="mesh to write")
+    add_channel_options(cleaner)
+    cleaner.add_argument("--min-pixels", type=int, default=1, metavar="K",
+                         help="remove faces seen in fewer than K pixels over all views; "
+                              "default 1 (only faces never seen)")
+    cleaner.add_argument("--keep-subpixel", action="store_true",
+                         help="keep hidden faces smaller than one pixel in every view")
+    cleaner.add_argument("--no-verify", action="store_true",
+                         help="skip the second run at twice the resolution (4x faster, "
+                              "removes more faces that are merely small)")
+    cleaner.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_output_options(cleaner)
+    cleaner.set_defaults(run=run_clean)
 
     timing = commands.add_parser(
         "bench", help="time the paper's Table 1 grid",

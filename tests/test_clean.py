@@ -1,0 +1,105 @@
+"""Visible-surface selection: exactly the faces no viewpoint sees go, everything else stays."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh import cli
+from vbao_mesh.clean import faces_to_remove, pixels_per_face, remove_hidden_faces
+from vbao_mesh.meshfile import load_meshset, read_arrays
+
+TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
+FAST = dict(viewpoints=42, resolution=(160, 120))
+
+
+def meshset_of(vertices, faces) -> pymeshlab.MeshSet:
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(np.asarray(vertices, float), np.asarray(faces)))
+    return meshset
+
+
+def open_box(size: float, closed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A box without its +y side (or with it, when `closed`)."""
+    vertices, faces = shapes.cube(size)
+    return vertices, faces if closed else faces[np.r_[0:6, 8:12]]
+
+
+def test_a_cube_inside_a_cube_loses_exactly_the_inner_cube():
+    outer, faces = shapes.cube(4.0)
+    inner, _ = shapes.cube(1.0)
+    meshset = meshset_of(np.vstack([outer, inner]), np.vstack([faces, faces + 8]))
+    report = remove_hidden_faces(meshset, **FAST)
+    mesh = meshset.current_mesh()
+    assert report["faces_removed"] == 12 and report["vertices_removed"] == 8
+    np.testing.assert_array_equal(mesh.vertex_matrix(), outer)
+    np.testing.assert_array_equal(mesh.face_matrix(), faces)
+
+
+@pytest.mark.parametrize("closed", [False, True], ids=["open", "closed"])
+def test_a_double_walled_box_keeps_its_inner_walls_only_when_open(closed):
+    """Seen through the opening, the inner skin stays; with a lid on both skins it goes."""
+    outer, outer_faces = open_box(2.0, closed)
+    inner, inner_faces = open_box(1.6, closed)
+    vertices = np.vstack([outer, inner])
+    faces = np.vstack([outer_faces, inner_faces + 8])
+    report = remove_hidden_faces(meshset_of(vertices, faces), viewpoints=162,
+                                 resolution=(320, 240))
+    assert report["faces_removed"] == (len(inner_faces) if closed else 0)
+
+
+def test_a_real_mesh_loses_nothing_a_finer_run_sees_except_what_it_reports(model_path):
+    """Lucy at 640x480, verified at 1280x960: every removed face that a 2560x1920 run sees is
+    among those reported as smaller than one pixel in every view."""
+    vertices, faces = read_arrays(model_path("lucy.ply"))
+    run = {res: vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=res)
+           for res in [(640, 480), (1280, 960), (2560, 1920)]}
+    remove, subpixel = faces_to_remove(run[(640, 480)], verification=run[(1280, 960)])
+    assert remove.sum() > 0
+    seen_finer = pixels_per_face(run[(2560, 1920)]) > 0
+    assert not (remove & seen_finer & ~subpixel).any()
+    kept, _ = faces_to_remove(run[(640, 480)], keep_subpixel=True, verification=run[(1280, 960)])
+    assert not (kept & seen_finer).any()
+
+
+def test_kept_faces_keep_their_uvs_texture_and_order(tmp_path):
+    meshset = load_meshset(TEXTURED)
+    uv = meshset.current_mesh().wedge_tex_coord_matrix().reshape(-1, 3, 2)
+    vertices, faces = read_arrays(TEXTURED)
+    result = vbao_mesh.compute(vertices, faces, **FAST)
+    remove, _ = faces_to_remove(result)
+    assert remove.any()
+    remove_hidden_faces(meshset, **FAST, verify=False)
+    mesh = meshset.current_mesh()
+    np.testing.assert_array_equal(mesh.wedge_tex_coord_matrix().reshape(-1, 3, 2), uv[~remove])
+    assert mesh.face_number() == (~remove).sum() and list(mesh.textures()) == ["TextureDouble_A.png"]
+
+
+def test_min_pixels_removes_faces_seen_too_little():
+    vertices, faces = read_arrays(TEXTURED)
+    result = vbao_mesh.compute(vertices, faces, **FAST)
+    few, _ = faces_to_remove(result, min_pixels=5)
+    none, _ = faces_to_remove(result, min_pixels=1)
+    np.testing.assert_array_equal(few, pixels_per_face(result) < 5)
+    assert few.sum() > none.sum()
+    with pytest.raises(ValueError, match="min-pixels"):
+        faces_to_remove(result, min_pixels=0)
+
+
+def test_vbao_clean_writes_the_mesh_and_reports_counts(tmp_path, capsys):
+    outer, faces = shapes.cube(4.0)
+    inner, _ = shapes.cube(1.0)
+    meshset = meshset_of(np.vstack([outer, inner]), np.vstack([faces, faces + 8]))
+    meshset.save_current_mesh(str(tmp_path / "nested.ply"))
+    assert cli.main(["clean", str(tmp_path / "nested.ply"), str(tmp_path / "out.ply"),
+                     "--viewpoints", "42", "--resolution", "160x120", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["faces_removed"] == 12 and report["vertices_removed"] == 8
+    assert report["verified_at"] == [320, 240]
+    assert read_arrays(tmp_path / "out.ply")[1].shape == (12, 3)
+    assert cli.main(["clean", str(tmp_path / "nested.ply"), str(tmp_path / "x.ply"),
+                     "--min-pixels", "0"]) == 2
+    assert not (tmp_path / "x.ply").exists()
