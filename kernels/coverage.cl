@@ -23,6 +23,19 @@
 #define TILE 16
 #endif
 
+// Fine rasterisation works on LANES pixels of a row at once, in OpenCL vector types.
+#define LANES 8
+#define VECTOR(type) type##8
+#define CONVERT(type, x) convert_##type##8(x)
+#define AS(type, x) as_##type##8(x)
+#define VLOAD vload8
+#define VSTORE vstore8
+typedef VECTOR(long) longv;
+typedef VECTOR(ulong) ulongv;
+typedef VECTOR(uint) uintv;
+typedef VECTOR(float) floatv;
+#define LANE ((longv)(0, 1, 2, 3, 4, 5, 6, 7))
+
 // status bit set when a vertex lies behind a camera or outside the guard band
 #define STATUS_OUT_OF_RANGE 1
 
@@ -77,18 +90,24 @@ inline int last_pixel(const int fixed)
     return fixed < HALF_PIXEL ? -1 : (fixed - HALF_PIXEL) / SUBPIXEL;
 }
 
-// True when the face has zero area in space (a point, or collinear corners): it covers nothing,
-// even where snapping to the pixel grid would give its projection some area.
-inline bool degenerate_in_space(__global const double *vertices, const uint ia, const uint ib,
-                                const uint ic)
+// Once per mesh: flag the faces with zero area in space (a point, or collinear corners). They
+// cover nothing, even where snapping to the pixel grid would give their projection some area.
+__kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][3]
+                              __global const double *vertices,     // [n_vertices][3]
+                              const uint n_faces,
+                              __global uchar *flat)                // [n_faces]
 {
-    const double3 a = vload3(ia, vertices), b = vload3(ib, vertices), c = vload3(ic, vertices);
+    const uint o = get_global_id(0);
+    if (o >= n_faces) return;
+    const double3 a = vload3(faces[3 * (size_t)o], vertices);
+    const double3 b = vload3(faces[3 * (size_t)o + 1], vertices);
+    const double3 c = vload3(faces[3 * (size_t)o + 2], vertices);
     const double3 n = cross(b - a, c - a);
-    return n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
+    flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
 
 __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3]
-                              __global const double *vertices,    // [n_vertices][3]
+                              __global const uchar *flat,         // [n_faces]
                               __global const int2 *screen,        // [views][n_vertices]
                               const uint n_faces, const uint n_vertices,
                               const int width, const int height,
@@ -105,8 +124,7 @@ __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3
     const int y0 = first_pixel(min(a.y, min(b.y, c.y)));
     const int x1 = min(width - 1, last_pixel(max(a.x, max(b.x, c.x))));
     const int y1 = min(height - 1, last_pixel(max(a.y, max(b.y, c.y))));
-    const bool empty = area2 == 0 || x0 > x1 || y0 > y1
-                       || degenerate_in_space(vertices, ia, ib, ic);
+    const bool empty = area2 == 0 || x0 > x1 || y0 > y1 || flat[o];
     bbox[(size_t)view * n_faces + o] = empty ? (short4)(1, 1, 0, 0)
                                              : (short4)(x0, y0, x1, y1);
 }
@@ -192,8 +210,8 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
         return;
     }
 
-    ulong key[TILE * TILE];
-    for (int k = 0; k < TILE * TILE; ++k) key[k] = EMPTY_KEY;
+    ulong key[TILE * TILE + LANES];  // LANES of slack: a masked span may run past the last row
+    for (int k = 0; k < TILE * TILE + LANES; ++k) key[k] = EMPTY_KEY;
 
     for (ulong k = first; k < end; ++k) {
         const uint o = tile_faces[k];
@@ -210,6 +228,7 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
             area2 = -area2;
         }
         const double da = d[ia], db = d[ib], dc = d[ic];
+        const double inverse_area = 1.0 / (double)area2;
         const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
         const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
         const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
@@ -222,13 +241,21 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
             long e0 = edge_value(b, c, X, Y);
             long e1 = edge_value(c, a, X, Y);
             long e2 = edge_value(a, b, X, Y);
-            for (int x = x0; x <= x1; ++x, e0 += step0, e1 += step1, e2 += step2) {
-                if (e0 < bias0 || e1 < bias1 || e2 < bias2) continue;
-                const double mix = (double)e0 * da + (double)e1 * db + (double)e2 * dc;
-                const float z = (float)(orthographic ? mix / (double)area2 : (double)area2 / mix);
-                const ulong candidate = ((ulong)as_uint(z) << 32) | o;
-                const int p = (y - tile_y0) * TILE + (x - tile_x0);
-                if (candidate < key[p]) key[p] = candidate;
+            // LANES pixels of the row at a time; lanes past x1 are masked out
+            for (int x = x0; x <= x1; x += LANES) {
+                const longv E0 = e0 + LANE * step0, E1 = e1 + LANE * step1, E2 = e2 + LANE * step2;
+                e0 += LANES * step0; e1 += LANES * step1; e2 += LANES * step2;
+                const longv inside = (E0 >= bias0) & (E1 >= bias1) & (E2 >= bias2)
+                                     & ((longv)(x1 - x) >= LANE);
+                if (!any(inside)) continue;
+                // depth interpolant at the pixel centres: z (orthographic) or 1/z (perspective)
+                const floatv w = CONVERT(float, (CONVERT(double, E0) * da + CONVERT(double, E1) * db
+                                                 + CONVERT(double, E2) * dc) * inverse_area);
+                const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
+                const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
+                __private ulong *row = key + (y - tile_y0) * TILE + (x - tile_x0);
+                const ulongv old = VLOAD(0, row);
+                VSTORE(select(old, min(old, candidate), inside), 0, row);
             }
         }
     }

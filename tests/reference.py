@@ -1,8 +1,9 @@
 """A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
 
 It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
-1/256 pixel, int64 edge functions, top-left rule, float64 depth rounded to float32, then the
-lower face index on equal depth), so its counts must equal the kernel's pixel for pixel.
+1/256 pixel, int64 edge functions, top-left rule, float64 depth interpolant - z, or 1/z in
+perspective - rounded to float32, then the lower face index on equal depth), so its counts must
+equal the kernel's pixel for pixel.
 """
 from __future__ import annotations
 
@@ -69,9 +70,10 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         if not inside.any():
             continue
         e0, e1, e2 = (w[inside].astype(np.float64) for w in weights)
-        mix = e0 * depth[ia] + e1 * depth[ib] + e2 * depth[ic]
-        z = (mix / float(area2) if cameras.orthographic else float(area2) / mix).astype(np.float32)
-        candidate = (z.view(np.uint32).astype(np.uint64) << np.uint64(32)) | np.uint64(o)
+        w = ((e0 * depth[ia] + e1 * depth[ib] + e2 * depth[ic]) * (1.0 / float(area2)))
+        bits = w.astype(np.float32).view(np.uint32)
+        nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
+        candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
     return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))

@@ -54,6 +54,10 @@ class Rasteriser:
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
         self.faces = cl.Buffer(self.rt.context, flags, hostbuf=faces)
+        self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
+        self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
+                                           self.faces, self.vertices, np.uint32(self.n_faces),
+                                           self.flat)
         right, up, forward = cameras.frames()
         table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
         table[:, 0:3], table[:, 3:6], table[:, 6:9], table[:, 9:12] = cameras.eyes, right, up, forward
@@ -109,7 +113,7 @@ class Rasteriser:
 
         bbox = cl.Buffer(ctx, rw, 8 * views * self.n_faces)
         k['setup_triangles'](queue, (_padded(self.n_faces), views), None,
-                                self.faces, self.vertices, screen, nf, nv, width, height, bbox)
+                                self.faces, self.flat, screen, nf, nv, width, height, bbox)
 
         tile_count = np.zeros(n_tiles, np.uint32)
         tile_count_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=tile_count)
