@@ -45,3 +45,8 @@ def read_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (N, 3) and faces (F, 3) of the mesh file at `path`."""
     meshset = load_meshset(path)  # the mesh lives only as long as its MeshSet
     return mesh_arrays(meshset.current_mesh())
+
+
+def vertex_colours(mesh: pymeshlab.Mesh) -> np.ndarray | None:
+    """The mesh's vertex colours (N, 3) as RGB in [0, 1], or None when its file had none."""
+    return mesh.vertex_color_matrix()[:, :3].copy() if mesh.has_vertex_color() else None

@@ -1,5 +1,9 @@
 """Viewpoint selection: views ranked by the PMI they see (paper, formula 11), by VMI or by saliency
 (the paper's ref. 9), a greedy representative set of views, and cameras ready to render any view.
+
+A picture's view (`parse_view`) is "best" or "worst" by PMI(v), an index into the viewpoint
+sphere, or (azimuth, elevation) in degrees: azimuth turns about +Y from +Z towards +X, elevation
+rises from the XZ plane towards +Y, so (0, 0) looks from +Z and (90, 0) from +X.
 """
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.special import xlogy
 
+from .cameras import Cameras, bounding_sphere
 from .channel import joint_matrix
 from .saliency import viewpoint_saliency
 
@@ -16,6 +21,9 @@ if TYPE_CHECKING:
 
 RANKINGS = ("pmi", "vmi", "saliency")
 LN2 = np.log(2.0)
+View = str | int | tuple[float, float]
+RANKED_VIEWS = ("best", "worst")
+PICTURE_DISTANCE = 3.0  # camera distance of a picture in bounding-sphere radii
 
 
 def view_scores(result: "Result", by: str = "pmi") -> np.ndarray:
@@ -124,3 +132,56 @@ def view_camera(result: "Result", view: int) -> dict:
                 fovy_deg=float(np.degrees(result.fovy)), fovy_rad=float(result.fovy),
                 width=int(width), height=int(height), orthographic=bool(result.orthographic),
                 half_height=float(result.radius) if result.orthographic else None)
+
+
+def parse_view(text: str) -> View:
+    """'best', 'worst', an integer index, or 'AZ,EL' in degrees; ValueError otherwise."""
+    text = text.strip().lower()
+    if text in RANKED_VIEWS:
+        return text
+    try:
+        if "," in text:
+            azimuth, elevation = (float(part) for part in text.split(","))
+            if not (np.isfinite(azimuth) and -90.0 <= elevation <= 90.0):
+                raise ValueError
+            return azimuth, elevation
+        return int(text)
+    except ValueError:
+        raise ValueError(f"view must be best, worst, a viewpoint index or AZ,EL in degrees "
+                         f"(elevation -90..90), got {text!r}") from None
+
+
+def needs_channel(view: View) -> bool:
+    """Whether the view is ranked by PMI(v), so the channel must be computed to find it."""
+    return view in RANKED_VIEWS
+
+
+def direction_from_angles(azimuth: float, elevation: float) -> np.ndarray:
+    """Unit direction (3,) from the target towards the eye, for angles in degrees."""
+    az, el = np.radians(azimuth), np.radians(elevation)
+    return np.array([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)])
+
+
+def view_direction(view: View, viewpoints: np.ndarray,
+                   result: "Result | None" = None) -> np.ndarray:
+    """Unit direction (3,) towards the eye of a picture's view: viewpoints (V, 3) for an index,
+    the result's PMI(v) ranking (`best_views`, `worst_views`) for best and worst."""
+    if isinstance(view, tuple):
+        return direction_from_angles(*view)
+    if needs_channel(view):
+        if result is None:
+            raise ValueError(f"the {view} view needs PMI(v), which was not computed")
+        ranked = best_views(result) if view == "best" else worst_views(result)
+        return result.viewpoints[ranked[0]]
+    if not 0 <= view < len(viewpoints):
+        raise ValueError(f"viewpoint index {view} is out of range 0..{len(viewpoints) - 1}")
+    return viewpoints[view]
+
+
+def picture_camera(vertices: np.ndarray, faces: np.ndarray, direction: np.ndarray,
+                   size: tuple[int, int]) -> Cameras:
+    """One perspective camera PICTURE_DISTANCE bounding radii from the bounding-sphere centre
+    along `direction` (3,), the sphere filling the image height; size (W, H) in pixels."""
+    centre, radius = bounding_sphere(vertices, faces)
+    return Cameras.around(centre, radius, np.asarray(direction, dtype=np.float64)[None, :],
+                          PICTURE_DISTANCE, size)
