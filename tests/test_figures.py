@@ -1,0 +1,143 @@
+"""The picture commands: render, sphere, compare and grid, their files, and their errors."""
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+import pytest
+from PIL import Image
+
+import shapes
+from vbao_mesh import compute
+from vbao_mesh.classic_ao import meshlab_ambient_occlusion
+from vbao_mesh.cli import main
+from vbao_mesh.layout import CAPTION_HEIGHT, GAP
+from vbao_mesh.meshfile import default_mesh_path
+from vbao_mesh.resultfile import load_result, save_result
+
+DRAGON = str(default_mesh_path())
+QUICK = ["--viewpoints", "42", "--resolution", "160x120"]
+# Regenerate after a deliberate change to the pictures (and look at it first):
+#   vbao render vbao_mesh/data/dragon.ply tests/data/render_dragon_96x72.png --size 96x72 \
+#       --view 90,0 --shade ao+lambert --smooth 2 --viewpoints 42 --resolution 160x120 --force
+REFERENCE = Path(__file__).parent / "data" / "render_dragon_96x72.png"
+REFERENCE_ARGS = ["--size", "96x72", "--view", "90,0", "--shade", "ao+lambert", "--smooth", "2",
+                  *QUICK]
+
+
+def picture(path: Path) -> np.ndarray:
+    with Image.open(path) as image:
+        assert image.format == "PNG" and image.mode == "RGB"
+        return np.asarray(image).astype(np.int64)
+
+
+def test_a_small_render_matches_the_stored_reference(tmp_path):
+    out = tmp_path / "dragon.png"
+    assert main(["render", DRAGON, str(out), *REFERENCE_ARGS]) == 0
+    difference = np.abs(picture(out) - picture(REFERENCE))
+    assert difference.shape == (72, 96, 3)
+    assert difference.mean() < 1.0 and (difference.max(axis=2) > 8).mean() < 0.01
+
+
+def test_the_same_input_gives_the_same_bytes(tmp_path):
+    first, second = tmp_path / "a.png", tmp_path / "b.png"
+    for out in (first, second):
+        assert main(["render", DRAGON, str(out), "--size", "64x48", "--npr", "coloroid-warm",
+                     *QUICK]) == 0
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_vertex_colours_in_the_file_are_what_render_shows(tmp_path):
+    vertices, faces = shapes.icosphere(2)
+    red = np.tile([1.0, 0.0, 0.0, 1.0], (len(vertices), 1))
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces, v_color_matrix=red))
+    mesh_path, out = tmp_path / "red.ply", tmp_path / "red.png"
+    meshset.save_current_mesh(str(mesh_path))
+    assert main(["render", str(mesh_path), str(out), "--view", "0,0", "--size", "48x48"]) == 0
+    pixels = picture(out)
+    assert (pixels == [255, 0, 0]).all(axis=2).mean() > 0.4
+    assert ((pixels == [255, 0, 0]) | (pixels == [128, 128, 128])).all(axis=2).all()
+
+
+def test_a_result_file_round_trips_and_draws_the_sphere(tmp_path):
+    result = compute(*shapes.triangle_soup(30), viewpoints=42, resolution=(96, 72))
+    saved_path, out = tmp_path / "soup.npz", tmp_path / "sphere.png"
+    save_result(result, saved_path)
+    saved = load_result(saved_path)
+    for name in ("viewpoints", "p_v", "pmi_v", "vmi", "pmi", "ao_face"):
+        np.testing.assert_array_equal(getattr(saved, name), getattr(result, name))
+    assert saved.resolution == (96, 72) and saved.distance == 3.0 and not saved.orthographic
+    assert main(["sphere", str(saved_path), str(out), "--size", "64x64"]) == 0
+    pixels = picture(out)
+    assert pixels.shape[0] == 64 + CAPTION_HEIGHT and pixels.shape[1] > 2 * 64 + 2 * GAP
+    warm = (pixels[..., 0] > pixels[..., 2] + 60).any()
+    cold = (pixels[..., 2] > pixels[..., 0] + 60).any()
+    assert warm and cold
+
+
+def test_compare_puts_two_panels_of_the_requested_size_side_by_side(tmp_path):
+    out = tmp_path / "compare.png"
+    assert main(["compare", DRAGON, str(out), "--size", "80x60", "--rays", "16", *QUICK]) == 0
+    pixels = picture(out)
+    assert pixels.shape == (60 + CAPTION_HEIGHT, 2 * 80 + GAP, 3)
+    left, right = pixels[CAPTION_HEIGHT:, :80], pixels[CAPTION_HEIGHT:, 80 + GAP:]
+    object_left, object_right = (left != 128).any(axis=2), (right != 128).any(axis=2)
+    assert (object_left == object_right).mean() > 0.99  # one camera (a grey 128 may hide a pixel)
+    assert object_left.mean() > 0.1 and not np.array_equal(left, right)
+
+
+def test_meshlab_ao_is_higher_where_the_surface_is_open():
+    """A floor (normals +z) under a hovering cube: darkest beneath the cube, open at its rim."""
+    floor, floor_faces = shapes.planar_grid(8, jitter=0.0)
+    box, box_faces = shapes.cube(1.0)
+    vertices = np.vstack([floor * 4.0, box + [0.0, 0.0, 0.55]])
+    faces = np.vstack([floor_faces, box_faces + len(floor)])
+    quality = meshlab_ambient_occlusion(vertices, faces, rays=64)[:len(floor)]
+    reach = np.abs(floor[:, :2] * 4.0).max(axis=1)
+    assert quality[reach <= 0.5].max() < quality[reach == 2.0].min()
+
+
+def test_the_grid_has_a_tile_per_resolution_and_viewpoint_count(tmp_path):
+    out = tmp_path / "grid.png"
+    assert main(["grid", DRAGON, str(out), "--size", "64x48", "--resolutions", "80x60",
+                 "160x120", "--viewpoints", "12", "42"]) == 0
+    tile_w, tile_h = 64, 48 + CAPTION_HEIGHT
+    assert picture(out).shape == (2 * tile_h + GAP, 2 * tile_w + GAP, 3)
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["render", "no-such-mesh.ply", "{out}"], "no such file"),
+    (["render", DRAGON, "{out}.jpg"], "must be a .png"),
+    (["render", DRAGON, "{missing}/x.png"], "does not exist"),
+    (["sphere", "{corrupt}", "{out}"], "not a vbao result file"),
+    (["compare", "{corrupt_mesh}", "{out}"], "cannot read mesh"),
+    (["render", DRAGON, "{out}", "--view", "1000", *QUICK], "out of range"),
+])
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, arguments, message):
+    (tmp_path / "corrupt.npz").write_bytes(b"not a zip")
+    (tmp_path / "corrupt.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nnonsense\n")
+    names = dict(out=tmp_path / "out.png", missing=tmp_path / "missing",
+                 corrupt=tmp_path / "corrupt.npz", corrupt_mesh=tmp_path / "corrupt.ply")
+    assert main([a.format(**names) for a in arguments]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupt.npz", "corrupt.ply"]
+
+
+def test_bad_options_are_refused_by_the_parser(capsys):
+    for arguments in (["--view", "up"], ["--npr", "#12"],
+                      ["--shade", "faces", "--npr", "coloroid-cool"]):
+        with pytest.raises(SystemExit) as stop:
+            main(["render", DRAGON, "out.png", *arguments])
+        assert stop.value.code == 2
+    assert "view must be" in capsys.readouterr().err
+
+
+def test_an_existing_output_is_kept_unless_forced(tmp_path, capsys):
+    out = tmp_path / "kept.png"
+    out.write_bytes(b"precious")
+    arguments = ["render", DRAGON, str(out), "--size", "32x24", *QUICK]
+    assert main(arguments) == 2 and "--force" in capsys.readouterr().err
+    assert out.read_bytes() == b"precious"
+    assert main([*arguments, "--force"]) == 0 and picture(out).shape == (24, 32, 3)
+

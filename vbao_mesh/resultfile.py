@@ -1,0 +1,75 @@
+"""A small result file: the channel's per-view and per-face arrays in a NumPy `.npz`.
+
+Format "vbao-result" version 1 holds viewpoints (V, 3) unit directions, p_v, pmi_v and vmi
+(V,), pmi (F,) in bits (NaN where unseen) and ao_face (F,) in [0, 1], plus the resolution
+(W, H) in pixels, the distance factor and whether views were orthographic. No pickles.
+"""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .api import Result
+
+FORMAT = "vbao-result"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class SavedResult:
+    """The arrays a result file holds; shapes as in `Result`."""
+
+    viewpoints: np.ndarray
+    p_v: np.ndarray
+    pmi_v: np.ndarray
+    vmi: np.ndarray
+    pmi: np.ndarray
+    ao_face: np.ndarray
+    resolution: tuple[int, int]
+    distance: float
+    orthographic: bool
+
+
+def save_result(result: Result, path: str | Path) -> None:
+    """Write `result`'s arrays to `path` (any name; no suffix is added)."""
+    with open(path, "wb") as file:
+        np.savez_compressed(file, format=FORMAT, version=VERSION, viewpoints=result.viewpoints,
+                            p_v=result.p_v, pmi_v=result.pmi_v, vmi=result.vmi, pmi=result.pmi,
+                            ao_face=result.ao_face, resolution=np.asarray(result.resolution),
+                            distance=result.distance, orthographic=result.orthographic)
+
+
+def load_result(path: str | Path) -> SavedResult:
+    """The result saved at `path`, or ValueError saying why it cannot be read."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as stored:
+            arrays = {name: stored[name] for name in stored.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a vbao result file ({error})") from None
+    if str(arrays.get("format", "")) != FORMAT:
+        raise ValueError(f"{path}: not a vbao result file (no format '{FORMAT}')")
+    if int(arrays.get("version", -1)) != VERSION:
+        raise ValueError(f"{path}: result file version {arrays.get('version')} is not "
+                         f"supported (this is version {VERSION})")
+    missing = [field for field in SavedResult.__dataclass_fields__ if field not in arrays]
+    if missing:
+        raise ValueError(f"{path}: result file lacks {', '.join(missing)}")
+    saved = SavedResult(arrays["viewpoints"], arrays["p_v"], arrays["pmi_v"], arrays["vmi"],
+                        arrays["pmi"], arrays["ao_face"],
+                        tuple(int(side) for side in arrays["resolution"]),
+                        float(arrays["distance"]), bool(arrays["orthographic"]))
+    views = len(saved.viewpoints)
+    if (saved.viewpoints.shape != (views, 3) or
+            any(a.shape != (views,) for a in (saved.p_v, saved.pmi_v, saved.vmi)) or
+            saved.pmi.shape != saved.ao_face.shape or saved.pmi.ndim != 1 or
+            len(saved.resolution) != 2):
+        raise ValueError(f"{path}: result file arrays have inconsistent shapes")
+    if not (np.isfinite(saved.viewpoints).all() and np.isfinite(saved.pmi_v).all()):
+        raise ValueError(f"{path}: result file has NaN or infinite viewpoints or PMI(v)")
+    return saved
