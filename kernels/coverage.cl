@@ -23,18 +23,28 @@
 #define TILE 16
 #endif
 
-// Fine rasterisation works on LANES pixels of a row at once, in OpenCL vector types.
-#define LANES 8
-#define VECTOR(type) type##8
-#define CONVERT(type, x) convert_##type##8(x)
-#define AS(type, x) as_##type##8(x)
-#define VLOAD vload8
-#define VSTORE vstore8
-typedef VECTOR(long) longv;
-typedef VECTOR(ulong) ulongv;
-typedef VECTOR(uint) uintv;
-typedef VECTOR(float) floatv;
-#define LANE ((longv)(0, 1, 2, 3, 4, 5, 6, 7))
+// Fine rasterisation covers a triangle's pixels in BLOCK x BLOCK blocks, one lane per pixel,
+// in OpenCL vector types: lane i is pixel (i % BLOCK, i / BLOCK) of the block.
+#define BLOCK 4
+#define KEY_STRIDE (TILE + BLOCK)
+#define CONVERT(type, x) convert_##type##16(x)
+#define AS(type, x) as_##type##16(x)
+typedef long16 longv;
+typedef ulong16 ulongv;
+typedef uint16 uintv;
+typedef int16 intv;
+typedef float16 floatv;
+#define BLOCK_X ((longv)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3))
+#define BLOCK_Y ((longv)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3))
+#define INT_BLOCK_X CONVERT(int, BLOCK_X)
+#define INT_BLOCK_Y CONVERT(int, BLOCK_Y)
+
+// Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
+inline void update_block_row(__private ulong *row, const ulong4 candidate, const long4 inside)
+{
+    const ulong4 old = vload4(0, row);
+    vstore4(select(old, min(old, candidate), inside), 0, row);
+}
 
 // status bit set when a vertex lies behind a camera or outside the guard band
 #define STATUS_OUT_OF_RANGE 1
@@ -106,27 +116,59 @@ __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][
     flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
 
+// What fine rasterisation needs of one triangle in one view, in one 64-byte cache line.
+typedef struct {
+    int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
+    short4 bbox;                 // covered pixel range, inclusive; x0 > x1 when empty
+    double w_a, dw_dx, dw_dy;    // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
+    double unused;
+} Triangle;
+
 __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3]
                               __global const uchar *flat,         // [n_faces]
                               __global const int2 *screen,        // [views][n_vertices]
+                              __global const double *depth,       // [views][n_vertices]
                               const uint n_faces, const uint n_vertices,
                               const int width, const int height,
-                              __global short4 *bbox)              // [views][n_faces] pixels, inclusive
+                              __global short4 *bbox,              // [views][n_faces] for binning
+                              __global Triangle *triangles)       // [views][n_faces]
 {
     const uint o = get_global_id(0);
     const uint view = get_global_id(1);
     if (o >= n_faces) return;
     __global const int2 *s = screen + (size_t)view * n_vertices;
-    const uint ia = faces[3 * (size_t)o], ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
-    const int2 a = s[ia], b = s[ib], c = s[ic];
-    const long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
+    __global const double *d = depth + (size_t)view * n_vertices;
+    const uint ia = faces[3 * (size_t)o];
+    uint ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
+    int2 a = s[ia], b = s[ib], c = s[ic];
+    long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
     const int x0 = first_pixel(min(a.x, min(b.x, c.x)));
     const int y0 = first_pixel(min(a.y, min(b.y, c.y)));
     const int x1 = min(width - 1, last_pixel(max(a.x, max(b.x, c.x))));
     const int y1 = min(height - 1, last_pixel(max(a.y, max(b.y, c.y))));
-    const bool empty = area2 == 0 || x0 > x1 || y0 > y1 || flat[o];
-    bbox[(size_t)view * n_faces + o] = empty ? (short4)(1, 1, 0, 0)
-                                             : (short4)(x0, y0, x1, y1);
+    const size_t out = (size_t)view * n_faces + o;
+    if (area2 == 0 || x0 > x1 || y0 > y1 || flat[o]) {
+        bbox[out] = (short4)(1, 1, 0, 0);
+        return;
+    }
+    if (area2 < 0) {                // two-sided: reorder so the interior is on the positive side
+        const int2 sw = b; b = c; c = sw;
+        const uint iw = ib; ib = ic; ic = iw;
+        area2 = -area2;
+    }
+    // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
+    const double da = d[ia], db = d[ib], dc = d[ic];
+    Triangle t;
+    t.a = a; t.b = b; t.c = c;
+    t.bbox = (short4)(x0, y0, x1, y1);
+    t.w_a = da;
+    t.dw_dx = (-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
+               - (double)(b.y - a.y) * dc) / (double)area2;
+    t.dw_dy = ((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
+               + (double)(b.x - a.x) * dc) / (double)area2;
+    t.unused = 0.0;
+    bbox[out] = t.bbox;
+    triangles[out] = t;
 }
 
 __kernel void bin_count(__global const short4 *bbox,                // [views][n_faces]
@@ -177,13 +219,10 @@ inline long edge_value(const int2 p, const int2 q, const long X, const long Y)
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
 }
 
-__kernel void rasterise_tiles(__global const uint *faces,           // [n_faces][3]
-                              __global const int2 *screen,          // [views][n_vertices]
-                              __global const double *depth,         // [views][n_vertices]
-                              __global const short4 *bbox,          // [views][n_faces]
+__kernel void rasterise_tiles(__global const Triangle *triangles, // [views][n_faces]
                               __global const ulong *tile_start,     // [views * tiles + 1]
                               __global const uint *tile_faces,
-                              const uint n_faces, const uint n_vertices,
+                              const uint n_faces,
                               const int width, const int height,
                               const uint tiles_x, const uint tiles_y,
                               const int orthographic,
@@ -198,8 +237,7 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
     const int tile_y0 = (tile / tiles_x) * TILE;
     const int tile_x1 = min(tile_x0 + TILE, width) - 1;
     const int tile_y1 = min(tile_y0 + TILE, height) - 1;
-    __global const int2 *s = screen + (size_t)view * n_vertices;
-    __global const double *d = depth + (size_t)view * n_vertices;
+    __global const Triangle *view_triangles = triangles + (size_t)view * n_faces;
     const size_t t = (size_t)view * tiles_x * tiles_y + tile;
     const ulong first = tile_start[t], end = tile_start[t + 1];
     if (first == end) {             // nothing binned here: background
@@ -210,52 +248,42 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
         return;
     }
 
-    ulong key[TILE * TILE + LANES];  // LANES of slack: a masked span may run past the last row
-    for (int k = 0; k < TILE * TILE + LANES; ++k) key[k] = EMPTY_KEY;
+    ulong key[KEY_STRIDE * KEY_STRIDE];  // a block may reach past the tile: padding takes it
+    for (int k = 0; k < KEY_STRIDE * KEY_STRIDE; ++k) key[k] = EMPTY_KEY;
 
     for (ulong k = first; k < end; ++k) {
         const uint o = tile_faces[k];
-        const short4 r = bbox[(size_t)view * n_faces + o];
-        const int x0 = max((int)r.x, tile_x0), x1 = min((int)r.z, tile_x1);
-        const int y0 = max((int)r.y, tile_y0), y1 = min((int)r.w, tile_y1);
-        const uint ia = faces[3 * (size_t)o];
-        uint ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
-        int2 a = s[ia], b = s[ib], c = s[ic];
-        long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
-        if (area2 < 0) {            // two-sided: reorder so the interior is on the positive side
-            const int2 sw = b; b = c; c = sw;
-            const uint iw = ib; ib = ic; ic = iw;
-            area2 = -area2;
-        }
-        const double da = d[ia], db = d[ib], dc = d[ic];
-        const double inverse_area = 1.0 / (double)area2;
+        const Triangle tri = view_triangles[o];
+        const int2 a = tri.a, b = tri.b, c = tri.c;
+        const int x0 = max((int)tri.bbox.x, tile_x0), x1 = min((int)tri.bbox.z, tile_x1);
+        const int y0 = max((int)tri.bbox.y, tile_y0), y1 = min((int)tri.bbox.w, tile_y1);
+        const double da = tri.w_a, dw_dx = tri.dw_dx, dw_dy = tri.dw_dy;
         const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
         const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
         const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
-        const long step0 = -(long)(c.y - b.y) * SUBPIXEL;
-        const long step1 = -(long)(a.y - c.y) * SUBPIXEL;
-        const long step2 = -(long)(b.y - a.y) * SUBPIXEL;
-        const long X = (long)x0 * SUBPIXEL + HALF_PIXEL;
-        for (int y = y0; y <= y1; ++y) {
-            const long Y = (long)y * SUBPIXEL + HALF_PIXEL;
-            long e0 = edge_value(b, c, X, Y);
-            long e1 = edge_value(c, a, X, Y);
-            long e2 = edge_value(a, b, X, Y);
-            // LANES pixels of the row at a time; lanes past x1 are masked out
-            for (int x = x0; x <= x1; x += LANES) {
-                const longv E0 = e0 + LANE * step0, E1 = e1 + LANE * step1, E2 = e2 + LANE * step2;
-                e0 += LANES * step0; e1 += LANES * step1; e2 += LANES * step2;
-                const longv inside = (E0 >= bias0) & (E1 >= bias1) & (E2 >= bias2)
-                                     & ((longv)(x1 - x) >= LANE);
-                if (!any(inside)) continue;
-                // depth interpolant at the pixel centres: z (orthographic) or 1/z (perspective)
-                const floatv w = CONVERT(float, (CONVERT(double, E0) * da + CONVERT(double, E1) * db
-                                                 + CONVERT(double, E2) * dc) * inverse_area);
+        // edge functions across a block (dE/dX = p.y - q.y, dE/dY = q.x - p.x per pixel)
+        const longv offset0 = (BLOCK_X * (long)(b.y - c.y) + BLOCK_Y * (long)(c.x - b.x)) * SUBPIXEL;
+        const longv offset1 = (BLOCK_X * (long)(c.y - a.y) + BLOCK_Y * (long)(a.x - c.x)) * SUBPIXEL;
+        const longv offset2 = (BLOCK_X * (long)(a.y - b.y) + BLOCK_Y * (long)(b.x - a.x)) * SUBPIXEL;
+        for (int by = y0; by <= y1; by += BLOCK) {
+            for (int bx = x0; bx <= x1; bx += BLOCK) {
+                const int X = bx * SUBPIXEL + HALF_PIXEL, Y = by * SUBPIXEL + HALF_PIXEL;
+                const longv inside = (edge_value(b, c, X, Y) + offset0 >= bias0)
+                                     & (edge_value(c, a, X, Y) + offset1 >= bias1)
+                                     & (edge_value(a, b, X, Y) + offset2 >= bias2)
+                                     & (BLOCK_X <= (long)(x1 - bx)) & (BLOCK_Y <= (long)(y1 - by));
+                // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
+                const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
+                const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
+                const floatv w = CONVERT(float, (da + CONVERT(double, dY) * dw_dy)
+                                                + CONVERT(double, dX) * dw_dx);
                 const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
                 const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
-                __private ulong *row = key + (y - tile_y0) * TILE + (x - tile_x0);
-                const ulongv old = VLOAD(0, row);
-                VSTORE(select(old, min(old, candidate), inside), 0, row);
+                __private ulong *block = key + (by - tile_y0) * KEY_STRIDE + (bx - tile_x0);
+                update_block_row(block, candidate.s0123, inside.s0123);
+                update_block_row(block + KEY_STRIDE, candidate.s4567, inside.s4567);
+                update_block_row(block + 2 * KEY_STRIDE, candidate.s89ab, inside.s89ab);
+                update_block_row(block + 3 * KEY_STRIDE, candidate.scdef, inside.scdef);
             }
         }
     }
@@ -264,7 +292,7 @@ __kernel void rasterise_tiles(__global const uint *faces,           // [n_faces]
     uint run_face = NO_FACE, run_length = 0;
     for (int y = tile_y0; y <= tile_y1; ++y)
         for (int x = tile_x0; x <= tile_x1; ++x) {
-            const ulong k = key[(y - tile_y0) * TILE + (x - tile_x0)];
+            const ulong k = key[(y - tile_y0) * KEY_STRIDE + (x - tile_x0)];
             const uint o = k == EMPTY_KEY ? NO_FACE : (uint)k;
             if (write_items)
                 items[((size_t)view * height + y) * width + x] = o;

@@ -1,9 +1,9 @@
 """A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
 
 It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
-1/256 pixel, int64 edge functions, top-left rule, float64 depth interpolant - z, or 1/z in
-perspective - rounded to float32, then the lower face index on equal depth), so its counts must
-equal the kernel's pixel for pixel.
+1/256 pixel, int64 edge functions, top-left rule, a float64 plane of the depth interpolant - z,
+or 1/z in perspective - rounded to float32, then the lower face index on equal depth), so its
+counts must equal the kernel's pixel for pixel.
 """
 from __future__ import annotations
 
@@ -62,15 +62,18 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         window = (slice(y0, y1 + 1), slice(x0, x1 + 1))
         Xw, Yw = X[window], Y[window]
         inside = np.ones_like(Xw, dtype=bool)
-        weights = []
         for p, q in ((b, c), (c, a), (a, b)):
             e = (q[0] - p[0]) * (Yw - p[1]) - (q[1] - p[1]) * (Xw - p[0])
             inside &= e >= (0 if top_left(q[0] - p[0], q[1] - p[1]) else 1)
-            weights.append(e)
         if not inside.any():
             continue
-        e0, e1, e2 = (w[inside].astype(np.float64) for w in weights)
-        w = ((e0 * depth[ia] + e1 * depth[ib] + e2 * depth[ic]) * (1.0 / float(area2)))
+        da, db, dc = depth[ia], depth[ib], depth[ic]
+        dw_dx = (-float(c[1] - b[1]) * da - float(a[1] - c[1]) * db - float(b[1] - a[1]) * dc) \
+            / float(area2)
+        dw_dy = (float(c[0] - b[0]) * da + float(a[0] - c[0]) * db + float(b[0] - a[0]) * dc) \
+            / float(area2)
+        rows = da + (Yw[inside] - a[1]).astype(np.float64) * dw_dy
+        w = rows + (Xw[inside] - a[0]).astype(np.float64) * dw_dx
         bits = w.astype(np.float32).view(np.uint32)
         nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)

@@ -60,29 +60,56 @@ def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,)."""
     counts = scipy.sparse.csr_array(counts)
-    views, faces = counts.shape
-    rows = np.repeat(np.arange(views), np.diff(counts.indptr))
-    cols = counts.indices
+    sums = _SparseSums(counts)
     a = counts.data.astype(np.float64)
-    a_v = np.bincount(rows, a, views)
+    a_v = sums.by_view(a)
     if not a_v.any():
         raise ValueError("no face covers any pixel in any view: the mesh has zero area")
     p_v = view_probabilities(a_v, importance)
 
-    p_o_given_v = a / a_v[rows]
-    log_p_o_given_v = np.log2(p_o_given_v)
-    q = p_v[rows] * p_o_given_v
-    p_o = np.bincount(cols, q, faces)
-    seen = p_o > 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        pmi = np.bincount(cols, q * log_p_o_given_v, faces) / p_o - np.log2(p_o)
-        pmi[~seen] = np.nan
+        p_o_given_v = a / sums.spread(a_v)
+        log_p_o_given_v = _log2(a) - sums.spread(_log2(a_v))
+        q = sums.spread(p_v) * p_o_given_v
+        p_o = sums.by_face(q)
+        seen = p_o > 0
+        log_p_o = _log2(p_o)
+        pmi = np.where(seen, sums.by_face(q * log_p_o_given_v) / p_o - log_p_o, np.nan)
         # A view of zero importance may see faces that no weighted view sees: its VMI is infinite.
-        vmi = np.bincount(rows, p_o_given_v * (log_p_o_given_v - np.log2(p_o[cols])), views)
+        vmi = sums.by_view(p_o_given_v * (log_p_o_given_v - log_p_o[counts.indices]))
         vmi[a_v == 0] = np.nan
-        pmi_v = np.bincount(rows, np.where(q > 0, q / p_o[cols] * pmi[cols], 0.0), views)
+        pmi_per_p_o = np.where(seen, pmi / p_o, 0.0)
+        pmi_v = sums.by_view(q * pmi_per_p_o[counts.indices])
     mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
     return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)
+
+
+def _log2(x: np.ndarray) -> np.ndarray:
+    return np.log(x) * (1.0 / np.log(2.0))  # numpy's log is several times faster than log2
+
+
+class _SparseSums:
+    """Sums of values laid out like the non-zeros of a CSR (V, F) array, by view or by face."""
+
+    def __init__(self, counts: scipy.sparse.csr_array):
+        self.counts = counts
+        self.lengths = np.diff(counts.indptr)
+        self.starts = counts.indptr[:-1][self.lengths > 0]
+
+    def by_view(self, values: np.ndarray) -> np.ndarray:
+        sums = np.zeros(len(self.lengths))
+        if len(self.starts):
+            sums[self.lengths > 0] = np.add.reduceat(values, self.starts)
+        return sums
+
+    def by_face(self, values: np.ndarray) -> np.ndarray:
+        matrix = scipy.sparse.csr_array((values, self.counts.indices, self.counts.indptr),
+                                        shape=self.counts.shape)
+        return np.ones(matrix.shape[0]) @ matrix
+
+    def spread(self, per_view: np.ndarray) -> np.ndarray:
+        """A value per view repeated over that view's non-zeros."""
+        return np.repeat(per_view, self.lengths)
 
 
 def joint_matrix(counts: scipy.sparse.csr_array, channel: Channel) -> scipy.sparse.csr_array:

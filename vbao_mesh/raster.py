@@ -13,12 +13,13 @@ from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates and short bboxes in range
-MAX_BATCH = 64            # views per launch
+MAX_BATCH = 8             # views per launch
 BATCH_BYTES = 1 << 30     # device memory a batch may use
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
 TILE_GROUP = 16           # tiles per work-group in fine rasterisation
+TRIANGLE_BYTES = 64       # one setup record per triangle and view, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -63,10 +64,11 @@ class Rasteriser:
         table[:, 0:3], table[:, 3:6], table[:, 6:9], table[:, 9:12] = cameras.eyes, right, up, forward
         table[:, 12] = cameras.scales()
         self.camera_table = table
+        self._buffers: dict[str, cl.Buffer] = {}
 
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's buffers within BATCH_BYTES."""
-        per_view = (self.n_faces * 20 + self.n_vertices * 16 + self.tiles_x * self.tiles_y * 12
+        per_view = (self.n_faces * (TRIANGLE_BYTES + 20) + self.n_vertices * 16 + self.tiles_x * self.tiles_y * 12
                     + (self.width * self.height * 4 if with_items else 0))
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
@@ -85,63 +87,84 @@ class Rasteriser:
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
-        blocks = [scipy.sparse.csr_array(counts) for counts, _ in self.batches(progress=progress)]
-        return scipy.sparse.vstack(blocks, format="csr")
+        data, columns, lengths = [], [], []
+        for block, _ in self.batches(progress=progress):
+            flat = np.flatnonzero(block)
+            rows, cols = np.divmod(flat, self.n_faces)
+            data.append(block.ravel()[flat])
+            columns.append(cols.astype(np.int32))
+            lengths.append(np.bincount(rows, minlength=len(block)))
+        indptr = np.concatenate([[0], np.cumsum(np.concatenate(lengths))])
+        return scipy.sparse.csr_array((np.concatenate(data), np.concatenate(columns), indptr),
+                                      shape=(len(self.camera_table), self.n_faces))
+
+    def _scratch(self, name: str, nbytes: int) -> cl.Buffer:
+        """A device buffer of at least `nbytes` kept for the next batch: fresh memory costs
+        page faults, so every batch after the first reuses the first one's buffers."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < nbytes:
+            buffer = self._buffers[name] = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE,
+                                                     max(1, nbytes))
+        return buffer
+
+    def _zeroed(self, name: str, nbytes: int) -> cl.Buffer:
+        buffer = self._scratch(name, nbytes)
+        cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(0), 0, nbytes)
+        return buffer
 
     def _rasterise(self, table: np.ndarray, with_items: bool):
-        rt, queue, k = self.rt, self.rt.queue, self.rt.kernels
-        ctx, rw = rt.context, cl.mem_flags.READ_WRITE
+        queue, k = self.rt.queue, self.rt.kernels
         views, nv, nf = len(table), np.uint32(self.n_vertices), np.uint32(self.n_faces)
         width, height = np.int32(self.width), np.int32(self.height)
         tx, ty = np.uint32(self.tiles_x), np.uint32(self.tiles_y)
         ortho = np.int32(self.cameras.orthographic)
         n_tiles = views * self.tiles_x * self.tiles_y
+        faces_grid = (_padded(self.n_faces), views)
 
-        cameras = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                            hostbuf=np.ascontiguousarray(table))
-        screen = cl.Buffer(ctx, rw, 8 * views * self.n_vertices)
-        depth = cl.Buffer(ctx, rw, 8 * views * self.n_vertices)
-        status = np.zeros(1, np.int32)
-        status_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=status)
-        k['project_vertices'](queue, (_padded(self.n_vertices), views), None,
-                                 self.vertices, cameras, nv, width, height, ortho,
-                                 screen, depth, status_buf)
-        cl.enqueue_copy(queue, status, status_buf)
-        if status[0]:
+        cameras = self._scratch("cameras", table.nbytes)
+        cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
+        screen = self._scratch("screen", 8 * views * self.n_vertices)
+        depth = self._scratch("depth", 8 * views * self.n_vertices)
+        status = self._zeroed("status", 4)
+        k["project_vertices"](queue, (_padded(self.n_vertices), views), None, self.vertices,
+                              cameras, nv, width, height, ortho, screen, depth, status)
+        flag = np.zeros(1, np.int32)
+        cl.enqueue_copy(queue, flag, status)
+        if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(more than 2^19 pixels); move the cameras back")
 
-        bbox = cl.Buffer(ctx, rw, 8 * views * self.n_faces)
-        k['setup_triangles'](queue, (_padded(self.n_faces), views), None,
-                                self.faces, self.flat, screen, nf, nv, width, height, bbox)
+        bbox = self._scratch("bbox", 8 * views * self.n_faces)
+        triangles = self._scratch("triangles", TRIANGLE_BYTES * views * self.n_faces)
+        k["setup_triangles"](queue, faces_grid, None, self.faces, self.flat, screen, depth,
+                             nf, nv, width, height, bbox, triangles)
 
-        tile_count = np.zeros(n_tiles, np.uint32)
-        tile_count_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=tile_count)
-        k['bin_count'](queue, (_padded(self.n_faces), views), None,
-                          bbox, nf, tx, ty, tile_count_buf)
-        cl.enqueue_copy(queue, tile_count, tile_count_buf)
+        tile_count = self._zeroed("tile_count", 4 * n_tiles)
+        k["bin_count"](queue, faces_grid, None, bbox, nf, tx, ty, tile_count)
+        per_tile = np.empty(n_tiles, np.uint32)
+        cl.enqueue_copy(queue, per_tile, tile_count)
         tile_start = np.zeros(n_tiles + 1, np.uint64)
-        np.cumsum(tile_count, out=tile_start[1:])
-        tile_start_buf = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                                   hostbuf=tile_start)
-        tile_faces = cl.Buffer(ctx, rw, 4 * max(1, int(tile_start[-1])))
-        cl.enqueue_fill_buffer(queue, tile_count_buf, np.uint32(0), 0, 4 * n_tiles)
-        k['bin_scatter'](queue, (_padded(self.n_faces), views), None,
-                            bbox, nf, tx, ty, tile_start_buf, tile_count_buf, tile_faces)
+        np.cumsum(per_tile, out=tile_start[1:])
+        tile_start_buffer = self._scratch("tile_start", tile_start.nbytes)
+        cl.enqueue_copy(queue, tile_start_buffer, tile_start)
+        tile_faces = self._scratch("tile_faces", 4 * int(tile_start[-1]))
+        tile_fill = self._zeroed("tile_count", 4 * n_tiles)
+        k["bin_scatter"](queue, faces_grid, None, bbox, nf, tx, ty, tile_start_buffer,
+                         tile_fill, tile_faces)
 
-        counts = np.zeros((views, self.n_faces), np.uint32)
-        counts_buf = cl.Buffer(ctx, rw | cl.mem_flags.COPY_HOST_PTR, hostbuf=counts)
+        counts = np.empty((views, self.n_faces), np.uint32)
+        counts_buffer = self._zeroed("counts", counts.nbytes)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
-        items_buf = cl.Buffer(ctx, rw, items.nbytes if with_items else 4)
+        items_buffer = self._scratch("items", items.nbytes if with_items else 4)
         # A small work-group: each work-item holds a tile of keys, and PoCL keeps a group's
         # private arrays together on its thread's stack.
-        k['rasterise_tiles'](queue, (_padded(self.tiles_x * self.tiles_y), views), (TILE_GROUP, 1),
-                                self.faces, screen, depth, bbox, tile_start_buf, tile_faces,
-                                nf, nv, width, height, tx, ty, ortho,
-                                counts_buf, np.int32(with_items), items_buf)
-        cl.enqueue_copy(queue, counts, counts_buf)
+        k["rasterise_tiles"](queue, (_padded(self.tiles_x * self.tiles_y), views),
+                             (TILE_GROUP, 1), triangles, tile_start_buffer, tile_faces, nf,
+                             width, height, tx, ty, ortho, counts_buffer, np.int32(with_items),
+                             items_buffer)
+        cl.enqueue_copy(queue, counts, counts_buffer)
         if with_items:
-            cl.enqueue_copy(queue, items, items_buf)
+            cl.enqueue_copy(queue, items, items_buffer)
         return counts, items
 
 
