@@ -98,6 +98,14 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar and no summary (errors still go to stderr)")
 
 
+def add_mesh_in_and_out(parser: argparse.ArgumentParser) -> None:
+    """INPUT OUTPUT positionals, --quiet and the output options of a mesh-to-mesh subcommand."""
+    parser.add_argument("input", metavar="INPUT", help="mesh to read")
+    parser.add_argument("output", metavar="OUTPUT", help="mesh to write")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_output_options(parser)
+
+
 def add_output_options(parser: argparse.ArgumentParser) -> None:
     """Options of the subcommands that write meshes."""
     parser.add_argument("--force", action="store_true",
@@ -450,10 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
                     + "; ".join(f"{name} ({kind}, default {default or 'empty'}): {text}"
                                 for name, (kind, default, text) in mlx.PARAMETERS.items()))
     script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
-    script.add_argument("input", metavar="INPUT", help="mesh to read")
-    script.add_argument("output", metavar="OUTPUT", help="mesh to write")
-    script.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    add_output_options(script)
+    add_mesh_in_and_out(script)
     script.set_defaults(run=run_script)
 
     ranking = commands.add_parser(
@@ -480,8 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "Faces too small to win a pixel look unseen: the report counts the removed "
                     "faces smaller than one pixel in every view; a higher --resolution keeps "
                     "more of them, --keep-subpixel keeps them all.")
-    cleaner.add_argument("input", metavar="INPUT", help="mesh to read")
-    cleaner.add_argument("output", metavar="OUTPUT", help="mesh to write")
+    add_mesh_in_and_out(cleaner)
     add_channel_options(cleaner)
     cleaner.add_argument("--min-pixels", type=int, default=1, metavar="K",
                          help="remove faces seen in fewer than K pixels over all views; "
@@ -491,8 +495,6 @@ def build_parser() -> argparse.ArgumentParser:
     cleaner.add_argument("--no-verify", action="store_true",
                          help="skip the second run at twice the resolution (4x faster, "
                               "removes more faces that are merely small)")
-    cleaner.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    add_output_options(cleaner)
     cleaner.set_defaults(run=run_clean)
 
     timing = commands.add_parser(
