@@ -40,14 +40,29 @@ typedef float16 floatv;
 #define INT_BLOCK_Y CONVERT(int, BLOCK_Y)
 
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
+// (Plain comparisons: PoCL calls its min, select and vload builtins out of line.)
 inline void update_block_row(__private ulong *row, const ulong4 candidate, const long4 inside)
 {
-    const ulong4 old = vload4(0, row);
-    vstore4(select(old, min(old, candidate), inside), 0, row);
+    row[0] = inside.s0 && candidate.s0 < row[0] ? candidate.s0 : row[0];
+    row[1] = inside.s1 && candidate.s1 < row[1] ? candidate.s1 : row[1];
+    row[2] = inside.s2 && candidate.s2 < row[2] ? candidate.s2 : row[2];
+    row[3] = inside.s3 && candidate.s3 < row[3] ? candidate.s3 : row[3];
 }
 
 // status bit set when a vertex lies behind a camera or outside the guard band
 #define STATUS_OUT_OF_RANGE 1
+
+// rint() for |x| < 2^51 without PoCL's out-of-line call: adding and removing 1.5 * 2^52 leaves
+// the nearest integer, ties to even, in round-to-nearest arithmetic.
+inline int round_half_even(const double x)
+{
+    const double shift = 6755399441055744.0;
+    return (int)((x + shift) - shift);
+}
+
+// min and max, inline (PoCL calls its min and max builtins out of line)
+inline int smaller(const int a, const int b) { return a < b ? a : b; }
+inline int larger(const int a, const int b) { return a > b ? a : b; }
 
 __kernel void project_vertices(__global const double *vertices,   // [n_vertices][3]
                                __global const double *cameras,    // [views][CAMERA_STRIDE]
@@ -84,7 +99,7 @@ __kernel void project_vertices(__global const double *vertices,   // [n_vertices
         depth[out] = 1.0;
         return;
     }
-    screen[out] = (int2)((int)rint(sx * SUBPIXEL), (int)rint(sy * SUBPIXEL));
+    screen[out] = (int2)(round_half_even(sx * SUBPIXEL), round_half_even(sy * SUBPIXEL));
     depth[out] = orthographic ? z : 1.0 / z;
 }
 
@@ -121,7 +136,8 @@ typedef struct {
     int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
     short4 bbox;                 // covered pixel range, inclusive; x0 > x1 when empty
     double w_a, dw_dx, dw_dy;    // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
-    double unused;
+    uint face;                   // index in the mesh
+    uint unused;
 } Triangle;
 
 __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3]
@@ -142,10 +158,10 @@ __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3
     uint ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
     int2 a = s[ia], b = s[ib], c = s[ic];
     long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
-    const int x0 = first_pixel(min(a.x, min(b.x, c.x)));
-    const int y0 = first_pixel(min(a.y, min(b.y, c.y)));
-    const int x1 = min(width - 1, last_pixel(max(a.x, max(b.x, c.x))));
-    const int y1 = min(height - 1, last_pixel(max(a.y, max(b.y, c.y))));
+    const int x0 = first_pixel(smaller(a.x, smaller(b.x, c.x)));
+    const int y0 = first_pixel(smaller(a.y, smaller(b.y, c.y)));
+    const int x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b.x, c.x))));
+    const int y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b.y, c.y))));
     const size_t out = (size_t)view * n_faces + o;
     if (area2 == 0 || x0 > x1 || y0 > y1 || flat[o]) {
         bbox[out] = (short4)(1, 1, 0, 0);
@@ -166,43 +182,50 @@ __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3
                - (double)(b.y - a.y) * dc) / (double)area2;
     t.dw_dy = ((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
                + (double)(b.x - a.x) * dc) / (double)area2;
-    t.unused = 0.0;
+    t.face = o;
+    t.unused = 0;
     bbox[out] = t.bbox;
     triangles[out] = t;
 }
 
+// Binning runs one work-item per view over all of its faces, in face order: no two threads
+// touch the same tile counters (contended atomics cost more than the whole pass), and every
+// tile's list comes out sorted by face index. The lists hold copies of the setup records, so
+// fine rasterisation reads them in order instead of chasing face indices around memory.
 __kernel void bin_count(__global const short4 *bbox,                // [views][n_faces]
                         const uint n_faces, const uint tiles_x, const uint tiles_y,
-                        __global volatile uint *tile_count)         // [views][tiles_y][tiles_x]
+                        __global uint *tile_count)                  // [views][tiles_y][tiles_x]
 {
-    const uint o = get_global_id(0);
-    const uint view = get_global_id(1);
-    if (o >= n_faces) return;
-    const short4 r = bbox[(size_t)view * n_faces + o];
-    if (r.x > r.z) return;
-    __global volatile uint *count = tile_count + (size_t)view * tiles_x * tiles_y;
-    for (int ty = r.y / TILE; ty <= r.w / TILE; ++ty)
-        for (int tx = r.x / TILE; tx <= r.z / TILE; ++tx)
-            atomic_inc(&count[ty * tiles_x + tx]);
+    const uint view = get_global_id(0);
+    __global const short4 *r = bbox + (size_t)view * n_faces;
+    __global uint *count = tile_count + (size_t)view * tiles_x * tiles_y;
+    for (uint o = 0; o < n_faces; ++o) {
+        if (r[o].x > r[o].z) continue;
+        for (int ty = r[o].y / TILE; ty <= r[o].w / TILE; ++ty)
+            for (int tx = r[o].x / TILE; tx <= r[o].z / TILE; ++tx)
+                ++count[ty * tiles_x + tx];
+    }
 }
 
 __kernel void bin_scatter(__global const short4 *bbox,              // [views][n_faces]
+                          __global const Triangle *triangles,       // [views][n_faces]
                           const uint n_faces, const uint tiles_x, const uint tiles_y,
                           __global const ulong *tile_start,         // [views * tiles + 1]
-                          __global volatile uint *tile_fill,        // [views * tiles], zeroed
-                          __global uint *tile_faces)                // [tile_start[last]]
+                          __global uint *tile_fill,                 // [views * tiles], zeroed
+                          __global Triangle *binned)                // [tile_start[last]]
 {
-    const uint o = get_global_id(0);
-    const uint view = get_global_id(1);
-    if (o >= n_faces) return;
-    const short4 r = bbox[(size_t)view * n_faces + o];
-    if (r.x > r.z) return;
+    const uint view = get_global_id(0);
+    __global const short4 *r = bbox + (size_t)view * n_faces;
+    __global const Triangle *t = triangles + (size_t)view * n_faces;
     const size_t first = (size_t)view * tiles_x * tiles_y;
-    for (int ty = r.y / TILE; ty <= r.w / TILE; ++ty)
-        for (int tx = r.x / TILE; tx <= r.z / TILE; ++tx) {
-            const size_t t = first + ty * tiles_x + tx;
-            tile_faces[tile_start[t] + atomic_inc(&tile_fill[t])] = o;
-        }
+    for (uint o = 0; o < n_faces; ++o) {
+        if (r[o].x > r[o].z) continue;
+        for (int ty = r[o].y / TILE; ty <= r[o].w / TILE; ++ty)
+            for (int tx = r[o].x / TILE; tx <= r[o].z / TILE; ++tx) {
+                const size_t tile = first + ty * tiles_x + tx;
+                binned[tile_start[tile] + tile_fill[tile]++] = t[o];
+            }
+    }
 }
 
 // Top-left rule for an edge vector (dx, dy) with the interior on its positive side (y down):
@@ -219,9 +242,8 @@ inline long edge_value(const int2 p, const int2 q, const long X, const long Y)
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
 }
 
-__kernel void rasterise_tiles(__global const Triangle *triangles, // [views][n_faces]
+__kernel void rasterise_tiles(__global const Triangle *binned,    // per tile, in tile order
                               __global const ulong *tile_start,     // [views * tiles + 1]
-                              __global const uint *tile_faces,
                               const uint n_faces,
                               const int width, const int height,
                               const uint tiles_x, const uint tiles_y,
@@ -235,9 +257,8 @@ __kernel void rasterise_tiles(__global const Triangle *triangles, // [views][n_f
     if (tile >= tiles_x * tiles_y) return;
     const int tile_x0 = (tile % tiles_x) * TILE;
     const int tile_y0 = (tile / tiles_x) * TILE;
-    const int tile_x1 = min(tile_x0 + TILE, width) - 1;
-    const int tile_y1 = min(tile_y0 + TILE, height) - 1;
-    __global const Triangle *view_triangles = triangles + (size_t)view * n_faces;
+    const int tile_x1 = smaller(tile_x0 + TILE, width) - 1;
+    const int tile_y1 = smaller(tile_y0 + TILE, height) - 1;
     const size_t t = (size_t)view * tiles_x * tiles_y + tile;
     const ulong first = tile_start[t], end = tile_start[t + 1];
     if (first == end) {             // nothing binned here: background
@@ -252,11 +273,11 @@ __kernel void rasterise_tiles(__global const Triangle *triangles, // [views][n_f
     for (int k = 0; k < KEY_STRIDE * KEY_STRIDE; ++k) key[k] = EMPTY_KEY;
 
     for (ulong k = first; k < end; ++k) {
-        const uint o = tile_faces[k];
-        const Triangle tri = view_triangles[o];
+        const Triangle tri = binned[k];
+        const uint o = tri.face;
         const int2 a = tri.a, b = tri.b, c = tri.c;
-        const int x0 = max((int)tri.bbox.x, tile_x0), x1 = min((int)tri.bbox.z, tile_x1);
-        const int y0 = max((int)tri.bbox.y, tile_y0), y1 = min((int)tri.bbox.w, tile_y1);
+        const int x0 = larger(tri.bbox.x, tile_x0), x1 = smaller(tri.bbox.z, tile_x1);
+        const int y0 = larger(tri.bbox.y, tile_y0), y1 = smaller(tri.bbox.w, tile_y1);
         const double da = tri.w_a, dw_dx = tri.dw_dx, dw_dy = tri.dw_dy;
         const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
         const long bias1 = edge_bias(a.x - c.x, a.y - c.y);

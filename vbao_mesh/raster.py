@@ -13,7 +13,7 @@ from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates and short bboxes in range
-MAX_BATCH = 8             # views per launch
+MAX_BATCH = 16            # views per launch
 BATCH_BYTES = 1 << 30     # device memory a batch may use
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
@@ -140,17 +140,17 @@ class Rasteriser:
                              nf, nv, width, height, bbox, triangles)
 
         tile_count = self._zeroed("tile_count", 4 * n_tiles)
-        k["bin_count"](queue, faces_grid, None, bbox, nf, tx, ty, tile_count)
+        k["bin_count"](queue, (views,), (1,), bbox, nf, tx, ty, tile_count)
         per_tile = np.empty(n_tiles, np.uint32)
         cl.enqueue_copy(queue, per_tile, tile_count)
         tile_start = np.zeros(n_tiles + 1, np.uint64)
         np.cumsum(per_tile, out=tile_start[1:])
         tile_start_buffer = self._scratch("tile_start", tile_start.nbytes)
         cl.enqueue_copy(queue, tile_start_buffer, tile_start)
-        tile_faces = self._scratch("tile_faces", 4 * int(tile_start[-1]))
+        binned = self._scratch("binned", TRIANGLE_BYTES * int(tile_start[-1]))
         tile_fill = self._zeroed("tile_count", 4 * n_tiles)
-        k["bin_scatter"](queue, faces_grid, None, bbox, nf, tx, ty, tile_start_buffer,
-                         tile_fill, tile_faces)
+        k["bin_scatter"](queue, (views,), (1,), bbox, triangles, nf, tx, ty, tile_start_buffer,
+                         tile_fill, binned)
 
         counts = np.empty((views, self.n_faces), np.uint32)
         counts_buffer = self._zeroed("counts", counts.nbytes)
@@ -159,7 +159,7 @@ class Rasteriser:
         # A small work-group: each work-item holds a tile of keys, and PoCL keeps a group's
         # private arrays together on its thread's stack.
         k["rasterise_tiles"](queue, (_padded(self.tiles_x * self.tiles_y), views),
-                             (TILE_GROUP, 1), triangles, tile_start_buffer, tile_faces, nf,
+                             (TILE_GROUP, 1), binned, tile_start_buffer, nf,
                              width, height, tx, ty, ortho, counts_buffer, np.int32(with_items),
                              items_buffer)
         cl.enqueue_copy(queue, counts, counts_buffer)
