@@ -40,13 +40,15 @@ typedef float16 floatv;
 #define INT_BLOCK_Y CONVERT(int, BLOCK_Y)
 
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
-// (Plain comparisons: PoCL calls its min, select and vload builtins out of line.)
+// Vector operators only, through an 8-byte aligned vector type: PoCL calls its min, select and
+// vload builtins out of line.
+typedef ulong4 __attribute__((aligned(8))) unaligned_ulong4;
+
 inline void update_block_row(__private ulong *row, const ulong4 candidate, const long4 inside)
 {
-    row[0] = inside.s0 && candidate.s0 < row[0] ? candidate.s0 : row[0];
-    row[1] = inside.s1 && candidate.s1 < row[1] ? candidate.s1 : row[1];
-    row[2] = inside.s2 && candidate.s2 < row[2] ? candidate.s2 : row[2];
-    row[3] = inside.s3 && candidate.s3 < row[3] ? candidate.s3 : row[3];
+    __private unaligned_ulong4 *keys = (__private unaligned_ulong4 *)row;
+    const ulong4 old = *keys;
+    *keys = (inside & (candidate < old)) ? candidate : old;
 }
 
 // status bit set when a vertex lies behind a camera or outside the guard band
