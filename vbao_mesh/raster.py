@@ -13,7 +13,7 @@ from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates and short bboxes in range
-MAX_BATCH = 16            # views per launch
+MAX_BATCH = 4             # views per launch
 BATCH_BYTES = 1 << 30     # device memory a batch may use
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
