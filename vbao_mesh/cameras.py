@@ -51,7 +51,7 @@ class Cameras:
         """Right, image-up and forward unit vectors, each (V, 3)."""
         forward = self.target[None, :] - self.eyes
         forward /= np.linalg.norm(forward, axis=1)[:, None]
-        near_pole = np.abs(forward @ UP_HINT) > POLE_COSINE
+        near_pole = np.abs(forward[:, 1]) > POLE_COSINE  # |d . Y|
         hint = np.where(near_pole[:, None], UP_HINT_NEAR_POLE, UP_HINT)
         right = np.cross(forward, hint)
         right /= np.linalg.norm(right, axis=1)[:, None]
