@@ -17,3 +17,16 @@ def test_an_invalid_viewpoint_count_is_one_line_and_exit_2():
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "12, 42, 162" in run.stderr
     assert "Traceback" not in run.stderr
+
+
+def test_the_installed_package_finds_its_kernels_and_scripts_from_any_folder(tmp_path):
+    code = ("import vbao_mesh, numpy as np\n"
+            "from vbao_mesh.shipped import shipped_file\n"
+            "v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])\n"
+            "f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])\n"
+            "r = vbao_mesh.compute(v, f, viewpoints=12, resolution=(32, 24))\n"
+            "assert r.seen.all() and shipped_file('filters', 'vbao.mlx').is_file()\n"
+            "print(vbao_mesh.__file__)\n")
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr
