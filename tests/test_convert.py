@@ -135,6 +135,17 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, case):
     assert sorted(tmp_path.iterdir()) == before  # no output, no staging folder
 
 
+def test_nan_coordinates_are_named_even_where_the_reader_drops_them(tmp_path):
+    """pymeshlab silently drops NaN vertices and their faces; the declared count gives it away."""
+    path = tmp_path / "nan.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+                    "end_header\n0 0 0\n1 0 0\n0 1 0\nnan 0 1\n3 0 1 2\n3 0 1 3\n")
+    run = vbao("ao", path, tmp_path / "out.ply", *FAST)
+    assert run.returncode == 2 and "1 of its 4 vertices have NaN" in run.stderr
+    assert not (tmp_path / "out.ply").exists()
+
+
 def test_help_explains_every_option_with_units_and_defaults():
     text = vbao("ao", "--help").stdout
     for words in ("--viewpoints", "default 162", "pixels", "default 1280x960", "radii",

@@ -55,6 +55,13 @@ def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     return parsed
 
 
+def at_least_one(text: str) -> int:
+    """A whole number >= 1."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(text)
+
+
 def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int = 162,
                         resolution: tuple[int, int] = (1280, 960)) -> None:
     """Options every computing subcommand shares, with units and defaults."""
@@ -507,7 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="image sizes in pixels; default 640x480 1280x960 2560x1920")
     timing.add_argument("--viewpoints", type=int, nargs="+", default=list(bench.VIEWPOINTS),
                         metavar="N", help="viewpoint counts; default 12 42 162 642")
-    timing.add_argument("--repeats", type=int, default=2, metavar="N",
+    timing.add_argument("--repeats", type=at_least_one, default=2, metavar="N",
                         help="warm runs per cell, best reported; default 2")
     timing.add_argument("--device", default=None, metavar="NAME", help="OpenCL device name part")
     timing.set_defaults(run=run_bench)
