@@ -1,6 +1,4 @@
 """MeshLab filter scripts: ours mixed with stock filters, checked before running, safely parsed."""
-from pathlib import Path
-
 import numpy as np
 import pymeshlab
 import pytest

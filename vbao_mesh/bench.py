@@ -28,7 +28,7 @@ def peak_memory_mib() -> float:
 def run_table(vertices: np.ndarray, faces: np.ndarray, *, resolutions=RESOLUTIONS,
               viewpoints=VIEWPOINTS, repeats: int = 2, device: str | None = None,
               out: TextIO = sys.stdout) -> list[dict]:
-    """Time `compute` for each cell (first run apart, best of `repeats` warm runs); print a table."""
+    """Time `compute` per cell (the first run apart, best of `repeats` warm runs); print a table."""
     start = time.perf_counter()
     name = runtime(device).device_name
     print(f"device: {name}", file=out)

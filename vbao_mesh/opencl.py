@@ -57,6 +57,7 @@ def runtime(device: str | None = None) -> Runtime:
     if "cl_khr_fp64" not in found.extensions:
         raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
     context = cl.Context([found])
-    program = cl.Program(context, shipped_file("kernels", "coverage.cl").read_text()).build(options=[f"-DTILE={TILE}"])
+    source = shipped_file("kernels", "coverage.cl").read_text()
+    program = cl.Program(context, source).build(options=[f"-DTILE={TILE}"])
     kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
     return Runtime(context, cl.CommandQueue(context), kernels)

@@ -61,14 +61,17 @@ class Rasteriser:
                                            self.flat)
         right, up, forward = cameras.frames()
         table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
-        table[:, 0:3], table[:, 3:6], table[:, 6:9], table[:, 9:12] = cameras.eyes, right, up, forward
+        for column, vectors in zip((0, 3, 6, 9), (cameras.eyes, right, up, forward)):
+            table[:, column:column + 3] = vectors
         table[:, 12] = cameras.scales()
         self.camera_table = table
         self._buffers: dict[str, cl.Buffer] = {}
 
     def batch_size(self, with_items: bool) -> int:
-        """Views per launch that keep a batch's buffers within BATCH_BYTES."""
-        per_view = (self.n_faces * (TRIANGLE_BYTES + 20) + self.n_vertices * 16 + self.tiles_x * self.tiles_y * 12
+        """Views per launch that keep a batch's buffers within BATCH_BYTES (setup records, about
+        two binned copies of each, boxes and counts per face; screen data per vertex)."""
+        per_view = (self.n_faces * (3 * TRIANGLE_BYTES + 12) + self.n_vertices * 16
+                    + self.tiles_x * self.tiles_y * 12
                     + (self.width * self.height * 4 if with_items else 0))
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
