@@ -129,7 +129,9 @@ def describe(report: dict) -> str:
             f"{report['seconds']:.2f} s\n"
             f"I(V,O) = {report['mutual_information']:.4f} bits; best viewpoint "
             f"{report['best_viewpoint']} (direction {direction}); "
-            f"unseen faces {report['unseen_faces']}")
+            f"unseen faces {report['unseen_faces']}"
+            + (f"; views that see nothing {len(report['blind_views'])}"
+               if report["blind_views"] else ""))
 
 
 @contextlib.contextmanager
