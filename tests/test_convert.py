@@ -167,3 +167,28 @@ def test_importance_and_colour_options_change_the_map(tmp_path):
     meshset.load_new_mesh(str(tmp_path / "c.ply"))
     colour = meshset.current_mesh().vertex_color_matrix()[:, :3]
     assert np.abs(colour[:, 0] - colour[:, 2]).max() > 0.1  # not grey
+
+
+def test_on_a_terminal_a_progress_bar_counts_views_and_time_left(tmp_path):
+    pytest.importorskip("termios")
+    import fcntl
+    import struct
+    import termios
+    terminal, screen = os.openpty()
+    fcntl.ioctl(screen, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh.cli", "ao", str(default_mesh_path()),
+                            str(tmp_path / "out.ply"), *FAST], stdout=screen, stderr=screen)
+    os.close(screen)
+    printed = b""
+    while chunk := _read(terminal):
+        printed += chunk
+    assert run.wait() == 0
+    frames = printed.decode(errors="replace").split("\r")
+    assert any("/42 [" in frame and "<" in frame for frame in frames)  # done/total [elapsed<left
+
+
+def _read(fd: int) -> bytes:
+    try:
+        return os.read(fd, 4096)
+    except OSError:  # the other end closed
+        return b""
