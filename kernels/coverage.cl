@@ -1,13 +1,17 @@
 // Item-buffer rasteriser for vbao-mesh (SPEC section 3), in the stages of cudaraster:
+//   flag_flat_faces   -> once per mesh: faces of zero area in space cover nothing
 //   project_vertices  -> vertex transform and snapping to the 1/256-pixel fixed-point grid
-//   setup_triangles   -> per-view pixel bounding boxes, empty for degenerate or off-screen faces
-//   bin_count         -> how many triangles touch each screen tile
-//   bin_scatter       -> triangle ids per tile (host computes offsets by prefix sum between them)
-//   rasterise_tiles   -> one work-item per tile: fixed-point edge functions with a top-left rule,
-//                        depth test on (depth, face) keys, per-face pixel counts and item buffer.
-// Every kernel runs over (item, view-in-batch) so one launch covers many views.
-// Coverage is exact integer arithmetic; depth is a double interpolated from the exact edge
-// values and rounded to float, so ties resolve to the lower face index, bit for bit on every run.
+//   setup_triangles   -> per view, each triangle's record: oriented corners, pixel bounding box
+//                        (empty for degenerate or off-screen faces) and depth plane
+//   bin_count         -> how many triangles touch each 16 x 16 screen tile
+//   bin_scatter       -> the records copied into per-tile lists (the host computes the lists'
+//                        offsets by a prefix sum between the two binning passes)
+//   rasterise_tiles   -> one work-item per tile: 4 x 4 pixel blocks in vector lanes, fixed-point
+//                        edge functions with a top-left rule, a depth test on (depth, face) keys,
+//                        per-face pixel counts and, when asked, the item buffer.
+// Every kernel but the first runs over (item, view-in-batch), so one launch covers many views.
+// Coverage is exact integer arithmetic; depth is a double plane evaluated at pixel centres and
+// rounded to float, and equal depths go to the lower face index, bit for bit on every run.
 
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
