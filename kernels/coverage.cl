@@ -9,7 +9,8 @@
 //   rasterise_tiles   -> one work-item per tile: 4 x 4 pixel blocks in vector lanes, fixed-point
 //                        edge functions with a top-left rule, a depth test on (depth, face) keys,
 //                        per-face pixel counts and, when asked, the item buffer.
-// Every kernel but the first runs over (item, view-in-batch), so one launch covers many views.
+// Each launch covers a batch of views: projection, setup and fine rasterisation run over
+// (item, view), binning over views (one work-item walks one view's faces in order).
 // Coverage is exact integer arithmetic; depth is a double plane evaluated at pixel centres and
 // rounded to float, and equal depths go to the lower face index, bit for bit on every run.
 
