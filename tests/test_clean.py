@@ -103,3 +103,11 @@ def test_vbao_clean_writes_the_mesh_and_reports_counts(tmp_path, capsys):
     assert cli.main(["clean", str(tmp_path / "nested.ply"), str(tmp_path / "x.ply"),
                      "--min-pixels", "0"]) == 2
     assert not (tmp_path / "x.ply").exists()
+
+
+def test_orthographic_views_find_the_same_hidden_cube():
+    outer, faces = shapes.cube(4.0)
+    inner, _ = shapes.cube(1.0)
+    meshset = meshset_of(np.vstack([outer, inner]), np.vstack([faces, faces + 8]))
+    report = remove_hidden_faces(meshset, **FAST, orthographic=True)
+    assert report["faces_removed"] == 12 and meshset.current_mesh().face_number() == 12

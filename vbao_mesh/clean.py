@@ -39,14 +39,19 @@ def largest_projected_area(result: Result, which: np.ndarray) -> np.ndarray:
     return largest
 
 
+def checked_min_pixels(min_pixels: int) -> None:
+    """ValueError unless at least one pixel is asked for."""
+    if min_pixels < 1:
+        raise ValueError(f"min-pixels must be at least 1, got {min_pixels}")
+
+
 def faces_to_remove(result: Result, min_pixels: int = 1, keep_subpixel: bool = False,
                     verification: Result | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Masks (F,) of the faces to remove and of the hidden faces smaller than one pixel in
     every view of `result`. Hidden: seen in fewer than `min_pixels` pixels over all views of
     `result`, and of `verification` (the same views at a higher resolution) when given.
     Sub-pixel hidden faces are kept instead when `keep_subpixel`."""
-    if min_pixels < 1:
-        raise ValueError(f"min-pixels must be at least 1, got {min_pixels}")
+    checked_min_pixels(min_pixels)
     hidden = pixels_per_face(result) < min_pixels
     if verification is not None:
         hidden &= pixels_per_face(verification) < min_pixels
@@ -57,17 +62,18 @@ def faces_to_remove(result: Result, min_pixels: int = 1, keep_subpixel: bool = F
 
 def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
                         resolution: Sequence[int] = (1280, 960), distance: float = 3.0,
-                        min_pixels: int = 1, keep_subpixel: bool = False, verify: bool = True,
+                        orthographic: bool = False, min_pixels: int = 1,
+                        keep_subpixel: bool = False, verify: bool = True,
                         device: str | None = None, progress: Progress | None = None) -> dict:
     """Remove from the current mesh the faces seen in fewer than `min_pixels` pixels over all
     views (and, when `verify`, at twice the resolution too), then the vertices only they used;
     everything of the faces that stay is kept. The face attribute `hidden` marks what was
     selected. Returns the counts removed and kept."""
-    if min_pixels < 1:
-        raise ValueError(f"min-pixels must be at least 1, got {min_pixels}")
+    checked_min_pixels(min_pixels)
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
-    options = dict(viewpoints=viewpoints, distance=distance, device=device, progress=progress)
+    options = dict(viewpoints=viewpoints, distance=distance, orthographic=orthographic,
+                   device=device, progress=progress)
     result = compute(vertices, faces, resolution=tuple(resolution), **options)
     finer = None
     if verify:

@@ -322,10 +322,8 @@ def run_clean(args: argparse.Namespace) -> int:
     had_face_colour = meshset.current_mesh().has_face_color()
     with progress_bar(wants_bar(args)) as progress:
         report = clean.remove_hidden_faces(
-            meshset, viewpoints=args.viewpoints, resolution=args.resolution,
-            distance=args.distance, min_pixels=args.min_pixels,
-            keep_subpixel=args.keep_subpixel, verify=not args.no_verify, device=args.device,
-            progress=progress)
+            meshset, **compute_options(args), min_pixels=args.min_pixels,
+            keep_subpixel=args.keep_subpixel, verify=not args.no_verify, progress=progress)
     save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), **report}, indent=2))
