@@ -1,16 +1,18 @@
 // Item-buffer rasteriser for vbao-mesh (SPEC section 3), in the stages of cudaraster:
-//   flag_flat_faces   -> once per mesh: faces of zero area in space cover nothing
-//   project_vertices  -> vertex transform and snapping to the 1/256-pixel fixed-point grid
-//   setup_triangles   -> per view, each triangle's record: oriented corners, pixel bounding box
-//                        (empty for degenerate or off-screen faces) and depth plane
-//   bin_count         -> how many triangles touch each 16 x 16 screen tile
-//   bin_scatter       -> the records copied into per-tile lists (the host computes the lists'
-//                        offsets by a prefix sum between the two binning passes)
-//   rasterise_tiles   -> one work-item per tile: 4 x 4 pixel blocks in vector lanes, fixed-point
-//                        edge functions with a top-left rule, a depth test on (depth, face) keys,
-//                        per-face pixel counts and, when asked, the item buffer.
-// Each launch covers a batch of views: projection, setup and fine rasterisation run over
-// (item, view), binning over views (one work-item walks one view's faces in order).
+//   flag_flat_faces    -> once per mesh: faces of zero area in space cover nothing
+//   project_vertices   -> vertex transform and snapping to the 1/256-pixel fixed-point grid
+//   rasterise_views    -> one work-item per view walks the view's faces in order, and for each
+//     setup_triangle   -> oriented corners, pixel bounding box and depth plane, or a rejection
+//                         (degenerate or off-screen faces)
+//     mark_tiles       -> coarse rasterisation: the TILE x TILE screen tiles the box touches
+//     fine_rasterise   -> 4 x 4 pixel blocks in vector lanes, fixed-point edge functions with a
+//                         top-left rule, a depth test on (depth, face) keys in the view's buffer
+//   then, per view,
+//     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
+//                         the item buffer); keys and marks are left cleared for the next view
+//     compact_counts   -> the view's non-zero counts in face order, counts left cleared.
+// There is no binning pass: on a CPU a view's key buffer stays in cache while its faces stream
+// by in mesh order, and copying every triangle into per-tile lists cost more than it saved.
 // Coverage is exact integer arithmetic; depth is a double plane evaluated at pixel centres and
 // rounded to float, and equal depths go to the lower face index, bit for bit on every run.
 
@@ -25,13 +27,12 @@
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
 #ifndef TILE
-#define TILE 16
+#define TILE 8                  // edge of the tiles that resolve_tiles walks, in pixels
 #endif
 
 // Fine rasterisation covers a triangle's pixels in BLOCK x BLOCK blocks, one lane per pixel,
 // in OpenCL vector types: lane i is pixel (i % BLOCK, i / BLOCK) of the block.
 #define BLOCK 4
-#define KEY_STRIDE (TILE + BLOCK)
 #define CONVERT(type, x) convert_##type##16(x)
 #define AS(type, x) as_##type##16(x)
 typedef long16 longv;
@@ -49,9 +50,9 @@ typedef float16 floatv;
 // vload builtins out of line.
 typedef ulong4 __attribute__((aligned(8))) unaligned_ulong4;
 
-inline void update_block_row(__private ulong *row, const ulong4 candidate, const long4 inside)
+inline void update_block_row(__global ulong *row, const ulong4 candidate, const long4 inside)
 {
-    __private unaligned_ulong4 *keys = (__private unaligned_ulong4 *)row;
+    __global unaligned_ulong4 *keys = (__global unaligned_ulong4 *)row;
     const ulong4 old = *keys;
     *keys = (inside & (candidate < old)) ? candidate : old;
 }
@@ -138,42 +139,28 @@ __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][
     flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
 
-// What fine rasterisation needs of one triangle in one view, in one 64-byte cache line.
+// What fine rasterisation needs of one triangle in one view.
 typedef struct {
     int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
-    short4 bbox;                 // covered pixel range, inclusive; x0 > x1 when empty
+    int x0, y0, x1, y1;          // covered pixel range, inclusive
     double w_a, dw_dx, dw_dy;    // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
-    uint face;                   // index in the mesh
-    uint unused;
 } Triangle;
 
-__kernel void setup_triangles(__global const uint *faces,         // [n_faces][3]
-                              __global const uchar *flat,         // [n_faces]
-                              __global const int2 *screen,        // [views][n_vertices]
-                              __global const double *depth,       // [views][n_vertices]
-                              const uint n_faces, const uint n_vertices,
-                              const int width, const int height,
-                              __global short4 *bbox,              // [views][n_faces] for binning
-                              __global Triangle *triangles)       // [views][n_faces]
+// Setup of face o from its projected corners s and depths d: false when it covers no pixel
+// (zero area in space or on the grid, or a box off the image).
+inline bool setup_triangle(__global const uint *faces, __global const uchar *flat,
+                           __global const int2 *s, __global const double *d, const uint o,
+                           const int width, const int height, __private Triangle *t)
 {
-    const uint o = get_global_id(0);
-    const uint view = get_global_id(1);
-    if (o >= n_faces) return;
-    __global const int2 *s = screen + (size_t)view * n_vertices;
-    __global const double *d = depth + (size_t)view * n_vertices;
     const uint ia = faces[3 * (size_t)o];
     uint ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
     int2 a = s[ia], b = s[ib], c = s[ic];
     long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
-    const int x0 = first_pixel(smaller(a.x, smaller(b.x, c.x)));
-    const int y0 = first_pixel(smaller(a.y, smaller(b.y, c.y)));
-    const int x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b.x, c.x))));
-    const int y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b.y, c.y))));
-    const size_t out = (size_t)view * n_faces + o;
-    if (area2 == 0 || x0 > x1 || y0 > y1 || flat[o]) {
-        bbox[out] = (short4)(1, 1, 0, 0);
-        return;
-    }
+    t->x0 = first_pixel(smaller(a.x, smaller(b.x, c.x)));
+    t->y0 = first_pixel(smaller(a.y, smaller(b.y, c.y)));
+    t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b.x, c.x))));
+    t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b.y, c.y))));
+    if (area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[o]) return false;
     if (area2 < 0) {                // two-sided: reorder so the interior is on the positive side
         const int2 sw = b; b = c; c = sw;
         const uint iw = ib; ib = ic; ic = iw;
@@ -181,58 +168,21 @@ __kernel void setup_triangles(__global const uint *faces,         // [n_faces][3
     }
     // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
     const double da = d[ia], db = d[ib], dc = d[ic];
-    Triangle t;
-    t.a = a; t.b = b; t.c = c;
-    t.bbox = (short4)(x0, y0, x1, y1);
-    t.w_a = da;
-    t.dw_dx = (-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
-               - (double)(b.y - a.y) * dc) / (double)area2;
-    t.dw_dy = ((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
-               + (double)(b.x - a.x) * dc) / (double)area2;
-    t.face = o;
-    t.unused = 0;
-    bbox[out] = t.bbox;
-    triangles[out] = t;
+    t->a = a; t->b = b; t->c = c;
+    t->w_a = da;
+    t->dw_dx = (-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
+                - (double)(b.y - a.y) * dc) / (double)area2;
+    t->dw_dy = ((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
+                + (double)(b.x - a.x) * dc) / (double)area2;
+    return true;
 }
 
-// Binning runs one work-item per view over all of its faces, in face order: no two threads
-// touch the same tile counters (contended atomics cost more than the whole pass), and every
-// tile's list comes out sorted by face index. The lists hold copies of the setup records, so
-// fine rasterisation reads them in order instead of chasing face indices around memory.
-__kernel void bin_count(__global const short4 *bbox,                // [views][n_faces]
-                        const uint n_faces, const uint tiles_x, const uint tiles_y,
-                        __global uint *tile_count)                  // [views][tiles_y][tiles_x]
+// Coarse rasterisation: flag every tile the triangle's pixel box touches.
+inline void mark_tiles(const __private Triangle *t, __global uchar *marks, const int tiles_x)
 {
-    const uint view = get_global_id(0);
-    __global const short4 *r = bbox + (size_t)view * n_faces;
-    __global uint *count = tile_count + (size_t)view * tiles_x * tiles_y;
-    for (uint o = 0; o < n_faces; ++o) {
-        if (r[o].x > r[o].z) continue;
-        for (int ty = r[o].y / TILE; ty <= r[o].w / TILE; ++ty)
-            for (int tx = r[o].x / TILE; tx <= r[o].z / TILE; ++tx)
-                ++count[ty * tiles_x + tx];
-    }
-}
-
-__kernel void bin_scatter(__global const short4 *bbox,              // [views][n_faces]
-                          __global const Triangle *triangles,       // [views][n_faces]
-                          const uint n_faces, const uint tiles_x, const uint tiles_y,
-                          __global const ulong *tile_start,         // [views * tiles + 1]
-                          __global uint *tile_fill,                 // [views * tiles], zeroed
-                          __global Triangle *binned)                // [tile_start[last]]
-{
-    const uint view = get_global_id(0);
-    __global const short4 *r = bbox + (size_t)view * n_faces;
-    __global const Triangle *t = triangles + (size_t)view * n_faces;
-    const size_t first = (size_t)view * tiles_x * tiles_y;
-    for (uint o = 0; o < n_faces; ++o) {
-        if (r[o].x > r[o].z) continue;
-        for (int ty = r[o].y / TILE; ty <= r[o].w / TILE; ++ty)
-            for (int tx = r[o].x / TILE; tx <= r[o].z / TILE; ++tx) {
-                const size_t tile = first + ty * tiles_x + tx;
-                binned[tile_start[tile] + tile_fill[tile]++] = t[o];
-            }
-    }
+    for (int ty = t->y0 / TILE; ty <= t->y1 / TILE; ++ty)
+        for (int tx = t->x0 / TILE; tx <= t->x1 / TILE; ++tx)
+            marks[ty * tiles_x + tx] = 1;
 }
 
 // Top-left rule for an edge vector (dx, dy) with the interior on its positive side (y down):
@@ -249,85 +199,124 @@ inline long edge_value(const int2 p, const int2 q, const long X, const long Y)
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
 }
 
-__kernel void rasterise_tiles(__global const Triangle *binned,    // per tile, in tile order
-                              __global const ulong *tile_start,     // [views * tiles + 1]
-                              const uint n_faces,
+// Fine rasterisation of face o: keep its key in every covered pixel where it is nearer.
+// keys has `stride` keys per row and BLOCK - 1 spare rows and columns for blocks that reach
+// past the box.
+inline void fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
+                           __global ulong *keys, const int stride)
+{
+    const int2 a = t->a, b = t->b, c = t->c;
+    const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
+    const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
+    const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
+    // edge functions across a block (dE/dX = p.y - q.y, dE/dY = q.x - p.x per pixel)
+    const longv offset0 = (BLOCK_X * (long)(b.y - c.y) + BLOCK_Y * (long)(c.x - b.x)) * SUBPIXEL;
+    const longv offset1 = (BLOCK_X * (long)(c.y - a.y) + BLOCK_Y * (long)(a.x - c.x)) * SUBPIXEL;
+    const longv offset2 = (BLOCK_X * (long)(a.y - b.y) + BLOCK_Y * (long)(b.x - a.x)) * SUBPIXEL;
+    for (int by = t->y0; by <= t->y1; by += BLOCK) {
+        for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
+            const int X = bx * SUBPIXEL + HALF_PIXEL, Y = by * SUBPIXEL + HALF_PIXEL;
+            const longv inside = (edge_value(b, c, X, Y) + offset0 >= bias0)
+                                 & (edge_value(c, a, X, Y) + offset1 >= bias1)
+                                 & (edge_value(a, b, X, Y) + offset2 >= bias2)
+                                 & (BLOCK_X <= (long)(t->x1 - bx)) & (BLOCK_Y <= (long)(t->y1 - by));
+            // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
+            const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
+            const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
+            const floatv w = CONVERT(float, (t->w_a + CONVERT(double, dY) * t->dw_dy)
+                                            + CONVERT(double, dX) * t->dw_dx);
+            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
+            const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
+            __global ulong *block = keys + by * stride + bx;
+            update_block_row(block, candidate.s0123, inside.s0123);
+            update_block_row(block + stride, candidate.s4567, inside.s4567);
+            update_block_row(block + 2 * stride, candidate.s89ab, inside.s89ab);
+            update_block_row(block + 3 * stride, candidate.scdef, inside.scdef);
+        }
+    }
+}
+
+// Per-face pixel counts of the marked tiles, added once per run of pixels of one face; the
+// tiles' keys and marks are cleared. With items, every pixel's face (or NO_FACE) is written.
+inline void resolve_tiles(__global ulong *keys, const int stride, __global uchar *marks,
+                          const int width, const int height, __global uint *counts,
+                          const int write_items, __global uint *items)
+{
+    const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
+    uint run_face = NO_FACE, run_length = 0;
+    for (int tile = 0; tile < tiles_x * tiles_y; ++tile) {
+        const bool marked = marks[tile];
+        if (!marked && !write_items) continue;
+        marks[tile] = 0;
+        const int x0 = (tile % tiles_x) * TILE, y0 = (tile / tiles_x) * TILE;
+        const int x1 = smaller(x0 + TILE, width), y1 = smaller(y0 + TILE, height);
+        for (int y = y0; y < y1; ++y)
+            for (int x = x0; x < x1; ++x) {
+                __global ulong *key = keys + y * stride + x;
+                const uint o = marked && *key != EMPTY_KEY ? (uint)*key : NO_FACE;
+                if (write_items) items[y * width + x] = o;
+                if (o == NO_FACE) continue;
+                *key = EMPTY_KEY;
+                if (o == run_face) { ++run_length; continue; }
+                if (run_face != NO_FACE) counts[run_face] += run_length;
+                run_face = o;
+                run_length = 1;
+            }
+    }
+    if (run_face != NO_FACE) counts[run_face] += run_length;
+}
+
+// The non-zero counts in face order as (face, count) pairs; returns how many, clears counts.
+inline uint compact_counts(__global uint *counts, const uint n_faces,
+                           __global uint *nonzero_faces, __global uint *nonzero_counts)
+{
+    uint n = 0;
+    for (uint o = 0; o < n_faces; ++o) {
+        const uint count = counts[o];
+        if (count == 0) continue;
+        counts[o] = 0;
+        nonzero_faces[n] = o;
+        nonzero_counts[n] = count;
+        ++n;
+    }
+    return n;
+}
+
+// One work-item per view. keys (all EMPTY_KEY), marks and counts (all zero) come cleared and
+// are left cleared. Outputs: the view's non-zero counts (nonzeros[view] of them, in face
+// order, at [view][0..]) and, with write_items, its item buffer.
+__kernel void rasterise_views(__global const uint *faces,           // [n_faces][3]
+                              __global const uchar *flat,           // [n_faces]
+                              __global const int2 *screen,          // [views][n_vertices]
+                              __global const double *depth,         // [views][n_vertices]
+                              const uint n_faces, const uint n_vertices,
                               const int width, const int height,
-                              const uint tiles_x, const uint tiles_y,
                               const int orthographic,
-                              __global volatile uint *counts,       // [views][n_faces], zeroed
+                              __global ulong *keys,                 // [views][height + 3][stride]
+                              const int stride,                     // >= width + 3
+                              __global uchar *marks,                // [views][tiles]
+                              __global uint *counts,                // [views][n_faces]
+                              __global uint *nonzero_faces,         // [views][n_faces]
+                              __global uint *nonzero_counts,        // [views][n_faces]
+                              __global uint *nonzeros,              // [views]
                               const int write_items,
                               __global uint *items)                 // [views][height][width]
 {
-    const uint tile = get_global_id(0);
-    const uint view = get_global_id(1);
-    if (tile >= tiles_x * tiles_y) return;
-    const int tile_x0 = (tile % tiles_x) * TILE;
-    const int tile_y0 = (tile / tiles_x) * TILE;
-    const int tile_x1 = smaller(tile_x0 + TILE, width) - 1;
-    const int tile_y1 = smaller(tile_y0 + TILE, height) - 1;
-    const size_t t = (size_t)view * tiles_x * tiles_y + tile;
-    const ulong first = tile_start[t], end = tile_start[t + 1];
-    if (first == end) {             // nothing binned here: background
-        if (write_items)
-            for (int y = tile_y0; y <= tile_y1; ++y)
-                for (int x = tile_x0; x <= tile_x1; ++x)
-                    items[((size_t)view * height + y) * width + x] = NO_FACE;
-        return;
+    const size_t view = get_global_id(0);
+    const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
+    __global const int2 *s = screen + view * n_vertices;
+    __global const double *d = depth + view * n_vertices;
+    __global ulong *view_keys = keys + view * stride * (height + BLOCK - 1);
+    __global uchar *view_marks = marks + view * tiles_x * tiles_y;
+    __global uint *view_counts = counts + view * n_faces;
+    for (uint o = 0; o < n_faces; ++o) {
+        Triangle t;
+        if (!setup_triangle(faces, flat, s, d, o, width, height, &t)) continue;
+        mark_tiles(&t, view_marks, tiles_x);
+        fine_rasterise(&t, o, orthographic, view_keys, stride);
     }
-
-    ulong key[KEY_STRIDE * KEY_STRIDE];  // a block may reach past the tile: padding takes it
-    for (int k = 0; k < KEY_STRIDE * KEY_STRIDE; ++k) key[k] = EMPTY_KEY;
-
-    for (ulong k = first; k < end; ++k) {
-        const Triangle tri = binned[k];
-        const uint o = tri.face;
-        const int2 a = tri.a, b = tri.b, c = tri.c;
-        const int x0 = larger(tri.bbox.x, tile_x0), x1 = smaller(tri.bbox.z, tile_x1);
-        const int y0 = larger(tri.bbox.y, tile_y0), y1 = smaller(tri.bbox.w, tile_y1);
-        const double da = tri.w_a, dw_dx = tri.dw_dx, dw_dy = tri.dw_dy;
-        const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
-        const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
-        const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
-        // edge functions across a block (dE/dX = p.y - q.y, dE/dY = q.x - p.x per pixel)
-        const longv offset0 = (BLOCK_X * (long)(b.y - c.y) + BLOCK_Y * (long)(c.x - b.x)) * SUBPIXEL;
-        const longv offset1 = (BLOCK_X * (long)(c.y - a.y) + BLOCK_Y * (long)(a.x - c.x)) * SUBPIXEL;
-        const longv offset2 = (BLOCK_X * (long)(a.y - b.y) + BLOCK_Y * (long)(b.x - a.x)) * SUBPIXEL;
-        for (int by = y0; by <= y1; by += BLOCK) {
-            for (int bx = x0; bx <= x1; bx += BLOCK) {
-                const int X = bx * SUBPIXEL + HALF_PIXEL, Y = by * SUBPIXEL + HALF_PIXEL;
-                const longv inside = (edge_value(b, c, X, Y) + offset0 >= bias0)
-                                     & (edge_value(c, a, X, Y) + offset1 >= bias1)
-                                     & (edge_value(a, b, X, Y) + offset2 >= bias2)
-                                     & (BLOCK_X <= (long)(x1 - bx)) & (BLOCK_Y <= (long)(y1 - by));
-                // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
-                const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
-                const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
-                const floatv w = CONVERT(float, (da + CONVERT(double, dY) * dw_dy)
-                                                + CONVERT(double, dX) * dw_dx);
-                const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
-                const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
-                __private ulong *block = key + (by - tile_y0) * KEY_STRIDE + (bx - tile_x0);
-                update_block_row(block, candidate.s0123, inside.s0123);
-                update_block_row(block + KEY_STRIDE, candidate.s4567, inside.s4567);
-                update_block_row(block + 2 * KEY_STRIDE, candidate.s89ab, inside.s89ab);
-                update_block_row(block + 3 * KEY_STRIDE, candidate.scdef, inside.scdef);
-            }
-        }
-    }
-
-    __global volatile uint *view_counts = counts + (size_t)view * n_faces;
-    uint run_face = NO_FACE, run_length = 0;
-    for (int y = tile_y0; y <= tile_y1; ++y)
-        for (int x = tile_x0; x <= tile_x1; ++x) {
-            const ulong k = key[(y - tile_y0) * KEY_STRIDE + (x - tile_x0)];
-            const uint o = k == EMPTY_KEY ? NO_FACE : (uint)k;
-            if (write_items)
-                items[((size_t)view * height + y) * width + x] = o;
-            if (o == run_face) { ++run_length; continue; }
-            if (run_face != NO_FACE) atomic_add(&view_counts[run_face], run_length);
-            run_face = o;
-            run_length = 1;
-        }
-    if (run_face != NO_FACE) atomic_add(&view_counts[run_face], run_length);
+    resolve_tiles(view_keys, stride, view_marks, width, height, view_counts, write_items,
+                  items + view * width * height);
+    nonzeros[view] = compact_counts(view_counts, n_faces, nonzero_faces + view * n_faces,
+                                    nonzero_counts + view * n_faces);
 }

@@ -10,7 +10,7 @@ import pyopencl as cl
 from .shipped import shipped_file
 
 POCL_PLATFORM = "Portable Computing Language"
-TILE = 16  # screen tile edge in pixels, shared by binning and fine rasterisation
+TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 
 
 def available_devices() -> list[str]:

@@ -12,14 +12,14 @@ from .mesh import checked_mesh
 from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
-MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates and short bboxes in range
-MAX_BATCH = 4             # views per launch
+MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
+MAX_BATCH = 8             # views per launch, one work-item each
 BATCH_BYTES = 1 << 30     # device memory a batch may use
+BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
+EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
-TILE_GROUP = 16           # tiles per work-group in fine rasterisation
-TRIANGLE_BYTES = 64       # one setup record per triangle and view, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -49,8 +49,9 @@ class Rasteriser:
         self.rt: Runtime = runtime(device)
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
-        self.tiles_x = -(-self.width // TILE)
-        self.tiles_y = -(-self.height // TILE)
+        self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
+        self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8  # keys per row, rows 64-byte aligned
+        self.key_rows = self.height + BLOCK - 1                 # blocks may reach past the image
         self.n_vertices, self.n_faces = len(vertices), len(faces)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
@@ -68,16 +69,16 @@ class Rasteriser:
         self._buffers: dict[str, cl.Buffer] = {}
 
     def batch_size(self, with_items: bool) -> int:
-        """Views per launch that keep a batch's buffers within BATCH_BYTES (setup records, about
-        two binned copies of each, boxes and counts per face; screen data per vertex)."""
-        per_view = (self.n_faces * (3 * TRIANGLE_BYTES + 12) + self.n_vertices * 16
-                    + self.tiles_x * self.tiles_y * 12
-                    + (self.width * self.height * 4 if with_items else 0))
+        """Views per launch that keep a batch's buffers within BATCH_BYTES (a depth key per
+        pixel, a mark per tile, three words per face, screen data per vertex)."""
+        per_view = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 12
+                    + self.n_vertices * 16 + (self.width * self.height * 4 if with_items else 0))
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
-    def batches(self, with_items: bool = False,
-                progress: Progress | None = None) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
-        """Yield (counts (B, F) uint32, item buffers (B, H, W) uint32 or None) per view batch.
+    def batches(self, with_items: bool = False, progress: Progress | None = None
+                ) -> Iterator[tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray | None]]:
+        """Per view batch, yield the non-zero counts of each view, as (faces, counts) uint32
+        arrays in face order, and the item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
@@ -90,45 +91,37 @@ class Rasteriser:
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
-        data, columns, lengths = [], [], []
-        for block, _ in self.batches(progress=progress):
-            flat = np.flatnonzero(block)
-            rows, cols = np.divmod(flat, self.n_faces)
-            data.append(block.ravel()[flat])
-            columns.append(cols.astype(np.int32))
-            lengths.append(np.bincount(rows, minlength=len(block)))
-        indptr = np.concatenate([[0], np.cumsum(np.concatenate(lengths))])
-        return scipy.sparse.csr_array((np.concatenate(data), np.concatenate(columns), indptr),
-                                      shape=(len(self.camera_table), self.n_faces))
+        views = [view for batch, _ in self.batches(progress=progress) for view in batch]
+        indptr = np.zeros(len(views) + 1, np.int64)
+        np.cumsum([len(faces) for faces, _ in views], out=indptr[1:])
+        faces = np.concatenate([faces for faces, _ in views]).astype(np.int32, copy=False)
+        data = np.concatenate([counts for _, counts in views])
+        return scipy.sparse.csr_array((data, faces, indptr), shape=(len(views), self.n_faces))
 
-    def _scratch(self, name: str, nbytes: int) -> cl.Buffer:
+    def _scratch(self, name: str, nbytes: int, cleared: int | None = None) -> cl.Buffer:
         """A device buffer of at least `nbytes` kept for the next batch: fresh memory costs
-        page faults, so every batch after the first reuses the first one's buffers."""
+        page faults, so every batch after the first reuses the first one's buffers. A buffer
+        with a `cleared` byte is filled with it when made; the kernels leave it so."""
         buffer = self._buffers.get(name)
         if buffer is None or buffer.size < nbytes:
             buffer = self._buffers[name] = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE,
                                                      max(1, nbytes))
-        return buffer
-
-    def _zeroed(self, name: str, nbytes: int) -> cl.Buffer:
-        buffer = self._scratch(name, nbytes)
-        cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(0), 0, nbytes)
+            if cleared is not None:
+                cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
         return buffer
 
     def _rasterise(self, table: np.ndarray, with_items: bool):
         queue, k = self.rt.queue, self.rt.kernels
         views, nv, nf = len(table), np.uint32(self.n_vertices), np.uint32(self.n_faces)
         width, height = np.int32(self.width), np.int32(self.height)
-        tx, ty = np.uint32(self.tiles_x), np.uint32(self.tiles_y)
         ortho = np.int32(self.cameras.orthographic)
-        n_tiles = views * self.tiles_x * self.tiles_y
-        faces_grid = (_padded(self.n_faces), views)
 
         cameras = self._scratch("cameras", table.nbytes)
         cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
         screen = self._scratch("screen", 8 * views * self.n_vertices)
         depth = self._scratch("depth", 8 * views * self.n_vertices)
-        status = self._zeroed("status", 4)
+        status = self._scratch("status", 4)
+        cl.enqueue_fill_buffer(queue, status, np.uint8(0), 0, 4)
         k["project_vertices"](queue, (_padded(self.n_vertices), views), None, self.vertices,
                               cameras, nv, width, height, ortho, screen, depth, status)
         flag = np.zeros(1, np.int32)
@@ -137,38 +130,33 @@ class Rasteriser:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(more than 2^19 pixels); move the cameras back")
 
-        bbox = self._scratch("bbox", 8 * views * self.n_faces)
-        triangles = self._scratch("triangles", TRIANGLE_BYTES * views * self.n_faces)
-        k["setup_triangles"](queue, faces_grid, None, self.faces, self.flat, screen, depth,
-                             nf, nv, width, height, bbox, triangles)
-
-        tile_count = self._zeroed("tile_count", 4 * n_tiles)
-        k["bin_count"](queue, (views,), (1,), bbox, nf, tx, ty, tile_count)
-        per_tile = np.empty(n_tiles, np.uint32)
-        cl.enqueue_copy(queue, per_tile, tile_count)
-        tile_start = np.zeros(n_tiles + 1, np.uint64)
-        np.cumsum(per_tile, out=tile_start[1:])
-        tile_start_buffer = self._scratch("tile_start", tile_start.nbytes)
-        cl.enqueue_copy(queue, tile_start_buffer, tile_start)
-        binned = self._scratch("binned", TRIANGLE_BYTES * int(tile_start[-1]))
-        tile_fill = self._zeroed("tile_count", 4 * n_tiles)
-        k["bin_scatter"](queue, (views,), (1,), bbox, triangles, nf, tx, ty, tile_start_buffer,
-                         tile_fill, binned)
-
-        counts = np.empty((views, self.n_faces), np.uint32)
-        counts_buffer = self._zeroed("counts", counts.nbytes)
+        per_face = 4 * views * self.n_faces
+        keys = self._scratch("keys", 8 * views * self.key_stride * self.key_rows, EMPTY_KEY)
+        marks = self._scratch("marks", views * self.n_tiles, 0)
+        counts = self._scratch("counts", per_face, 0)
+        nonzero_faces = self._scratch("nonzero_faces", per_face)
+        nonzero_counts = self._scratch("nonzero_counts", per_face)
+        nonzeros_buffer = self._scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = self._scratch("items", items.nbytes if with_items else 4)
-        # A small work-group: each work-item holds a tile of keys, and PoCL keeps a group's
-        # private arrays together on its thread's stack.
-        k["rasterise_tiles"](queue, (_padded(self.tiles_x * self.tiles_y), views),
-                             (TILE_GROUP, 1), binned, tile_start_buffer, nf,
-                             width, height, tx, ty, ortho, counts_buffer, np.int32(with_items),
-                             items_buffer)
-        cl.enqueue_copy(queue, counts, counts_buffer)
+        k["rasterise_views"](queue, (views,), (1,), self.faces, self.flat, screen, depth, nf, nv,
+                             width, height, ortho, keys, np.int32(self.key_stride), marks,
+                             counts, nonzero_faces, nonzero_counts, nonzeros_buffer,
+                             np.int32(with_items), items_buffer)
+        nonzeros = np.empty(views, np.uint32)
+        cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
+        per_view = []
+        for view, n in enumerate(nonzeros):
+            pair = np.empty(n, np.uint32), np.empty(n, np.uint32)
+            for host, device in zip(pair, (nonzero_faces, nonzero_counts)):
+                if n:
+                    cl.enqueue_copy(queue, host, device, src_offset=4 * view * self.n_faces,
+                                    is_blocking=False)
+            per_view.append(pair)
         if with_items:
-            cl.enqueue_copy(queue, items, items_buffer)
-        return counts, items
+            cl.enqueue_copy(queue, items, items_buffer, is_blocking=False)
+        queue.finish()
+        return per_view, items
 
 
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
