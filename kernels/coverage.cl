@@ -26,6 +26,9 @@
 #define NO_FACE 0xFFFFFFFFu
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
+// PoCL leaves plain inline functions out of line, and a call per face or pixel costs dearly.
+#define INLINE static inline __attribute__((always_inline))
+
 #ifndef TILE
 #define TILE 8                  // edge of the tiles that resolve_tiles walks, in pixels
 #endif
@@ -50,7 +53,7 @@ typedef float16 floatv;
 // vload builtins out of line.
 typedef ulong4 __attribute__((aligned(8))) unaligned_ulong4;
 
-inline void update_block_row(__global ulong *row, const ulong4 candidate, const long4 inside)
+INLINE void update_block_row(__global ulong *row, const ulong4 candidate, const long4 inside)
 {
     __global unaligned_ulong4 *keys = (__global unaligned_ulong4 *)row;
     const ulong4 old = *keys;
@@ -62,15 +65,15 @@ inline void update_block_row(__global ulong *row, const ulong4 candidate, const 
 
 // rint() for |x| < 2^51 without PoCL's out-of-line call: adding and removing 1.5 * 2^52 leaves
 // the nearest integer, ties to even, in round-to-nearest arithmetic.
-inline int round_half_even(const double x)
+INLINE int round_half_even(const double x)
 {
     const double shift = 6755399441055744.0;
     return (int)((x + shift) - shift);
 }
 
 // min and max, inline (PoCL calls its min and max builtins out of line)
-inline int smaller(const int a, const int b) { return a < b ? a : b; }
-inline int larger(const int a, const int b) { return a > b ? a : b; }
+INLINE int smaller(const int a, const int b) { return a < b ? a : b; }
+INLINE int larger(const int a, const int b) { return a > b ? a : b; }
 
 __kernel void project_vertices(__global const double *vertices,   // [n_vertices][3]
                                __global const double *cameras,    // [views][CAMERA_STRIDE]
@@ -112,13 +115,13 @@ __kernel void project_vertices(__global const double *vertices,   // [n_vertices
 }
 
 // First pixel index whose centre is at or right of a fixed-point coordinate, clamped at 0.
-inline int first_pixel(const int fixed)
+INLINE int first_pixel(const int fixed)
 {
     return fixed <= HALF_PIXEL ? 0 : (fixed - HALF_PIXEL + SUBPIXEL - 1) / SUBPIXEL;
 }
 
 // Last pixel index whose centre is at or left of a fixed-point coordinate (-1 if none).
-inline int last_pixel(const int fixed)
+INLINE int last_pixel(const int fixed)
 {
     return fixed < HALF_PIXEL ? -1 : (fixed - HALF_PIXEL) / SUBPIXEL;
 }
@@ -148,24 +151,25 @@ typedef struct {
 
 // Setup of face o from its projected corners s and depths d: false when it covers no pixel
 // (zero area in space or on the grid, or a box off the image).
-inline bool setup_triangle(__global const uint *faces, __global const uchar *flat,
+INLINE bool setup_triangle(__global const uint *faces, __global const uchar *flat,
                            __global const int2 *s, __global const double *d, const uint o,
                            const int width, const int height, __private Triangle *t)
 {
-    const uint ia = faces[3 * (size_t)o];
-    uint ib = faces[3 * (size_t)o + 1], ic = faces[3 * (size_t)o + 2];
-    int2 a = s[ia], b = s[ib], c = s[ic];
-    long area2 = (long)(b.x - a.x) * (c.y - a.y) - (long)(b.y - a.y) * (c.x - a.x);
-    t->x0 = first_pixel(smaller(a.x, smaller(b.x, c.x)));
-    t->y0 = first_pixel(smaller(a.y, smaller(b.y, c.y)));
-    t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b.x, c.x))));
-    t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b.y, c.y))));
-    if (area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[o]) return false;
-    if (area2 < 0) {                // two-sided: reorder so the interior is on the positive side
-        const int2 sw = b; b = c; c = sw;
-        const uint iw = ib; ib = ic; ic = iw;
-        area2 = -area2;
-    }
+    const uint ia = faces[3 * (size_t)o], ib0 = faces[3 * (size_t)o + 1];
+    const uint ic0 = faces[3 * (size_t)o + 2];
+    const int2 a = s[ia], b0 = s[ib0], c0 = s[ic0];
+    const long signed_area2 = (long)(b0.x - a.x) * (c0.y - a.y) - (long)(b0.y - a.y) * (c0.x - a.x);
+    t->x0 = first_pixel(smaller(a.x, smaller(b0.x, c0.x)));
+    t->y0 = first_pixel(smaller(a.y, smaller(b0.y, c0.y)));
+    t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b0.x, c0.x))));
+    t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b0.y, c0.y))));
+    if (signed_area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[o]) return false;
+    // two-sided: reorder so the interior is on the positive side, by selects (a branch on the
+    // orientation would be mispredicted half the time)
+    const bool flip = signed_area2 < 0;
+    const int2 b = flip ? c0 : b0, c = flip ? b0 : c0;
+    const uint ib = flip ? ic0 : ib0, ic = flip ? ib0 : ic0;
+    const long area2 = flip ? -signed_area2 : signed_area2;
     // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
     const double da = d[ia], db = d[ib], dc = d[ic];
     t->a = a; t->b = b; t->c = c;
@@ -178,23 +182,31 @@ inline bool setup_triangle(__global const uint *faces, __global const uchar *fla
 }
 
 // Coarse rasterisation: flag every tile the triangle's pixel box touches.
-inline void mark_tiles(const __private Triangle *t, __global uchar *marks, const int tiles_x)
+INLINE void mark_tiles(const __private Triangle *t, __global uchar *marks, const int tiles_x)
 {
-    for (int ty = t->y0 / TILE; ty <= t->y1 / TILE; ++ty)
-        for (int tx = t->x0 / TILE; tx <= t->x1 / TILE; ++tx)
+    const int tx0 = t->x0 / TILE, ty0 = t->y0 / TILE, tx1 = t->x1 / TILE, ty1 = t->y1 / TILE;
+    if (tx1 - tx0 <= 1 && ty1 - ty0 <= 1) {     // at most 2 x 2 tiles, the common case: no loop
+        marks[ty0 * tiles_x + tx0] = 1;
+        marks[ty0 * tiles_x + tx1] = 1;
+        marks[ty1 * tiles_x + tx0] = 1;
+        marks[ty1 * tiles_x + tx1] = 1;
+        return;
+    }
+    for (int ty = ty0; ty <= ty1; ++ty)
+        for (int tx = tx0; tx <= tx1; ++tx)
             marks[ty * tiles_x + tx] = 1;
 }
 
 // Top-left rule for an edge vector (dx, dy) with the interior on its positive side (y down):
 // left edges run upwards, top edges run right. Exactly one of d and -d qualifies, so a pixel
 // centre on a shared edge belongs to exactly one of the two faces.
-inline long edge_bias(const int dx, const int dy)
+INLINE long edge_bias(const int dx, const int dy)
 {
     return (dy < 0 || (dy == 0 && dx > 0)) ? 0 : 1;
 }
 
 // Edge function of p -> q at fixed-point (X, Y): positive on the interior side.
-inline long edge_value(const int2 p, const int2 q, const long X, const long Y)
+INLINE long edge_value(const int2 p, const int2 q, const long X, const long Y)
 {
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
 }
@@ -202,7 +214,7 @@ inline long edge_value(const int2 p, const int2 q, const long X, const long Y)
 // Fine rasterisation of face o: keep its key in every covered pixel where it is nearer.
 // keys has `stride` keys per row and BLOCK - 1 spare rows and columns for blocks that reach
 // past the box.
-inline void fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
+INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
                            __global ulong *keys, const int stride)
 {
     const int2 a = t->a, b = t->b, c = t->c;
@@ -236,14 +248,14 @@ inline void fine_rasterise(const __private Triangle *t, const uint o, const int 
     }
 }
 
-// Per-face pixel counts of the marked tiles, added once per run of pixels of one face; the
-// tiles' keys and marks are cleared. With items, every pixel's face (or NO_FACE) is written.
-inline void resolve_tiles(__global ulong *keys, const int stride, __global uchar *marks,
+// Per-face pixel counts of the marked tiles; their keys and marks are cleared. With items,
+// every pixel's face (or NO_FACE) is written. A background pixel adds 0 to face 0's count
+// rather than branching: the face seen changes too often for a branch to be predicted.
+INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar *marks,
                           const int width, const int height, __global uint *counts,
                           const int write_items, __global uint *items)
 {
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
-    uint run_face = NO_FACE, run_length = 0;
     for (int tile = 0; tile < tiles_x * tiles_y; ++tile) {
         const bool marked = marks[tile];
         if (!marked && !write_items) continue;
@@ -253,21 +265,18 @@ inline void resolve_tiles(__global ulong *keys, const int stride, __global uchar
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
                 __global ulong *key = keys + y * stride + x;
-                const uint o = marked && *key != EMPTY_KEY ? (uint)*key : NO_FACE;
+                const uint o = marked ? (uint)*key : NO_FACE;   // an empty key reads NO_FACE
                 if (write_items) items[y * width + x] = o;
-                if (o == NO_FACE) continue;
+                if (!marked) continue;
                 *key = EMPTY_KEY;
-                if (o == run_face) { ++run_length; continue; }
-                if (run_face != NO_FACE) counts[run_face] += run_length;
-                run_face = o;
-                run_length = 1;
+                const bool seen = o != NO_FACE;
+                counts[seen ? o : 0] += seen;
             }
     }
-    if (run_face != NO_FACE) counts[run_face] += run_length;
 }
 
 // The non-zero counts in face order as (face, count) pairs; returns how many, clears counts.
-inline uint compact_counts(__global uint *counts, const uint n_faces,
+INLINE uint compact_counts(__global uint *counts, const uint n_faces,
                            __global uint *nonzero_faces, __global uint *nonzero_counts)
 {
     uint n = 0;

@@ -56,96 +56,53 @@ def view_probabilities(a_v: np.ndarray, importance: np.ndarray | None) -> np.nda
     return weights / weights.sum()
 
 
-CHUNK = 1 << 20  # non-zeros per pass: temporaries stay small, in cache, and their memory reused
-
-
 def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,).
 
-    Two passes over the non-zeros, a chunk of views at a time: the first sums p(o) and the PMI
-    numerator per face, the second VMI and PMI(v) per view.
+    With s(v) = p(v) / a_v, so that q(v, o) = s(v) a(v, o), every sum over views is a product
+    of vectors with the sparse counts (or their a log a), and every sum over faces a per-view
+    sum of the non-zeros.
     """
-    counts = scipy.sparse.csr_array(counts)
-    views, faces = counts.shape
-    a_v = np.zeros(views)
-    nonempty = np.diff(counts.indptr) > 0
-    if nonempty.any():
-        a_v[nonempty] = np.add.reduceat(counts.data, counts.indptr[:-1][nonempty],
-                                        dtype=np.float64)
+    counts = scipy.sparse.csr_array(counts, dtype=np.float64)
+    if not counts.data.all():  # a stored zero would meet log 0; the caller's array stays
+        counts = counts.copy()
+        counts.eliminate_zeros()
+    a_log_a = scipy.sparse.csr_array((counts.data * _log2(counts.data), counts.indices,
+                                      counts.indptr), shape=counts.shape)
+    a_v, sum_a_log_a = _row_sums(counts), _row_sums(a_log_a)
     if not a_v.any():
         raise ValueError("no face covers any pixel in any view: the mesh has zero area")
     p_v = view_probabilities(a_v, importance)
     with np.errstate(divide="ignore", invalid="ignore"):
-        log_a_v = np.where(a_v > 0, _log2(a_v), 0.0)
-        q_per_pixel = np.where(a_v > 0, p_v / a_v, 0.0)  # q(v, o) = a(v, o) p(v) / a_v
-
-        p_o, numerator = np.zeros(faces), np.zeros(faces)
-        for chunk in _chunks(counts):
-            q = chunk.a * chunk.spread(q_per_pixel)
-            p_o += chunk.face_sums(q)
-            numerator += chunk.face_sums(q * (_log2(chunk.a) - chunk.spread(log_a_v)))
+        blind = a_v == 0
+        log_a_v = np.where(blind, 0.0, _log2(a_v))
+        s = np.where(blind, 0.0, p_v / a_v)
+        # p(o) = sum_v q(v, o); I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
+        p_o, q_log_a_v = np.stack([s, s * log_a_v]) @ counts
         seen = p_o > 0
         log_p_o = _log2(p_o)
-        pmi = np.where(seen, numerator / p_o - log_p_o, np.nan)
-        pmi_per_p_o = np.where(seen, pmi / p_o, 0.0)
-
-        vmi, pmi_v = np.zeros(views), np.zeros(views)
-        for chunk in _chunks(counts):
-            log_p_o_given_v = _log2(chunk.a) - chunk.spread(log_a_v)
-            # A view of zero importance may see faces no weighted view sees: its VMI is infinite.
-            vmi[chunk.views] = chunk.view_sums(chunk.a / chunk.spread(a_v)
-                                               * (log_p_o_given_v - log_p_o[chunk.faces]))
-            pmi_v[chunk.views] = chunk.view_sums(chunk.a * chunk.spread(q_per_pixel)
-                                                 * pmi_per_p_o[chunk.faces])
-        vmi[a_v == 0] = np.nan
+        pmi = np.where(seen, (s @ a_log_a - q_log_a_v) / p_o - log_p_o, np.nan)
+        # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero importance
+        # may see faces no weighted view sees: its VMI is infinite.
+        a_log_p_o, a_pmi_per_p_o = (counts @ np.stack([log_p_o, np.where(seen, pmi / p_o, 0.0)],
+                                                      axis=1)).T
+        vmi = np.where(blind, np.nan, (sum_a_log_a - a_log_p_o) / a_v - log_a_v)
+        pmi_v = s * a_pmi_per_p_o
     mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
     return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)
 
 
+def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
+    """Sum of each row's non-zeros (0 for an empty row)."""
+    sums = np.zeros(matrix.shape[0])
+    nonempty = np.diff(matrix.indptr) > 0
+    sums[nonempty] = np.add.reduceat(matrix.data, matrix.indptr[:-1][nonempty])
+    return sums
+
+
 def _log2(x: np.ndarray) -> np.ndarray:
     return np.log(x) * (1.0 / np.log(2.0))  # numpy's log is several times faster than log2
-
-
-@dataclass(frozen=True)
-class _Chunk:
-    """The non-zeros of views first..last - 1: pixel counts a (n,) as float64, their faces (n,),
-    and the CSR row pointer of these rows."""
-
-    views: slice
-    a: np.ndarray
-    faces: np.ndarray
-    indptr: np.ndarray
-    n_faces: int
-
-    def spread(self, per_view: np.ndarray) -> np.ndarray:
-        """A value per view (V,) repeated over each of this chunk's views' non-zeros."""
-        return np.repeat(per_view[self.views], np.diff(self.indptr))
-
-    def view_sums(self, values: np.ndarray) -> np.ndarray:
-        """Sums of values (n,) per view of the chunk (0 for a view without non-zeros)."""
-        sums = np.zeros(len(self.indptr) - 1)
-        nonempty = np.diff(self.indptr) > 0
-        sums[nonempty] = np.add.reduceat(values, self.indptr[:-1][nonempty])
-        return sums
-
-    def face_sums(self, values: np.ndarray) -> np.ndarray:
-        """Sums of values (n,) per face (F,), through a sparse product."""
-        matrix = scipy.sparse.csr_array((values, self.faces, self.indptr),
-                                        shape=(len(self.indptr) - 1, self.n_faces))
-        return np.ones(matrix.shape[0]) @ matrix
-
-
-def _chunks(counts: scipy.sparse.csr_array):
-    """Runs of whole views (rows) holding about CHUNK non-zeros each."""
-    indptr = counts.indptr
-    bounds = np.searchsorted(indptr, np.arange(0, indptr[-1], CHUNK), side="right") - 1
-    bounds = [*np.unique(np.maximum(bounds, 0)), len(indptr) - 1]
-    for first, last in zip(bounds[:-1], bounds[1:]):
-        span = slice(indptr[first], indptr[last])
-        yield _Chunk(slice(first, last), counts.data[span].astype(np.float64),
-                     counts.indices[span], indptr[first:last + 1] - indptr[first],
-                     counts.shape[1])
 
 
 def joint_matrix(counts: scipy.sparse.csr_array, channel: Channel) -> scipy.sparse.csr_array:
