@@ -2,13 +2,14 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import pyopencl as cl
 
 from .shipped import shipped_file
 
+KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 
@@ -36,13 +37,25 @@ def _find_device(name: str | None) -> cl.Device:
     raise ValueError(f"no OpenCL device matches {wanted!r}; available: {listed}")
 
 
-@dataclass(frozen=True)
+@dataclass
 class Runtime:
-    """A context, an in-order queue and the coverage kernels, by name, for one device."""
+    """A context, an in-order queue and the coverage kernels, by name, for one device, and
+    the scratch buffers the last batch left (fresh memory costs page faults on first touch)."""
 
     context: cl.Context
     queue: cl.CommandQueue
     kernels: dict[str, cl.Kernel]
+    _scratch: dict[str, cl.Buffer] = field(default_factory=dict, repr=False)
+
+    def borrow_scratch(self) -> dict[str, cl.Buffer]:
+        """The kept scratch buffers, by name; a concurrent borrower gets none."""
+        buffers, self._scratch = self._scratch, {}
+        return buffers
+
+    def return_scratch(self, buffers: dict[str, cl.Buffer]) -> None:
+        """Keep `buffers` for the next borrower, unless they exceed KEPT_BYTES in all."""
+        if sum(buffer.size for buffer in buffers.values()) <= KEPT_BYTES:
+            self._scratch = buffers
 
     @property
     def device_name(self) -> str:

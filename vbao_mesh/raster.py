@@ -1,6 +1,7 @@
 """Per-view face coverage: drives the stages of kernels/coverage.cl over batches of views."""
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -66,7 +67,6 @@ class Rasteriser:
             table[:, column:column + 3] = vectors
         table[:, 12] = cameras.scales()
         self.camera_table = table
-        self._buffers: dict[str, cl.Buffer] = {}
 
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's buffers within BATCH_BYTES (a depth key per
@@ -98,29 +98,39 @@ class Rasteriser:
         data = np.concatenate([counts for _, counts in views])
         return scipy.sparse.csr_array((data, faces, indptr), shape=(len(views), self.n_faces))
 
-    def _scratch(self, name: str, nbytes: int, cleared: int | None = None) -> cl.Buffer:
-        """A device buffer of at least `nbytes` kept for the next batch: fresh memory costs
-        page faults, so every batch after the first reuses the first one's buffers. A buffer
-        with a `cleared` byte is filled with it when made; the kernels leave it so."""
-        buffer = self._buffers.get(name)
+    def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,
+                 cleared: int | None = None) -> cl.Buffer:
+        """The buffer `name` of at least `nbytes` from the batches' shared `buffers`, made if
+        missing or too small. A buffer with a `cleared` byte is filled with it when made, and
+        the kernels leave it so."""
+        buffer = buffers.get(name)
         if buffer is None or buffer.size < nbytes:
-            buffer = self._buffers[name] = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE,
-                                                     max(1, nbytes))
+            buffer = buffers[name] = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE,
+                                               max(1, nbytes))
             if cleared is not None:
                 cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
         return buffer
 
     def _rasterise(self, table: np.ndarray, with_items: bool):
+        """One batch on buffers borrowed from the runtime, given back only when it succeeds
+        (cleared buffers stay cleared)."""
+        buffers = self.rt.borrow_scratch()
+        result = self._rasterise_on(buffers, table, with_items)
+        self.rt.return_scratch(buffers)
+        return result
+
+    def _rasterise_on(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool):
         queue, k = self.rt.queue, self.rt.kernels
+        scratch = functools.partial(self._scratch, buffers)
         views, nv, nf = len(table), np.uint32(self.n_vertices), np.uint32(self.n_faces)
         width, height = np.int32(self.width), np.int32(self.height)
         ortho = np.int32(self.cameras.orthographic)
 
-        cameras = self._scratch("cameras", table.nbytes)
+        cameras = scratch("cameras", table.nbytes)
         cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
-        screen = self._scratch("screen", 8 * views * self.n_vertices)
-        depth = self._scratch("depth", 8 * views * self.n_vertices)
-        status = self._scratch("status", 4)
+        screen = scratch("screen", 8 * views * self.n_vertices)
+        depth = scratch("depth", 8 * views * self.n_vertices)
+        status = scratch("status", 4)
         cl.enqueue_fill_buffer(queue, status, np.uint8(0), 0, 4)
         k["project_vertices"](queue, (_padded(self.n_vertices), views), None, self.vertices,
                               cameras, nv, width, height, ortho, screen, depth, status)
@@ -131,14 +141,14 @@ class Rasteriser:
                              "(more than 2^19 pixels); move the cameras back")
 
         per_face = 4 * views * self.n_faces
-        keys = self._scratch("keys", 8 * views * self.key_stride * self.key_rows, EMPTY_KEY)
-        marks = self._scratch("marks", views * self.n_tiles, 0)
-        counts = self._scratch("counts", per_face, 0)
-        nonzero_faces = self._scratch("nonzero_faces", per_face)
-        nonzero_counts = self._scratch("nonzero_counts", per_face)
-        nonzeros_buffer = self._scratch("nonzeros", 4 * views)
+        keys = scratch("keys", 8 * views * self.key_stride * self.key_rows, EMPTY_KEY)
+        marks = scratch("marks", views * self.n_tiles, 0)
+        counts = scratch("counts", per_face, 0)
+        nonzero_faces = scratch("nonzero_faces", per_face)
+        nonzero_counts = scratch("nonzero_counts", per_face)
+        nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
-        items_buffer = self._scratch("items", items.nbytes if with_items else 4)
+        items_buffer = scratch("items", items.nbytes if with_items else 4)
         k["rasterise_views"](queue, (views,), (1,), self.faces, self.flat, screen, depth, nf, nv,
                              width, height, ortho, keys, np.int32(self.key_stride), marks,
                              counts, nonzero_faces, nonzero_counts, nonzeros_buffer,
