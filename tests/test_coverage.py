@@ -139,6 +139,17 @@ def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch,
     np.testing.assert_array_equal(np.load(tmp_path / "one.npy"), first)
 
 
+def test_a_run_on_the_buffers_a_larger_run_left_counts_as_a_first_run():
+    """The runtime keeps cleared scratch buffers between runs; other sizes must not leak in."""
+    large, large_faces = shapes.triangle_soup(300, seed=5)
+    kernel_counts(large, large_faces, around(large, large_faces, 12, (160, 120)))
+    for name in ("cube", "soup"):
+        vertices, faces = SHAPES[name]
+        cameras = around(vertices, faces, 12, (61, 47))
+        np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras),
+                                      reference.counts(vertices, faces, cameras))
+
+
 def test_degenerate_faces_cover_nothing_and_change_nothing():
     vertices, faces = shapes.cube()
     vertices = np.vstack([vertices, [[0.0, 0.0, 0.0], [0.2, 0.2, 0.2], [0.4, 0.4, 0.4]]])
