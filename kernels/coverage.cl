@@ -13,8 +13,8 @@
 //     compact_counts   -> the view's non-zero counts in face order, counts left cleared.
 // There is no binning pass: on a CPU a view's key buffer stays in cache while its faces stream
 // by in mesh order, and copying every triangle into per-tile lists cost more than it saved.
-// Coverage is exact integer arithmetic; depth is a double plane evaluated at pixel centres and
-// rounded to float, and equal depths go to the lower face index, bit for bit on every run.
+// Coverage is exact integer arithmetic; depth is a plane solved in double and evaluated in float
+// at pixel centres, and equal depths go to the lower face index, bit for bit on every run.
 
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
@@ -146,7 +146,7 @@ __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][
 typedef struct {
     int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
     int x0, y0, x1, y1;          // covered pixel range, inclusive
-    double w_a, dw_dx, dw_dy;    // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
+    float w_a, dw_dx, dw_dy;     // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
 } Triangle;
 
 // Setup of face o from its projected corners s and depths d: false when it covers no pixel
@@ -173,11 +173,11 @@ INLINE bool setup_triangle(__global const uint *faces, __global const uchar *fla
     // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
     const double da = d[ia], db = d[ib], dc = d[ic];
     t->a = a; t->b = b; t->c = c;
-    t->w_a = da;
-    t->dw_dx = (-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
-                - (double)(b.y - a.y) * dc) / (double)area2;
-    t->dw_dy = ((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
-                + (double)(b.x - a.x) * dc) / (double)area2;
+    t->w_a = (float)da;            // the plane is solved in double and evaluated in float
+    t->dw_dx = (float)((-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
+                        - (double)(b.y - a.y) * dc) / (double)area2);
+    t->dw_dy = (float)(((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
+                        + (double)(b.x - a.x) * dc) / (double)area2);
     return true;
 }
 
@@ -235,8 +235,7 @@ INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int 
             // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
             const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
             const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
-            const floatv w = CONVERT(float, (t->w_a + CONVERT(double, dY) * t->dw_dy)
-                                            + CONVERT(double, dX) * t->dw_dx);
+            const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy) + CONVERT(float, dX) * t->dw_dx;
             const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
             const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
             __global ulong *block = keys + by * stride + bx;

@@ -1,9 +1,9 @@
 """A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
 
 It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
-1/256 pixel, int64 edge functions, top-left rule, a float64 plane of the depth interpolant - z,
-or 1/z in perspective - rounded to float32, then the lower face index on equal depth), so its
-counts must equal the kernel's pixel for pixel.
+1/256 pixel, int64 edge functions, top-left rule, a plane of the depth interpolant - z, or 1/z
+in perspective - solved in float64 and evaluated in float32, then the lower face index on equal
+depth), so its counts must equal the kernel's pixel for pixel.
 """
 from __future__ import annotations
 
@@ -72,9 +72,9 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
             / float(area2)
         dw_dy = (float(c[0] - b[0]) * da + float(a[0] - c[0]) * db + float(b[0] - a[0]) * dc) \
             / float(area2)
-        rows = da + (Yw[inside] - a[1]).astype(np.float64) * dw_dy
-        w = rows + (Xw[inside] - a[0]).astype(np.float64) * dw_dx
-        bits = w.astype(np.float32).view(np.uint32)
+        rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
+        w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
+        bits = w.view(np.uint32)
         nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]

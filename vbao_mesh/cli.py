@@ -136,11 +136,13 @@ def describe(report: dict) -> str:
 
 @contextlib.contextmanager
 def progress_bar(enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
-    """A progress(views_done, views_total) callback drawing a bar on stderr, or None."""
+    """A progress(views_done, views_total) callback drawing a bar on stderr, or None. Every
+    batch of views redraws it (batches are few): a run may be over in a tenth of a second."""
     if not enabled:
         yield None
         return
-    with tqdm(unit="view", file=sys.stderr, leave=False, dynamic_ncols=True) as bar:
+    with tqdm(unit="view", file=sys.stderr, leave=False, dynamic_ncols=True,
+              mininterval=0) as bar:
         def update(done: int, total: int) -> None:
             bar.total = total
             bar.update(done - bar.n)
