@@ -1,7 +1,8 @@
 // Item-buffer rasteriser for vbao-mesh (SPEC section 3), in the stages of cudaraster:
 //   flag_flat_faces    -> once per mesh: faces of zero area in space cover nothing
-//   project_vertices   -> vertex transform and snapping to the 1/256-pixel fixed-point grid
-//   rasterise_views    -> one work-item per view walks the view's faces in order, and for each
+//   rasterise_views    -> one work-item per core takes views one by one; for each view
+//     project_vertices -> vertex transform and snapping to the 1/256-pixel fixed-point grid,
+//   then it walks the view's faces in order, and for each
 //     setup_triangle   -> oriented corners, pixel bounding box and depth plane, or a rejection
 //                         (degenerate or off-screen faces)
 //     mark_tiles       -> coarse rasterisation: the TILE x TILE screen tiles the box touches
@@ -75,43 +76,36 @@ INLINE int round_half_even(const double x)
 INLINE int smaller(const int a, const int b) { return a < b ? a : b; }
 INLINE int larger(const int a, const int b) { return a > b ? a : b; }
 
-__kernel void project_vertices(__global const double *vertices,   // [n_vertices][3]
-                               __global const double *cameras,    // [views][CAMERA_STRIDE]
-                               const uint n_vertices,
-                               const int width, const int height,
-                               const int orthographic,
-                               __global int2 *screen,              // [views][n_vertices] fixed point
-                               __global double *depth,            // [views][n_vertices] 1/z or z
-                               __global int *status)
+// Project one view's vertices: fixed-point screen positions and depth interpolants (1/z, or z
+// when orthographic). A vertex behind the camera or outside the guard band sets the status bit.
+INLINE void project_vertices(__global const double *vertices,     // [n_vertices][3]
+                             __global const double *cam,          // [CAMERA_STRIDE]
+                             const uint n_vertices, const int width, const int height,
+                             const int orthographic,
+                             __global int2 *screen,                // [n_vertices]
+                             __global double *depth,              // [n_vertices]
+                             __global int *status)
 {
-    const uint i = get_global_id(0);
-    const uint view = get_global_id(1);
-    if (i >= n_vertices) return;
-    __global const double *cam = cameras + (size_t)view * CAMERA_STRIDE;
-    const double px = vertices[3 * (size_t)i] - cam[0];
-    const double py = vertices[3 * (size_t)i + 1] - cam[1];
-    const double pz = vertices[3 * (size_t)i + 2] - cam[2];
-    const double x = px * cam[3] + py * cam[4] + pz * cam[5];
-    const double y = px * cam[6] + py * cam[7] + pz * cam[8];
-    const double z = px * cam[9] + py * cam[10] + pz * cam[11];
-    const double scale = cam[12];
-    double sx, sy;
-    if (orthographic) {
-        sx = 0.5 * width + scale * x;
-        sy = 0.5 * height - scale * y;
-    } else {
-        sx = 0.5 * width + scale * (x / z);
-        sy = 0.5 * height - scale * (y / z);
+    for (uint i = 0; i < n_vertices; ++i) {
+        const double px = vertices[3 * (size_t)i] - cam[0];
+        const double py = vertices[3 * (size_t)i + 1] - cam[1];
+        const double pz = vertices[3 * (size_t)i + 2] - cam[2];
+        const double x = px * cam[3] + py * cam[4] + pz * cam[5];
+        const double y = px * cam[6] + py * cam[7] + pz * cam[8];
+        const double z = px * cam[9] + py * cam[10] + pz * cam[11];
+        const double scale = cam[12];
+        const double sx = 0.5 * width + scale * (orthographic ? x : x / z);
+        const double sy = 0.5 * height - scale * (orthographic ? y : y / z);
+        if (!(z > 0.0 && sx < GUARD_BAND && sx > -GUARD_BAND && sy < GUARD_BAND
+              && sy > -GUARD_BAND)) {
+            atomic_or(status, STATUS_OUT_OF_RANGE);
+            screen[i] = (int2)(0, 0);
+            depth[i] = 1.0;
+            continue;
+        }
+        screen[i] = (int2)(round_half_even(sx * SUBPIXEL), round_half_even(sy * SUBPIXEL));
+        depth[i] = orthographic ? z : 1.0 / z;
     }
-    const size_t out = (size_t)view * n_vertices + i;
-    if (!(z > 0.0) || !(fabs(sx) < GUARD_BAND) || !(fabs(sy) < GUARD_BAND)) {
-        atomic_or(status, STATUS_OUT_OF_RANGE);
-        screen[out] = (int2)(0, 0);
-        depth[out] = 1.0;
-        return;
-    }
-    screen[out] = (int2)(round_half_even(sx * SUBPIXEL), round_half_even(sy * SUBPIXEL));
-    depth[out] = orthographic ? z : 1.0 / z;
 }
 
 // First pixel index whose centre is at or right of a fixed-point coordinate, clamped at 0.
@@ -290,41 +284,52 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces,
     return n;
 }
 
-// One work-item per view. keys (all EMPTY_KEY), marks and counts (all zero) come cleared and
-// are left cleared. Outputs: the view's non-zero counts (nonzeros[view] of them, in face
-// order, at [view][0..]) and, with write_items, its item buffer.
-__kernel void rasterise_views(__global const uint *faces,           // [n_faces][3]
+// A few work-items (one per core) share a batch of views: each takes the next view from
+// next_view until none is left, and owns one set of per-view scratch buffers: screen and depth
+// per vertex, keys per pixel (all EMPTY_KEY), marks per tile and counts per face (all zero),
+// which it leaves as it found them. Outputs per view: its non-zero counts (nonzeros[view] of
+// them, in face order, at [view][0..]) and, with write_items, its item buffer.
+__kernel void rasterise_views(__global const double *vertices,      // [n_vertices][3]
+                              __global const uint *faces,           // [n_faces][3]
                               __global const uchar *flat,           // [n_faces]
-                              __global const int2 *screen,          // [views][n_vertices]
-                              __global const double *depth,         // [views][n_vertices]
-                              const uint n_faces, const uint n_vertices,
+                              const uint n_vertices, const uint n_faces,
+                              __global const double *cameras,       // [n_views][CAMERA_STRIDE]
+                              const uint n_views,
+                              __global uint *next_view,             // zeroed
                               const int width, const int height,
                               const int orthographic,
-                              __global ulong *keys,                 // [views][height + 3][stride]
+                              __global int2 *screen,                // [workers][n_vertices]
+                              __global double *depth,               // [workers][n_vertices]
+                              __global int *status,                 // zeroed
+                              __global ulong *keys,                 // [workers][height + 3][stride]
                               const int stride,                     // >= width + 3
-                              __global uchar *marks,                // [views][tiles]
-                              __global uint *counts,                // [views][n_faces]
-                              __global uint *nonzero_faces,         // [views][n_faces]
-                              __global uint *nonzero_counts,        // [views][n_faces]
-                              __global uint *nonzeros,              // [views]
+                              __global uchar *marks,                // [workers][tiles]
+                              __global uint *counts,                // [workers][n_faces]
+                              __global uint *nonzero_faces,         // [n_views][n_faces]
+                              __global uint *nonzero_counts,        // [n_views][n_faces]
+                              __global uint *nonzeros,              // [n_views]
                               const int write_items,
-                              __global uint *items)                 // [views][height][width]
+                              __global uint *items)                 // [n_views][height][width]
 {
-    const size_t view = get_global_id(0);
+    const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
-    __global const int2 *s = screen + view * n_vertices;
-    __global const double *d = depth + view * n_vertices;
-    __global ulong *view_keys = keys + view * stride * (height + BLOCK - 1);
-    __global uchar *view_marks = marks + view * tiles_x * tiles_y;
-    __global uint *view_counts = counts + view * n_faces;
-    for (uint o = 0; o < n_faces; ++o) {
-        Triangle t;
-        if (!setup_triangle(faces, flat, s, d, o, width, height, &t)) continue;
-        mark_tiles(&t, view_marks, tiles_x);
-        fine_rasterise(&t, o, orthographic, view_keys, stride);
+    __global int2 *s = screen + worker * n_vertices;
+    __global double *d = depth + worker * n_vertices;
+    __global ulong *view_keys = keys + worker * stride * (height + BLOCK - 1);
+    __global uchar *view_marks = marks + worker * tiles_x * tiles_y;
+    __global uint *view_counts = counts + worker * n_faces;
+    for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
+        project_vertices(vertices, cameras + view * CAMERA_STRIDE, n_vertices, width, height,
+                         orthographic, s, d, status);
+        for (uint o = 0; o < n_faces; ++o) {
+            Triangle t;
+            if (!setup_triangle(faces, flat, s, d, o, width, height, &t)) continue;
+            mark_tiles(&t, view_marks, tiles_x);
+            fine_rasterise(&t, o, orthographic, view_keys, stride);
+        }
+        resolve_tiles(view_keys, stride, view_marks, width, height, view_counts, write_items,
+                      items + view * width * height);
+        nonzeros[view] = compact_counts(view_counts, n_faces, nonzero_faces + view * n_faces,
+                                        nonzero_counts + view * n_faces);
     }
-    resolve_tiles(view_keys, stride, view_marks, width, height, view_counts, write_items,
-                  items + view * width * height);
-    nonzeros[view] = compact_counts(view_counts, n_faces, nonzero_faces + view * n_faces,
-                                    nonzero_counts + view * n_faces);
 }

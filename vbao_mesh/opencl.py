@@ -58,6 +58,11 @@ class Runtime:
             self._scratch = buffers
 
     @property
+    def compute_units(self) -> int:
+        """The device's parallel compute units (cores, for PoCL)."""
+        return self.context.devices[0].max_compute_units
+
+    @property
     def device_name(self) -> str:
         device = self.context.devices[0]
         return f"{device.platform.name}: {device.name}"

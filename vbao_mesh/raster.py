@@ -14,7 +14,7 @@ from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
-MAX_BATCH = 8             # views per launch, one work-item each
+MAX_BATCH = 32            # views per launch, shared by one work-item per core
 BATCH_BYTES = 1 << 30     # device memory a batch may use
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
@@ -69,10 +69,9 @@ class Rasteriser:
         self.camera_table = table
 
     def batch_size(self, with_items: bool) -> int:
-        """Views per launch that keep a batch's buffers within BATCH_BYTES (a depth key per
-        pixel, a mark per tile, three words per face, screen data per vertex)."""
-        per_view = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 12
-                    + self.n_vertices * 16 + (self.width * self.height * 4 if with_items else 0))
+        """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
+        and the item buffer when asked)."""
+        per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None
@@ -120,41 +119,36 @@ class Rasteriser:
         return result
 
     def _rasterise_on(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool):
-        queue, k = self.rt.queue, self.rt.kernels
+        queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
-        views, nv, nf = len(table), np.uint32(self.n_vertices), np.uint32(self.n_faces)
-        width, height = np.int32(self.width), np.int32(self.height)
-        ortho = np.int32(self.cameras.orthographic)
-
+        views, workers = len(table), self.rt.compute_units
         cameras = scratch("cameras", table.nbytes)
         cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
-        screen = scratch("screen", 8 * views * self.n_vertices)
-        depth = scratch("depth", 8 * views * self.n_vertices)
-        status = scratch("status", 4)
-        cl.enqueue_fill_buffer(queue, status, np.uint8(0), 0, 4)
-        k["project_vertices"](queue, (_padded(self.n_vertices), views), None, self.vertices,
-                              cameras, nv, width, height, ortho, screen, depth, status)
-        flag = np.zeros(1, np.int32)
-        cl.enqueue_copy(queue, flag, status)
-        if flag[0]:
-            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
-                             "(more than 2^19 pixels); move the cameras back")
-
-        per_face = 4 * views * self.n_faces
-        keys = scratch("keys", 8 * views * self.key_stride * self.key_rows, EMPTY_KEY)
-        marks = scratch("marks", views * self.n_tiles, 0)
-        counts = scratch("counts", per_face, 0)
-        nonzero_faces = scratch("nonzero_faces", per_face)
-        nonzero_counts = scratch("nonzero_counts", per_face)
+        next_view, status = scratch("next_view", 4), scratch("status", 4)
+        for counter in (next_view, status):
+            cl.enqueue_fill_buffer(queue, counter, np.uint8(0), 0, 4)
+        per_face, per_view_face = 4 * workers * self.n_faces, 4 * views * self.n_faces
+        nonzero_faces = scratch("nonzero_faces", per_view_face)
+        nonzero_counts = scratch("nonzero_counts", per_view_face)
         nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = scratch("items", items.nbytes if with_items else 4)
-        k["rasterise_views"](queue, (views,), (1,), self.faces, self.flat, screen, depth, nf, nv,
-                             width, height, ortho, keys, np.int32(self.key_stride), marks,
-                             counts, nonzero_faces, nonzero_counts, nonzeros_buffer,
-                             np.int32(with_items), items_buffer)
-        nonzeros = np.empty(views, np.uint32)
+        kernel(queue, (workers,), (1,), self.vertices, self.faces, self.flat,
+               np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
+               next_view, np.int32(self.width), np.int32(self.height),
+               np.int32(self.cameras.orthographic),
+               scratch("screen", 8 * workers * self.n_vertices),
+               scratch("depth", 8 * workers * self.n_vertices), status,
+               scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
+               np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
+               scratch("counts", per_face, 0), nonzero_faces, nonzero_counts, nonzeros_buffer,
+               np.int32(with_items), items_buffer)
+        flag, nonzeros = np.empty(1, np.int32), np.empty(views, np.uint32)
+        cl.enqueue_copy(queue, flag, status, is_blocking=False)
         cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
+        if flag[0]:
+            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
+                             "(more than 2^19 pixels); move the cameras back")
         per_view = []
         for view, n in enumerate(nonzeros):
             pair = np.empty(n, np.uint32), np.empty(n, np.uint32)
