@@ -15,7 +15,8 @@ from .opencl import TILE, Runtime, runtime
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
 MAX_BATCH = 32            # views per launch, shared by one work-item per core
-BATCH_BYTES = 1 << 30     # device memory a batch may use
+BATCH_BYTES = 1 << 30     # device memory a batch's outputs may use
+WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
@@ -74,6 +75,14 @@ class Rasteriser:
         per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
+    def workers(self, views: int) -> int:
+        """Work-items sharing a batch of `views`: one per compute unit, fewer when their
+        scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
+        vertex) would exceed WORKER_BYTES."""
+        per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
+                      + self.n_vertices * 16)
+        return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
+
     def batches(self, with_items: bool = False, progress: Progress | None = None
                 ) -> Iterator[tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray | None]]:
         """Per view batch, yield the non-zero counts of each view, as (faces, counts) uint32
@@ -121,7 +130,8 @@ class Rasteriser:
     def _rasterise_on(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool):
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
-        views, workers = len(table), self.rt.compute_units
+        views = len(table)
+        workers = self.workers(views)
         cameras = scratch("cameras", table.nbytes)
         cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
         next_view, status = scratch("next_view", 4), scratch("status", 4)
