@@ -143,21 +143,21 @@ typedef struct {
     float w_a, dw_dx, dw_dy;     // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
 } Triangle;
 
-// Setup of face o from its projected corners s and depths d: false when it covers no pixel
-// (zero area in space or on the grid, or a box off the image).
+// Setup of face k (in walk order) from its projected corners s and depths d: false when it
+// covers no pixel (zero area in space or on the grid, or a box off the image).
 INLINE bool setup_triangle(__global const uint *faces, __global const uchar *flat,
-                           __global const int2 *s, __global const double *d, const uint o,
+                           __global const int2 *s, __global const double *d, const uint k,
                            const int width, const int height, __private Triangle *t)
 {
-    const uint ia = faces[3 * (size_t)o], ib0 = faces[3 * (size_t)o + 1];
-    const uint ic0 = faces[3 * (size_t)o + 2];
+    const uint ia = faces[3 * (size_t)k], ib0 = faces[3 * (size_t)k + 1];
+    const uint ic0 = faces[3 * (size_t)k + 2];
     const int2 a = s[ia], b0 = s[ib0], c0 = s[ic0];
     const long signed_area2 = (long)(b0.x - a.x) * (c0.y - a.y) - (long)(b0.y - a.y) * (c0.x - a.x);
     t->x0 = first_pixel(smaller(a.x, smaller(b0.x, c0.x)));
     t->y0 = first_pixel(smaller(a.y, smaller(b0.y, c0.y)));
     t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b0.x, c0.x))));
     t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b0.y, c0.y))));
-    if (signed_area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[o]) return false;
+    if (signed_area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[k]) return false;
     // two-sided: reorder so the interior is on the positive side, by selects (a branch on the
     // orientation would be mispredicted half the time)
     const bool flip = signed_area2 < 0;
@@ -290,8 +290,9 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces,
 // which it leaves as it found them. Outputs per view: its non-zero counts (nonzeros[view] of
 // them, in face order, at [view][0..]) and, with write_items, its item buffer.
 __kernel void rasterise_views(__global const double *vertices,      // [n_vertices][3]
-                              __global const uint *faces,           // [n_faces][3]
-                              __global const uchar *flat,           // [n_faces]
+                              __global const uint *faces,           // [n_faces][3], walk order
+                              __global const uint *face_ids,        // [n_faces] mesh index of each
+                              __global const uchar *flat,           // [n_faces], walk order
                               const uint n_vertices, const uint n_faces,
                               __global const double *cameras,       // [n_views][CAMERA_STRIDE]
                               const uint n_views,
@@ -321,11 +322,11 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
         project_vertices(vertices, cameras + view * CAMERA_STRIDE, n_vertices, width, height,
                          orthographic, s, d, status);
-        for (uint o = 0; o < n_faces; ++o) {
+        for (uint k = 0; k < n_faces; ++k) {
             Triangle t;
-            if (!setup_triangle(faces, flat, s, d, o, width, height, &t)) continue;
+            if (!setup_triangle(faces, flat, s, d, k, width, height, &t)) continue;
             mark_tiles(&t, view_marks, tiles_x);
-            fine_rasterise(&t, o, orthographic, view_keys, stride);
+            fine_rasterise(&t, face_ids[k], orthographic, view_keys, stride);
         }
         resolve_tiles(view_keys, stride, view_marks, width, height, view_counts, write_items,
                       items + view * width * height);

@@ -150,6 +150,15 @@ def test_a_run_on_the_buffers_a_larger_run_left_counts_as_a_first_run():
                                       reference.counts(vertices, faces, cameras))
 
 
+def test_shuffling_the_faces_permutes_the_counts_and_changes_nothing_else():
+    """The kernels walk faces in their own order; counts must not depend on the mesh's."""
+    vertices, faces = shapes.triangle_soup(80, seed=13)
+    cameras = around(vertices, faces, 42, (90, 70))
+    permutation = np.random.default_rng(5).permutation(len(faces))
+    np.testing.assert_array_equal(kernel_counts(vertices, faces[permutation], cameras),
+                                  kernel_counts(vertices, faces, cameras)[:, permutation])
+
+
 def test_degenerate_faces_cover_nothing_and_change_nothing():
     vertices, faces = shapes.cube()
     vertices = np.vstack([vertices, [[0.0, 0.0, 0.0], [0.2, 0.2, 0.2], [0.4, 0.4, 0.4]]])

@@ -38,3 +38,29 @@ def used_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     used = np.zeros(n_vertices, dtype=bool)
     used[faces.ravel()] = True
     return used
+
+
+MORTON_BITS = 5      # per axis: a 15-bit code, which numpy sorts by radix in linear time
+ORDER_CHUNK = 1 << 16  # faces coded at a time: temporaries stay in cache (fresh memory is slow)
+
+
+def spatial_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face indices (F,) sorted by the Morton (Z-order) code of the cell of a 32^3 grid over the
+    mesh that holds each face's first corner, mesh order kept within a cell: faces near in space
+    come near in order, so a rasteriser walking them reuses cached pixels."""
+    used = used_vertices(faces, len(vertices))[:, None]
+    low = np.min(vertices, axis=0, where=used, initial=np.inf)
+    extent = float((np.max(vertices, axis=0, where=used, initial=-np.inf) - low).max())
+    scale = (2**MORTON_BITS - 1) / extent if extent > 0 else 0.0
+    code = np.zeros(len(faces), dtype=np.uint16)
+    for start in range(0, len(faces), ORDER_CHUNK):
+        corners = vertices[faces[start:start + ORDER_CHUNK, 0]]
+        cells = np.minimum((corners - low) * scale, 2**MORTON_BITS - 1).astype(np.intp)
+        for axis in range(3):
+            code[start:start + ORDER_CHUNK] |= _SPREAD_BITS[cells[:, axis]] << axis
+    return np.argsort(code, kind="stable")
+
+
+# the bits of 0..31 spread apart by two zeros each: abcde -> a00b00c00d00e
+_SPREAD_BITS = np.array([sum(((i >> bit) & 1) << (3 * bit) for bit in range(MORTON_BITS))
+                         for i in range(2**MORTON_BITS)], dtype=np.uint16)

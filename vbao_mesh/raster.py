@@ -9,7 +9,7 @@ import pyopencl as cl
 import scipy.sparse
 
 from .cameras import Cameras
-from .mesh import checked_mesh
+from .mesh import checked_mesh, spatial_order
 from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
@@ -55,9 +55,12 @@ class Rasteriser:
         self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8  # keys per row, rows 64-byte aligned
         self.key_rows = self.height + BLOCK - 1                 # blocks may reach past the image
         self.n_vertices, self.n_faces = len(vertices), len(faces)
+        # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
+        order = spatial_order(vertices, faces)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
-        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=faces)
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=np.ascontiguousarray(faces[order]))
+        self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
                                            self.faces, self.vertices, np.uint32(self.n_faces),
@@ -143,7 +146,7 @@ class Rasteriser:
         nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = scratch("items", items.nbytes if with_items else 4)
-        kernel(queue, (workers,), (1,), self.vertices, self.faces, self.flat,
+        kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
                next_view, np.int32(self.width), np.int32(self.height),
                np.int32(self.cameras.orthographic),
