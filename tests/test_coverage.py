@@ -112,7 +112,11 @@ def test_faces_are_two_sided():
     assert kernel_counts(vertices, faces, camera).sum() > 0
 
 
-def test_equal_depth_goes_to_the_lower_face_index():
+@pytest.mark.parametrize("walk", ["spatial", "reversed"])
+def test_equal_depth_goes_to_the_lower_face_index(walk, monkeypatch):
+    """Whatever order the kernels walk the faces in, even the higher index first."""
+    if walk == "reversed":
+        monkeypatch.setattr(raster, "spatial_order", lambda v, f: np.arange(len(f))[::-1].copy())
     vertices, faces = shapes.cube()
     doubled = np.concatenate([faces, faces])
     counts = kernel_counts(vertices, doubled, around(vertices, faces))
