@@ -6,6 +6,9 @@ I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o).
 """
 from __future__ import annotations
 
+import concurrent.futures
+import functools
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,15 +65,16 @@ def information_channel(counts: scipy.sparse.csr_array,
 
     With s(v) = p(v) / a_v, so that q(v, o) = s(v) a(v, o), every sum over views is a product
     of vectors with the sparse counts (or their a log a), and every sum over faces a per-view
-    sum of the non-zeros.
+    sum of the non-zeros. Blocks of views go to one thread per core (numpy and scipy release
+    the GIL), and their partial sums are added in block order, the same on every run.
     """
-    counts = scipy.sparse.csr_array(counts, dtype=np.float64)
+    counts = scipy.sparse.csr_array(counts)
     if not counts.data.all():  # a stored zero would meet log 0; the caller's array stays
         counts = counts.copy()
         counts.eliminate_zeros()
-    a_log_a = scipy.sparse.csr_array((counts.data * _log2(counts.data), counts.indices,
-                                      counts.indptr), shape=counts.shape)
-    a_v, sum_a_log_a = _row_sums(counts), _row_sums(a_log_a)
+    blocks = list(_threads().map(lambda rows: _ViewBlock.of(counts, rows), _row_spans(counts)))
+    a_v = np.concatenate([np.zeros(0), *(block.a_v for block in blocks)])
+    sum_a_log_a = np.concatenate([np.zeros(0), *(block.sum_a_log_a for block in blocks)])
     if not a_v.any():
         raise ValueError("no face covers any pixel in any view: the mesh has zero area")
     p_v = view_probabilities(a_v, importance)
@@ -79,18 +83,69 @@ def information_channel(counts: scipy.sparse.csr_array,
         log_a_v = np.where(blind, 0.0, _log2(a_v))
         s = np.where(blind, 0.0, p_v / a_v)
         # p(o) = sum_v q(v, o); I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
-        p_o, q_log_a_v = np.stack([s, s * log_a_v]) @ counts
+        per_view = np.stack([s, s * log_a_v])
+        p_o, q_log_a_v, q_log_a = sum(_threads().map(lambda block: block.face_sums(per_view),
+                                                     blocks))
         seen = p_o > 0
         log_p_o = _log2(p_o)
-        pmi = np.where(seen, (s @ a_log_a - q_log_a_v) / p_o - log_p_o, np.nan)
+        pmi = np.where(seen, (q_log_a - q_log_a_v) / p_o - log_p_o, np.nan)
         # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero importance
         # may see faces no weighted view sees: its VMI is infinite.
-        a_log_p_o, a_pmi_per_p_o = (counts @ np.stack([log_p_o, np.where(seen, pmi / p_o, 0.0)],
-                                                      axis=1)).T
+        per_face = np.stack([log_p_o, np.where(seen, pmi / p_o, 0.0)], axis=1)
+        a_log_p_o, a_pmi_per_p_o = np.concatenate(list(_threads().map(
+            lambda block: block.counts @ per_face, blocks))).T
         vmi = np.where(blind, np.nan, (sum_a_log_a - a_log_p_o) / a_v - log_a_v)
         pmi_v = s * a_pmi_per_p_o
     mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
     return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)
+
+
+@dataclass(frozen=True)
+class _ViewBlock:
+    """Consecutive views `rows` of the counts: a(v, o) and a log a as float64 CSR, and their
+    per-view sums a_v and sum_o a log a."""
+
+    rows: slice
+    counts: scipy.sparse.csr_array
+    a_log_a: scipy.sparse.csr_array
+    a_v: np.ndarray
+    sum_a_log_a: np.ndarray
+
+    @classmethod
+    def of(cls, counts: scipy.sparse.csr_array, rows: slice) -> "_ViewBlock":
+        span = slice(counts.indptr[rows.start], counts.indptr[rows.stop])
+        indptr = counts.indptr[rows.start:rows.stop + 1] - counts.indptr[rows.start]
+        shape = (rows.stop - rows.start, counts.shape[1])
+        a = counts.data[span].astype(np.float64)
+        block = scipy.sparse.csr_array((a, counts.indices[span], indptr), shape=shape)
+        a_log_a = scipy.sparse.csr_array((a * _log2(a), block.indices, indptr), shape=shape)
+        return cls(rows, block, a_log_a, _row_sums(block), _row_sums(a_log_a))
+
+    def face_sums(self, per_view: np.ndarray) -> np.ndarray:
+        """(3, F): sum_v of per_view[0] a, per_view[1] a and per_view[0] a log a over the block."""
+        weights = per_view[:, self.rows]
+        return np.vstack([weights @ self.counts, weights[0] @ self.a_log_a])
+
+
+def _row_spans(counts: scipy.sparse.csr_array) -> list[slice]:
+    """Blocks of whole views (rows), one per thread, of about equal numbers of non-zeros."""
+    cuts = np.searchsorted(counts.indptr, np.linspace(0, counts.nnz, THREADS + 1)[1:-1])
+    bounds = [0, *np.unique(np.clip(cuts, 0, counts.shape[0])), counts.shape[0]]
+    return [slice(int(first), int(last)) for first, last in zip(bounds[:-1], bounds[1:])
+            if last > first]
+
+
+THREADS = os.cpu_count() or 1
+
+
+def _threads() -> concurrent.futures.ThreadPoolExecutor:
+    """This process's pool (a forked child has none of its parent's threads)."""
+    return _pool(os.getpid())
+
+
+@functools.cache
+def _pool(pid: int) -> concurrent.futures.ThreadPoolExecutor:
+    return concurrent.futures.ThreadPoolExecutor(THREADS, thread_name_prefix="vbao-channel")
 
 
 def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
