@@ -87,9 +87,9 @@ class Rasteriser:
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None
-                ) -> Iterator[tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray | None]]:
-        """Per view batch, yield the non-zero counts of each view, as (faces, counts) uint32
-        arrays in face order, and the item buffers (B, H, W) uint32 or None.
+                ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
+        """Per view batch, yield its pixel counts, a sparse (B, F) uint32 array, and its item
+        buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
@@ -102,12 +102,8 @@ class Rasteriser:
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
-        views = [view for batch, _ in self.batches(progress=progress) for view in batch]
-        indptr = np.zeros(len(views) + 1, np.int64)
-        np.cumsum([len(faces) for faces, _ in views], out=indptr[1:])
-        faces = np.concatenate([faces for faces, _ in views]).astype(np.int32, copy=False)
-        data = np.concatenate([counts for _, counts in views])
-        return scipy.sparse.csr_array((data, faces, indptr), shape=(len(views), self.n_faces))
+        blocks = [counts for counts, _ in self.batches(progress=progress)]
+        return scipy.sparse.csr_array(scipy.sparse.vstack(blocks, format="csr"))
 
     def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,
                  cleared: int | None = None) -> cl.Buffer:
@@ -162,18 +158,23 @@ class Rasteriser:
         if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(more than 2^19 pixels); move the cameras back")
-        per_view = []
-        for view, n in enumerate(nonzeros):
-            pair = np.empty(n, np.uint32), np.empty(n, np.uint32)
-            for host, device in zip(pair, (nonzero_faces, nonzero_counts)):
-                if n:
-                    cl.enqueue_copy(queue, host, device, src_offset=4 * view * self.n_faces,
-                                    is_blocking=False)
-            per_view.append(pair)
+        indptr = np.zeros(views + 1, np.int64)
+        np.cumsum(nonzeros, out=indptr[1:])
+        faces = np.empty(indptr[-1], np.uint32)
+        counts = np.empty(indptr[-1], np.uint32)
+        for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:])):
+            for host, device in ((faces, nonzero_faces), (counts, nonzero_counts)):
+                if last > first:
+                    cl.enqueue_copy(queue, host[first:last], device,
+                                    src_offset=4 * view * self.n_faces, is_blocking=False)
         if with_items:
             cl.enqueue_copy(queue, items, items_buffer, is_blocking=False)
         queue.finish()
-        return per_view, items
+        # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
+        small = max(self.n_faces, indptr[-1]) < 2**31
+        indices = faces.view(np.int32) if small else faces.astype(np.int64)
+        return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
+                                      shape=(views, self.n_faces)), items
 
 
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
