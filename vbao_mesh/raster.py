@@ -158,23 +158,29 @@ class Rasteriser:
         if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(more than 2^19 pixels); move the cameras back")
-        indptr = np.zeros(views + 1, np.int64)
+        counts = self._read_counts(nonzeros, nonzero_faces, nonzero_counts)
+        if with_items:
+            cl.enqueue_copy(queue, items, items_buffer)
+        return counts, items
+
+    def _read_counts(self, nonzeros: np.ndarray, nonzero_faces: cl.Buffer,
+                     nonzero_counts: cl.Buffer) -> scipy.sparse.csr_array:
+        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count) pairs lie
+        at [v][0..] in the two device arrays."""
+        indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
-        faces = np.empty(indptr[-1], np.uint32)
-        counts = np.empty(indptr[-1], np.uint32)
+        faces, counts = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
         for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:])):
             for host, device in ((faces, nonzero_faces), (counts, nonzero_counts)):
                 if last > first:
-                    cl.enqueue_copy(queue, host[first:last], device,
+                    cl.enqueue_copy(self.rt.queue, host[first:last], device,
                                     src_offset=4 * view * self.n_faces, is_blocking=False)
-        if with_items:
-            cl.enqueue_copy(queue, items, items_buffer, is_blocking=False)
-        queue.finish()
+        self.rt.queue.finish()
         # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
         small = max(self.n_faces, indptr[-1]) < 2**31
         indices = faces.view(np.int32) if small else faces.astype(np.int64)
         return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
-                                      shape=(views, self.n_faces)), items
+                                      shape=(len(nonzeros), self.n_faces))
 
 
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
