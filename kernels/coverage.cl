@@ -94,8 +94,9 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
         const double y = px * cam[6] + py * cam[7] + pz * cam[8];
         const double z = px * cam[9] + py * cam[10] + pz * cam[11];
         const double scale = cam[12];
-        const double sx = 0.5 * width + scale * (orthographic ? x : x / z);
-        const double sy = 0.5 * height - scale * (orthographic ? y : y / z);
+        const double w = orthographic ? 1.0 : 1.0 / z;   // one division: they are slow
+        const double sx = 0.5 * width + scale * (x * w);
+        const double sy = 0.5 * height - scale * (y * w);
         if (!(z > 0.0 && sx < GUARD_BAND && sx > -GUARD_BAND && sy < GUARD_BAND
               && sy > -GUARD_BAND)) {
             atomic_or(status, STATUS_OUT_OF_RANGE);
@@ -104,7 +105,7 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
             continue;
         }
         screen[i] = (int2)(round_half_even(sx * SUBPIXEL), round_half_even(sy * SUBPIXEL));
-        depth[i] = orthographic ? z : 1.0 / z;
+        depth[i] = orthographic ? z : w;
     }
 }
 

@@ -27,7 +27,8 @@ def project(vertices: np.ndarray, cameras: Cameras, view: int) -> tuple[np.ndarr
     if cameras.orthographic:
         sx, sy, depth = 0.5 * width + scale * x, 0.5 * height - scale * y, z
     else:
-        sx, sy, depth = 0.5 * width + scale * (x / z), 0.5 * height - scale * (y / z), 1.0 / z
+        w = 1.0 / z
+        sx, sy, depth = 0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w), w
     fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
     return fixed, depth
 
