@@ -226,11 +226,13 @@ INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int 
             const longv inside = (edge_value(b, c, X, Y) + offset0 >= bias0)
                                  & (edge_value(c, a, X, Y) + offset1 >= bias1)
                                  & (edge_value(a, b, X, Y) + offset2 >= bias2)
-                                 & (BLOCK_X <= (long)(t->x1 - bx)) & (BLOCK_Y <= (long)(t->y1 - by));
+                                 & (BLOCK_X <= (long)(t->x1 - bx))
+                                 & (BLOCK_Y <= (long)(t->y1 - by));
             // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
             const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
             const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
-            const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy) + CONVERT(float, dX) * t->dw_dx;
+            const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy)
+                             + CONVERT(float, dX) * t->dw_dx;
             const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
             const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
             __global ulong *block = keys + by * stride + bx;

@@ -121,7 +121,8 @@ def test_equal_depth_goes_to_the_lower_face_index(walk, monkeypatch):
     doubled = np.concatenate([faces, faces])
     counts = kernel_counts(vertices, doubled, around(vertices, faces))
     assert counts[:, 12:].sum() == 0
-    np.testing.assert_array_equal(counts[:, :12], kernel_counts(vertices, faces, around(vertices, faces)))
+    np.testing.assert_array_equal(counts[:, :12],
+                                  kernel_counts(vertices, faces, around(vertices, faces)))
 
 
 def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch, tmp_path):

@@ -52,8 +52,9 @@ class Rasteriser:
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
         self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
-        self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8  # keys per row, rows 64-byte aligned
-        self.key_rows = self.height + BLOCK - 1                 # blocks may reach past the image
+        # keys per row (rows 64-byte aligned) and rows: blocks may reach past the image
+        self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8
+        self.key_rows = self.height + BLOCK - 1
         self.n_vertices, self.n_faces = len(vertices), len(faces)
         # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
         order = spatial_order(vertices, faces)
