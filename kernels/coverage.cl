@@ -78,12 +78,17 @@ INLINE int larger(const int a, const int b) { return a > b ? a : b; }
 
 // Project one view's vertices: fixed-point screen positions and depth interpolants (1/z, or z
 // when orthographic). A vertex behind the camera or outside the guard band sets the status bit.
+// A projected vertex: fixed-point screen position and depth interpolant, in one 16 bytes.
+typedef struct {
+    int2 screen;
+    double depth;
+} Projected;
+
 INLINE void project_vertices(__global const double *vertices,     // [n_vertices][3]
                              __global const double *cam,          // [CAMERA_STRIDE]
                              const uint n_vertices, const int width, const int height,
                              const int orthographic,
-                             __global int2 *screen,                // [n_vertices]
-                             __global double *depth,              // [n_vertices]
+                             __global Projected *projected,       // [n_vertices]
                              __global int *status)
 {
     for (uint i = 0; i < n_vertices; ++i) {
@@ -100,12 +105,13 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
         if (!(z > 0.0 && sx < GUARD_BAND && sx > -GUARD_BAND && sy < GUARD_BAND
               && sy > -GUARD_BAND)) {
             atomic_or(status, STATUS_OUT_OF_RANGE);
-            screen[i] = (int2)(0, 0);
-            depth[i] = 1.0;
+            projected[i].screen = (int2)(0, 0);
+            projected[i].depth = 1.0;
             continue;
         }
-        screen[i] = (int2)(round_half_even(sx * SUBPIXEL), round_half_even(sy * SUBPIXEL));
-        depth[i] = orthographic ? z : w;
+        projected[i].screen = (int2)(round_half_even(sx * SUBPIXEL),
+                                     round_half_even(sy * SUBPIXEL));
+        projected[i].depth = orthographic ? z : w;
     }
 }
 
@@ -147,12 +153,12 @@ typedef struct {
 // Setup of face k (in walk order) from its projected corners s and depths d: false when it
 // covers no pixel (zero area in space or on the grid, or a box off the image).
 INLINE bool setup_triangle(__global const uint *faces, __global const uchar *flat,
-                           __global const int2 *s, __global const double *d, const uint k,
+                           __global const Projected *p, const uint k,
                            const int width, const int height, __private Triangle *t)
 {
     const uint ia = faces[3 * (size_t)k], ib0 = faces[3 * (size_t)k + 1];
     const uint ic0 = faces[3 * (size_t)k + 2];
-    const int2 a = s[ia], b0 = s[ib0], c0 = s[ic0];
+    const int2 a = p[ia].screen, b0 = p[ib0].screen, c0 = p[ic0].screen;
     const long signed_area2 = (long)(b0.x - a.x) * (c0.y - a.y) - (long)(b0.y - a.y) * (c0.x - a.x);
     t->x0 = first_pixel(smaller(a.x, smaller(b0.x, c0.x)));
     t->y0 = first_pixel(smaller(a.y, smaller(b0.y, c0.y)));
@@ -166,7 +172,7 @@ INLINE bool setup_triangle(__global const uint *faces, __global const uchar *fla
     const uint ib = flip ? ic0 : ib0, ic = flip ? ib0 : ic0;
     const long area2 = flip ? -signed_area2 : signed_area2;
     // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
-    const double da = d[ia], db = d[ib], dc = d[ic];
+    const double da = p[ia].depth, db = p[ib].depth, dc = p[ic].depth;
     t->a = a; t->b = b; t->c = c;
     t->w_a = (float)da;            // the plane is solved in double and evaluated in float
     t->dw_dx = (float)((-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
@@ -302,8 +308,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
                               __global uint *next_view,             // zeroed
                               const int width, const int height,
                               const int orthographic,
-                              __global int2 *screen,                // [workers][n_vertices]
-                              __global double *depth,               // [workers][n_vertices]
+                              __global Projected *projected,        // [workers][n_vertices]
                               __global int *status,                 // zeroed
                               __global ulong *keys,                 // [workers][height + 3][stride]
                               const int stride,                     // >= width + 3
@@ -317,17 +322,16 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
-    __global int2 *s = screen + worker * n_vertices;
-    __global double *d = depth + worker * n_vertices;
+    __global Projected *p = projected + worker * n_vertices;
     __global ulong *view_keys = keys + worker * stride * (height + BLOCK - 1);
     __global uchar *view_marks = marks + worker * tiles_x * tiles_y;
     __global uint *view_counts = counts + worker * n_faces;
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
         project_vertices(vertices, cameras + view * CAMERA_STRIDE, n_vertices, width, height,
-                         orthographic, s, d, status);
+                         orthographic, p, status);
         for (uint k = 0; k < n_faces; ++k) {
             Triangle t;
-            if (!setup_triangle(faces, flat, s, d, k, width, height, &t)) continue;
+            if (!setup_triangle(faces, flat, p, k, width, height, &t)) continue;
             mark_tiles(&t, view_marks, tiles_x);
             fine_rasterise(&t, face_ids[k], orthographic, view_keys, stride);
         }
