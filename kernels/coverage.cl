@@ -322,22 +322,22 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
-    __global Projected *p = projected + worker * n_vertices;
-    __global ulong *view_keys = keys + worker * stride * (height + BLOCK - 1);
-    __global uchar *view_marks = marks + worker * tiles_x * tiles_y;
-    __global uint *view_counts = counts + worker * n_faces;
+    __global Projected *own_projected = projected + worker * n_vertices;
+    __global ulong *own_keys = keys + worker * stride * (height + BLOCK - 1);
+    __global uchar *own_marks = marks + worker * tiles_x * tiles_y;
+    __global uint *own_counts = counts + worker * n_faces;
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
         project_vertices(vertices, cameras + view * CAMERA_STRIDE, n_vertices, width, height,
-                         orthographic, p, status);
+                         orthographic, own_projected, status);
         for (uint k = 0; k < n_faces; ++k) {
             Triangle t;
-            if (!setup_triangle(faces, flat, p, k, width, height, &t)) continue;
-            mark_tiles(&t, view_marks, tiles_x);
-            fine_rasterise(&t, face_ids[k], orthographic, view_keys, stride);
+            if (!setup_triangle(faces, flat, own_projected, k, width, height, &t)) continue;
+            mark_tiles(&t, own_marks, tiles_x);
+            fine_rasterise(&t, face_ids[k], orthographic, own_keys, stride);
         }
-        resolve_tiles(view_keys, stride, view_marks, width, height, view_counts, write_items,
+        resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height);
-        nonzeros[view] = compact_counts(view_counts, n_faces, nonzero_faces + view * n_faces,
+        nonzeros[view] = compact_counts(own_counts, n_faces, nonzero_faces + view * n_faces,
                                         nonzero_counts + view * n_faces);
     }
 }

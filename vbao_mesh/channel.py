@@ -63,10 +63,10 @@ def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,).
 
-    With s(v) = p(v) / a_v, so that q(v, o) = s(v) a(v, o), every sum over views is a product
-    of vectors with the sparse counts (or their a log a), and every sum over faces a per-view
-    sum of the non-zeros. Blocks of views go to one thread per core (numpy and scipy release
-    the GIL), and their partial sums are added in block order, the same on every run.
+    With s(v) = p(v) / a_v, so that q(v, o) = s(v) a(v, o), every sum over views or faces is
+    a product of the sparse counts (or their a log a) with vectors, or a per-view sum of their
+    non-zeros. Blocks of views go to one thread per core (numpy and scipy release the GIL), and
+    their partial sums are added in block order, the same on every run.
     """
     counts = scipy.sparse.csr_array(counts)
     if not counts.data.all():  # a stored zero would meet log 0; the caller's array stays

@@ -104,7 +104,7 @@ class Rasteriser:
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
         blocks = [counts for counts, _ in self.batches(progress=progress)]
-        return scipy.sparse.csr_array(scipy.sparse.vstack(blocks, format="csr"))
+        return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
 
     def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,
                  cleared: int | None = None) -> cl.Buffer:
