@@ -3,12 +3,20 @@
 //   rasterise_views    -> one work-item per core takes views one by one; for each view
 //     project_vertices -> vertex transform and snapping to the 1/256-pixel fixed-point grid,
 //   then it walks the view's faces in order, and for each
-//     setup_triangle   -> oriented corners, pixel bounding box and depth plane, or a rejection
-//                         (degenerate or off-screen faces)
+//     setup_triangle   -> oriented corners and pixel bounding box, or a rejection (degenerate
+//                         faces; off-screen ones too unless sub-pixel faces are asked for)
+//     solve_depth_plane-> the depth interpolant as a plane over the screen
+//     one_sample       -> a box holding one pixel centre (most faces of big meshes): that
+//                         sample alone, in scalar code
 //     mark_tiles       -> coarse rasterisation: the TILE x TILE screen tiles the box touches
 //     fine_rasterise   -> 4 x 4 pixel blocks in vector lanes, fixed-point edge functions with a
 //                         top-left rule, a depth test on (depth, face) keys in the view's buffer
+//     add_candidate    -> with sub-pixel faces: a face that covered no pixel centre is kept
+//                         with its centroid's pixel, its depth there and its projected area
 //   then, per view,
+//     test_candidates  -> a kept face whose depth at its centroid's pixel centre is not behind
+//                         the depth that pixel resolved (by more than a pixel's footprint) is
+//                         visible: its count word holds its projected area (SUBPIXEL_FLAG set)
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
 //     compact_counts   -> the view's non-zero counts in face order, counts left cleared.
@@ -25,6 +33,8 @@
 #define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels, keeps edge products in 64 bits
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz each), scale
 #define NO_FACE 0xFFFFFFFFu
+#define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a sub-pixel face's area
+#define AREA2_CAP 0x7FFFFFFF       // in 1/65536 pixel^2, below the flag
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
 // PoCL leaves plain inline functions out of line, and a call per face or pixel costs dearly.
@@ -143,18 +153,21 @@ __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][
     flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
 
-// What fine rasterisation needs of one triangle in one view.
+// What rasterisation needs of one triangle in one view.
 typedef struct {
     int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
-    int x0, y0, x1, y1;          // covered pixel range, inclusive
+    int x0, y0, x1, y1;          // pixel range of the centres in the box, inclusive
+    long area2;                  // twice the area on the grid, in 1/65536 pixel^2, > 0
+    double da, db, dc;           // depth interpolants of a, b and c
     float w_a, dw_dx, dw_dy;     // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
 } Triangle;
 
-// Setup of face k (in walk order) from its projected corners s and depths d: false when it
-// covers no pixel (zero area in space or on the grid, or a box off the image).
+// Setup of face k (in walk order) from its projected corners: false when it can cover
+// nothing (zero area in space or on the grid) or, unless `subpixel`, when its box holds no
+// pixel centre of the image.
 INLINE bool setup_triangle(__global const uint *faces, __global const uchar *flat,
-                           __global const Projected *p, const uint k,
-                           const int width, const int height, __private Triangle *t)
+                           __global const Projected *p, const uint k, const int width,
+                           const int height, const int subpixel, __private Triangle *t)
 {
     const uint ia = faces[3 * (size_t)k], ib0 = faces[3 * (size_t)k + 1];
     const uint ic0 = faces[3 * (size_t)k + 2];
@@ -164,22 +177,42 @@ INLINE bool setup_triangle(__global const uint *faces, __global const uchar *fla
     t->y0 = first_pixel(smaller(a.y, smaller(b0.y, c0.y)));
     t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b0.x, c0.x))));
     t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b0.y, c0.y))));
-    if (signed_area2 == 0 || t->x0 > t->x1 || t->y0 > t->y1 || flat[k]) return false;
+    const bool no_centre = t->x0 > t->x1 || t->y0 > t->y1;
+    if (signed_area2 == 0 || (no_centre && !subpixel) || flat[k]) return false;
     // two-sided: reorder so the interior is on the positive side, by selects (a branch on the
     // orientation would be mispredicted half the time)
     const bool flip = signed_area2 < 0;
-    const int2 b = flip ? c0 : b0, c = flip ? b0 : c0;
     const uint ib = flip ? ic0 : ib0, ic = flip ? ib0 : ic0;
-    const long area2 = flip ? -signed_area2 : signed_area2;
-    // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
-    const double da = p[ia].depth, db = p[ib].depth, dc = p[ic].depth;
-    t->a = a; t->b = b; t->c = c;
-    t->w_a = (float)da;            // the plane is solved in double and evaluated in float
-    t->dw_dx = (float)((-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
-                        - (double)(b.y - a.y) * dc) / (double)area2);
-    t->dw_dy = (float)(((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
-                        + (double)(b.x - a.x) * dc) / (double)area2);
+    t->a = a; t->b = flip ? c0 : b0; t->c = flip ? b0 : c0;
+    t->area2 = flip ? -signed_area2 : signed_area2;
+    t->da = p[ia].depth; t->db = p[ib].depth; t->dc = p[ic].depth;
     return true;
+}
+
+// The depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen,
+// solved in double and evaluated in float.
+INLINE void solve_depth_plane(__private Triangle *t)
+{
+    const int2 a = t->a, b = t->b, c = t->c;
+    const double da = t->da, db = t->db, dc = t->dc;
+    t->w_a = (float)da;
+    t->dw_dx = (float)((-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
+                        - (double)(b.y - a.y) * dc) / (double)t->area2);
+    t->dw_dy = (float)(((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
+                        + (double)(b.x - a.x) * dc) / (double)t->area2);
+}
+
+// The plane's depth interpolant at fixed-point (X, Y), as fine rasterisation evaluates it.
+INLINE float plane_depth(const __private Triangle *t, const int X, const int Y)
+{
+    return (t->w_a + (float)(Y - t->a.y) * t->dw_dy) + (float)(X - t->a.x) * t->dw_dx;
+}
+
+// A (depth, face) key: nearer keys are smaller, equal depths order by face index.
+INLINE ulong depth_key(const float w, const uint o, const int orthographic)
+{
+    const uint nearness = orthographic ? as_uint(w) : ~as_uint(w);   // z grows, 1/z shrinks
+    return ((ulong)nearness << 32) | (ulong)o;
 }
 
 // Coarse rasterisation: flag every tile the triangle's pixel box touches.
@@ -212,10 +245,30 @@ INLINE long edge_value(const int2 p, const int2 q, const long X, const long Y)
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
 }
 
-// Fine rasterisation of face o: keep its key in every covered pixel where it is nearer.
-// keys has `stride` keys per row and BLOCK - 1 spare rows and columns for blocks that reach
-// past the box.
-INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
+// A triangle whose box holds one pixel centre: test that sample alone and, where inside, keep
+// the nearer key; the same arithmetic as fine_rasterise without the 16-lane block. Returns
+// whether the centre is inside.
+INLINE bool one_sample(const __private Triangle *t, const uint o, const int orthographic,
+                       __global ulong *keys, const int stride, __global uchar *marks,
+                       const int tiles_x)
+{
+    const int2 a = t->a, b = t->b, c = t->c;
+    const int X = t->x0 * SUBPIXEL + HALF_PIXEL, Y = t->y0 * SUBPIXEL + HALF_PIXEL;
+    const bool inside = edge_value(b, c, X, Y) >= edge_bias(c.x - b.x, c.y - b.y)
+                        && edge_value(c, a, X, Y) >= edge_bias(a.x - c.x, a.y - c.y)
+                        && edge_value(a, b, X, Y) >= edge_bias(b.x - a.x, b.y - a.y);
+    if (!inside) return false;
+    const ulong candidate = depth_key(plane_depth(t, X, Y), o, orthographic);
+    __global ulong *key = keys + t->y0 * stride + t->x0;
+    *key = candidate < *key ? candidate : *key;
+    marks[(t->y0 / TILE) * tiles_x + t->x0 / TILE] = 1;
+    return true;
+}
+
+// Fine rasterisation of face o: keep its key in every covered pixel where it is nearer, and
+// say whether it covered any. keys has `stride` keys per row and BLOCK - 1 spare rows and
+// columns for blocks that reach past the box.
+INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
                            __global ulong *keys, const int stride)
 {
     const int2 a = t->a, b = t->b, c = t->c;
@@ -226,6 +279,7 @@ INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int 
     const longv offset0 = (BLOCK_X * (long)(b.y - c.y) + BLOCK_Y * (long)(c.x - b.x)) * SUBPIXEL;
     const longv offset1 = (BLOCK_X * (long)(c.y - a.y) + BLOCK_Y * (long)(a.x - c.x)) * SUBPIXEL;
     const longv offset2 = (BLOCK_X * (long)(a.y - b.y) + BLOCK_Y * (long)(b.x - a.x)) * SUBPIXEL;
+    longv covered = 0;
     for (int by = t->y0; by <= t->y1; by += BLOCK) {
         for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
             const int X = bx * SUBPIXEL + HALF_PIXEL, Y = by * SUBPIXEL + HALF_PIXEL;
@@ -239,14 +293,61 @@ INLINE void fine_rasterise(const __private Triangle *t, const uint o, const int 
             const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
             const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy)
                              + CONVERT(float, dX) * t->dw_dx;
-            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // less: nearer
+            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // as depth_key
             const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
             __global ulong *block = keys + by * stride + bx;
             update_block_row(block, candidate.s0123, inside.s0123);
             update_block_row(block + stride, candidate.s4567, inside.s4567);
             update_block_row(block + 2 * stride, candidate.s89ab, inside.s89ab);
             update_block_row(block + 3 * stride, candidate.scdef, inside.scdef);
+            covered |= inside;
         }
+    }
+    const long4 any = covered.s0123 | covered.s4567 | covered.s89ab | covered.scdef;
+    return (any.x | any.y | any.z | any.w) != 0;
+}
+
+// A face that covered no pixel centre, kept until the view's keys are final.
+typedef struct {
+    uint face;                   // mesh index
+    uint pixel;                  // key index (y * stride + x) of the pixel holding its centroid
+    float depth;                 // its plane's depth interpolant at that pixel's centre
+    uint area2;                  // twice its area on the grid, 1/65536 pixel^2, at most AREA2_CAP
+} Candidate;
+
+// Keep face o, which covered no pixel centre, in *kept when its centroid lies on the image;
+// returns how many were kept (0 or 1).
+INLINE uint add_candidate(const __private Triangle *t, const uint o, const int width,
+                          const int height, const int stride, __global Candidate *kept)
+{
+    const int2 sum = t->a + t->b + t->c;    // three times the centroid
+    if (sum.x < 0 || sum.y < 0) return 0;
+    const int x = sum.x / (3 * SUBPIXEL), y = sum.y / (3 * SUBPIXEL);
+    if (x >= width || y >= height) return 0;
+    kept->face = o;
+    kept->pixel = y * stride + x;
+    kept->depth = plane_depth(t, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
+    kept->area2 = (uint)(t->area2 < AREA2_CAP ? t->area2 : AREA2_CAP);
+    return 1;
+}
+
+// The kept faces that are visible get their area in their count word. Visible: its pixel saw
+// nothing, or the face's depth there is at most one pixel's footprint behind the resolved
+// surface's: z <= z_s (1 + 1 / scale) in perspective (a pixel spans z / scale there), or
+// z <= z_s + 1 / scale orthographic, scale in pixels per unit of x / z or of x.
+INLINE void test_candidates(__global const Candidate *kept, const uint n,
+                            __global const ulong *keys, const double scale,
+                            const int orthographic, __global uint *counts)
+{
+    for (uint i = 0; i < n; ++i) {
+        const ulong key = keys[kept[i].pixel];
+        const uint nearness = (uint)(key >> 32);
+        const double w = kept[i].depth;
+        const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
+        const bool visible = key == EMPTY_KEY
+                             || (orthographic ? w <= resolved + 1.0 / scale
+                                              : w * (1.0 + 1.0 / scale) >= resolved);
+        if (visible) counts[kept[i].face] = SUBPIXEL_FLAG | kept[i].area2;
     }
 }
 
@@ -296,8 +397,10 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces,
 // A few work-items (one per core) share a batch of views: each takes the next view from
 // next_view until none is left, and owns one set of per-view scratch buffers: screen and depth
 // per vertex, keys per pixel (all EMPTY_KEY), marks per tile and counts per face (all zero),
-// which it leaves as it found them. Outputs per view: its non-zero counts (nonzeros[view] of
-// them, in face order, at [view][0..]) and, with write_items, its item buffer.
+// which it leaves as it found them, and the kept sub-pixel faces. Outputs per view: its
+// non-zero count words (nonzeros[view] of them, in face order, at [view][0..]: a pixel count,
+// or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre) and, with
+// write_items, its item buffer.
 __kernel void rasterise_views(__global const double *vertices,      // [n_vertices][3]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
@@ -318,7 +421,9 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
                               __global uint *nonzero_counts,        // [n_views][n_faces]
                               __global uint *nonzeros,              // [n_views]
                               const int write_items,
-                              __global uint *items)                 // [n_views][height][width]
+                              __global uint *items,                 // [n_views][height][width]
+                              const int subpixel,
+                              __global Candidate *candidates)       // [workers][n_faces]
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
@@ -326,15 +431,31 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
     __global ulong *own_keys = keys + worker * stride * (height + BLOCK - 1);
     __global uchar *own_marks = marks + worker * tiles_x * tiles_y;
     __global uint *own_counts = counts + worker * n_faces;
+    __global Candidate *own_candidates = candidates + (subpixel ? worker * n_faces : 0);
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
-        project_vertices(vertices, cameras + view * CAMERA_STRIDE, n_vertices, width, height,
-                         orthographic, own_projected, status);
+        __global const double *camera = cameras + view * CAMERA_STRIDE;
+        project_vertices(vertices, camera, n_vertices, width, height, orthographic,
+                         own_projected, status);
+        uint n_candidates = 0;
         for (uint k = 0; k < n_faces; ++k) {
             Triangle t;
-            if (!setup_triangle(faces, flat, own_projected, k, width, height, &t)) continue;
-            mark_tiles(&t, own_marks, tiles_x);
-            fine_rasterise(&t, face_ids[k], orthographic, own_keys, stride);
+            if (!setup_triangle(faces, flat, own_projected, k, width, height, subpixel, &t))
+                continue;
+            solve_depth_plane(&t);
+            const uint o = face_ids[k];
+            bool covered = false;
+            if (t.x0 == t.x1 && t.y0 == t.y1) {
+                covered = one_sample(&t, o, orthographic, own_keys, stride, own_marks, tiles_x);
+            } else if (t.x0 <= t.x1 && t.y0 <= t.y1) {
+                mark_tiles(&t, own_marks, tiles_x);
+                covered = fine_rasterise(&t, o, orthographic, own_keys, stride);
+            }
+            if (subpixel && !covered)
+                n_candidates += add_candidate(&t, o, width, height, stride,
+                                              own_candidates + n_candidates);
         }
+        test_candidates(own_candidates, n_candidates, own_keys, camera[12], orthographic,
+                        own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height);
         nonzeros[view] = compact_counts(own_counts, n_faces, nonzero_faces + view * n_faces,

@@ -3,7 +3,8 @@
 It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
 1/256 pixel, int64 edge functions, top-left rule, a plane of the depth interpolant - z, or 1/z
 in perspective - solved in float64 and evaluated in float32, then the lower face index on equal
-depth), so its counts must equal the kernel's pixel for pixel.
+depth), so its counts must equal the kernel's pixel for pixel. With sub-pixel faces it applies
+docs/conventions.md's test to every face that covered no pixel centre, in the same arithmetic.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from vbao_mesh.cameras import Cameras
 
 SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max
+AREA2_CAP = 2**31 - 1
 
 
 def project(vertices: np.ndarray, cameras: Cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
@@ -39,12 +41,27 @@ def top_left(dx: int, dy: int) -> bool:
 
 def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view: int) -> np.ndarray:
     """Face index seen by each pixel (H, W) int64, -1 for background."""
+    keys, _ = rasterise(vertices, faces, cameras, view)
+    return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
+
+
+def plane_depth(da, dw_dx, dw_dy, a, X, Y):
+    """The depth plane at fixed-point (X, Y) in float32, as the kernel evaluates it."""
+    rows = np.float32(da) + np.asarray(Y - a[1]).astype(np.float32) * np.float32(dw_dy)
+    return rows + np.asarray(X - a[0]).astype(np.float32) * np.float32(dw_dx)
+
+
+def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view: int):
+    """The view's (depth, face) keys (H, W) uint64 and its sub-pixel candidates: faces that
+    covered no pixel centre, with their centroid's pixel on the image, as (face, x, y, depth at
+    that pixel's centre, twice the area on the grid)."""
     width, height = cameras.resolution
     fixed, depth = project(vertices, cameras, view)
     keys = np.full((height, width), EMPTY, dtype=np.uint64)
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     X, Y = np.meshgrid(px, py)
+    candidates = []
     for o, (ia, ib, ic) in enumerate(faces):
         if not np.cross(vertices[ib] - vertices[ia], vertices[ic] - vertices[ia]).any():
             continue  # zero area in space: covers nothing
@@ -58,35 +75,56 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         # pixels whose centre 256 i + 128 lies within the triangle's fixed-point extent
         x0, y0 = np.maximum(0, -(-(corners.min(axis=0) - SUBPIXEL // 2) // SUBPIXEL))
         x1, y1 = np.minimum([width - 1, height - 1], (corners.max(axis=0) - SUBPIXEL // 2) // SUBPIXEL)
-        if x0 > x1 or y0 > y1:
-            continue
         window = (slice(y0, y1 + 1), slice(x0, x1 + 1))
         Xw, Yw = X[window], Y[window]
         inside = np.ones_like(Xw, dtype=bool)
         for p, q in ((b, c), (c, a), (a, b)):
             e = (q[0] - p[0]) * (Yw - p[1]) - (q[1] - p[1]) * (Xw - p[0])
             inside &= e >= (0 if top_left(q[0] - p[0], q[1] - p[1]) else 1)
-        if not inside.any():
-            continue
         da, db, dc = depth[ia], depth[ib], depth[ic]
         dw_dx = (-float(c[1] - b[1]) * da - float(a[1] - c[1]) * db - float(b[1] - a[1]) * dc) \
             / float(area2)
         dw_dy = (float(c[0] - b[0]) * da + float(a[0] - c[0]) * db + float(b[0] - a[0]) * dc) \
             / float(area2)
-        rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
-        w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
+        if not inside.any():
+            cx, cy = (a + b + c) // (3 * SUBPIXEL)  # the pixel holding the centroid
+            if 0 <= cx < width and 0 <= cy < height:
+                w = plane_depth(da, dw_dx, dw_dy, a, cx * SUBPIXEL + SUBPIXEL // 2,
+                                cy * SUBPIXEL + SUBPIXEL // 2)
+                candidates.append((o, cx, cy, float(w), min(int(area2), AREA2_CAP)))
+            continue
+        w = plane_depth(da, dw_dx, dw_dy, a, Xw[inside], Yw[inside])
         bits = w.view(np.uint32)
         nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
-    return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
+    return keys, candidates
 
 
-def counts(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras) -> np.ndarray:
-    """Pixel counts a(v, o), dense (V, F) int64."""
-    result = np.zeros((len(cameras.eyes), len(faces)), dtype=np.int64)
+def visible(key: np.uint64, depth: float, scale: float, orthographic: bool) -> bool:
+    """docs/conventions.md's test for a face that covered no pixel centre: its depth at its
+    centroid's pixel centre is at most one pixel's footprint behind what that pixel resolved."""
+    if key == EMPTY:
+        return True
+    nearness = np.uint32(int(key) >> 32)
+    resolved = float((nearness if orthographic else ~nearness).view(np.float32))
+    if orthographic:
+        return depth <= resolved + 1.0 / scale  # z, a pixel spans 1 / scale
+    return depth * (1.0 + 1.0 / scale) >= resolved  # 1/z, a pixel spans z / scale
+
+
+def counts(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
+           subpixel: bool = False) -> np.ndarray:
+    """Counts a(v, o), dense (V, F): pixel counts (int64), plus with `subpixel` the projected
+    area in pixels of each visible face that covered no pixel centre (float64)."""
+    result = np.zeros((len(cameras.eyes), len(faces)), dtype=np.float64 if subpixel else np.int64)
     for view in range(len(cameras.eyes)):
-        seen = item_buffer(vertices, faces, cameras, view)
+        keys, candidates = rasterise(vertices, faces, cameras, view)
+        seen = np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
         result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
+        scale = cameras.scales()[view]
+        for o, x, y, depth, area2 in candidates if subpixel else ():
+            if visible(keys[y, x], depth, scale, cameras.orthographic):
+                result[view, o] = area2 / (2.0 * SUBPIXEL**2)
     return result

@@ -22,9 +22,11 @@ def around(vertices, faces, count=12, resolution=(61, 47), orthographic=False):
                           orthographic)
 
 
-def kernel_counts(vertices, faces, cameras: Cameras) -> np.ndarray:
+def kernel_counts(vertices, faces, cameras: Cameras, subpixel=False) -> np.ndarray:
+    """Dense counts; pixel-centre counts alone unless `subpixel`."""
     return coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
-                    cameras.resolution, orthographic=cameras.orthographic).toarray()
+                    cameras.resolution, orthographic=cameras.orthographic,
+                    subpixel=subpixel).toarray()
 
 
 def facing_camera(resolution=(64, 64), pixels_per_unit=8.0, orthographic=True) -> Cameras:
@@ -42,14 +44,36 @@ SHAPES = {"cube": shapes.cube(), "icosphere": shapes.icosphere(1),
           "soup": shapes.triangle_soup(), "grid": shapes.planar_grid()}
 
 
+@pytest.mark.parametrize("subpixel", [False, True], ids=["centres", "subpixel"])
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 @pytest.mark.parametrize("name", SHAPES)
-def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic):
+def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic, subpixel):
     vertices, faces = SHAPES[name]
     cameras = around(vertices, faces, 12, (61, 47), orthographic)
-    expected = reference.counts(vertices, faces, cameras)
+    expected = reference.counts(vertices, faces, cameras, subpixel)
     assert expected.sum() > 0
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), expected)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, subpixel), expected)
+
+
+def test_subpixel_counts_equal_the_reference_on_a_mesh_of_mostly_subpixel_faces():
+    vertices, faces = shapes.icosphere(3)    # 1,280 faces on about 600 pixels
+    cameras = around(vertices, faces, 12, (32, 24))
+    expected = reference.counts(vertices, faces, cameras, subpixel=True)
+    assert (expected % 1 != 0).sum() > expected.shape[0] * 200   # mostly sub-pixel entries
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True), expected)
+
+
+def test_subpixel_faces_leave_every_pixel_count_as_it_was_and_only_add_areas_below_a_pixel():
+    """Faces that win pixel centres keep their exact counts (so every watertightness property
+    of the pixel counts holds); entries that were 0 gain a face's projected area, or stay 0."""
+    vertices, faces = shapes.icosphere(3)
+    cameras = around(vertices, faces, 42, (48, 36))
+    centres, subpixel = (kernel_counts(vertices, faces, cameras, flag) for flag in (False, True))
+    won = centres > 0
+    np.testing.assert_array_equal(subpixel[won], centres[won])
+    added = subpixel[~won]
+    assert (added > 0).sum() > 1000 and added.max() < 2.0
+    assert subpixel.dtype == np.float32 and centres.dtype == np.uint32
 
 
 @pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
@@ -128,10 +152,11 @@ def test_equal_depth_goes_to_the_lower_face_index(walk, monkeypatch):
 def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch, tmp_path):
     vertices, faces = shapes.triangle_soup(60, seed=11)
     cameras = around(vertices, faces, 42, (75, 50))
-    first = kernel_counts(vertices, faces, cameras)
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), first)
+    first = kernel_counts(vertices, faces, cameras, subpixel=True)
+    assert (first % 1 != 0).any()   # sub-pixel areas are part of what must repeat
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True), first)
     monkeypatch.setattr(raster, "MAX_BATCH", 5)
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), first)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True), first)
     np.savez(tmp_path / "scene.npz", vertices=vertices, faces=faces, eyes=cameras.eyes,
              target=cameras.target, fovy=cameras.fovy)
     script = (

@@ -76,7 +76,8 @@ class Result:
         return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
 
     def counts(self) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) as a sparse (V, F) array."""
+        """Counts a(v, o) as a sparse (V, F) array: uint32 pixel counts, or floats holding
+        them and the sub-pixel faces' areas in pixels (see `compute`'s subpixel)."""
         return self.pixel_counts
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
@@ -93,12 +94,15 @@ class Result:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            device: str | None = None, progress: Progress | None = None) -> Result:
+            subpixel: bool = True, device: str | None = None,
+            progress: Progress | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
+    radii; importance (V,) optional weights for p(V); subpixel: a visible face that wins no
+    pixel centre in a view counts its projected area in pixels there (False: pixel-centre
+    counts alone, as uint32); device a substring of an OpenCL
     'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
     """
     start = time.perf_counter()
@@ -113,7 +117,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         raise ValueError("the mesh has zero extent: all its vertices coincide")
     cameras = Cameras.around(centre, radius, directions, float(distance), resolution,
                              bool(orthographic))
-    rasteriser = Rasteriser(vertices, faces, cameras, device)
+    rasteriser = Rasteriser(vertices, faces, cameras, device, subpixel)
     counts = rasteriser.counts(progress)
     channel = information_channel(counts, importance)
     return Result(directions, cameras.eyes, cameras.target, radius, float(distance), cameras.fovy,

@@ -64,3 +64,25 @@ def spatial_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 # the bits of 0..31 spread apart by two zeros each: abcde -> a00b00c00d00e
 _SPREAD_BITS = np.array([sum(((i >> bit) & 1) << (3 * bit) for bit in range(MORTON_BITS))
                          for i in range(2**MORTON_BITS)], dtype=np.uint16)
+
+
+def subdivided(vertices: np.ndarray, faces: np.ndarray, levels: int = 1
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint subdivision, `levels` times: each triangle becomes four, with a new vertex at
+    the middle of each edge (shared by the edge's faces). Returns vertices (N', 3) float64 and
+    faces (4^levels F, 3) uint32; the input's vertices come first, unchanged."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    for _ in range(levels):
+        edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+        edges.sort(axis=1)
+        codes, edge_of = np.unique(edges[:, 0] * len(vertices) + edges[:, 1],
+                                   return_inverse=True)             # one int64 per edge
+        ends = np.stack(np.divmod(codes, len(vertices)), axis=1)
+        middle = len(vertices) + edge_of.reshape(3, len(faces)).T   # (F, 3): edges ab, bc, ca
+        vertices = np.concatenate([vertices, vertices[ends].mean(axis=1)])
+        a, b, c = faces.T
+        ab, bc, ca = middle.T
+        faces = np.concatenate([np.stack(corners, axis=1) for corners in
+                                ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    return vertices, faces.astype(np.uint32)

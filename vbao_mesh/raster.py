@@ -22,6 +22,9 @@ CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
+SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
+AREA2_UNIT = 2.0 * 65536    # kernels: its low bits are its area in pixels times AREA2_UNIT
+CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -40,15 +43,26 @@ def _padded(n: int) -> int:
     return -(-n // GROUP) * GROUP
 
 
+def counts_dtype(subpixel: bool, resolution: tuple[int, int]) -> np.dtype:
+    """The dtype of a(v, o): uint32 pixel counts, or with sub-pixel faces floats that hold
+    every pixel count exactly (float32 up to 2^24 pixels per image)."""
+    if not subpixel:
+        return np.dtype(np.uint32)
+    return np.dtype(np.float32 if resolution[0] * resolution[1] <= 2**24 else np.float64)
+
+
 class Rasteriser:
     """The mesh on one OpenCL device, rasterised view batch by view batch.
 
-    vertices (N, 3) float64, faces (F, 3) uint32, both already checked.
+    vertices (N, 3) float64, faces (F, 3) uint32, both already checked. With `subpixel`, a
+    visible face that wins no pixel centre in a view counts its projected area there
+    (docs/conventions.md §3); without, counts are pure pixel-centre counts.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                 device: str | None = None):
+                 device: str | None = None, subpixel: bool = True):
         self.rt: Runtime = runtime(device)
+        self.subpixel = bool(subpixel)
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
         self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
@@ -82,15 +96,15 @@ class Rasteriser:
     def workers(self, views: int) -> int:
         """Work-items sharing a batch of `views`: one per compute unit, fewer when their
         scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
-        vertex) would exceed WORKER_BYTES."""
+        vertex, kept sub-pixel faces) would exceed WORKER_BYTES."""
         per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
-                      + self.n_vertices * 16)
+                      + self.n_vertices * 16 + self.n_faces * CANDIDATE_BYTES * self.subpixel)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
-        """Per view batch, yield its pixel counts, a sparse (B, F) uint32 array, and its item
-        buffers (B, H, W) uint32 or None.
+        """Per view batch, yield its counts, a sparse (B, F) array of `counts_dtype`, and its
+        item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
@@ -102,7 +116,7 @@ class Rasteriser:
                 progress(min(first + size, total), total)
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
+        """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""
         blocks = [counts for counts, _ in self.batches(progress=progress)]
         return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
 
@@ -143,6 +157,8 @@ class Rasteriser:
         nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = scratch("items", items.nbytes if with_items else 4)
+        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.n_faces
+                             if self.subpixel else CANDIDATE_BYTES)
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
                next_view, np.int32(self.width), np.int32(self.height),
@@ -151,7 +167,7 @@ class Rasteriser:
                scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
                np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
                scratch("counts", per_face, 0), nonzero_faces, nonzero_counts, nonzeros_buffer,
-               np.int32(with_items), items_buffer)
+               np.int32(with_items), items_buffer, np.int32(self.subpixel), candidates)
         flag, nonzeros = np.empty(1, np.int32), np.empty(views, np.uint32)
         cl.enqueue_copy(queue, flag, status, is_blocking=False)
         cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
@@ -165,8 +181,8 @@ class Rasteriser:
 
     def _read_counts(self, nonzeros: np.ndarray, nonzero_faces: cl.Buffer,
                      nonzero_counts: cl.Buffer) -> scipy.sparse.csr_array:
-        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count) pairs lie
-        at [v][0..] in the two device arrays."""
+        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count word) pairs
+        lie at [v][0..] in the two device arrays; a word with SUBPIXEL_FLAG holds an area."""
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
         faces, counts = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
@@ -179,20 +195,33 @@ class Rasteriser:
         # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
         small = max(self.n_faces, indptr[-1]) < 2**31
         indices = faces.view(np.int32) if small else faces.astype(np.int64)
+        if self.subpixel:
+            counts = _decoded(counts, counts_dtype(True, (self.width, self.height)))
         return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
                                       shape=(len(nonzeros), self.n_faces))
 
 
+def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """Count words as a(v, o): pixel counts, and areas in pixels where SUBPIXEL_FLAG is set."""
+    area = (words & SUBPIXEL_FLAG) != 0
+    counts = words.astype(dtype)
+    counts[area] = (words[area] & ~np.uint32(SUBPIXEL_FLAG)) / AREA2_UNIT
+    return counts
+
+
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
              fovy: float, resolution: tuple[int, int], *, orthographic: bool = False,
-             device: str | None = None, progress: Progress | None = None) -> scipy.sparse.csr_array:
-    """Pixel counts a(v, o) of every face o in every view v, a sparse (V, F) uint32 array.
+             subpixel: bool = True, device: str | None = None,
+             progress: Progress | None = None) -> scipy.sparse.csr_array:
+    """Counts a(v, o) of every face o in every view v, a sparse (V, F) array: pixels, and the
+    projected area in pixels of visible faces that win no pixel centre when `subpixel`
+    (float32, or float64 above 2^24 pixels per image); uint32 pixel counts without.
 
     eyes (V, 3) and target (3,) in mesh units, fovy in radians, resolution (W, H) in pixels.
     """
     vertices, faces = checked_mesh(vertices, faces)
     cameras = _checked_cameras(eyes, target, fovy, resolution, orthographic)
-    return Rasteriser(vertices, faces, cameras, device).counts(progress)
+    return Rasteriser(vertices, faces, cameras, device, subpixel).counts(progress)
 
 
 def item_buffers(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, *,
