@@ -51,18 +51,15 @@ def test_a_double_walled_box_keeps_its_inner_walls_only_when_open(closed):
     assert report["faces_removed"] == (len(inner_faces) if closed else 0)
 
 
-def test_a_real_mesh_loses_nothing_a_finer_run_sees_except_what_it_reports(model_path):
-    """Lucy at 640x480, verified at 1280x960: every removed face that a 2560x1920 run sees is
-    among those reported as smaller than one pixel in every view."""
+def test_a_real_mesh_with_no_hidden_faces_loses_none_of_its_small_ones(model_path):
+    """Lucy (99,970 faces) has no hidden face: at 640x480 without a verify run nothing goes,
+    where pixel centres alone would take over a hundred faces too small to win one."""
     vertices, faces = read_arrays(model_path("lucy.ply"))
-    run = {res: vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=res)
-           for res in [(640, 480), (1280, 960), (2560, 1920)]}
-    remove, subpixel = faces_to_remove(run[(640, 480)], verification=run[(1280, 960)])
-    assert remove.sum() > 0
-    seen_finer = pixels_per_face(run[(2560, 1920)]) > 0
-    assert not (remove & seen_finer & ~subpixel).any()
-    kept, _ = faces_to_remove(run[(640, 480)], keep_subpixel=True, verification=run[(1280, 960)])
-    assert not (kept & seen_finer).any()
+    options = dict(viewpoints=162, resolution=(640, 480))
+    remove, _ = faces_to_remove(vbao_mesh.compute(vertices, faces, **options))
+    assert not remove.any()
+    by_centres, _ = faces_to_remove(vbao_mesh.compute(vertices, faces, subpixel=False, **options))
+    assert by_centres.sum() > 100
 
 
 def test_kept_faces_keep_their_uvs_texture_and_order(tmp_path):
@@ -70,9 +67,9 @@ def test_kept_faces_keep_their_uvs_texture_and_order(tmp_path):
     uv = meshset.current_mesh().wedge_tex_coord_matrix().reshape(-1, 3, 2)
     vertices, faces = read_arrays(TEXTURED)
     result = vbao_mesh.compute(vertices, faces, **FAST)
-    remove, _ = faces_to_remove(result)
+    remove, _ = faces_to_remove(result, min_pixels=3)
     assert remove.any()
-    remove_hidden_faces(meshset, **FAST, verify=False)
+    remove_hidden_faces(meshset, **FAST, min_pixels=3, verify=False)
     mesh = meshset.current_mesh()
     np.testing.assert_array_equal(mesh.wedge_tex_coord_matrix().reshape(-1, 3, 2), uv[~remove])
     assert mesh.face_number() == (~remove).sum() and list(mesh.textures()) == ["TextureDouble_A.png"]
@@ -83,7 +80,9 @@ def test_min_pixels_removes_faces_seen_too_little():
     result = vbao_mesh.compute(vertices, faces, **FAST)
     few, _ = faces_to_remove(result, min_pixels=5)
     none, _ = faces_to_remove(result, min_pixels=1)
-    np.testing.assert_array_equal(few, pixels_per_face(result) < 5)
+    pixels = pixels_per_face(result)
+    np.testing.assert_array_equal(few, np.where(pixels > 0, np.maximum(pixels, 1), 0) < 5)
+    np.testing.assert_array_equal(none, pixels == 0)
     assert few.sum() > none.sum()
     with pytest.raises(ValueError, match="min-pixels"):
         faces_to_remove(result, min_pixels=0)
@@ -111,3 +110,16 @@ def test_orthographic_views_find_the_same_hidden_cube():
     meshset = meshset_of(np.vstack([outer, inner]), np.vstack([faces, faces + 8]))
     report = remove_hidden_faces(meshset, **FAST, orthographic=True)
     assert report["faces_removed"] == 12 and meshset.current_mesh().face_number() == 12
+
+
+def test_small_visible_faces_stay_and_small_hidden_ones_go_without_a_verify_run():
+    """Triangles of 0.004 units, far below a pixel: the one inside the cube is hidden and goes,
+    the one lying on its +z side is seen through its sub-pixel area and stays."""
+    cube, cube_faces = shapes.cube()
+    tiny = np.array([[0, 0, 0], [0.004, 0, 0], [0, 0.004, 0]])
+    vertices = np.vstack([cube, tiny, tiny + [0.1, 0.1, 0.5]])
+    faces = np.vstack([cube_faces, [[8, 9, 10], [11, 12, 13]]])
+    meshset = meshset_of(vertices, faces)
+    report = remove_hidden_faces(meshset, **FAST, verify=False)
+    assert report["faces_removed"] == 1 and report["subpixel_removed"] == 1
+    np.testing.assert_array_equal(meshset.current_mesh().face_matrix()[-1], [8, 9, 10])

@@ -16,8 +16,9 @@ RED, BLUE = [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]
 
 @pytest.fixture(scope="module")
 def dragon():
-    """The bundled dragon at 42 views of 160 x 120: 66 faces stay unseen."""
-    return vbao_mesh.compute(*read_arrays(default_mesh_path()), **SMALL)
+    """The bundled dragon at 42 views of 160 x 120, pixel centres alone: 66 faces (all smaller
+    than a pixel) stay unseen."""
+    return vbao_mesh.compute(*read_arrays(default_mesh_path()), subpixel=False, **SMALL)
 
 
 @pytest.fixture(scope="module")

@@ -14,13 +14,14 @@ def dragon(model_path):
 
 
 def test_kernel_counts_equal_the_reference_on_a_real_mesh(dragon):
+    """With sub-pixel faces (the default); their pixel-centre counts are the same entries."""
     vertices, faces = dragon
     centre, radius = vbao_mesh.bounding_sphere(vertices, faces)
     directions = vbao_mesh.viewpoint_directions(12)[[0, 7]]
     cameras = Cameras.around(centre, radius, directions, 3.0, (160, 120))
     got = vbao_mesh.coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
                              cameras.resolution).toarray()
-    np.testing.assert_array_equal(got, reference.counts(vertices, faces, cameras))
+    np.testing.assert_array_equal(got, reference.counts(vertices, faces, cameras, subpixel=True))
 
 
 def test_the_dragon_map_is_sound(dragon):

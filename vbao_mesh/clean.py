@@ -1,9 +1,10 @@
 """Visible-surface selection: find, and remove, the faces that no viewpoint ever sees.
 
 A face that covers no pixel in any view (p(o) = 0) is hidden from every direction of the sphere:
-internal walls, inner shells, the insides of merged parts. The answer needs no threshold, but
-it depends on the resolution: a face too small to win a pixel centre is unseen too. So a face
-is removed only when a second run at twice the resolution does not see it either, and the
+internal walls, inner shells, the insides of merged parts. The answer needs no threshold. A face
+too small to win a pixel centre still counts its projected area wherever the sub-pixel test
+sees it (docs/conventions.md §3), so small faces are not taken for hidden ones; a second run at
+twice the resolution (on by default) only rules out the few whose test missed them, and the
 removed faces whose projection is smaller than one pixel in every view are counted apart.
 """
 from __future__ import annotations
@@ -20,8 +21,15 @@ from .raster import MAX_SIDE, Progress
 
 
 def pixels_per_face(result: Result) -> np.ndarray:
-    """Pixels each face covers over all views, (F,) int64."""
-    return np.asarray(result.counts().sum(axis=0), dtype=np.int64).ravel()
+    """Pixels each face covers over all views, sub-pixel areas included, (F,) float64."""
+    return np.asarray(result.counts().sum(axis=0, dtype=np.float64)).ravel()
+
+
+def seen_too_little(result: Result, min_pixels: int) -> np.ndarray:
+    """Mask (F,) of the faces seen in fewer than `min_pixels` pixels over all views, where a
+    face seen at all counts as at least one pixel (min_pixels = 1: the unseen faces)."""
+    pixels = pixels_per_face(result)
+    return np.where(pixels > 0, np.maximum(pixels, 1.0), 0.0) < min_pixels
 
 
 def largest_projected_area(result: Result, which: np.ndarray) -> np.ndarray:
@@ -49,12 +57,12 @@ def faces_to_remove(result: Result, min_pixels: int = 1, keep_subpixel: bool = F
                     verification: Result | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Masks (F,) of the faces to remove and of the hidden faces smaller than one pixel in
     every view of `result`. Hidden: seen in fewer than `min_pixels` pixels over all views of
-    `result`, and of `verification` (the same views at a higher resolution) when given.
-    Sub-pixel hidden faces are kept instead when `keep_subpixel`."""
+    `result` (`seen_too_little`), and of `verification` (the same views at a higher
+    resolution) when given. Sub-pixel hidden faces are kept instead when `keep_subpixel`."""
     checked_min_pixels(min_pixels)
-    hidden = pixels_per_face(result) < min_pixels
+    hidden = seen_too_little(result, min_pixels)
     if verification is not None:
-        hidden &= pixels_per_face(verification) < min_pixels
+        hidden &= seen_too_little(verification, min_pixels)
     subpixel = np.zeros_like(hidden)
     subpixel[hidden] = largest_projected_area(result, np.flatnonzero(hidden)) < 1.0
     return (hidden & ~subpixel if keep_subpixel else hidden), subpixel
@@ -66,7 +74,8 @@ def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
                         keep_subpixel: bool = False, verify: bool = True,
                         device: str | None = None, progress: Progress | None = None) -> dict:
     """Remove from the current mesh the faces seen in fewer than `min_pixels` pixels over all
-    views (and, when `verify`, at twice the resolution too), then the vertices only they used;
+    views (a face seen at all counts as one at least; and, when `verify`, at twice the
+    resolution too), then the vertices only they used;
     everything of the faces that stay is kept. The face attribute `hidden` marks what was
     selected. Returns the counts removed and kept."""
     checked_min_pixels(min_pixels)
