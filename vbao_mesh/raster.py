@@ -15,7 +15,7 @@ from .opencl import TILE, Runtime, runtime
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
 MAX_BATCH = 32            # views per launch, shared by one work-item per core
-BATCH_BYTES = 1 << 30     # device memory a batch's outputs may use
+BATCH_BYTES = 1 << 28     # device memory a batch's outputs may use (views x faces x 8 bytes)
 WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
@@ -41,6 +41,18 @@ def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
 
 def _padded(n: int) -> int:
     return -(-n // GROUP) * GROUP
+
+
+def numbered_by_first_use(vertices: np.ndarray, faces: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that `faces` use, (N', 3), in the order the faces first use them, and the
+    faces (F, 3) uint32 renumbered to match: the kernels then read screen positions nearly in
+    sequence as they walk the faces, not scattered over the whole vertex array."""
+    used, first = np.unique(faces.ravel(), return_index=True)
+    by_first_use = used[np.argsort(first)]
+    number = np.empty(len(vertices), np.uint32)
+    number[by_first_use] = np.arange(len(by_first_use), dtype=np.uint32)
+    return np.ascontiguousarray(vertices[by_first_use]), number[faces]
 
 
 def counts_dtype(subpixel: bool, resolution: tuple[int, int]) -> np.dtype:
@@ -69,12 +81,13 @@ class Rasteriser:
         # keys per row (rows 64-byte aligned) and rows: blocks may reach past the image
         self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8
         self.key_rows = self.height + BLOCK - 1
-        self.n_vertices, self.n_faces = len(vertices), len(faces)
         # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
         order = spatial_order(vertices, faces)
+        vertices, walked = numbered_by_first_use(vertices, faces[order])
+        self.n_vertices, self.n_faces = len(vertices), len(faces)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
-        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=np.ascontiguousarray(faces[order]))
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
