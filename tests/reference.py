@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vbao_mesh.cameras import Cameras
+from vbao_mesh.engine.cameras import Cameras
 
 SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vbao_mesh import sphere
+from vbao_mesh.engine import sphere
 
 
 def cube(size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:

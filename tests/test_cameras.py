@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import shapes
-from vbao_mesh.cameras import Cameras, bounding_sphere, fovy_for_distance
-from vbao_mesh.raster import item_buffers
-from vbao_mesh.sphere import viewpoint_directions
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere, fovy_for_distance
+from vbao_mesh.engine.raster import item_buffers
+from vbao_mesh.engine.sphere import viewpoint_directions
 
 
 def test_bounding_sphere_uses_only_vertices_that_faces_use():

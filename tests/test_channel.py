@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.sparse
 
-from vbao_mesh.channel import information_channel
+from vbao_mesh.engine.channel import information_channel
 
 
 def dense_channel(a: np.ndarray, w: np.ndarray | None = None) -> dict:

@@ -12,7 +12,7 @@ def test_demo_prints_a_summary_of_the_bundled_mesh(capsys):
 
 
 def test_an_invalid_viewpoint_count_is_one_line_and_exit_2():
-    run = subprocess.run([sys.executable, "-m", "vbao_mesh.cli", "demo", "--viewpoints", "100"],
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "demo", "--viewpoints", "100"],
                          capture_output=True, text=True)
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "12, 42, 162" in run.stderr

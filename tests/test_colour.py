@@ -6,9 +6,9 @@ import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.colour import (colour_ambient_occlusion, colours_from_image, information_matrix,
+from vbao_mesh.applications.colour import (colour_ambient_occlusion, colours_from_image, information_matrix,
                               vertex_colours)
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 RED, BLUE = [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]

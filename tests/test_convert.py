@@ -10,8 +10,9 @@ import pymeshlab
 import pytest
 
 import vbao_mesh
-from vbao_mesh import cli, output
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
+from vbao_mesh import cli
+from vbao_mesh.meshlab import output
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 from vbao_mesh.shipped import shipped_file
 
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
@@ -19,7 +20,7 @@ FAST = ["--viewpoints", "42", "--resolution", "320x240"]
 
 
 def vbao(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vbao_mesh.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "vbao_mesh", *map(str, args)],
                           capture_output=True, text=True)
 
 
@@ -176,7 +177,7 @@ def test_on_a_terminal_a_progress_bar_counts_views_and_time_left(tmp_path):
     import termios
     terminal, screen = os.openpty()
     fcntl.ioctl(screen, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
-    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh.cli", "ao", str(default_mesh_path()),
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()),
                             str(tmp_path / "out.ply"), *FAST], stdout=screen, stderr=screen)
     os.close(screen)
     printed = b""

@@ -10,10 +10,10 @@ import pytest
 
 import reference
 import shapes
-from vbao_mesh import raster
-from vbao_mesh.cameras import Cameras, bounding_sphere
-from vbao_mesh.raster import coverage, item_buffers
-from vbao_mesh.sphere import viewpoint_directions
+from vbao_mesh.engine import raster
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere
+from vbao_mesh.engine.raster import coverage, item_buffers
+from vbao_mesh.engine.sphere import viewpoint_directions
 
 
 def around(vertices, faces, count=12, resolution=(61, 47), orthographic=False):
@@ -135,7 +135,7 @@ def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch,
     np.savez(tmp_path / "scene.npz", vertices=vertices, faces=faces, eyes=cameras.eyes,
              target=cameras.target, fovy=cameras.fovy)
     script = (
-        "import numpy as np, sys; from vbao_mesh.raster import coverage; "
+        "import numpy as np, sys; from vbao_mesh.engine.raster import coverage; "
         f"s = np.load({str(tmp_path / 'scene.npz')!r}); "
         "c = coverage(s['vertices'], s['faces'], s['eyes'], s['target'], float(s['fovy']), (75, 50)); "
         f"np.save({str(tmp_path / 'one.npy')!r}, c.toarray())")

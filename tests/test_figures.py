@@ -8,11 +8,11 @@ from PIL import Image
 
 import shapes
 from vbao_mesh import compute
-from vbao_mesh.classic_ao import meshlab_ambient_occlusion
+from vbao_mesh.pictures.classic_ao import meshlab_ambient_occlusion
 from vbao_mesh.cli import main
-from vbao_mesh.layout import CAPTION_HEIGHT, GAP
-from vbao_mesh.meshfile import default_mesh_path
-from vbao_mesh.resultfile import load_result, save_result
+from vbao_mesh.pictures.layout import CAPTION_HEIGHT, GAP
+from vbao_mesh.meshlab.meshfile import default_mesh_path
+from vbao_mesh.applications.resultfile import load_result, save_result
 
 DRAGON = str(default_mesh_path())
 QUICK = ["--viewpoints", "42", "--resolution", "160x120"]

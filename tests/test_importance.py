@@ -4,8 +4,8 @@ import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.importance import FLOOR, importance_preset
-from vbao_mesh.views import best_views, representative_views
+from vbao_mesh.applications.importance import FLOOR, importance_preset
+from vbao_mesh.applications.views import best_views, representative_views
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 

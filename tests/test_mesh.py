@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 import shapes
-from vbao_mesh.mesh import spatial_order
+from vbao_mesh.engine.mesh import spatial_order
 
 
 def _step_lengths(vertices, faces, order):

@@ -8,9 +8,9 @@ import scipy.stats
 
 import shapes
 import vbao_mesh
-import vbao_mesh.saliency
+import vbao_mesh.applications.saliency
 from vbao_mesh import meshlab
-from vbao_mesh.meshfile import default_mesh_path, load_meshset, mesh_arrays
+from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset, mesh_arrays
 
 FAST = dict(viewpoints=42, resolution=(320, 240))
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
@@ -113,7 +113,7 @@ def test_importance_colour_and_saliency_reach_the_mesh(tmp_path):
     vertices, faces = mesh_arrays(a)
     result = vbao_mesh.compute(vertices, faces, **FAST)
     np.testing.assert_allclose(a.face_custom_scalar_attribute_array("saliency"),
-                               vbao_mesh.saliency.polygonal_saliency(result))
+                               vbao_mesh.applications.saliency.polygonal_saliency(result))
     lit = load_meshset(default_mesh_path())
     lit.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, importance="best:2")
     assert not np.allclose(lit.current_mesh().face_scalar_array(), a.face_scalar_array())

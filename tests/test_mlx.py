@@ -3,9 +3,9 @@ import numpy as np
 import pymeshlab
 import pytest
 
-from vbao_mesh import mlx
-from vbao_mesh.meshfile import default_mesh_path, load_meshset
-from vbao_mesh.occlusion import face_to_vertex, smooth_vertex_values
+from vbao_mesh.meshlab import mlx
+from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset
+from vbao_mesh.engine.occlusion import face_to_vertex, smooth_vertex_values
 from vbao_mesh.shipped import shipped_file
 
 OURS = f'<filter name="{mlx.FILTER_NAME}">{{}}</filter>'

@@ -4,8 +4,8 @@ import pymeshlab
 import pytest
 
 import shapes
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
-from vbao_mesh.occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.engine.occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,8 @@ import pytest
 
 import reference
 import vbao_mesh
-from vbao_mesh.cameras import Cameras
-from vbao_mesh.meshfile import read_arrays
+from vbao_mesh.engine.cameras import Cameras
+from vbao_mesh.meshlab.meshfile import read_arrays
 
 
 @pytest.fixture(scope="module")

@@ -4,13 +4,14 @@ import pytest
 from PIL import Image
 
 import shapes
-from vbao_mesh import compute, npr
-from vbao_mesh.cameras import Cameras
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
-from vbao_mesh.pictures import LUMINANCE, mesh_picture
-from vbao_mesh.raster import item_buffers
-from vbao_mesh.render import AMBIENT, BACKGROUND, grey, rasterise, to_bytes
-from vbao_mesh.views import (direction_from_angles, parse_view, picture_camera, view_direction,
+from vbao_mesh import compute
+from vbao_mesh.pictures import npr
+from vbao_mesh.engine.cameras import Cameras
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.pictures.figures import LUMINANCE, mesh_picture
+from vbao_mesh.engine.raster import item_buffers
+from vbao_mesh.pictures.render import AMBIENT, BACKGROUND, grey, rasterise, to_bytes
+from vbao_mesh.applications.views import (direction_from_angles, parse_view, picture_camera, view_direction,
                              worst_views)
 
 SIZE = (96, 72)

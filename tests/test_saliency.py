@@ -5,7 +5,7 @@ import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.saliency import edge_adjacent_pairs, polygonal_saliency, viewpoint_saliency
+from vbao_mesh.applications.saliency import edge_adjacent_pairs, polygonal_saliency, viewpoint_saliency
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from vbao_mesh.sphere import COUNTS, level_of, viewpoint_directions
+from vbao_mesh.engine.sphere import COUNTS, level_of, viewpoint_directions
 
 
 def test_level_l_has_10_times_4_to_the_l_plus_2_points():

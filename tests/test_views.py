@@ -8,9 +8,9 @@ import pytest
 import shapes
 import vbao_mesh
 from vbao_mesh.cli import main
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
-from vbao_mesh.saliency import viewpoint_saliency
-from vbao_mesh.views import (best_views, ranked_views, representative_views, view_camera,
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
+from vbao_mesh.applications.saliency import viewpoint_saliency
+from vbao_mesh.applications.views import (best_views, ranked_views, representative_views, view_camera,
                              worst_views)
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))

@@ -4,12 +4,12 @@
 default), builds the viewpoint information channel and returns PMI, VMI and the occlusion map.
 """
 from . import meshlab
-from .api import Result, compute
-from .cameras import Cameras, bounding_sphere
-from .channel import Channel, information_channel
-from .raster import coverage
-from .sphere import COUNTS as VIEWPOINT_COUNTS
-from .sphere import viewpoint_directions
+from .engine.api import Result, compute
+from .engine.cameras import Cameras, bounding_sphere
+from .engine.channel import Channel, information_channel
+from .engine.raster import coverage
+from .engine.sphere import COUNTS as VIEWPOINT_COUNTS
+from .engine.sphere import viewpoint_directions
 
 __all__ = ["Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bounding_sphere", "compute",
            "coverage", "information_channel", "viewpoint_directions"]

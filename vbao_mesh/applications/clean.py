@@ -13,10 +13,10 @@ from collections.abc import Sequence
 import numpy as np
 import pymeshlab
 
-from .api import Result, compute
-from .meshfile import mesh_arrays
-from .meshlab import set_attribute
-from .raster import MAX_SIDE, Progress
+from ..engine.api import Result, compute
+from ..meshlab.meshfile import mesh_arrays
+from ..meshlab.filter import set_attribute
+from ..engine.raster import MAX_SIDE, Progress
 
 
 def pixels_per_face(result: Result) -> np.ndarray:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .api import Result
+from ..engine.api import Result
 
 FORMAT = "vbao-result"
 VERSION = 1

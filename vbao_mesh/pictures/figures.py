@@ -8,15 +8,15 @@ from typing import Literal
 import numpy as np
 from PIL import Image
 
-from .api import Result, compute
-from .cameras import Cameras
+from ..engine.api import Result, compute
+from ..engine.cameras import Cameras
 from .layout import captioned, colour_bar, colour_ramp, column, row
-from .mesh import used_vertices
+from ..engine.mesh import used_vertices
 from .npr import npr_image, palette_edges
-from .opencl import runtime
+from ..engine.opencl import runtime
 from .render import Fragments, grey, rasterise
-from .sphere import icosphere, level_of
-from .views import (PICTURE_DISTANCE, View, direction_from_angles, picture_camera,
+from ..engine.sphere import icosphere, level_of
+from ..applications.views import (PICTURE_DISTANCE, View, direction_from_angles, picture_camera,
                     view_direction)
 
 Shade = Literal["ao", "ao+lambert", "faces"]

@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .channel import view_probabilities
+from ..engine.channel import view_probabilities
 from .views import best_views, representative_views
 
 if TYPE_CHECKING:
-    from .api import Result
+    from ..engine.api import Result
 
 FLOOR = 0.01
 PRESETS = "all, best:N, saliency:N or a file of one weight per viewpoint (text or .npy)"

@@ -14,7 +14,7 @@ from .mesh import checked_mesh
 from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 from .raster import Progress, Rasteriser, checked_resolution
 from .sphere import viewpoint_directions
-from .views import best_views
+from ..applications.views import best_views
 
 
 @dataclass(frozen=True)

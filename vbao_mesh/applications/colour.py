@@ -14,11 +14,11 @@ import numpy as np
 import PIL.Image
 import scipy.sparse
 
-from .channel import posterior_matrix
-from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from ..engine.channel import posterior_matrix
+from ..engine.occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 
 if TYPE_CHECKING:
-    from .api import Result
+    from ..engine.api import Result
 
 
 def checked_colours(colours: np.ndarray, views: int) -> np.ndarray:

@@ -20,8 +20,8 @@ import defusedxml
 import defusedxml.ElementTree
 import pymeshlab
 
-from . import meshlab
-from .raster import Progress
+from . import filter as meshlab
+from ..engine.raster import Progress
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 

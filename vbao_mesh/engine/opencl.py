@@ -7,7 +7,7 @@ from functools import lru_cache
 
 import pyopencl as cl
 
-from .shipped import shipped_file
+from ..shipped import shipped_file
 
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"

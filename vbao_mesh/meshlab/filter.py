@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pymeshlab
 
-from .api import Result, compute
-from .colour import colour_ambient_occlusion, colours_from_image, vertex_colours
-from .importance import importance_preset
+from ..engine.api import Result, compute
+from ..applications.colour import colour_ambient_occlusion, colours_from_image, vertex_colours
+from ..applications.importance import importance_preset
 from .meshfile import mesh_arrays
-from .raster import Progress
-from .saliency import polygonal_saliency
+from ..engine.raster import Progress
+from ..applications.saliency import polygonal_saliency
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer

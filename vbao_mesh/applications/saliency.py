@@ -12,10 +12,10 @@ import numpy as np
 import scipy.sparse
 from scipy.special import xlogy
 
-from .channel import joint_matrix, posterior_matrix
+from ..engine.channel import joint_matrix, posterior_matrix
 
 if TYPE_CHECKING:
-    from .api import Result
+    from ..engine.api import Result
 
 LN2 = np.log(2.0)
 

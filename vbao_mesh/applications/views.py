@@ -12,12 +12,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.special import xlogy
 
-from .cameras import Cameras, bounding_sphere
-from .channel import joint_matrix
+from ..engine.cameras import Cameras, bounding_sphere
+from ..engine.channel import joint_matrix
 from .saliency import viewpoint_saliency
 
 if TYPE_CHECKING:
-    from .api import Result
+    from ..engine.api import Result
 
 RANKINGS = ("pmi", "vmi", "saliency")
 LN2 = np.log(2.0)

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 from PIL import Image
 
-from .cameras import Cameras
-from .mesh import checked_mesh
-from .raster import item_buffers
+from ..engine.cameras import Cameras
+from ..engine.mesh import checked_mesh
+from ..engine.raster import item_buffers
 
 BACKGROUND = (0.5, 0.5, 0.5)  # neutral grey, RGB 128
 AMBIENT = 0.25                # Lambert floor: shade = AMBIENT + (1 - AMBIENT) |n . ray|

@@ -1,0 +1,6 @@
+"""`python -m vbao_mesh`: the `vbao` command line."""
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,78 @@
+"""`vbao ao`: the converter, from meshes to meshes carrying the occlusion map."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .. import meshlab
+from ..meshlab.meshfile import load_meshset
+from ..meshlab.output import check_target, save_mesh
+from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
+                      filter_options)
+from .progress import describe, progress_bar, wants_bar
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    convert = commands.add_parser(
+        "ao", help="compute the occlusion map of meshes and write them",
+        description="Read meshes (any format pymeshlab reads), compute viewpoint-based AO and "
+                    "write them by the output's extension; PLY keeps face quality (PMI, bits), "
+                    "vertex quality (AO, 0-1) and vertex colour (grey AO).")
+    convert.add_argument("paths", nargs="+", metavar="PATH",
+                         help="INPUT OUTPUT, or several INPUTs with -o DIR")
+    convert.add_argument("-o", "--output-dir", metavar="DIR",
+                         help="write each INPUT to DIR/<input name>.<format>")
+    convert.add_argument("--format", default="ply", metavar="EXT",
+                         help="output extension with -o DIR; default ply")
+    add_channel_options(convert)
+    add_map_options(convert)
+    add_output_options(convert)
+    convert.set_defaults(run=run)
+
+
+def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
+    """(input, output) pairs from `INPUT OUTPUT` or `INPUT... -o DIR`, all checked up front."""
+    paths = [Path(p) for p in args.paths]
+    if args.output_dir is None:
+        if len(paths) != 2:
+            raise ValueError("give INPUT OUTPUT, or several inputs with -o DIR")
+        pairs = [(paths[0], paths[1])]
+    else:
+        folder = Path(args.output_dir)
+        pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
+        names = [out.name for _, out in pairs]
+        if len(set(names)) != len(names):
+            raise ValueError("two inputs would write the same output name in " + str(folder))
+    for source, target in pairs:
+        if not source.is_file():
+            raise ValueError(f"{source}: no such file")
+        check_target(target, [p for p, _ in pairs], args.force)
+    return pairs
+
+
+def convert_one(source: Path, target: Path, args: argparse.Namespace,
+                inputs: list[Path]) -> dict:
+    """Read `source`, compute its map with the options in `args`, write `target` through the
+    output rules (never over any of `inputs`); the record of the run: input, output and the
+    filter's report."""
+    meshset = load_meshset(source)
+    had_face_colour = meshset.current_mesh().has_face_color()
+    with progress_bar(wants_bar(args)) as progress:
+        report = meshlab.apply(meshset, **filter_options(args), progress=progress)
+    save_mesh(meshset, target, inputs=inputs, force=args.force, face_colour=had_face_colour)
+    return {"input": str(source), "output": str(target), **report}
+
+
+def run(args: argparse.Namespace) -> int:
+    pairs = planned_outputs(args)
+    inputs = [source for source, _ in pairs]
+    records = []
+    for source, target in pairs:
+        record = convert_one(source, target, args, inputs)
+        records.append(record)
+        if not args.json and not args.quiet:
+            print(f"{source} -> {target}\n{describe(record)}")
+    if args.json:
+        print(json.dumps(records if args.output_dir is not None else records[0], indent=2))
+    return EXIT_OK

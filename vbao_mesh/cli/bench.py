@@ -1,0 +1,34 @@
+"""`vbao bench`: the paper's Table 1 grid, timed."""
+from __future__ import annotations
+
+import argparse
+
+from ..engine import bench
+from ..meshlab.meshfile import default_mesh_path, read_arrays
+from .options import EXIT_OK, at_least_one, parse_resolution
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    timing = commands.add_parser(
+        "bench", help="time the paper's Table 1 grid",
+        description="Time compute() over resolutions x viewpoint counts, beside the paper's "
+                    "Table 1; the first run of each cell is reported apart from the warm ones.")
+    timing.add_argument("mesh", nargs="?", help="mesh file; default the bundled dragon")
+    timing.add_argument("--resolutions", type=parse_resolution, nargs="+",
+                        default=list(bench.RESOLUTIONS), metavar="WxH",
+                        help="image sizes in pixels; default 640x480 1280x960 2560x1920")
+    timing.add_argument("--viewpoints", type=int, nargs="+", default=list(bench.VIEWPOINTS),
+                        metavar="N", help="viewpoint counts; default 12 42 162 642")
+    timing.add_argument("--repeats", type=at_least_one, default=2, metavar="N",
+                        help="warm runs per cell, best reported; default 2")
+    timing.add_argument("--device", default=None, metavar="NAME", help="OpenCL device name part")
+    timing.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    path = args.mesh or default_mesh_path()
+    vertices, faces = read_arrays(path)
+    print(f"mesh {path}")
+    bench.run_table(vertices, faces, resolutions=args.resolutions, viewpoints=args.viewpoints,
+                    repeats=args.repeats, device=args.device)
+    return EXIT_OK

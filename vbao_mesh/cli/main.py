@@ -1,0 +1,50 @@
+"""The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
+error, 1 internal error."""
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from . import ao, bench, clean, demo, pictures, script, views
+from .options import EXIT_INPUT, EXIT_INTERNAL
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with errors as one line on stderr and exit code 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="vbao", description="Viewpoint-based ambient occlusion (González, Sbert, Feixas "
+        "2008): PMI per face in face quality, AO in vertex quality and grey vertex colour.")
+    parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (demo, ao, script, views, clean, bench):
+        module.add_parser(commands)
+    pictures.add_parsers(commands)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except ValueError as error:
+        if args.debug:
+            traceback.print_exc()
+        print(f"vbao: error: {error}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("vbao: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as error:  # noqa: BLE001 - one line for the user, traceback with --debug
+        if args.debug:
+            traceback.print_exc()
+        print(f"vbao: internal error: {type(error).__name__}: {error}", file=sys.stderr)
+        return EXIT_INTERNAL

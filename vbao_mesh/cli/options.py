@@ -1,0 +1,111 @@
+"""Option groups the subcommands share, with units and defaults, and parsers of their values."""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import Any
+
+from ..engine.sphere import COUNTS
+from ..meshlab import DEFAULT_SMOOTHING
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """'WxH' in pixels, both positive."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, got {text!r}") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"resolution must be at least 1x1 pixels, got {text!r}")
+    return width, height
+
+
+def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type from a parser that raises ValueError, keeping the parser's message."""
+    def parsed(text: str) -> Any:
+        try:
+            return parse(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+    parsed.__name__ = parse.__name__
+    return parsed
+
+
+def at_least_one(text: str) -> int:
+    """A whole number >= 1."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(text)
+
+
+def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int = 162,
+                        resolution: tuple[int, int] = (1280, 960)) -> None:
+    """Options every computing subcommand shares, with units and defaults."""
+    parser.add_argument("--viewpoints", type=int, default=viewpoints, metavar="N",
+                        help="viewpoint sphere: a level 0-5 or a count "
+                             f"({', '.join(map(str, COUNTS))}); default {viewpoints}")
+    parser.add_argument("--resolution", type=parse_resolution, default=resolution,
+                        metavar="WxH", help="image size per view in pixels; default "
+                                            f"{resolution[0]}x{resolution[1]}")
+    add_camera_options(parser)
+
+
+def add_camera_options(parser: argparse.ArgumentParser) -> None:
+    """The shared computing options other than the viewpoint count and the resolution."""
+    parser.add_argument("--distance", type=float, default=3.0, metavar="K",
+                        help="camera distance in bounding-sphere radii, > 1; default 3")
+    parser.add_argument("--ortho", action="store_true",
+                        help="orthographic views instead of perspective")
+    parser.add_argument("--device", default=None, metavar="NAME",
+                        help="OpenCL device whose 'platform: device' name contains NAME; "
+                             "default PoCL on the CPU")
+
+
+def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--smooth", type=int, default=DEFAULT_SMOOTHING, metavar="N",
+                        help="vertex quality smoothing passes after the face-to-vertex transfer; "
+                             f"default {DEFAULT_SMOOTHING}")
+
+
+def add_map_options(parser: argparse.ArgumentParser) -> None:
+    """Options of the subcommands that write the occlusion map into a mesh."""
+    add_smoothing_option(parser)
+    parser.add_argument("--importance", metavar="SPEC",
+                        help="viewpoint importance p(V): all, best:N (the N most representative "
+                             "views), saliency:N (the N most salient) or a FILE of one weight per "
+                             "viewpoint; the other views keep 1%% in all; default: projected areas")
+    parser.add_argument("--colour", metavar="IMAGE",
+                        help="colour AO: light colours from an equirectangular IMAGE warped onto "
+                             "the viewpoint sphere; default grey AO")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no summary (errors still go to stderr)")
+
+
+def add_mesh_in_and_out(parser: argparse.ArgumentParser) -> None:
+    """INPUT OUTPUT positionals, --quiet and the output options of a mesh-to-mesh subcommand."""
+    parser.add_argument("input", metavar="INPUT", help="mesh to read")
+    parser.add_argument("output", metavar="OUTPUT", help="mesh to write")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_output_options(parser)
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """Options of the subcommands that write meshes."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace existing output files (an input is never replaced)")
+    parser.add_argument("--json", action="store_true",
+                        help="print a machine-readable summary on stdout")
+
+
+def compute_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword arguments of `compute` from the options of `add_channel_options`."""
+    return dict(viewpoints=args.viewpoints, resolution=args.resolution, distance=args.distance,
+                orthographic=args.ortho, device=args.device)
+
+
+def filter_options(args: argparse.Namespace) -> dict:
+    """Keyword arguments of meshlab.apply from the shared command-line options."""
+    return dict(compute_options(args), smoothing=args.smooth, importance=args.importance,
+                colour=args.colour)

@@ -1,0 +1,181 @@
+"""`vbao render`, `sphere`, `compare` and `grid`: PNG pictures drawn headless from the item
+buffer."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from PIL import Image
+
+from ..applications.resultfile import load_result
+from ..applications.views import needs_channel, parse_view, picture_camera, view_direction
+from ..engine import bench
+from ..engine.sphere import viewpoint_directions
+from ..meshlab.meshfile import load_meshset, mesh_arrays, read_arrays, vertex_colours
+from ..meshlab.output import check_target, write_atomically
+from ..pictures.classic_ao import DEFAULT_RAYS, meshlab_ambient_occlusion
+from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_picture, sphere_picture
+from ..pictures.npr import PALETTES, parse_palette
+from ..pictures.render import grey, rasterise
+from .options import (EXIT_OK, add_camera_options, add_channel_options, add_smoothing_option,
+                      argument, parse_resolution)
+from .progress import computed
+
+
+def add_picture_options(parser: argparse.ArgumentParser, size: tuple[int, int],
+                        what: str) -> None:
+    """The output PNG, its size, --force and --quiet."""
+    parser.add_argument("output", metavar="OUTPUT.png", help="PNG file to write")
+    parser.add_argument("--size", type=parse_resolution, default=size, metavar="WxH",
+                        help=f"pixels of {what}; default {size[0]}x{size[1]}")
+    parser.add_argument("--force", action="store_true",
+                        help="replace OUTPUT.png if it exists (an input is never replaced)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no line naming the picture written")
+
+
+def add_mesh_picture_parser(commands: argparse._SubParsersAction, name: str, summary: str,
+                            description: str, size: tuple[int, int],
+                            what: str) -> argparse.ArgumentParser:
+    """A subcommand that draws a mesh: MESH, the picture options, --view and --smooth."""
+    parser = commands.add_parser(name, help=summary, description=description)
+    parser.add_argument("mesh", help="mesh file (any format pymeshlab reads)")
+    add_picture_options(parser, size, what)
+    parser.add_argument("--view", type=argument(parse_view), default="best",
+                        metavar="best|worst|INDEX|AZ,EL",
+                        help="camera: the viewpoint of highest (best) or lowest (worst) PMI(v), "
+                             "a viewpoint index, or azimuth,elevation in degrees (azimuth about "
+                             "+Y from +Z towards +X, elevation from the XZ plane towards +Y); "
+                             "3 bounding radii away; default best")
+    add_smoothing_option(parser)
+    return parser
+
+
+def checked_png(output: str, inputs: list[str], force: bool) -> Path:
+    """The output path if it is a .png that may be written, else ValueError."""
+    if Path(output).suffix.lower() != ".png":
+        raise ValueError(f"{output}: the output must be a .png file")
+    return check_target(Path(output), [Path(p) for p in inputs], force)
+
+
+def save_png(image: Image.Image, output: Path, args: argparse.Namespace) -> int:
+    """Write the picture atomically, say where unless --quiet; the exit code."""
+    write_atomically(output, lambda staged: image.save(staged, format="PNG"), force=args.force)
+    if not args.quiet:
+        print(f"{output} ({image.width}x{image.height} px)")
+    return EXIT_OK
+
+
+def run_render(args: argparse.Namespace) -> int:
+    output = checked_png(args.output, [args.mesh], args.force)
+    meshset = load_meshset(args.mesh)  # the mesh lives only as long as its MeshSet
+    mesh = meshset.current_mesh()
+    vertices, faces = mesh_arrays(mesh)
+    colours = vertex_colours(mesh)
+    result = None
+    if colours is None or needs_channel(args.view):
+        result = computed(vertices, faces, args)
+    face_colours = None
+    if colours is None:
+        colours, face_colours = grey(result.ao_vertex(args.smooth)), grey(result.ao_face)
+    viewpoints = viewpoint_directions(args.viewpoints) if result is None else result.viewpoints
+    direction = view_direction(args.view, viewpoints, result)
+    fragments = rasterise(vertices, faces, picture_camera(vertices, faces, direction, args.size),
+                          device=args.device)[0]
+    image = mesh_picture(fragments, faces, colours, args.shade, args.npr, face_colours)
+    return save_png(image, output, args)
+
+
+def run_sphere(args: argparse.Namespace) -> int:
+    output = checked_png(args.output, [args.source], args.force)
+    if Path(args.source).suffix.lower() == ".npz":
+        source = load_result(args.source)
+    else:
+        source = computed(*read_arrays(args.source), args)
+    return save_png(sphere_picture(source.viewpoints, source.pmi_v, args.size), output, args)
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    output = checked_png(args.output, [args.mesh], args.force)
+    vertices, faces = read_arrays(args.mesh)
+    result = computed(vertices, faces, args)
+    classic = meshlab_ambient_occlusion(vertices, faces, args.rays)
+    direction = view_direction(args.view, result.viewpoints, result)
+    captions = (f"viewpoint-based, {len(result.viewpoints)} views",
+                f"MeshLab classic, {args.rays} rays")
+    image = compare_picture(vertices, faces, (result.ao_vertex(args.smooth), classic), captions,
+                            direction, args.size)
+    return save_png(image, output, args)
+
+
+def run_grid(args: argparse.Namespace) -> int:
+    output = checked_png(args.output, [args.mesh], args.force)
+    resolutions, counts = ((bench.RESOLUTIONS, bench.VIEWPOINTS) if args.paper
+                           else (args.resolutions, args.viewpoints))
+    vertices, faces = read_arrays(args.mesh)
+    image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
+                         smooth=args.smooth, distance=args.distance, orthographic=args.ortho,
+                         device=args.device)
+    return save_png(image, output, args)
+
+
+def add_parsers(commands: argparse._SubParsersAction) -> None:
+    """render, sphere, compare and grid: PNG pictures drawn from the item buffer, headless."""
+    render = add_mesh_picture_parser(
+        commands, "render", "draw one view of a mesh's AO as a PNG",
+        "Draw the mesh's vertex colours, interpolated across faces, on a neutral grey "
+        "background, headless. A mesh file without vertex colours gets viewpoint-based AO "
+        "computed on the fly, by default with 162 views at 640x480 (compute's 1280x960 scaled "
+        "down to keep one picture quick); --view best or worst also computes it, to rank the "
+        "views.", (480, 360), "the picture")
+    looks = render.add_mutually_exclusive_group()
+    looks.add_argument("--shade", choices=SHADES, default="ao",
+                       help="ao: vertex colours (grey AO) interpolated; ao+lambert: times a "
+                            "two-sided headlight Lambert term with a 0.25 ambient floor; faces: "
+                            "per-face AO, flat (the mean of each face's vertex colours when the "
+                            "file has them); default ao")
+    looks.add_argument("--npr", type=argument(parse_palette), default=None, metavar="PALETTE",
+                       help="non-photorealistic relighting (Figure 9): AO levels through a "
+                            f"palette ({', '.join(PALETTES)}, or '#rrggbb,...' from most "
+                            "occluded to most open), cel shading and silhouette lines")
+    add_channel_options(render, viewpoints=162, resolution=(640, 480))
+    render.set_defaults(run=run_render)
+
+    sphere = commands.add_parser(
+        "sphere", help="draw the viewpoint sphere coloured by PMI(v)",
+        description="Draw the viewpoint sphere coloured by PMI(v) (warm high, cold low) from "
+                    "+Z and from -Z, with a colour bar in bits, as in the paper's Figure 6.")
+    sphere.add_argument("source", metavar="RESULT-or-MESH",
+                        help="a result file (.npz, vbao_mesh.resultfile.save_result) or a mesh "
+                             "to compute")
+    add_picture_options(sphere, (240, 240), "each of the two projections")
+    add_channel_options(sphere)
+    sphere.set_defaults(run=run_sphere)
+
+    compare = add_mesh_picture_parser(
+        commands, "compare", "viewpoint-based AO beside MeshLab's classic AO",
+        "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
+        "(compute_scalar_ambient_occlusion, Embree), from the same camera, each min-max "
+        "normalised over the mesh to grey, as in the paper's Figure 3.",
+        (320, 240), "each of the two panels")
+    compare.add_argument("--rays", type=int, default=DEFAULT_RAYS, metavar="N",
+                         help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")
+    add_channel_options(compare)
+    compare.set_defaults(run=run_compare)
+
+    grid = add_mesh_picture_parser(
+        commands, "grid", "AO maps over resolutions x viewpoint counts (Figure 5)",
+        "Viewpoint-based AO for each resolution (rows) and viewpoint count (columns), every "
+        "tile labelled with the seconds compute() took, as in the paper's Figure 5. The view "
+        "is chosen on the last (finest) cell; the times make this the one picture whose bytes "
+        "change from run to run.", (200, 150), "each tile")
+    grid.add_argument("--resolutions", type=parse_resolution, nargs="+",
+                      default=[(320, 240), (640, 480), (1280, 960)], metavar="WxH",
+                      help="image sizes per view in pixels; default 320x240 640x480 1280x960")
+    grid.add_argument("--viewpoints", type=int, nargs="+", default=[12, 42, 162], metavar="N",
+                      help="viewpoint counts; default 12 42 162")
+    grid.add_argument("--paper", action="store_true",
+                      help="the paper's full set instead: 640x480 1280x960 2560x1920 by "
+                           "12 42 162 642 views")
+    add_camera_options(grid)
+    grid.set_defaults(run=run_grid)

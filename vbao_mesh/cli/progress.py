@@ -1,0 +1,51 @@
+"""What a person sees while a subcommand runs and after: the progress bar and the summary."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from collections.abc import Callable, Iterator
+
+import numpy as np
+from tqdm import tqdm
+
+from ..engine.api import Result, compute
+from .options import compute_options
+
+
+def describe(report: dict) -> str:
+    """The few lines a person wants after a run, from the filter's report."""
+    direction = ", ".join(f"{x:+.3f}" for x in report["best_viewpoint_direction"])
+    width, height = report["resolution"]
+    return (f"faces {report['faces']}, views {report['viewpoints']}, {width}x{height} px, "
+            f"{report['seconds']:.2f} s\n"
+            f"I(V,O) = {report['mutual_information']:.4f} bits; best viewpoint "
+            f"{report['best_viewpoint']} (direction {direction}); "
+            f"unseen faces {report['unseen_faces']}"
+            + (f"; views that see nothing {len(report['blind_views'])}"
+               if report["blind_views"] else ""))
+
+
+@contextlib.contextmanager
+def progress_bar(enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A progress(views_done, views_total) callback drawing a bar on stderr, or None. Every
+    batch of views redraws it (batches are few): a run may be over in a tenth of a second."""
+    if not enabled:
+        yield None
+        return
+    with tqdm(unit="view", file=sys.stderr, leave=False, dynamic_ncols=True,
+              mininterval=0) as bar:
+        def update(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+        yield update
+
+
+def wants_bar(args: argparse.Namespace) -> bool:
+    return not args.quiet and sys.stderr.isatty()
+
+
+def computed(vertices: np.ndarray, faces: np.ndarray, args: argparse.Namespace) -> Result:
+    """`compute` with the shared options, drawing a progress bar unless --quiet."""
+    with progress_bar(wants_bar(args)) as progress:
+        return compute(vertices, faces, **compute_options(args), progress=progress)

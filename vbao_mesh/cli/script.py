@@ -1,0 +1,51 @@
+"""`vbao script`: a MeshLab .mlx filter script that may use our filter, run by pymeshlab."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..meshlab import mlx
+from ..meshlab.meshfile import load_meshset
+from ..meshlab.output import check_target, save_mesh
+from .options import EXIT_OK, add_mesh_in_and_out
+from .progress import describe, progress_bar, wants_bar
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    script = commands.add_parser(
+        "script", help="run a MeshLab .mlx filter script that may use our filter",
+        description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
+                    f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
+                    f"filter run by pymeshlab. Our filter's parameters: "
+                    + "; ".join(f"{name} ({kind}, default {default or 'empty'}): {text}"
+                                for name, (kind, default, text) in mlx.PARAMETERS.items()))
+    script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
+    add_mesh_in_and_out(script)
+    script.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    script = Path(args.script)
+    if not script.is_file():
+        raise ValueError(f"{script}: no such file")
+    try:
+        steps = mlx.parse_script(script.read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{script}: not a text file") from None
+    source, target = Path(args.input), Path(args.output)
+    check_target(target, [source, script], args.force)
+    meshset = load_meshset(source)
+    had_face_colour = meshset.current_mesh().has_face_color()
+    with progress_bar(wants_bar(args)) as progress:
+        reports = mlx.run_script(meshset, steps, progress=progress)
+    save_mesh(meshset, target, inputs=[source, script], force=args.force,
+              face_colour=had_face_colour)
+    if args.json:
+        print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
+                          "reports": reports}, indent=2))
+    elif not args.quiet:
+        print(f"{source} -> {target}: {len(steps)} steps")
+        for report in reports:
+            print(describe(report))
+    return EXIT_OK
