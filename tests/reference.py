@@ -1,34 +1,112 @@
-"""A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
+"""A slow, plain numpy rasteriser written from docs/conventions.md §2-3 for the tests: one face
+at a time, sharing no code with the engine (vbao_mesh.engine.cameras or .raster).
 
-It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
-1/256 pixel, int64 edge functions, top-left rule, a plane of the depth interpolant - z, or 1/z
-in perspective - solved in float64 and evaluated in float32, then the lower face index on equal
-depth), so its counts must equal the kernel's pixel for pixel.
+Cameras (§2) are derived here from the rules alone: the bounding sphere, the eyes e = c + k R u,
+the look-at frame with its up-hint rule near the poles, the vertical field of view 2 asin(1/k)
+(perspective) or the half-height R (orthographic), and pixel centres at (i + 0.5, j + 0.5).
+
+Coverage (§3) follows the documented arithmetic, so its counts must equal the kernel's pixel for
+pixel: float64 projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a
+plane of the depth interpolant (z, or 1/z in perspective) solved in float64 and evaluated in
+float32, then the lower face index on equal depth.
 """
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
-from vbao_mesh.engine.cameras import Cameras
+import numpy as np
 
 SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max
+POLE_COSINE = 0.99  # |d . Y| above which the up hint is +Z
 
 
-def project(vertices: np.ndarray, cameras: Cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view."""
-    right, up, forward = (frame[view] for frame in cameras.frames())
-    scale = cameras.scales()[view]
-    width, height = cameras.resolution
-    p = vertices - cameras.eyes[view]
+@dataclass(frozen=True)
+class Views:
+    """Cameras as plain data: eyes (V, 3) looking at target (3,), vertical field of view fovy
+    (radians), resolution (W, H) in pixels. Orthographic views have an image half-height of
+    `half_height` mesh units, or |e - target| sin(fovy / 2) where it is None (the engine API's
+    rule for explicit eyes, which is R for the cameras around a mesh)."""
+
+    eyes: np.ndarray
+    target: np.ndarray
+    fovy: float
+    resolution: tuple[int, int]
+    orthographic: bool = False
+    half_height: float | None = None
+
+
+def bounding_sphere(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+    """§2: c = centre of the AABB of the vertices that faces use, R = max |x - c| over them."""
+    used = vertices[np.unique(faces)]
+    centre = (used.min(axis=0) + used.max(axis=0)) / 2.0
+    return centre, float(np.linalg.norm(used - centre, axis=1).max())
+
+
+def views_around(vertices: np.ndarray, faces: np.ndarray, directions: np.ndarray,
+                 distance: float, resolution: tuple[int, int], orthographic: bool = False
+                 ) -> Views:
+    """§2: eyes e_v = c + k R u_v for unit directions u_v (V, 3), fovy = 2 asin(1/k), and for
+    orthographic views a half-height of R."""
+    centre, radius = bounding_sphere(vertices, faces)
+    eyes = np.array([centre + distance * radius * np.asarray(u, dtype=np.float64)
+                     for u in directions])
+    return Views(eyes, centre, 2.0 * np.arcsin(1.0 / distance), tuple(resolution), orthographic,
+                 radius if orthographic else None)
+
+
+def look_at(eye: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """§2: forward d = (c - e)/|c - e|; up hint +Y, or +Z when |d . Y| > 0.99;
+    right = normalize(d x hint); image up = right x d. Three unit 3-vectors."""
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    hint = np.array([0.0, 0.0, 1.0]) if abs(forward[1]) > POLE_COSINE else np.array([0.0, 1.0, 0.0])
+    right = np.cross(forward, hint)
+    right = right / np.linalg.norm(right)
+    return right, np.cross(right, forward), forward
+
+
+def pixels_per_unit(views: Views, view: int) -> float:
+    """Pixels per unit of x/z in perspective (the image's H rows span the vertical field of
+    view: H/2 = f tan(fovy/2)), or per unit of x orthographic (H/2 pixels span the half-height)."""
+    height = views.resolution[1]
+    if views.orthographic:
+        half = views.half_height
+        if half is None:
+            half = np.linalg.norm(views.eyes[view] - views.target) * np.sin(views.fovy / 2.0)
+        return height / 2.0 / half
+    return height / 2.0 / np.tan(views.fovy / 2.0)
+
+
+def as_views(cameras) -> Views:
+    """The reference's own Views from anything with eyes, target, fovy, resolution and
+    orthographic (the engine's Cameras as data: none of its methods is used)."""
+    if isinstance(cameras, Views):
+        return cameras
+    return Views(np.atleast_2d(np.asarray(cameras.eyes, dtype=np.float64)),
+                 np.asarray(cameras.target, dtype=np.float64), float(cameras.fovy),
+                 tuple(cameras.resolution), bool(cameras.orthographic))
+
+
+def screen(points: np.ndarray, cameras, view: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Screen positions sx, sy (N,) in pixels (x from the left edge, y from the top edge) and
+    depths z (N,) along the view direction of points (N, 3), in float64."""
+    views = as_views(cameras)
+    eye = views.eyes[view]
+    right, up, forward = look_at(eye, views.target)
+    scale = pixels_per_unit(views, view)
+    width, height = views.resolution
+    p = np.asarray(points, dtype=np.float64) - eye
     x = p[:, 0] * right[0] + p[:, 1] * right[1] + p[:, 2] * right[2]
     y = p[:, 0] * up[0] + p[:, 1] * up[1] + p[:, 2] * up[2]
     z = p[:, 0] * forward[0] + p[:, 1] * forward[1] + p[:, 2] * forward[2]
-    if cameras.orthographic:
-        sx, sy, depth = 0.5 * width + scale * x, 0.5 * height - scale * y, z
-    else:
-        w = 1.0 / z
-        sx, sy, depth = 0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w), w
+    w = np.ones_like(z) if views.orthographic else 1.0 / z
+    return 0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w), z
+
+
+def project(vertices: np.ndarray, cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view."""
+    sx, sy, z = screen(vertices, cameras, view)
+    depth = z if as_views(cameras).orthographic else 1.0 / z
     fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
     return fixed, depth
 
@@ -37,10 +115,11 @@ def top_left(dx: int, dy: int) -> bool:
     return dy < 0 or (dy == 0 and dx > 0)
 
 
-def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view: int) -> np.ndarray:
+def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras, view: int) -> np.ndarray:
     """Face index seen by each pixel (H, W) int64, -1 for background."""
-    width, height = cameras.resolution
-    fixed, depth = project(vertices, cameras, view)
+    views = as_views(cameras)
+    width, height = views.resolution
+    fixed, depth = project(vertices, views, view)
     keys = np.full((height, width), EMPTY, dtype=np.uint64)
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
@@ -57,7 +136,8 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         corners = np.stack([a, b, c])
         # pixels whose centre 256 i + 128 lies within the triangle's fixed-point extent
         x0, y0 = np.maximum(0, -(-(corners.min(axis=0) - SUBPIXEL // 2) // SUBPIXEL))
-        x1, y1 = np.minimum([width - 1, height - 1], (corners.max(axis=0) - SUBPIXEL // 2) // SUBPIXEL)
+        x1, y1 = np.minimum([width - 1, height - 1],
+                            (corners.max(axis=0) - SUBPIXEL // 2) // SUBPIXEL)
         if x0 > x1 or y0 > y1:
             continue
         window = (slice(y0, y1 + 1), slice(x0, x1 + 1))
@@ -76,17 +156,18 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
         w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
         bits = w.view(np.uint32)
-        nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
+        nearness = bits if views.orthographic else ~bits  # z grows, 1/z shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
     return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
 
 
-def counts(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras) -> np.ndarray:
+def counts(vertices: np.ndarray, faces: np.ndarray, cameras) -> np.ndarray:
     """Pixel counts a(v, o), dense (V, F) int64."""
-    result = np.zeros((len(cameras.eyes), len(faces)), dtype=np.int64)
-    for view in range(len(cameras.eyes)):
-        seen = item_buffer(vertices, faces, cameras, view)
+    views = as_views(cameras)
+    result = np.zeros((len(views.eyes), len(faces)), dtype=np.int64)
+    for view in range(len(views.eyes)):
+        seen = item_buffer(vertices, faces, views, view)
         result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
     return result

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+import reference
 import shapes
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere, fovy_for_distance
 from vbao_mesh.engine.raster import item_buffers
@@ -48,8 +49,8 @@ def test_pixel_i_j_samples_the_ray_through_its_centre(orthographic):
     """A tiny triangle around the ray through the centre of pixel (i, j) lights only (i, j)."""
     width, height, i, j = 40, 30, 29, 7
     cameras = Cameras(np.array([[0.0, 0.0, 10.0]]), np.zeros(3), 0.6, (width, height), orthographic)
-    right, up, forward = (f[0] for f in cameras.frames())
-    scale = cameras.scales()[0]
+    right, up, forward = reference.look_at(cameras.eyes[0], cameras.target)
+    scale = reference.pixels_per_unit(reference.as_views(cameras), 0)
     u, v = (i + 0.5 - width / 2) / scale, (height / 2 - (j + 0.5)) / scale
     if orthographic:
         centre = cameras.eyes[0] + u * right + v * up + 10 * forward
@@ -59,3 +60,111 @@ def test_pixel_i_j_samples_the_ray_through_its_centre(orthographic):
     triangle = centre + tiny * np.array([[-1, -1, 0], [1, -1, 0], [0, 1, 0]])
     seen = item_buffers(triangle, np.array([[0, 1, 2]]), cameras)[0]
     assert list(zip(*np.nonzero(seen >= 0))) == [(j, i)]
+
+
+# Known answers from the rules of SPEC §2, derived by hand: a camera k R from the centre with
+# fovy = 2 asin(1/k) maps a point at offset (a, b) R along (image up, right) in the plane through
+# c to sy = H/2 - a (H/2) sqrt(k^2 - 1)/k, sx = W/2 + b (H/2) sqrt(k^2 - 1)/k, since
+# tan(asin(1/k)) = 1/sqrt(k^2 - 1); orthographic, with half-height R: sy = H/2 - a H/2.
+DISTANCES = [1.05, 1.5, 3.0, 10.0, 100.0]
+CENTRE, RADIUS = np.array([0.5, -1.25, 2.0]), 2.0
+
+
+def sphere_mesh():
+    """A level-5 icosphere (20,480 faces) of radius RADIUS at CENTRE: its bounding sphere."""
+    vertices, faces = shapes.icosphere(5)
+    return vertices * RADIUS + CENTRE, faces
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("k", DISTANCES)
+def test_the_bounding_sphere_touches_the_top_and_bottom_rows_at_every_distance(k, orthographic):
+    """The sphere's image is the disk of radius H/2 around the image centre (perspective: the
+    cone of half-angle asin(1/k) meets the image plane in that circle; orthographic: half-height
+    R): rows 0 and H - 1 are covered, and the disk's widest row spans H columns, to a pixel."""
+    width, height = 300, 200
+    vertices, faces = sphere_mesh()
+    centre, radius = bounding_sphere(vertices, faces)
+    directions = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [0.0, 1.0, 0.0], [0.36, 0.48, 0.8]])
+    cameras = Cameras.around(centre, radius, directions, k, (width, height), orthographic)
+    for seen in item_buffers(vertices, faces, cameras) >= 0:
+        rows, columns = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
+        assert rows[0] == 0 and rows[-1] == height - 1
+        assert abs(columns[0] - (width - height) / 2) <= 1
+        assert abs(columns[-1] + 1 - (width + height) / 2) <= 1
+
+
+def marker(point: np.ndarray, right: np.ndarray, up: np.ndarray, size: float) -> np.ndarray:
+    """A triangle (3, 3) of extent `size` around `point` in the plane spanned by right and up."""
+    return point + size * np.array([-right - up, right - up, up])
+
+
+def offset_to(column: int, row: int, k: float, resolution, orthographic: bool):
+    """The offset (a, b) R (hand-derived, see above) of the point that lands on the centre of
+    pixel (column, row)."""
+    width, height = resolution
+    reach = height / 2 * (1.0 if orthographic else np.sqrt(k * k - 1) / k)
+    return (height / 2 - (row + 0.5)) / reach, (column + 0.5 - width / 2) / reach
+
+
+# (viewpoint direction u, the image's right and up by the rules, worked out by hand)
+C, S = 0.985, np.sqrt(1 - 0.985**2)   # |d . Y| = 0.985 <= 0.99: the up hint is +Y
+CP, SP = 0.995, np.sqrt(1 - 0.995**2)  # |d . Y| = 0.995 > 0.99: the up hint is +Z
+FRAMES = {
+    "equator +z": ([0, 0, 1], [1, 0, 0], [0, 1, 0]),
+    "equator +x": ([1, 0, 0], [0, 0, -1], [0, 1, 0]),
+    "near the pole, hint +Y": ([S, C, 0], [0, 0, -1], [-C, S, 0]),
+    "past 0.99, hint +Z": ([SP, CP, 0], [-CP, SP, 0], [0, 0, 1]),
+    "straight down": ([0, 1, 0], [-1, 0, 0], [0, 0, 1]),
+    "straight up": ([0, -1, 0], [1, 0, 0], [0, 0, 1]),
+}
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("frame", FRAMES)
+def test_points_land_where_the_rules_put_them(frame, orthographic):
+    """Markers on the optical axis land on the image centre, and markers off it where the
+    look-at frame (with its up-hint rule near the poles) and the projection put them."""
+    u, right, up = (np.array(v, dtype=np.float64) for v in FRAMES[frame])
+    resolution, k = (41, 31), 3.0  # odd: the image centre is the centre of pixel (20, 15)
+    cameras = Cameras.around(CENTRE, RADIUS, u[None] / np.linalg.norm(u), k, resolution,
+                             orthographic)
+    size = 0.1 * RADIUS / (resolution[1] / 2)  # about a tenth of a pixel
+    on_axis = [CENTRE + t * RADIUS * u for t in (-0.5, 0.0, 0.7)]
+    for point in on_axis:
+        distance = np.linalg.norm(cameras.eyes[0] - point) / (k * RADIUS)
+        seen = item_buffers(marker(point, right, up, size * distance), np.array([[0, 1, 2]]),
+                            cameras)[0]
+        assert list(zip(*np.nonzero(seen >= 0))) == [(15, 20)], point
+    for column, row in [(20, 8), (13, 15), (27, 21), (1, 29)]:
+        a, b = offset_to(column, row, k, resolution, orthographic)
+        point = CENTRE + RADIUS * (a * up + b * right)
+        seen = item_buffers(marker(point, right, up, size), np.array([[0, 1, 2]]), cameras)[0]
+        assert list(zip(*np.nonzero(seen >= 0))) == [(row, column)], (column, row)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_the_reference_derives_the_same_frames_from_the_rules(frame):
+    u, right, up = (np.array(v, dtype=np.float64) for v in FRAMES[frame])
+    got = reference.look_at(CENTRE + 3 * RADIUS * u, CENTRE)
+    for vector, expected in zip(got, (right, up, -u)):
+        np.testing.assert_allclose(vector, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("k", DISTANCES)
+def test_the_reference_puts_the_spheres_tangent_points_on_the_image_edges(k, orthographic):
+    """In the plane of d and image up, the sphere's outline seen from the eye touches it at
+    c + R (up sqrt(k^2 - 1) - d) / k in perspective (c + R up orthographic): at y = 0 exactly."""
+    vertices, faces = sphere_mesh()
+    views = reference.views_around(vertices, faces, viewpoint_directions(12), k, (300, 200),
+                                   orthographic)
+    for view, eye in enumerate(views.eyes):
+        right, up, forward = reference.look_at(eye, views.target)
+        lift = (1.0 if orthographic else np.sqrt(k * k - 1) / k)
+        ahead = 0.0 if orthographic else -1.0 / k  # towards the eye
+        tangents = CENTRE + RADIUS * np.array([lift * up + ahead * forward,
+                                               -lift * up + ahead * forward])
+        sx, sy, _ = reference.screen(tangents, views, view)
+        np.testing.assert_allclose(sx, 150.0, atol=1e-9)
+        np.testing.assert_allclose(sy, [0.0, 200.0], atol=1e-9)

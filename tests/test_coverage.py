@@ -10,6 +10,7 @@ import pytest
 
 import reference
 import shapes
+import vbao_mesh
 from vbao_mesh.engine import raster
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.raster import coverage, item_buffers
@@ -50,6 +51,20 @@ def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic):
     expected = reference.counts(vertices, faces, cameras)
     assert expected.sum() > 0
     np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras), expected)
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("name", ["cube", "soup"])
+def test_the_apis_counts_equal_the_reference_with_cameras_built_from_the_rules(name, orthographic):
+    """The whole camera chain of `compute` (bounding sphere, eyes, frames, field of view or
+    half-height) against the reference's own reading of SPEC §2."""
+    vertices, faces = SHAPES[name]
+    for k in (1.5, 3.0):
+        got = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(61, 47), distance=k,
+                                orthographic=orthographic).counts().toarray()
+        views = reference.views_around(vertices, faces, viewpoint_directions(12), k, (61, 47),
+                                       orthographic)
+        np.testing.assert_array_equal(got, reference.counts(vertices, faces, views))
 
 
 @pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
