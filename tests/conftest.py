@@ -1,18 +1,32 @@
-"""Shared fixtures: the real meshes beside the checkout (../shared/models) when present."""
+"""Shared fixtures: the real meshes beside the checkout (../shared/models).
+
+Where they are missing the tests that need them skip, except under CI=true, where a missing
+model fails the run loudly: CI must not stay green because the test data went away."""
 import os
 from pathlib import Path
 
 import pytest
 
-MODELS = Path(os.environ.get("VBAO_MODELS", Path(__file__).resolve().parents[2] / "shared" / "models"))
+pytest_plugins = ["pytester"]
+
+MODELS = Path(os.environ.get("VBAO_MODELS",
+                             Path(__file__).resolve().parents[2] / "shared" / "models"))
+
+
+def on_ci() -> bool:
+    return os.environ.get("CI", "").lower() == "true"
 
 
 @pytest.fixture(scope="session")
 def model_path():
-    """Path of a named mesh in ../shared/models; skips where the test data is not laid out."""
+    """Path of a named mesh in ../shared/models; skips where the test data is not laid out,
+    fails under CI=true."""
     def path(name: str) -> Path:
         found = MODELS / name
         if not found.is_file():
-            pytest.skip(f"test data {found} is not present")
+            message = f"test data {found} is not present"
+            if on_ci():
+                pytest.fail(f"{message} (CI=true: the real-mesh tests must run)", pytrace=False)
+            pytest.skip(message)
         return found
     return path
