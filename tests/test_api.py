@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from formulas import dense_channel
 import shapes
 import vbao_mesh
 
@@ -74,13 +75,22 @@ def test_degenerate_faces_are_unseen_and_harmless():
     assert not r.seen[12:].any()
 
 
-def test_importance_all_equal_differs_from_area_weights_only_by_view_balance():
+@pytest.mark.parametrize("weights", ["equal", "ramp"])
+def test_importances_set_p_v_and_the_channel_follows_the_paper_formulas(weights):
+    """compute(importance=w) and Result.reweighted(w) both equal formulas (4)-(11) with
+    p(v) = w_v / sum w (the formulas computed densely from the counts, see formulas.py)."""
     vertices, faces = shapes.triangle_soup(20)
-    r = vbao_mesh.compute(vertices, faces, **SMALL)
-    uniform = r.reweighted(np.ones(42))
-    np.testing.assert_allclose(uniform.p_v, 1 / 42)
-    again = vbao_mesh.compute(vertices, faces, importance=np.ones(42), **SMALL)
-    np.testing.assert_array_equal(again.pmi, uniform.pmi)
+    w = np.ones(42) if weights == "equal" else np.linspace(0.5, 3.0, 42)
+    given = vbao_mesh.compute(vertices, faces, importance=w, **SMALL)
+    plain = vbao_mesh.compute(vertices, faces, **SMALL)
+    want = dense_channel(plain.counts().toarray().astype(np.float64), w)
+    assert (plain.a_v > 0).all()
+    np.testing.assert_allclose(want["p_v"], w / w.sum(), rtol=1e-12)
+    for result in (given, plain.reweighted(w)):
+        np.testing.assert_allclose(result.p_v, want["p_v"], rtol=1e-12)
+        np.testing.assert_allclose(result.pmi, want["pmi"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(result.vmi, want["vmi"], rtol=1e-9, atol=1e-12)
+    assert np.abs(given.pmi - plain.pmi).max() > 1e-3  # equal weights are not area weights
 
 
 @pytest.mark.parametrize("vertices, faces, message", [

@@ -6,6 +6,7 @@ import numpy as np
 import pymeshlab
 import pytest
 
+import reference
 import shapes
 import vbao_mesh
 from vbao_mesh import cli
@@ -78,13 +79,28 @@ def test_kept_faces_keep_their_uvs_texture_and_order(tmp_path):
     assert mesh.face_number() == (~remove).sum() and list(mesh.textures()) == ["TextureDouble_A.png"]
 
 
+def small_and_large_triangles() -> tuple[np.ndarray, np.ndarray]:
+    """A soup of 30 triangles, every third shrunk to a twentieth about its centroid: faces
+    from nothing to hundreds of pixels over 12 views at 61 x 47."""
+    vertices, faces = shapes.triangle_soup(30, seed=6)
+    corners = vertices.reshape(-1, 3, 3)
+    centroids = corners.mean(axis=1, keepdims=True)
+    corners[::3] = centroids[::3] + 0.05 * (corners[::3] - centroids[::3])
+    return corners.reshape(-1, 3), faces
+
+
 def test_min_pixels_removes_faces_seen_too_little():
-    vertices, faces = read_arrays(TEXTURED)
-    result = vbao_mesh.compute(vertices, faces, **FAST)
-    few, _ = faces_to_remove(result, min_pixels=5)
-    none, _ = faces_to_remove(result, min_pixels=1)
-    np.testing.assert_array_equal(few, pixels_per_face(result) < 5)
-    assert few.sum() > none.sum()
+    """The faces removed with min_pixels=m are those the slow reference (its cameras built from
+    SPEC §2) counts in fewer than m pixels over all views."""
+    vertices, faces = small_and_large_triangles()
+    result = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(61, 47))
+    views = reference.views_around(vertices, faces, vbao_mesh.viewpoint_directions(12), 3.0,
+                                   (61, 47))
+    totals = reference.counts(vertices, faces, views).sum(axis=0)
+    removed = {m: faces_to_remove(result, min_pixels=m)[0] for m in (1, 5, 40)}
+    for m, mask in removed.items():
+        np.testing.assert_array_equal(mask, totals < m, err_msg=f"min_pixels={m}")
+    assert 0 < removed[1].sum() < removed[5].sum() < removed[40].sum() < len(faces)
     with pytest.raises(ValueError, match="min-pixels"):
         faces_to_remove(result, min_pixels=0)
 

@@ -50,7 +50,12 @@ def test_ply_output_carries_face_quality_vertex_quality_and_colour(tmp_path):
     mesh = meshset.current_mesh()
     assert mesh.has_face_scalar() and mesh.has_vertex_scalar() and mesh.has_vertex_color()
     assert not mesh.has_face_color()  # the input had none
-    assert 0 <= mesh.vertex_scalar_array().min() and mesh.vertex_scalar_array().max() <= 1
+    result = vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                               resolution=(320, 240))
+    ao = result.ao_vertex(smooth=2)  # the converter's default smoothing
+    np.testing.assert_allclose(mesh.vertex_scalar_array(), ao, atol=1e-12)
+    np.testing.assert_allclose(mesh.vertex_color_matrix()[:, :3] * 255,
+                               np.repeat(np.floor(ao * 255)[:, None], 3, axis=1), atol=1e-9)
 
 
 @pytest.mark.parametrize("suffix", ["ply", "obj"])
@@ -193,3 +198,48 @@ def _read(fd: int) -> bytes:
         return os.read(fd, 4096)
     except OSError:  # the other end closed
         return b""
+
+
+@pytest.mark.parametrize("companion", ["bunny.obj.mtl", "TextureDouble_A.png"])
+def test_a_companion_file_beside_the_target_is_never_replaced_without_force(tmp_path, capsys,
+                                                                            companion):
+    """An OBJ brings its material file and texture along; one that already exists beside the
+    target with other content is refused (exit 2, one line), and nothing is written."""
+    other = tmp_path / companion
+    other.write_bytes(b"someone else's file")
+    args = ["ao", str(TEXTURED), str(tmp_path / "bunny.obj"), *FAST, "--quiet"]
+    assert cli.main(args) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and companion in error and "exists" in error, error
+    assert other.read_bytes() == b"someone else's file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [companion]
+
+
+def test_a_companion_file_with_the_same_bytes_is_left_alone(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    for folder in (first, second):
+        folder.mkdir()
+        assert cli.main(["ao", str(TEXTURED), str(folder / "bunny.obj"), *FAST, "--quiet"]) == 0
+    texture = second / "TextureDouble_A.png"
+    (second / "bunny.obj").unlink()
+    before = texture.stat().st_mtime_ns, texture.stat().st_ino
+    assert cli.main(["ao", str(TEXTURED), str(second / "bunny.obj"), *FAST, "--quiet"]) == 0
+    assert (texture.stat().st_mtime_ns, texture.stat().st_ino) == before
+    assert texture.read_bytes() == (first / "TextureDouble_A.png").read_bytes()
+
+
+@pytest.mark.parametrize("spec", ["saliency:3", "best:2"])
+def test_the_importance_option_gives_the_apis_reweighted_map(tmp_path, spec):
+    """Face quality (PMI) written by `--importance SPEC` is the API's PMI recomputed with the
+    preset's p(V) (Result.reweighted), and differs from the plain map."""
+    from vbao_mesh.applications.importance import importance_preset
+    plain = vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                              resolution=(320, 240))
+    weighted = plain.reweighted(importance_preset(plain, spec))
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "w.ply"), *FAST,
+                     "--importance", spec, "--quiet"]) == 0
+    seen = weighted.seen
+    assert seen.sum() > 0.9 * len(seen)
+    quality = face_quality(tmp_path / "w.ply")
+    np.testing.assert_allclose(quality[seen], weighted.pmi[seen], rtol=1e-6)
+    assert np.abs(weighted.pmi[seen] - plain.pmi[seen]).mean() > 0.1  # bits: a different map

@@ -33,9 +33,9 @@ def picture(path: Path) -> np.ndarray:
 def test_a_small_render_matches_the_stored_reference(tmp_path):
     out = tmp_path / "dragon.png"
     assert main(["render", DRAGON, str(out), *REFERENCE_ARGS]) == 0
-    difference = np.abs(picture(out) - picture(REFERENCE))
-    assert difference.shape == (72, 96, 3)
-    assert difference.mean() < 1.0 and (difference.max(axis=2) > 8).mean() < 0.01
+    # measured: no pixel differs (the item buffer is exact and the shading deterministic)
+    np.testing.assert_array_equal(picture(out), picture(REFERENCE),
+                                  err_msg="the render changed; regenerate it as said above")
 
 
 def test_the_same_input_gives_the_same_bytes(tmp_path):

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from formulas import dense_channel
 import shapes
 import vbao_mesh
 from vbao_mesh.applications.importance import FLOOR, importance_preset
@@ -21,10 +22,13 @@ def cube():
     return vbao_mesh.compute(*shapes.cube(), orthographic=True, **SMALL)
 
 
-def test_equal_importance_on_all_views_gives_the_plain_map(soup):
+def test_equal_importance_on_all_views_is_the_papers_default_p_v(soup):
+    """"all": p(v) = a_v / sum a_v from the counts, and the channel of the paper's formulas."""
+    counts = soup.counts().toarray().astype(np.float64)
+    want = dense_channel(counts)
     plain = soup.reweighted(importance_preset(soup, "all"))
-    np.testing.assert_allclose(plain.p_v, soup.p_v, rtol=1e-12)
-    np.testing.assert_allclose(plain.pmi, soup.pmi, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plain.p_v, counts.sum(axis=1) / counts.sum(), rtol=1e-12)
+    np.testing.assert_allclose(plain.pmi, want["pmi"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(plain.ao_face, soup.ao_face, atol=1e-12)
 
 

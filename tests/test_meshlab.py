@@ -91,7 +91,10 @@ def test_meshlab_classic_ambient_occlusion_agrees_with_ours(model_path):
     classic = meshset.current_mesh().vertex_scalar_array().copy()
     meshset.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480))
     ours = meshset.current_mesh().vertex_scalar_array()
-    assert scipy.stats.spearmanr(classic, ours).statistic > 0.4
+    # measured 0.7546 (deterministic: MeshLab's 64 ray directions are fixed); a change in either
+    # map that moves the rank correlation by more than 0.02 deserves a look (dropping the
+    # vertex smoothing moves it to 0.783)
+    assert scipy.stats.spearmanr(classic, ours).statistic == pytest.approx(0.755, abs=0.02)
 
 
 def test_bad_smoothing_is_refused_before_anything_changes():

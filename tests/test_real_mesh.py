@@ -31,6 +31,15 @@ def test_the_dragon_map_is_sound(dragon):
     assert r.unseen_faces < 0.05 * len(faces)
     assert np.isfinite(r.pmi[r.seen]).all() and (r.pmi[r.seen] >= -1e-9).all()
     assert r.ao_face.min() == 0 and r.ao_face.max() == 1
-    ao = r.ao_vertex(smooth=2)
-    assert ao.shape == (len(vertices),) and 0 <= ao.min() and ao.max() <= 1
+    # SPEC §5: a vertex's value is the area-weighted mean of its faces' values
+    corners = vertices[faces]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                          axis=1) / 2
+    weighted, total = np.zeros(len(vertices)), np.zeros(len(vertices))
+    for corner in range(3):
+        np.add.at(weighted, faces[:, corner], area * r.ao_face)
+        np.add.at(total, faces[:, corner], area)
+    used = total > 0
+    np.testing.assert_allclose(r.ao_vertex(smooth=0)[used], weighted[used] / total[used],
+                               rtol=1e-9, atol=1e-12)
     assert np.unique(np.round(r.ao_face[r.seen], 6)).size > 0.5 * r.seen.sum()  # continuous
