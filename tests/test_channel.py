@@ -1,10 +1,13 @@
 """SPEC §4: the channel's measures equal formulas (4)-(11) of the paper, computed densely."""
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.sparse
 
 from formulas import dense_channel
-from vbao_mesh.engine.channel import information_channel
+from vbao_mesh.engine import channel as channel_module
+from vbao_mesh.engine.channel import information_channel, joint_matrix, posterior_matrix
 
 
 @pytest.fixture
@@ -64,4 +67,77 @@ def test_importances_are_validated(counts):
 
 def test_no_coverage_at_all_is_an_error():
     with pytest.raises(ValueError, match="zero area"):
+        information_channel(scipy.sparse.csr_array(np.zeros((3, 4))))
+
+
+def test_the_channel_is_immutable(counts):
+    got = information_channel(scipy.sparse.csr_array(counts))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.pmi = np.zeros(14)
+
+
+def test_a_view_that_sees_one_pixel_takes_part_with_its_weight():
+    a = np.array([[1, 0, 0], [0, 3, 2], [4, 0, 5]])
+    w = np.array([2.0, 1.0, 1.0])
+    got = information_channel(scipy.sparse.csr_array(a), w)
+    want = dense_channel(a, w)
+    np.testing.assert_allclose(got.p_v, [0.5, 0.25, 0.25], rtol=1e-12)
+    np.testing.assert_allclose(got.pmi, want["pmi"], rtol=1e-12)
+    joint = joint_matrix(scipy.sparse.csr_array(a), got).toarray()
+    np.testing.assert_allclose(joint, got.p_v[:, None] * a / a.sum(axis=1)[:, None], rtol=1e-12)
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_the_posterior_is_bayes_and_each_seen_face_sums_to_one(counts, weighted):
+    """p(v|o) = p(v) p(o|v) / p(o); the columns of seen faces sum to 1, unseen ones are empty."""
+    w = np.linspace(1, 3, len(counts)) if weighted else None
+    sparse = scipy.sparse.csr_array(counts)
+    got = information_channel(sparse, w)
+    want = dense_channel(counts, w)
+    p_o_v = counts / np.maximum(counts.sum(axis=1), 1)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bayes = np.nan_to_num(want["p_v"][:, None] * p_o_v / want["p_o"])
+    posterior = posterior_matrix(sparse, got).toarray()
+    np.testing.assert_allclose(posterior, bayes, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(posterior.sum(axis=0)[got.seen], 1.0, rtol=1e-12)
+    assert (posterior[:, ~got.seen] == 0).all()
+
+
+def test_stored_zeros_count_as_nothing_and_the_callers_array_is_left_alone(counts):
+    sparse = scipy.sparse.csr_array(counts)
+    sparse.data[::4] = 0  # stored zeros, as a caller's arithmetic may leave them
+    stored = sparse.nnz
+    got = information_channel(sparse)
+    want = dense_channel(sparse.toarray())
+    np.testing.assert_allclose(got.vmi[got.a_v > 0], want["vmi"][got.a_v > 0], rtol=1e-12)
+    np.testing.assert_allclose(got.pmi, want["pmi"], rtol=1e-12)
+    assert sparse.nnz == stored and (sparse.data[::4] == 0).all()
+
+
+@pytest.mark.parametrize("threads", [1, 3, 7])
+def test_any_number_of_threads_gives_the_paper_formulas(monkeypatch, threads):
+    """Views are cut into one block per thread; every view lands in exactly one block."""
+    monkeypatch.setattr(channel_module, "THREADS", threads)
+    rng = np.random.default_rng(8)
+    a = rng.poisson(2.0, (23, 17)) * (rng.random((23, 17)) < 0.5)
+    got = information_channel(scipy.sparse.csr_array(a))
+    want = dense_channel(a)
+    np.testing.assert_allclose(got.p_o, want["p_o"], rtol=1e-12)
+    np.testing.assert_allclose(got.pmi, want["pmi"], rtol=1e-12)
+    np.testing.assert_allclose(got.pmi_v, want["pmi_v"], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("importance, message", [
+    (np.ones(3), r"importance must have one value per viewpoint \(9\), got shape \(3,\)"),
+    (-np.ones(9), "importance values must be finite and non-negative"),
+    (np.eye(9)[4], "importance gives no weight to any view that sees the mesh"),
+])
+def test_importance_errors_say_exactly_what_is_wrong(counts, importance, message):
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        information_channel(scipy.sparse.csr_array(counts), importance)
+
+
+def test_zero_area_is_said_exactly():
+    with pytest.raises(ValueError, match="^no face covers any pixel in any view: the mesh has "
+                                         "zero area$"):
         information_channel(scipy.sparse.csr_array(np.zeros((3, 4))))
