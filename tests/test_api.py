@@ -109,3 +109,36 @@ def test_bad_meshes_raise_a_clear_value_error(vertices, faces, message):
 def test_absurd_options_raise_a_clear_value_error(options, message):
     with pytest.raises(ValueError, match=message):
         vbao_mesh.compute(*shapes.cube(), **{**SMALL, **options})
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(distance="3"), "distance must be a real number"),
+    (dict(distance=True), "distance must be a real number"),
+    (dict(distance=3 + 0j), "distance must be a real number"),
+    (dict(orthographic="no"), "orthographic must be True or False"),
+    (dict(orthographic=0), "orthographic must be True or False"),
+    (dict(resolution=(160.5, 120)), "whole numbers"),
+    (dict(resolution=(True, 120)), "whole numbers"),
+    (dict(resolution=("160", 120)), "whole numbers"),
+    (dict(viewpoints=True), "viewpoints must be"),
+    (dict(viewpoints=42.0), "viewpoints must be"),
+    (dict(viewpoints="42"), "viewpoints must be"),
+])
+def test_options_of_the_wrong_type_raise_a_value_error_naming_them(options, message):
+    """The README promises a ValueError for absurd options; a wrong type is never coerced."""
+    with pytest.raises(ValueError, match=message):
+        vbao_mesh.compute(*shapes.cube(), **{**SMALL, **options})
+
+
+def test_numpy_scalars_of_the_right_kind_are_accepted():
+    plain = vbao_mesh.compute(*shapes.cube(), **SMALL)
+    numpy = vbao_mesh.compute(*shapes.cube(), viewpoints=np.int64(42),
+                              resolution=(np.int32(160), np.uint16(120)),
+                              distance=np.float32(3.0), orthographic=np.bool_(False))
+    np.testing.assert_array_equal(numpy.counts().toarray(), plain.counts().toarray())
+
+
+def test_complex_vertices_are_refused_not_cast_to_their_real_part():
+    vertices, faces = shapes.cube()
+    with pytest.raises(ValueError, match="real numbers"):
+        vbao_mesh.compute(vertices + 1j, faces, **SMALL)

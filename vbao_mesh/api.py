@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -12,7 +13,7 @@ from .cameras import Cameras, bounding_sphere
 from .channel import Channel, information_channel
 from .mesh import checked_mesh
 from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
-from .raster import Progress, Rasteriser, checked_resolution
+from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
 from .sphere import viewpoint_directions
 from .views import best_views
 
@@ -90,6 +91,17 @@ class Result:
         return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
 
 
+def checked_distance(distance: float) -> float:
+    """The distance factor k as a float > 1, or ValueError (strings and bools too)."""
+    if isinstance(distance, (bool, np.bool_)) or not isinstance(distance, numbers.Real):
+        raise ValueError(f"distance must be a real number > 1 (in bounding-sphere radii), "
+                         f"got {distance!r}")
+    if not (np.isfinite(distance) and distance > 1.0):
+        raise ValueError(f"distance must be a finite factor > 1 (in bounding-sphere radii), "
+                         f"got {distance}")
+    return float(distance)
+
+
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
@@ -105,17 +117,15 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
-    if not (np.isfinite(distance) and distance > 1.0):
-        raise ValueError(f"distance must be a finite factor > 1 (in bounding-sphere radii), "
-                         f"got {distance}")
+    distance = checked_distance(distance)
+    orthographic = checked_orthographic(orthographic)
     centre, radius = bounding_sphere(vertices, faces)
     if not radius > 0:
         raise ValueError("the mesh has zero extent: all its vertices coincide")
-    cameras = Cameras.around(centre, radius, directions, float(distance), resolution,
-                             bool(orthographic))
+    cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
     rasteriser = Rasteriser(vertices, faces, cameras, device)
     counts = rasteriser.counts(progress)
     channel = information_channel(counts, importance)
-    return Result(directions, cameras.eyes, cameras.target, radius, float(distance), cameras.fovy,
-                  resolution, bool(orthographic), channel, occlusion_from_pmi(channel.pmi),
+    return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
+                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi),
                   time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)

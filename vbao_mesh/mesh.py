@@ -12,8 +12,9 @@ def checked_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     faces = np.asarray(faces)
     if vertices.ndim != 2 or vertices.shape[1] != 3:
         raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
-    if not np.issubdtype(vertices.dtype, np.number):
-        raise ValueError(f"vertices must be numbers, got dtype {vertices.dtype}")
+    real = np.issubdtype(vertices.dtype, np.integer) or np.issubdtype(vertices.dtype, np.floating)
+    if not real:
+        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must be triangles with shape (F, 3), got {faces.shape}")
     if len(faces) == 0:

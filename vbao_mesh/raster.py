@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import numbers
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -25,15 +26,35 @@ NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
-    """(W, H) as ints in 1..MAX_SIDE, or ValueError."""
+    """(W, H) as ints in 1..MAX_SIDE, or ValueError (fractions, bools and strings too)."""
     try:
-        width, height = (int(v) for v in resolution)
+        width, height = resolution
     except (TypeError, ValueError):
         raise ValueError(f"resolution must be (width, height), got {resolution!r}") from None
+    if not all(_is_whole_number(side) for side in (width, height)):
+        raise ValueError(f"resolution must be (width, height) in whole numbers of pixels, "
+                         f"got {resolution!r}")
+    width, height = int(width), int(height)
     if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
         raise ValueError(f"resolution must be between 1x1 and {MAX_SIDE}x{MAX_SIDE} pixels, "
                          f"got {width}x{height}")
     return width, height
+
+
+def _is_whole_number(value) -> bool:
+    """An int (not a bool), or a float of integral value."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, numbers.Real) and float(value).is_integer()
+
+
+def checked_orthographic(orthographic: bool) -> bool:
+    """`orthographic` as a bool; only True, False and numpy bools are accepted."""
+    if not isinstance(orthographic, (bool, np.bool_)):
+        raise ValueError(f"orthographic must be True or False, got {orthographic!r}")
+    return bool(orthographic)
 
 
 def _padded(n: int) -> int:
@@ -213,4 +234,5 @@ def _checked_cameras(eyes, target, fovy, resolution, orthographic) -> Cameras:
         raise ValueError(f"fovy must lie strictly between 0 and pi radians, got {fovy}")
     if (np.linalg.norm(eyes - target, axis=1) == 0).any():
         raise ValueError("an eye coincides with the target")
-    return Cameras(eyes, target, float(fovy), checked_resolution(resolution), bool(orthographic))
+    return Cameras(eyes, target, float(fovy), checked_resolution(resolution),
+                   checked_orthographic(orthographic))
