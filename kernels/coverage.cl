@@ -23,7 +23,7 @@
 #define SUBPIXEL 256            // 8 sub-pixel bits
 #define HALF_PIXEL 128          // pixel centres sit at (i + 0.5) pixels
 #define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels, keeps edge products in 64 bits
-#define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz each), scale
+#define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define NO_FACE 0xFFFFFFFFu
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
@@ -76,8 +76,10 @@ INLINE int round_half_even(const double x)
 INLINE int smaller(const int a, const int b) { return a < b ? a : b; }
 INLINE int larger(const int a, const int b) { return a > b ? a : b; }
 
-// Project one view's vertices: fixed-point screen positions and depth interpolants (1/z, or z
-// when orthographic). A vertex behind the camera or outside the guard band sets the status bit.
+// Project one view's vertices: fixed-point screen positions and depth interpolants, affine on
+// screen and of order 1 at any camera distance: (z - a) b orthographic, (a - z) b / z
+// perspective, for the camera's constants a, b. A vertex behind the camera or outside the guard
+// band sets the status bit.
 // A projected vertex: fixed-point screen position and depth interpolant, in one 16 bytes.
 typedef struct {
     int2 screen;
@@ -111,7 +113,8 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
         }
         projected[i].screen = (int2)(round_half_even(sx * SUBPIXEL),
                                      round_half_even(sy * SUBPIXEL));
-        projected[i].depth = orthographic ? z : w;
+        const double a = cam[13], b = cam[14];
+        projected[i].depth = orthographic ? (z - a) * b : (a - z) * b * w;
     }
 }
 
@@ -171,7 +174,7 @@ INLINE bool setup_triangle(__global const uint *faces, __global const uchar *fla
     const int2 b = flip ? c0 : b0, c = flip ? b0 : c0;
     const uint ib = flip ? ic0 : ib0, ic = flip ? ib0 : ic0;
     const long area2 = flip ? -signed_area2 : signed_area2;
-    // depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen
+    // depth interpolant (see project_vertices), as a plane over the screen
     const double da = p[ia].depth, db = p[ib].depth, dc = p[ic].depth;
     t->a = a; t->b = b; t->c = c;
     t->w_a = (float)da;            // the plane is solved in double and evaluated in float

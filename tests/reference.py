@@ -1,9 +1,10 @@
 """A slow, plain numpy rasteriser written from SPEC §2-3 for the tests: one face at a time.
 
-It repeats the kernel's arithmetic in the same order (float64 projection, rint snapping to
-1/256 pixel, int64 edge functions, top-left rule, a plane of the depth interpolant - z, or 1/z
-in perspective - solved in float64 and evaluated in float32, then the lower face index on equal
-depth), so its counts must equal the kernel's pixel for pixel.
+It repeats the kernel's arithmetic in the same order (mesh and cameras moved into the bounding
+sphere's frame, float64 projection, rint snapping to 1/256 pixel, int64 edge functions, top-left
+rule, a plane of the depth interpolant - affine in z, or in 1/z in perspective - solved in float64
+and evaluated in float32, then the lower face index on equal depth), so its counts must equal the
+kernel's pixel for pixel.
 """
 from __future__ import annotations
 
@@ -15,20 +16,46 @@ SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max
 
 
-def project(vertices: np.ndarray, cameras: Cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view."""
+def unit_frame(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras):
+    """Used vertices' positions (N, 3), every vertex kept, and the cameras, moved into the
+    bounding sphere's frame: x -> (x - c) 2^-e with c the AABB centre of the used vertices and
+    2^e the power of two just above the radius (0.5 <= R 2^-e < 1); and the radius there."""
+    used = vertices[np.unique(faces)]
+    centre = (used.min(axis=0) + used.max(axis=0)) / 2.0
+    exponent = np.frexp(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))[1]
+    def moved(x):
+        return np.ldexp(x - centre, -exponent)
+    radius = np.sqrt((moved(used) ** 2).sum(axis=1).max())
+    return moved(vertices), Cameras(moved(cameras.eyes), moved(cameras.target), cameras.fovy,
+                                    cameras.resolution, cameras.orthographic), radius
+
+
+def project(vertices: np.ndarray, cameras: Cameras, view: int,
+            radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view, for
+    vertices and cameras in the unit frame, where the bounding sphere has `radius`.
+
+    Depth is (z - a) b orthographic, (a - z) b / z perspective: a = z_c - 2R, b = 1/(4R), and
+    a = z_c + 2R, b = n / (a - n) with n = max(z_c - R, a / 1024), for the centre's z_c."""
     right, up, forward = (frame[view] for frame in cameras.frames())
     scale = cameras.scales()[view]
     width, height = cameras.resolution
-    p = vertices - cameras.eyes[view]
+    eye = cameras.eyes[view]
+    centre_z = -(eye * forward).sum()
+    p = vertices - eye
     x = p[:, 0] * right[0] + p[:, 1] * right[1] + p[:, 2] * right[2]
     y = p[:, 0] * up[0] + p[:, 1] * up[1] + p[:, 2] * up[2]
     z = p[:, 0] * forward[0] + p[:, 1] * forward[1] + p[:, 2] * forward[2]
     if cameras.orthographic:
-        sx, sy, depth = 0.5 * width + scale * x, 0.5 * height - scale * y, z
+        a, b = centre_z - 2 * radius, 1 / (4 * radius)
+        sx, sy, depth = 0.5 * width + scale * x, 0.5 * height - scale * y, (z - a) * b
     else:
+        a = max(centre_z + 2 * radius, np.finfo(np.float64).tiny)
+        near = max(centre_z - radius, a / 1024)
+        b = near / (a - near)
         w = 1.0 / z
-        sx, sy, depth = 0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w), w
+        sx, sy, depth = (0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w),
+                         (a - z) * b * w)
     fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
     return fixed, depth
 
@@ -40,7 +67,8 @@ def top_left(dx: int, dy: int) -> bool:
 def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view: int) -> np.ndarray:
     """Face index seen by each pixel (H, W) int64, -1 for background."""
     width, height = cameras.resolution
-    fixed, depth = project(vertices, cameras, view)
+    vertices, cameras, radius = unit_frame(vertices, faces, cameras)
+    fixed, depth = project(vertices, cameras, view, radius)
     keys = np.full((height, width), EMPTY, dtype=np.uint64)
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
@@ -76,7 +104,7 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, view:
         rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
         w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
         bits = w.view(np.uint32)
-        nearness = bits if cameras.orthographic else ~bits  # z grows, 1/z shrinks with distance
+        nearness = bits if cameras.orthographic else ~bits  # grows / shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)

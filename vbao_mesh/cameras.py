@@ -1,6 +1,7 @@
 """Cameras around a mesh (SPEC §2): bounding sphere, eyes, orientation and projection scale."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,33 @@ def bounding_sphere(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     used = vertices[used_vertices(faces, len(vertices))]
     centre = (used.min(axis=0) + used.max(axis=0)) / 2.0
     return centre, float(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))
+
+
+@dataclass(frozen=True)
+class UnitFrame:
+    """The bounding sphere's frame, in which the rasteriser works: x -> (x - centre) 2^-exponent.
+
+    The power of two is the bounding radius's (radius = m 2^exponent, 0.5 <= m < 1), so every
+    used vertex lies within the unit ball, and scaling is exact: a mesh and the same mesh in other
+    units rasterise alike, whatever their magnitude (1e-30 or 1e38).
+    """
+
+    centre: np.ndarray
+    exponent: int
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, faces: np.ndarray) -> "UnitFrame":
+        centre, radius = bounding_sphere(vertices, faces)
+        return cls(centre, int(np.frexp(radius)[1]) if radius > 0 else 0)
+
+    def points(self, points: np.ndarray) -> np.ndarray:
+        """Points (..., 3) in mesh units, in this frame (float64)."""
+        return np.ldexp(np.asarray(points, dtype=np.float64) - self.centre, -self.exponent)
+
+    def cameras(self, cameras: "Cameras") -> "Cameras":
+        """The same cameras with eyes and target in this frame."""
+        return dataclasses.replace(cameras, eyes=self.points(cameras.eyes),
+                                   target=self.points(cameras.target))
 
 
 def fovy_for_distance(distance: float) -> float:

@@ -9,8 +9,8 @@ import numpy as np
 import pyopencl as cl
 import scipy.sparse
 
-from .cameras import Cameras
-from .mesh import checked_mesh, spatial_order
+from .cameras import Cameras, UnitFrame
+from .mesh import checked_mesh, spatial_order, used_vertices
 from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
@@ -57,6 +57,32 @@ def checked_orthographic(orthographic: bool) -> bool:
     return bool(orthographic)
 
 
+def camera_table(cameras: Cameras, radius: float) -> np.ndarray:
+    """(V, CAMERA_STRIDE) rows the kernels read per view: eye, right, up, forward (xyz each),
+    the projection scale, and the two constants (a, b) of the depth the kernels interpolate.
+
+    The cameras and the bounding sphere (centred at the origin, of `radius`) are in the frame the
+    kernels see. Depth keeps its precision at any distance, as a function of the view-space z
+    that is affine on screen and about 1/4..1 over the sphere: (z - a) b orthographic, with
+    a = z_c - 2 R and b = 1/(4 R) for the sphere's centre at z_c; (a - z) b / z perspective, with
+    a = z_c + 2 R the far plane and b = n / (a - n) for the near plane n = z_c - R (at least
+    a / 1024), which is 1 at z = n and 0 at z = a. Both are positive at every vertex.
+    """
+    right, up, forward = cameras.frames()
+    table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
+    for column, vectors in zip((0, 3, 6, 9), (cameras.eyes, right, up, forward)):
+        table[:, column:column + 3] = vectors
+    table[:, 12] = cameras.scales()
+    centre_z = -(cameras.eyes * forward).sum(axis=1)
+    if cameras.orthographic:
+        table[:, 13], table[:, 14] = centre_z - 2 * radius, 1 / (4 * radius)
+    else:
+        far = np.maximum(centre_z + 2 * radius, np.finfo(np.float64).tiny)
+        near = np.maximum(centre_z - radius, far / 1024)
+        table[:, 13], table[:, 14] = far, near / (far - near)
+    return table
+
+
 def _padded(n: int) -> int:
     return -(-n // GROUP) * GROUP
 
@@ -76,23 +102,26 @@ class Rasteriser:
         # keys per row (rows 64-byte aligned) and rows: blocks may reach past the image
         self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8
         self.key_rows = self.height + BLOCK - 1
-        self.n_vertices, self.n_faces = len(vertices), len(faces)
         # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
         order = spatial_order(vertices, faces)
+        # they see only the vertices faces use, in the bounding sphere's frame (within the unit
+        # ball, whatever the mesh's units), and the cameras in that frame
+        frame = UnitFrame.of(vertices, faces)
+        used = used_vertices(faces, len(vertices))
+        renumbered = np.cumsum(used, dtype=np.uint32) - np.uint32(1)
+        unit_vertices = frame.points(vertices[used])
+        unit_faces = renumbered[faces[order]]
+        self.n_vertices, self.n_faces = len(unit_vertices), len(faces)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-        self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=vertices)
-        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=np.ascontiguousarray(faces[order]))
+        self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=unit_vertices)
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=unit_faces)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
                                            self.faces, self.vertices, np.uint32(self.n_faces),
                                            self.flat)
-        right, up, forward = cameras.frames()
-        table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
-        for column, vectors in zip((0, 3, 6, 9), (cameras.eyes, right, up, forward)):
-            table[:, column:column + 3] = vectors
-        table[:, 12] = cameras.scales()
-        self.camera_table = table
+        radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
+        self.camera_table = camera_table(frame.cameras(cameras), radius)
 
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
