@@ -68,9 +68,26 @@ class Runtime:
         return f"{device.platform.name}: {device.name}"
 
 
-@lru_cache(maxsize=None)
+_opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
+
+
 def runtime(device: str | None = None) -> Runtime:
-    """The cached runtime for the device whose 'platform: device' name contains `device`."""
+    """The cached runtime for the device whose 'platform: device' name contains `device`.
+
+    RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
+    survive a fork, and any queue the child makes, even on a new context, would wait forever.
+    """
+    if _opencl_pid is not None and _opencl_pid != os.getpid():
+        raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
+                           "(PoCL's threads stay in the parent); start workers with the "
+                           "'spawn' or 'forkserver' method instead")
+    return _runtime(device)
+
+
+@lru_cache(maxsize=None)
+def _runtime(device: str | None) -> Runtime:
+    global _opencl_pid
+    _opencl_pid = os.getpid()
     found = _find_device(device)
     if "cl_khr_fp64" not in found.extensions:
         raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
