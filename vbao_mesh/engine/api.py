@@ -4,13 +4,15 @@ from __future__ import annotations
 import dataclasses
 import numbers
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
 
 from .cameras import Cameras, bounding_sphere
-from .channel import Channel, information_channel
+from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
+                      ordered_sum, regrouped, view_sums)
 from .mesh import checked_mesh
 from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
@@ -41,7 +43,7 @@ class Result:
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
     faces: np.ndarray = dataclasses.field(repr=False)
-    pixel_counts: scipy.sparse.csr_array = dataclasses.field(repr=False)
+    pixel_counts: scipy.sparse.csr_array | None = dataclasses.field(repr=False)
 
     p_v = property(lambda self: self.channel.p_v, doc="p(v), shape (V,)")
     p_o = property(lambda self: self.channel.p_o, doc="p(o), shape (F,)")
@@ -77,7 +79,11 @@ class Result:
         return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
 
     def counts(self) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) as a sparse (V, F) array."""
+        """Pixel counts a(v, o) as a sparse (V, F) array; ValueError when they were not kept."""
+        if self.pixel_counts is None:
+            raise ValueError("the pixel counts were streamed into the channel, not kept (they "
+                             f"would pass {KEEP_COUNTS_BYTES >> 20} MiB): pass keep_counts=True "
+                             "to compute to keep them")
         return self.pixel_counts
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
@@ -87,7 +93,7 @@ class Result:
 
     def reweighted(self, importance: np.ndarray | None) -> "Result":
         """The same views and counts with another input distribution p(V) (None: projected area)."""
-        channel = information_channel(self.pixel_counts, importance)
+        channel = information_channel(self.counts(), importance)
         return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
 
 
@@ -105,13 +111,18 @@ def checked_distance(distance: float) -> float:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            device: str | None = None, progress: Progress | None = None) -> Result:
+            device: str | None = None, progress: Progress | None = None,
+            keep_counts: bool | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
     'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
+    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
+    does not grow with views x faces; None (default) keeps them while they fit
+    KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
     """
     start = time.perf_counter()
     vertices, faces = checked_mesh(vertices, faces)
@@ -119,13 +130,43 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     resolution = checked_resolution(resolution)
     distance = checked_distance(distance)
     orthographic = checked_orthographic(orthographic)
+    weights = checked_importance(importance, len(directions))
+    if keep_counts not in (None, True, False):  # bools and numpy bools compare equal
+        raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
     centre, radius = bounding_sphere(vertices, faces)
     if not radius > 0:
         raise ValueError("the mesh has zero extent: all its vertices coincide")
     cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
     rasteriser = Rasteriser(vertices, faces, cameras, device)
-    counts = rasteriser.counts(progress)
-    channel = information_channel(counts, importance)
+    kept = _Kept(keep_counts)
+    sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
+    measures = FaceMeasures.of(sums, weights)
+    per_face = measures.per_face
+    blocks = kept.blocks if kept.blocks is not None else regrouped(rasteriser.count_batches())
+    channel = measures.channel(np.concatenate([view_sums(block, per_face) for block in blocks]))
+    counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi),
                   time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+
+
+KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_counts=None streams
+
+
+class _Kept:
+    """The blocks of counts that pass through, kept as `keep` says (None: within the budget)."""
+
+    def __init__(self, keep: bool | None):
+        self.keep = keep
+        self.blocks: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
+        self.nbytes = 0
+
+    def passing(self, blocks: Iterator[scipy.sparse.csr_array]
+                ) -> Iterator[scipy.sparse.csr_array]:
+        for block in blocks:
+            if self.blocks is not None:
+                self.blocks.append(block)
+                self.nbytes += block.data.nbytes + block.indices.nbytes
+                if self.keep is None and self.nbytes > KEEP_COUNTS_BYTES:
+                    self.blocks = None
+            yield block

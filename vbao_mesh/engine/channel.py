@@ -2,13 +2,17 @@
 
 Everything is computed from the sparse pixel counts a(v, o), without a dense views x faces
 matrix, using q(v, o) = p(v) p(o|v): p(o) = sum_v q(v, o) and
-I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o).
+I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o). The counts come in blocks of
+views, kept or streamed: a block's contribution (`BlockSums`) is small, O(views + faces), and
+blocks add in a fixed order, so kept, streamed and distributed runs agree bit for bit.
 """
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import functools
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,99 +44,203 @@ class Channel:
         return np.flatnonzero(self.a_v == 0)
 
 
+BLOCK_VIEWS = 32  # the channel's sums run over blocks of this many consecutive views, in order
+
+
+def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
+    """The user's weights for p(V) as (V,) float64, finite and non-negative, or None."""
+    if importance is None:
+        return None
+    weights = np.asarray(importance, dtype=np.float64)
+    if weights.shape != (n_views,):
+        raise ValueError(f"importance must have one value per viewpoint ({n_views}), "
+                         f"got shape {weights.shape}")
+    if not np.isfinite(weights).all() or (weights < 0).any():
+        raise ValueError("importance values must be finite and non-negative")
+    return weights
+
+
 def view_probabilities(a_v: np.ndarray, importance: np.ndarray | None) -> np.ndarray:
     """p(v): projected area a_v normalised, or the user's importances normalised to sum 1.
 
     Blind views (a_v = 0) always get p(v) = 0.
     """
-    if importance is None:
-        return a_v / a_v.sum()
-    weights = np.asarray(importance, dtype=np.float64)
-    if weights.shape != a_v.shape:
-        raise ValueError(f"importance must have one value per viewpoint ({len(a_v)}), "
-                         f"got shape {weights.shape}")
-    if not np.isfinite(weights).all() or (weights < 0).any():
-        raise ValueError("importance values must be finite and non-negative")
+    weights = _view_weights(a_v, checked_importance(importance, len(a_v)))
+    return weights / weights.sum()
+
+
+def _view_weights(a_v: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+    """Unnormalised p(v): a_v, or the importances with blind views at 0."""
+    if weights is None:
+        return a_v
     weights = np.where(a_v > 0, weights, 0.0)
     if weights.sum() <= 0:
         raise ValueError("importance gives no weight to any view that sees the mesh")
-    return weights / weights.sum()
+    return weights
+
+
+@dataclass(frozen=True)
+class BlockSums:
+    """What a run of consecutive views adds to the channel, before p(o) is known: per view,
+    a_v and sum_o a log a (B,); per face (3, F), sum_v t(v) a(v, o), sum_v t(v) a log a_v and
+    sum_v t(v) a log a, with t(v) = 1 for p(v) by area, or w_v / a_v for importances (0 for
+    blind views). Blocks add (`+`) in view order, so that the same blocks added in the same
+    order give the same sums, bit for bit, wherever they were computed."""
+
+    a_v: np.ndarray
+    sum_a_log_a: np.ndarray
+    faces: np.ndarray
+
+    @classmethod
+    def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
+        """The sums of a (B, F) block of counts (no stored zeros), with its views' weights."""
+        a = counts.data.astype(np.float64)
+        block = scipy.sparse.csr_array((a, counts.indices, counts.indptr), shape=counts.shape)
+        a_log_a = scipy.sparse.csr_array((a * _log2(a), counts.indices, counts.indptr),
+                                         shape=counts.shape)
+        a_v = _row_sums(block)
+        seeing = a_v > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
+            t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
+        faces = np.vstack([np.stack([t, t_log_a_v]) @ block, t @ a_log_a])
+        return cls(a_v, _row_sums(a_log_a), faces)
+
+    def __add__(self, later: "BlockSums") -> "BlockSums":
+        return BlockSums(np.concatenate([self.a_v, later.a_v]),
+                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]),
+                         self.faces + later.faces)
+
+
+@dataclass(frozen=True)
+class FaceMeasures:
+    """The channel's first pass: p(v) and p(o), and PMI per face. The rest needs one more
+    pass over the counts: `view_sums` of each block with `per_face`, then `channel`."""
+
+    sums: BlockSums
+    p_v: np.ndarray
+    s: np.ndarray           # (V,) p(v) / a_v, so that q(v, o) = s(v) a(v, o)
+    p_o: np.ndarray
+    pmi: np.ndarray
+
+    @classmethod
+    def of(cls, sums: BlockSums, weights: np.ndarray | None) -> "FaceMeasures":
+        a_v = sums.a_v
+        if not a_v.any():
+            raise ValueError("no face covers any pixel in any view: the mesh has zero area")
+        total = _view_weights(a_v, weights).sum()
+        p_v = _view_weights(a_v, weights) / total
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # q(v, o) = s(v) a(v, o) with s = t / total: p(o) = sum_v q(v, o) and
+            # I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
+            s = np.where(a_v > 0, (1.0 if weights is None else weights / a_v) / total, 0.0)
+            p_o, q_log_a_v, q_log_a = sums.faces / total
+            pmi = np.where(p_o > 0, (q_log_a - q_log_a_v) / p_o - _log2(p_o), np.nan)
+        return cls(sums, p_v, s, p_o, pmi)
+
+    @property
+    def per_face(self) -> np.ndarray:
+        """(F, 2): log p(o) and PMI / p(o) (0 where unseen), for `view_sums`."""
+        seen = self.p_o > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.stack([_log2(self.p_o), np.where(seen, self.pmi / self.p_o, 0.0)], axis=1)
+
+    def channel(self, view_sums: np.ndarray) -> Channel:
+        """The channel, from every view's `view_sums` (V, 2), in view order."""
+        a_v, seen = self.sums.a_v, self.p_o > 0
+        a_log_p_o, a_pmi_per_p_o = view_sums.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            blind = a_v == 0
+            log_a_v = np.where(blind, 0.0, _log2(a_v))
+            # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero
+            # importance may see faces no weighted view sees: its VMI is infinite.
+            vmi = np.where(blind, np.nan, (self.sums.sum_a_log_a - a_log_p_o) / a_v - log_a_v)
+        pmi_v = self.s * a_pmi_per_p_o
+        p_v = self.p_v
+        mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
+        return Channel(a_v, p_v, self.p_o, vmi, mi, self.pmi, pmi_v, seen)
+
+
+def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
+    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o)."""
+    a = scipy.sparse.csr_array((counts.data.astype(np.float64), counts.indices, counts.indptr),
+                               shape=counts.shape)
+    return a @ per_face
+
+
+def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
+    """The (V, F) counts as consecutive blocks of BLOCK_VIEWS views (rows)."""
+    return [_rows(counts, first, min(first + BLOCK_VIEWS, counts.shape[0]))
+            for first in range(0, counts.shape[0], BLOCK_VIEWS)]
+
+
+def regrouped(batches: Iterable[scipy.sparse.csr_array]) -> Iterator[scipy.sparse.csr_array]:
+    """Batches of consecutive views, of any sizes, as blocks of BLOCK_VIEWS views (the last
+    may have fewer): the blocks `in_blocks` makes of the stacked batches."""
+    pending: list[scipy.sparse.csr_array] = []
+    for batch in batches:
+        pending.append(batch)
+        rows = sum(block.shape[0] for block in pending)
+        if rows < BLOCK_VIEWS:
+            continue
+        stacked = scipy.sparse.vstack(pending, format="csr") if len(pending) > 1 else batch
+        whole = rows - rows % BLOCK_VIEWS
+        yield from in_blocks(_rows(stacked, 0, whole))
+        pending = [_rows(stacked, whole, rows)] if whole < rows else []
+    if pending:
+        yield scipy.sparse.vstack(pending, format="csr")
+
+
+def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse.csr_array:
+    """Rows first..last-1 of CSR counts, sharing their data."""
+    span = slice(counts.indptr[first], counts.indptr[last])
+    return scipy.sparse.csr_array((counts.data[span], counts.indices[span],
+                                   counts.indptr[first:last + 1] - counts.indptr[first]),
+                                  shape=(last - first, counts.shape[1]))
+
+
+def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
+                weights: np.ndarray | None) -> BlockSums:
+    """BlockSums of every block, computed on this process's threads (a few blocks at a time,
+    so memory stays at a few blocks' sums) and added in block order."""
+    pending: collections.deque = collections.deque()
+    total = None
+    first = 0
+    for block in blocks:
+        rows = slice(first, first + block.shape[0])
+        first = rows.stop
+        pending.append(_threads().submit(BlockSums.of, block,
+                                         None if weights is None else weights[rows]))
+        while len(pending) > THREADS:
+            total = _added(total, pending.popleft().result())
+    while pending:
+        total = _added(total, pending.popleft().result())
+    return total
+
+
+def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
+    return block if total is None else total + block
 
 
 def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,).
 
-    With s(v) = p(v) / a_v, so that q(v, o) = s(v) a(v, o), every sum over views or faces is
-    a product of the sparse counts (or their a log a) with vectors, or a per-view sum of their
-    non-zeros. Blocks of views go to one thread per core (numpy and scipy release the GIL), and
-    their partial sums are added in block order, the same on every run.
+    Two passes over blocks of BLOCK_VIEWS views: their BlockSums, added in block order, give
+    p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o) give VMI
+    and PMI(v). Blocks run on one thread per core (numpy and scipy release the GIL); the result
+    is the same on every run, and the same as `compute`'s when it streams the counts.
     """
     counts = scipy.sparse.csr_array(counts)
     if not counts.data.all():  # a stored zero would meet log 0; the caller's array stays
         counts = counts.copy()
         counts.eliminate_zeros()
-    blocks = list(_threads().map(lambda rows: _ViewBlock.of(counts, rows), _row_spans(counts)))
-    a_v = np.concatenate([np.zeros(0), *(block.a_v for block in blocks)])
-    sum_a_log_a = np.concatenate([np.zeros(0), *(block.sum_a_log_a for block in blocks)])
-    if not a_v.any():
-        raise ValueError("no face covers any pixel in any view: the mesh has zero area")
-    p_v = view_probabilities(a_v, importance)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        blind = a_v == 0
-        log_a_v = np.where(blind, 0.0, _log2(a_v))
-        s = np.where(blind, 0.0, p_v / a_v)
-        # p(o) = sum_v q(v, o); I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
-        per_view = np.stack([s, s * log_a_v])
-        p_o, q_log_a_v, q_log_a = sum(_threads().map(lambda block: block.face_sums(per_view),
-                                                     blocks))
-        seen = p_o > 0
-        log_p_o = _log2(p_o)
-        pmi = np.where(seen, (q_log_a - q_log_a_v) / p_o - log_p_o, np.nan)
-        # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero importance
-        # may see faces no weighted view sees: its VMI is infinite.
-        per_face = np.stack([log_p_o, np.where(seen, pmi / p_o, 0.0)], axis=1)
-        a_log_p_o, a_pmi_per_p_o = np.concatenate(list(_threads().map(
-            lambda block: block.counts @ per_face, blocks))).T
-        vmi = np.where(blind, np.nan, (sum_a_log_a - a_log_p_o) / a_v - log_a_v)
-        pmi_v = s * a_pmi_per_p_o
-    mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
-    return Channel(a_v, p_v, p_o, vmi, mi, pmi, pmi_v, seen)
-
-
-@dataclass(frozen=True)
-class _ViewBlock:
-    """Consecutive views `rows` of the counts: a(v, o) and a log a as float64 CSR, and their
-    per-view sums a_v and sum_o a log a."""
-
-    rows: slice
-    counts: scipy.sparse.csr_array
-    a_log_a: scipy.sparse.csr_array
-    a_v: np.ndarray
-    sum_a_log_a: np.ndarray
-
-    @classmethod
-    def of(cls, counts: scipy.sparse.csr_array, rows: slice) -> "_ViewBlock":
-        span = slice(counts.indptr[rows.start], counts.indptr[rows.stop])
-        indptr = counts.indptr[rows.start:rows.stop + 1] - counts.indptr[rows.start]
-        shape = (rows.stop - rows.start, counts.shape[1])
-        a = counts.data[span].astype(np.float64)
-        block = scipy.sparse.csr_array((a, counts.indices[span], indptr), shape=shape)
-        a_log_a = scipy.sparse.csr_array((a * _log2(a), block.indices, indptr), shape=shape)
-        return cls(rows, block, a_log_a, _row_sums(block), _row_sums(a_log_a))
-
-    def face_sums(self, per_view: np.ndarray) -> np.ndarray:
-        """(3, F): sum_v of per_view[0] a, per_view[1] a and per_view[0] a log a over the block."""
-        weights = per_view[:, self.rows]
-        return np.vstack([weights @ self.counts, weights[0] @ self.a_log_a])
-
-
-def _row_spans(counts: scipy.sparse.csr_array) -> list[slice]:
-    """Blocks of whole views (rows), one per thread, of about equal numbers of non-zeros."""
-    cuts = np.searchsorted(counts.indptr, np.linspace(0, counts.nnz, THREADS + 1)[1:-1])
-    bounds = [0, *np.unique(np.clip(cuts, 0, counts.shape[0])), counts.shape[0]]
-    return [slice(int(first), int(last)) for first, last in zip(bounds[:-1], bounds[1:])
-            if last > first]
+    weights = checked_importance(importance, counts.shape[0])
+    blocks = in_blocks(counts)
+    measures = FaceMeasures.of(ordered_sum(blocks, weights), weights)
+    per_face = measures.per_face
+    sums = list(_threads().map(lambda block: view_sums(block, per_face), blocks))
+    return measures.channel(np.concatenate([np.zeros((0, 2)), *sums]))
 
 
 THREADS = os.cpu_count() or 1

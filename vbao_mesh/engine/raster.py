@@ -151,9 +151,14 @@ class Rasteriser:
             if progress is not None:
                 progress(min(first + size, total), total)
 
+    def count_batches(self, progress: Progress | None = None
+                      ) -> Iterator[scipy.sparse.csr_array]:
+        """Per view batch, its pixel counts, a sparse (B, F) uint32 array."""
+        return (counts for counts, _ in self.batches(progress=progress))
+
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
-        blocks = [counts for counts, _ in self.batches(progress=progress)]
+        blocks = list(self.count_batches(progress))
         return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
 
     def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,

@@ -1,0 +1,63 @@
+"""Counts streamed through the channel instead of kept (issue 13, item 4): the same result, bit
+for bit, in memory that does not grow with views x faces."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh.engine import api, raster
+
+OPTIONS = dict(viewpoints=162, resolution=(96, 72))  # 162 views: several blocks of views
+FIELDS = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen")
+
+
+@pytest.fixture(scope="module")
+def soup():
+    return shapes.triangle_soup(60, seed=4)
+
+
+def assert_same_channel(got, want):
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    assert got.mi == want.mi
+    np.testing.assert_array_equal(got.ao_face, want.ao_face)
+
+
+@pytest.mark.parametrize("importance", [None, np.linspace(0.5, 2.0, 162)], ids=["area", "weights"])
+def test_streamed_counts_give_the_kept_result_bit_for_bit(soup, importance, monkeypatch):
+    kept = vbao_mesh.compute(*soup, importance=importance, keep_counts=True, **OPTIONS)
+    streamed = vbao_mesh.compute(*soup, importance=importance, keep_counts=False, **OPTIONS)
+    assert_same_channel(streamed, kept)
+    monkeypatch.setattr(raster, "MAX_BATCH", 5)  # batches that straddle the channel's blocks
+    assert_same_channel(vbao_mesh.compute(*soup, importance=importance, keep_counts=False,
+                                          **OPTIONS), kept)
+
+
+def test_the_channel_of_kept_counts_is_the_computed_one(soup):
+    kept = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
+    assert_same_channel(kept.reweighted(None), kept)
+    assert kept.counts().shape == (162, len(soup[1]))
+
+
+def test_counts_that_were_not_kept_are_a_clear_error(soup):
+    streamed = vbao_mesh.compute(*soup, keep_counts=False, **OPTIONS)
+    for method in (streamed.counts, lambda: streamed.reweighted(None)):
+        with pytest.raises(ValueError, match="keep_counts=True"):
+            method()
+
+
+def test_by_default_counts_are_kept_within_the_memory_budget_and_streamed_beyond(soup,
+                                                                                 monkeypatch):
+    assert vbao_mesh.compute(*soup, **OPTIONS).counts().nnz > 0
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 1000)
+    streamed = vbao_mesh.compute(*soup, **OPTIONS)
+    with pytest.raises(ValueError, match="keep_counts=True"):
+        streamed.counts()
+    assert_same_channel(streamed, vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS))
+
+
+def test_keep_counts_must_be_a_bool_or_none(soup):
+    with pytest.raises(ValueError, match="keep_counts"):
+        vbao_mesh.compute(*soup, keep_counts="yes", **OPTIONS)
