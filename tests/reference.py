@@ -6,9 +6,10 @@ the look-at frame with its up-hint rule near the poles, the vertical field of vi
 (perspective) or the half-height R (orthographic), and pixel centres at (i + 0.5, j + 0.5).
 
 Coverage (§3) follows the documented arithmetic, so its counts must equal the kernel's pixel for
-pixel: float64 projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a
-plane of the depth interpolant (z, or 1/z in perspective) solved in float64 and evaluated in
-float32, then the lower face index on equal depth.
+pixel: mesh and cameras moved into the bounding sphere's frame (x -> (x - c) 2^-e), float64
+projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a plane of the
+documented depth interpolant (affine in z, or in 1/z in perspective) solved in float64 and
+evaluated in float32, then the lower face index on equal depth.
 """
 from __future__ import annotations
 
@@ -103,10 +104,44 @@ def screen(points: np.ndarray, cameras, view: int) -> tuple[np.ndarray, np.ndarr
     return 0.5 * width + scale * (x * w), 0.5 * height - scale * (y * w), z
 
 
-def project(vertices: np.ndarray, cameras, view: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view."""
-    sx, sy, z = screen(vertices, cameras, view)
-    depth = z if as_views(cameras).orthographic else 1.0 / z
+def unit_frame(vertices: np.ndarray, faces: np.ndarray, views: Views
+               ) -> tuple[np.ndarray, Views, float]:
+    """§3: vertices (N, 3) and views moved into the bounding sphere's frame, x -> (x - c) 2^-e
+    with 2^e the power of two just above R (0.5 <= R 2^-e < 1), and R there: the largest
+    |x| over the used vertices in that frame."""
+    centre, radius = bounding_sphere(vertices, faces)
+    exponent = int(np.frexp(radius)[1])
+
+    def moved(x: np.ndarray) -> np.ndarray:
+        return np.ldexp(np.asarray(x, dtype=np.float64) - centre, -exponent)
+
+    half = None if views.half_height is None else float(np.ldexp(views.half_height, -exponent))
+    frame_views = Views(moved(views.eyes), moved(views.target), views.fovy, views.resolution,
+                        views.orthographic, half)
+    used = moved(vertices[np.unique(faces)])
+    return moved(vertices), frame_views, float(np.linalg.norm(used, axis=1).max())
+
+
+def project(vertices: np.ndarray, views: Views, view: int,
+            radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view, for
+    vertices and views in the unit frame, where the bounding sphere (at the origin) has `radius`.
+
+    §3's depth: with the centre's view depth z_c, (z - a) b orthographic, a = z_c - 2R,
+    b = 1/(4R); (a - z) b / z perspective, a = z_c + 2R, b = n/(a - n), n = max(z_c - R, a/1024).
+    """
+    sx, sy, z = screen(vertices, views, view)
+    eye = views.eyes[view]
+    forward = look_at(eye, views.target)[2]
+    centre_z = -(eye[0] * forward[0] + eye[1] * forward[1] + eye[2] * forward[2])
+    if views.orthographic:
+        a, b = centre_z - 2 * radius, 1 / (4 * radius)
+        depth = (z - a) * b
+    else:
+        a = max(centre_z + 2 * radius, np.finfo(np.float64).tiny)
+        near = max(centre_z - radius, a / 1024)
+        b = near / (a - near)
+        depth = (a - z) * b * (1.0 / z)
     fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
     return fixed, depth
 
@@ -119,7 +154,8 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras, view: int) -> 
     """Face index seen by each pixel (H, W) int64, -1 for background."""
     views = as_views(cameras)
     width, height = views.resolution
-    fixed, depth = project(vertices, views, view)
+    vertices, views, radius = unit_frame(vertices, faces, views)  # all float work in the frame
+    fixed, depth = project(vertices, views, view, radius)
     keys = np.full((height, width), EMPTY, dtype=np.uint64)
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
@@ -156,7 +192,7 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras, view: int) -> 
         rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
         w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
         bits = w.view(np.uint32)
-        nearness = bits if views.orthographic else ~bits  # z grows, 1/z shrinks with distance
+        nearness = bits if views.orthographic else ~bits  # grows / shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
