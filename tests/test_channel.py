@@ -114,10 +114,13 @@ def test_stored_zeros_count_as_nothing_and_the_callers_array_is_left_alone(count
     assert sparse.nnz == stored and (sparse.data[::4] == 0).all()
 
 
-@pytest.mark.parametrize("threads", [1, 3, 7])
-def test_any_number_of_threads_gives_the_paper_formulas(monkeypatch, threads):
-    """Views are cut into one block per thread; every view lands in exactly one block."""
+@pytest.mark.parametrize("threads, block", [(1, 32), (3, 5), (7, 1), (2, 4)])
+def test_any_number_of_threads_and_views_per_block_gives_the_paper_formulas(monkeypatch, threads,
+                                                                            block):
+    """Views are summed in blocks of consecutive views on a pool of threads; every view lands
+    in exactly one block, whatever their numbers."""
     monkeypatch.setattr(channel_module, "THREADS", threads)
+    monkeypatch.setattr(channel_module, "BLOCK_VIEWS", block)
     rng = np.random.default_rng(8)
     a = rng.poisson(2.0, (23, 17)) * (rng.random((23, 17)) < 0.5)
     got = information_channel(scipy.sparse.csr_array(a))
