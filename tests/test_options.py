@@ -1,0 +1,84 @@
+"""The CLI's option plumbing: every shared option reaches `compute` and the filter under its own
+name with its documented default, and bad values are refused with a message saying why."""
+import argparse
+
+import pytest
+
+from vbao_mesh.cli.main import build_parser
+from vbao_mesh.cli.options import (argument, at_least_one, compute_options, filter_options,
+                                   parse_resolution)
+from vbao_mesh.meshlab import DEFAULT_SMOOTHING
+
+
+def parsed(*words: str) -> argparse.Namespace:
+    return build_parser().parse_args(["ao", "in.ply", "out.ply", *words])
+
+
+def test_the_defaults_are_the_documented_ones():
+    assert DEFAULT_SMOOTHING == 2
+    assert filter_options(parsed()) == dict(
+        viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
+        smoothing=2, importance=None, colour=None)
+    args = parsed()
+    assert not (args.force or args.json or args.quiet)
+
+
+def test_every_option_reaches_the_filter_under_its_own_name():
+    args = parsed("--viewpoints", "42", "--resolution", "320X240", "--distance", "2.5",
+                  "--ortho", "--device", "pocl", "--smooth", "3", "--importance", "best:2",
+                  "--colour", "sky.png", "--force", "--json", "--quiet")
+    assert filter_options(args) == dict(
+        viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
+        smoothing=3, importance="best:2", colour="sky.png")
+    assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
+                                         orthographic=True, device="pocl")
+    assert args.force and args.json and args.quiet
+
+
+@pytest.mark.parametrize("text, size", [("64x48", (64, 48)), ("1X1", (1, 1)),
+                                        ("1280x960", (1280, 960))])
+def test_resolutions_are_width_x_height_in_pixels(text, size):
+    assert parse_resolution(text) == size
+
+
+@pytest.mark.parametrize("text, message", [
+    ("64", "expected WIDTHxHEIGHT in pixels, got '64'"),
+    ("64x48x2", "expected WIDTHxHEIGHT in pixels, got '64x48x2'"),
+    ("ax3", "expected WIDTHxHEIGHT in pixels, got 'ax3'"),
+    ("0x10", "resolution must be at least 1x1 pixels, got '0x10'"),
+    ("10x0", "resolution must be at least 1x1 pixels, got '10x0'"),
+])
+def test_bad_resolutions_say_why(text, message):
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        parse_resolution(text)
+    assert str(error.value) == message
+
+
+def test_whole_numbers_of_at_least_one():
+    assert at_least_one("1") == 1 and at_least_one("17") == 17
+    for text in ("0", "-1", "x", "1.5", ""):
+        with pytest.raises(argparse.ArgumentTypeError) as error:
+            at_least_one(text)
+        assert str(error.value) == f"expected a whole number >= 1, got {text!r}"
+
+
+def test_an_argument_type_keeps_the_parsers_name_and_message():
+    def level(text: str) -> int:
+        if text != "3":
+            raise ValueError(f"no level {text}")
+        return 3
+    wrapped = argument(level)
+    assert wrapped("3") == 3 and wrapped.__name__ == "level"
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        wrapped("4")
+    assert str(error.value) == "no level 4"
+
+
+@pytest.mark.parametrize("words", [["--resolution", "0x0"], ["--viewpoints", "many"],
+                                   ["--distance", "far"], ["--smooth", "1.5"]])
+def test_bad_values_are_one_line_and_exit_2(words, capsys):
+    with pytest.raises(SystemExit) as leaving:
+        parsed(*words)
+    assert leaving.value.code == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and words[0] in error
