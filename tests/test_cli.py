@@ -30,3 +30,21 @@ def test_the_installed_package_finds_its_kernels_and_scripts_from_any_folder(tmp
     run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True)
     assert run.returncode == 0, run.stderr
+
+
+def test_bench_prints_a_scale_series_of_subdivided_meshes(tmp_path):
+    """`vbao bench --subdivide` prints faces, seconds and peak memory per level (Embree's cast
+    beside ours only where Open3D is installed)."""
+    import pymeshlab
+    import shapes
+    mesh = tmp_path / "cube.ply"
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(*shapes.cube()))
+    meshes.save_current_mesh(str(mesh))
+    done = subprocess.run([sys.executable, "-m", "vbao_mesh", "bench", str(mesh), "--subdivide",
+                           "0", "1", "--viewpoints", "12", "--resolutions", "64x48",
+                           "--repeats", "1"], capture_output=True, text=True, check=True)
+    rows = [line.split() for line in done.stdout.splitlines() if line.split()[:1] in (["0"],
+                                                                                     ["1"])]
+    assert [(row[0], row[1]) for row in rows] == [("0", "12"), ("1", "48")], done.stdout
+    assert all(float(row[2]) > 0 and float(row[3]) > 0 for row in rows)

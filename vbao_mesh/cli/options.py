@@ -33,6 +33,17 @@ def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     return parsed
 
 
+MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
+
+
+def subdivision_level(text: str) -> int:
+    """A whole number 0..MAX_SUBDIVISION."""
+    if not text.isdigit() or int(text) > MAX_SUBDIVISION:
+        raise argparse.ArgumentTypeError(f"expected a subdivision level 0-{MAX_SUBDIVISION}, "
+                                         f"got {text!r}")
+    return int(text)
+
+
 def at_least_one(text: str) -> int:
     """A whole number >= 1."""
     if not text.isdigit() or int(text) < 1:

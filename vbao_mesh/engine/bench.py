@@ -1,14 +1,21 @@
-"""`vbao bench`: the paper's Table 1 grid, our seconds beside the paper's (a 2008 GPU)."""
+"""`vbao bench`: the paper's Table 1 grid, our seconds beside the paper's (a 2008 GPU), and a
+scale series of subdivided meshes beside Embree ray casting where Open3D is installed."""
 from __future__ import annotations
 
+import json
 import resource
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
 from .api import compute
+from .cameras import Cameras
+from .mesh import subdivided
 from .opencl import runtime
 
 RESOLUTIONS = ((640, 480), (1280, 960), (2560, 1920))
@@ -56,3 +63,80 @@ def run_table(vertices: np.ndarray, faces: np.ndarray, *, resolutions=RESOLUTION
             print(f"{row['resolution']:>11} {count:>6} {times[0]:8.3f} {warm:8.3f} {paper_text} "
                   f"{speedup} {row['peak_mib']:9.0f}", file=out, flush=True)
     return rows
+
+
+def run_scale_series(vertices: np.ndarray, faces: np.ndarray, levels: list[int], *,
+                     viewpoints: int = 162, resolution: tuple[int, int] = (1280, 960),
+                     repeats: int = 1, device: str | None = None,
+                     out: TextIO = sys.stdout) -> list[dict]:
+    """Per midpoint-subdivision level: faces, our warm seconds (best of `repeats` after a first
+    run) and the computing process's peak resident memory, each level in a fresh process (its
+    ru_maxrss, which counts OpenCL's buffers too); and, where Open3D is importable, the seconds
+    its Embree scene takes to cast one ray per pixel of the same cameras (rays built untimed)."""
+    print(f"{viewpoints} views at {resolution[0]}x{resolution[1]}, warm = best of {repeats}; "
+          f"each level in a fresh process", file=out)
+    print(f"{'level':>5} {'faces':>10} {'ours s':>8} {'peak MiB':>9} {'Embree s':>9} "
+          f"{'ahead by':>9}", file=out, flush=True)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="vbao-bench-") as folder:
+        mesh = Path(folder) / "mesh.npz"
+        np.savez(mesh, vertices=vertices, faces=faces)
+        for level in levels:
+            options = dict(mesh=str(mesh), level=level, viewpoints=viewpoints,
+                           resolution=list(resolution), repeats=repeats, device=device)
+            done = subprocess.run([sys.executable, "-c", "import sys, json; from vbao_mesh.engine"
+                                   ".bench import measure_level; print(json.dumps(measure_level("
+                                   "**json.loads(sys.argv[1]))))", json.dumps(options)],
+                                  capture_output=True, text=True, check=True)
+            row = json.loads(done.stdout.splitlines()[-1])
+            rows.append(row)
+            embree = row["embree_s"]
+            cast = (f"{embree:9.3f} {embree / row['ours_s']:8.1f}x" if embree is not None
+                    else f"{'-':>9} {'-':>9}")
+            print(f"{level:>5} {row['faces']:>10} {row['ours_s']:8.3f} {row['peak_mib']:9.0f} "
+                  f"{cast}", file=out, flush=True)
+    return rows
+
+
+def measure_level(mesh: str, level: int, viewpoints: int, resolution: list[int], repeats: int,
+                  device: str | None) -> dict:
+    """One row of `run_scale_series`, measured in this (fresh) process."""
+    with np.load(mesh) as arrays:
+        vertices, faces = subdivided(arrays["vertices"], arrays["faces"], level)
+    options = dict(viewpoints=viewpoints, resolution=tuple(resolution), device=device)
+    times = []
+    for _ in range(1 + repeats):
+        began = time.perf_counter()
+        result = compute(vertices, faces, **options)
+        times.append(time.perf_counter() - began)
+    peak = peak_memory_mib()
+    return dict(level=level, faces=len(faces), first_s=times[0], ours_s=min(times[1:]),
+                peak_mib=peak, embree_s=embree_cast_seconds(vertices, faces, result.cameras()))
+
+
+def embree_cast_seconds(vertices: np.ndarray, faces: np.ndarray,
+                        cameras: Cameras) -> float | None:
+    """Seconds Open3D's Embree scene takes to cast one ray through every pixel centre of every
+    camera (each view's rays built before its timer starts), or None without Open3D."""
+    try:
+        import open3d
+    except ImportError:
+        return None
+    scene = open3d.t.geometry.RaycastingScene()
+    scene.add_triangles(open3d.core.Tensor(vertices.astype(np.float32)),
+                        open3d.core.Tensor(faces.astype(np.uint32)))
+    width, height = cameras.resolution
+    right, up, forward = cameras.frames()
+    scale = cameras.scales()
+    x = (np.arange(width) + 0.5 - width / 2.0)[None, :, None]
+    y = (np.arange(height) + 0.5 - height / 2.0)[:, None, None]
+    seconds = 0.0
+    for view, eye in enumerate(cameras.eyes):
+        directions = (forward[view] + x / scale[view] * right[view]
+                      - y / scale[view] * up[view]).reshape(-1, 3)
+        rays = np.hstack([np.broadcast_to(eye, directions.shape), directions])
+        rays = open3d.core.Tensor(rays.astype(np.float32))
+        began = time.perf_counter()
+        scene.cast_rays(rays)["primitive_ids"].numpy()
+        seconds += time.perf_counter() - began
+    return seconds

@@ -65,3 +65,23 @@ def spatial_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 # the bits of 0..31 spread apart by two zeros each: abcde -> a00b00c00d00e
 _SPREAD_BITS = np.array([sum(((i >> bit) & 1) << (3 * bit) for bit in range(MORTON_BITS))
                          for i in range(2**MORTON_BITS)], dtype=np.uint16)
+
+
+def subdivided(vertices: np.ndarray, faces: np.ndarray,
+               levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint subdivision, `levels` times: each triangle becomes four, each edge gets its
+    midpoint once (shared by both sides). Vertices (N, 3) float64 keep their indices first;
+    faces (4^levels F, 3) int64."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    for _ in range(levels):
+        edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        unique_edges, edge_of = np.unique(edges, axis=0, return_inverse=True)
+        midpoints = (vertices[unique_edges[:, 0]] + vertices[unique_edges[:, 1]]) / 2.0
+        m = (edge_of.reshape(-1, 3) + len(vertices)).T  # m[0]: edge 0-1, m[1]: 1-2, m[2]: 2-0
+        a, b, c = faces.T
+        faces = np.stack([np.stack(t, axis=1) for t in
+                          ((a, m[0], m[2]), (b, m[1], m[0]), (c, m[2], m[1]), (m[0], m[1], m[2]))],
+                         axis=1).reshape(-1, 3)
+        vertices = np.vstack([vertices, midpoints])
+    return vertices, faces
