@@ -202,20 +202,44 @@ def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse
 def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
                 weights: np.ndarray | None) -> BlockSums:
     """BlockSums of every block, computed on this process's threads (a few blocks at a time,
-    so memory stays at a few blocks' sums) and added in block order."""
+    so memory stays at a few blocks' sums) and added in a fixed order: blocks in runs of
+    CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
+    CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
+    anywhere, by this function, adds into the whole as if summed here."""
     pending: collections.deque = collections.deque()
-    total = None
     first = 0
+    chunks = _ChunkedSum()
     for block in blocks:
         rows = slice(first, first + block.shape[0])
         first = rows.stop
         pending.append(_threads().submit(BlockSums.of, block,
                                          None if weights is None else weights[rows]))
         while len(pending) > THREADS:
-            total = _added(total, pending.popleft().result())
+            chunks.add(pending.popleft().result())
     while pending:
-        total = _added(total, pending.popleft().result())
-    return total
+        chunks.add(pending.popleft().result())
+    return chunks.total()
+
+
+CHUNK_BLOCKS = 8  # blocks summed together before their sum joins the total
+
+
+class _ChunkedSum:
+    """Left-to-right sums of runs of CHUNK_BLOCKS blocks, added left to right."""
+
+    def __init__(self):
+        self.done: BlockSums | None = None
+        self.run: BlockSums | None = None
+        self.in_run = 0
+
+    def add(self, block: BlockSums) -> None:
+        self.run = _added(self.run, block)
+        self.in_run += 1
+        if self.in_run == CHUNK_BLOCKS:
+            self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
+
+    def total(self) -> BlockSums:
+        return self.done if self.run is None else _added(self.done, self.run)
 
 
 def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
