@@ -61,6 +61,8 @@ def test_by_default_counts_are_kept_within_the_memory_budget_and_streamed_beyond
 def test_keep_counts_must_be_a_bool_or_none(soup):
     with pytest.raises(ValueError, match="keep_counts"):
         vbao_mesh.compute(*soup, keep_counts="yes", **OPTIONS)
+    with pytest.raises(ValueError, match="keep_counts"):
+        vbao_mesh.compute(*soup, keep_counts=1, **OPTIONS)
 
 
 def test_runs_of_views_summed_apart_add_into_the_whole_bit_for_bit(soup):

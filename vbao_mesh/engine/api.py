@@ -81,9 +81,10 @@ class Result:
     def counts(self) -> scipy.sparse.csr_array:
         """Pixel counts a(v, o) as a sparse (V, F) array; ValueError when they were not kept."""
         if self.pixel_counts is None:
-            raise ValueError("the pixel counts were streamed into the channel, not kept (they "
-                             f"would pass {KEEP_COUNTS_BYTES >> 20} MiB): pass keep_counts=True "
-                             "to compute to keep them")
+            raise ValueError("the pixel counts were streamed into the channel, not kept "
+                             "(keep_counts=False, or None and more than "
+                             f"{KEEP_COUNTS_BYTES >> 20} MiB of them): pass keep_counts=True to "
+                             "compute to keep them")
         return self.pixel_counts
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
@@ -131,7 +132,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     distance = checked_distance(distance)
     orthographic = checked_orthographic(orthographic)
     weights = checked_importance(importance, len(directions))
-    if keep_counts not in (None, True, False):  # bools and numpy bools compare equal
+    if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
         raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
     centre, radius = bounding_sphere(vertices, faces)
     if not radius > 0:
