@@ -1,70 +1,226 @@
 """Writing results safely: never over an input, never over an existing file without `force`,
-and never a partial file: everything is written into a hidden staging folder beside the target
-and renamed into place only when complete."""
+never through a symbolic link, never a partial file, and no check that another process can
+race. Everything is written into a hidden staging folder beside the target, `.vbao-<pid>-*`,
+and placed by one atomic step each: a hard link that fails if the name exists (or, with
+`force`, a rename over it). SIGTERM and SIGHUP during the write are turned into
+KeyboardInterrupt so the staging folder goes too; one left by a run that was killed outright
+is removed by the next run in that folder."""
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
 import filecmp
 import os
+import re
+import shutil
+import signal
 import tempfile
-from collections.abc import Callable, Iterable
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import pymeshlab
 
+from . import textures
+
+# The mesh formats that keep the result, and what each keeps of it (README "The converter").
+MESH_FORMATS = {
+    ".ply": "face quality (PMI), vertex quality (AO), vertex colour, normals, UVs, textures",
+    ".obj": "vertex colour, normals, UVs, materials and textures; no quality",
+    ".off": "vertex colour, normals; no quality",
+}
+STAGING_PREFIX = ".vbao-"
+_STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(\d+)-")
+_RENAME_NOREPLACE = 1
+
+
+def check_mesh_format(output: Path) -> None:
+    """ValueError unless the output's extension names a format that keeps the result."""
+    if Path(output).suffix.lower() not in MESH_FORMATS:
+        kept = "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
+        raise ValueError(f"{output}: {Path(output).suffix or 'no extension'} cannot hold the "
+                         f"occlusion map; write one of {kept}")
+
 
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
-    """The resolved output path, or ValueError when it may not be written."""
-    target = Path(output).resolve()
-    if any(target == Path(source).resolve() for source in inputs):
-        raise ValueError(f"{output}: is an input; refusing to write over it")
-    if not target.parent.is_dir():
-        raise ValueError(f"{output}: folder {target.parent} does not exist")
-    if target.exists() and not force:
+    """The output path (its folder resolved, its own name not followed), or ValueError when
+    it may not be written."""
+    output = Path(output)
+    folder = output.parent.resolve()
+    target = folder / output.name
+    if output.name in ("", ".", ".."):
+        raise ValueError(f"{output}: not a file name")
+    if not folder.is_dir():
+        raise ValueError(f"{output}: folder {folder} does not exist")
+    if target.is_symlink():
+        if not force:
+            raise ValueError(f"{output}: is a symbolic link; refusing to follow it (--force "
+                             "replaces the link itself)")
+    elif target.is_dir():
+        raise ValueError(f"{output}: is a folder")
+    elif target.exists() and not force:
         raise ValueError(f"{output}: exists; use --force to replace it")
+    for source in inputs:
+        source = Path(source)
+        if target == source.resolve() or (target.exists() and not target.is_symlink()
+                                          and source.exists() and target.samefile(source)):
+            raise ValueError(f"{output}: is an input; refusing to write over it")
     return target
 
 
 def write_atomically(output: Path, write: Callable[[Path], None], *,
-                     inputs: Iterable[Path] = (), force: bool = False) -> list[Path]:
-    """Call write(staged_path) and move what it wrote beside `output`; returns the files placed.
+                     inputs: Iterable[Path] = (), force: bool = False,
+                     companions: Iterable[Path] = ()) -> list[Path]:
+    """Call write(staged_path) and place what it wrote beside `output`; returns the files placed.
 
-    `write` may add companion files (an OBJ's .mtl and textures); a companion that already
-    exists with the same bytes is left alone, a different one needs `force`, an input never moves.
+    `write` may add companion files (an OBJ's .mtl); `companions` are files to copy beside the
+    output byte for byte (textures). A companion that exists with the same bytes is left
+    alone; one with other content is refused, except the output's own material file with
+    `force`. The output itself is placed last: if that fails, the companions placed go too.
     """
-    inputs = [Path(source).resolve() for source in inputs]
+    inputs = [Path(source) for source in inputs]
     target = check_target(output, inputs, force)
-    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".vbao-") as staging:
-        staged = Path(staging) / target.name
-        write(staged)
-        moves = []
-        for written in sorted(Path(staging).iterdir()):
-            destination = target.parent / written.name
-            if written != staged and destination.exists():
-                if filecmp.cmp(written, destination, shallow=False):
-                    continue
-                if destination in inputs or not force:
-                    raise ValueError(f"{destination}: exists with other content; "
-                                     + ("it is an input" if destination in inputs
-                                        else "use --force to replace it"))
-            moves.append((written, destination))
-        moves.sort(key=lambda move: move[0] == staged)  # the mesh itself lands last
-        for written, destination in moves:
-            os.replace(written, destination)
-        return [destination for _, destination in moves]
+    remove_stale_staging(target.parent)
+    try:
+        staging = Path(tempfile.mkdtemp(dir=target.parent,
+                                        prefix=f"{STAGING_PREFIX}{os.getpid()}-"))
+    except OSError as error:
+        raise ValueError(f"{output}: cannot write in {target.parent} ({error.strerror})") from None
+    try:
+        with terminations_as_interrupts():
+            staged = staging / target.name
+            write(staged)
+            for companion in companions:
+                shutil.copyfile(companion, staging / companion.name)
+            return _place_all(staging, staged, target, inputs, force)
+    except OSError as error:
+        raise ValueError(f"{output}: cannot write ({error.strerror or error})") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _place_all(staging: Path, staged: Path, target: Path, inputs: list[Path],
+               force: bool) -> list[Path]:
+    resolved_inputs = {source.resolve() for source in inputs}
+    moves = []
+    for written in sorted(path for path in staging.iterdir() if path != staged):
+        destination = target.parent / written.name
+        own = written.name.startswith(target.name) and force  # x.obj.mtl beside x.obj
+        if destination.is_symlink() or destination.exists():
+            if destination.is_file() and filecmp.cmp(written, destination, shallow=False):
+                continue
+            if destination.resolve() in resolved_inputs or not own or destination.is_dir():
+                raise ValueError(f"{destination}: exists with other content; refusing to "
+                                 "replace it (another file may use it)")
+        moves.append((written, destination, own))
+    placed: list[Path] = []
+    try:
+        for written, destination, own in moves:
+            _place(written, destination, replace=own)
+            placed.append(destination)
+        _place(staged, target, replace=force)
+    except BaseException:
+        for destination in placed:
+            destination.unlink(missing_ok=True)
+        raise
+    return placed + [target]
+
+
+def _place(staged: Path, destination: Path, replace: bool) -> None:
+    """Move one staged file to `destination` in one atomic step; without `replace` the step
+    fails if the name exists (so no other process can take it between a check and the move)."""
+    if replace:
+        os.replace(staged, destination)
+        return
+    try:
+        try:
+            os.link(staged, destination, follow_symlinks=False)
+        except OSError as error:
+            if error.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK):
+                raise
+            _rename_no_replace(staged, destination)  # a file system without hard links
+    except FileExistsError:
+        raise ValueError(f"{destination}: exists (written by another run meanwhile); use "
+                         "--force to replace it") from None
+    staged.unlink(missing_ok=True)
+
+
+def _rename_no_replace(source: Path, destination: Path) -> None:
+    libc = ctypes.CDLL(None, use_errno=True)
+    at_cwd = -100
+    if libc.renameat2(at_cwd, os.fsencode(source), at_cwd, os.fsencode(destination),
+                      _RENAME_NOREPLACE) != 0:
+        code = ctypes.get_errno()
+        raise OSError(code, os.strerror(code), str(destination))
+
+
+def remove_stale_staging(folder: Path) -> None:
+    """Remove the staging folders in `folder` whose run (the pid in the name) is gone."""
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        found = _STAGING_NAME.match(entry.name)
+        if found and entry.is_dir() and not entry.is_symlink() and \
+                not _alive(int(found.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def terminations_as_interrupts() -> Iterator[None]:
+    """SIGTERM and SIGHUP raise KeyboardInterrupt inside the block (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(number: int, frame) -> None:
+        raise KeyboardInterrupt(signal.Signals(number).name)
+
+    saved = {number: signal.signal(number, interrupt) for number in (signal.SIGTERM,
+                                                                     signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for number, handler in saved.items():
+            signal.signal(number, handler)
 
 
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
-              force: bool = False, face_colour: bool = True) -> list[Path]:
-    """Save the current mesh by the output's extension (PLY keeps face and vertex quality and
-    vertex colour); face colour only when `face_colour`. Returns the files written."""
+              force: bool = False, face_colour: bool = True,
+              textures_from: Path | None = None) -> list[Path]:
+    """Save the current mesh by the output's extension (`MESH_FORMATS` says what each keeps);
+    face colour only when `face_colour`. The textures of the mesh file `textures_from` are
+    copied beside the output byte for byte under their own names (`textures`); pymeshlab
+    never writes images. Returns the files written."""
+    check_mesh_format(output)
+    mesh = meshset.current_mesh()
+    names, images = ([], []) if textures_from is None or mesh.texture_number() == 0 else \
+        textures.carried_textures(mesh, Path(textures_from))
+
     def write(path: Path) -> None:
+        options = dict(save_textures=False)
         try:
             try:
-                meshset.save_current_mesh(str(path), save_face_color=face_colour)
+                meshset.save_current_mesh(str(path), save_face_color=face_colour, **options)
             except pymeshlab.PyMeshLabException as error:
                 if "save_face_color" not in str(error):  # a format without face colour
                     raise
-                meshset.save_current_mesh(str(path))
+                meshset.save_current_mesh(str(path), **options)
         except pymeshlab.PyMeshLabException as error:
-            raise ValueError(f"{output}: cannot write ({str(error).strip()})") from None
-    return write_atomically(output, write, inputs=inputs, force=force)
+            reason = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
+            raise ValueError(f"{output}: cannot write ({reason})") from None
+        if names:
+            textures.restore_names(list(path.parent.iterdir()), names)
+    return write_atomically(output, write, inputs=inputs, force=force, companions=images)

@@ -1,0 +1,217 @@
+"""Writing results: nothing written where the user did not ask, nothing partial, no race lost.
+
+Each test makes its own small files; none needs a real mesh."""
+import errno
+import os
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+import pytest
+from PIL import Image
+
+from vbao_mesh import output
+from vbao_mesh.meshfile import load_meshset
+
+TRIANGLES = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl m\n" \
+            "f 1/1 2/2 3/3\nf 1/1 2/2 4/3\nf 1/1 3/3 4/2\nf 2/2 3/3 4/1\n"
+
+
+def write_text(path: Path, text: str) -> None:
+    path.write_text(text)
+
+
+def test_a_dangling_symlink_output_is_refused_and_its_target_never_created(tmp_path):
+    link = tmp_path / "out.ply"
+    link.symlink_to(tmp_path / "elsewhere.ply")
+    with pytest.raises(ValueError, match="symbolic link"):
+        output.write_atomically(link, lambda staged: write_text(staged, "mesh"))
+    assert link.is_symlink() and not (tmp_path / "elsewhere.ply").exists()
+
+
+def test_with_force_a_symlink_output_is_replaced_itself_never_its_target(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    link = tmp_path / "out.ply"
+    link.symlink_to(victim)
+    output.write_atomically(link, lambda staged: write_text(staged, "mesh"), force=True)
+    assert not link.is_symlink() and link.read_text() == "mesh"
+    assert victim.read_text() == "precious"
+
+
+def test_an_output_that_is_a_folder_is_refused(tmp_path):
+    (tmp_path / "out.ply").mkdir()
+    with pytest.raises(ValueError, match="is a folder"):
+        output.write_atomically(tmp_path / "out.ply", lambda s: write_text(s, "x"), force=True)
+
+
+def test_two_writers_of_one_output_without_force_never_both_succeed(tmp_path):
+    """Both writers pass every check before either places its file: one must lose."""
+    for trial in range(10):
+        target = tmp_path / f"out{trial}.ply"
+        both_checked = threading.Barrier(2)
+        outcomes = []
+
+        def writer(text: str) -> None:
+            def write(staged: Path) -> None:
+                staged.write_text(text)
+                both_checked.wait(timeout=10)
+            try:
+                output.write_atomically(target, write)
+                outcomes.append(text)
+            except ValueError as error:
+                outcomes.append(str(error))
+
+        threads = [threading.Thread(target=writer, args=(text,)) for text in ("a", "b")]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        winners = [o for o in outcomes if o in ("a", "b")]
+        assert len(winners) == 1, outcomes
+        assert target.read_text() == winners[0]
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGHUP"])
+def test_a_termination_signal_during_the_save_leaves_no_staging_folder(tmp_path, signal_name):
+    code = (
+        "import os, signal, sys\n"
+        "from pathlib import Path\n"
+        "from vbao_mesh import output\n"
+        "def write(staged):\n"
+        "    staged.write_text('half a mesh')\n"
+        f"    os.kill(os.getpid(), signal.{signal_name})\n"
+        "    staged.write_text('the rest')\n"
+        "try:\n"
+        "    output.write_atomically(Path(sys.argv[1]), write)\n"
+        "except KeyboardInterrupt:\n"
+        "    sys.exit(3)\n")
+    run = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out.ply")],
+                         capture_output=True, text=True)
+    assert run.returncode == 3, run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_stale_staging_folders_of_dead_runs_are_cleaned_by_the_next_run(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / f".vbao-{dead.pid}-abcd1234"
+    stale.mkdir()
+    (stale / "out.ply").write_text("half a mesh")
+    alive = tmp_path / f".vbao-{os.getpid()}-efgh5678"  # a run still going: left alone
+    alive.mkdir()
+    output.write_atomically(tmp_path / "other.ply", lambda s: write_text(s, "mesh"))
+    assert not stale.exists() and alive.is_dir()
+
+
+def test_disk_full_is_one_clear_error_and_leaves_nothing(tmp_path):
+    def full(staged: Path) -> None:
+        staged.write_text("half")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    with pytest.raises(ValueError, match="No space left") as refused:
+        output.write_atomically(tmp_path / "out.png", full)
+    assert "\n" not in str(refused.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_output_folder_is_one_clear_error(tmp_path, monkeypatch):
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(tmp_path))
+    monkeypatch.setattr(output.tempfile, "mkdtemp", read_only)
+    with pytest.raises(ValueError, match="cannot write .*Read-only file system"):
+        output.write_atomically(tmp_path / "out.ply", lambda s: write_text(s, "x"))
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_output_folder_is_refused(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        with pytest.raises(ValueError, match="cannot write"):
+            output.write_atomically(folder / "out.ply", lambda s: write_text(s, "x"))
+    finally:
+        folder.chmod(0o755)
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".xyz", ".e57", ".u3d", ".dxf", ".nxs", ""])
+def test_mesh_formats_that_cannot_hold_the_result_are_refused_naming_those_that_can(suffix):
+    with pytest.raises(ValueError, match=r"\.ply .*\.obj .*\.off"):
+        output.check_mesh_format(Path(f"out{suffix}"))
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".obj", ".off", ".PLY"])
+def test_formats_that_keep_the_result_pass(suffix):
+    output.check_mesh_format(Path(f"out{suffix}"))
+
+
+def textured_obj(folder: Path, reference: str, image: Path) -> Path:
+    """A tetrahedron whose material's diffuse map is `reference` (as written); `image` exists."""
+    folder.mkdir(parents=True, exist_ok=True)
+    image.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.arange(48, dtype=np.uint8).reshape(4, 4, 3)).save(image)
+    (folder / "m.mtl").write_text(f"newmtl m\nmap_Kd {reference}\n")
+    mesh = folder / "mesh.obj"
+    mesh.write_text("mtllib m.mtl\n" + TRIANGLES)
+    return mesh
+
+
+def saved(source: Path, target: Path, **options) -> list[Path]:
+    meshset = load_meshset(source)
+    return output.save_mesh(meshset, target, inputs=[source], textures_from=source, **options)
+
+
+def everything(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def test_a_texture_reference_that_leaves_the_folder_never_writes_outside_it(tmp_path):
+    mesh = textured_obj(tmp_path / "a" / "b", "../../img/t.png", tmp_path / "img" / "t.png")
+    (tmp_path / "out").mkdir()
+    before = everything(tmp_path)
+    with pytest.raises(ValueError, match=r"'\.\./\.\./img/t\.png'.*not a plain file name"):
+        saved(mesh, tmp_path / "out" / "x.obj", force=True)
+    assert everything(tmp_path) == before
+
+
+def test_an_absolute_texture_reference_is_refused(tmp_path):
+    image = tmp_path / "img" / "t.png"
+    mesh = textured_obj(tmp_path / "a", str(image), image)
+    before = everything(tmp_path)
+    with pytest.raises(ValueError, match="not a plain file name"):
+        saved(mesh, tmp_path / "x.ply", force=True)
+    assert everything(tmp_path) == before
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+@pytest.mark.parametrize("image_name", ["t.png", "t.jpg"])
+def test_textures_are_copied_byte_for_byte_and_keep_their_names(tmp_path, suffix, image_name):
+    """pymeshlab's wheel cannot read JPEG and would write a generated dummy.png instead."""
+    mesh = textured_obj(tmp_path / "in", image_name, tmp_path / "in" / image_name)
+    (tmp_path / "out").mkdir()
+    placed = saved(mesh, tmp_path / "out" / f"x{suffix}")
+    original = (tmp_path / "in" / image_name).read_bytes()
+    assert (tmp_path / "out" / image_name).read_bytes() == original
+    assert tmp_path / "out" / image_name in placed
+    assert not (tmp_path / "out" / "dummy.png").exists()
+    written = pymeshlab.MeshSet()
+    written.load_new_mesh(str(tmp_path / "out" / f"x{suffix}"))
+    assert list(written.current_mesh().textures()) in ([image_name], ["dummy.png"])
+    text = b"".join(p.read_bytes() for p in (tmp_path / "out").iterdir() if p.suffix != ".jpg")
+    assert image_name.encode() in text and b"dummy.png" not in text
+
+
+def test_a_texture_beside_the_output_with_other_content_is_never_replaced(tmp_path):
+    mesh = textured_obj(tmp_path / "in", "t.png", tmp_path / "in" / "t.png")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "t.png").write_bytes(b"someone else's texture")
+    with pytest.raises(ValueError, match="t.png: exists with other content"):
+        saved(mesh, tmp_path / "out" / "x.obj", force=True)
+    assert (tmp_path / "out" / "t.png").read_bytes() == b"someone else's texture"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["t.png"]
