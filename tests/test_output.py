@@ -14,8 +14,8 @@ import pymeshlab
 import pytest
 from PIL import Image
 
-from vbao_mesh import output
-from vbao_mesh.meshfile import load_meshset
+from vbao_mesh.meshlab import output
+from vbao_mesh.meshlab.meshfile import load_meshset
 
 TRIANGLES = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl m\n" \
             "f 1/1 2/2 3/3\nf 1/1 2/2 4/3\nf 1/1 3/3 4/2\nf 2/2 3/3 4/1\n"
@@ -82,7 +82,7 @@ def test_a_termination_signal_during_the_save_leaves_no_staging_folder(tmp_path,
     code = (
         "import os, signal, sys\n"
         "from pathlib import Path\n"
-        "from vbao_mesh import output\n"
+        "from vbao_mesh.meshlab import output\n"
         "def write(staged):\n"
         "    staged.write_text('half a mesh')\n"
         f"    os.kill(os.getpid(), signal.{signal_name})\n"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .. import meshlab
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_mesh_format, check_target, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
                       filter_options)
 from .progress import describe, progress_bar, wants_bar
@@ -47,6 +47,7 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
     for source, target in pairs:
         if not source.is_file():
             raise ValueError(f"{source}: no such file")
+        check_mesh_format(target)
         check_target(target, [p for p, _ in pairs], args.force)
     return pairs
 
@@ -60,7 +61,8 @@ def convert_one(source: Path, target: Path, args: argparse.Namespace,
     had_face_colour = meshset.current_mesh().has_face_color()
     with progress_bar(wants_bar(args)) as progress:
         report = meshlab.apply(meshset, **filter_options(args), progress=progress)
-    save_mesh(meshset, target, inputs=inputs, force=args.force, face_colour=had_face_colour)
+    save_mesh(meshset, target, inputs=inputs, force=args.force, face_colour=had_face_colour,
+              textures_from=source)
     return {"input": str(source), "output": str(target), **report}
 
 

@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
         report = clean.remove_hidden_faces(
             meshset, **compute_options(args), min_pixels=args.min_pixels,
             keep_subpixel=args.keep_subpixel, verify=not args.no_verify, progress=progress)
-    save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour)
+    save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour,
+              textures_from=source)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), **report}, indent=2))
     elif not args.quiet:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..meshlab import mlx
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_mesh_format, check_target, save_mesh
 from .options import EXIT_OK, add_mesh_in_and_out
 from .progress import describe, progress_bar, wants_bar
 
@@ -34,13 +34,15 @@ def run(args: argparse.Namespace) -> int:
     except UnicodeDecodeError:
         raise ValueError(f"{script}: not a text file") from None
     source, target = Path(args.input), Path(args.output)
+    if any(step.ours for step in steps):
+        check_mesh_format(target)
     check_target(target, [source, script], args.force)
     meshset = load_meshset(source)
     had_face_colour = meshset.current_mesh().has_face_color()
     with progress_bar(wants_bar(args)) as progress:
         reports = mlx.run_script(meshset, steps, progress=progress)
     save_mesh(meshset, target, inputs=[source, script], force=args.force,
-              face_colour=had_face_colour)
+              face_colour=had_face_colour, textures_from=source)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
                           "reports": reports}, indent=2))
