@@ -1,4 +1,8 @@
 """MeshLab filter scripts: ours mixed with stock filters, checked before running, safely parsed."""
+import re
+import subprocess
+import sys
+
 import numpy as np
 import pymeshlab
 import pytest
@@ -97,3 +101,62 @@ def test_stock_names_map_through_pymeshlabs_rename_table():
         "compute_scalar_transfer_face_to_vertex"
     assert mlx.python_filter_name("Box/Cube") == "create_cube"
     assert "areaweight" in mlx.stock_signature("compute_scalar_transfer_face_to_vertex")
+
+
+def stock(name: str, *params: str) -> str:
+    return f'<filter name="{name}">' + "".join(params) + "</filter>"
+
+
+@pytest.mark.parametrize("step, filter_name", [
+    (stock("NXS Build", param("input_file", "RichFileOpen", "in.ply"),
+           param("output_file", "RichString", "/tmp/victim.nxs")), "NXS Build"),
+    (stock("NXS Compress", param("input_file", "RichString", "a.nxs"),
+           param("output_file", "RichString", "b.nxz")), "NXS Compress"),
+    (stock("Transfer: Vertex Attributes to Texture (1 or 2 meshes)",
+           param("textName", "RichString", "../../x.png")), "Transfer: Vertex Attributes"),
+    (stock("Set Texture", param("textName", "RichString", "t.png")), "Set Texture"),
+    (stock("Export to Sketchfab"), "Export to Sketchfab"),
+    (stock("Save snapshot"), "Save snapshot"),
+    (stock("Transfer Quality: Face to Vertex", param("areaWeight", "RichSaveFile", "x.txt")),
+     "Transfer Quality: Face to Vertex"),
+    (stock("Parameterization + texturing from registered rasters",
+           param("textureName", "RichString", "../t.png")), "Parameterization"),
+])
+def test_stock_filters_that_read_or_write_files_are_refused_naming_the_step(step, filter_name):
+    with pytest.raises(ValueError, match=rf"step 2 \('{re.escape(filter_name)}.*files"):
+        mlx.parse_script(script(OURS.format(""), step))
+
+
+@pytest.mark.parametrize("name", ["clear", "load new mesh", "save_current_mesh",
+                                  "load_filter_script", "Save Current Mesh"])
+def test_steps_that_are_not_mesh_filters_are_refused_with_the_reason(name):
+    with pytest.raises(ValueError, match=rf"step 1 \('{name}'\): not a mesh filter"):
+        mlx.parse_script(script(stock(name)))
+
+
+def test_a_script_filter_that_writes_files_changes_nothing_on_disk(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    text = script(stock("NXS Build", param("input_file", "RichString", str(default_mesh_path())),
+                        param("output_file", "RichString", str(victim))))
+    (tmp_path / "evil.mlx").write_text(text)
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "script", str(tmp_path / "evil.mlx"),
+                          str(default_mesh_path()), str(tmp_path / "out.ply")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert victim.read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["evil.mlx", "victim.txt"]
+
+
+def test_huge_parameter_values_and_scripts_are_refused_before_parsing():
+    with pytest.raises(ValueError, match="too long"):
+        mlx.parse_script(script(stock("Per Face Quality Function",
+                                      param("q", "RichString", "x" * 100_000))))
+    with pytest.raises(ValueError, match="too large"):
+        mlx.parse_script(script(*[stock("Smooth Vertex Quality")] * 100_000))
+
+
+@pytest.mark.parametrize("passes", ["100000000000000000000000", "1000000", "-1"])
+def test_absurd_smoothing_in_a_script_is_refused_before_anything_runs(passes):
+    with pytest.raises(ValueError, match="smoothing"):
+        mlx.parse_script(script(OURS.format(param("smoothing", "RichInt", passes))))

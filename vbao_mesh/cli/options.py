@@ -7,6 +7,7 @@ from typing import Any
 
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
+from ..meshlab.filter import MAX_SMOOTHING, check_smoothing
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -31,6 +32,15 @@ def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(str(error)) from None
     parsed.__name__ = parse.__name__
     return parsed
+
+
+def smoothing_passes(text: str) -> int:
+    """A whole number of smoothing passes, 0 to MAX_SMOOTHING."""
+    try:
+        return check_smoothing(int(text))
+    except ValueError:
+        raise ValueError(f"--smooth must be a whole number 0 to {MAX_SMOOTHING}, "
+                         f"got {text!r}") from None
 
 
 def at_least_one(text: str) -> int:
@@ -64,9 +74,10 @@ def add_camera_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--smooth", type=int, default=DEFAULT_SMOOTHING, metavar="N",
-                        help="vertex quality smoothing passes after the face-to-vertex transfer; "
-                             f"default {DEFAULT_SMOOTHING}")
+    parser.add_argument("--smooth", type=argument(smoothing_passes), default=DEFAULT_SMOOTHING,
+                        metavar="N", help="vertex quality smoothing passes after the "
+                        f"face-to-vertex transfer, 0 to {MAX_SMOOTHING}; default "
+                        f"{DEFAULT_SMOOTHING}")
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:

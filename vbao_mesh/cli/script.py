@@ -27,12 +27,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
-    if not script.is_file():
-        raise ValueError(f"{script}: no such file")
-    try:
-        steps = mlx.parse_script(script.read_text())
-    except UnicodeDecodeError:
-        raise ValueError(f"{script}: not a text file") from None
+    steps = mlx.read_script(script)
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)

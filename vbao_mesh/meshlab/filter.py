@@ -25,6 +25,7 @@ from ..applications.saliency import polygonal_saliency
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
+MAX_SMOOTHING = 100  # more passes flatten any map (and take 5 s on 50k vertices)
 COLOUR_ATTRIBUTES = ("ao_red", "ao_green", "ao_blue")  # vertex attributes of colour AO
 _staging = itertools.count()
 
@@ -78,6 +79,15 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     meshset.compute_scalar_by_function_per_face(q="pmi")
 
 
+def check_smoothing(passes: int) -> int:
+    """`passes` if it is a whole number of smoothing passes in 0..MAX_SMOOTHING, else
+    ValueError."""
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or \
+            not 0 <= passes <= MAX_SMOOTHING:
+        raise ValueError(f"smoothing must be 0 to {MAX_SMOOTHING} passes, got {passes!r}")
+    return int(passes)
+
+
 def summary(result: Result) -> dict:
     """What the filter reports, like pymeshlab's measuring filters: a dict of plain values."""
     return {
@@ -112,8 +122,7 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
     """
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    if smoothing < 0:
-        raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
+    check_smoothing(smoothing)
     vertices, faces = mesh_arrays(meshset.current_mesh())
     weights = None if isinstance(importance, str) else importance
     result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),

@@ -3,7 +3,10 @@
 Scripts come from strangers: they are parsed with defusedxml (no entity expansion, no external
 references), anything but a <FilterScript> is refused, and every step is checked before any
 runs: our filter against its parameter table, stock filters against the signature pymeshlab
-gives for them. Stock filters are executed by pymeshlab itself, one step at a time.
+gives for them. A script only changes meshes in memory: steps that are not mesh filters
+(`clear`, `load new mesh`, `save current mesh`) and stock filters that read or write files or
+reach the network are refused. Stock filters are executed by pymeshlab itself, one step at a
+time.
 """
 from __future__ import annotations
 
@@ -56,6 +59,16 @@ _FEEDS = {
     "RichDirection": ("numpy",), "RichMatrix44f": ("numpy",), "RichPosition": ("numpy",),
 }
 _REPORTED_FAILURE = "Something really bad happened"
+MAX_SCRIPT_CHARS = 1 << 20  # MeshLab's scripts are a few kB; larger ones are refused unread
+MAX_VALUE_CHARS = 1 << 14  # one parameter value; MeshLab's expressions are short
+# MeshLab's kinds of file parameters, in old and new spellings: refused in any filter.
+FILE_KINDS = frozenset({"RichFileOpen", "RichFileSave", "RichOpenFile", "RichSaveFile"})
+# pymeshlab lists file-name parameters as plain `str`; MeshLab's filters name every one of them
+# so (input_file, output_file, textname, texturename, csvfilename, imagefilename, importfile,
+# exportfile), and a filter that has one reads or writes that file.
+_NAMES_A_FILE = re.compile(r"file|textname|texturename", re.IGNORECASE)
+_REACHES_OUT = frozenset({"export_mesh_to_sketchfab"})  # uploads the mesh to a web site
+_INT32 = (-(1 << 31), (1 << 31) - 1)  # MeshLab's RichInt is a C int
 
 
 @dataclass(frozen=True)
@@ -77,6 +90,9 @@ class Step:
 
 def parse_script(text: str) -> list[Step]:
     """The checked steps of a filter script, or ValueError naming what is wrong."""
+    if len(text) > MAX_SCRIPT_CHARS:
+        raise ValueError(f"the script is {len(text):,} characters, too large for a MeshLab "
+                         f"filter script (at most {MAX_SCRIPT_CHARS:,})")
     try:
         root = defusedxml.ElementTree.fromstring(text)
     except defusedxml.DefusedXmlException as refused:
@@ -106,13 +122,35 @@ def _step(position: int, element: ElementTree.Element) -> Step:
     return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
 
 
+def read_script(path: Path) -> list[Step]:
+    """The checked steps of the script file at `path`; a file too large is refused unread."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    if path.stat().st_size > MAX_SCRIPT_CHARS:
+        raise ValueError(f"{path}: {path.stat().st_size:,} bytes, too large for a MeshLab "
+                         f"filter script (at most {MAX_SCRIPT_CHARS:,})")
+    try:
+        return parse_script(path.read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file") from None
+
+
 def _check_value(step: Step, name: str, kind: str, value: str) -> None:
+    if len(value) > MAX_VALUE_CHARS:
+        raise ValueError(f"{step.where()}: parameter {name!r} is {len(value):,} characters, "
+                         f"too long (at most {MAX_VALUE_CHARS:,})")
+    if kind in FILE_KINDS:
+        raise ValueError(f"{step.where()}: refused, parameter {name!r} is a {kind}: a script "
+                         "may not read or write files")
     if kind not in _FEEDS:
         raise ValueError(f"{step.where()}: parameter {name!r} has unknown type {kind!r}")
     syntax = _VALUE_SYNTAX.get(kind)  # structured values (colours, points) sit in other attributes
     if syntax and not re.fullmatch(syntax, value.strip()):
         raise ValueError(f"{step.where()}: parameter {name!r} is {kind} but its value is "
                          f"{value!r}")
+    if kind == "RichInt" and not _INT32[0] <= int(value) <= _INT32[1]:
+        raise ValueError(f"{step.where()}: parameter {name!r} = {value} does not fit a RichInt")
 
 
 def _check_ours(step: Step) -> None:
@@ -124,6 +162,8 @@ def _check_ours(step: Step) -> None:
             raise ValueError(f"{step.where()}: parameter {name!r} must be "
                              f"{PARAMETERS[name][0]}, not {kind or 'untyped'}")
         _check_value(step, name, kind, value)
+    if "smoothing" in step.params:
+        meshlab.check_smoothing(int(step.params["smoothing"][1]))
 
 
 def python_filter_name(script_name: str) -> str:
@@ -137,6 +177,11 @@ def _renames() -> dict[str, str]:
     table = Path(pymeshlab.__file__).with_name("keys.txt")
     pairs = (line.split() for line in table.read_text().splitlines() if line.strip())
     return {old: new for old, new in pairs}
+
+
+@functools.lru_cache(maxsize=None)
+def _stock_filters() -> frozenset[str]:
+    return frozenset(pymeshlab.filter_list())
 
 
 @functools.lru_cache(maxsize=None)
@@ -154,7 +199,12 @@ def _check_stock(step: Step) -> None:
     syntax here and resolved by pymeshlab when they run.
     """
     method = python_filter_name(step.name)
-    signature = stock_signature(method) if hasattr(pymeshlab.MeshSet, method) else None
+    known = method in _stock_filters()
+    if not known and hasattr(pymeshlab.MeshSet, method):
+        raise ValueError(f"{step.where()}: not a mesh filter but pymeshlab's MeshSet.{method}; "
+                         "a script holds mesh filters only")
+    signature = stock_signature(method) if known else None
+    _check_no_files(step, method, signature)
     for name, (kind, value) in step.params.items():
         _check_value(step, name, kind, value)
         if signature is None:
@@ -166,6 +216,22 @@ def _check_stock(step: Step) -> None:
         if not any(expected.startswith(feed) for feed in _FEEDS[kind]):
             raise ValueError(f"{step.where()}: parameter {name!r} is written as {kind} but "
                              f"{method} takes {expected}")
+
+
+def _check_no_files(step: Step, method: str, signature: dict[str, str] | None) -> None:
+    """Refuse a stock filter that reads or writes files or reaches the network: one with a
+    file-name parameter, by pymeshlab's signature, or, where pymeshlab gives none, any string
+    parameter (it could name a file)."""
+    if signature is not None:
+        named = [name for name, kind in signature.items()
+                 if kind == "str" and _NAMES_A_FILE.search(name)]
+    else:
+        named = [name for name, (kind, _) in step.params.items()
+                 if kind == "RichString" or _NAMES_A_FILE.search(name)]
+    if named or method in _REACHES_OUT:
+        what = f"parameter {', '.join(named)}" if named else "it uploads the mesh"
+        raise ValueError(f"{step.where()}: refused, it reads or writes files or the network "
+                         f"({what}); a script may only change meshes in memory")
 
 
 def _native_output(action) -> str:
