@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pymeshlab
 
+from .meshcheck import check_mesh_file
+
 
 def default_mesh_path() -> Path:
     """The bundled default mesh: the Stanford dragon decimated to 10,000 faces."""
@@ -25,34 +27,11 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
         raise ValueError(f"{path}: cannot read mesh ({reason})") from None
     mesh = meshset.current_mesh()
-    declared = declared_vertex_count(path)
-    if declared is not None and mesh.vertex_number() < declared:
-        raise ValueError(f"{path}: {declared - mesh.vertex_number()} of its {declared} vertices "
-                         "have NaN or infinite coordinates")
+    check_mesh_file(path, mesh.vertex_number())
     if mesh.face_number() == 0:
         raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
                          "(a point cloud has nothing to occlude)")
     return meshset
-
-
-def declared_vertex_count(path: Path) -> int | None:
-    """How many vertices a PLY or OBJ file says it holds, or None for other formats.
-
-    pymeshlab drops vertices with NaN or infinite coordinates (and their faces) while reading,
-    so a file that declares more vertices than were read holds such coordinates.
-    """
-    suffix = path.suffix.lower()
-    with open(path, "rb") as file:
-        if suffix == ".ply":
-            for line in file:
-                words = line.split()
-                if words[:2] == [b"element", b"vertex"] and len(words) == 3:
-                    return int(words[2])
-                if words[:1] == [b"end_header"]:
-                    return None
-        elif suffix == ".obj":
-            return sum(1 for line in file if line.startswith((b"v ", b"v\t")))
-    return None
 
 
 def mesh_arrays(mesh: pymeshlab.Mesh) -> tuple[np.ndarray, np.ndarray]:
