@@ -87,7 +87,7 @@ def test_bad_presets_raise_a_clear_value_error(soup, spec, message):
     ("1\n" * 41 + "-1\n", "non-negative"),
     ("1\n" * 41 + "nan\n", "finite"),
     ("0\n" * 42, "no weight"),
-    ("heavy\n" * 42, "cannot read importance weights"),
+    ("heavy\n" * 42, "not a weight file"),
 ])
 def test_bad_weight_files_raise_a_clear_value_error(soup, tmp_path, content, message):
     path = tmp_path / "weights.txt"

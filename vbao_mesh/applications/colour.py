@@ -7,6 +7,7 @@ gives exactly the grey map and a face that sees red views comes out red.
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,6 +33,30 @@ def checked_colours(colours: np.ndarray, views: int) -> np.ndarray:
     return colours
 
 
+MAX_IMAGE_PIXELS = 1 << 24  # 16.8 Mpx, 8192 x 2048 and more than a 642-view sphere can tell
+
+
+def open_colour_image(image: str | Path | PIL.Image.Image) -> PIL.Image.Image:
+    """The image, opened lazily (only its header read), or ValueError for a file that is no
+    image or holds more than MAX_IMAGE_PIXELS pixels (decompression bombs included)."""
+    if isinstance(image, PIL.Image.Image):
+        opened = image
+    else:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", PIL.Image.DecompressionBombWarning)
+                opened = PIL.Image.open(image)
+        except (PIL.Image.DecompressionBombWarning, PIL.Image.DecompressionBombError):
+            raise ValueError(f"{image}: image too large (a decompression bomb?)") from None
+        except (OSError, ValueError) as error:
+            raise ValueError(f"{image}: cannot read image ({type(error).__name__})") from None
+    if opened.width * opened.height > MAX_IMAGE_PIXELS:
+        raise ValueError(f"{image}: {opened.width}x{opened.height} = "
+                         f"{opened.width * opened.height:,} pixels, more than a light image "
+                         f"needs (at most {MAX_IMAGE_PIXELS:,})")
+    return opened
+
+
 def colours_from_image(image: str | Path | PIL.Image.Image, directions: np.ndarray) -> np.ndarray:
     """RGB in [0, 1] (V, 3) of an equirectangular image at unit directions (V, 3).
 
@@ -39,13 +64,13 @@ def colours_from_image(image: str | Path | PIL.Image.Image, directions: np.ndarr
     +Y, theta = acos(y) in [0, pi]. It takes the nearest pixel of the W x H image: column
     floor(W (lon + pi) / (2 pi)) mod W, row min(floor(H theta / pi), H - 1), rows from the top.
     So the top row is +Y, the bottom row -Y, the centre column +Z, column W/4 is -X, 3W/4 is +X
-    and the left and right edges are -Z.
+    and the left and right edges are -Z. An image of more than MAX_IMAGE_PIXELS is refused.
     """
+    opened = open_colour_image(image)
     try:
-        opened = image if isinstance(image, PIL.Image.Image) else PIL.Image.open(image)
         rgb = opened.convert("RGB")
     except (OSError, ValueError) as error:
-        raise ValueError(f"{image}: cannot read image ({error})") from None
+        raise ValueError(f"{image}: cannot read image ({type(error).__name__})") from None
     pixels = np.asarray(rgb, dtype=np.float64) / 255.0
     height, width = pixels.shape[:2]
     x, y, z = np.asarray(directions, dtype=np.float64).T

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from ..engine.api import Result
 
 FLOOR = 0.01
+MAX_WEIGHT_FILE_BYTES = 1 << 20  # 10,242 views (the finest sphere) need a few kB
 PRESETS = "all, best:N, saliency:N or a file of one weight per viewpoint (text or .npy)"
 
 
@@ -37,12 +38,36 @@ def floored(weights: np.ndarray, a_v: np.ndarray, floor: float) -> np.ndarray:
 
 
 def read_weights(path: Path) -> np.ndarray:
-    """Weights from a .npy file or a text file with one number per line."""
+    """Weights from a .npy file or a text file with one number per line (at most
+    MAX_WEIGHT_FILE_BYTES). An error never quotes the file: it may be anything."""
+    if path.stat().st_size > MAX_WEIGHT_FILE_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size:,} bytes, too large for a weight file "
+                         f"(at most {MAX_WEIGHT_FILE_BYTES:,})")
     try:
-        weights = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, ndmin=1)
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{path}: cannot read importance weights ({error})") from None
-    return np.asarray(weights, dtype=np.float64)
+        weights = (np.load(path, allow_pickle=False) if path.suffix == ".npy"
+                   else np.loadtxt(path, ndmin=1))
+        return np.asarray(weights, dtype=np.float64)
+    except (OSError, ValueError, TypeError, EOFError):
+        raise ValueError(f"{path}: not a weight file (one number per line, or a .npy array "
+                         "of numbers)") from None
+
+
+def check_importance(spec: str, views: int) -> None:
+    """ValueError unless `spec` is a preset or a readable file of `views` weights; cheap, so
+    it runs before any mesh is read."""
+    preset = re.fullmatch(r"(best|saliency):(.*)", spec)
+    if spec == "all":
+        return
+    if preset:
+        if not re.fullmatch(r"\d+", preset.group(2)) or not 1 <= int(preset.group(2)) <= views:
+            raise ValueError(f"importance {spec!r}: N must be an integer in 1..{views}")
+        return
+    if not Path(spec).is_file():
+        raise ValueError(f"unknown importance {spec!r}: expected {PRESETS}")
+    weights = read_weights(Path(spec))
+    if weights.shape != (views,):
+        raise ValueError(f"{spec}: {weights.size} weights for {views} viewpoints (one value "
+                         "per viewpoint)")
 
 
 def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> np.ndarray:
@@ -58,21 +83,18 @@ def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> n
     if not (np.isfinite(floor) and 0.0 <= floor < 1.0):
         raise ValueError(f"the floor weight must lie in [0, 1), got {floor}")
     views = len(result.viewpoints)
-    preset = re.fullmatch(r"(best|saliency):(.*)", spec)
+    check_importance(spec, views)
+    preset = re.fullmatch(r"(best|saliency):(\d+)", spec)
     if spec == "all":
         weights = result.a_v.astype(np.float64)
     elif preset:
-        kind, count = preset.groups()
-        if not re.fullmatch(r"\d+", count) or not 1 <= int(count) <= views:
-            raise ValueError(f"importance {spec!r}: N must be an integer in 1..{views}")
-        chosen = (representative_views(result, int(count))[0] if kind == "best"
-                  else best_views(result, int(count), by="saliency"))
+        kind, count = preset.group(1), int(preset.group(2))
+        chosen = (representative_views(result, count)[0] if kind == "best"
+                  else best_views(result, count, by="saliency"))
         weights = np.zeros(views)
         weights[chosen] = 1.0
-    elif Path(spec).is_file():
-        weights = read_weights(Path(spec))
     else:
-        raise ValueError(f"unknown importance {spec!r}: expected {PRESETS}")
+        weights = read_weights(Path(spec))
     try:
         return floored(weights, result.a_v, floor)
     except ValueError as error:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..engine.api import Result
 
+MAX_RESULT_BYTES = 1 << 30  # 1 GiB: 16 bytes a face, so 67 million faces
 FORMAT = "vbao-result"
 VERSION = 1
 
@@ -42,15 +43,29 @@ def save_result(result: Result, path: str | Path) -> None:
                             distance=result.distance, orthographic=result.orthographic)
 
 
+def _inflated_size(path: Path) -> int:
+    """What the members of the zip file at `path` say they inflate to, read from its directory
+    alone (0 for a file that is no zip: np.load says why)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return sum(member.file_size for member in archive.infolist())
+    except (OSError, zipfile.BadZipFile):
+        return 0
+
+
 def load_result(path: str | Path) -> SavedResult:
     """The result saved at `path`, or ValueError saying why it cannot be read."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
+    inflated = _inflated_size(path)
+    if inflated > MAX_RESULT_BYTES:
+        raise ValueError(f"{path}: inflates to {inflated:,} bytes, more than a result file "
+                         f"holds (at most {MAX_RESULT_BYTES:,}); refusing to read it")
     try:
         with np.load(path, allow_pickle=False) as stored:
             arrays = {name: stored[name] for name in stored.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+    except (OSError, ValueError, EOFError, MemoryError, zipfile.BadZipFile) as error:
         raise ValueError(f"{path}: not a vbao result file ({error})") from None
     if str(arrays.get("format", "")) != FORMAT:
         raise ValueError(f"{path}: not a vbao result file (no format '{FORMAT}')")

@@ -67,6 +67,7 @@ def convert_one(source: Path, target: Path, args: argparse.Namespace,
 
 
 def run(args: argparse.Namespace) -> int:
+    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
     pairs = planned_outputs(args)
     inputs = [source for source, _ in pairs]
     records = []

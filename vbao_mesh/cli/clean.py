@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..applications import clean
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_target, check_writable_format, save_mesh
 from .options import EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options
 from .progress import progress_bar, wants_bar
 
@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     source, target = Path(args.input), Path(args.output)
     if not source.is_file():
         raise ValueError(f"{source}: no such file")
+    check_writable_format(target)
     check_target(target, [source], args.force)
     meshset = load_meshset(source)
     had_face_colour = meshset.current_mesh().has_face_color()

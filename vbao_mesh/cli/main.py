@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+import warnings
 
 from . import ao, bench, clean, demo, pictures, script, views
 from .options import EXIT_INPUT, EXIT_INTERNAL
@@ -33,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not args.debug:
+        warnings.simplefilter("ignore")  # library warnings are no errors of the user's
     try:
         return args.run(args)
     except ValueError as error:

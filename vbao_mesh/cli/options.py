@@ -23,6 +23,19 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return width, height
 
 
+MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
+
+
+def picture_size(text: str) -> tuple[int, int]:
+    """'WxH' in pixels like `parse_resolution`, at most MAX_PICTURE_PIXELS in all."""
+    width, height = parse_resolution(text)
+    if width * height > MAX_PICTURE_PIXELS:
+        raise argparse.ArgumentTypeError(f"{width}x{height} is {width * height:,} pixels, more "
+                                         f"than a picture may have ({MAX_PICTURE_PIXELS:,}, "
+                                         "4096x4096)")
+    return width, height
+
+
 def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     """An argparse type from a parser that raises ValueError, keeping the parser's message."""
     def parsed(text: str) -> Any:

@@ -18,7 +18,7 @@ from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_pictu
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_smoothing_option,
-                      argument, parse_resolution)
+                      argument, parse_resolution, picture_size)
 from .progress import computed
 
 
@@ -26,7 +26,7 @@ def add_picture_options(parser: argparse.ArgumentParser, size: tuple[int, int],
                         what: str) -> None:
     """The output PNG, its size, --force and --quiet."""
     parser.add_argument("output", metavar="OUTPUT.png", help="PNG file to write")
-    parser.add_argument("--size", type=parse_resolution, default=size, metavar="WxH",
+    parser.add_argument("--size", type=picture_size, default=size, metavar="WxH",
                         help=f"pixels of {what}; default {size[0]}x{size[1]}")
     parser.add_argument("--force", action="store_true",
                         help="replace OUTPUT.png if it exists (an input is never replaced)")

@@ -17,10 +17,12 @@ import numpy as np
 import pymeshlab
 
 from ..engine.api import Result, compute
-from ..applications.colour import colour_ambient_occlusion, colours_from_image, vertex_colours
-from ..applications.importance import importance_preset
+from ..applications.colour import (colour_ambient_occlusion, colours_from_image,
+                                   open_colour_image, vertex_colours)
+from ..applications.importance import check_importance, importance_preset
 from .meshfile import mesh_arrays
 from ..engine.raster import Progress
+from ..engine.sphere import viewpoint_directions
 from ..applications.saliency import polygonal_saliency
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
@@ -88,6 +90,17 @@ def check_smoothing(passes: int) -> int:
     return int(passes)
 
 
+def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
+                  colour: str | Path | np.ndarray | None) -> None:
+    """The checks that need no mesh, run before any is read or computed: smoothing passes,
+    the importance preset or weight file, the colour image's header."""
+    check_smoothing(smoothing)
+    if isinstance(importance, str):
+        check_importance(importance, len(viewpoint_directions(viewpoints)))
+    if isinstance(colour, (str, Path)):
+        open_colour_image(colour)
+
+
 def summary(result: Result) -> dict:
     """What the filter reports, like pymeshlab's measuring filters: a dict of plain values."""
     return {
@@ -122,7 +135,7 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
     """
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    check_smoothing(smoothing)
+    check_options(viewpoints, smoothing, importance, colour)
     vertices, faces = mesh_arrays(meshset.current_mesh())
     weights = None if isinstance(importance, str) else importance
     result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),

@@ -162,8 +162,12 @@ def _check_ours(step: Step) -> None:
             raise ValueError(f"{step.where()}: parameter {name!r} must be "
                              f"{PARAMETERS[name][0]}, not {kind or 'untyped'}")
         _check_value(step, name, kind, value)
-    if "smoothing" in step.params:
-        meshlab.check_smoothing(int(step.params["smoothing"][1]))
+    options = _our_options(step)
+    try:
+        meshlab.check_options(options["viewpoints"], options["smoothing"],
+                              options["importance"], options["colour"])
+    except ValueError as error:
+        raise ValueError(f"{step.where()}: {error}") from None
 
 
 def python_filter_name(script_name: str) -> str:

@@ -30,6 +30,8 @@ MESH_FORMATS = {
     ".obj": "vertex colour, normals, UVs, materials and textures; no quality",
     ".off": "vertex colour, normals; no quality",
 }
+# Formats pymeshlab writes whole, for outputs that need not hold the map (`vbao clean`).
+WRITABLE_FORMATS = (*MESH_FORMATS, ".stl", ".wrl", ".x3d", ".dae", ".dxf", ".3ds", ".ctm")
 STAGING_PREFIX = ".vbao-"
 _STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(\d+)-")
 _RENAME_NOREPLACE = 1
@@ -41,6 +43,14 @@ def check_mesh_format(output: Path) -> None:
         kept = "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
         raise ValueError(f"{output}: {Path(output).suffix or 'no extension'} cannot hold the "
                          f"occlusion map; write one of {kept}")
+
+
+def check_writable_format(output: Path) -> None:
+    """ValueError unless pymeshlab writes the output's format whole (not .u3d, .e57, .xyz)."""
+    suffix = Path(output).suffix.lower()
+    if suffix not in WRITABLE_FORMATS:
+        raise ValueError(f"{output}: cannot write {suffix or 'a file without an extension'}; "
+                         f"write one of {' '.join(WRITABLE_FORMATS)}")
 
 
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
@@ -91,6 +101,8 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
         with terminations_as_interrupts():
             staged = staging / target.name
             write(staged)
+            if not staged.is_file():
+                raise ValueError(f"{output}: the writer wrote no {target.suffix} file")
             for companion in companions:
                 shutil.copyfile(companion, staging / companion.name)
             return _place_all(staging, staged, target, inputs, force)

@@ -1,0 +1,149 @@
+"""Absurd work is refused up front, and every refusal is one line on stderr with exit 2.
+
+Big inputs are faked cheaply: a PNG whose header claims a huge size, an .npz whose members
+inflate far past their compressed size."""
+import errno
+import os
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vbao_mesh.applications import resultfile
+from vbao_mesh.applications.colour import colours_from_image
+from vbao_mesh.cli import main
+from vbao_mesh.engine.sphere import viewpoint_directions
+from vbao_mesh.meshlab.meshfile import default_mesh_path
+
+FAST = ["--viewpoints", "12", "--resolution", "64x48"]
+
+
+def vbao(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vbao_mesh", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def refused(run: subprocess.CompletedProcess, words: str) -> None:
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.count("\n") == 1 and words in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr
+
+
+def png_claiming(path: Path, width: int, height: int) -> Path:
+    """A PNG file of a few bytes whose header says width x height RGB pixels."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+                     + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b""))
+    return path
+
+
+def test_a_huge_picture_size_is_refused_before_reading_the_mesh(tmp_path):
+    refused(vbao("render", tmp_path / "no-such-mesh.ply", tmp_path / "out.png",
+                 "--size", "16384x16384"), "pixels")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_colour_image_of_84_megapixels_is_refused_before_reading_the_mesh(tmp_path):
+    image = png_claiming(tmp_path / "sky.png", 12_000, 7_000)
+    junk = tmp_path / "junk.ply"
+    junk.write_bytes(b"not a mesh at all")
+    refused(vbao("ao", junk, tmp_path / "out.ply", "--colour", image), "84,000,000 pixels")
+    with pytest.raises(ValueError, match="pixels"):
+        colours_from_image(image, viewpoint_directions(12))
+
+
+def test_a_decompression_bomb_is_one_line_and_exit_2(tmp_path):
+    image = png_claiming(tmp_path / "bomb.png", 30_000, 30_000)  # past Pillow's own limit
+    refused(vbao("ao", default_mesh_path(), tmp_path / "out.ply", *FAST, "--colour", image),
+            "bomb.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bomb.png"]
+
+
+def test_a_zip_bomb_result_file_is_refused_before_inflating(tmp_path, monkeypatch):
+    path = tmp_path / "bomb.npz"
+    np.savez_compressed(path, pmi=np.zeros(4_000_000))  # 32 MB of zeros in a few kB
+    assert path.stat().st_size < 100_000
+    monkeypatch.setattr(resultfile, "MAX_RESULT_BYTES", 1 << 20, raising=False)
+    with pytest.raises(ValueError, match="inflates to 32,000,128 bytes"):
+        resultfile.load_result(path)
+
+
+def test_an_importance_file_is_checked_before_the_compute_and_never_quoted(tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("password: hunter2\n")
+    junk = tmp_path / "junk.ply"
+    junk.write_bytes(b"not a mesh at all")
+    run = vbao("ao", junk, tmp_path / "out.ply", "--importance", secret)
+    refused(run, "secret.txt: not a weight file")
+    assert "hunter2" not in run.stderr
+
+
+def test_an_importance_file_of_the_wrong_length_is_refused_before_the_compute(tmp_path):
+    weights = tmp_path / "w.txt"
+    weights.write_text("1\n2\n3\n")
+    junk = tmp_path / "junk.ply"
+    junk.write_bytes(b"not a mesh at all")
+    refused(vbao("ao", junk, tmp_path / "out.ply", "--importance", weights), "3 weights")
+
+
+def test_a_full_disk_while_writing_a_png_is_one_line_and_leaves_nothing(tmp_path, monkeypatch,
+                                                                        capsys):
+    def full(self, target, *args, **kwargs):
+        Path(target).write_bytes(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(Image.Image, "save", full)
+    code = main(["sphere", str(default_mesh_path()), str(tmp_path / "s.png"), *FAST])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "No space left on device" in error
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".u3d", ".e57", ".stl", ".xyz"])
+def test_outputs_that_cannot_hold_the_map_are_refused_before_the_compute(tmp_path, suffix):
+    junk = tmp_path / "junk.ply"
+    junk.write_bytes(b"not a mesh at all")
+    refused(vbao("ao", junk, tmp_path / f"out{suffix}"), "cannot hold")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.ply"]
+
+
+@pytest.mark.parametrize("suffix", [".u3d", ".e57"])
+def test_formats_pymeshlab_cannot_write_are_refused_by_clean(tmp_path, suffix):
+    refused(vbao("clean", default_mesh_path(), tmp_path / f"out{suffix}", *FAST), suffix)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_that_is_a_folder_is_one_line_and_exit_2(tmp_path):
+    (tmp_path / "out.ply").mkdir()
+    refused(vbao("ao", default_mesh_path(), tmp_path / "out.ply", "--force", *FAST),
+            "is a folder")
+
+
+def test_a_huge_script_is_refused_unread(tmp_path):
+    script = tmp_path / "big.mlx"
+    script.write_text('<FilterScript><filter name="Per Face Quality Function">'
+                      f'<Param name="q" type="RichString" value="{"x" * 3_000_000}"/>'
+                      "</filter></FilterScript>")
+    refused(vbao("script", script, default_mesh_path(), tmp_path / "out.ply"), "too large")
+
+
+def test_library_warnings_never_reach_stderr():
+    code = ("import sys, warnings\n"
+            "import numpy as np\n"
+            "from vbao_mesh.cli import demo, main\n"
+            "def run(args):\n"
+            "    warnings.warn('a library has something to say', RuntimeWarning)\n"
+            "    np.log(np.zeros(1))\n"
+            "    return 0\n"
+            "demo.run = run\n"
+            "sys.exit(main(['demo']))\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stderr == "", run.stderr
