@@ -193,3 +193,43 @@ def _read(fd: int) -> bytes:
         return os.read(fd, 4096)
     except OSError:  # the other end closed
         return b""
+
+
+def test_a_dangling_symlink_output_is_refused_and_nothing_is_created(tmp_path):
+    link = tmp_path / "out.ply"
+    link.symlink_to(tmp_path / "target.ply")
+    run = vbao("ao", default_mesh_path(), link, *FAST)
+    assert run.returncode == 2 and "symbolic link" in run.stderr, run.stderr
+    assert link.is_symlink() and not (tmp_path / "target.ply").exists()
+
+
+def tetrahedron_with_texture(folder: Path, reference: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "m.mtl").write_text(f"newmtl m\nmap_Kd {reference}\n")
+    mesh = folder / "tet.obj"
+    mesh.write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\n"
+                    "usemtl m\nf 1/1 3/3 2/2\nf 1/1 2/2 4/3\nf 1/1 4/3 3/2\nf 2/2 3/3 4/1\n")
+    return mesh
+
+
+def test_a_jpeg_texture_is_kept_byte_for_byte_under_its_own_name(tmp_path):
+    from PIL import Image
+    mesh = tetrahedron_with_texture(tmp_path / "in", "photo.jpg")
+    Image.fromarray(np.full((8, 8, 3), 77, np.uint8)).save(tmp_path / "in" / "photo.jpg")
+    (tmp_path / "out").mkdir()
+    run = vbao("ao", mesh, tmp_path / "out" / "tet.obj", *FAST)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "out" / "photo.jpg").read_bytes() == \
+        (tmp_path / "in" / "photo.jpg").read_bytes()
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == \
+        ["photo.jpg", "tet.obj", "tet.obj.mtl"]
+    assert "map_Kd photo.jpg" in (tmp_path / "out" / "tet.obj.mtl").read_text()
+
+
+def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
+    mesh = tetrahedron_with_texture(tmp_path / "a" / "b", "../../t.png")
+    (tmp_path / "t.png").write_bytes(b"not to be touched")
+    run = vbao("ao", mesh, tmp_path / "a" / "b" / "out.ply", "--force", *FAST)
+    assert run.returncode == 2 and "not a plain file name" in run.stderr, run.stderr
+    assert (tmp_path / "t.png").read_bytes() == b"not to be touched"
+    assert not (tmp_path / "a" / "b" / "out.ply").exists()
