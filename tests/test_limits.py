@@ -23,15 +23,16 @@ from vbao_mesh.meshlab.meshfile import default_mesh_path
 FAST = ["--viewpoints", "12", "--resolution", "64x48"]
 
 
-def vbao(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vbao_mesh", *map(str, args)],
-                          capture_output=True, text=True)
-
-
-def refused(run: subprocess.CompletedProcess, words: str) -> None:
-    assert run.returncode == 2, run.stderr
-    assert run.stderr.count("\n") == 1 and words in run.stderr, run.stderr
-    assert "Traceback" not in run.stderr
+def refused(capsys, args, words: str) -> str:
+    """Run `vbao ARGS` in this process; assert exit 2 and one line holding `words`."""
+    try:
+        code = main([str(arg) for arg in args])
+    except SystemExit as exit:  # argparse's own refusals
+        code = exit.code
+    error = capsys.readouterr().err
+    assert code == 2, error
+    assert error.count("\n") == 1 and words in error, error
+    return error
 
 
 def png_claiming(path: Path, width: int, height: int) -> Path:
@@ -45,24 +46,24 @@ def png_claiming(path: Path, width: int, height: int) -> Path:
     return path
 
 
-def test_a_huge_picture_size_is_refused_before_reading_the_mesh(tmp_path):
-    refused(vbao("render", tmp_path / "no-such-mesh.ply", tmp_path / "out.png",
-                 "--size", "16384x16384"), "pixels")
+def test_a_huge_picture_size_is_refused_before_reading_the_mesh(tmp_path, capsys):
+    refused(capsys, ("render", tmp_path / "no-such-mesh.ply", tmp_path / "out.png",
+                     "--size", "16384x16384"), "pixels")
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_colour_image_of_84_megapixels_is_refused_before_reading_the_mesh(tmp_path):
+def test_a_colour_image_of_84_megapixels_is_refused_before_reading_the_mesh(tmp_path, capsys):
     image = png_claiming(tmp_path / "sky.png", 12_000, 7_000)
     junk = tmp_path / "junk.ply"
     junk.write_bytes(b"not a mesh at all")
-    refused(vbao("ao", junk, tmp_path / "out.ply", "--colour", image), "84,000,000 pixels")
+    refused(capsys, ("ao", junk, tmp_path / "out.ply", "--colour", image), "84,000,000 pixels")
     with pytest.raises(ValueError, match="pixels"):
         colours_from_image(image, viewpoint_directions(12))
 
 
-def test_a_decompression_bomb_is_one_line_and_exit_2(tmp_path):
+def test_a_decompression_bomb_is_one_line_and_exit_2(tmp_path, capsys):
     image = png_claiming(tmp_path / "bomb.png", 30_000, 30_000)  # past Pillow's own limit
-    refused(vbao("ao", default_mesh_path(), tmp_path / "out.ply", *FAST, "--colour", image),
+    refused(capsys, ("ao", default_mesh_path(), tmp_path / "out.ply", *FAST, "--colour", image),
             "bomb.png")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bomb.png"]
 
@@ -76,22 +77,22 @@ def test_a_zip_bomb_result_file_is_refused_before_inflating(tmp_path, monkeypatc
         resultfile.load_result(path)
 
 
-def test_an_importance_file_is_checked_before_the_compute_and_never_quoted(tmp_path):
+def test_an_importance_file_is_checked_before_the_compute_and_never_quoted(tmp_path, capsys):
     secret = tmp_path / "secret.txt"
     secret.write_text("password: hunter2\n")
     junk = tmp_path / "junk.ply"
     junk.write_bytes(b"not a mesh at all")
-    run = vbao("ao", junk, tmp_path / "out.ply", "--importance", secret)
-    refused(run, "secret.txt: not a weight file")
-    assert "hunter2" not in run.stderr
+    error = refused(capsys, ("ao", junk, tmp_path / "out.ply", "--importance", secret),
+                    "secret.txt: not a weight file")
+    assert "hunter2" not in error
 
 
-def test_an_importance_file_of_the_wrong_length_is_refused_before_the_compute(tmp_path):
+def test_an_importance_file_of_the_wrong_length_is_refused_before_the_compute(tmp_path, capsys):
     weights = tmp_path / "w.txt"
     weights.write_text("1\n2\n3\n")
     junk = tmp_path / "junk.ply"
     junk.write_bytes(b"not a mesh at all")
-    refused(vbao("ao", junk, tmp_path / "out.ply", "--importance", weights), "3 weights")
+    refused(capsys, ("ao", junk, tmp_path / "out.ply", "--importance", weights), "3 weights")
 
 
 def test_a_full_disk_while_writing_a_png_is_one_line_and_leaves_nothing(tmp_path, monkeypatch,
@@ -108,31 +109,32 @@ def test_a_full_disk_while_writing_a_png_is_one_line_and_leaves_nothing(tmp_path
 
 
 @pytest.mark.parametrize("suffix", [".u3d", ".e57", ".stl", ".xyz"])
-def test_outputs_that_cannot_hold_the_map_are_refused_before_the_compute(tmp_path, suffix):
+def test_outputs_that_cannot_hold_the_map_are_refused_before_the_compute(tmp_path, capsys,
+                                                                        suffix):
     junk = tmp_path / "junk.ply"
     junk.write_bytes(b"not a mesh at all")
-    refused(vbao("ao", junk, tmp_path / f"out{suffix}"), "cannot hold")
+    refused(capsys, ("ao", junk, tmp_path / f"out{suffix}"), "cannot hold")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.ply"]
 
 
 @pytest.mark.parametrize("suffix", [".u3d", ".e57"])
-def test_formats_pymeshlab_cannot_write_are_refused_by_clean(tmp_path, suffix):
-    refused(vbao("clean", default_mesh_path(), tmp_path / f"out{suffix}", *FAST), suffix)
+def test_formats_pymeshlab_cannot_write_are_refused_by_clean(tmp_path, capsys, suffix):
+    refused(capsys, ("clean", default_mesh_path(), tmp_path / f"out{suffix}", *FAST), suffix)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_an_output_that_is_a_folder_is_one_line_and_exit_2(tmp_path):
+def test_an_output_that_is_a_folder_is_one_line_and_exit_2(tmp_path, capsys):
     (tmp_path / "out.ply").mkdir()
-    refused(vbao("ao", default_mesh_path(), tmp_path / "out.ply", "--force", *FAST),
+    refused(capsys, ("ao", default_mesh_path(), tmp_path / "out.ply", "--force", *FAST),
             "is a folder")
 
 
-def test_a_huge_script_is_refused_unread(tmp_path):
+def test_a_huge_script_is_refused_unread(tmp_path, capsys):
     script = tmp_path / "big.mlx"
     script.write_text('<FilterScript><filter name="Per Face Quality Function">'
                       f'<Param name="q" type="RichString" value="{"x" * 3_000_000}"/>'
                       "</filter></FilterScript>")
-    refused(vbao("script", script, default_mesh_path(), tmp_path / "out.ply"), "too large")
+    refused(capsys, ("script", script, default_mesh_path(), tmp_path / "out.ply"), "too large")
 
 
 def test_library_warnings_never_reach_stderr():

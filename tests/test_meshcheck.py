@@ -2,7 +2,6 @@
 
 Each file is a tetrahedron (or two triangles) written here, broken in one way."""
 import struct
-from pathlib import Path
 
 import pytest
 

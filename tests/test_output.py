@@ -3,7 +3,6 @@
 Each test makes its own small files; none needs a real mesh."""
 import errno
 import os
-import signal
 import subprocess
 import sys
 import threading

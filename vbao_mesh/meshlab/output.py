@@ -213,9 +213,9 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
               force: bool = False, face_colour: bool = True,
               textures_from: Path | None = None) -> list[Path]:
     """Save the current mesh by the output's extension (`MESH_FORMATS` says which keep the
-    occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of the mesh file `textures_from` are
-    copied beside the output byte for byte under their own names (`textures`); pymeshlab
-    never writes images. Returns the files written."""
+    occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
+    the mesh file `textures_from` are copied beside the output byte for byte under their own
+    names (`textures`); pymeshlab never writes images. Returns the files written."""
     mesh = meshset.current_mesh()
     names, images = ([], []) if textures_from is None or mesh.texture_number() == 0 else \
         textures.carried_textures(mesh, Path(textures_from))
