@@ -31,7 +31,7 @@
 #define SUBPIXEL 256            // 8 sub-pixel bits
 #define HALF_PIXEL 128          // pixel centres sit at (i + 0.5) pixels
 #define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels, keeps edge products in 64 bits
-#define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz each), scale
+#define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define NO_FACE 0xFFFFFFFFu
 #define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a sub-pixel face's area
 #define AREA2_CAP 0x7FFFFFFF       // in 1/65536 pixel^2, below the flag
@@ -86,8 +86,10 @@ INLINE int round_half_even(const double x)
 INLINE int smaller(const int a, const int b) { return a < b ? a : b; }
 INLINE int larger(const int a, const int b) { return a > b ? a : b; }
 
-// Project one view's vertices: fixed-point screen positions and depth interpolants (1/z, or z
-// when orthographic). A vertex behind the camera or outside the guard band sets the status bit.
+// Project one view's vertices: fixed-point screen positions and depth interpolants, affine on
+// screen and of order 1 at any camera distance: (z - a) b orthographic, (a - z) b / z
+// perspective, for the camera's constants a, b. A vertex behind the camera or outside the guard
+// band sets the status bit.
 // A projected vertex: fixed-point screen position and depth interpolant, in one 16 bytes.
 typedef struct {
     int2 screen;
@@ -121,7 +123,8 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
         }
         projected[i].screen = (int2)(round_half_even(sx * SUBPIXEL),
                                      round_half_even(sy * SUBPIXEL));
-        projected[i].depth = orthographic ? z : w;
+        const double a = cam[13], b = cam[14];
+        projected[i].depth = orthographic ? (z - a) * b : (a - z) * b * w;
     }
 }
 
@@ -189,8 +192,8 @@ INLINE bool setup_triangle(__global const uint *faces, __global const uchar *fla
     return true;
 }
 
-// The depth interpolant, z (orthographic) or 1/z (perspective), as a plane over the screen,
-// solved in double and evaluated in float.
+// The depth interpolant (see project_vertices) as a plane over the screen, solved in double
+// and evaluated in float.
 INLINE void solve_depth_plane(__private Triangle *t)
 {
     const int2 a = t->a, b = t->b, c = t->c;
@@ -211,7 +214,7 @@ INLINE float plane_depth(const __private Triangle *t, const int X, const int Y)
 // A (depth, face) key: nearer keys are smaller, equal depths order by face index.
 INLINE ulong depth_key(const float w, const uint o, const int orthographic)
 {
-    const uint nearness = orthographic ? as_uint(w) : ~as_uint(w);   // z grows, 1/z shrinks
+    const uint nearness = orthographic ? as_uint(w) : ~as_uint(w);   // grows, or shrinks, with z
     return ((ulong)nearness << 32) | (ulong)o;
 }
 
@@ -332,21 +335,24 @@ INLINE uint add_candidate(const __private Triangle *t, const uint o, const int w
 }
 
 // The kept faces that are visible get their area in their count word. Visible: its pixel saw
-// nothing, or the face's depth there is at most one pixel's footprint behind the resolved
-// surface's: z <= z_s (1 + 1 / scale) in perspective (a pixel spans z / scale there), or
-// z <= z_s + 1 / scale orthographic, scale in pixels per unit of x / z or of x.
+// nothing, or the face's z there is at most one pixel's footprint behind the resolved
+// surface's z_s: z <= z_s (1 + 1 / scale) in perspective (a pixel spans z / scale there), or
+// z <= z_s + 1 / scale orthographic, scale in pixels per unit of x / z or of x. In the depth
+// interpolants d of project_vertices (camera constant b): d_s + b <= (d + b)(1 + 1 / scale) in
+// perspective, where z = a b / (d + b); d <= d_s + b / scale orthographic, where z = d / b + a.
 INLINE void test_candidates(__global const Candidate *kept, const uint n,
-                            __global const ulong *keys, const double scale,
+                            __global const ulong *keys, __global const double *camera,
                             const int orthographic, __global uint *counts)
 {
+    const double scale = camera[12], b = camera[14];
     for (uint i = 0; i < n; ++i) {
         const ulong key = keys[kept[i].pixel];
         const uint nearness = (uint)(key >> 32);
-        const double w = kept[i].depth;
+        const double d = kept[i].depth;
         const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
         const bool visible = key == EMPTY_KEY
-                             || (orthographic ? w <= resolved + 1.0 / scale
-                                              : w * (1.0 + 1.0 / scale) >= resolved);
+                             || (orthographic ? d <= resolved + b / scale
+                                              : (d + b) * (1.0 + 1.0 / scale) >= resolved + b);
         if (visible) counts[kept[i].face] = SUBPIXEL_FLAG | kept[i].area2;
     }
 }
@@ -454,8 +460,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
                 n_candidates += add_candidate(&t, o, width, height, stride,
                                               own_candidates + n_candidates);
         }
-        test_candidates(own_candidates, n_candidates, own_keys, camera[12], orthographic,
-                        own_counts);
+        test_candidates(own_candidates, n_candidates, own_keys, camera, orthographic, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height);
         nonzeros[view] = compact_counts(own_counts, n_faces, nonzero_faces + view * n_faces,

@@ -6,11 +6,12 @@ import numpy as np
 import pymeshlab
 import pytest
 
+import reference
 import shapes
 import vbao_mesh
 from vbao_mesh import cli
-from vbao_mesh.clean import faces_to_remove, pixels_per_face, remove_hidden_faces
-from vbao_mesh.meshfile import load_meshset, read_arrays
+from vbao_mesh.applications.clean import faces_to_remove, pixels_per_face, remove_hidden_faces
+from vbao_mesh.meshlab.meshfile import load_meshset, read_arrays
 
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
 FAST = dict(viewpoints=42, resolution=(160, 120))
@@ -75,15 +76,31 @@ def test_kept_faces_keep_their_uvs_texture_and_order(tmp_path):
     assert mesh.face_number() == (~remove).sum() and list(mesh.textures()) == ["TextureDouble_A.png"]
 
 
+def small_and_large_triangles() -> tuple[np.ndarray, np.ndarray]:
+    """A soup of 30 triangles, every third shrunk to a twentieth about its centroid: faces
+    from nothing to hundreds of pixels over 12 views at 61 x 47."""
+    vertices, faces = shapes.triangle_soup(30, seed=6)
+    corners = vertices.reshape(-1, 3, 3)
+    centroids = corners.mean(axis=1, keepdims=True)
+    corners[::3] = centroids[::3] + 0.05 * (corners[::3] - centroids[::3])
+    return corners.reshape(-1, 3), faces
+
+
 def test_min_pixels_removes_faces_seen_too_little():
-    vertices, faces = read_arrays(TEXTURED)
-    result = vbao_mesh.compute(vertices, faces, **FAST)
-    few, _ = faces_to_remove(result, min_pixels=5)
-    none, _ = faces_to_remove(result, min_pixels=1)
-    pixels = pixels_per_face(result)
-    np.testing.assert_array_equal(few, np.where(pixels > 0, np.maximum(pixels, 1), 0) < 5)
-    np.testing.assert_array_equal(none, pixels == 0)
-    assert few.sum() > none.sum()
+    """The faces removed with min_pixels=m are those the slow reference (its cameras built from
+    SPEC §2) counts in fewer than m pixels over all views, sub-pixel areas included, a face
+    seen at all counting one pixel at least."""
+    vertices, faces = small_and_large_triangles()
+    result = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(61, 47))
+    views = reference.views_around(vertices, faces, vbao_mesh.viewpoint_directions(12), 3.0,
+                                   (61, 47))
+    totals = reference.counts(vertices, faces, views, subpixel=True).sum(axis=0)
+    totals = np.where(totals > 0, np.maximum(totals, 1), 0)
+    removed = {m: faces_to_remove(result, min_pixels=m)[0] for m in (1, 5, 40)}
+    for m, mask in removed.items():
+        np.testing.assert_array_equal(mask, totals < m, err_msg=f"min_pixels={m}")
+    # every shrunken face is seen through its sub-pixel area: min_pixels=1 takes none
+    assert 0 == removed[1].sum() < removed[5].sum() < removed[40].sum() < len(faces)
     with pytest.raises(ValueError, match="min-pixels"):
         faces_to_remove(result, min_pixels=0)
 

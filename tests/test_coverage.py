@@ -10,10 +10,11 @@ import pytest
 
 import reference
 import shapes
-from vbao_mesh import raster
-from vbao_mesh.cameras import Cameras, bounding_sphere
-from vbao_mesh.raster import coverage, item_buffers
-from vbao_mesh.sphere import viewpoint_directions
+import vbao_mesh
+from vbao_mesh.engine import raster
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere
+from vbao_mesh.engine.raster import coverage, item_buffers
+from vbao_mesh.engine.sphere import viewpoint_directions
 
 
 def around(vertices, faces, count=12, resolution=(61, 47), orthographic=False):
@@ -74,6 +75,20 @@ def test_subpixel_faces_leave_every_pixel_count_as_it_was_and_only_add_areas_bel
     added = subpixel[~won]
     assert (added > 0).sum() > 1000 and added.max() < 2.0
     assert subpixel.dtype == np.float32 and centres.dtype == np.uint32
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("name", ["cube", "soup"])
+def test_the_apis_counts_equal_the_reference_with_cameras_built_from_the_rules(name, orthographic):
+    """The whole camera chain of `compute` (bounding sphere, eyes, frames, field of view or
+    half-height) against the reference's own reading of SPEC §2, sub-pixel faces included."""
+    vertices, faces = SHAPES[name]
+    for k in (1.5, 3.0):
+        got = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(61, 47), distance=k,
+                                orthographic=orthographic).counts().toarray()
+        views = reference.views_around(vertices, faces, viewpoint_directions(12), k, (61, 47),
+                                       orthographic)
+        np.testing.assert_array_equal(got, reference.counts(vertices, faces, views, True))
 
 
 @pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
@@ -160,7 +175,7 @@ def test_counts_are_identical_across_runs_batches_and_thread_counts(monkeypatch,
     np.savez(tmp_path / "scene.npz", vertices=vertices, faces=faces, eyes=cameras.eyes,
              target=cameras.target, fovy=cameras.fovy)
     script = (
-        "import numpy as np, sys; from vbao_mesh.raster import coverage; "
+        "import numpy as np, sys; from vbao_mesh.engine.raster import coverage; "
         f"s = np.load({str(tmp_path / 'scene.npz')!r}); "
         "c = coverage(s['vertices'], s['faces'], s['eyes'], s['target'], float(s['fovy']), (75, 50)); "
         f"np.save({str(tmp_path / 'one.npy')!r}, c.toarray())")

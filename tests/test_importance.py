@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
+from formulas import dense_channel
 import shapes
 import vbao_mesh
-from vbao_mesh.importance import FLOOR, importance_preset
-from vbao_mesh.views import best_views, representative_views
+from vbao_mesh.applications.importance import FLOOR, importance_preset
+from vbao_mesh.applications.views import best_views, representative_views
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 
@@ -21,10 +22,13 @@ def cube():
     return vbao_mesh.compute(*shapes.cube(), orthographic=True, **SMALL)
 
 
-def test_equal_importance_on_all_views_gives_the_plain_map(soup):
+def test_equal_importance_on_all_views_is_the_papers_default_p_v(soup):
+    """"all": p(v) = a_v / sum a_v from the counts, and the channel of the paper's formulas."""
+    counts = soup.counts().toarray().astype(np.float64)
+    want = dense_channel(counts)
     plain = soup.reweighted(importance_preset(soup, "all"))
-    np.testing.assert_allclose(plain.p_v, soup.p_v, rtol=1e-12)
-    np.testing.assert_allclose(plain.pmi, soup.pmi, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plain.p_v, counts.sum(axis=1) / counts.sum(), rtol=1e-12)
+    np.testing.assert_allclose(plain.pmi, want["pmi"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(plain.ao_face, soup.ao_face, atol=1e-12)
 
 
@@ -87,7 +91,7 @@ def test_bad_presets_raise_a_clear_value_error(soup, spec, message):
     ("1\n" * 41 + "-1\n", "non-negative"),
     ("1\n" * 41 + "nan\n", "finite"),
     ("0\n" * 42, "no weight"),
-    ("heavy\n" * 42, "cannot read importance weights"),
+    ("heavy\n" * 42, "not a weight file"),
 ])
 def test_bad_weight_files_raise_a_clear_value_error(soup, tmp_path, content, message):
     path = tmp_path / "weights.txt"

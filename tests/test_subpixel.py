@@ -5,7 +5,7 @@ import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.mesh import subdivided
+from vbao_mesh.engine.mesh import subdivided
 
 SMALL = dict(viewpoints=42, resolution=(64, 48))
 

@@ -1,0 +1,178 @@
+"""`compute`: from a triangle mesh to the viewpoint channel and its occlusion map."""
+from __future__ import annotations
+
+import dataclasses
+import numbers
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from .cameras import Cameras, bounding_sphere
+from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
+                      ordered_sum, regrouped, view_sums)
+from .mesh import checked_mesh
+from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
+from .sphere import viewpoint_directions
+from ..applications.views import best_views
+
+
+@dataclass(frozen=True)
+class Result:
+    """Everything `compute` found, for V viewpoints and F faces.
+
+    viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
+    the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
+    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1].
+    """
+
+    viewpoints: np.ndarray
+    eyes: np.ndarray
+    target: np.ndarray
+    radius: float
+    distance: float
+    fovy: float
+    resolution: tuple[int, int]
+    orthographic: bool
+    channel: Channel
+    ao_face: np.ndarray
+    seconds: float
+    device: str
+    vertices: np.ndarray = dataclasses.field(repr=False)
+    faces: np.ndarray = dataclasses.field(repr=False)
+    pixel_counts: scipy.sparse.csr_array | None = dataclasses.field(repr=False)
+
+    p_v = property(lambda self: self.channel.p_v, doc="p(v), shape (V,)")
+    p_o = property(lambda self: self.channel.p_o, doc="p(o), shape (F,)")
+    a_v = property(lambda self: self.channel.a_v, doc="pixels each view sees, shape (V,)")
+    vmi = property(lambda self: self.channel.vmi, doc="I(v, O) in bits, shape (V,)")
+    mi = property(lambda self: self.channel.mi, doc="I(V, O) in bits")
+    pmi = property(lambda self: self.channel.pmi, doc="I(o, V) in bits, NaN where unseen, (F,)")
+    pmi_v = property(lambda self: self.channel.pmi_v, doc="PMI(v), formula 11, shape (V,)")
+    seen = property(lambda self: self.channel.seen, doc="faces with p(o) > 0, shape (F,)")
+
+    @property
+    def blind_views(self) -> np.ndarray:
+        """Indices of views that see no face (p(v) = 0)."""
+        return self.channel.blind_views
+
+    @property
+    def unseen_faces(self) -> int:
+        """How many faces no viewpoint sees."""
+        return int((~self.seen).sum())
+
+    @property
+    def best_view(self) -> int:
+        """Index of the view that sees the most PMI (highest PMI(v), the paper's Figure 6)."""
+        return int(np.argmax(self.pmi_v))
+
+    def best_views(self, n: int = 1, by: str = "pmi") -> np.ndarray:
+        """The `n` best view indices, best first, by "pmi" (most PMI seen, formula 11), "vmi"
+        (least I(v, O), the most representative) or "saliency" (most viewpoint saliency)."""
+        return best_views(self, n, by)
+
+    def cameras(self) -> Cameras:
+        """The cameras of every view."""
+        return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
+
+    def counts(self) -> scipy.sparse.csr_array:
+        """Counts a(v, o) as a sparse (V, F) array, uint32 pixel counts or, with sub-pixel
+        faces, floats (see `compute`'s subpixel); ValueError when they were not kept."""
+        if self.pixel_counts is None:
+            raise ValueError("the pixel counts were streamed into the channel, not kept "
+                             "(keep_counts=False, or None and more than "
+                             f"{KEEP_COUNTS_BYTES >> 20} MiB of them): pass keep_counts=True to "
+                             "compute to keep them")
+        return self.pixel_counts
+
+    def ao_vertex(self, smooth: int = 0) -> np.ndarray:
+        """AO per vertex (N,): area-weighted face-to-vertex transfer, then `smooth` passes."""
+        values = face_to_vertex(self.vertices, self.faces, self.ao_face)
+        return smooth_vertex_values(self.faces, values, smooth)
+
+    def reweighted(self, importance: np.ndarray | None) -> "Result":
+        """The same views and counts with another input distribution p(V) (None: projected area)."""
+        channel = information_channel(self.counts(), importance)
+        return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
+
+
+def checked_distance(distance: float) -> float:
+    """The distance factor k as a float > 1, or ValueError (strings and bools too)."""
+    if isinstance(distance, (bool, np.bool_)) or not isinstance(distance, numbers.Real):
+        raise ValueError(f"distance must be a real number > 1 (in bounding-sphere radii), "
+                         f"got {distance!r}")
+    if not (np.isfinite(distance) and distance > 1.0):
+        raise ValueError(f"distance must be a finite factor > 1 (in bounding-sphere radii), "
+                         f"got {distance}")
+    return float(distance)
+
+
+def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
+            resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
+            orthographic: bool = False, importance: np.ndarray | None = None,
+            subpixel: bool = True, device: str | None = None,
+            progress: Progress | None = None, keep_counts: bool | None = None) -> Result:
+    """Viewpoint-based ambient occlusion of a triangle mesh.
+
+    vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
+    162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
+    radii; importance (V,) optional weights for p(V); subpixel: a visible face that wins no
+    pixel centre in a view counts its projected area in pixels there (False: pixel-centre
+    counts alone, as uint32); device a substring of an OpenCL
+    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
+    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
+    does not grow with views x faces; None (default) keeps them while they fit
+    KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
+    """
+    start = time.perf_counter()
+    vertices, faces = checked_mesh(vertices, faces)
+    directions = viewpoint_directions(viewpoints).copy()
+    resolution = checked_resolution(resolution)
+    distance = checked_distance(distance)
+    orthographic = checked_orthographic(orthographic)
+    weights = checked_importance(importance, len(directions))
+    if not isinstance(subpixel, (bool, np.bool_)):
+        raise ValueError(f"subpixel must be True or False, got {subpixel!r}")
+    if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
+        raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
+    centre, radius = bounding_sphere(vertices, faces)
+    if not radius > 0:
+        raise ValueError("the mesh has zero extent: all its vertices coincide")
+    cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
+    rasteriser = Rasteriser(vertices, faces, cameras, device, bool(subpixel))
+    kept = _Kept(keep_counts)
+    sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
+    measures = FaceMeasures.of(sums, weights)
+    per_face = measures.per_face
+    blocks = kept.blocks if kept.blocks is not None else regrouped(rasteriser.count_batches())
+    channel = measures.channel(np.concatenate([view_sums(block, per_face) for block in blocks]))
+    counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
+    return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
+                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi),
+                  time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+
+
+KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_counts=None streams
+
+
+class _Kept:
+    """The blocks of counts that pass through, kept as `keep` says (None: within the budget)."""
+
+    def __init__(self, keep: bool | None):
+        self.keep = keep
+        self.blocks: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
+        self.nbytes = 0
+
+    def passing(self, blocks: Iterator[scipy.sparse.csr_array]
+                ) -> Iterator[scipy.sparse.csr_array]:
+        for block in blocks:
+            if self.blocks is not None:
+                self.blocks.append(block)
+                self.nbytes += block.data.nbytes + block.indices.nbytes
+                if self.keep is None and self.nbytes > KEEP_COUNTS_BYTES:
+                    self.blocks = None
+            yield block

@@ -1,0 +1,87 @@
+"""Validation of triangle meshes given as arrays; every problem is one clear ValueError."""
+from __future__ import annotations
+
+import numpy as np
+
+MAX_FACES = 2**32 - 2  # face ids are 32-bit in the item buffer, one value marks the background
+
+
+def checked_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices as float64 (N, 3) and faces as uint32 (F, 3), or ValueError saying what is wrong."""
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
+    real = np.issubdtype(vertices.dtype, np.integer) or np.issubdtype(vertices.dtype, np.floating)
+    if not real:
+        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must be triangles with shape (F, 3), got {faces.shape}")
+    if len(faces) == 0:
+        raise ValueError("the mesh has no faces (a point cloud has nothing to occlude)")
+    if len(faces) > MAX_FACES:
+        raise ValueError(f"the mesh has {len(faces)} faces; at most {MAX_FACES} are supported")
+    if not np.issubdtype(faces.dtype, np.integer):
+        raise ValueError(f"face indices must be integers, got dtype {faces.dtype}")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise ValueError(f"face indices must lie in 0..{len(vertices) - 1}, "
+                         f"found {faces.min()}..{faces.max()}")
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    used = used_vertices(faces, len(vertices))
+    if not np.isfinite(vertices[used]).all():
+        bad = int((~np.isfinite(vertices[used]).all(axis=1)).sum())
+        raise ValueError(f"{bad} vertices used by faces have NaN or infinite coordinates")
+    return vertices, np.ascontiguousarray(faces, dtype=np.uint32)
+
+
+def used_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Mask (N,) of the vertices that at least one face uses."""
+    used = np.zeros(n_vertices, dtype=bool)
+    used[faces.ravel()] = True
+    return used
+
+
+MORTON_BITS = 5      # per axis: a 15-bit code, which numpy sorts by radix in linear time
+ORDER_CHUNK = 1 << 16  # faces coded at a time: temporaries stay in cache (fresh memory is slow)
+
+
+def spatial_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face indices (F,) sorted by the Morton (Z-order) code of the cell of a 32^3 grid over the
+    mesh that holds each face's first corner, mesh order kept within a cell: faces near in space
+    come near in order, so a rasteriser walking them reuses cached pixels."""
+    used = used_vertices(faces, len(vertices))[:, None]
+    low = np.min(vertices, axis=0, where=used, initial=np.inf)
+    extent = float((np.max(vertices, axis=0, where=used, initial=-np.inf) - low).max())
+    scale = (2**MORTON_BITS - 1) / extent if extent > 0 else 0.0
+    code = np.zeros(len(faces), dtype=np.uint16)
+    for start in range(0, len(faces), ORDER_CHUNK):
+        corners = vertices[faces[start:start + ORDER_CHUNK, 0]]
+        cells = np.minimum((corners - low) * scale, 2**MORTON_BITS - 1).astype(np.intp)
+        for axis in range(3):
+            code[start:start + ORDER_CHUNK] |= _SPREAD_BITS[cells[:, axis]] << axis
+    return np.argsort(code, kind="stable")
+
+
+# the bits of 0..31 spread apart by two zeros each: abcde -> a00b00c00d00e
+_SPREAD_BITS = np.array([sum(((i >> bit) & 1) << (3 * bit) for bit in range(MORTON_BITS))
+                         for i in range(2**MORTON_BITS)], dtype=np.uint16)
+
+
+def subdivided(vertices: np.ndarray, faces: np.ndarray,
+               levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint subdivision, `levels` times: each triangle becomes four, each edge gets its
+    midpoint once (shared by both sides). Vertices (N, 3) float64 keep their indices first;
+    faces (4^levels F, 3) int64."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    for _ in range(levels):
+        edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        unique_edges, edge_of = np.unique(edges, axis=0, return_inverse=True)
+        midpoints = (vertices[unique_edges[:, 0]] + vertices[unique_edges[:, 1]]) / 2.0
+        m = (edge_of.reshape(-1, 3) + len(vertices)).T  # m[0]: edge 0-1, m[1]: 1-2, m[2]: 2-0
+        a, b, c = faces.T
+        faces = np.stack([np.stack(t, axis=1) for t in
+                          ((a, m[0], m[2]), (b, m[1], m[0]), (c, m[2], m[1]), (m[0], m[1], m[2]))],
+                         axis=1).reshape(-1, 3)
+        vertices = np.vstack([vertices, midpoints])
+    return vertices, faces

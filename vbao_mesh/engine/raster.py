@@ -1,0 +1,312 @@
+"""Per-view face coverage: drives the stages of kernels/coverage.cl over batches of views."""
+from __future__ import annotations
+
+import functools
+import numbers
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pyopencl as cl
+import scipy.sparse
+
+from .cameras import Cameras, UnitFrame
+from .mesh import checked_mesh, spatial_order
+from .opencl import TILE, Runtime, runtime
+
+Progress = Callable[[int, int], None]
+MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
+MAX_BATCH = 32            # views per launch, shared by one work-item per core
+BATCH_BYTES = 1 << 28     # device memory a batch's outputs may use (views x faces x 8 bytes)
+WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
+BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
+CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
+EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
+GROUP = 64                # global sizes are padded to a multiple of this
+NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
+SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
+AREA2_UNIT = 2.0 * 65536    # kernels: its low bits are its area in pixels times AREA2_UNIT
+CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
+
+
+def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
+    """(W, H) as ints in 1..MAX_SIDE, or ValueError (fractions, bools and strings too)."""
+    try:
+        width, height = resolution
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution must be (width, height), got {resolution!r}") from None
+    if not all(_is_whole_number(side) for side in (width, height)):
+        raise ValueError(f"resolution must be (width, height) in whole numbers of pixels, "
+                         f"got {resolution!r}")
+    width, height = int(width), int(height)
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise ValueError(f"resolution must be between 1x1 and {MAX_SIDE}x{MAX_SIDE} pixels, "
+                         f"got {width}x{height}")
+    return width, height
+
+
+def _is_whole_number(value) -> bool:
+    """An int (not a bool), or a float of integral value."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, numbers.Real) and float(value).is_integer()
+
+
+def checked_orthographic(orthographic: bool) -> bool:
+    """`orthographic` as a bool; only True, False and numpy bools are accepted."""
+    if not isinstance(orthographic, (bool, np.bool_)):
+        raise ValueError(f"orthographic must be True or False, got {orthographic!r}")
+    return bool(orthographic)
+
+
+def camera_table(cameras: Cameras, radius: float) -> np.ndarray:
+    """(V, CAMERA_STRIDE) rows the kernels read per view: eye, right, up, forward (xyz each),
+    the projection scale, and the two constants (a, b) of the depth the kernels interpolate.
+
+    The cameras and the bounding sphere (centred at the origin, of `radius`) are in the frame the
+    kernels see. Depth keeps its precision at any distance, as a function of the view-space z
+    that is affine on screen and about 1/4..1 over the sphere: (z - a) b orthographic, with
+    a = z_c - 2 R and b = 1/(4 R) for the sphere's centre at z_c; (a - z) b / z perspective, with
+    a = z_c + 2 R the far plane and b = n / (a - n) for the near plane n = z_c - R (at least
+    a / 1024), which is 1 at z = n and 0 at z = a. Both are positive at every vertex.
+    """
+    right, up, forward = cameras.frames()
+    table = np.zeros((len(cameras.eyes), CAMERA_STRIDE))
+    for column, vectors in zip((0, 3, 6, 9), (cameras.eyes, right, up, forward)):
+        table[:, column:column + 3] = vectors
+    table[:, 12] = cameras.scales()
+    centre_z = -(cameras.eyes * forward).sum(axis=1)
+    if cameras.orthographic:
+        table[:, 13], table[:, 14] = centre_z - 2 * radius, 1 / (4 * radius)
+    else:
+        far = np.maximum(centre_z + 2 * radius, np.finfo(np.float64).tiny)
+        near = np.maximum(centre_z - radius, far / 1024)
+        table[:, 13], table[:, 14] = far, near / (far - near)
+    return table
+
+
+def _padded(n: int) -> int:
+    return -(-n // GROUP) * GROUP
+
+
+def numbered_by_first_use(vertices: np.ndarray, faces: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that `faces` use, (N', 3), in the order the faces first use them, and the
+    faces (F, 3) uint32 renumbered to match: the kernels then read screen positions nearly in
+    sequence as they walk the faces, not scattered over the whole vertex array."""
+    used, first = np.unique(faces.ravel(), return_index=True)
+    by_first_use = used[np.argsort(first)]
+    number = np.empty(len(vertices), np.uint32)
+    number[by_first_use] = np.arange(len(by_first_use), dtype=np.uint32)
+    return np.ascontiguousarray(vertices[by_first_use]), number[faces]
+
+
+def counts_dtype(subpixel: bool, resolution: tuple[int, int]) -> np.dtype:
+    """The dtype of a(v, o): uint32 pixel counts, or with sub-pixel faces floats that hold
+    every pixel count exactly (float32 up to 2^24 pixels per image)."""
+    if not subpixel:
+        return np.dtype(np.uint32)
+    return np.dtype(np.float32 if resolution[0] * resolution[1] <= 2**24 else np.float64)
+
+
+class Rasteriser:
+    """The mesh on one OpenCL device, rasterised view batch by view batch.
+
+    vertices (N, 3) float64, faces (F, 3) uint32, both already checked. With `subpixel`, a
+    visible face that wins no pixel centre in a view counts its projected area there
+    (docs/conventions.md §3); without, counts are pure pixel-centre counts.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
+                 device: str | None = None, subpixel: bool = True):
+        self.rt: Runtime = runtime(device)
+        self.subpixel = bool(subpixel)
+        self.cameras = cameras
+        self.width, self.height = checked_resolution(cameras.resolution)
+        self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
+        # keys per row (rows 64-byte aligned) and rows: blocks may reach past the image
+        self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8
+        self.key_rows = self.height + BLOCK - 1
+        # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
+        order = spatial_order(vertices, faces)
+        # they see only the vertices faces use, in the order the walked faces first use them,
+        # in the bounding sphere's frame (within the unit ball, whatever the mesh's units), and
+        # the cameras in that frame
+        frame = UnitFrame.of(vertices, faces)
+        used, walked = numbered_by_first_use(vertices, faces[order])
+        unit_vertices = frame.points(used)
+        self.n_vertices, self.n_faces = len(unit_vertices), len(faces)
+        flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+        self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=unit_vertices)
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
+        self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
+        self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
+        self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
+                                           self.faces, self.vertices, np.uint32(self.n_faces),
+                                           self.flat)
+        radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
+        self.camera_table = camera_table(frame.cameras(cameras), radius)
+
+    def batch_size(self, with_items: bool) -> int:
+        """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
+        and the item buffer when asked)."""
+        per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
+        return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
+
+    def workers(self, views: int) -> int:
+        """Work-items sharing a batch of `views`: one per compute unit, fewer when their
+        scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
+        vertex, kept sub-pixel faces) would exceed WORKER_BYTES."""
+        per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
+                      + self.n_vertices * 16 + self.n_faces * CANDIDATE_BYTES * self.subpixel)
+        return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
+
+    def batches(self, with_items: bool = False, progress: Progress | None = None
+                ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
+        """Per view batch, yield its counts, a sparse (B, F) array of `counts_dtype`, and its
+        item buffers (B, H, W) uint32 or None.
+
+        An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
+        """
+        total = len(self.camera_table)
+        size = self.batch_size(with_items)
+        for first in range(0, total, size):
+            yield self._rasterise(self.camera_table[first:first + size], with_items)
+            if progress is not None:
+                progress(min(first + size, total), total)
+
+    def count_batches(self, progress: Progress | None = None
+                      ) -> Iterator[scipy.sparse.csr_array]:
+        """Per view batch, its counts, a sparse (B, F) array of `counts_dtype`."""
+        return (counts for counts, _ in self.batches(progress=progress))
+
+    def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
+        """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""
+        blocks = list(self.count_batches(progress))
+        return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
+
+    def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,
+                 cleared: int | None = None) -> cl.Buffer:
+        """The buffer `name` of at least `nbytes` from the batches' shared `buffers`, made if
+        missing or too small. A buffer with a `cleared` byte is filled with it when made, and
+        the kernels leave it so."""
+        buffer = buffers.get(name)
+        if buffer is None or buffer.size < nbytes:
+            buffer = buffers[name] = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE,
+                                               max(1, nbytes))
+            if cleared is not None:
+                cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
+        return buffer
+
+    def _rasterise(self, table: np.ndarray, with_items: bool):
+        """One batch on buffers borrowed from the runtime, given back only when it succeeds
+        (cleared buffers stay cleared)."""
+        buffers = self.rt.borrow_scratch()
+        result = self._rasterise_on(buffers, table, with_items)
+        self.rt.return_scratch(buffers)
+        return result
+
+    def _rasterise_on(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool):
+        queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
+        scratch = functools.partial(self._scratch, buffers)
+        views = len(table)
+        workers = self.workers(views)
+        cameras = scratch("cameras", table.nbytes)
+        cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
+        next_view, status = scratch("next_view", 4), scratch("status", 4)
+        for counter in (next_view, status):
+            cl.enqueue_fill_buffer(queue, counter, np.uint8(0), 0, 4)
+        per_face, per_view_face = 4 * workers * self.n_faces, 4 * views * self.n_faces
+        nonzero_faces = scratch("nonzero_faces", per_view_face)
+        nonzero_counts = scratch("nonzero_counts", per_view_face)
+        nonzeros_buffer = scratch("nonzeros", 4 * views)
+        items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
+        items_buffer = scratch("items", items.nbytes if with_items else 4)
+        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.n_faces
+                             if self.subpixel else CANDIDATE_BYTES)
+        kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
+               np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
+               next_view, np.int32(self.width), np.int32(self.height),
+               np.int32(self.cameras.orthographic),
+               scratch("projected", 16 * workers * self.n_vertices), status,
+               scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
+               np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
+               scratch("counts", per_face, 0), nonzero_faces, nonzero_counts, nonzeros_buffer,
+               np.int32(with_items), items_buffer, np.int32(self.subpixel), candidates)
+        flag, nonzeros = np.empty(1, np.int32), np.empty(views, np.uint32)
+        cl.enqueue_copy(queue, flag, status, is_blocking=False)
+        cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
+        if flag[0]:
+            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
+                             "(more than 2^19 pixels); move the cameras back")
+        counts = self._read_counts(nonzeros, nonzero_faces, nonzero_counts)
+        if with_items:
+            cl.enqueue_copy(queue, items, items_buffer)
+        return counts, items
+
+    def _read_counts(self, nonzeros: np.ndarray, nonzero_faces: cl.Buffer,
+                     nonzero_counts: cl.Buffer) -> scipy.sparse.csr_array:
+        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count word) pairs
+        lie at [v][0..] in the two device arrays; a word with SUBPIXEL_FLAG holds an area."""
+        indptr = np.zeros(len(nonzeros) + 1, np.int64)
+        np.cumsum(nonzeros, out=indptr[1:])
+        faces, counts = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
+        for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:])):
+            for host, device in ((faces, nonzero_faces), (counts, nonzero_counts)):
+                if last > first:
+                    cl.enqueue_copy(self.rt.queue, host[first:last], device,
+                                    src_offset=4 * view * self.n_faces, is_blocking=False)
+        self.rt.queue.finish()
+        # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
+        small = max(self.n_faces, indptr[-1]) < 2**31
+        indices = faces.view(np.int32) if small else faces.astype(np.int64)
+        if self.subpixel:
+            counts = _decoded(counts, counts_dtype(True, (self.width, self.height)))
+        return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
+                                      shape=(len(nonzeros), self.n_faces))
+
+
+def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """Count words as a(v, o): pixel counts, and areas in pixels where SUBPIXEL_FLAG is set."""
+    area = (words & SUBPIXEL_FLAG) != 0
+    counts = words.astype(dtype)
+    counts[area] = (words[area] & ~np.uint32(SUBPIXEL_FLAG)) / AREA2_UNIT
+    return counts
+
+
+def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
+             fovy: float, resolution: tuple[int, int], *, orthographic: bool = False,
+             subpixel: bool = True, device: str | None = None,
+             progress: Progress | None = None) -> scipy.sparse.csr_array:
+    """Counts a(v, o) of every face o in every view v, a sparse (V, F) array: pixels, and the
+    projected area in pixels of visible faces that win no pixel centre when `subpixel`
+    (float32, or float64 above 2^24 pixels per image); uint32 pixel counts without.
+
+    eyes (V, 3) and target (3,) in mesh units, fovy in radians, resolution (W, H) in pixels.
+    """
+    vertices, faces = checked_mesh(vertices, faces)
+    cameras = _checked_cameras(eyes, target, fovy, resolution, orthographic)
+    return Rasteriser(vertices, faces, cameras, device, subpixel).counts(progress)
+
+
+def item_buffers(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, *,
+                 device: str | None = None) -> np.ndarray:
+    """Index of the face each pixel sees, (V, H, W) int64 with -1 for background."""
+    vertices, faces = checked_mesh(vertices, faces)
+    rasteriser = Rasteriser(vertices, faces, cameras, device, subpixel=False)  # centres only
+    buffers = np.concatenate([items for _, items in rasteriser.batches(with_items=True)])
+    return np.where(buffers == NO_FACE, -1, buffers.astype(np.int64))
+
+
+def _checked_cameras(eyes, target, fovy, resolution, orthographic) -> Cameras:
+    eyes = np.atleast_2d(np.asarray(eyes, dtype=np.float64))
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    if eyes.shape[1] != 3 or not np.isfinite(eyes).all() or not np.isfinite(target).all():
+        raise ValueError("eyes must be finite (V, 3) and target a finite 3-vector")
+    if not 0.0 < float(fovy) < np.pi:
+        raise ValueError(f"fovy must lie strictly between 0 and pi radians, got {fovy}")
+    if (np.linalg.norm(eyes - target, axis=1) == 0).any():
+        raise ValueError("an eye coincides with the target")
+    return Cameras(eyes, target, float(fovy), checked_resolution(resolution),
+                   checked_orthographic(orthographic))
