@@ -153,7 +153,8 @@ def test_random_closed_meshes_lose_and_double_no_pixel(seed, on_pixel_centres, d
         if not which.any():
             return 0
         return int(coverage(points, faces[which], cameras.eyes, cameras.target, cameras.fovy,
-                            cameras.resolution, orthographic=cameras.orthographic).sum())
+                            cameras.resolution, orthographic=cameras.orthographic,
+                            subpixel=False).sum())  # pixel centres: the watertight rule
 
     whole = covered(np.ones(len(faces), bool))
     assert whole > 0
