@@ -24,7 +24,7 @@ EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the ke
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
 SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
-AREA2_UNIT = 2.0 * 65536    # kernels: its low bits are its area in pixels times AREA2_UNIT
+AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 
 
@@ -268,11 +268,11 @@ class Rasteriser:
 
 
 def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """Count words as a(v, o): pixel counts, and areas in pixels where SUBPIXEL_FLAG is set."""
-    area = (words & SUBPIXEL_FLAG) != 0
-    counts = words.astype(dtype)
-    counts[area] = (words[area] & ~np.uint32(SUBPIXEL_FLAG)) / AREA2_UNIT
-    return counts
+    """Count words as a(v, o): pixel counts, and areas in pixels where SUBPIXEL_FLAG is set
+    (scaled by a power of two, so exactly the word's value rounded once to `dtype`)."""
+    counts = (words & np.uint32(SUBPIXEL_FLAG - 1)).astype(dtype)
+    exponent = (words >> 31).view(np.int32) * -AREA2_BITS     # the flag is the top bit
+    return np.ldexp(counts, exponent, out=counts)
 
 
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
