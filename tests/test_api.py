@@ -4,6 +4,7 @@ import pytest
 
 import shapes
 import vbao_mesh
+from vbao_mesh.occlusion import DEFAULT_CLIP, occlusion_from_pmi
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 
@@ -48,11 +49,24 @@ def test_occlusion_is_pmi_normalised_and_inverted_with_unseen_faces_black():
     """A cube hidden inside a box is seen by no view: its faces get NaN PMI and AO 0."""
     outer, faces = shapes.cube(4.0)
     inner, _ = shapes.cube(1.0)
-    r = vbao_mesh.compute(np.vstack([outer, inner]), np.vstack([faces, faces + 8]), **SMALL)
+    r = vbao_mesh.compute(np.vstack([outer, inner]), np.vstack([faces, faces + 8]), **SMALL,
+                          clip=(0, 100))
     assert r.seen[:12].all() and not r.seen[12:].any() and r.unseen_faces == 12
     assert np.isnan(r.pmi[12:]).all() and (r.ao_face[12:] == 0).all()
     pmi = r.pmi[:12]
-    np.testing.assert_allclose(r.ao_face[:12], 1 - (pmi - pmi.min()) / (pmi.max() - pmi.min()))
+    np.testing.assert_array_equal(r.ao_face[:12], 1 - (pmi - pmi.min()) / (pmi.max() - pmi.min()))
+
+
+def test_the_result_remembers_its_clip_and_reweighting_keeps_or_replaces_it():
+    vertices, faces = shapes.triangle_soup(20)
+    r = vbao_mesh.compute(vertices, faces, **SMALL, clip=(10, 90))
+    assert r.clip == (10.0, 90.0)
+    np.testing.assert_array_equal(r.ao_face, occlusion_from_pmi(r.pmi, (10, 90)))
+    assert r.reweighted(None).clip == (10.0, 90.0)
+    literal = r.reweighted(None, clip=(0, 100))
+    assert literal.clip == (0.0, 100.0)
+    np.testing.assert_array_equal(literal.ao_face, occlusion_from_pmi(r.pmi, (0, 100)))
+    assert vbao_mesh.compute(vertices, faces, **SMALL).clip == DEFAULT_CLIP
 
 
 def test_a_concave_corner_is_darker_than_an_open_face():
@@ -105,6 +119,7 @@ def test_bad_meshes_raise_a_clear_value_error(vertices, faces, message):
     (dict(resolution=(0, 0)), "resolution"),
     (dict(importance=np.ones(5)), "one value per viewpoint"),
     (dict(device="no such device"), "no OpenCL device"),
+    (dict(clip=(98, 2)), "clip"),
 ])
 def test_absurd_options_raise_a_clear_value_error(options, message):
     with pytest.raises(ValueError, match=message):

@@ -49,7 +49,9 @@ def test_a_uniform_colour_gives_the_grey_map_in_every_channel(dragon, grey):
 
 def test_the_three_channels_share_one_min_and_max(dragon):
     """Lights (0.5, 0, 0) everywhere: I_R = PMI / 2 and I_G = I_B = PMI, normalised together over
-    [min PMI / 2, max PMI], so red is brighter than the grey map and green and blue darker."""
+    [min PMI / 2, max PMI] with clip (0, 100), so red is brighter than the grey map and green
+    and blue darker."""
+    dragon = dragon.reweighted(None, clip=(0, 100))
     colour = colour_ambient_occlusion(dragon, np.tile([0.5, 0.0, 0.0], (42, 1)))
     pmi = dragon.pmi[dragon.seen]
     low, high = pmi.min() / 2, pmi.max()

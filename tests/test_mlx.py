@@ -5,7 +5,6 @@ import pytest
 
 from vbao_mesh import mlx
 from vbao_mesh.meshfile import default_mesh_path, load_meshset
-from vbao_mesh.occlusion import face_to_vertex, smooth_vertex_values
 from vbao_mesh.shipped import shipped_file
 
 OURS = f'<filter name="{mlx.FILTER_NAME}">{{}}</filter>'
@@ -30,20 +29,43 @@ def test_vbao_mlx_gives_the_same_mesh_as_the_filter_with_smoothing_and_colour():
     np.testing.assert_array_equal(a.vertex_color_matrix(), b.vertex_color_matrix())
 
 
-def test_stock_only_script_turns_our_face_quality_into_grey_vertex_colour(tmp_path):
-    """pmi-to-vertex-colour.mlx runs in stock MeshLab: through pymeshlab's own loader."""
-    computed = load_meshset(default_mesh_path())
-    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=42, resolution=(320, 240))
+def test_stock_only_script_gives_the_vertex_colours_vbao_ao_writes(tmp_path, model_path):
+    """pmi-to-vertex-colour.mlx runs in stock MeshLab (here through pymeshlab's own loader) on
+    the face quality (PMI) of a saved result, and crops at MeshLab's own percentiles (Colorize
+    by face Quality, perc = 2, i.e. clip (2, 98)): its grey matches the filter's within one
+    level of 255 (MeshLab's histogram percentiles and its 1,020-step colour ramp)."""
+    computed = load_meshset(model_path("dragon.ply"))
+    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480))
+    ours = computed.current_mesh().vertex_color_matrix().copy()
     computed.save_current_mesh(str(tmp_path / "ours.ply"))
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "ours.ply"))
     meshset.load_filter_script(str(shipped_file("filters", "pmi-to-vertex-colour.mlx")))
     meshset.apply_filter_script()
-    mesh = meshset.current_mesh()
-    vertices, faces = mesh.vertex_matrix(), mesh.face_matrix()
-    pmi = smooth_vertex_values(faces, face_to_vertex(vertices, faces, mesh.face_scalar_array()), 2)
-    expected = (pmi.max() - pmi) / (pmi.max() - pmi.min())  # high PMI dark, over the vertices
-    np.testing.assert_allclose(mesh.vertex_color_matrix()[:, 0], expected, atol=1.5 / 255)
+    difference = np.abs(meshset.current_mesh().vertex_color_matrix() - ours)
+    assert difference.max() <= 1.01 / 255 and difference.mean() < 0.2 / 255
+
+
+def test_our_clip_face_quality_vertex_colour_and_unseen_colour_are_read():
+    steps = mlx.parse_script(script(OURS.format(
+        param("clip_low", "RichFloat", "5") + param("clip_high", "RichFloat", "95")
+        + param("face_quality", "RichEnum", "1") + param("vertex_colour", "RichEnum", "2")
+        + '<Param name="unseen_colour" type="RichColor" r="1" g="2" b="3" a="255"/>')))
+    options = mlx._our_options(steps[0])
+    assert options["clip"] == (5.0, 95.0) and options["face_quality"] == "ao"
+    assert options["vertex_colour"] == "multiply" and options["unseen_colour"] == (1, 2, 3, 255)
+    assert "colorize" not in options and options["saliency"] is False
+    old = mlx.parse_script(script(OURS.format(param("colorize", "RichBool", "false"))))
+    assert mlx._our_options(old[0])["colorize"] is False
+
+
+def test_an_out_of_range_enum_or_clip_names_the_step():
+    for text in (param("face_quality", "RichEnum", "2"),
+                 param("clip_low", "RichFloat", "60") + param("clip_high", "RichFloat", "40")):
+        steps = mlx.parse_script(script(OURS.format(param("viewpoints", "RichInt", "12")
+                                                    + text)))
+        with pytest.raises(ValueError, match="step 1 .*(face_quality|clip)"):
+            mlx.run_script(load_meshset(default_mesh_path()), steps)
 
 
 def test_our_parameters_are_read_with_their_defaults():

@@ -34,3 +34,13 @@ def test_the_dragon_map_is_sound(dragon):
     ao = r.ao_vertex(smooth=2)
     assert ao.shape == (len(vertices),) and 0 <= ao.min() and ao.max() <= 1
     assert np.unique(np.round(r.ao_face[r.seen], 6)).size > 0.5 * r.seen.sum()  # continuous
+
+
+def test_the_default_clip_uses_the_grey_range_on_the_dragon(dragon):
+    """SPEC §5: vertex AO (2 smoothing passes, 162 views, 640x480) spans at least 0.4 between
+    its 5th and 95th percentiles; the paper's min-max leaves it at about 0.2."""
+    vertices, faces = dragon
+    r = vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=(640, 480))
+    low, high = np.percentile(r.ao_vertex(smooth=2), [5, 95])
+    literal = np.percentile(r.reweighted(None, clip=(0, 100)).ao_vertex(smooth=2), [5, 95])
+    assert high - low >= 0.4 > literal[1] - literal[0]

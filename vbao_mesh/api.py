@@ -11,7 +11,8 @@ import scipy.sparse
 from .cameras import Cameras, bounding_sphere
 from .channel import Channel, information_channel
 from .mesh import checked_mesh
-from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
+                        smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_resolution
 from .sphere import viewpoint_directions
 from .views import best_views
@@ -23,7 +24,8 @@ class Result:
 
     viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
     the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
-    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1].
+    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1]
+    is PMI mapped with the percentiles clip = (low, high) (`occlusion_from_pmi`).
     """
 
     viewpoints: np.ndarray
@@ -36,6 +38,7 @@ class Result:
     orthographic: bool
     channel: Channel
     ao_face: np.ndarray
+    clip: tuple[float, float]
     seconds: float
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
@@ -84,24 +87,31 @@ class Result:
         values = face_to_vertex(self.vertices, self.faces, self.ao_face)
         return smooth_vertex_values(self.faces, values, smooth)
 
-    def reweighted(self, importance: np.ndarray | None) -> "Result":
-        """The same views and counts with another input distribution p(V) (None: projected area)."""
+    def reweighted(self, importance: np.ndarray | None,
+                   clip: tuple[float, float] | None = None) -> "Result":
+        """The same views and counts with another input distribution p(V) (None: projected area)
+        and another clip (None: this result's)."""
+        clip = self.clip if clip is None else checked_clip(clip)
         channel = information_channel(self.pixel_counts, importance)
-        return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
+        return dataclasses.replace(self, channel=channel, clip=clip,
+                                   ao_face=occlusion_from_pmi(channel.pmi, clip))
 
 
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            device: str | None = None, progress: Progress | None = None) -> Result:
+            clip: tuple[float, float] = DEFAULT_CLIP, device: str | None = None,
+            progress: Progress | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
+    radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
+    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); device a substring of an OpenCL
     'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
     """
     start = time.perf_counter()
+    clip = checked_clip(clip)
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
@@ -117,5 +127,6 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     counts = rasteriser.counts(progress)
     channel = information_channel(counts, importance)
     return Result(directions, cameras.eyes, cameras.target, radius, float(distance), cameras.fovy,
-                  resolution, bool(orthographic), channel, occlusion_from_pmi(channel.pmi),
-                  time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+                  resolution, bool(orthographic), channel, occlusion_from_pmi(channel.pmi, clip),
+                  clip, time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces,
+                  counts)

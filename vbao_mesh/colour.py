@@ -1,9 +1,9 @@
 """Colour ambient occlusion (paper, formula 12): coloured lights at the viewpoints.
 
 I_a(o, V) = sum_v I(o, v) (1 - c_a(v)) per channel a, with the matrix element
-I(o, v) = p(v|o) log2(p(v|o) / p(v)). The three channels are normalised together (one min and
-one max over all channels and seen faces) and inverted like the grey map, so a uniform colour
-gives exactly the grey map and a face that sees red views comes out red.
+I(o, v) = p(v|o) log2(p(v|o) / p(v)). The three channels are clipped and normalised together
+(the result's clip percentiles over all channels and seen faces) and inverted like the grey map,
+so a uniform colour gives exactly the grey map and a face that sees red views comes out red.
 """
 from __future__ import annotations
 
@@ -68,8 +68,8 @@ def colour_ambient_occlusion(result: "Result", colours: np.ndarray) -> np.ndarra
     colours = checked_colours(colours, len(result.viewpoints))
     channels = information_matrix(result).T @ (1.0 - colours)  # I_a(o, V), (F, 3)
     channels[~result.seen] = np.nan
-    # occlusion_from_pmi normalises over everything finite it is given: all channels at once
-    return occlusion_from_pmi(channels.ravel()).reshape(-1, 3)
+    # occlusion_from_pmi clips and normalises over everything finite it is given: all channels
+    return occlusion_from_pmi(channels.ravel(), result.clip).reshape(-1, 3)
 
 
 def vertex_colours(result: "Result", face_colours: np.ndarray, smooth: int = 0) -> np.ndarray:

@@ -10,21 +10,25 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Sequence
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pymeshlab
 
 from .api import Result, compute
+from .cameras import bounding_sphere
 from .colour import colour_ambient_occlusion, colours_from_image, vertex_colours
+from .filter_options import (DEFAULT_SMOOTHING, checked_options, distance_factor,
+                             parameter_listing)
 from .importance import importance_preset
+from .mesh import checked_mesh
 from .meshfile import mesh_arrays
 from .raster import Progress
 from .saliency import polygonal_saliency
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
-DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
+__all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "apply", "print_parameter_list",
+           "register", "store_result", "summary"]
 COLOUR_ATTRIBUTES = ("ao_red", "ao_green", "ao_blue")  # vertex attributes of colour AO
 _staging = itertools.count()
 
@@ -50,15 +54,41 @@ def set_attribute(meshset: pymeshlab.MeshSet, element: str, name: str,
     getattr(meshset, f"compute_new_custom_scalar_attribute_per_{element}")(name=name, expr=staging)
 
 
+def most_occluded_pmi(result: Result) -> np.ndarray:
+    """PMI per face (F,) with unseen faces at the largest seen PMI (0 when no face is seen):
+    the most occluded value there is, so no map or selection reads them as open."""
+    top = result.pmi[result.seen].max() if result.seen.any() else 0.0
+    return np.where(result.seen, result.pmi, top)
+
+
+def _vertex_colour_expressions(mesh: pymeshlab.Mesh, vertex_colour: str,
+                               coloured: bool) -> dict[str, str] | None:
+    """MeshLab colour-function expressions for vertex_colour, or None to leave colours alone."""
+    if vertex_colour == "keep":
+        return None
+    factors = [f"{name}" for name in COLOUR_ATTRIBUTES] if coloured else ["q"] * 3
+    if vertex_colour == "multiply" and mesh.has_vertex_color():
+        return dict(zip("xyz", (f"{c}*{f}" for c, f in zip("rgb", factors))), a="a")
+    return dict(zip("xyz", (f"{f}*255" for f in factors)), a="255")
+
+
 def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
-                 colorize: bool, colour_ao: np.ndarray | None = None,
-                 face_saliency: np.ndarray | None = None) -> None:
-    """Write SPEC §6 into the current mesh: face quality = PMI (0 where unseen), attributes
-    `pmi`, `ao`, `unseen` (1 for faces no view sees), vertex quality = AO after the area-weighted
-    transfer and `smoothing` passes, and when `colorize` vertex colour floor(AO x 255) in grey,
-    or the colour AO (F, 3) given, through vertex attributes `ao_red`, `ao_green`, `ao_blue`.
-    `face_saliency` (F,) lands in the face attribute `saliency`."""
-    set_attribute(meshset, "face", "pmi", np.nan_to_num(result.pmi, nan=0.0))
+                 face_quality: str = "pmi", vertex_colour: str = "grey",
+                 colour_ao: np.ndarray | None = None, face_saliency: np.ndarray | None = None,
+                 unseen_colour: tuple[int, int, int, int] | None = None) -> None:
+    """Write SPEC §6 into the current mesh.
+
+    Face attributes `pmi` (bits; unseen faces at the largest seen PMI), `ao` (0 where unseen)
+    and `unseen` (1 for faces no view sees); face quality = `pmi` or `ao` (`face_quality`);
+    vertex quality = AO after the area-weighted transfer and `smoothing` passes; vertex colour
+    by `vertex_colour`: "grey" floor(AO x 255) or the colour AO (F, 3) given (through vertex
+    attributes `ao_red`, `ao_green`, `ao_blue`), "multiply" the mesh's colours times that,
+    "keep" untouched. `face_saliency` (F,) lands in the face attribute `saliency`;
+    `unseen_colour` (RGBA 0-255), when given, becomes the face colour of the unseen faces (the
+    others keep theirs, white where the mesh had none).
+    """
+    mesh = meshset.current_mesh()
+    set_attribute(meshset, "face", "pmi", most_occluded_pmi(result))
     set_attribute(meshset, "face", "ao", result.ao_face)
     set_attribute(meshset, "face", "unseen", (~result.seen).astype(np.float64))
     if face_saliency is not None:
@@ -67,15 +97,18 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     meshset.compute_scalar_transfer_face_to_vertex(areaweight=True)
     for _ in range(smoothing):
         meshset.apply_scalar_smoothing_per_vertex()
-    if colorize and colour_ao is None:
-        meshset.compute_color_by_function_per_vertex(x="q*255", y="q*255", z="q*255", a="255")
-    elif colorize:
+    if colour_ao is not None and vertex_colour != "keep":
         rgb = vertex_colours(result, colour_ao, smooth=smoothing)
         for channel, values in zip(COLOUR_ATTRIBUTES, rgb.T):
             set_attribute(meshset, "vertex", channel, values)
-        meshset.compute_color_by_function_per_vertex(
-            **{axis: f"{name}*255" for axis, name in zip("xyz", COLOUR_ATTRIBUTES)}, a="255")
-    meshset.compute_scalar_by_function_per_face(q="pmi")
+    expressions = _vertex_colour_expressions(mesh, vertex_colour, colour_ao is not None)
+    if expressions is not None:
+        meshset.compute_color_by_function_per_vertex(**expressions)
+    if unseen_colour is not None:
+        meshset.compute_color_by_function_per_face(
+            **{channel: f"unseen > 0 ? {value} : f{channel}"
+               for channel, value in zip("rgba", unseen_colour)})
+    meshset.compute_scalar_by_function_per_face(q=face_quality)
 
 
 def summary(result: Result) -> dict:
@@ -93,50 +126,74 @@ def summary(result: Result) -> dict:
     }
 
 
-def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
-          resolution: Sequence[int] = (1280, 960), distance: float = 3.0,
-          orthographic: bool = False, smoothing: int = DEFAULT_SMOOTHING,
-          importance: str | np.ndarray | None = None, colorize: bool = True,
-          colour: str | Path | np.ndarray | None = None, saliency: bool = True,
-          select_unseen: bool = False, device: str | None = None,
-          progress: Progress | None = None) -> dict:
+def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     """Viewpoint-based ambient occlusion of the current mesh of `meshset`, in place.
 
-    viewpoints: sphere level 0-5 or count 12..10242; resolution (W, H) pixels; distance in
-    bounding-sphere radii (> 1); smoothing: vertex-quality passes; importance: weights (V,) for
-    p(V) or a preset 'all', 'best:N', 'saliency:N' or a weight file (`importance_preset`);
-    colorize: vertex colour from AO, grey, or coloured by `colour`, light colours (V, 3) in
-    [0, 1] or an equirectangular image (`colours_from_image`); saliency: store the face
-    attribute `saliency`; select_unseen: set the face selection to the faces no view sees.
-    Returns I(V, O), best viewpoint, unseen faces, seconds and the like.
+    Options (`print_parameter_list()` lists them with types and defaults): viewpoints, sphere
+    level 0-5 or count 12..10242; resolution (W, H) pixels; distance, a float in
+    bounding-sphere radii (> 1), pymeshlab.PureValue in mesh units or PercentageValue of the
+    bounding-box diagonal; orthographic; smoothing, vertex-quality passes; clip, the (low, high)
+    PMI percentiles where the map saturates; importance, weights (V,) for p(V) or a preset
+    'all', 'best:N', 'saliency:N' or a weight file; face_quality 'pmi' or 'ao'; vertex_colour
+    'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an equirectangular
+    image for colour AO; mark_unseen with unseen_colour (pymeshlab.Color), a face colour on the
+    faces no view sees; saliency, store the face attribute `saliency`; select_unseen, select
+    the faces no view sees; device; progress(views_done, views_total). Wrong types or values
+    raise ValueError before anything changes. Returns I(V, O), best viewpoint, unseen faces,
+    seconds and the like.
     """
+    progress: Progress | None = options.pop("progress", None)
+    value = checked_options(options)
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    if smoothing < 0:
-        raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
-    vertices, faces = mesh_arrays(meshset.current_mesh())
+    mesh = meshset.current_mesh()
+    vertices, faces = mesh_arrays(mesh)
+    importance = value["importance"]
     weights = None if isinstance(importance, str) else importance
-    result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),
-                     distance=distance, orthographic=orthographic, importance=weights,
-                     device=device, progress=progress)
+    result = compute(vertices, faces, viewpoints=value["viewpoints"],
+                     resolution=value["resolution"],
+                     distance=_distance_in_radii(value["distance"], mesh, vertices, faces),
+                     orthographic=value["orthographic"], importance=weights, clip=value["clip"],
+                     device=value["device"], progress=progress)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
+    colour = value["colour"]
     lights = None
     if colour is not None:
         lights = (colour if isinstance(colour, np.ndarray)
                   else colours_from_image(colour, result.viewpoints))
-    store_result(meshset, result, smoothing=smoothing, colorize=colorize,
+    store_result(meshset, result, smoothing=value["smoothing"],
+                 face_quality=value["face_quality"], vertex_colour=value["vertex_colour"],
                  colour_ao=None if lights is None else colour_ambient_occlusion(result, lights),
-                 face_saliency=polygonal_saliency(result) if saliency else None)
-    if select_unseen:
+                 face_saliency=polygonal_saliency(result) if value["saliency"] else None,
+                 unseen_colour=value["unseen_colour"] if value["mark_unseen"] else None)
+    if value["select_unseen"]:
         meshset.compute_selection_by_condition_per_face(condselect="unseen > 0")
     return summary(result)
+
+
+def _distance_in_radii(distance: Any, mesh: pymeshlab.Mesh, vertices: np.ndarray,
+                       faces: np.ndarray) -> float:
+    """A float distance as it is; a PureValue or PercentageValue over the bounding radius."""
+    if not isinstance(distance, (pymeshlab.PureValue, pymeshlab.PercentageValue)):
+        return float(distance)
+    radius = bounding_sphere(*checked_mesh(vertices, faces))[1]
+    if not radius > 0:
+        raise ValueError("the mesh has zero extent: all its vertices coincide")
+    return distance_factor(distance, radius, mesh.bounding_box().diagonal())
+
+
+def print_parameter_list() -> None:
+    """Print the filter's parameters like `pymeshlab.print_filter_parameter_list` does for a
+    stock filter (which cannot list ours: pymeshlab's filter list is fixed in its C++ core)."""
+    print(parameter_listing(FILTER_METHOD))
 
 
 def register() -> None:
     """Make the filter a MeshSet method, named like pymeshlab's own `compute_scalar_...`."""
     @functools.wraps(apply)
-    def method(self: pymeshlab.MeshSet, *args, **options) -> dict:
-        return apply(self, *args, **options)
+    def method(self: pymeshlab.MeshSet, **options: Any) -> dict:
+        return apply(self, **options)
     method.__name__ = FILTER_METHOD
+    method.__doc__ = f"{apply.__doc__}\n{parameter_listing(FILTER_METHOD)}\n"
     setattr(pymeshlab.MeshSet, FILTER_METHOD, method)

@@ -21,22 +21,35 @@ import defusedxml.ElementTree
 import pymeshlab
 
 from . import meshlab
+from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
+                             VERTEX_COLOURS)
+from .occlusion import DEFAULT_CLIP
 from .raster import Progress
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
 # Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
+# A RichEnum's value is an index into ENUMS[name]; a RichColor's value is "r,g,b,a" (0-255)
+# gathered from the r, g, b, a attributes MeshLab writes.
+ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS}
 PARAMETERS = {
     "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
     "height": ("RichInt", "960", "Image height per view, pixels"),
     "distance": ("RichFloat", "3", "Camera distance, bounding-sphere radii (> 1)"),
     "orthographic": ("RichBool", "false", "Orthographic views"),
-    "smoothing": ("RichInt", str(meshlab.DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
-    "colorize": ("RichBool", "true", "Grey vertex colour from AO"),
+    "smoothing": ("RichInt", str(DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
+    "clip_low": ("RichFloat", f"{DEFAULT_CLIP[0]:g}", "Low PMI percentile of the map, %"),
+    "clip_high": ("RichFloat", f"{DEFAULT_CLIP[1]:g}", "High PMI percentile of the map, %"),
+    "face_quality": ("RichEnum", "0", "Face quality: 0 PMI (high = occluded), 1 AO (high = open)"),
+    "vertex_colour": ("RichEnum", "0", "Vertex colour: 0 grey AO, 1 keep, 2 multiply by AO"),
+    "colorize": ("RichBool", "", "Old name: true = vertex_colour grey, false = keep"),
     "importance": ("RichString", "", "p(V): empty, all, best:N, saliency:N or a weight file"),
     "colour": ("RichString", "", "Equirectangular image of light colours; empty for grey"),
-    "saliency": ("RichBool", "true", "Store polygonal saliency in the face attribute saliency"),
+    "mark_unseen": ("RichBool", "false", "Face colour unseen_colour on faces no view sees"),
+    "unseen_colour": ("RichColor", ",".join(map(str, DEFAULT_UNSEEN_COLOUR)),
+                      "Face colour of unseen faces with mark_unseen"),
+    "saliency": ("RichBool", "false", "Store polygonal saliency in the face attribute saliency"),
     "select_unseen": ("RichBool", "false", "Select the faces no viewpoint sees"),
     "device": ("RichString", "", "OpenCL device name part; empty for PoCL"),
 }
@@ -45,6 +58,7 @@ PARAMETERS = {
 _VALUE_SYNTAX = {
     "RichBool": r"(?i:true|false)", "RichInt": r"[+-]?\d+", "RichEnum": r"\d+",
     "RichMesh": r"\d+", "RichFloat": r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?",
+    "RichColor": r"\d{1,3},\d{1,3},\d{1,3},\d{1,3}",
 }
 _VALUE_SYNTAX["RichDynamicFloat"] = _VALUE_SYNTAX["RichAbsPerc"] = _VALUE_SYNTAX["RichFloat"]
 _FEEDS = {
@@ -101,8 +115,10 @@ def _step(position: int, element: ElementTree.Element) -> Step:
         if param.tag not in ("Param", "xmlparam") or not name:
             raise ValueError(f"step {position} ({element.get('name')!r}): expected "
                              f"<Param name=...>, got <{param.tag}>")
-        params[name] = (param.get("type", "RichString" if param.tag == "xmlparam" else ""),
-                        param.get("value", ""))
+        kind = param.get("type", "RichString" if param.tag == "xmlparam" else "")
+        value = (",".join(param.get(c, "") for c in "rgba") if kind == "RichColor"
+                 else param.get("value", ""))
+        params[name] = (kind, value)
     return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
 
 
@@ -191,16 +207,31 @@ def _native_output(action) -> str:
 def _our_options(step: Step) -> dict:
     value = {name: step.params.get(name, (kind, default))[1]
              for name, (kind, default, _) in PARAMETERS.items()}
-    return dict(viewpoints=int(value["viewpoints"]),
-                resolution=(int(value["width"]), int(value["height"])),
-                distance=float(value["distance"]),
-                orthographic=value["orthographic"].lower() == "true",
-                smoothing=int(value["smoothing"]),
-                colorize=value["colorize"].lower() == "true",
-                importance=value["importance"] or None, colour=value["colour"] or None,
-                saliency=value["saliency"].lower() == "true",
-                select_unseen=value["select_unseen"].lower() == "true",
-                device=value["device"] or None)
+
+    def flag(name: str) -> bool:
+        return value[name].lower() == "true"
+
+    def enum(name: str) -> str:
+        choices = ENUMS[name]
+        if int(value[name]) >= len(choices):
+            raise ValueError(f"{step.where()}: parameter {name!r} is an index 0-"
+                             f"{len(choices) - 1} ({', '.join(choices)}), got {value[name]}")
+        return choices[int(value[name])]
+
+    options = dict(viewpoints=int(value["viewpoints"]),
+                   resolution=(int(value["width"]), int(value["height"])),
+                   distance=float(value["distance"]), orthographic=flag("orthographic"),
+                   smoothing=int(value["smoothing"]),
+                   clip=(float(value["clip_low"]), float(value["clip_high"])),
+                   face_quality=enum("face_quality"), vertex_colour=enum("vertex_colour"),
+                   importance=value["importance"] or None, colour=value["colour"] or None,
+                   mark_unseen=flag("mark_unseen"),
+                   unseen_colour=tuple(int(c) for c in value["unseen_colour"].split(",")),
+                   saliency=flag("saliency"), select_unseen=flag("select_unseen"),
+                   device=value["device"] or None)
+    if "colorize" in step.params:
+        options["colorize"] = flag("colorize")
+    return options
 
 
 def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
@@ -228,7 +259,10 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
     reports = []
     for step in steps:
         if step.ours:
-            reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+            try:
+                reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+            except ValueError as error:
+                raise ValueError(f"{step.where()}: {error}") from None
         else:
             _run_stock(meshset, step)
     return reports

@@ -1,21 +1,43 @@
-"""The occlusion map (SPEC §5): PMI to AO per face, then MeshLab's face-to-vertex transfer and
-vertex-quality smoothing, computed with the same weights as vcglib so the results agree."""
+"""The occlusion map (SPEC §5): PMI to AO per face through percentile clipping, then MeshLab's
+face-to-vertex transfer and vertex-quality smoothing, computed with the same weights as vcglib so
+the results agree."""
 from __future__ import annotations
 
 import numpy as np
 
 
-def occlusion_from_pmi(pmi: np.ndarray) -> np.ndarray:
-    """AO = 1 - PMI normalised min-max over seen faces, in [0, 1]; unseen (NaN) faces get 0.
+DEFAULT_CLIP = (2.0, 98.0)  # percentiles of PMI over the seen faces, by face count (README)
 
-    When every seen face has the same PMI there is nothing to normalise and AO is 1.
+
+def checked_clip(clip: object) -> tuple[float, float]:
+    """(low, high) percentiles as floats with 0 <= low < high <= 100, or ValueError."""
+    try:
+        if isinstance(clip, (str, bytes)):
+            raise TypeError
+        low, high = (float(bound) for bound in clip)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"clip must be two percentiles (low, high), got {clip!r}") from None
+    if not (np.isfinite(low) and np.isfinite(high) and 0.0 <= low < high <= 100.0):
+        raise ValueError(f"clip must be percentiles with 0 <= low < high <= 100, got {clip!r}")
+    return low, high
+
+
+def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP) -> np.ndarray:
+    """AO in [0, 1] per face (F,): PMI clipped at its `clip` = (low, high) percentiles over the
+    seen faces, normalised to [0, 1], inverted; unseen (NaN) faces get 0. Percentile p is the
+    smallest seen PMI with at least p % of the seen faces at or below it (by face count, as
+    MeshLab's histogram crop counts). clip=(0, 100) is the paper's literal min-max.
+
+    When the two percentiles coincide there is nothing to normalise and every seen face gets 1.
     """
+    low, high = checked_clip(clip)
     seen = np.isfinite(pmi)
     ao = np.zeros(len(pmi))
     if seen.any():
-        low, high = pmi[seen].min(), pmi[seen].max()
-        spread = high - low
-        ao[seen] = 1.0 - ((pmi[seen] - low) / spread if spread > 0 else 0.0)
+        values = pmi[seen]
+        bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
+        spread = top - bottom
+        ao[seen] = 1.0 - ((np.clip(values, bottom, top) - bottom) / spread if spread > 0 else 0.0)
     return ao
 
 

@@ -1,0 +1,176 @@
+"""The pymeshlab filter's options: one table of names, types, defaults and meanings, the checks
+that turn what a caller passed (plain Python values or pymeshlab's own value types) into plain
+values or a ValueError, and a listing in the style of `pymeshlab.print_filter_parameter_list`.
+
+Naming rule: our own names spell "colour" the British way (`vertex_colour`, `unseen_colour`,
+`colour`); MeshLab's names (filters, `save_face_color`, `pymeshlab.Color`) stay as MeshLab
+spells them. The old `colorize` flag is still accepted: True means vertex_colour="grey", False
+means "keep".
+"""
+from __future__ import annotations
+
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pymeshlab
+
+from .occlusion import DEFAULT_CLIP, checked_clip
+
+DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
+FACE_QUALITIES = ("pmi", "ao")
+VERTEX_COLOURS = ("grey", "keep", "multiply")
+DEFAULT_UNSEEN_COLOUR = (255, 0, 255, 255)  # magenta: no AO value is ever written in it
+
+
+@dataclass(frozen=True)
+class Option:
+    """One filter option: its name, its type as pymeshlab lists types, its default, meaning."""
+
+    name: str
+    kind: str
+    default: Any
+    meaning: str
+
+
+OPTIONS = (
+    Option("viewpoints", "int", 162, "viewpoint sphere: level 0-5 or count 12, 42, 162, 642, "
+                                     "2562, 10242"),
+    Option("resolution", "(int, int)", (1280, 960), "image size per view (width, height), pixels"),
+    Option("distance", "float | PureValue | PercentageValue", 3.0,
+           "camera distance from the bounding-sphere centre: a float is a factor of its radius "
+           "(> 1), PureValue a distance in mesh units, PercentageValue a percentage of the "
+           "bounding-box diagonal"),
+    Option("orthographic", "bool", False, "orthographic views instead of perspective"),
+    Option("smoothing", "int", DEFAULT_SMOOTHING, "vertex quality smoothing passes, >= 0"),
+    Option("clip", "(float, float)", DEFAULT_CLIP,
+           "percentiles (low, high) of PMI over the seen faces where the map saturates; "
+           "(0, 100) is the paper's min-max"),
+    Option("importance", "str | numpy.ndarray", None,
+           "p(V): None (projected areas), 'all', 'best:N', 'saliency:N', a weight file, or "
+           "weights (V,)"),
+    Option("face_quality", "str", "pmi", "face quality: 'pmi' (bits, high = occluded) or 'ao' "
+                                         "(0-1, high = open, as MeshLab's own AO filter)"),
+    Option("vertex_colour", "str", "grey", "'grey' (AO), 'keep' (colours untouched) or "
+                                           "'multiply' (colours times AO)"),
+    Option("colour", "str | numpy.ndarray", None,
+           "colour AO: an equirectangular image of light colours, or colours (V, 3) in [0, 1]"),
+    Option("mark_unseen", "bool", False, "face colour unseen_colour on the faces no view sees "
+                                         "(it survives a PLY round trip)"),
+    Option("unseen_colour", "Color", DEFAULT_UNSEEN_COLOUR, "the face colour of unseen faces "
+                                                            "with mark_unseen"),
+    Option("saliency", "bool", False, "store polygonal saliency in the face attribute saliency"),
+    Option("select_unseen", "bool", False, "set the face selection to the faces no view sees"),
+    Option("device", "str", None, "OpenCL device whose 'platform: device' name holds this"),
+)
+DEFAULTS = {option.name: option.default for option in OPTIONS}
+
+
+def parameter_listing(method: str) -> str:
+    """The options as `pymeshlab.print_filter_parameter_list` prints a stock filter's."""
+    lines = [f"{method} filter - list of parameter names:"]
+    lines += [f"\t{o.name} : {o.kind} = {o.default!r}\n\t\t{o.meaning}" for o in OPTIONS]
+    return "\n".join(lines)
+
+
+def _whole(name: str, value: Any) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be a whole number, got {value!r}")
+    return int(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def checked_resolution_pair(value: Any) -> tuple[int, int]:
+    """(width, height) as two whole numbers, or ValueError (the range is checked by compute)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != 2:
+        raise ValueError(f"resolution must be (width, height) in pixels, got {value!r}")
+    return _whole("resolution width", value[0]), _whole("resolution height", value[1])
+
+
+def checked_colour(name: str, value: Any) -> tuple[int, int, int, int]:
+    """RGBA 0-255 from a pymeshlab.Color or 3 or 4 whole numbers in 0..255, or ValueError."""
+    if isinstance(value, pymeshlab.Color):
+        return tuple(int(c) for c in value.to_array4())
+    if (isinstance(value, Sequence) and not isinstance(value, str) and len(value) in (3, 4)
+            and all(isinstance(c, numbers.Integral) and not isinstance(c, bool)
+                    and 0 <= c <= 255 for c in value)):
+        return (*(int(c) for c in value), 255)[:4]
+    raise ValueError(f"{name} must be a pymeshlab.Color or (r, g, b[, a]) in 0..255, "
+                     f"got {value!r}")
+
+
+def distance_factor(value: Any, radius: float, diagonal: float) -> float:
+    """The camera distance in bounding-sphere radii from a float (already radii), a
+    pymeshlab.PureValue (mesh units) or a pymeshlab.PercentageValue (% of the bbox diagonal)."""
+    if isinstance(value, pymeshlab.PercentageValue):
+        return float(value.value()) / 100.0 * diagonal / radius
+    if isinstance(value, pymeshlab.PureValue):
+        return float(value.value()) / radius
+    return _real("distance", value)
+
+
+def checked_options(options: dict[str, Any]) -> dict[str, Any]:
+    """Every option with its default filled in and its type checked, or ValueError.
+
+    `colorize` (the old flag) becomes vertex_colour; distance stays as given (it needs the mesh,
+    see `distance_factor`).
+    """
+    options = dict(options)
+    colorize = options.pop("colorize", None)
+    unknown = sorted(set(options) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"unknown option {unknown[0]!r}; the filter takes {', '.join(DEFAULTS)}")
+    if colorize is not None:
+        implied = "grey" if _flag("colorize", colorize) else "keep"
+        if options.setdefault("vertex_colour", implied) != implied:
+            raise ValueError(f"colorize={colorize} contradicts vertex_colour="
+                             f"{options['vertex_colour']!r}")
+    value = {**DEFAULTS, **options}
+    distance = value["distance"]
+    if not isinstance(distance, (pymeshlab.PureValue, pymeshlab.PercentageValue)):
+        _real("distance", distance)
+    importance = value["importance"]
+    if not (importance is None or isinstance(importance, (str, np.ndarray))):
+        raise ValueError(f"importance must be None, a preset or file name, or weights (V,), "
+                         f"got {importance!r}")
+    colour = value["colour"]
+    if not (colour is None or isinstance(colour, (str, Path, np.ndarray))):
+        raise ValueError(f"colour must be None, an image file name or colours (V, 3), "
+                         f"got {colour!r}")
+    device = value["device"]
+    if not (device is None or isinstance(device, str)):
+        raise ValueError(f"device must be None or a name, got {device!r}")
+    smoothing = _whole("smoothing", value["smoothing"])
+    if smoothing < 0:
+        raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
+    return dict(
+        value, viewpoints=_whole("viewpoints", value["viewpoints"]),
+        resolution=checked_resolution_pair(value["resolution"]),
+        orthographic=_flag("orthographic", value["orthographic"]), smoothing=smoothing,
+        clip=checked_clip(value["clip"]),
+        face_quality=_choice("face_quality", value["face_quality"], FACE_QUALITIES),
+        vertex_colour=_choice("vertex_colour", value["vertex_colour"], VERTEX_COLOURS),
+        mark_unseen=_flag("mark_unseen", value["mark_unseen"]),
+        unseen_colour=checked_colour("unseen_colour", value["unseen_colour"]),
+        saliency=_flag("saliency", value["saliency"]),
+        select_unseen=_flag("select_unseen", value["select_unseen"]))
