@@ -4,7 +4,7 @@ import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.occlusion import DEFAULT_CLIP, occlusion_from_pmi
+from vbao_mesh.engine.occlusion import DEFAULT_CLIP, occlusion_from_pmi
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 

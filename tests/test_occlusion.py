@@ -4,9 +4,9 @@ import pymeshlab
 import pytest
 
 import shapes
-from vbao_mesh.meshfile import default_mesh_path, read_arrays
-from vbao_mesh.occlusion import (DEFAULT_CLIP, face_to_vertex, occlusion_from_pmi,
-                                 smooth_vertex_values)
+from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, face_to_vertex, occlusion_from_pmi,
+                                        smooth_vertex_values)
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pymeshlab
 
-from .occlusion import DEFAULT_CLIP, checked_clip
+from ..engine.occlusion import DEFAULT_CLIP, checked_clip
 
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
 FACE_QUALITIES = ("pmi", "ao")

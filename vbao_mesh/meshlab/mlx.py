@@ -20,11 +20,11 @@ import defusedxml
 import defusedxml.ElementTree
 import pymeshlab
 
-from . import meshlab
+from . import filter as meshlab
+from ..engine.occlusion import DEFAULT_CLIP
+from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS)
-from .occlusion import DEFAULT_CLIP
-from .raster import Progress
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 

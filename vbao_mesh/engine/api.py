@@ -15,7 +15,7 @@ from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_fr
                         smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_resolution
 from .sphere import viewpoint_directions
-from .views import best_views
+from ..applications.views import best_views
 
 
 @dataclass(frozen=True)

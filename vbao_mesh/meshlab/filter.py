@@ -15,16 +15,16 @@ from typing import Any
 import numpy as np
 import pymeshlab
 
-from .api import Result, compute
-from .cameras import bounding_sphere
-from .colour import colour_ambient_occlusion, colours_from_image, vertex_colours
+from ..applications.colour import colour_ambient_occlusion, colours_from_image, vertex_colours
+from ..applications.importance import importance_preset
+from ..applications.saliency import polygonal_saliency
+from ..engine.api import Result, compute
+from ..engine.cameras import bounding_sphere
+from ..engine.mesh import checked_mesh
+from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, checked_options, distance_factor,
                              parameter_listing)
-from .importance import importance_preset
-from .mesh import checked_mesh
 from .meshfile import mesh_arrays
-from .raster import Progress
-from .saliency import polygonal_saliency
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 __all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "apply", "print_parameter_list",
