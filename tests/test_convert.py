@@ -186,6 +186,8 @@ def test_on_a_terminal_a_progress_bar_counts_views_and_time_left(tmp_path):
     assert run.wait() == 0
     frames = printed.decode(errors="replace").split("\r")
     assert any("/42 [" in frame and "<" in frame for frame in frames)  # done/total [elapsed<left
+    for step in ("reading dragon.ply", "writing the map into the mesh", "writing out.ply"):
+        assert any(step in frame for frame in frames), step  # every step that may take seconds
 
 
 def _read(fd: int) -> bytes:
@@ -193,3 +195,61 @@ def _read(fd: int) -> bytes:
         return os.read(fd, 4096)
     except OSError:  # the other end closed
         return b""
+
+
+def test_a_bad_input_in_a_batch_is_reported_and_the_others_are_written(tmp_path, capsys):
+    """`vbao ao spot.obj flat.obj homer.obj -o batch --json`: spot and homer are written, flat
+    (a point cloud) is one error line naming it; one JSON record each; exit 2; -o creates DIR."""
+    cube = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "cube.obj"
+    spot, homer = tmp_path / "spot.obj", tmp_path / "homer.obj"
+    spot.write_bytes(cube.read_bytes())
+    homer.write_bytes(cube.read_bytes())
+    flat = ascii_obj(tmp_path, "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    folder = tmp_path / "batch" / "inner"
+    code = cli.main(["ao", str(spot), str(flat), str(homer), "-o", str(folder), "--json",
+                     "--viewpoints", "12", "--resolution", "64x48"])
+    captured = capsys.readouterr()
+    import json
+    records = json.loads(captured.out)
+    assert code == 2 and sorted(p.name for p in folder.iterdir()) == ["homer.ply", "spot.ply"]
+    assert [r["status"] for r in records] == ["ok", "failed", "ok"]
+    assert captured.err.count("\n") == 1 and str(flat) in captured.err
+    assert records[1]["error"].startswith(str(flat)) and records[1]["files"] == []
+    for record in (records[0], records[2]):
+        assert record["error"] is None and record["faces"] == 12 and record["unseen_faces"] == 0
+        assert record["mutual_information"] > 0 and record["seconds"] > 0
+        assert record["files"] == [record["output"]] and Path(record["output"]).is_file()
+
+
+def test_a_textured_obj_record_lists_its_mtl_and_texture(tmp_path, capsys):
+    assert cli.main(["ao", str(TEXTURED), str(tmp_path / "bunny.obj"), *FAST, "--json"]) == 0
+    import json
+    files = sorted(Path(p).name for p in json.loads(capsys.readouterr().out)["files"])
+    assert files == ["TextureDouble_A.png", "bunny.obj", "bunny.obj.mtl"]
+
+
+def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_path):
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "a.ply"), *FAST, "--quiet",
+                     "--face-quality", "ao", "--vertex-colour", "keep", "--clip", "0,100",
+                     "--mark-unseen", "--unseen-colour", "#00ff00"]) == 0
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(tmp_path / "a.ply"))
+    mesh = meshset.current_mesh()
+    vertices, faces = read_arrays(default_mesh_path())
+    result = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(320, 240),
+                               clip=(0, 100))
+    np.testing.assert_allclose(mesh.face_scalar_array(), result.ao_face, atol=1e-6)
+    green = np.all(mesh.face_color_matrix() == [0, 1, 0, 1], axis=1)
+    np.testing.assert_array_equal(green, ~result.seen)
+    assert result.unseen_faces > 0 and not mesh.has_vertex_color()  # the input had none
+
+
+def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()), "-",
+                          *FAST, "--format", "off"], capture_output=True)
+    assert run.returncode == 0 and run.stdout.startswith(b"NCOFF") and b"I(V,O)" in run.stderr
+    refused = vbao("ao", "-", tmp_path / "out.ply")
+    assert refused.returncode == 2 and "standard input" in refused.stderr
+    refused = vbao("clean", default_mesh_path(), "-")
+    assert refused.returncode == 2 and "standard output" in refused.stderr
+    assert list(tmp_path.iterdir()) == []

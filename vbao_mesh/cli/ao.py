@@ -3,14 +3,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from .. import meshlab
+from ..engine.raster import Progress
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, save_mesh
-from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
-                      filter_options)
-from .progress import describe, progress_bar, wants_bar
+from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
+                      add_output_options, filter_options)
+from .progress import Steps, describe, steps_bar, wants_bar
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -20,11 +26,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                     "write them by the output's extension; PLY keeps face quality (PMI, bits), "
                     "vertex quality (AO, 0-1) and vertex colour (grey AO).")
     convert.add_argument("paths", nargs="+", metavar="PATH",
-                         help="INPUT OUTPUT, or several INPUTs with -o DIR")
+                         help="INPUT OUTPUT (OUTPUT - writes the mesh to standard output in "
+                              "--format), or several INPUTs with -o DIR")
     convert.add_argument("-o", "--output-dir", metavar="DIR",
                          help="write each INPUT to DIR/<input name>.<format>")
     convert.add_argument("--format", default="ply", metavar="EXT",
-                         help="output extension with -o DIR; default ply")
+                         help="output extension with -o DIR or OUTPUT -; default ply")
     add_channel_options(convert)
     add_map_options(convert)
     add_output_options(convert)
@@ -32,47 +39,105 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
-    """(input, output) pairs from `INPUT OUTPUT` or `INPUT... -o DIR`, all checked up front."""
+    """(input, output) pairs from `INPUT OUTPUT` or `INPUT... -o DIR` (the folder is created).
+    What concerns the whole command is checked here; each input is checked when it runs."""
     paths = [Path(p) for p in args.paths]
     if args.output_dir is None:
         if len(paths) != 2:
             raise ValueError("give INPUT OUTPUT, or several inputs with -o DIR")
-        pairs = [(paths[0], paths[1])]
-    else:
-        folder = Path(args.output_dir)
-        pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
-        names = [out.name for _, out in pairs]
-        if len(set(names)) != len(names):
-            raise ValueError("two inputs would write the same output name in " + str(folder))
-    for source, target in pairs:
-        if not source.is_file():
-            raise ValueError(f"{source}: no such file")
-        check_target(target, [p for p, _ in pairs], args.force)
+        return [(paths[0], paths[1])]
+    folder = Path(args.output_dir)
+    pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
+    names = [out.name for _, out in pairs]
+    if len(set(names)) != len(names):
+        raise ValueError("two inputs would write the same output name in " + str(folder))
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{folder}: exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
     return pairs
 
 
-def convert_one(source: Path, target: Path, args: argparse.Namespace,
-                inputs: list[Path]) -> dict:
-    """Read `source`, compute its map with the options in `args`, write `target` through the
-    output rules (never over any of `inputs`); the record of the run: input, output and the
-    filter's report."""
-    meshset = load_meshset(source)
-    had_face_colour = meshset.current_mesh().has_face_color()
-    with progress_bar(wants_bar(args)) as progress:
-        report = meshlab.apply(meshset, **filter_options(args), progress=progress)
-    save_mesh(meshset, target, inputs=inputs, force=args.force, face_colour=had_face_colour)
-    return {"input": str(source), "output": str(target), **report}
+def named(source: Path, message: str) -> str:
+    """The message, beginning with the input's name unless it already does."""
+    return message if message.startswith(str(source)) else f"{source}: {message}"
+
+
+def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],
+                force: bool = False, progress: Progress | None = None,
+                step: Callable[[str], None] | None = None) -> dict:
+    """Read `source`, compute its map with meshlab.apply's `options`, write `target` through
+    the output rules (never over any of `inputs`, over an existing file only with `force`).
+    progress(views_done, views_total) follows the views; step(text) is told each step begun.
+
+    Never raises for a bad input: the record says what happened. Its keys: input, output,
+    files (every file written: the mesh, an OBJ's .mtl and textures), status ("ok" or
+    "failed"), error (one line naming the input, or None), seconds (wall clock), faces,
+    mutual_information (I(V,O) in bits), unseen_faces, and the rest of the filter's report.
+    """
+    start = time.perf_counter()
+    announce = step or (lambda text: None)
+    record: dict[str, Any] = dict(input=str(source), output=str(target), files=[],
+                                  status="failed", error=None, faces=None,
+                                  mutual_information=None, unseen_faces=None)
+    try:
+        check_target(target, inputs, force)
+        announce(f"reading {source.name}")
+        meshset = load_meshset(source)
+        announce("rasterising the views")
+        had_face_colour = meshset.current_mesh().has_face_color() or options.get("mark_unseen")
+        record.update(meshlab.apply(meshset, **options, progress=progress))
+        announce(f"writing {target.name}")
+        written = save_mesh(meshset, target, inputs=inputs, force=force,
+                            face_colour=bool(had_face_colour))
+        record.update(files=[str(target.with_name(path.name)) for path in written], status="ok")
+    except ValueError as error:
+        record["error"] = named(source, str(error))
+    record["seconds"] = time.perf_counter() - start
+    return record
+
+
+def convert_to_stdout(source: Path, suffix: str, options: dict,
+                      shown: Steps | None) -> dict:
+    """`convert_one` into a private folder, then the mesh's bytes to standard output; refused
+    for a format that needs companion files (an OBJ's .mtl and textures)."""
+    with tempfile.TemporaryDirectory(prefix="vbao-") as folder:
+        record = convert_one(source, Path(folder) / f"{source.stem}.{suffix}", options,
+                             inputs=[source], progress=shown and shown.views,
+                             step=shown and shown.step)
+        if record["status"] == "ok" and len(record["files"]) != 1:
+            record.update(status="failed", files=[],
+                          error=f"-: a .{suffix} mesh comes with {len(record['files']) - 1} "
+                                "other files (.mtl, textures); write it to a file instead")
+        if record["status"] == "ok":
+            sys.stdout.buffer.write(Path(record["files"][0]).read_bytes())
+            sys.stdout.flush()
+            record["files"] = ["-"]
+    record["output"] = "-"
+    return record
 
 
 def run(args: argparse.Namespace) -> int:
     pairs = planned_outputs(args)
+    to_stdout = args.output_dir is None and str(pairs[0][1]) == "-"
+    if to_stdout and args.json:
+        raise ValueError("-: standard output carries the mesh; --json cannot share it")
     inputs = [source for source, _ in pairs]
+    report = sys.stderr if to_stdout else sys.stdout
     records = []
     for source, target in pairs:
-        record = convert_one(source, target, args, inputs)
+        with steps_bar(wants_bar(args)) as shown:
+            if to_stdout:
+                record = convert_to_stdout(source, args.format.lstrip("."), filter_options(args),
+                                           shown)
+            else:
+                record = convert_one(source, target, filter_options(args), inputs=inputs,
+                                     force=args.force, progress=shown and shown.views,
+                                     step=shown and shown.step)
         records.append(record)
-        if not args.json and not args.quiet:
-            print(f"{source} -> {target}\n{describe(record)}")
+        if record["status"] != "ok":
+            print(f"vbao: error: {record['error']}", file=sys.stderr)
+        elif not args.json and not args.quiet:
+            print(f"{source} -> {target}\n{describe(record)}", file=report)
     if args.json:
         print(json.dumps(records if args.output_dir is not None else records[0], indent=2))
-    return EXIT_OK
+    return EXIT_OK if all(r["status"] == "ok" for r in records) else EXIT_INPUT

@@ -1,13 +1,16 @@
 """The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
-error, 1 internal error."""
+error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C)."""
 from __future__ import annotations
 
 import argparse
 import sys
 import traceback
 
+from .. import __version__
 from . import ao, bench, clean, demo, pictures, script, views
 from .options import EXIT_INPUT, EXIT_INTERNAL
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
 
 
 class Parser(argparse.ArgumentParser):
@@ -23,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vbao", description="Viewpoint-based ambient occlusion (González, Sbert, Feixas "
         "2008): PMI per face in face quality, AO in vertex quality and grey vertex colour.")
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    parser.add_argument("--version", action="version", version=f"vbao {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in (demo, ao, script, views, clean, bench):
         module.add_parser(commands)
@@ -32,7 +36,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if not (sys.argv[1:] if argv is None else argv):
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
     try:
         return args.run(args)
     except ValueError as error:
@@ -42,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("vbao: interrupted", file=sys.stderr)
-        return EXIT_INTERNAL
+        return EXIT_INTERRUPTED
     except Exception as error:  # noqa: BLE001 - one line for the user, traceback with --debug
         if args.debug:
             traceback.print_exc()

@@ -5,8 +5,10 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from ..engine.occlusion import DEFAULT_CLIP, checked_clip
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
+from ..meshlab.filter_options import DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, VERTEX_COLOURS
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -31,6 +33,38 @@ def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(str(error)) from None
     parsed.__name__ = parse.__name__
     return parsed
+
+
+def parse_clip(text: str) -> tuple[float, float]:
+    """'LOW,HIGH' percentiles, 0 <= LOW < HIGH <= 100."""
+    try:
+        low, high = (float(part) for part in text.split(","))
+        return checked_clip((low, high))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW,HIGH percentiles with 0 <= LOW < HIGH "
+                                         f"<= 100, got {text!r}") from None
+
+
+def parse_rgb(text: str) -> tuple[int, int, int, int]:
+    """'R,G,B' in 0..255 or '#rrggbb', as RGBA with alpha 255."""
+    try:
+        if text.startswith("#") and len(text) == 7:
+            red, green, blue = (int(text[i:i + 2], 16) for i in (1, 3, 5))
+        else:
+            red, green, blue = (int(part) for part in text.split(","))
+        if not all(0 <= c <= 255 for c in (red, green, blue)):
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R,G,B in 0..255 or #rrggbb, got {text!r}") \
+            from None
+    return red, green, blue, 255
+
+
+def add_clip_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--clip", type=parse_clip, default=DEFAULT_CLIP, metavar="LOW,HIGH",
+                        help="percentiles of PMI over the seen faces where the map saturates "
+                             "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
+                             f"default {DEFAULT_CLIP[0]:g},{DEFAULT_CLIP[1]:g}")
 
 
 def at_least_one(text: str) -> int:
@@ -72,6 +106,20 @@ def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
 def add_map_options(parser: argparse.ArgumentParser) -> None:
     """Options of the subcommands that write the occlusion map into a mesh."""
     add_smoothing_option(parser)
+    add_clip_option(parser)
+    parser.add_argument("--face-quality", choices=FACE_QUALITIES, default="pmi",
+                        help="face quality: pmi (bits, high = occluded) or ao (0-1, high = "
+                             "open, as MeshLab's own AO filter writes it); default pmi")
+    parser.add_argument("--vertex-colour", choices=VERTEX_COLOURS, default="grey",
+                        help="grey: AO as grey (or colour AO with --colour); keep: the input's "
+                             "colours untouched; multiply: the input's colours times AO; "
+                             "default grey")
+    parser.add_argument("--mark-unseen", action="store_true",
+                        help="give the faces no view sees the face colour --unseen-colour "
+                             "(written to PLY, OBJ and OFF; other faces keep theirs or white)")
+    parser.add_argument("--unseen-colour", type=parse_rgb, default=DEFAULT_UNSEEN_COLOUR,
+                        metavar="R,G,B", help="face colour of unseen faces with --mark-unseen, "
+                                              "R,G,B or #rrggbb; default 255,0,255")
     parser.add_argument("--importance", metavar="SPEC",
                         help="viewpoint importance p(V): all, best:N (the N most representative "
                              "views), saliency:N (the N most salient) or a FILE of one weight per "
@@ -105,7 +153,14 @@ def compute_options(args: argparse.Namespace) -> dict[str, Any]:
                 orthographic=args.ortho, device=args.device)
 
 
+def map_options(args: argparse.Namespace) -> dict[str, Any]:
+    """`compute_options` and --clip, for the subcommands that compute the occlusion map."""
+    return dict(compute_options(args), clip=args.clip)
+
+
 def filter_options(args: argparse.Namespace) -> dict:
     """Keyword arguments of meshlab.apply from the shared command-line options."""
-    return dict(compute_options(args), smoothing=args.smooth, importance=args.importance,
-                colour=args.colour)
+    return dict(map_options(args), smoothing=args.smooth, importance=args.importance,
+                colour=args.colour, face_quality=args.face_quality,
+                vertex_colour=args.vertex_colour, mark_unseen=args.mark_unseen,
+                unseen_colour=args.unseen_colour)

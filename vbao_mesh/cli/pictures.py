@@ -3,6 +3,7 @@ buffer."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from PIL import Image
@@ -17,15 +18,16 @@ from ..pictures.classic_ao import DEFAULT_RAYS, meshlab_ambient_occlusion
 from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_picture, sphere_picture
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
-from .options import (EXIT_OK, add_camera_options, add_channel_options, add_smoothing_option,
-                      argument, parse_resolution)
+from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
+                      add_smoothing_option, argument, parse_resolution)
 from .progress import computed
 
 
 def add_picture_options(parser: argparse.ArgumentParser, size: tuple[int, int],
                         what: str) -> None:
     """The output PNG, its size, --force and --quiet."""
-    parser.add_argument("output", metavar="OUTPUT.png", help="PNG file to write")
+    parser.add_argument("output", metavar="OUTPUT.png", help="PNG file to write; - for "
+                                                             "standard output")
     parser.add_argument("--size", type=parse_resolution, default=size, metavar="WxH",
                         help=f"pixels of {what}; default {size[0]}x{size[1]}")
     parser.add_argument("--force", action="store_true",
@@ -48,21 +50,32 @@ def add_mesh_picture_parser(commands: argparse._SubParsersAction, name: str, sum
                              "+Y from +Z towards +X, elevation from the XZ plane towards +Y); "
                              "3 bounding radii away; default best")
     add_smoothing_option(parser)
+    add_clip_option(parser)
     return parser
 
 
-def checked_png(output: str, inputs: list[str], force: bool) -> Path:
-    """The output path if it is a .png that may be written, else ValueError."""
+def checked_png(output: str, inputs: list[str], force: bool) -> Path | None:
+    """The output path if it is a .png that may be written, None for '-' (standard output),
+    else ValueError."""
+    if output == "-":
+        return None
     if Path(output).suffix.lower() != ".png":
         raise ValueError(f"{output}: the output must be a .png file")
     return check_target(Path(output), [Path(p) for p in inputs], force)
 
 
-def save_png(image: Image.Image, output: Path, args: argparse.Namespace) -> int:
-    """Write the picture atomically, say where unless --quiet; the exit code."""
-    write_atomically(output, lambda staged: image.save(staged, format="PNG"), force=args.force)
+def save_png(image: Image.Image, output: Path | None, args: argparse.Namespace) -> int:
+    """Write the picture atomically (to standard output when `output` is None), say where
+    unless --quiet (on stderr when stdout carries the picture); the exit code."""
+    if output is None:
+        image.save(sys.stdout.buffer, format="PNG")
+        sys.stdout.flush()
+    else:
+        write_atomically(output, lambda staged: image.save(staged, format="PNG"),
+                         force=args.force)
     if not args.quiet:
-        print(f"{output} ({image.width}x{image.height} px)")
+        print(f"{output or '-'} ({image.width}x{image.height} px)",
+              file=sys.stdout if output else sys.stderr)
     return EXIT_OK
 
 
@@ -115,7 +128,7 @@ def run_grid(args: argparse.Namespace) -> int:
     vertices, faces = read_arrays(args.mesh)
     image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
                          smooth=args.smooth, distance=args.distance, orthographic=args.ortho,
-                         device=args.device)
+                         clip=args.clip, device=args.device)
     return save_png(image, output, args)
 
 

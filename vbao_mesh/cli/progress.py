@@ -10,7 +10,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..engine.api import Result, compute
-from .options import compute_options
+from .options import compute_options, map_options
 
 
 def describe(report: dict) -> str:
@@ -41,11 +41,42 @@ def progress_bar(enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
         yield update
 
 
+class Steps:
+    """A bar on stderr that names the step under way (reading, writing: each may take seconds
+    on a big mesh) and fills with the views while they are rasterised."""
+
+    def __init__(self, bar: tqdm) -> None:
+        self.bar = bar
+
+    def step(self, text: str) -> None:
+        self.bar.set_description_str(text)
+        self.bar.refresh()
+
+    def views(self, done: int, total: int) -> None:
+        self.bar.total = total
+        self.bar.update(done - self.bar.n)
+        if done == total:
+            self.step("writing the map into the mesh")
+
+
+@contextlib.contextmanager
+def steps_bar(enabled: bool) -> Iterator[Steps | None]:
+    """`Steps` drawing on stderr, or None when not enabled."""
+    if not enabled:
+        yield None
+        return
+    with tqdm(unit="view", file=sys.stderr, leave=False, dynamic_ncols=True,
+              mininterval=0) as bar:
+        yield Steps(bar)
+
+
 def wants_bar(args: argparse.Namespace) -> bool:
     return not args.quiet and sys.stderr.isatty()
 
 
 def computed(vertices: np.ndarray, faces: np.ndarray, args: argparse.Namespace) -> Result:
-    """`compute` with the shared options, drawing a progress bar unless --quiet."""
+    """`compute` with the shared options (and --clip where the subcommand has it), drawing a
+    progress bar unless --quiet."""
+    options = map_options(args) if "clip" in args else compute_options(args)
     with progress_bar(wants_bar(args)) as progress:
-        return compute(vertices, faces, **compute_options(args), progress=progress)
+        return compute(vertices, faces, **options, progress=progress)

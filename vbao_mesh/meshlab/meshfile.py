@@ -16,6 +16,9 @@ def default_mesh_path() -> Path:
 def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
     """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads)."""
     path = Path(path)
+    if str(path) == "-":
+        raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
+                         "by its file name's extension); give a file")
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     meshset = pymeshlab.MeshSet()

@@ -14,6 +14,9 @@ import pymeshlab
 
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
     """The resolved output path, or ValueError when it may not be written."""
+    if str(output) == "-":
+        raise ValueError("-: standard output is taken only by `vbao ao` (one input) and the "
+                         "picture commands; give a file")
     target = Path(output).resolve()
     if any(target == Path(source).resolve() for source in inputs):
         raise ValueError(f"{output}: is an input; refusing to write over it")
