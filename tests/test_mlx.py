@@ -119,3 +119,25 @@ def test_stock_names_map_through_pymeshlabs_rename_table():
         "compute_scalar_transfer_face_to_vertex"
     assert mlx.python_filter_name("Box/Cube") == "create_cube"
     assert "areaweight" in mlx.stock_signature("compute_scalar_transfer_face_to_vertex")
+
+
+def test_a_meshlab_2020_xmlfilter_step_runs_with_its_parameters_typed_by_pymeshlab():
+    text = script('<xmlfilter name="Per Face Quality Function">'
+                  '<xmlparam name="q" value="fi*2"/><xmlparam name="normalize" value="false"/>'
+                  '</xmlfilter>')
+    meshset = load_meshset(default_mesh_path())
+    mlx.run_script(meshset, mlx.parse_script(text))
+    np.testing.assert_array_equal(meshset.current_mesh().face_scalar_array(),
+                                  2.0 * np.arange(10000))
+
+
+@pytest.mark.parametrize("step, message", [
+    ('<xmlfilter name="Make It Beautiful"/>', "pymeshlab has no filter of that name"),
+    ('<xmlfilter name="Per Face Quality Function"><xmlparam name="qq" value="1"/></xmlfilter>',
+     "'qq' is not a parameter of today's filter"),
+    ('<xmlfilter name="Per Face Quality Function"><xmlparam name="normalize" value="1"/>'
+     '</xmlfilter>', "'normalize' is RichBool but its value is '1'"),
+])
+def test_an_xmlfilter_step_that_cannot_run_is_refused_with_the_reason(step, message):
+    with pytest.raises(ValueError, match=f"step 1 .*{message}"):
+        mlx.parse_script(script(step))

@@ -107,19 +107,53 @@ def parse_script(text: str) -> list[Step]:
 
 
 def _step(position: int, element: ElementTree.Element) -> Step:
-    if element.tag not in ("filter", "xmlfilter") or not element.get("name"):
+    if element.tag == "xmlfilter" and element.get("name"):
+        element = _translated(position, element)
+    if element.tag != "filter" or not element.get("name"):
         raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
     params = {}
     for param in element:
         name = param.get("name")
-        if param.tag not in ("Param", "xmlparam") or not name:
+        if param.tag != "Param" or not name:
             raise ValueError(f"step {position} ({element.get('name')!r}): expected "
                              f"<Param name=...>, got <{param.tag}>")
-        kind = param.get("type", "RichString" if param.tag == "xmlparam" else "")
+        kind = param.get("type", "")
         value = (",".join(param.get(c, "") for c in "rgba") if kind == "RichColor"
                  else param.get("value", ""))
         params[name] = (kind, value)
     return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
+
+
+# pymeshlab's parameter types -> the MeshLab type a <Param> of today writes for them
+_RICH_FOR = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "str": "RichString"}
+
+
+def _translated(position: int, element: ElementTree.Element) -> ElementTree.Element:
+    """A MeshLab <= 2020 <xmlfilter> step (untyped <xmlparam>s) as the <filter> MeshLab writes
+    today, each parameter typed by pymeshlab's signature of the filter; ValueError where that
+    cannot be done, saying why."""
+    name = element.get("name")
+    where = f"step {position} ({name!r}, a MeshLab 2020 or older <xmlfilter> step)"
+    method = python_filter_name(name)
+    if not hasattr(pymeshlab.MeshSet, method):
+        raise ValueError(f"{where}: pymeshlab has no filter of that name to run it with")
+    signature = stock_signature(method)
+    modern = ElementTree.Element("filter", name=name)
+    for param in element:
+        pname = param.get("name")
+        if param.tag != "xmlparam" or not pname:
+            raise ValueError(f"{where}: expected <xmlparam name=...>, got <{param.tag}>")
+        expected = signature.get(pname.lower())
+        if expected is None:
+            raise ValueError(f"{where}: {pname!r} is not a parameter of today's filter; "
+                             f"pymeshlab's {method} takes {', '.join(signature) or 'none'}")
+        kind = _RICH_FOR.get(expected.split()[0])
+        if kind is None:
+            raise ValueError(f"{where}: parameter {pname!r} takes {expected}, which an "
+                             "untyped <xmlparam> cannot give; rewrite the step as <filter>")
+        ElementTree.SubElement(modern, "Param", type=kind, name=pname,
+                               value=param.get("value", ""))
+    return modern
 
 
 def _check_value(step: Step, name: str, kind: str, value: str) -> None:
