@@ -59,7 +59,8 @@ def test_the_filter_lists_its_parameters_and_help_shows_them(capsys):
     for line in ("\tclip : (float, float) = (2.0, 98.0)", "\tface_quality : str = 'pmi'",
                  "\tvertex_colour : str = 'grey'", "\tunseen_colour : Color"):
         assert line in listing
-    assert "clip : (float, float)" in pymeshlab.MeshSet.compute_scalar_by_viewpoint_ambient_occlusion.__doc__
+    method = pymeshlab.MeshSet.compute_scalar_by_viewpoint_ambient_occlusion
+    assert "clip : (float, float)" in method.__doc__
 
 
 @pytest.mark.parametrize("options, message", [

@@ -107,8 +107,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
-    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); device a substring of an OpenCL
-    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
+    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); device a
+    substring of an OpenCL 'platform: device' name (default PoCL); progress(views_done,
+    views_total) after each batch.
     """
     start = time.perf_counter()
     clip = checked_clip(clip)

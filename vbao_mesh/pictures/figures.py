@@ -90,9 +90,9 @@ def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[
                  clip: tuple[float, float] = DEFAULT_CLIP,
                  device: str | None = None) -> Image.Image:
     """Figure 5: a row per resolution (W, H), a column per viewpoint count, each tile the vertex
-    AO (mapped with `clip`) after `smooth` passes, labelled with the seconds `compute` took. The view is resolved
-    against the last (finest) cell; size (W, H) per tile. Times are measured, so unlike every
-    other picture the labels differ from run to run."""
+    AO (mapped with `clip`) after `smooth` passes, labelled with the seconds `compute` took.
+    The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
+    measured, so unlike every other picture the labels differ from run to run."""
     runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
         [compute(vertices, faces, viewpoints=count, resolution=resolution, distance=distance,
