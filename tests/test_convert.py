@@ -253,3 +253,18 @@ def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path):
     refused = vbao("clean", default_mesh_path(), "-")
     assert refused.returncode == 2 and "standard output" in refused.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_script_that_marks_unseen_faces_writes_face_colour(tmp_path):
+    text = ('<FilterScript><filter name="Viewpoint-Based Ambient Occlusion">'
+            '<Param type="RichInt" name="viewpoints" value="42"/>'
+            '<Param type="RichInt" name="width" value="320"/>'
+            '<Param type="RichInt" name="height" value="240"/>'
+            '<Param type="RichBool" name="mark_unseen" value="true"/></filter></FilterScript>')
+    (tmp_path / "mark.mlx").write_text(text)
+    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(default_mesh_path()),
+                     str(tmp_path / "out.ply"), "--quiet"]) == 0
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(tmp_path / "out.ply"))
+    magenta = np.all(meshset.current_mesh().face_color_matrix() == [1, 0, 1, 1], axis=1)
+    assert 0 < magenta.sum() < 10000

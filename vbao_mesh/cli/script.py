@@ -9,7 +9,7 @@ from ..meshlab import mlx
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, save_mesh
 from .options import EXIT_OK, add_mesh_in_and_out
-from .progress import describe, progress_bar, wants_bar
+from .progress import describe, steps_bar, wants_bar
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -35,12 +35,16 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"{script}: not a text file") from None
     source, target = Path(args.input), Path(args.output)
     check_target(target, [source, script], args.force)
-    meshset = load_meshset(source)
-    had_face_colour = meshset.current_mesh().has_face_color()
-    with progress_bar(wants_bar(args)) as progress:
-        reports = mlx.run_script(meshset, steps, progress=progress)
-    save_mesh(meshset, target, inputs=[source, script], force=args.force,
-              face_colour=had_face_colour)
+    with steps_bar(wants_bar(args)) as shown:
+        announce = shown.step if shown else (lambda text: None)
+        announce(f"reading {source.name}")
+        meshset = load_meshset(source)
+        face_colour = meshset.current_mesh().has_face_color() or mlx.marks_unseen(steps)
+        reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
+                                 announce=shown and shown.step)
+        announce(f"writing {target.name}")
+        save_mesh(meshset, target, inputs=[source, script], force=args.force,
+                  face_colour=face_colour)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
                           "reports": reports}, indent=2))

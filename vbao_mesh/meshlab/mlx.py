@@ -13,6 +13,7 @@ import re
 import sys
 import tempfile
 import xml.etree.ElementTree as ElementTree
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -238,6 +239,12 @@ def _native_output(action) -> str:
         return sink.read()
 
 
+def marks_unseen(steps: list[Step]) -> bool:
+    """Whether any of our steps colours the unseen faces (then face colour must be written)."""
+    return any(step.ours and step.params.get("mark_unseen", ("", ""))[1].lower() == "true"
+               for step in steps)
+
+
 def _our_options(step: Step) -> dict:
     value = {name: step.params.get(name, (kind, default))[1]
              for name, (kind, default, _) in PARAMETERS.items()}
@@ -288,10 +295,14 @@ def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
 
 
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
-               progress: Progress | None = None) -> list[dict]:
-    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs."""
+               progress: Progress | None = None,
+               announce: Callable[[str], None] | None = None) -> list[dict]:
+    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs.
+    announce(text) is told each step as it begins; progress follows our filter's views."""
     reports = []
     for step in steps:
+        if announce is not None:
+            announce(f"step {step.position}/{len(steps)}: {step.name}")
         if step.ours:
             try:
                 reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
