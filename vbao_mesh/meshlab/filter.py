@@ -66,7 +66,7 @@ def _vertex_colour_expressions(mesh: pymeshlab.Mesh, vertex_colour: str,
     """MeshLab colour-function expressions for vertex_colour, or None to leave colours alone."""
     if vertex_colour == "keep":
         return None
-    factors = [f"{name}" for name in COLOUR_ATTRIBUTES] if coloured else ["q"] * 3
+    factors = list(COLOUR_ATTRIBUTES) if coloured else ["q"] * 3
     if vertex_colour == "multiply" and mesh.has_vertex_color():
         return dict(zip("xyz", (f"{c}*{f}" for c, f in zip("rgb", factors))), a="a")
     return dict(zip("xyz", (f"{f}*255" for f in factors)), a="255")
