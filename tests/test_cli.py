@@ -2,6 +2,8 @@
 import subprocess
 import sys
 
+import pytest
+
 import vbao_mesh
 import vbao_mesh.cli.demo
 from vbao_mesh.cli import main
@@ -34,13 +36,13 @@ def test_the_installed_package_finds_its_kernels_and_scripts_from_any_folder(tmp
     assert run.returncode == 0, run.stderr
 
 
-def test_version_module_entry_and_bare_vbao_prints_usage():
+def test_version_module_entry_and_bare_vbao_prints_usage(capsys):
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "--version"], capture_output=True,
                          text=True)
     assert run.returncode == 0 and run.stdout.strip() == f"vbao {vbao_mesh.__version__}"
-    bare = subprocess.run([sys.executable, "-m", "vbao_mesh"], capture_output=True, text=True)
-    assert bare.returncode == 2 and bare.stdout.startswith("usage: vbao")
-    assert "COMMAND" in bare.stdout and bare.stderr == ""
+    assert main([]) == 2
+    bare = capsys.readouterr()
+    assert bare.out.startswith("usage: vbao") and "COMMAND" in bare.out and bare.err == ""
 
 
 def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
@@ -51,7 +53,8 @@ def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
     assert capsys.readouterr().err == "vbao: interrupted\n"
 
 
-def test_a_bad_clip_is_one_line_and_exit_2():
-    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "demo", "--clip", "98,2"],
-                         capture_output=True, text=True)
-    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "LOW,HIGH" in run.stderr
+def test_a_bad_clip_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["demo", "--clip", "98,2"])
+    error = capsys.readouterr().err
+    assert exit.value.code == 2 and error.count("\n") == 1 and "LOW,HIGH" in error

@@ -244,14 +244,14 @@ def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_pa
     assert result.unseen_faces > 0 and not mesh.has_vertex_color()  # the input had none
 
 
-def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path):
+def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path, capsys):
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()), "-",
                           *FAST, "--format", "off"], capture_output=True)
     assert run.returncode == 0 and run.stdout.startswith(b"NCOFF") and b"I(V,O)" in run.stderr
-    refused = vbao("ao", "-", tmp_path / "out.ply")
-    assert refused.returncode == 2 and "standard input" in refused.stderr
-    refused = vbao("clean", default_mesh_path(), "-")
-    assert refused.returncode == 2 and "standard output" in refused.stderr
+    assert cli.main(["ao", "-", str(tmp_path / "out.ply")]) == 2
+    assert "standard input" in capsys.readouterr().err
+    assert cli.main(["clean", str(default_mesh_path()), "-"]) == 2
+    assert "standard output" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 
