@@ -50,7 +50,12 @@ def test_ply_output_carries_face_quality_vertex_quality_and_colour(tmp_path):
     mesh = meshset.current_mesh()
     assert mesh.has_face_scalar() and mesh.has_vertex_scalar() and mesh.has_vertex_color()
     assert not mesh.has_face_color()  # the input had none
-    assert 0 <= mesh.vertex_scalar_array().min() and mesh.vertex_scalar_array().max() <= 1
+    result = vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                               resolution=(320, 240))
+    ao = result.ao_vertex(smooth=2)  # the converter's default smoothing
+    np.testing.assert_allclose(mesh.vertex_scalar_array(), ao, atol=1e-12)
+    np.testing.assert_allclose(mesh.vertex_color_matrix()[:, :3] * 255,
+                               np.repeat(np.floor(ao * 255)[:, None], 3, axis=1), atol=1e-9)
 
 
 @pytest.mark.parametrize("suffix", ["ply", "obj"])
@@ -268,3 +273,88 @@ def test_a_script_that_marks_unseen_faces_writes_face_colour(tmp_path):
     meshset.load_new_mesh(str(tmp_path / "out.ply"))
     magenta = np.all(meshset.current_mesh().face_color_matrix() == [1, 0, 1, 1], axis=1)
     assert 0 < magenta.sum() < 10000
+
+
+@pytest.mark.parametrize("companion", ["bunny.obj.mtl", "TextureDouble_A.png"])
+def test_a_companion_file_beside_the_target_is_never_replaced_without_force(tmp_path, capsys,
+                                                                            companion):
+    """An OBJ brings its material file and texture along; one that already exists beside the
+    target with other content is refused (exit 2, one line), and nothing is written."""
+    other = tmp_path / companion
+    other.write_bytes(b"someone else's file")
+    args = ["ao", str(TEXTURED), str(tmp_path / "bunny.obj"), *FAST, "--quiet"]
+    assert cli.main(args) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and companion in error and "exists" in error, error
+    assert other.read_bytes() == b"someone else's file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [companion]
+
+
+def test_a_companion_file_with_the_same_bytes_is_left_alone(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    for folder in (first, second):
+        folder.mkdir()
+        assert cli.main(["ao", str(TEXTURED), str(folder / "bunny.obj"), *FAST, "--quiet"]) == 0
+    texture = second / "TextureDouble_A.png"
+    (second / "bunny.obj").unlink()
+    before = texture.stat().st_mtime_ns, texture.stat().st_ino
+    assert cli.main(["ao", str(TEXTURED), str(second / "bunny.obj"), *FAST, "--quiet"]) == 0
+    assert (texture.stat().st_mtime_ns, texture.stat().st_ino) == before
+    assert texture.read_bytes() == (first / "TextureDouble_A.png").read_bytes()
+
+
+@pytest.mark.parametrize("spec", ["saliency:3", "best:2"])
+def test_the_importance_option_gives_the_apis_reweighted_map(tmp_path, spec):
+    """Face quality (PMI) written by `--importance SPEC` is the API's PMI recomputed with the
+    preset's p(V) (Result.reweighted), and differs from the plain map."""
+    from vbao_mesh.applications.importance import importance_preset
+    plain = vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                              resolution=(320, 240))
+    weighted = plain.reweighted(importance_preset(plain, spec))
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "w.ply"), *FAST,
+                     "--importance", spec, "--quiet"]) == 0
+    seen = weighted.seen
+    assert seen.sum() > 0.9 * len(seen)
+    quality = face_quality(tmp_path / "w.ply")
+    np.testing.assert_allclose(quality[seen], weighted.pmi[seen], rtol=1e-6)
+    assert np.abs(weighted.pmi[seen] - plain.pmi[seen]).mean() > 0.1  # bits: a different map
+
+
+def test_a_dangling_symlink_output_is_refused_and_nothing_is_created(tmp_path):
+    link = tmp_path / "out.ply"
+    link.symlink_to(tmp_path / "target.ply")
+    run = vbao("ao", default_mesh_path(), link, *FAST)
+    assert run.returncode == 2 and "symbolic link" in run.stderr, run.stderr
+    assert link.is_symlink() and not (tmp_path / "target.ply").exists()
+
+
+def tetrahedron_with_texture(folder: Path, reference: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "m.mtl").write_text(f"newmtl m\nmap_Kd {reference}\n")
+    mesh = folder / "tet.obj"
+    mesh.write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\n"
+                    "usemtl m\nf 1/1 3/3 2/2\nf 1/1 2/2 4/3\nf 1/1 4/3 3/2\nf 2/2 3/3 4/1\n")
+    return mesh
+
+
+def test_a_jpeg_texture_is_kept_byte_for_byte_under_its_own_name(tmp_path):
+    from PIL import Image
+    mesh = tetrahedron_with_texture(tmp_path / "in", "photo.jpg")
+    Image.fromarray(np.full((8, 8, 3), 77, np.uint8)).save(tmp_path / "in" / "photo.jpg")
+    (tmp_path / "out").mkdir()
+    run = vbao("ao", mesh, tmp_path / "out" / "tet.obj", *FAST)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "out" / "photo.jpg").read_bytes() == \
+        (tmp_path / "in" / "photo.jpg").read_bytes()
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == \
+        ["photo.jpg", "tet.obj", "tet.obj.mtl"]
+    assert "map_Kd photo.jpg" in (tmp_path / "out" / "tet.obj.mtl").read_text()
+
+
+def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
+    mesh = tetrahedron_with_texture(tmp_path / "a" / "b", "../../t.png")
+    (tmp_path / "t.png").write_bytes(b"not to be touched")
+    run = vbao("ao", mesh, tmp_path / "a" / "b" / "out.ply", "--force", *FAST)
+    assert run.returncode == 2 and "not a plain file name" in run.stderr, run.stderr
+    assert (tmp_path / "t.png").read_bytes() == b"not to be touched"
+    assert not (tmp_path / "a" / "b" / "out.ply").exists()

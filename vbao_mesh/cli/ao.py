@@ -13,7 +13,7 @@ from typing import Any
 from .. import meshlab
 from ..engine.raster import Progress
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_mesh_format, check_target, save_mesh
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
                       add_output_options, filter_options)
 from .progress import Steps, describe, steps_bar, wants_bar
@@ -40,17 +40,20 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
     """(input, output) pairs from `INPUT OUTPUT` or `INPUT... -o DIR` (the folder is created).
-    What concerns the whole command is checked here; each input is checked when it runs."""
+    What concerns the whole command (the output format, clashing names) is checked here; each
+    input is checked when it runs."""
     paths = [Path(p) for p in args.paths]
     if args.output_dir is None:
         if len(paths) != 2:
             raise ValueError("give INPUT OUTPUT, or several inputs with -o DIR")
+        check_mesh_format(paths[1] if str(paths[1]) != "-" else Path(f"-.{args.format}"))
         return [(paths[0], paths[1])]
     folder = Path(args.output_dir)
     pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
     names = [out.name for _, out in pairs]
     if len(set(names)) != len(names):
         raise ValueError("two inputs would write the same output name in " + str(folder))
+    check_mesh_format(pairs[0][1])
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"{folder}: exists and is not a folder")
     folder.mkdir(parents=True, exist_ok=True)
@@ -88,7 +91,7 @@ def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[P
         record.update(meshlab.apply(meshset, **options, progress=progress))
         announce(f"writing {target.name}")
         written = save_mesh(meshset, target, inputs=inputs, force=force,
-                            face_colour=bool(had_face_colour))
+                            face_colour=bool(had_face_colour), textures_from=source)
         record.update(files=[str(target.with_name(path.name)) for path in written], status="ok")
     except ValueError as error:
         record["error"] = named(source, str(error))
@@ -117,6 +120,7 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
 
 
 def run(args: argparse.Namespace) -> int:
+    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
     pairs = planned_outputs(args)
     to_stdout = args.output_dir is None and str(pairs[0][1]) == "-"
     if to_stdout and args.json:

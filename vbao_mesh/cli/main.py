@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+import warnings
 
 from .. import __version__
 from . import ao, bench, clean, demo, pictures, script, views
@@ -43,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    if not args.debug:
+        warnings.simplefilter("ignore")  # library warnings are no errors of the user's
     try:
         return args.run(args)
     except ValueError as error:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..meshlab import mlx
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_mesh_format, check_target, save_mesh
 from .options import EXIT_OK, add_mesh_in_and_out
 from .progress import describe, steps_bar, wants_bar
 
@@ -27,13 +27,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
-    if not script.is_file():
-        raise ValueError(f"{script}: no such file")
-    try:
-        steps = mlx.parse_script(script.read_text())
-    except UnicodeDecodeError:
-        raise ValueError(f"{script}: not a text file") from None
+    steps = mlx.read_script(script)
     source, target = Path(args.input), Path(args.output)
+    if any(step.ours for step in steps):
+        check_mesh_format(target)
     check_target(target, [source, script], args.force)
     with steps_bar(wants_bar(args)) as shown:
         announce = shown.step if shown else (lambda text: None)
@@ -44,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
                                  announce=shown and shown.step)
         announce(f"writing {target.name}")
         save_mesh(meshset, target, inputs=[source, script], force=args.force,
-                  face_colour=face_colour)
+                  face_colour=face_colour, textures_from=source)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
                           "reports": reports}, indent=2))

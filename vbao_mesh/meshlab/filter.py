@@ -10,25 +10,28 @@ from __future__ import annotations
 
 import functools
 import itertools
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pymeshlab
 
-from ..applications.colour import colour_ambient_occlusion, colours_from_image, vertex_colours
-from ..applications.importance import importance_preset
+from ..applications.colour import (colour_ambient_occlusion, colours_from_image,
+                                   open_colour_image, vertex_colours)
+from ..applications.importance import check_importance, importance_preset
 from ..applications.saliency import polygonal_saliency
 from ..engine.api import Result, compute
 from ..engine.cameras import bounding_sphere
 from ..engine.mesh import checked_mesh
 from ..engine.raster import Progress
-from .filter_options import (DEFAULT_SMOOTHING, checked_options, distance_factor,
-                             parameter_listing)
+from ..engine.sphere import viewpoint_directions
+from .filter_options import (DEFAULT_SMOOTHING, MAX_SMOOTHING, check_smoothing, checked_options,
+                             distance_factor, parameter_listing)
 from .meshfile import mesh_arrays
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
-__all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "apply", "print_parameter_list",
-           "register", "store_result", "summary"]
+__all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "MAX_SMOOTHING", "apply", "check_options",
+           "check_smoothing", "print_parameter_list", "register", "store_result", "summary"]
 COLOUR_ATTRIBUTES = ("ao_red", "ao_green", "ao_blue")  # vertex attributes of colour AO
 _staging = itertools.count()
 
@@ -111,6 +114,17 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     meshset.compute_scalar_by_function_per_face(q=face_quality)
 
 
+def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
+                  colour: str | Path | np.ndarray | None) -> None:
+    """The checks that need no mesh, run before any is read or computed: smoothing passes,
+    the importance preset or weight file, the colour image's header."""
+    check_smoothing(smoothing)
+    if isinstance(importance, str):
+        check_importance(importance, len(viewpoint_directions(viewpoints)))
+    if isinstance(colour, (str, Path)):
+        open_colour_image(colour)
+
+
 def summary(result: Result) -> dict:
     """What the filter reports, like pymeshlab's measuring filters: a dict of plain values."""
     return {
@@ -146,6 +160,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     value = checked_options(options)
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
+    check_options(value["viewpoints"], value["smoothing"], value["importance"], value["colour"])
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
     importance = value["importance"]

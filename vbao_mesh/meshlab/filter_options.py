@@ -21,6 +21,7 @@ import pymeshlab
 from ..engine.occlusion import DEFAULT_CLIP, checked_clip
 
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
+MAX_SMOOTHING = 100  # more passes flatten any map (and take 5 s on 50k vertices)
 FACE_QUALITIES = ("pmi", "ao")
 VERTEX_COLOURS = ("grey", "keep", "multiply")
 DEFAULT_UNSEEN_COLOUR = (255, 0, 255, 255)  # magenta: no AO value is ever written in it
@@ -45,7 +46,8 @@ OPTIONS = (
            "(> 1), PureValue a distance in mesh units, PercentageValue a percentage of the "
            "bounding-box diagonal"),
     Option("orthographic", "bool", False, "orthographic views instead of perspective"),
-    Option("smoothing", "int", DEFAULT_SMOOTHING, "vertex quality smoothing passes, >= 0"),
+    Option("smoothing", "int", DEFAULT_SMOOTHING, f"vertex quality smoothing passes, 0 to "
+                                                  f"{MAX_SMOOTHING}"),
     Option("clip", "(float, float)", DEFAULT_CLIP,
            "percentiles (low, high) of PMI over the seen faces where the map saturates; "
            "(0, 100) is the paper's min-max"),
@@ -98,6 +100,15 @@ def _real(name: str, value: Any) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a number, got {value!r}")
     return float(value)
+
+
+def check_smoothing(passes: int) -> int:
+    """`passes` if it is a whole number of smoothing passes in 0..MAX_SMOOTHING, else
+    ValueError."""
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or \
+            not 0 <= passes <= MAX_SMOOTHING:
+        raise ValueError(f"smoothing must be 0 to {MAX_SMOOTHING} passes, got {passes!r}")
+    return int(passes)
 
 
 def checked_resolution_pair(value: Any) -> tuple[int, int]:
@@ -160,9 +171,7 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
     device = value["device"]
     if not (device is None or isinstance(device, str)):
         raise ValueError(f"device must be None or a name, got {device!r}")
-    smoothing = _whole("smoothing", value["smoothing"])
-    if smoothing < 0:
-        raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
+    smoothing = check_smoothing(value["smoothing"])
     return dict(
         value, viewpoints=_whole("viewpoints", value["viewpoints"]),
         resolution=checked_resolution_pair(value["resolution"]),
