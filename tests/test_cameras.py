@@ -1,4 +1,6 @@
 """SPEC §2: bounding sphere, eyes, field of view, orientation and pixel-centre rays."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -168,3 +170,13 @@ def test_the_reference_puts_the_spheres_tangent_points_on_the_image_edges(k, ort
         sx, sy, _ = reference.screen(tangents, views, view)
         np.testing.assert_allclose(sx, 150.0, atol=1e-9)
         np.testing.assert_allclose(sy, [0.0, 200.0], atol=1e-9)
+
+
+def test_cameras_are_perspective_unless_asked_and_immutable():
+    explicit = Cameras(np.array([[0.0, 0.0, 5.0]]), np.zeros(3), 0.5, (8, 8))
+    around = Cameras.around(np.zeros(3), 1.0, viewpoint_directions(12), 3.0, (8, 8))
+    assert explicit.orthographic is False and around.orthographic is False
+    assert Cameras.around(np.zeros(3), 1.0, viewpoint_directions(12), 3.0, (8, 8),
+                          True).orthographic is True
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        explicit.fovy = 1.0
