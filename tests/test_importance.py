@@ -5,7 +5,7 @@ import pytest
 from formulas import dense_channel
 import shapes
 import vbao_mesh
-from vbao_mesh.applications.importance import FLOOR, importance_preset
+from vbao_mesh.applications.importance import FLOOR, floored, importance_preset
 from vbao_mesh.applications.views import best_views, representative_views
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
@@ -104,3 +104,11 @@ def test_bad_weight_files_raise_a_clear_value_error(soup, tmp_path, content, mes
 def test_a_floor_outside_zero_to_one_is_refused(soup, floor):
     with pytest.raises(ValueError, match=r"floor weight must lie in \[0, 1\)"):
         importance_preset(soup, "best:1", floor=floor)
+
+
+def test_the_floor_goes_to_the_unweighted_views_that_see_the_mesh_and_none_to_blind_ones():
+    a_v = np.array([5.0, 5.0, 0.0, 5.0, 2.0])
+    p_v = floored(np.array([3.0, 0.0, 7.0, 0.0, 1.0]), a_v, 0.1)
+    np.testing.assert_allclose(p_v, [0.9 * 0.75, 0.05, 0.0, 0.05, 0.9 * 0.25], rtol=1e-12)
+    everyone = floored(np.array([1.0, 1.0, 1.0, 1.0, 2.0]), a_v, 0.1)  # nobody to floor
+    np.testing.assert_allclose(everyone, [0.2, 0.2, 0.0, 0.2, 0.4], rtol=1e-12)
