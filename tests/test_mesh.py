@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 import shapes
+from vbao_mesh.engine import mesh
 from vbao_mesh.engine.mesh import spatial_order
 
 
@@ -26,3 +27,24 @@ def test_spatial_order_of_faces_at_one_point_is_the_identity():
     vertices = np.zeros((3, 3))
     faces = np.array([[0, 1, 2], [2, 1, 0], [1, 2, 0]])
     np.testing.assert_array_equal(spatial_order(vertices, faces), [0, 1, 2])
+
+
+def test_spatial_order_sorts_by_the_morton_code_of_the_first_corners_cell():
+    """Over a 32-cell grid spanning the used vertices (31 units here, a cell per unit), the
+    code interleaves the bits of the cell's x, y, z (x lowest); an unused vertex far away
+    changes nothing, equal cells keep mesh order."""
+    corners = np.array([[31, 31, 31], [0, 0, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0], [2, 0, 0],
+                        [1, 1, 1], [0.5, 0.2, 0.9]], dtype=np.float64)
+    # codes: 32767, 4, 2, 1, 0, 8 (x = 2: bit 1 of x at bit 3), 7, 0 (cell 0, 0, 0)
+    vertices = np.vstack([corners, [[1e6, -1e6, 1e6]]])
+    faces = np.array([[i, 0, 4] for i in range(len(corners))])
+    np.testing.assert_array_equal(spatial_order(vertices, faces), [4, 7, 3, 2, 1, 6, 5, 0])
+    assert (mesh.used_vertices(faces, len(vertices)) == np.r_[[True] * 8, False]).all()
+
+
+def test_checked_mesh_gives_float64_vertices_and_uint32_faces():
+    vertices, faces = mesh.checked_mesh(np.eye(3, dtype=np.float32), [[0, 1, 2]])
+    assert vertices.dtype == np.float64 and faces.dtype == np.uint32
+    assert vertices.flags.c_contiguous and faces.flags.c_contiguous
+    vertices, _ = mesh.checked_mesh(np.eye(3, dtype=np.int64), np.array([[0, 1, 2]]))
+    np.testing.assert_array_equal(vertices, np.eye(3))
