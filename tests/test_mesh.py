@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import shapes
 from vbao_mesh.engine import mesh
@@ -48,3 +49,27 @@ def test_checked_mesh_gives_float64_vertices_and_uint32_faces():
     assert vertices.flags.c_contiguous and faces.flags.c_contiguous
     vertices, _ = mesh.checked_mesh(np.eye(3, dtype=np.int64), np.array([[0, 1, 2]]))
     np.testing.assert_array_equal(vertices, np.eye(3))
+
+
+@pytest.mark.parametrize("vertices, faces, message", [
+    (np.eye(4)[:, :2], [[0, 1, 2]], "vertices must have shape (N, 3), got (4, 2)"),
+    (np.eye(3).astype(complex), [[0, 1, 2]], "vertices must be real numbers, got dtype complex128"),
+    (np.eye(3), [[0, 1]], "faces must be triangles with shape (F, 3), got (1, 2)"),
+    (np.eye(3), np.zeros((0, 3), int), "the mesh has no faces (a point cloud has nothing to "
+                                       "occlude)"),
+    (np.eye(3), [[0, 1, 2.0]], "face indices must be integers, got dtype float64"),
+    (np.eye(3), [[0, 1, 3]], "face indices must lie in 0..2, found 0..3"),
+    (np.eye(3), [[-1, 1, 2]], "face indices must lie in 0..2, found -1..2"),
+    (np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0], [np.inf, 0, 0]]), [[0, 1, 2]],
+     "1 vertices used by faces have NaN or infinite coordinates"),
+])
+def test_bad_meshes_are_refused_saying_exactly_what_is_wrong(vertices, faces, message):
+    with pytest.raises(ValueError) as error:
+        mesh.checked_mesh(vertices, np.asarray(faces))
+    assert str(error.value) == message
+
+
+def test_a_nan_vertex_that_no_face_uses_is_no_problem():
+    vertices = np.vstack([np.eye(3), [[np.nan, 0, 0]]])
+    checked, _ = mesh.checked_mesh(vertices, np.array([[0, 1, 2]]))
+    assert np.isnan(checked[3, 0])
