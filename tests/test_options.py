@@ -4,10 +4,11 @@ import argparse
 
 import pytest
 
-from vbao_mesh.cli.main import build_parser
+from vbao_mesh.cli.main import build_parser, main
 from vbao_mesh.cli.options import (argument, at_least_one, compute_options, filter_options,
                                    parse_resolution)
 from vbao_mesh.meshlab import DEFAULT_SMOOTHING
+from vbao_mesh.meshlab.meshfile import default_mesh_path
 
 
 def parsed(*words: str) -> argparse.Namespace:
@@ -82,3 +83,36 @@ def test_bad_values_are_one_line_and_exit_2(words, capsys):
     assert leaving.value.code == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and words[0] in error
+
+
+def ao_error(capsys, *words: str) -> str:
+    """`vbao ao WORDS` must fail before computing anything: exit 2, one line; that line."""
+    assert main(["ao", *words]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and error.startswith("vbao: error: "), error
+    return error[len("vbao: error: "):].rstrip("\n")
+
+
+def test_ao_takes_input_output_or_inputs_and_a_folder(tmp_path, capsys):
+    a, b = tmp_path / "a.ply", tmp_path / "sub" / "a.obj"
+    b.parent.mkdir()
+    for path in (a, b):
+        path.write_bytes(default_mesh_path().read_bytes())
+    assert ao_error(capsys, str(a)) == "give INPUT OUTPUT, or several inputs with -o DIR"
+    assert ao_error(capsys, str(a), str(b), str(tmp_path / "c.ply")) == \
+        "give INPUT OUTPUT, or several inputs with -o DIR"
+    assert ao_error(capsys, str(a), str(b), "-o", str(tmp_path / "out")) == \
+        f"two inputs would write the same output name in {tmp_path / 'out'}"
+    assert ao_error(capsys, str(tmp_path / "none.ply"), str(tmp_path / "x.ply")) == \
+        f"{tmp_path / 'none.ply'}: no such file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.ply", "sub"]
+
+
+def test_ao_with_a_folder_writes_each_input_by_its_stem_and_the_format(tmp_path, capsys):
+    a = tmp_path / "a.ply"
+    a.write_bytes(default_mesh_path().read_bytes())
+    (tmp_path / "out").mkdir()
+    assert main(["ao", str(a), "-o", str(tmp_path / "out"), "--format", ".obj",
+                 "--viewpoints", "12", "--resolution", "32x24", "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    assert (tmp_path / "out" / "a.obj").is_file()
