@@ -6,7 +6,7 @@ import pytest
 
 import shapes
 from vbao_mesh.engine import mesh
-from vbao_mesh.engine.mesh import spatial_order
+from vbao_mesh.engine.mesh import MAX_FACES, spatial_order
 
 
 def _step_lengths(vertices, faces, order):
@@ -73,3 +73,17 @@ def test_a_nan_vertex_that_no_face_uses_is_no_problem():
     vertices = np.vstack([np.eye(3), [[np.nan, 0, 0]]])
     checked, _ = mesh.checked_mesh(vertices, np.array([[0, 1, 2]]))
     assert np.isnan(checked[3, 0])
+
+
+def test_face_ids_and_the_background_value_fit_32_bits():
+    """Ids 0..MAX_FACES - 1 stay below the item buffer's background value 2^32 - 1."""
+    from vbao_mesh.engine.raster import NO_FACE
+    assert NO_FACE == 2**32 - 1 and MAX_FACES - 1 < NO_FACE and MAX_FACES >= 2**32 - 2
+
+
+def test_more_faces_than_the_limit_are_refused(monkeypatch):
+    monkeypatch.setattr(mesh, "MAX_FACES", 2)
+    mesh.checked_mesh(np.eye(3), np.array([[0, 1, 2], [0, 2, 1]]))
+    with pytest.raises(ValueError) as error:
+        mesh.checked_mesh(np.eye(3), np.array([[0, 1, 2], [0, 2, 1], [1, 2, 0]]))
+    assert str(error.value) == "the mesh has 3 faces; at most 2 are supported"
