@@ -6,7 +6,7 @@ import pytest
 
 import shapes
 from vbao_mesh.engine import mesh
-from vbao_mesh.engine.mesh import MAX_FACES, spatial_order
+from vbao_mesh.engine.mesh import MAX_FACES, spatial_order, subdivided
 
 
 def _step_lengths(vertices, faces, order):
@@ -87,3 +87,15 @@ def test_more_faces_than_the_limit_are_refused(monkeypatch):
     with pytest.raises(ValueError) as error:
         mesh.checked_mesh(np.eye(3), np.array([[0, 1, 2], [0, 2, 1], [1, 2, 0]]))
     assert str(error.value) == "the mesh has 3 faces; at most 2 are supported"
+
+
+def test_midpoint_subdivision_quadruples_faces_and_keeps_the_surface():
+    vertices, faces = shapes.cube()
+    finer, finer_faces = subdivided(vertices, faces, 2)
+    assert len(finer_faces) == 16 * len(faces)
+    np.testing.assert_array_equal(finer[:len(vertices)], vertices)
+    assert len(finer) == 8 + 18 + 72  # every edge split once: V - E + F = 2 stays
+    corners = finer[finer_faces]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                          axis=1).sum() / 2
+    assert area == pytest.approx(6.0)
