@@ -1,4 +1,4 @@
-"""The order in which the kernels walk faces: a permutation that keeps neighbours together."""
+"""Mesh arrays: the checks on them, and the order in which the kernels walk faces."""
 from __future__ import annotations
 
 import numpy as np
