@@ -85,4 +85,19 @@ def test_sound_files_of_every_checked_format_are_read(tmp_path, case):
     suffix, content = SOUND[case]
     path = tmp_path / f"mesh.{suffix}"
     path.write_bytes(content if isinstance(content, bytes) else content.encode())
-    assert load_meshset(path).current_mesh().face_number() >= 1
+    meshset = load_meshset(path)  # a mesh lives only as long as its MeshSet
+    assert meshset.current_mesh().face_number() >= 1
+
+
+@pytest.mark.parametrize("suffix, content", [
+    ("ply", b"ply\nformat ascii 1.0\nelement vertex abc\nend_header\n"),
+    ("off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\nthree 0 1 2\n"),
+    ("obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf a b c\n"),
+    ("stl", b"solid x\nfacet normal 0 0 1\nouter loop\nvertex a b c\n"),
+])
+def test_garbage_is_refused_by_pymeshlab_without_quoting_the_file(tmp_path, suffix, content):
+    path = tmp_path / f"mesh.{suffix}"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=f"^{path}") as refused:
+        load_meshset(path)
+    assert "abc" not in str(refused.value) and "three" not in str(refused.value)

@@ -24,26 +24,42 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 _NOT_FINITE = "NaN or infinite coordinates"
 
 
-def check_mesh_file(path: Path, vertices_read: int) -> None:
+def check_mesh_file(path: Path) -> int | None:
     """ValueError naming what is wrong if the file at `path` is corrupt in a way pymeshlab
-    does not report; `vertices_read` is how many vertices pymeshlab read from it."""
+    does not report; else how many vertices it declares (PLY, OBJ), or None. Runs before
+    pymeshlab reads the file: out-of-range indices make pymeshlab write out of bounds."""
     check = {".ply": _check_ply, ".obj": _check_obj, ".off": _check_off,
              ".stl": _check_stl}.get(path.suffix.lower())
-    if check is not None:
-        problem = check(path.read_bytes(), vertices_read)
-        if problem:
-            raise ValueError(f"{path}: {problem}")
+    if check is None:
+        return None
+    try:
+        problem, declared = check(path.read_bytes())
+    except (ValueError, IndexError, KeyError, struct.error):
+        return None  # not the format its name says: pymeshlab says why
+    if problem:
+        raise ValueError(f"{path}: {problem}")
+    return declared
 
 
-def _check_obj(data: bytes, vertices_read: int) -> str | None:
+def check_vertices_read(path: Path, declared: int | None, read: int) -> None:
+    """pymeshlab drops vertices with NaN or infinite coordinates (and their faces): ValueError
+    if it read fewer than the file declares."""
+    if declared is not None and read < declared:
+        raise ValueError(f"{path}: {declared - read} of its {declared} vertices have "
+                         f"{_NOT_FINITE}")
+
+
+def _check_obj(data: bytes) -> tuple[str | None, int]:
     vertices = sum(data.count(b"\n" + tag) for tag in (b"v ", b"v\t")) + \
         data.startswith((b"v ", b"v\t"))
-    if vertices_read < vertices:
-        return f"{vertices - vertices_read} of its {vertices} vertices have {_NOT_FINITE}"
+    return _obj_indices(data, vertices), vertices
+
+
+def _obj_indices(data: bytes, vertices: int) -> str | None:
     faces = b"\n".join(re.findall(rb"(?m)^f[ \t]([^\r\n#]*)", data))
     indices = _integers(re.sub(rb"/[^ \t\n]*", b"", faces))  # each corner's vertex index
     if indices is None:
-        return None  # not numbers: pymeshlab has refused it already
+        return None  # not numbers: pymeshlab refuses it
     bad = indices[(indices == 0) | (indices > vertices) | (indices < -vertices)]
     if len(bad) == 0 and (indices < 0).any():
         bad = _relative_past_read(data)
@@ -75,7 +91,11 @@ def _relative_past_read(data: bytes) -> np.ndarray:
     return np.array(bad, dtype=np.int64)
 
 
-def _check_off(data: bytes, vertices_read: int) -> str | None:
+def _check_off(data: bytes) -> tuple[str | None, None]:
+    return _off_problem(data), None
+
+
+def _off_problem(data: bytes) -> str | None:
     lines = [line.split() for line in re.sub(rb"#[^\n]*", b"", data).splitlines()]
     lines = [words for words in lines if words]
     if not lines or not lines[0][0].endswith(b"OFF") or b"BINARY" in lines[0]:
@@ -85,7 +105,7 @@ def _check_off(data: bytes, vertices_read: int) -> str | None:
     try:
         vertices, faces = int(counts[0]), int(counts[1])
     except (IndexError, ValueError):
-        return None  # pymeshlab has refused it already
+        return None  # pymeshlab refuses it
     if max(vertices, faces) > MAX_COUNT:
         return f"its header declares {max(vertices, faces):,} elements, more than {MAX_COUNT:,}"
     corners = lines[first:first + vertices]
@@ -105,7 +125,11 @@ def _check_off(data: bytes, vertices_read: int) -> str | None:
     return None
 
 
-def _check_stl(data: bytes, vertices_read: int) -> str | None:
+def _check_stl(data: bytes) -> tuple[str | None, None]:
+    return _stl_problem(data), None
+
+
+def _stl_problem(data: bytes) -> str | None:
     if len(data) >= 84:
         (triangles,) = struct.unpack("<I", data[80:84])
         if len(data) == 84 + 50 * triangles:
@@ -116,7 +140,7 @@ def _check_stl(data: bytes, vertices_read: int) -> str | None:
     try:
         return _finite_corners(np.array(corners).astype(float)) if corners else None
     except ValueError:
-        return None  # not numbers: pymeshlab has refused it already
+        return None  # not numbers: pymeshlab refuses it
 
 
 def _finite_corners(corners: np.ndarray) -> str | None:
@@ -124,10 +148,10 @@ def _finite_corners(corners: np.ndarray) -> str | None:
     return f"{bad} of its {len(corners)} triangle corners have {_NOT_FINITE}" if bad else None
 
 
-def _check_ply(data: bytes, vertices_read: int) -> str | None:
+def _check_ply(data: bytes) -> tuple[str | None, int | None]:
     end = data.find(b"end_header")
     if end < 0:
-        return None  # pymeshlab has refused it already
+        return None, None  # pymeshlab refuses it
     body = data[data.index(b"\n", end) + 1:]
     header = [line.split() for line in data[:end].decode("latin-1").splitlines()]
     form = next((words[1] for words in header if words[:1] == ["format"]), "ascii")
@@ -137,18 +161,15 @@ def _check_ply(data: bytes, vertices_read: int) -> str | None:
             elements.append((words[1], int(words[2]), []))
         elif words[:1] == ["property"] and elements:
             elements[-1][2].append(words[1:])
+    declared = dict((name, count) for name, count, _ in elements).get("vertex")
     for name, count, _ in elements:
         if count > MAX_COUNT:
-            return f"its header declares {count:,} {name}s, more than {MAX_COUNT:,}"
-    declared = {name: count for name, count, _ in elements}
-    if vertices_read < declared.get("vertex", 0):
-        return (f"{declared['vertex'] - vertices_read} of its {declared['vertex']} vertices "
-                f"have {_NOT_FINITE}")
+            return f"its header declares {count:,} {name}s, more than {MAX_COUNT:,}", declared
     sizes = (_ascii_face_sizes(body, elements) if form == "ascii"
              else _binary_face_sizes(body, elements, "<" if "little" in form else ">"))
     if sizes is not None and len(sizes) and sizes.min() < 3:
-        return f"{int((sizes < 3).sum())} face records have fewer than 3 indices"
-    return None
+        return f"{int((sizes < 3).sum())} face records have fewer than 3 indices", declared
+    return None, declared
 
 
 def _face_list(elements: list) -> tuple[int, int] | None:
@@ -226,7 +247,7 @@ def _walk_records(block: bytes, kinds: list, count: int) -> np.ndarray | None:
     for _ in range(count):
         for is_list, types, name in kinds:
             if cursor + types[0].itemsize > len(block):
-                return None  # truncated: pymeshlab has refused it already
+                return None  # truncated: pymeshlab refuses it
             if is_list:
                 length = int(np.frombuffer(block, types[0], 1, cursor)[0])
                 if name in ("vertex_indices", "vertex_index"):

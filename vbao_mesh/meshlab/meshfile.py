@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pymeshlab
 
-from .meshcheck import check_mesh_file
+from .meshcheck import check_mesh_file, check_vertices_read
 
 
 def default_mesh_path() -> Path:
@@ -20,6 +20,7 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
+    declared = check_mesh_file(path)
     meshset = pymeshlab.MeshSet()
     try:
         meshset.load_new_mesh(str(path))
@@ -27,7 +28,7 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
         raise ValueError(f"{path}: cannot read mesh ({reason})") from None
     mesh = meshset.current_mesh()
-    check_mesh_file(path, mesh.vertex_number())
+    check_vertices_read(path, declared, mesh.vertex_number())
     if mesh.face_number() == 0:
         raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
                          "(a point cloud has nothing to occlude)")
