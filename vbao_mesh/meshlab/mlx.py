@@ -224,8 +224,8 @@ def _check_stock(step: Step) -> None:
 
 def _check_no_files(step: Step, method: str, signature: dict[str, str] | None) -> None:
     """Refuse a stock filter that reads or writes files or reaches the network: one with a
-    file-name parameter, by pymeshlab's signature, or, where pymeshlab gives none, any string
-    parameter (it could name a file)."""
+    file-name parameter, by pymeshlab's signature, set or not (NXS Build writes `.nxs` for an
+    empty name), or, where pymeshlab gives none, any string parameter (it could name a file)."""
     if signature is not None:
         named = [name for name, kind in signature.items()
                  if kind == "str" and _NAMES_A_FILE.search(name)]
