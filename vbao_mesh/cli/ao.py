@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .. import meshlab
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_mesh_format, check_target, save_mesh
+from ..meshlab.output import carried_textures, check_mesh_format, check_target, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
                       filter_options)
 from .progress import describe, progress_bar, wants_bar
@@ -58,6 +58,7 @@ def convert_one(source: Path, target: Path, args: argparse.Namespace,
     output rules (never over any of `inputs`); the record of the run: input, output and the
     filter's report."""
     meshset = load_meshset(source)
+    carried_textures(meshset, source)  # a texture it cannot carry is refused before the work
     had_face_colour = meshset.current_mesh().has_face_color()
     with progress_bar(wants_bar(args)) as progress:
         report = meshlab.apply(meshset, **filter_options(args), progress=progress)

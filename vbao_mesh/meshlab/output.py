@@ -209,6 +209,16 @@ def terminations_as_interrupts() -> Iterator[None]:
             signal.signal(number, handler)
 
 
+def carried_textures(meshset: pymeshlab.MeshSet,
+                     source: Path | None) -> tuple[list[str], list[Path]]:
+    """(texture names, files to copy) that `save_mesh` carries from the mesh file `source`, or
+    ValueError for one it would refuse: callers check before the work, save_mesh again."""
+    mesh = meshset.current_mesh()
+    if source is None or mesh.texture_number() == 0:
+        return [], []
+    return textures.carried_textures(mesh, Path(source))
+
+
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
               force: bool = False, face_colour: bool = True,
               textures_from: Path | None = None) -> list[Path]:
@@ -216,9 +226,7 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
     occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
     the mesh file `textures_from` are copied beside the output byte for byte under their own
     names (`textures`); pymeshlab never writes images. Returns the files written."""
-    mesh = meshset.current_mesh()
-    names, images = ([], []) if textures_from is None or mesh.texture_number() == 0 else \
-        textures.carried_textures(mesh, Path(textures_from))
+    names, images = carried_textures(meshset, textures_from)
 
     def write(path: Path) -> None:
         options = dict(save_textures=False)
