@@ -214,3 +214,27 @@ def test_a_texture_beside_the_output_with_other_content_is_never_replaced(tmp_pa
         saved(mesh, tmp_path / "out" / "x.obj", force=True)
     assert (tmp_path / "out" / "t.png").read_bytes() == b"someone else's texture"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["t.png"]
+
+
+def two_jpeg_materials(folder: Path) -> Path:
+    folder.mkdir()
+    for name, grey in (("a.jpg", 9), ("b.jpg", 200)):
+        Image.fromarray(np.full((4, 4, 3), grey, np.uint8)).save(folder / name)
+    (folder / "m.mtl").write_text("newmtl A\nmap_Kd a.jpg\nnewmtl B\nmap_Kd b.jpg\n")
+    mesh = folder / "x.obj"
+    mesh.write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 0 1\n"
+                    "usemtl A\nf 1/1 2/2 3/3\nf 1/1 3/3 4/2\n"
+                    "usemtl B\nf 1/1 2/2 4/3\nf 2/2 3/3 4/1\n")
+    return mesh
+
+
+def test_two_unreadable_textures_keep_their_order_in_a_ply_and_refuse_an_obj(tmp_path):
+    """pymeshlab names both JPEGs dummy.png; its OBJ writer would merge them into one material."""
+    mesh = two_jpeg_materials(tmp_path / "in")
+    (tmp_path / "out").mkdir()
+    saved(mesh, tmp_path / "out" / "x.ply")
+    header = (tmp_path / "out" / "x.ply").read_bytes().split(b"end_header")[0]
+    assert b"TextureFile a.jpg\ncomment TextureFile b.jpg\n" in header
+    with pytest.raises(ValueError, match=r"x\.obj: .*2 textures .*write a PLY"):
+        saved(mesh, tmp_path / "out" / "x.obj")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.jpg", "b.jpg", "x.ply"]

@@ -241,5 +241,8 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
             reason = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
             raise ValueError(f"{output}: cannot write ({reason})") from None
         if names:
-            textures.restore_names(list(path.parent.iterdir()), names)
+            try:
+                textures.restore_names(list(path.parent.iterdir()), names)
+            except ValueError as error:
+                raise ValueError(f"{output}: {error}") from None
     return write_atomically(output, write, inputs=inputs, force=force, companions=images)
