@@ -149,3 +149,15 @@ def test_library_warnings_never_reach_stderr():
             "sys.exit(main(['demo']))\n")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0 and run.stderr == "", run.stderr
+
+
+def test_a_broken_result_file_is_refused_without_quoting_it(tmp_path):
+    import zipfile
+    path = tmp_path / "broken.npz"
+    header = b"{'secret': 'hunter2'}".ljust(118) + b"\n"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("pmi.npy", b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header))
+                         + header)
+    with pytest.raises(ValueError, match="not a vbao result file") as refused:
+        resultfile.load_result(path)
+    assert "hunter2" not in str(refused.value)

@@ -66,7 +66,8 @@ def load_result(path: str | Path) -> SavedResult:
         with np.load(path, allow_pickle=False) as stored:
             arrays = {name: stored[name] for name in stored.files}
     except (OSError, ValueError, EOFError, MemoryError, zipfile.BadZipFile) as error:
-        raise ValueError(f"{path}: not a vbao result file ({error})") from None
+        reason = "pickled" if "pickle" in str(error) else type(error).__name__  # never quoted
+        raise ValueError(f"{path}: not a vbao result file ({reason})") from None
     if str(arrays.get("format", "")) != FORMAT:
         raise ValueError(f"{path}: not a vbao result file (no format '{FORMAT}')")
     if int(arrays.get("version", -1)) != VERSION:

@@ -147,8 +147,9 @@ def _check_value(step: Step, name: str, kind: str, value: str) -> None:
         raise ValueError(f"{step.where()}: parameter {name!r} has unknown type {kind!r}")
     syntax = _VALUE_SYNTAX.get(kind)  # structured values (colours, points) sit in other attributes
     if syntax and not re.fullmatch(syntax, value.strip()):
+        shown = value if len(value) <= 40 else value[:40] + "..."
         raise ValueError(f"{step.where()}: parameter {name!r} is {kind} but its value is "
-                         f"{value!r}")
+                         f"{shown!r}")
     if kind == "RichInt" and not _INT32[0] <= int(value) <= _INT32[1]:
         raise ValueError(f"{step.where()}: parameter {name!r} = {value} does not fit a RichInt")
 
