@@ -154,7 +154,7 @@ def test_library_warnings_never_reach_stderr():
 def test_a_broken_result_file_is_refused_without_quoting_it(tmp_path):
     import zipfile
     path = tmp_path / "broken.npz"
-    header = b"{'secret': 'hunter2'}".ljust(118) + b"\n"
+    header = b"password hunter2".ljust(118) + b"\n"
     with zipfile.ZipFile(path, "w") as archive:
         archive.writestr("pmi.npy", b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header))
                          + header)
