@@ -238,3 +238,17 @@ def test_two_unreadable_textures_keep_their_order_in_a_ply_and_refuse_an_obj(tmp
     with pytest.raises(ValueError, match=r"x\.obj: .*2 textures .*write a PLY"):
         saved(mesh, tmp_path / "out" / "x.obj")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.jpg", "b.jpg", "x.ply"]
+
+
+def test_without_hard_links_the_placing_step_still_never_replaces(tmp_path, monkeypatch):
+    """File systems without hard links (FAT, some network shares) use renameat2 NOREPLACE."""
+    def no_links(*args, **kwargs):
+        raise OSError(errno.EPERM, os.strerror(errno.EPERM))
+    monkeypatch.setattr(output.os, "link", no_links)
+    output.write_atomically(tmp_path / "a.ply", lambda s: write_text(s, "first"))
+    assert (tmp_path / "a.ply").read_text() == "first"
+    staged = tmp_path / "staged"
+    staged.write_text("second")
+    with pytest.raises(ValueError, match="exists"):
+        output._place(staged, tmp_path / "a.ply", replace=False)
+    assert (tmp_path / "a.ply").read_text() == "first"

@@ -160,6 +160,9 @@ def _place(staged: Path, destination: Path, replace: bool) -> None:
 
 def _rename_no_replace(source: Path, destination: Path) -> None:
     libc = ctypes.CDLL(None, use_errno=True)
+    if not hasattr(libc, "renameat2"):
+        raise OSError(errno.EOPNOTSUPP, "this file system cannot place a file atomically "
+                      "without replacing (no hard links, no renameat2)", str(destination))
     at_cwd = -100
     if libc.renameat2(at_cwd, os.fsencode(source), at_cwd, os.fsencode(destination),
                       _RENAME_NOREPLACE) != 0:
