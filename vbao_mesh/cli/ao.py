@@ -7,7 +7,8 @@ from pathlib import Path
 
 from .. import meshlab
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import carried_textures, check_mesh_format, check_target, save_mesh
+from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
+                              check_target, save_mesh)
 from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
                       filter_options)
 from .progress import describe, progress_bar, wants_bar
@@ -17,8 +18,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     convert = commands.add_parser(
         "ao", help="compute the occlusion map of meshes and write them",
         description="Read meshes (any format pymeshlab reads), compute viewpoint-based AO and "
-                    "write them by the output's extension; PLY keeps face quality (PMI, bits), "
-                    "vertex quality (AO, 0-1) and vertex colour (grey AO).")
+                    "write them by the output's extension, one of those that keep the map: "
+                    + "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
+                    + ". Textures are copied beside the output byte for byte.")
     convert.add_argument("paths", nargs="+", metavar="PATH",
                          help="INPUT OUTPUT, or several INPUTs with -o DIR")
     convert.add_argument("-o", "--output-dir", metavar="DIR",
