@@ -28,6 +28,8 @@ def binary_ply(records: bytes, faces: int) -> bytes:
 CORRUPT = {
     "OBJ index past the last vertex": ("obj", TET + "f 1 2 3\nf 1 2 9\n", "index 9"),
     "OBJ index 0": ("obj", TET + "f 1 2 3\nf 0 2 3\n", "index 0"),
+    "OBJ index out of range on an indented line": ("obj", TET + "  f 1 2 3\n\t f 1 2 9\n",
+                                                   "index 9"),
     "OBJ relative index before the first vertex": ("obj", TET + "f -1 -2 -3\nf -1 -2 -9\n",
                                                    "index -9"),
     "OBJ relative index past the vertices read so far": (

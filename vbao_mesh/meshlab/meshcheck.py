@@ -50,6 +50,8 @@ def check_vertices_read(path: Path, declared: int | None, read: int) -> None:
 
 
 def _check_obj(data: bytes) -> tuple[str | None, int]:
+    if re.search(rb"(?:^|\n)[ \t]+[fv][ \t]", data):  # indented lines: pymeshlab reads them
+        data = re.sub(rb"(?m)^[ \t]+", b"", data)
     vertices = sum(data.count(b"\n" + tag) for tag in (b"v ", b"v\t")) + \
         data.startswith((b"v ", b"v\t"))
     return _obj_indices(data, vertices), vertices
