@@ -147,8 +147,9 @@ def _check_value(step: Step, name: str, kind: str, value: str) -> None:
         raise ValueError(f"{step.where()}: parameter {name!r} has unknown type {kind!r}")
     syntax = _VALUE_SYNTAX.get(kind)  # structured values (colours, points) sit in other attributes
     if syntax and not re.fullmatch(syntax, value.strip()):
+        shown = value if len(value) <= 40 else value[:40] + "..."
         raise ValueError(f"{step.where()}: parameter {name!r} is {kind} but its value is "
-                         f"{value!r}")
+                         f"{shown!r}")
     if kind == "RichInt" and not _INT32[0] <= int(value) <= _INT32[1]:
         raise ValueError(f"{step.where()}: parameter {name!r} = {value} does not fit a RichInt")
 
@@ -224,8 +225,8 @@ def _check_stock(step: Step) -> None:
 
 def _check_no_files(step: Step, method: str, signature: dict[str, str] | None) -> None:
     """Refuse a stock filter that reads or writes files or reaches the network: one with a
-    file-name parameter, by pymeshlab's signature, or, where pymeshlab gives none, any string
-    parameter (it could name a file)."""
+    file-name parameter, by pymeshlab's signature, set or not (NXS Build writes `.nxs` for an
+    empty name), or, where pymeshlab gives none, any string parameter (it could name a file)."""
     if signature is not None:
         named = [name for name, kind in signature.items()
                  if kind == "str" and _NAMES_A_FILE.search(name)]

@@ -160,6 +160,9 @@ def _place(staged: Path, destination: Path, replace: bool) -> None:
 
 def _rename_no_replace(source: Path, destination: Path) -> None:
     libc = ctypes.CDLL(None, use_errno=True)
+    if not hasattr(libc, "renameat2"):
+        raise OSError(errno.EOPNOTSUPP, "this file system cannot place a file atomically "
+                      "without replacing (no hard links, no renameat2)", str(destination))
     at_cwd = -100
     if libc.renameat2(at_cwd, os.fsencode(source), at_cwd, os.fsencode(destination),
                       _RENAME_NOREPLACE) != 0:
@@ -209,6 +212,16 @@ def terminations_as_interrupts() -> Iterator[None]:
             signal.signal(number, handler)
 
 
+def carried_textures(meshset: pymeshlab.MeshSet,
+                     source: Path | None) -> tuple[list[str], list[Path]]:
+    """(texture names, files to copy) that `save_mesh` carries from the mesh file `source`, or
+    ValueError for one it would refuse: callers check before the work, save_mesh again."""
+    mesh = meshset.current_mesh()
+    if source is None or mesh.texture_number() == 0:
+        return [], []
+    return textures.carried_textures(mesh, Path(source))
+
+
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
               force: bool = False, face_colour: bool = True,
               textures_from: Path | None = None) -> list[Path]:
@@ -216,9 +229,7 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
     occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
     the mesh file `textures_from` are copied beside the output byte for byte under their own
     names (`textures`); pymeshlab never writes images. Returns the files written."""
-    mesh = meshset.current_mesh()
-    names, images = ([], []) if textures_from is None or mesh.texture_number() == 0 else \
-        textures.carried_textures(mesh, Path(textures_from))
+    names, images = carried_textures(meshset, textures_from)
 
     def write(path: Path) -> None:
         options = dict(save_textures=False)
@@ -233,5 +244,8 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
             reason = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
             raise ValueError(f"{output}: cannot write ({reason})") from None
         if names:
-            textures.restore_names(list(path.parent.iterdir()), names)
+            try:
+                textures.restore_names(list(path.parent.iterdir()), names)
+            except ValueError as error:
+                raise ValueError(f"{output}: {error}") from None
     return write_atomically(output, write, inputs=inputs, force=force, companions=images)
