@@ -13,7 +13,8 @@ from typing import Any
 from .. import meshlab
 from ..engine.raster import Progress
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_mesh_format, check_target, save_mesh
+from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
+                               check_target, save_mesh)
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
                       add_output_options, filter_options)
 from .progress import Steps, describe, steps_bar, wants_bar
@@ -23,8 +24,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     convert = commands.add_parser(
         "ao", help="compute the occlusion map of meshes and write them",
         description="Read meshes (any format pymeshlab reads), compute viewpoint-based AO and "
-                    "write them by the output's extension; PLY keeps face quality (PMI, bits), "
-                    "vertex quality (AO, 0-1) and vertex colour (grey AO).")
+                    "write them by the output's extension, one of those that keep the map: "
+                    + "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
+                    + ". Textures are copied beside the output byte for byte.")
     convert.add_argument("paths", nargs="+", metavar="PATH",
                          help="INPUT OUTPUT (OUTPUT - writes the mesh to standard output in "
                               "--format), or several INPUTs with -o DIR")
@@ -86,6 +88,7 @@ def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[P
         check_target(target, inputs, force)
         announce(f"reading {source.name}")
         meshset = load_meshset(source)
+        carried_textures(meshset, source)  # a texture it cannot carry is refused before the work
         announce("rasterising the views")
         had_face_colour = meshset.current_mesh().has_face_color() or options.get("mark_unseen")
         record.update(meshlab.apply(meshset, **options, progress=progress))
