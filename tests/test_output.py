@@ -252,3 +252,14 @@ def test_without_hard_links_the_placing_step_still_never_replaces(tmp_path, monk
     with pytest.raises(ValueError, match="exists"):
         output._place(staged, tmp_path / "a.ply", replace=False)
     assert (tmp_path / "a.ply").read_text() == "first"
+
+
+def test_the_inputs_material_file_is_never_replaced_even_when_named_like_the_outputs(tmp_path):
+    """x.obj reads y.obj.mtl: writing y.obj beside it with --force must not replace that."""
+    (tmp_path / "y.obj.mtl").write_text("newmtl m\nKd 1 0 0\n")
+    source = tmp_path / "x.obj"
+    source.write_text("mtllib y.obj.mtl\n" + TRIANGLES)
+    before = (tmp_path / "y.obj.mtl").read_text()
+    with pytest.raises(ValueError, match="y.obj.mtl: exists with other content"):
+        saved(source, tmp_path / "y.obj", force=True)
+    assert (tmp_path / "y.obj.mtl").read_text() == before and not (tmp_path / "y.obj").exists()

@@ -248,4 +248,6 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
                 textures.restore_names(list(path.parent.iterdir()), names)
             except ValueError as error:
                 raise ValueError(f"{output}: {error}") from None
+    if textures_from is not None:  # its .mtl and textures are inputs too
+        inputs = [*inputs, *textures.input_files(Path(textures_from))]
     return write_atomically(output, write, inputs=inputs, force=force, companions=images)

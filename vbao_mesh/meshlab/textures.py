@@ -18,6 +18,21 @@ import pymeshlab
 DUMMY = "dummy.png"  # the name MeshLab gives a texture it could not read
 
 
+def material_libraries(source: Path) -> list[Path]:
+    """The .mtl files an OBJ names (`mtllib`), as paths; [] for other formats."""
+    if source.suffix.lower() != ".obj":
+        return []
+    text = source.read_text(errors="replace")
+    return [source.parent / name
+            for name in re.findall(r"^mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE)]
+
+
+def input_files(source: Path) -> list[Path]:
+    """Every file reading `source` reads besides it: material libraries and textures."""
+    return material_libraries(source) + [source.parent / name
+                                         for name in input_references(source)]
+
+
 def input_references(source: Path) -> list[str]:
     """Texture names an OBJ (through its .mtl files' `map_Kd`) or a PLY (`comment
     TextureFile`) gives, in order of first appearance; [] for other formats."""
@@ -31,10 +46,8 @@ def input_references(source: Path) -> list[str]:
                 words = line.decode("latin-1").split(None, 2)
                 if words[:2] == ["comment", "TextureFile"] and len(words) == 3:
                     found.append(words[2].strip())
-    elif suffix == ".obj":
-        text = source.read_text(errors="replace")
-        for library in re.findall(r"^mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE):
-            material = source.parent / library
+    else:
+        for material in material_libraries(source):
             if material.is_file():
                 found += re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                                     material.read_text(errors="replace"), re.MULTILINE)
