@@ -81,3 +81,11 @@ def test_runs_of_views_summed_apart_add_into_the_whole_bit_for_bit(soup):
         total = total + part
     for name in ("a_v", "sum_a_log_a", "faces"):
         np.testing.assert_array_equal(getattr(total, name), getattr(whole, name), err_msg=name)
+
+
+def test_a_streamed_run_reports_progress_over_both_passes(soup):
+    calls = []
+    vbao_mesh.compute(*soup, keep_counts=False, progress=lambda *c: calls.append(c), **OPTIONS)
+    assert calls[-1] == (2 * 162, 2 * 162)
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and calls[0][1] == 162

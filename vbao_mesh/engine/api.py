@@ -119,8 +119,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
-    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
-    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch
+    (a streamed run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while they fit
     KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
@@ -143,12 +143,20 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
     measures = FaceMeasures.of(sums, weights)
     per_face = measures.per_face
-    blocks = kept.blocks if kept.blocks is not None else regrouped(rasteriser.count_batches())
+    blocks = kept.blocks if kept.blocks is not None else regrouped(
+        rasteriser.count_batches(_second_pass(progress)))
     channel = measures.channel(np.concatenate([view_sums(block, per_face) for block in blocks]))
     counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi),
                   time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+
+
+def _second_pass(progress: Progress | None) -> Progress | None:
+    """Progress of a streamed run's second pass over the views: each view counts twice."""
+    if progress is None:
+        return None
+    return lambda done, total: progress(total + done, 2 * total)
 
 
 KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_counts=None streams
