@@ -123,7 +123,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     (a streamed run goes over the views twice, and counts 2V in all). keep_counts: True keeps
     the counts for `Result.counts()`; False streams them into the channel's sums and rasterises
     the views a second time for VMI and PMI(v), in memory that does not grow with views x
-    faces; None (default) keeps them while they fit KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
+    faces; None (default) keeps them while they fit KEEP_COUNTS_BYTES and streams beyond. The
+    result is the same, bit for bit, either way.
     """
     start = time.perf_counter()
     vertices, faces = checked_mesh(vertices, faces)
