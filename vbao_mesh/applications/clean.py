@@ -73,7 +73,7 @@ def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
     options = dict(viewpoints=viewpoints, distance=distance, orthographic=orthographic,
-                   device=device, progress=progress)
+                   device=device, progress=progress, keep_counts=True)
     result = compute(vertices, faces, resolution=tuple(resolution), **options)
     finer = None
     if verify:

@@ -73,7 +73,7 @@ def views_table(records: list[dict], by: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     vertices, faces = read_arrays(args.input)
-    result = compute(vertices, faces, **compute_options(args))
+    result = compute(vertices, faces, **compute_options(args), keep_counts=True)  # saliency
     records = view_records(result, best_views(result, args.n, args.by))
     if args.json:
         print(json.dumps(dict(input=str(args.input), faces=len(faces),

@@ -116,9 +116,10 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
         raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
     vertices, faces = mesh_arrays(meshset.current_mesh())
     weights = None if isinstance(importance, str) else importance
+    needs_counts = isinstance(importance, str) or colour is not None or saliency
     result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),
                      distance=distance, orthographic=orthographic, importance=weights,
-                     device=device, progress=progress)
+                     device=device, progress=progress, keep_counts=needs_counts or None)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     lights = None
