@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..applications import clean
 from ..meshlab.meshfile import load_meshset
-from ..meshlab.output import check_target, save_mesh
+from ..meshlab.output import check_target, check_writable_format, save_mesh
 from .options import EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options
 from .progress import progress_bar, wants_bar
 
@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     source, target = Path(args.input), Path(args.output)
     if not source.is_file():
         raise ValueError(f"{source}: no such file")
+    check_writable_format(target)
     check_target(target, [source], args.force)
     meshset = load_meshset(source)
     had_face_colour = meshset.current_mesh().has_face_color()
@@ -45,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
         report = clean.remove_hidden_faces(
             meshset, **compute_options(args), min_pixels=args.min_pixels,
             keep_subpixel=args.keep_subpixel, verify=not args.no_verify, progress=progress)
-    save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour)
+    save_mesh(meshset, target, inputs=[source], force=args.force, face_colour=had_face_colour,
+              textures_from=source)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), **report}, indent=2))
     elif not args.quiet:

@@ -7,6 +7,7 @@ from typing import Any
 
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
+from ..meshlab.filter import MAX_SMOOTHING, check_smoothing
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -19,6 +20,19 @@ def parse_resolution(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, got {text!r}") from None
     if width < 1 or height < 1:
         raise argparse.ArgumentTypeError(f"resolution must be at least 1x1 pixels, got {text!r}")
+    return width, height
+
+
+MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
+
+
+def picture_size(text: str) -> tuple[int, int]:
+    """'WxH' in pixels like `parse_resolution`, at most MAX_PICTURE_PIXELS in all."""
+    width, height = parse_resolution(text)
+    if width * height > MAX_PICTURE_PIXELS:
+        raise argparse.ArgumentTypeError(f"{width}x{height} is {width * height:,} pixels, more "
+                                         f"than a picture may have ({MAX_PICTURE_PIXELS:,}, "
+                                         "4096x4096)")
     return width, height
 
 
@@ -42,6 +56,15 @@ def subdivision_level(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a subdivision level 0-{MAX_SUBDIVISION}, "
                                          f"got {text!r}")
     return int(text)
+
+
+def smoothing_passes(text: str) -> int:
+    """A whole number of smoothing passes, 0 to MAX_SMOOTHING."""
+    try:
+        return check_smoothing(int(text))
+    except ValueError:
+        raise ValueError(f"--smooth must be a whole number 0 to {MAX_SMOOTHING}, "
+                         f"got {text!r}") from None
 
 
 def at_least_one(text: str) -> int:
@@ -75,9 +98,10 @@ def add_camera_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--smooth", type=int, default=DEFAULT_SMOOTHING, metavar="N",
-                        help="vertex quality smoothing passes after the face-to-vertex transfer; "
-                             f"default {DEFAULT_SMOOTHING}")
+    parser.add_argument("--smooth", type=argument(smoothing_passes), default=DEFAULT_SMOOTHING,
+                        metavar="N", help="vertex quality smoothing passes after the "
+                        f"face-to-vertex transfer, 0 to {MAX_SMOOTHING}; default "
+                        f"{DEFAULT_SMOOTHING}")
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:
