@@ -6,7 +6,7 @@ import pytest
 
 import reference
 import shapes
-from vbao_mesh.engine.cameras import Cameras, bounding_sphere, fovy_for_distance
+from vbao_mesh.engine.cameras import Cameras, UnitFrame, bounding_sphere, fovy_for_distance
 from vbao_mesh.engine.raster import item_buffers
 from vbao_mesh.engine.sphere import viewpoint_directions
 
@@ -180,3 +180,5 @@ def test_cameras_are_perspective_unless_asked_and_immutable():
                           True).orthographic is True
     with pytest.raises(dataclasses.FrozenInstanceError):
         explicit.fovy = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        UnitFrame.of(*shapes.cube()).exponent = 3

@@ -10,8 +10,9 @@ import vbao_mesh
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 from vbao_mesh.applications.saliency import viewpoint_saliency
-from vbao_mesh.applications.views import (best_views, ranked_views, representative_views, view_camera,
-                             worst_views)
+from vbao_mesh.applications.views import (best_views, picture_camera, ranked_views,
+                                          representative_views, view_camera, view_scores,
+                                          worst_views)
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 SMALL_ARGS = ["--viewpoints", "42", "--resolution", "160x120"]
@@ -117,17 +118,47 @@ def test_a_views_camera_renders_exactly_what_the_channel_counted(dragon):
 
 
 @pytest.mark.parametrize("call, message", [
-    (lambda r: ranked_views(r, "beauty"), "ranked by one of pmi, vmi, saliency"),
-    (lambda r: best_views(r, 0), r"integer in 1\.\.42"),
-    (lambda r: best_views(r, 43), r"integer in 1\.\.42"),
-    (lambda r: worst_views(r, 2.5), r"integer in 1\.\.42"),
-    (lambda r: representative_views(r, 3, ratio=1.5), r"ratio .* \[0, 1\]"),
-    (lambda r: representative_views(r, 3, ratio=np.nan), r"ratio .* \[0, 1\]"),
-    (lambda r: view_camera(r, 42), r"view index .* 0\.\.41"),
+    (lambda r: ranked_views(r, "beauty"), "views are ranked by one of pmi, vmi, saliency; got "
+                                          "'beauty'"),
+    (lambda r: best_views(r, 0), "the number of views must be an integer in 1..42, got 0"),
+    (lambda r: best_views(r, 43), "the number of views must be an integer in 1..42, got 43"),
+    (lambda r: best_views(r, True), "the number of views must be an integer in 1..42, got True"),
+    (lambda r: worst_views(r, 2.5), "the number of views must be an integer in 1..42, got 2.5"),
+    (lambda r: representative_views(r, 3, ratio=1.5),
+     "the stopping ratio I(v^, O) / I(V, O) must lie in [0, 1], got 1.5"),
+    (lambda r: representative_views(r, 3, ratio=np.nan),
+     "the stopping ratio I(v^, O) / I(V, O) must lie in [0, 1], got nan"),
+    (lambda r: view_camera(r, 42), "view index must be an integer in 0..41, got 42"),
+    (lambda r: view_camera(r, -1), "view index must be an integer in 0..41, got -1"),
 ])
 def test_bad_view_requests_raise_a_clear_value_error(flat_grid, call, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError) as error:
         call(flat_grid)
+    assert str(error.value) == message
+
+
+def test_views_are_scored_by_the_pmi_they_see_unless_told_otherwise(flat_grid):
+    r = flat_grid
+    np.testing.assert_array_equal(view_scores(r), np.where(r.a_v > 0, r.pmi_v, -np.inf))
+    np.testing.assert_array_equal(view_scores(r, "vmi"), np.where(r.a_v > 0, -r.vmi, -np.inf))
+
+
+def test_an_orthographic_views_camera_has_the_half_height_r():
+    r = vbao_mesh.compute(*shapes.cube(), viewpoints=12, resolution=(32, 24), orthographic=True)
+    camera = view_camera(r, 3)
+    assert camera["orthographic"] is True and camera["half_height"] == pytest.approx(r.radius)
+    assert r.radius == pytest.approx(3 ** 0.5 / 2)
+
+
+def test_a_pictures_camera_sits_three_radii_out_with_the_sphere_filling_the_height():
+    vertices, faces = shapes.cube(2.0)
+    camera = picture_camera(vertices + [1.0, 2.0, 3.0], faces, np.array([0.0, 0.6, 0.8]),
+                            (64, 48))
+    np.testing.assert_allclose(camera.eyes[0], [1.0, 2.0 + 3 * 0.6 * 3 ** 0.5,
+                                                3.0 + 3 * 0.8 * 3 ** 0.5])
+    np.testing.assert_allclose(camera.target, [1.0, 2.0, 3.0])
+    assert camera.fovy == pytest.approx(2 * np.arcsin(1 / 3)) and camera.resolution == (64, 48)
+    assert camera.orthographic is False
 
 
 def test_vbao_views_json_lists_the_ranked_views_with_cameras(capsys):
