@@ -6,6 +6,7 @@ import pytest
 
 import shapes
 import vbao_mesh
+from vbao_mesh.applications import colour
 from vbao_mesh.applications.colour import (colour_ambient_occlusion, colours_from_image, information_matrix,
                               vertex_colours)
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
@@ -105,19 +106,44 @@ def test_an_image_file_gives_one_colour_per_viewpoint(cube, tmp_path):
 
 
 @pytest.mark.parametrize("colours, message", [
-    (np.ones((41, 3)), r"shape \(42, 3\)"),
-    (np.ones(3), r"shape \(42, 3\)"),
-    (np.full((42, 3), 1.5), r"in \[0, 1\]"),
-    (np.full((42, 3), np.nan), r"in \[0, 1\]"),
+    (np.ones((41, 3)), "colours must be one RGB triple per viewpoint, shape (42, 3), got (41, 3)"),
+    (np.ones(3), "colours must be one RGB triple per viewpoint, shape (42, 3), got (3,)"),
+    (np.full((42, 3), 1.5), "colours must be finite values in [0, 1]"),
+    (np.full((42, 3), -0.5), "colours must be finite values in [0, 1]"),
+    (np.full((42, 3), np.nan), "colours must be finite values in [0, 1]"),
 ])
 def test_bad_colours_raise_a_clear_value_error(cube, colours, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError) as error:
         colour_ambient_occlusion(cube, colours)
+    assert str(error.value) == message
+
+
+def test_a_light_image_of_more_than_the_limit_is_refused_at_its_header(cube, tmp_path,
+                                                                      monkeypatch):
+    monkeypatch.setattr(colour, "MAX_IMAGE_PIXELS", 32)
+    assert colour.MAX_IMAGE_PIXELS == 32
+    at_limit, over = tmp_path / "8x4.png", tmp_path / "11x3.png"
+    PIL.Image.fromarray(np.zeros((4, 8, 3), np.uint8)).save(at_limit)
+    PIL.Image.fromarray(np.zeros((3, 11, 3), np.uint8)).save(over)
+    assert colours_from_image(at_limit, cube.viewpoints).shape == (42, 3)
+    with pytest.raises(ValueError) as error:
+        colours_from_image(over, cube.viewpoints)
+    assert str(error.value) == (f"{over}: 11x3 = 33 pixels, more than a light image needs "
+                                "(at most 32)")
+    with pytest.raises(ValueError) as error:
+        colours_from_image(PIL.Image.new("RGB", (40, 1)), cube.viewpoints)
+    assert "40x1 = 40 pixels" in str(error.value)
+
+
+def test_the_default_limit_is_16_megapixels():
+    assert colour.MAX_IMAGE_PIXELS == 2**24
 
 
 def test_an_unreadable_image_raises_a_clear_value_error(cube, tmp_path):
     text = tmp_path / "notes.png"
     text.write_text("not a picture")
-    for path in (text, tmp_path / "missing.png"):
-        with pytest.raises(ValueError, match="cannot read image"):
+    for path, reason in ((text, "UnidentifiedImageError"),
+                         (tmp_path / "missing.png", "FileNotFoundError")):
+        with pytest.raises(ValueError) as error:
             colours_from_image(path, cube.viewpoints)
+        assert str(error.value) == f"{path}: cannot read image ({reason})"
