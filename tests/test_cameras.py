@@ -182,3 +182,22 @@ def test_cameras_are_perspective_unless_asked_and_immutable():
         explicit.fovy = 1.0
     with pytest.raises(dataclasses.FrozenInstanceError):
         UnitFrame.of(*shapes.cube()).exponent = 3
+
+
+@pytest.mark.parametrize("radius", [1e-30, 0.3, 1.0, 3.0, 1e38])
+def test_the_unit_frame_is_the_documented_move_and_exact_power_of_two_scale(radius):
+    """SPEC/conventions §3: x -> (x - c) 2^-e with 0.5 <= R 2^-e < 1."""
+    vertices, faces = shapes.icosphere(1)
+    centre = np.array([radius, -2 * radius, 0.5 * radius])
+    moved_mesh = vertices * radius + centre
+    frame = UnitFrame.of(moved_mesh, faces)
+    c, r = bounding_sphere(moved_mesh, faces)
+    assert 0.5 <= r * 2.0 ** -frame.exponent < 1
+    np.testing.assert_array_equal(frame.centre, c)
+    np.testing.assert_array_equal(frame.points(moved_mesh),
+                                  np.ldexp(moved_mesh - c, -frame.exponent))
+    cameras = Cameras.around(c, r, viewpoint_directions(12), 3.0, (8, 6))
+    in_frame = frame.cameras(cameras)
+    np.testing.assert_array_equal(in_frame.eyes, np.ldexp(cameras.eyes - c, -frame.exponent))
+    np.testing.assert_array_equal(in_frame.target, np.ldexp(c - c, -frame.exponent))
+    assert (in_frame.fovy, in_frame.resolution) == (cameras.fovy, cameras.resolution)
