@@ -165,11 +165,14 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     vertices, faces = mesh_arrays(mesh)
     importance = value["importance"]
     weights = None if isinstance(importance, str) else importance
+    needs_counts = (isinstance(importance, str) or value["colour"] is not None
+                    or value["saliency"])
     result = compute(vertices, faces, viewpoints=value["viewpoints"],
                      resolution=value["resolution"],
                      distance=_distance_in_radii(value["distance"], mesh, vertices, faces),
                      orthographic=value["orthographic"], importance=weights, clip=value["clip"],
-                     device=value["device"], progress=progress)
+                     device=value["device"], progress=progress,
+                     keep_counts=needs_counts or None)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     colour = value["colour"]
