@@ -2,6 +2,10 @@
 import subprocess
 import sys
 
+import pytest
+
+import vbao_mesh
+import vbao_mesh.cli.demo
 from vbao_mesh.cli import main
 
 
@@ -30,6 +34,30 @@ def test_the_installed_package_finds_its_kernels_and_scripts_from_any_folder(tmp
     run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True)
     assert run.returncode == 0, run.stderr
+
+
+def test_version_module_entry_and_bare_vbao_prints_usage(capsys):
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "--version"], capture_output=True,
+                         text=True)
+    assert run.returncode == 0 and run.stdout.strip() == f"vbao {vbao_mesh.__version__}"
+    assert main([]) == 2
+    bare = capsys.readouterr()
+    assert bare.out.startswith("usage: vbao") and "COMMAND" in bare.out and bare.err == ""
+
+
+def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(vbao_mesh.cli.demo, "run", interrupted)
+    assert main(["demo"]) == 130
+    assert capsys.readouterr().err == "vbao: interrupted\n"
+
+
+def test_a_bad_clip_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["demo", "--clip", "98,2"])
+    error = capsys.readouterr().err
+    assert exit.value.code == 2 and error.count("\n") == 1 and "LOW,HIGH" in error
 
 
 def test_bench_prints_a_scale_series_of_subdivided_meshes(tmp_path):

@@ -9,7 +9,6 @@ import pytest
 
 from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset
-from vbao_mesh.engine.occlusion import face_to_vertex, smooth_vertex_values
 from vbao_mesh.shipped import shipped_file
 
 OURS = f'<filter name="{mlx.FILTER_NAME}">{{}}</filter>'
@@ -34,20 +33,41 @@ def test_vbao_mlx_gives_the_same_mesh_as_the_filter_with_smoothing_and_colour():
     np.testing.assert_array_equal(a.vertex_color_matrix(), b.vertex_color_matrix())
 
 
-def test_stock_only_script_turns_our_face_quality_into_grey_vertex_colour(tmp_path):
-    """pmi-to-vertex-colour.mlx runs in stock MeshLab: through pymeshlab's own loader."""
-    computed = load_meshset(default_mesh_path())
-    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=42, resolution=(320, 240))
+def test_stock_only_script_gives_the_vertex_colours_vbao_ao_writes(tmp_path, model_path):
+    """pmi-to-vertex-colour.mlx runs in stock MeshLab (here through pymeshlab's own loader) on
+    the face quality (PMI) of a saved result, and crops at MeshLab's own percentiles (Colorize
+    by face Quality, perc = 2, i.e. clip (2, 98)): its grey matches the filter's within one
+    level of 255 (MeshLab's histogram percentiles and its 1,020-step colour ramp)."""
+    computed = load_meshset(model_path("dragon.ply"))
+    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480))
+    ours = computed.current_mesh().vertex_color_matrix().copy()
     computed.save_current_mesh(str(tmp_path / "ours.ply"))
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "ours.ply"))
     meshset.load_filter_script(str(shipped_file("filters", "pmi-to-vertex-colour.mlx")))
     meshset.apply_filter_script()
-    mesh = meshset.current_mesh()
-    vertices, faces = mesh.vertex_matrix(), mesh.face_matrix()
-    pmi = smooth_vertex_values(faces, face_to_vertex(vertices, faces, mesh.face_scalar_array()), 2)
-    expected = (pmi.max() - pmi) / (pmi.max() - pmi.min())  # high PMI dark, over the vertices
-    np.testing.assert_allclose(mesh.vertex_color_matrix()[:, 0], expected, atol=1.5 / 255)
+    difference = np.abs(meshset.current_mesh().vertex_color_matrix() - ours)
+    assert difference.max() <= 1.01 / 255 and difference.mean() < 0.2 / 255
+
+
+def test_our_clip_face_quality_vertex_colour_and_unseen_colour_are_read():
+    steps = mlx.parse_script(script(OURS.format(
+        param("clip_low", "RichFloat", "5") + param("clip_high", "RichFloat", "95")
+        + param("face_quality", "RichEnum", "1") + param("vertex_colour", "RichEnum", "2")
+        + '<Param name="unseen_colour" type="RichColor" r="1" g="2" b="3" a="255"/>')))
+    options = mlx._our_options(steps[0])
+    assert options["clip"] == (5.0, 95.0) and options["face_quality"] == "ao"
+    assert options["vertex_colour"] == "multiply" and options["unseen_colour"] == (1, 2, 3, 255)
+    assert "colorize" not in options and options["saliency"] is False
+    old = mlx.parse_script(script(OURS.format(param("colorize", "RichBool", "false"))))
+    assert mlx._our_options(old[0])["colorize"] is False
+
+
+def test_an_out_of_range_enum_or_clip_is_refused_before_anything_runs():
+    for text in (param("face_quality", "RichEnum", "2"),
+                 param("clip_low", "RichFloat", "60") + param("clip_high", "RichFloat", "40")):
+        with pytest.raises(ValueError, match="step 1 .*(face_quality|clip)"):
+            mlx.parse_script(script(OURS.format(param("viewpoints", "RichInt", "12") + text)))
 
 
 def test_our_parameters_are_read_with_their_defaults():
@@ -101,6 +121,28 @@ def test_stock_names_map_through_pymeshlabs_rename_table():
         "compute_scalar_transfer_face_to_vertex"
     assert mlx.python_filter_name("Box/Cube") == "create_cube"
     assert "areaweight" in mlx.stock_signature("compute_scalar_transfer_face_to_vertex")
+
+
+def test_a_meshlab_2020_xmlfilter_step_runs_with_its_parameters_typed_by_pymeshlab():
+    text = script('<xmlfilter name="Per Face Quality Function">'
+                  '<xmlparam name="q" value="fi*2"/><xmlparam name="normalize" value="false"/>'
+                  '</xmlfilter>')
+    meshset = load_meshset(default_mesh_path())
+    mlx.run_script(meshset, mlx.parse_script(text))
+    np.testing.assert_array_equal(meshset.current_mesh().face_scalar_array(),
+                                  2.0 * np.arange(10000))
+
+
+@pytest.mark.parametrize("step, message", [
+    ('<xmlfilter name="Make It Beautiful"/>', "pymeshlab has no filter of that name"),
+    ('<xmlfilter name="Per Face Quality Function"><xmlparam name="qq" value="1"/></xmlfilter>',
+     "'qq' is not a parameter of today's filter"),
+    ('<xmlfilter name="Per Face Quality Function"><xmlparam name="normalize" value="1"/>'
+     '</xmlfilter>', "'normalize' is RichBool but its value is '1'"),
+])
+def test_an_xmlfilter_step_that_cannot_run_is_refused_with_the_reason(step, message):
+    with pytest.raises(ValueError, match=f"step 1 .*{message}"):
+        mlx.parse_script(script(step))
 
 
 def stock(name: str, *params: str) -> str:
