@@ -88,3 +88,17 @@ def box_with_hidden_plate(plate: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     corners = np.array([[-h, -0.9, -h], [h, -0.9, -h], [h, -0.9, h], [-h, -0.9, h]])
     box = faces[np.r_[0:6, 8:12]]
     return np.vstack([vertices, corners]), np.vstack([box, [[8, 9, 10], [8, 10, 11]]])
+
+
+def with_hidden_cube(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh plus, beside it, a closed cube holding a smaller one: the inner cube's 12 faces
+    (the last ones) are hidden from every direction, whatever the resolution."""
+    low, high = vertices.min(axis=0), vertices.max(axis=0)
+    size = float((high - low).max())
+    outer, cube_faces = cube(0.3 * size)
+    inner, _ = cube(0.1 * size)
+    place = high + [0.3 * size, 0.0, 0.0]
+    extra = np.vstack([outer, inner]) + place
+    n = len(vertices)
+    return (np.vstack([vertices, extra]),
+            np.vstack([faces, cube_faces + n, cube_faces + n + 8]))

@@ -9,6 +9,7 @@ import numpy as np
 import pymeshlab
 import pytest
 
+import shapes
 import vbao_mesh
 from vbao_mesh import cli
 from vbao_mesh.meshlab import output
@@ -233,14 +234,26 @@ def test_a_textured_obj_record_lists_its_mtl_and_texture(tmp_path, capsys):
     assert files == ["TextureDouble_A.png", "bunny.obj", "bunny.obj.mtl"]
 
 
+def dragon_with_hidden_cube(folder: Path) -> Path:
+    """The bundled dragon and a hidden cube beside it, as a PLY in `folder` (the dragon's own
+    small faces are all seen)."""
+    vertices, faces = shapes.with_hidden_cube(*read_arrays(default_mesh_path()))
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    meshset.save_current_mesh(str(folder / "hidden.ply"), save_vertex_color=False,
+                              save_face_color=False)
+    return folder / "hidden.ply"
+
+
 def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_path):
-    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "a.ply"), *FAST, "--quiet",
+    source = dragon_with_hidden_cube(tmp_path)
+    assert cli.main(["ao", str(source), str(tmp_path / "a.ply"), *FAST, "--quiet",
                      "--face-quality", "ao", "--vertex-colour", "keep", "--clip", "0,100",
                      "--mark-unseen", "--unseen-colour", "#00ff00"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "a.ply"))
     mesh = meshset.current_mesh()
-    vertices, faces = read_arrays(default_mesh_path())
+    vertices, faces = read_arrays(source)
     result = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(320, 240),
                                clip=(0, 100))
     np.testing.assert_allclose(mesh.face_scalar_array(), result.ao_face, atol=1e-6)
@@ -267,7 +280,7 @@ def test_a_script_that_marks_unseen_faces_writes_face_colour(tmp_path):
             '<Param type="RichInt" name="height" value="240"/>'
             '<Param type="RichBool" name="mark_unseen" value="true"/></filter></FilterScript>')
     (tmp_path / "mark.mlx").write_text(text)
-    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(default_mesh_path()),
+    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(dragon_with_hidden_cube(tmp_path)),
                      str(tmp_path / "out.ply"), "--quiet"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "out.ply"))

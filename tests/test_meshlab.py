@@ -27,8 +27,19 @@ def dragon_run():
     return meshset, report, vbao_mesh.compute(vertices, faces, **FAST)
 
 
-def test_face_quality_attributes_vertex_quality_and_colour_follow_the_spec(dragon_run):
-    meshset, report, result = dragon_run
+@pytest.fixture(scope="module")
+def hidden_run():
+    """The bundled dragon with a hidden cube beside it (its own small faces are all seen)."""
+    bundled = load_meshset(default_mesh_path())  # its mesh lives as long as the MeshSet
+    vertices, faces = shapes.with_hidden_cube(*mesh_arrays(bundled.current_mesh()))
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    report = meshset.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, smoothing=3)
+    return meshset, report, vbao_mesh.compute(vertices, faces, **FAST)
+
+
+def test_face_quality_attributes_vertex_quality_and_colour_follow_the_spec(hidden_run):
+    meshset, report, result = hidden_run
     mesh = meshset.current_mesh()
     assert result.unseen_faces > 0  # unseen faces sit at the largest seen PMI, never open
     pmi = np.where(result.seen, result.pmi, np.nanmax(result.pmi))
