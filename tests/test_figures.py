@@ -8,7 +8,7 @@ from PIL import Image
 
 import shapes
 from vbao_mesh import compute
-from vbao_mesh.pictures.classic_ao import meshlab_ambient_occlusion
+from vbao_mesh.pictures.classic_ao import clipped_like_ours, meshlab_ambient_occlusion
 from vbao_mesh.cli import main
 from vbao_mesh.pictures.layout import CAPTION_HEIGHT, GAP
 from vbao_mesh.meshlab.meshfile import default_mesh_path
@@ -141,3 +141,14 @@ def test_an_existing_output_is_kept_unless_forced(tmp_path, capsys):
     assert out.read_bytes() == b"precious"
     assert main([*arguments, "--force"]) == 0 and picture(out).shape == (24, 32, 3)
 
+
+
+def test_classic_ao_goes_through_the_same_percentile_clip_as_our_map():
+    """clip=(0, 100) is MeshLab's AO stretched min-max over the used vertices; a clip at
+    (10, 90) saturates about a tenth of them at each end, like our map's faces."""
+    vertices, faces = shapes.planar_grid(8, jitter=0.0)
+    classic = np.linspace(0.2, 0.9, len(vertices))
+    plain = clipped_like_ours(classic, faces, (0, 100))
+    np.testing.assert_allclose(plain, (classic - 0.2) / 0.7)
+    clipped = clipped_like_ours(classic, faces, (10, 90))
+    assert 0.08 < (clipped == 0).mean() < 0.12 and 0.08 < (clipped == 1).mean() < 0.12

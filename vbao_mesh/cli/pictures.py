@@ -14,7 +14,7 @@ from ..engine import bench
 from ..engine.sphere import viewpoint_directions
 from ..meshlab.meshfile import load_meshset, mesh_arrays, read_arrays, vertex_colours
 from ..meshlab.output import check_target, write_atomically
-from ..pictures.classic_ao import DEFAULT_RAYS, meshlab_ambient_occlusion
+from ..pictures.classic_ao import DEFAULT_RAYS, clipped_like_ours, meshlab_ambient_occlusion
 from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_picture, sphere_picture
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
@@ -112,7 +112,8 @@ def run_compare(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
     vertices, faces = read_arrays(args.mesh)
     result = computed(vertices, faces, args)
-    classic = meshlab_ambient_occlusion(vertices, faces, args.rays)
+    classic = clipped_like_ours(meshlab_ambient_occlusion(vertices, faces, args.rays), faces,
+                                args.clip)
     direction = view_direction(args.view, result.viewpoints, result)
     captions = (f"viewpoint-based, {len(result.viewpoints)} views",
                 f"MeshLab classic, {args.rays} rays")
@@ -168,8 +169,9 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     compare = add_mesh_picture_parser(
         commands, "compare", "viewpoint-based AO beside MeshLab's classic AO",
         "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
-        "(compute_scalar_ambient_occlusion, Embree), from the same camera, each min-max "
-        "normalised over the mesh to grey, as in the paper's Figure 3.",
+        "(compute_scalar_ambient_occlusion, Embree), from the same camera, as in the paper's "
+        "Figure 3: MeshLab's vertex AO goes through the same --clip percentiles over the "
+        "vertices as our map over the faces, then each panel is stretched to the grey range.",
         (320, 240), "each of the two panels")
     compare.add_argument("--rays", type=int, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")

@@ -9,6 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pymeshlab
 
+from ..engine.mesh import used_vertices
+from ..engine.occlusion import occlusion_from_pmi
+
 DEFAULT_RAYS = 64
 
 
@@ -22,3 +25,10 @@ def meshlab_ambient_occlusion(vertices: np.ndarray, faces: np.ndarray,
     meshset.compute_scalar_ambient_occlusion(rays=int(rays))
     return meshset.current_mesh().vertex_scalar_array().copy()
 
+
+def clipped_like_ours(classic: np.ndarray, faces: np.ndarray,
+                      clip: tuple[float, float]) -> np.ndarray:
+    """MeshLab's vertex AO (N,), high where open, through the percentile clip of our map: its
+    negation plays PMI's part over the vertices that faces use (the others get 0)."""
+    used = used_vertices(faces, len(classic))
+    return occlusion_from_pmi(np.where(used, -classic, np.nan), clip)
