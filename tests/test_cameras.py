@@ -201,3 +201,14 @@ def test_the_unit_frame_is_the_documented_move_and_exact_power_of_two_scale(radi
     np.testing.assert_array_equal(in_frame.eyes, np.ldexp(cameras.eyes - c, -frame.exponent))
     np.testing.assert_array_equal(in_frame.target, np.ldexp(c - c, -frame.exponent))
     assert (in_frame.fovy, in_frame.resolution) == (cameras.fovy, cameras.resolution)
+
+
+def test_at_exactly_the_pole_cosine_the_up_hint_is_still_plus_y():
+    """|d . Y| > 0.99 switches the hint to +Z; at 0.99 itself (exact in float here) it is +Y."""
+    eye = np.array([0.1, 0.99 * 0.1 / np.sqrt(1 - 0.99**2), 0.0])
+    cameras = Cameras(eye[None], np.zeros(3), 0.5, (8, 8))
+    right, up, forward = (v[0] for v in cameras.frames())
+    assert abs(forward[1]) == 0.99
+    np.testing.assert_allclose(right, [0, 0, -1], atol=1e-15)
+    np.testing.assert_allclose(reference.look_at(eye, np.zeros(3))[0], [0, 0, -1], atol=1e-15)
+    assert up[1] > 0
