@@ -35,12 +35,14 @@ def test_spatial_order_sorts_by_the_morton_code_of_the_first_corners_cell():
     code interleaves the bits of the cell's x, y, z (x lowest); an unused vertex far away
     changes nothing, equal cells keep mesh order."""
     corners = np.array([[31, 31, 31], [0, 0, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0], [2, 0, 0],
-                        [1, 1, 1], [0.5, 0.2, 0.9]], dtype=np.float64)
-    # codes: 32767, 4, 2, 1, 0, 8 (x = 2: bit 1 of x at bit 3), 7, 0 (cell 0, 0, 0)
+                        [1, 1, 1], [0.5, 0.2, 0.9], [31, 0, 0], [30, 0, 0]], dtype=np.float64)
+    # codes: 32767, 4, 2, 1, 0, 8 (x = 2: bit 1 of x at bit 3), 7, 0 (cell 0, 0, 0),
+    # 4681 and 4680 (x = 31 and 30: cells of their own, the top one not clipped)
     vertices = np.vstack([corners, [[1e6, -1e6, 1e6]]])
     faces = np.array([[i, 0, 4] for i in range(len(corners))])
-    np.testing.assert_array_equal(spatial_order(vertices, faces), [4, 7, 3, 2, 1, 6, 5, 0])
-    assert (mesh.used_vertices(faces, len(vertices)) == np.r_[[True] * 8, False]).all()
+    np.testing.assert_array_equal(spatial_order(vertices, faces),
+                                  [4, 7, 3, 2, 1, 6, 5, 9, 8, 0])
+    assert (mesh.used_vertices(faces, len(vertices)) == np.r_[[True] * 10, False]).all()
 
 
 def test_checked_mesh_gives_float64_vertices_and_uint32_faces():
