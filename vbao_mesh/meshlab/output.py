@@ -37,8 +37,16 @@ _STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(\d+)-")
 _RENAME_NOREPLACE = 1
 
 
+def refuse_standard_output(output: Path) -> None:
+    """ValueError for '-': only `vbao ao` and the picture commands write to standard output."""
+    if str(output) == "-":
+        raise ValueError("-: standard output is taken only by `vbao ao` (one input) and the "
+                         "picture commands; give a file")
+
+
 def check_mesh_format(output: Path) -> None:
     """ValueError unless the output's extension names a format that keeps the result."""
+    refuse_standard_output(output)
     if Path(output).suffix.lower() not in MESH_FORMATS:
         kept = "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
         raise ValueError(f"{output}: {Path(output).suffix or 'no extension'} cannot hold the "
@@ -47,6 +55,7 @@ def check_mesh_format(output: Path) -> None:
 
 def check_writable_format(output: Path) -> None:
     """ValueError unless pymeshlab writes the output's format whole (not .u3d, .e57, .xyz)."""
+    refuse_standard_output(output)
     suffix = Path(output).suffix.lower()
     if suffix not in WRITABLE_FORMATS:
         raise ValueError(f"{output}: cannot write {suffix or 'a file without an extension'}; "
@@ -56,6 +65,7 @@ def check_writable_format(output: Path) -> None:
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
     """The output path (its folder resolved, its own name not followed), or ValueError when
     it may not be written."""
+    refuse_standard_output(output)
     output = Path(output)
     folder = output.parent.resolve()
     target = folder / output.name
@@ -160,6 +170,9 @@ def _place(staged: Path, destination: Path, replace: bool) -> None:
 
 def _rename_no_replace(source: Path, destination: Path) -> None:
     libc = ctypes.CDLL(None, use_errno=True)
+    if not hasattr(libc, "renameat2"):
+        raise OSError(errno.EOPNOTSUPP, "this file system cannot place a file atomically "
+                      "without replacing (no hard links, no renameat2)", str(destination))
     at_cwd = -100
     if libc.renameat2(at_cwd, os.fsencode(source), at_cwd, os.fsencode(destination),
                       _RENAME_NOREPLACE) != 0:
@@ -209,6 +222,16 @@ def terminations_as_interrupts() -> Iterator[None]:
             signal.signal(number, handler)
 
 
+def carried_textures(meshset: pymeshlab.MeshSet,
+                     source: Path | None) -> tuple[list[str], list[Path]]:
+    """(texture names, files to copy) that `save_mesh` carries from the mesh file `source`, or
+    ValueError for one it would refuse: callers check before the work, save_mesh again."""
+    mesh = meshset.current_mesh()
+    if source is None or mesh.texture_number() == 0:
+        return [], []
+    return textures.carried_textures(mesh, Path(source))
+
+
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
               force: bool = False, face_colour: bool = True,
               textures_from: Path | None = None) -> list[Path]:
@@ -216,9 +239,7 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
     occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
     the mesh file `textures_from` are copied beside the output byte for byte under their own
     names (`textures`); pymeshlab never writes images. Returns the files written."""
-    mesh = meshset.current_mesh()
-    names, images = ([], []) if textures_from is None or mesh.texture_number() == 0 else \
-        textures.carried_textures(mesh, Path(textures_from))
+    names, images = carried_textures(meshset, textures_from)
 
     def write(path: Path) -> None:
         options = dict(save_textures=False)
@@ -233,5 +254,10 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
             reason = str(error).strip().splitlines()[0] if str(error).strip() else "failed"
             raise ValueError(f"{output}: cannot write ({reason})") from None
         if names:
-            textures.restore_names(list(path.parent.iterdir()), names)
+            try:
+                textures.restore_names(list(path.parent.iterdir()), names)
+            except ValueError as error:
+                raise ValueError(f"{output}: {error}") from None
+    if textures_from is not None:  # its .mtl and textures are inputs too
+        inputs = [*inputs, *textures.input_files(Path(textures_from))]
     return write_atomically(output, write, inputs=inputs, force=force, companions=images)
