@@ -149,3 +149,26 @@ def test_an_unreadable_image_raises_a_clear_value_error(cube, tmp_path):
         with pytest.raises(ValueError) as error:
             colours_from_image(path, cube.viewpoints)
         assert str(error.value) == f"{path}: cannot read image ({reason})"
+
+
+def test_a_decompression_bomb_and_a_truncated_image_are_refused_in_one_line(cube, tmp_path,
+                                                                           monkeypatch):
+    image = tmp_path / "light.png"
+    PIL.Image.fromarray(np.zeros((40, 80, 3), np.uint8)).save(image)
+    truncated = tmp_path / "cut.png"
+    truncated.write_bytes(image.read_bytes()[:-40])
+    with pytest.raises(ValueError) as error:
+        colours_from_image(truncated, cube.viewpoints)
+    assert str(error.value) == f"{truncated}: cannot read image (OSError)"
+    monkeypatch.setattr(PIL.Image, "MAX_IMAGE_PIXELS", 1000)  # PIL's own bomb limit
+    with pytest.raises(ValueError) as error:
+        colours_from_image(image, cube.viewpoints)
+    assert str(error.value) == f"{image}: image too large (a decompression bomb?)"
+
+
+def test_directions_a_rounding_past_the_poles_take_the_top_and_bottom_rows():
+    pixels = np.zeros((4, 8, 3), np.uint8)
+    pixels[0], pixels[-1] = 255, 51
+    light = PIL.Image.fromarray(pixels)
+    poles = np.array([[0.0, np.nextafter(1.0, 2.0), 0.0], [0.0, np.nextafter(-1.0, -2.0), 0.0]])
+    np.testing.assert_allclose(colours_from_image(light, poles), [[1.0] * 3, [0.2] * 3])
