@@ -10,7 +10,7 @@ import reference
 import shapes
 import vbao_mesh
 from vbao_mesh import cli
-from vbao_mesh.applications.clean import faces_to_remove, pixels_per_face, remove_hidden_faces
+from vbao_mesh.applications.clean import faces_to_remove, remove_hidden_faces
 from vbao_mesh.meshlab.meshfile import load_meshset, read_arrays
 
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"

@@ -9,6 +9,7 @@ import numpy as np
 import pymeshlab
 import pytest
 
+import shapes
 import vbao_mesh
 from vbao_mesh import cli
 from vbao_mesh.meshlab import output
@@ -234,14 +235,21 @@ def test_a_textured_obj_record_lists_its_mtl_and_texture(tmp_path, capsys):
 
 
 def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_path):
-    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "a.ply"), *FAST, "--quiet",
+    """A closed box around a smaller one no view sees: the options land in the PLY as the API
+    computes them, and exactly the inner box's faces carry the unseen colour."""
+    (outer, outer_faces), (inner, inner_faces) = shapes.cube(2.0), shapes.cube(0.5)
+    vertices, faces = np.vstack([outer, inner]), np.vstack([outer_faces, inner_faces + len(outer)])
+    source = tmp_path / "box.ply"
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    meshset.save_current_mesh(str(source), save_vertex_color=False)
+    assert cli.main(["ao", str(source), str(tmp_path / "a.ply"), *FAST, "--quiet",
                      "--face-quality", "ao", "--vertex-colour", "keep", "--clip", "0,100",
                      "--mark-unseen", "--unseen-colour", "#00ff00"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "a.ply"))
     mesh = meshset.current_mesh()
-    vertices, faces = read_arrays(default_mesh_path())
-    result = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(320, 240),
+    result = vbao_mesh.compute(*read_arrays(source), viewpoints=42, resolution=(320, 240),
                                clip=(0, 100))
     np.testing.assert_allclose(mesh.face_scalar_array(), result.ao_face, atol=1e-6)
     green = np.all(mesh.face_color_matrix() == [0, 1, 0, 1], axis=1)
