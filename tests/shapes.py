@@ -88,3 +88,9 @@ def box_with_hidden_plate(plate: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     corners = np.array([[-h, -0.9, -h], [h, -0.9, -h], [h, -0.9, h], [-h, -0.9, h]])
     box = faces[np.r_[0:6, 8:12]]
     return np.vstack([vertices, corners]), np.vstack([box, [[8, 9, 10], [8, 10, 11]]])
+
+
+def nested_cubes() -> tuple[np.ndarray, np.ndarray]:
+    """A closed cube of edge 2 around a cube of edge 0.5 (faces 12-23) that no view can see."""
+    (outer, outer_faces), (inner, inner_faces) = cube(2.0), cube(0.5)
+    return np.vstack([outer, inner]), np.vstack([outer_faces, inner_faces + len(outer)])

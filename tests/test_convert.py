@@ -237,8 +237,7 @@ def test_a_textured_obj_record_lists_its_mtl_and_texture(tmp_path, capsys):
 def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_path):
     """A closed box around a smaller one no view sees: the options land in the PLY as the API
     computes them, and exactly the inner box's faces carry the unseen colour."""
-    (outer, outer_faces), (inner, inner_faces) = shapes.cube(2.0), shapes.cube(0.5)
-    vertices, faces = np.vstack([outer, inner]), np.vstack([outer_faces, inner_faces + len(outer)])
+    vertices, faces = shapes.nested_cubes()
     source = tmp_path / "box.ply"
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
@@ -269,18 +268,22 @@ def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path, 
 
 
 def test_a_script_that_marks_unseen_faces_writes_face_colour(tmp_path):
+    """The inner box of two nested ones, which no view sees, comes out magenta, and only it."""
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*shapes.nested_cubes()))
+    meshset.save_current_mesh(str(tmp_path / "boxes.ply"))
     text = ('<FilterScript><filter name="Viewpoint-Based Ambient Occlusion">'
             '<Param type="RichInt" name="viewpoints" value="42"/>'
             '<Param type="RichInt" name="width" value="320"/>'
             '<Param type="RichInt" name="height" value="240"/>'
             '<Param type="RichBool" name="mark_unseen" value="true"/></filter></FilterScript>')
     (tmp_path / "mark.mlx").write_text(text)
-    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(default_mesh_path()),
+    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(tmp_path / "boxes.ply"),
                      str(tmp_path / "out.ply"), "--quiet"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "out.ply"))
     magenta = np.all(meshset.current_mesh().face_color_matrix() == [1, 0, 1, 1], axis=1)
-    assert 0 < magenta.sum() < 10000
+    np.testing.assert_array_equal(np.flatnonzero(magenta), np.arange(12, 24))
 
 
 @pytest.mark.parametrize("companion", ["bunny.obj.mtl", "TextureDouble_A.png"])

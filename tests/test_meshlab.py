@@ -30,7 +30,6 @@ def dragon_run():
 def test_face_quality_attributes_vertex_quality_and_colour_follow_the_spec(dragon_run):
     meshset, report, result = dragon_run
     mesh = meshset.current_mesh()
-    assert result.unseen_faces > 0  # unseen faces sit at the largest seen PMI, never open
     pmi = np.where(result.seen, result.pmi, np.nanmax(result.pmi))
     np.testing.assert_allclose(mesh.face_scalar_array(), pmi, rtol=1e-6)
     np.testing.assert_allclose(mesh.face_custom_scalar_attribute_array("pmi"), pmi, rtol=1e-12)
@@ -42,6 +41,20 @@ def test_face_quality_attributes_vertex_quality_and_colour_follow_the_spec(drago
     colour = mesh.vertex_color_matrix()
     np.testing.assert_allclose(colour[:, :3], np.repeat(grey[:, None], 3, axis=1), atol=1.01 / 255)
     np.testing.assert_array_equal(colour[:, 3], 1.0)
+
+
+def test_unseen_faces_sit_at_the_largest_seen_pmi_never_open():
+    """The inner box of two nested ones, which no view sees, gets the most occluded face quality
+    (the largest seen PMI), AO 0 and the `unseen` mark."""
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*shapes.nested_cubes()))
+    meshset.compute_scalar_by_viewpoint_ambient_occlusion(**FAST)
+    mesh = meshset.current_mesh()
+    quality, hidden = mesh.face_scalar_array(), np.arange(12, 24)
+    np.testing.assert_array_equal(mesh.face_custom_scalar_attribute_array("unseen"),
+                                  np.isin(np.arange(24), hidden))
+    np.testing.assert_array_equal(quality[hidden], quality[:12].max())
+    np.testing.assert_array_equal(mesh.face_custom_scalar_attribute_array("ao")[hidden], 0.0)
 
 
 def test_the_filter_reports_like_a_measuring_filter(dragon_run):
