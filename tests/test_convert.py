@@ -369,3 +369,18 @@ def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
     assert run.returncode == 2 and "not a plain file name" in run.stderr, run.stderr
     assert (tmp_path / "t.png").read_bytes() == b"not to be touched"
     assert not (tmp_path / "a" / "b" / "out.ply").exists()
+
+
+def test_no_subpixel_gives_the_pixel_centre_counts_of_the_api(tmp_path):
+    """At 80x60 many dragon faces are smaller than a pixel: `--no-subpixel` writes the PMI of
+    compute(subpixel=False), the default that of compute(), and the two differ."""
+    vertices, faces = read_arrays(default_mesh_path())
+    options = dict(viewpoints=42, resolution=(80, 60))
+    for flags, subpixel in (([], True), (["--no-subpixel"], False)):
+        out = tmp_path / f"{subpixel}.ply"
+        assert cli.main(["ao", str(default_mesh_path()), str(out), "--viewpoints", "42",
+                         "--resolution", "80x60", "--quiet", *flags]) == 0
+        result = vbao_mesh.compute(vertices, faces, subpixel=subpixel, **options)
+        pmi = np.where(result.seen, result.pmi, np.nanmax(result.pmi))
+        np.testing.assert_allclose(face_quality(out), pmi, rtol=1e-6)
+    assert (face_quality(tmp_path / "True.ply") != face_quality(tmp_path / "False.ply")).any()

@@ -281,3 +281,15 @@ def test_a_run_after_faces_were_deleted_and_a_third_run_keep_working():
         vertices, faces = mesh_arrays(mesh)
         result = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(64, 48))
         np.testing.assert_allclose(mesh.face_custom_scalar_attribute_array("ao"), result.ao_face)
+
+
+def test_subpixel_false_gives_the_pixel_centre_pmi_and_a_wrong_type_is_refused():
+    meshset = load_meshset(default_mesh_path())
+    vertices, faces = (a.copy() for a in mesh_arrays(meshset.current_mesh()))
+    options = dict(viewpoints=12, resolution=(80, 60))
+    meshset.compute_scalar_by_viewpoint_ambient_occlusion(**options, subpixel=False)
+    result = vbao_mesh.compute(vertices, faces, **options, subpixel=False)
+    pmi = np.where(result.seen, result.pmi, np.nanmax(result.pmi))
+    np.testing.assert_allclose(meshset.current_mesh().face_scalar_array(), pmi, rtol=1e-6)
+    with pytest.raises(ValueError, match="subpixel must be True or False"):
+        meshset.compute_scalar_by_viewpoint_ambient_occlusion(**options, subpixel="no")

@@ -76,6 +76,9 @@ def test_our_parameters_are_read_with_their_defaults():
     options = mlx._our_options(steps[0])
     assert options["viewpoints"] == 42 and options["orthographic"] is True
     assert options["resolution"] == (1280, 960) and options["device"] is None
+    assert options["subpixel"] is True
+    pixel_centres = mlx.parse_script(script(OURS.format(param("subpixel", "RichBool", "false"))))
+    assert mlx._our_options(pixel_centres[0])["subpixel"] is False
 
 
 @pytest.mark.parametrize("text, message", [

@@ -79,6 +79,10 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                         help="percentiles of PMI over the seen faces where the map saturates "
                              "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
                              f"default {DEFAULT_CLIP[0]:g},{DEFAULT_CLIP[1]:g}")
+    parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
+                        help="count only pixel centres: a visible face smaller than a pixel "
+                             "then counts as unseen (the paper's literal counts); default: "
+                             "such a face adds its projected area")
 
 
 MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
@@ -189,8 +193,8 @@ def compute_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def map_options(args: argparse.Namespace) -> dict[str, Any]:
-    """`compute_options` and --clip, for the subcommands that compute the occlusion map."""
-    return dict(compute_options(args), clip=args.clip)
+    """`compute_options`, --clip and --no-subpixel, for the subcommands that compute the map."""
+    return dict(compute_options(args), clip=args.clip, subpixel=args.subpixel)
 
 
 def filter_options(args: argparse.Namespace) -> dict:

@@ -129,7 +129,7 @@ def run_grid(args: argparse.Namespace) -> int:
     vertices, faces = read_arrays(args.mesh)
     image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
                          smooth=args.smooth, distance=args.distance, orthographic=args.ortho,
-                         clip=args.clip, device=args.device)
+                         clip=args.clip, subpixel=args.subpixel, device=args.device)
     return save_png(image, output, args)
 
 

@@ -51,6 +51,8 @@ OPTIONS = (
     Option("clip", "(float, float)", DEFAULT_CLIP,
            "percentiles (low, high) of PMI over the seen faces where the map saturates; "
            "(0, 100) is the paper's min-max"),
+    Option("subpixel", "bool", True, "a visible face smaller than a pixel adds its projected "
+                                     "area (False: pixel centres only, the paper's counts)"),
     Option("importance", "str | numpy.ndarray", None,
            "p(V): None (projected areas), 'all', 'best:N', 'saliency:N', a weight file, or "
            "weights (V,)"),
@@ -176,7 +178,7 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
         value, viewpoints=_whole("viewpoints", value["viewpoints"]),
         resolution=checked_resolution_pair(value["resolution"]),
         orthographic=_flag("orthographic", value["orthographic"]), smoothing=smoothing,
-        clip=checked_clip(value["clip"]),
+        clip=checked_clip(value["clip"]), subpixel=_flag("subpixel", value["subpixel"]),
         face_quality=_choice("face_quality", value["face_quality"], FACE_QUALITIES),
         vertex_colour=_choice("vertex_colour", value["vertex_colour"], VERTEX_COLOURS),
         mark_unseen=_flag("mark_unseen", value["mark_unseen"]),

@@ -87,7 +87,7 @@ def normalised(values: np.ndarray, used: np.ndarray) -> np.ndarray:
 def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[tuple[int, int]],
                  viewpoint_counts: Sequence[int], view: View, size: tuple[int, int], *,
                  smooth: int = 0, distance: float = 3.0, orthographic: bool = False,
-                 clip: tuple[float, float] = DEFAULT_CLIP,
+                 clip: tuple[float, float] = DEFAULT_CLIP, subpixel: bool = True,
                  device: str | None = None) -> Image.Image:
     """Figure 5: a row per resolution (W, H), a column per viewpoint count, each tile the vertex
     AO (mapped with `clip`) after `smooth` passes, labelled with the seconds `compute` took.
@@ -96,7 +96,8 @@ def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[
     runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
         [compute(vertices, faces, viewpoints=count, resolution=resolution, distance=distance,
-                 orthographic=orthographic, clip=clip, device=device)
+                 orthographic=orthographic, clip=clip, subpixel=subpixel,
+                 device=device)
          for count in viewpoint_counts]
         for resolution in resolutions]
     finest = results[-1][-1]
