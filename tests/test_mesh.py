@@ -101,3 +101,11 @@ def test_midpoint_subdivision_quadruples_faces_and_keeps_the_surface():
     area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
                           axis=1).sum() / 2
     assert area == pytest.approx(6.0)
+
+
+def test_each_new_vertex_is_the_midpoint_of_its_edge():
+    triangle = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    finer, finer_faces = subdivided(triangle, np.array([[0, 1, 2]]), 1)
+    # edges in sorted order: 0-1, 0-2, 1-2
+    np.testing.assert_array_equal(finer[3:], [[2, 0, 0], [0, 1, 0], [2, 1, 0]])
+    np.testing.assert_array_equal(finer_faces, [[0, 3, 4], [1, 5, 3], [2, 4, 5], [3, 5, 4]])
