@@ -86,3 +86,15 @@ def test_clipping_saturates_outside_the_percentiles_of_the_seen_faces_only():
 def test_a_clip_that_is_not_two_ordered_percentiles_is_refused(clip):
     with pytest.raises(ValueError, match="clip"):
         occlusion_from_pmi(np.arange(5.0), clip=clip)
+
+
+@pytest.mark.parametrize("clip, message", [
+    ("2,98", "clip must be two percentiles (low, high), got '2,98'"),
+    ((1, 2, 3), "clip must be two percentiles (low, high), got (1, 2, 3)"),
+    ((50, 50), "clip must be percentiles with 0 <= low < high <= 100, got (50, 50)"),
+    ((-1, 50), "clip must be percentiles with 0 <= low < high <= 100, got (-1, 50)"),
+])
+def test_a_bad_clip_is_refused_saying_exactly_what_is_wrong(clip, message):
+    with pytest.raises(ValueError) as error:
+        occlusion_from_pmi(np.array([1.0, 2.0]), clip)
+    assert str(error.value) == message
