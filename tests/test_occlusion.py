@@ -98,3 +98,12 @@ def test_a_bad_clip_is_refused_saying_exactly_what_is_wrong(clip, message):
     with pytest.raises(ValueError) as error:
         occlusion_from_pmi(np.array([1.0, 2.0]), clip)
     assert str(error.value) == message
+
+
+def test_a_vertex_no_face_uses_gets_zero_and_negative_smoothing_is_refused_in_full():
+    vertices = np.vstack([np.eye(3), [[5.0, 5.0, 5.0]]])
+    np.testing.assert_array_equal(face_to_vertex(vertices, np.array([[0, 1, 2]]), np.array([0.5])),
+                                  [0.5, 0.5, 0.5, 0.0])
+    with pytest.raises(ValueError) as error:
+        smooth_vertex_values(np.array([[0, 1, 2]]), np.zeros(3), -2)
+    assert str(error.value) == "smoothing iterations must be >= 0, got -2"
