@@ -82,7 +82,8 @@ class Result:
         return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
 
     def counts(self) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) as a sparse (V, F) array; ValueError when they were not kept."""
+        """Counts a(v, o) as a sparse (V, F) array, uint32 pixel counts or, with sub-pixel
+        faces, floats (see `compute`'s subpixel); ValueError when they were not kept."""
         if self.pixel_counts is None:
             raise ValueError("the pixel counts were streamed into the channel, not kept "
                              "(keep_counts=False, or None and more than "
@@ -119,17 +120,20 @@ def checked_distance(distance: float) -> float:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            clip: tuple[float, float] = DEFAULT_CLIP, device: str | None = None,
+            clip: tuple[float, float] = DEFAULT_CLIP, subpixel: bool = True,
+            device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
-    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); device a
-    substring of an OpenCL 'platform: device' name (default PoCL); progress(views_done,
-    views_total) after each batch (a streamed run goes over the views twice, and counts 2V in
-    all). keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); subpixel:
+    a visible face that wins no pixel centre in a view counts its projected area in pixels there
+    (False: pixel-centre counts alone, as uint32); device a substring of an OpenCL 'platform:
+    device' name (default PoCL); progress(views_done, views_total) after each batch (a streamed
+    run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for
+    `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while they fit
     KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
@@ -142,13 +146,15 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     distance = checked_distance(distance)
     orthographic = checked_orthographic(orthographic)
     weights = checked_importance(importance, len(directions))
+    if not isinstance(subpixel, (bool, np.bool_)):
+        raise ValueError(f"subpixel must be True or False, got {subpixel!r}")
     if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
         raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
     centre, radius = bounding_sphere(vertices, faces)
     if not radius > 0:
         raise ValueError("the mesh has zero extent: all its vertices coincide")
     cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
-    rasteriser = Rasteriser(vertices, faces, cameras, device)
+    rasteriser = Rasteriser(vertices, faces, cameras, device, bool(subpixel))
     kept = _Kept(keep_counts)
     sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
     measures = FaceMeasures.of(sums, weights)
