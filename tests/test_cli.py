@@ -76,3 +76,36 @@ def test_bench_prints_a_scale_series_of_subdivided_meshes(tmp_path):
                                                                                      ["1"])]
     assert [(row[0], row[1]) for row in rows] == [("0", "12"), ("1", "48")], done.stdout
     assert all(float(row[2]) > 0 and float(row[3]) > 0 for row in rows)
+
+
+@pytest.mark.parametrize("command", [["views"], ["clean", "out.ply"], ["render", "out.png"],
+                                     ["sphere", "out.png"], ["compare", "out.png"],
+                                     ["grid", "out.png"]])
+def test_every_command_names_the_input_a_zero_area_error_comes_from(tmp_path, monkeypatch,
+                                                                     capsys, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+    name, *output = command
+    small = ["--viewpoints", "12", "--resolution" + ("s" if name == "grid" else ""), "32x24"]
+    assert main([name, "flat.obj", *output, *small]) == 2
+    error = capsys.readouterr().err
+    assert error == "vbao: error: flat.obj: no face covers any pixel in any view: the mesh has " \
+                    "zero area\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["flat.obj"]
+
+
+def test_script_errors_name_the_script_or_the_input_they_come_from(tmp_path, monkeypatch,
+                                                                    capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+    (tmp_path / "empty.mlx").write_text("")
+    assert main(["script", "empty.mlx", "flat.obj", "out.ply"]) == 2
+    assert capsys.readouterr().err.startswith("vbao: error: empty.mlx: not a well-formed")
+    (tmp_path / "ours.mlx").write_text(
+        '<!DOCTYPE FilterScript>\n<FilterScript>\n <filter name="Viewpoint-Based Ambient '
+        'Occlusion">\n  <Param type="RichInt" name="viewpoints" value="12"/>\n </filter>\n'
+        '</FilterScript>\n')
+    assert main(["script", "ours.mlx", "flat.obj", "out.ply"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("vbao: error: flat.obj: step 1 (") and error.endswith("zero area\n")
+    assert not (tmp_path / "out.ply").exists()

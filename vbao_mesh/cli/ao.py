@@ -16,7 +16,7 @@ from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, filter_options)
+                      add_output_options, filter_options, named)
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -60,11 +60,6 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
         raise ValueError(f"{folder}: exists and is not a folder")
     folder.mkdir(parents=True, exist_ok=True)
     return pairs
-
-
-def named(source: Path, message: str) -> str:
-    """The message, beginning with the input's name unless it already does."""
-    return message if message.startswith(str(source)) else f"{source}: {message}"
 
 
 def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],

@@ -8,7 +8,8 @@ from pathlib import Path
 from ..applications import clean
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
-from .options import EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options
+from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options,
+                      errors_named)
 from .progress import progress_bar, wants_bar
 
 
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     check_target(target, [source], args.force)
     meshset = load_meshset(source)
     had_face_colour = meshset.current_mesh().has_face_color()
-    with progress_bar(wants_bar(args)) as progress:
+    with progress_bar(wants_bar(args)) as progress, errors_named(source):
         report = clean.remove_hidden_faces(
             meshset, **compute_options(args), min_pixels=args.min_pixels,
             keep_subpixel=args.keep_subpixel, verify=not args.no_verify, progress=progress)

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from ..engine.occlusion import DEFAULT_CLIP, checked_clip
@@ -12,6 +14,20 @@ from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX
                                       VERTEX_COLOURS, check_smoothing)
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+
+def named(source: str | Path, message: str) -> str:
+    """The message, beginning with the input's name unless it already does."""
+    return message if message.startswith(str(source)) else f"{source}: {message}"
+
+
+@contextmanager
+def errors_named(source: str | Path) -> Iterator[None]:
+    """Re-raise a ValueError from reading or computing `source` beginning with its name."""
+    try:
+        yield
+    except ValueError as error:
+        raise ValueError(named(source, str(error))) from error
 
 
 def parse_resolution(text: str) -> tuple[int, int]:

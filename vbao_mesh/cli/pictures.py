@@ -19,7 +19,8 @@ from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_pictu
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
-                      add_smoothing_option, argument, parse_resolution, picture_size)
+                      add_smoothing_option, argument, errors_named, parse_resolution,
+                      picture_size)
 from .progress import computed
 
 
@@ -87,7 +88,8 @@ def run_render(args: argparse.Namespace) -> int:
     colours = vertex_colours(mesh)
     result = None
     if colours is None or needs_channel(args.view):
-        result = computed(vertices, faces, args)
+        with errors_named(args.mesh):
+            result = computed(vertices, faces, args)
     face_colours = None
     if colours is None:
         colours, face_colours = grey(result.ao_vertex(args.smooth)), grey(result.ao_face)
@@ -104,14 +106,16 @@ def run_sphere(args: argparse.Namespace) -> int:
     if Path(args.source).suffix.lower() == ".npz":
         source = load_result(args.source)
     else:
-        source = computed(*read_arrays(args.source), args)
+        with errors_named(args.source):
+            source = computed(*read_arrays(args.source), args)
     return save_png(sphere_picture(source.viewpoints, source.pmi_v, args.size), output, args)
 
 
 def run_compare(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
-    vertices, faces = read_arrays(args.mesh)
-    result = computed(vertices, faces, args)
+    with errors_named(args.mesh):
+        vertices, faces = read_arrays(args.mesh)
+        result = computed(vertices, faces, args)
     classic = meshlab_ambient_occlusion(vertices, faces, args.rays)
     direction = view_direction(args.view, result.viewpoints, result)
     captions = (f"viewpoint-based, {len(result.viewpoints)} views",
@@ -125,10 +129,11 @@ def run_grid(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
     resolutions, counts = ((bench.RESOLUTIONS, bench.VIEWPOINTS) if args.paper
                            else (args.resolutions, args.viewpoints))
-    vertices, faces = read_arrays(args.mesh)
-    image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
-                         smooth=args.smooth, distance=args.distance, orthographic=args.ortho,
-                         clip=args.clip, device=args.device)
+    with errors_named(args.mesh):
+        vertices, faces = read_arrays(args.mesh)
+        image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
+                             smooth=args.smooth, distance=args.distance,
+                             orthographic=args.ortho, clip=args.clip, device=args.device)
     return save_png(image, output, args)
 
 

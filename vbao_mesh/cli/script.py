@@ -8,7 +8,7 @@ from pathlib import Path
 from ..meshlab import mlx
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_mesh_format, check_target, save_mesh
-from .options import EXIT_OK, add_mesh_in_and_out
+from .options import EXIT_OK, add_mesh_in_and_out, errors_named
 from .progress import describe, steps_bar, wants_bar
 
 
@@ -27,7 +27,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
-    steps = mlx.read_script(script)
+    with errors_named(script):
+        steps = mlx.read_script(script)
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)
@@ -37,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
         announce(f"reading {source.name}")
         meshset = load_meshset(source)
         face_colour = meshset.current_mesh().has_face_color() or mlx.marks_unseen(steps)
-        reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
-                                 announce=shown and shown.step)
+        with errors_named(source):
+            reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
+                                     announce=shown and shown.step)
         announce(f"writing {target.name}")
         save_mesh(meshset, target, inputs=[source, script], force=args.force,
                   face_colour=face_colour, textures_from=source)

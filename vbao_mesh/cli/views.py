@@ -11,7 +11,7 @@ from ..applications.views import RANKINGS, best_views, view_camera
 from ..engine.api import Result, compute
 from ..meshlab import summary
 from ..meshlab.meshfile import read_arrays
-from .options import EXIT_OK, add_channel_options, compute_options
+from .options import EXIT_OK, add_channel_options, compute_options, errors_named
 from .progress import describe
 
 RANKING_ORDER = dict(pmi="most PMI seen first", vmi="least VMI, the most representative, first",
@@ -72,8 +72,9 @@ def views_table(records: list[dict], by: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    vertices, faces = read_arrays(args.input)
-    result = compute(vertices, faces, **compute_options(args), keep_counts=True)  # saliency
+    with errors_named(args.input):
+        vertices, faces = read_arrays(args.input)
+        result = compute(vertices, faces, **compute_options(args), keep_counts=True)  # saliency
     records = view_records(result, best_views(result, args.n, args.by))
     if args.json:
         print(json.dumps(dict(input=str(args.input), faces=len(faces),
