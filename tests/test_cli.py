@@ -109,3 +109,16 @@ def test_script_errors_name_the_script_or_the_input_they_come_from(tmp_path, mon
     error = capsys.readouterr().err
     assert error.startswith("vbao: error: flat.obj: step 1 (") and error.endswith("zero area\n")
     assert not (tmp_path / "out.ply").exists()
+
+
+@pytest.mark.parametrize("command", [["views", "in.ply"], ["clean", "in.ply", "out.ply"],
+                                     ["sphere", "in.ply", "out.png"]])
+def test_commands_that_never_use_the_map_say_so_for_clip(capsys, command):
+    with pytest.raises(SystemExit) as exit:
+        main([command[0], "--help"])
+    assert exit.value.code == 0 and "No --clip" in " ".join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit) as exit:
+        main([*command, "--clip", "1,99"])
+    error = capsys.readouterr().err
+    assert exit.value.code == 2 and error.count("\n") == 1
+    assert f"--clip does not apply to {command[0]}" in error

@@ -9,7 +9,7 @@ from ..applications import clean
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options,
-                      errors_named)
+                      errors_named, refuse_clip)
 from .progress import progress_bar, wants_bar
 
 
@@ -32,6 +32,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     cleaner.add_argument("--no-verify", action="store_true",
                          help="skip the second run at twice the resolution (4x faster, "
                               "removes more faces that are merely small)")
+    refuse_clip(cleaner, "it removes faces by their pixel counts")
     cleaner.set_defaults(run=run)
 
 

@@ -97,6 +97,18 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                              f"default {DEFAULT_CLIP[0]:g},{DEFAULT_CLIP[1]:g}")
 
 
+def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
+    """Say in the help, and in the error for a --clip given anyway, that `why` needs no map."""
+    parser.description = f"{parser.description} No --clip: {why}, never the map."
+
+    class Refused(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            parser.error(f"--clip does not apply to {parser.prog.split()[-1]}: {why}, never the "
+                         "occlusion map")
+
+    parser.add_argument("--clip", action=Refused, help=argparse.SUPPRESS)
+
+
 MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
 
 

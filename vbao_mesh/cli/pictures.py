@@ -20,7 +20,7 @@ from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
                       add_smoothing_option, argument, errors_named, parse_resolution,
-                      picture_size)
+                      picture_size, refuse_clip)
 from .progress import computed
 
 
@@ -164,10 +164,11 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         description="Draw the viewpoint sphere coloured by PMI(v) (warm high, cold low) from "
                     "+Z and from -Z, with a colour bar in bits, as in the paper's Figure 6.")
     sphere.add_argument("source", metavar="RESULT-or-MESH",
-                        help="a result file (.npz, vbao_mesh.resultfile.save_result) or a mesh "
-                             "to compute")
+                        help="a result file (.npz, vbao_mesh.applications.resultfile."
+                             "save_result) or a mesh to compute")
     add_picture_options(sphere, (240, 240), "each of the two projections")
     add_channel_options(sphere)
+    refuse_clip(sphere, "it draws PMI(v)")
     sphere.set_defaults(run=run_sphere)
 
     compare = add_mesh_picture_parser(

@@ -11,7 +11,8 @@ from ..applications.views import RANKINGS, best_views, view_camera
 from ..engine.api import Result, compute
 from ..meshlab import summary
 from ..meshlab.meshfile import read_arrays
-from .options import EXIT_OK, add_channel_options, compute_options, errors_named
+from .options import (EXIT_OK, add_channel_options, compute_options, errors_named,
+                      refuse_clip)
 from .progress import describe
 
 RANKING_ORDER = dict(pmi="most PMI seen first", vmi="least VMI, the most representative, first",
@@ -33,6 +34,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     ranking.add_argument("--json", action="store_true",
                          help="print JSON (one object, the views in rank order) instead of a table")
     add_channel_options(ranking)
+    refuse_clip(ranking, "it ranks views by PMI(v), VMI and saliency")
     ranking.set_defaults(run=run)
 
 
