@@ -122,3 +122,12 @@ def test_commands_that_never_use_the_map_say_so_for_clip(capsys, command):
     error = capsys.readouterr().err
     assert exit.value.code == 2 and error.count("\n") == 1
     assert f"--clip does not apply to {command[0]}" in error
+
+
+def test_script_help_gives_each_parameter_a_default_of_its_type(capsys):
+    with pytest.raises(SystemExit):
+        main(["script", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "colorize (RichBool, default unset)" in text
+    assert "importance (RichString, default empty)" in text
+    assert "RichBool, default empty" not in text

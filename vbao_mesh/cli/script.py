@@ -12,13 +12,18 @@ from .options import EXIT_OK, add_mesh_in_and_out, errors_named
 from .progress import describe, steps_bar, wants_bar
 
 
+def shown_default(kind: str, default: str) -> str:
+    """A parameter's default as the help shows it: an unset string is empty, anything else unset."""
+    return default or ("empty" if kind == "RichString" else "unset")
+
+
 def add_parser(commands: argparse._SubParsersAction) -> None:
     script = commands.add_parser(
         "script", help="run a MeshLab .mlx filter script that may use our filter",
         description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
                     f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
                     f"filter run by pymeshlab. Our filter's parameters: "
-                    + "; ".join(f"{name} ({kind}, default {default or 'empty'}): {text}"
+                    + "; ".join(f"{name} ({kind}, default {shown_default(kind, default)}): {text}"
                                 for name, (kind, default, text) in mlx.PARAMETERS.items()))
     script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
     add_mesh_in_and_out(script)
