@@ -131,3 +131,10 @@ def test_script_help_gives_each_parameter_a_default_of_its_type(capsys):
     assert "colorize (RichBool, default unset)" in text
     assert "importance (RichString, default empty)" in text
     assert "RichBool, default empty" not in text
+
+
+def test_compare_refuses_zero_rays_before_reading_or_computing_anything(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["compare", "no-such-mesh.ply", "out.png", "--rays", "0"])
+    error = capsys.readouterr().err
+    assert exit.value.code == 2 and error.count("\n") == 1 and "--rays" in error

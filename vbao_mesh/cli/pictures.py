@@ -19,8 +19,8 @@ from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_pictu
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
-                      add_smoothing_option, argument, errors_named, parse_resolution,
-                      picture_size, refuse_clip)
+                      add_smoothing_option, argument, at_least_one, errors_named,
+                      parse_resolution, picture_size, refuse_clip)
 from .progress import computed
 
 
@@ -177,7 +177,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "(compute_scalar_ambient_occlusion, Embree), from the same camera, each min-max "
         "normalised over the mesh to grey, as in the paper's Figure 3.",
         (320, 240), "each of the two panels")
-    compare.add_argument("--rays", type=int, default=DEFAULT_RAYS, metavar="N",
+    compare.add_argument("--rays", type=at_least_one, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")
     add_channel_options(compare)
     compare.set_defaults(run=run_compare)
