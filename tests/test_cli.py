@@ -138,3 +138,10 @@ def test_compare_refuses_zero_rays_before_reading_or_computing_anything(capsys):
         main(["compare", "no-such-mesh.ply", "out.png", "--rays", "0"])
     error = capsys.readouterr().err
     assert exit.value.code == 2 and error.count("\n") == 1 and "--rays" in error
+
+
+def test_clean_refuses_zero_min_pixels_before_reading_anything(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["clean", "no-such-mesh.ply", "out.ply", "--min-pixels", "0"])
+    error = capsys.readouterr().err
+    assert exit.value.code == 2 and error.count("\n") == 1 and "--min-pixels" in error

@@ -8,8 +8,8 @@ from pathlib import Path
 from ..applications import clean
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
-from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options,
-                      errors_named, refuse_clip)
+from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, at_least_one,
+                      compute_options, errors_named, refuse_clip)
 from .progress import progress_bar, wants_bar
 
 
@@ -24,7 +24,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                     "more of them, --keep-subpixel keeps them all.")
     add_mesh_in_and_out(cleaner)
     add_channel_options(cleaner)
-    cleaner.add_argument("--min-pixels", type=int, default=1, metavar="K",
+    cleaner.add_argument("--min-pixels", type=at_least_one, default=1, metavar="K",
                          help="remove faces seen in fewer than K pixels over all views; "
                               "default 1 (only faces never seen)")
     cleaner.add_argument("--keep-subpixel", action="store_true",
