@@ -116,8 +116,10 @@ def test_vbao_clean_writes_the_mesh_and_reports_counts(tmp_path, capsys):
     assert report["faces_removed"] == 12 and report["vertices_removed"] == 8
     assert report["verified_at"] == [320, 240]
     assert read_arrays(tmp_path / "out.ply")[1].shape == (12, 3)
-    assert cli.main(["clean", str(tmp_path / "nested.ply"), str(tmp_path / "x.ply"),
-                     "--min-pixels", "0"]) == 2
+    with pytest.raises(SystemExit) as refused:  # by the parser, before the mesh is read
+        cli.main(["clean", str(tmp_path / "nested.ply"), str(tmp_path / "x.ply"),
+                  "--min-pixels", "0"])
+    assert refused.value.code == 2
     assert not (tmp_path / "x.ply").exists()
 
 

@@ -106,7 +106,8 @@ def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
             parser.error(f"--clip does not apply to {parser.prog.split()[-1]}: {why}, never the "
                          "occlusion map")
 
-    parser.add_argument("--clip", action=Refused, help=argparse.SUPPRESS)
+    parser.add_argument("--clip", action=Refused, default=argparse.SUPPRESS,
+                        help=argparse.SUPPRESS)  # no args.clip: computing keeps its default
 
 
 MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
