@@ -358,3 +358,10 @@ def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
     assert run.returncode == 2 and "not a plain file name" in run.stderr, run.stderr
     assert (tmp_path / "t.png").read_bytes() == b"not to be touched"
     assert not (tmp_path / "a" / "b" / "out.ply").exists()
+
+
+def test_an_obj_with_a_material_is_refused_on_standard_output_counting_its_companions(capsys):
+    assert cli.main(["ao", str(default_mesh_path()), "-", "--format", "obj", "--mark-unseen",
+                     "--viewpoints", "12", "--resolution", "32x24"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "comes with 1 other file (.mtl" in error

@@ -105,10 +105,12 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
         record = convert_one(source, Path(folder) / f"{source.stem}.{suffix}", options,
                              inputs=[source], progress=shown and shown.views,
                              step=shown and shown.step)
-        if record["status"] == "ok" and len(record["files"]) != 1:
+        others = len(record["files"]) - 1
+        if record["status"] == "ok" and others:
             record.update(status="failed", files=[],
-                          error=f"-: a .{suffix} mesh comes with {len(record['files']) - 1} "
-                                "other files (.mtl, textures); write it to a file instead")
+                          error=f"-: a .{suffix} mesh comes with {others} other "
+                                f"file{'s' if others > 1 else ''} (.mtl, textures); write it "
+                                "to a file instead")
         if record["status"] == "ok":
             sys.stdout.buffer.write(Path(record["files"][0]).read_bytes())
             sys.stdout.flush()
