@@ -371,6 +371,13 @@ def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
     assert not (tmp_path / "a" / "b" / "out.ply").exists()
 
 
+def test_an_obj_with_a_material_is_refused_on_standard_output_counting_its_companions(capsys):
+    assert cli.main(["ao", str(default_mesh_path()), "-", "--format", "obj", "--mark-unseen",
+                     "--viewpoints", "12", "--resolution", "32x24"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "comes with 1 other file (.mtl" in error
+
+
 def test_no_subpixel_gives_the_pixel_centre_counts_of_the_api(tmp_path):
     """At 80x60 many dragon faces are smaller than a pixel: `--no-subpixel` writes the PMI of
     compute(subpixel=False), the default that of compute(), and the two differ."""

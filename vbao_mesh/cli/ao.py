@@ -16,7 +16,7 @@ from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, filter_options)
+                      add_output_options, filter_options, named)
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -62,11 +62,6 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def named(source: Path, message: str) -> str:
-    """The message, beginning with the input's name unless it already does."""
-    return message if message.startswith(str(source)) else f"{source}: {message}"
-
-
 def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],
                 force: bool = False, progress: Progress | None = None,
                 step: Callable[[str], None] | None = None) -> dict:
@@ -110,10 +105,12 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
         record = convert_one(source, Path(folder) / f"{source.stem}.{suffix}", options,
                              inputs=[source], progress=shown and shown.views,
                              step=shown and shown.step)
-        if record["status"] == "ok" and len(record["files"]) != 1:
+        others = len(record["files"]) - 1
+        if record["status"] == "ok" and others:
             record.update(status="failed", files=[],
-                          error=f"-: a .{suffix} mesh comes with {len(record['files']) - 1} "
-                                "other files (.mtl, textures); write it to a file instead")
+                          error=f"-: a .{suffix} mesh comes with {others} other "
+                                f"file{'s' if others > 1 else ''} (.mtl, textures); write it "
+                                "to a file instead")
         if record["status"] == "ok":
             sys.stdout.buffer.write(Path(record["files"][0]).read_bytes())
             sys.stdout.flush()

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from ..engine.occlusion import DEFAULT_CLIP, checked_clip
@@ -12,6 +14,20 @@ from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX
                                       VERTEX_COLOURS, check_smoothing)
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+
+def named(source: str | Path, message: str) -> str:
+    """The message, beginning with the input's name unless it already does."""
+    return message if message.startswith(str(source)) else f"{source}: {message}"
+
+
+@contextmanager
+def errors_named(source: str | Path) -> Iterator[None]:
+    """Re-raise a ValueError from reading or computing `source` beginning with its name."""
+    try:
+        yield
+    except ValueError as error:
+        raise ValueError(named(source, str(error))) from error
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -83,6 +99,19 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                         help="count only pixel centres: a visible face smaller than a pixel "
                              "then counts as unseen (the paper's literal counts); default: "
                              "such a face adds its projected area")
+
+
+def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
+    """Say in the help, and in the error for a --clip given anyway, that `why` needs no map."""
+    parser.description = f"{parser.description} No --clip: {why}, never the map."
+
+    class Refused(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            parser.error(f"--clip does not apply to {parser.prog.split()[-1]}: {why}, never the "
+                         "occlusion map")
+
+    parser.add_argument("--clip", action=Refused, default=argparse.SUPPRESS,
+                        help=argparse.SUPPRESS)  # no args.clip: computing keeps its default
 
 
 MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces

@@ -19,7 +19,8 @@ from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_pictu
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
-                      add_smoothing_option, argument, parse_resolution, picture_size)
+                      add_smoothing_option, argument, at_least_one, errors_named,
+                      parse_resolution, picture_size, refuse_clip)
 from .progress import computed
 
 
@@ -87,7 +88,8 @@ def run_render(args: argparse.Namespace) -> int:
     colours = vertex_colours(mesh)
     result = None
     if colours is None or needs_channel(args.view):
-        result = computed(vertices, faces, args)
+        with errors_named(args.mesh):
+            result = computed(vertices, faces, args)
     face_colours = None
     if colours is None:
         colours, face_colours = grey(result.ao_vertex(args.smooth)), grey(result.ao_face)
@@ -104,14 +106,16 @@ def run_sphere(args: argparse.Namespace) -> int:
     if Path(args.source).suffix.lower() == ".npz":
         source = load_result(args.source)
     else:
-        source = computed(*read_arrays(args.source), args)
+        with errors_named(args.source):
+            source = computed(*read_arrays(args.source), args)
     return save_png(sphere_picture(source.viewpoints, source.pmi_v, args.size), output, args)
 
 
 def run_compare(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
-    vertices, faces = read_arrays(args.mesh)
-    result = computed(vertices, faces, args)
+    with errors_named(args.mesh):
+        vertices, faces = read_arrays(args.mesh)
+        result = computed(vertices, faces, args)
     classic = clipped_like_ours(meshlab_ambient_occlusion(vertices, faces, args.rays), faces,
                                 args.clip)
     direction = view_direction(args.view, result.viewpoints, result)
@@ -126,10 +130,12 @@ def run_grid(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
     resolutions, counts = ((bench.RESOLUTIONS, bench.VIEWPOINTS) if args.paper
                            else (args.resolutions, args.viewpoints))
-    vertices, faces = read_arrays(args.mesh)
-    image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
-                         smooth=args.smooth, distance=args.distance, orthographic=args.ortho,
-                         clip=args.clip, subpixel=args.subpixel, device=args.device)
+    with errors_named(args.mesh):
+        vertices, faces = read_arrays(args.mesh)
+        image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
+                             smooth=args.smooth, distance=args.distance,
+                             orthographic=args.ortho, clip=args.clip, subpixel=args.subpixel,
+                             device=args.device)
     return save_png(image, output, args)
 
 
@@ -160,10 +166,11 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         description="Draw the viewpoint sphere coloured by PMI(v) (warm high, cold low) from "
                     "+Z and from -Z, with a colour bar in bits, as in the paper's Figure 6.")
     sphere.add_argument("source", metavar="RESULT-or-MESH",
-                        help="a result file (.npz, vbao_mesh.resultfile.save_result) or a mesh "
-                             "to compute")
+                        help="a result file (.npz, vbao_mesh.applications.resultfile."
+                             "save_result) or a mesh to compute")
     add_picture_options(sphere, (240, 240), "each of the two projections")
     add_channel_options(sphere)
+    refuse_clip(sphere, "it draws PMI(v)")
     sphere.set_defaults(run=run_sphere)
 
     compare = add_mesh_picture_parser(
@@ -173,7 +180,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "Figure 3: MeshLab's vertex AO goes through the same --clip percentiles over the "
         "vertices as our map over the faces, then each panel is stretched to the grey range.",
         (320, 240), "each of the two panels")
-    compare.add_argument("--rays", type=int, default=DEFAULT_RAYS, metavar="N",
+    compare.add_argument("--rays", type=at_least_one, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")
     add_channel_options(compare)
     compare.set_defaults(run=run_compare)
