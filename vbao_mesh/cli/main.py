@@ -6,7 +6,7 @@ import argparse
 import sys
 import traceback
 
-from . import ao, bench, clean, demo, pictures, script, views
+from . import ao, batch, bench, clean, demo, pictures, script, views
 from .options import EXIT_INPUT, EXIT_INTERNAL
 
 
@@ -24,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
         "2008): PMI per face in face quality, AO in vertex quality and grey vertex colour.")
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, ao, script, views, clean, bench):
+    for module in (demo, ao, batch, script, views, clean, bench):
         module.add_parser(commands)
     pictures.add_parsers(commands)
     return parser

@@ -83,6 +83,13 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar and no summary (errors still go to stderr)")
 
 
+def add_scheduler_option(parser: argparse.ArgumentParser, purpose: str) -> None:
+    """--scheduler: the Dask cluster that does the subcommand's work."""
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="Dask scheduler (tcp://host:8786, or the JSON file of dask "
+                             f"scheduler --scheduler-file) whose workers {purpose}")
+
+
 def add_mesh_in_and_out(parser: argparse.ArgumentParser) -> None:
     """INPUT OUTPUT positionals, --quiet and the output options of a mesh-to-mesh subcommand."""
     parser.add_argument("input", metavar="INPUT", help="mesh to read")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse
@@ -15,6 +16,9 @@ from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
 from .raster import Progress, Rasteriser, checked_resolution
 from .sphere import viewpoint_directions
 from ..applications.views import best_views
+
+if TYPE_CHECKING:
+    import distributed
 
 
 @dataclass(frozen=True)
@@ -93,13 +97,16 @@ class Result:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            device: str | None = None, progress: Progress | None = None) -> Result:
+            device: str | None = None, progress: Progress | None = None,
+            client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
-    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
+    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch;
+    client a `distributed.Client` whose workers rasterise spans of the views (the same result,
+    bit for bit, as without one).
     """
     start = time.perf_counter()
     vertices, faces = checked_mesh(vertices, faces)
@@ -113,9 +120,13 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         raise ValueError("the mesh has zero extent: all its vertices coincide")
     cameras = Cameras.around(centre, radius, directions, float(distance), resolution,
                              bool(orthographic))
-    rasteriser = Rasteriser(vertices, faces, cameras, device)
-    counts = rasteriser.counts(progress)
+    if client is None:
+        rasteriser = Rasteriser(vertices, faces, cameras, device)
+        counts, device_name = rasteriser.counts(progress), rasteriser.rt.device_name
+    else:
+        from ..cluster.views import split_counts  # dask loads only where a cluster is used
+        counts, device_name = split_counts(client, vertices, faces, cameras, device, progress)
     channel = information_channel(counts, importance)
     return Result(directions, cameras.eyes, cameras.target, radius, float(distance), cameras.fovy,
                   resolution, bool(orthographic), channel, occlusion_from_pmi(channel.pmi),
-                  time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+                  time.perf_counter() - start, device_name, vertices, faces, counts)

@@ -87,23 +87,27 @@ class Rasteriser:
                       + self.n_vertices * 16)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
-    def batches(self, with_items: bool = False, progress: Progress | None = None
+    def batches(self, with_items: bool = False, progress: Progress | None = None,
+                views: slice = slice(None)
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
-        """Per view batch, yield its pixel counts, a sparse (B, F) uint32 array, and its item
-        buffers (B, H, W) uint32 or None.
+        """Per batch of the cameras' `views` (default all), yield its pixel counts, a sparse
+        (B, F) uint32 array, and its item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
-        total = len(self.camera_table)
+        table = self.camera_table[views]
+        total = len(table)
         size = self.batch_size(with_items)
         for first in range(0, total, size):
-            yield self._rasterise(self.camera_table[first:first + size], with_items)
+            yield self._rasterise(table[first:first + size], with_items)
             if progress is not None:
                 progress(min(first + size, total), total)
 
-    def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
-        blocks = [counts for counts, _ in self.batches(progress=progress)]
+    def counts(self, progress: Progress | None = None,
+               views: slice = slice(None)) -> scipy.sparse.csr_array:
+        """Pixel counts a(v, o) of the cameras' `views` (default all), a sparse (V, F) uint32
+        array."""
+        blocks = [counts for counts, _ in self.batches(progress=progress, views=views)]
         return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
 
     def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pymeshlab
 
+STAGING_PREFIX = ".vbao-"  # hidden staging folders beside the targets
+
 
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
     """The resolved output path, or ValueError when it may not be written."""
@@ -33,7 +35,7 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
     """
     inputs = [Path(source).resolve() for source in inputs]
     target = check_target(output, inputs, force)
-    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".vbao-") as staging:
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=STAGING_PREFIX) as staging:
         staged = Path(staging) / target.name
         write(staged)
         moves = []

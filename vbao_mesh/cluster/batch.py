@@ -1,0 +1,67 @@
+"""Many meshes on a cluster: one task per (input, output) pair, run where a worker reads and
+writes the files itself (only paths and small records pass through the scheduler). Records come
+back as tasks finish and the coordinator, alone, appends each to a JSON-lines report."""
+from __future__ import annotations
+
+import functools
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+from distributed import Client, as_completed, get_worker
+
+Work = Callable[[str, str], dict]  # (input, output) paths -> what the run found
+RECORD = ("input", "output", "status", "error", "seconds", "faces", "worker")  # first keys
+
+
+def record_of(work: Work, source: str, target: str) -> dict:
+    """On a worker: run work(source, target); its record with status "ok" or "failed" (and
+    the error), the wall seconds of the whole task and the worker's address. No exception of
+    one input escapes to stop the others."""
+    start = time.perf_counter()
+    try:
+        found, error = work(source, target), None
+    except Exception as failure:  # noqa: BLE001 - every failure becomes the input's record
+        found = {}
+        error = str(failure) if isinstance(failure, ValueError) else (
+            f"{type(failure).__name__}: {failure}")
+    error = error or found.get("error")
+    return {"status": "failed" if error else found.get("status", "ok"), "error": error,
+            "seconds": time.perf_counter() - start, "faces": found.get("faces"),
+            "worker": get_worker().address,
+            **{key: value for key, value in found.items() if key not in RECORD}}
+
+
+def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
+                finished: Callable[[dict], None]) -> None:
+    """Run `work` on every (input, output) pair as one task each on the workers of `client`
+    and call finished(record) with each pair's record (input, output, status, error, seconds,
+    faces, worker, then what `work` found) as it comes back; paths go to the workers
+    absolute. Interrupted, every task not yet done is cancelled."""
+    task = functools.partial(record_of, work)
+    futures = client.map(task, [str(source.absolute()) for source, _ in pairs],
+                         [str(target.absolute()) for _, target in pairs], pure=False)
+    pair_of = {future.key: pair for future, pair in zip(futures, pairs)}
+    running = set(futures)
+    del futures  # a finished task's record leaves the cluster once it is read
+    try:
+        for future in as_completed(running):
+            running.discard(future)
+            source, target = pair_of.pop(future.key)
+            shown = {"input": str(source), "output": str(target)}
+            if future.status == "finished":
+                finished({**shown, **future.result()})
+            else:  # the worker died or the task could not run there
+                failure = future.exception()
+                finished({**shown, "status": "failed", "error": f"{type(failure).__name__}: "
+                          f"{failure}", "seconds": None, "faces": None, "worker": None})
+    finally:
+        client.cancel(list(running))
+
+
+def append_record(report: IO[str], record: dict) -> None:
+    """One JSON line in `report`, flushed at once: a run killed later keeps every line."""
+    report.write(json.dumps(record) + "\n")
+    report.flush()
