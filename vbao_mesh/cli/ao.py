@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 from pathlib import Path
 
@@ -9,7 +10,7 @@ from .. import meshlab
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_map_options, add_output_options,
-                      filter_options)
+                      add_scheduler_option, filter_options)
 from .progress import describe, progress_bar, wants_bar
 
 
@@ -28,6 +29,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_channel_options(convert)
     add_map_options(convert)
     add_output_options(convert)
+    add_scheduler_option(convert, "rasterise spans of the views (the same result)")
     convert.set_defaults(run=run)
 
 
@@ -68,11 +70,16 @@ def run(args: argparse.Namespace) -> int:
     pairs = planned_outputs(args)
     inputs = [source for source, _ in pairs]
     records = []
-    for source, target in pairs:
-        record = convert_one(source, target, args, inputs)
-        records.append(record)
-        if not args.json and not args.quiet:
-            print(f"{source} -> {target}\n{describe(record)}")
+    with contextlib.ExitStack() as cluster:
+        args.client = None
+        if args.scheduler is not None:
+            from ..cluster.client import cluster_client  # dask loads only where it is used
+            args.client = cluster.enter_context(cluster_client(args.scheduler))
+        for source, target in pairs:
+            record = convert_one(source, target, args, inputs)
+            records.append(record)
+            if not args.json and not args.quiet:
+                print(f"{source} -> {target}\n{describe(record)}")
     if args.json:
         print(json.dumps(records if args.output_dir is not None else records[0], indent=2))
     return EXIT_OK

@@ -17,8 +17,6 @@ from typing import IO
 
 from tqdm import tqdm
 
-from ..cluster.batch import append_record, convert_all
-from ..cluster.client import cluster_client
 from ..meshlab.output import STAGING_PREFIX, check_target
 from .ao import convert_one
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
@@ -109,6 +107,12 @@ def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
     return plan
 
 
+def append_record(report: IO[str], record: dict) -> None:
+    """One JSON line in `report`, flushed at once: a run killed later keeps every line."""
+    report.write(json.dumps(record) + "\n")
+    report.flush()
+
+
 @contextlib.contextmanager
 def opened_report(path: Path, args: argparse.Namespace) -> Iterator[IO[str]]:
     """The report, appended to with --resume, else new (or replaced with --force); never
@@ -131,16 +135,16 @@ def convert_task(args: argparse.Namespace, source: str, target: str) -> dict:
 
 @contextlib.contextmanager
 def staging_cleared(folder: Path, local: bool) -> Iterator[None]:
-    """Interrupted, remove the staging folders that stopped local workers left in `folder`
-    (workers of an existing cluster finish their running task and clear their own)."""
+    """Afterwards, remove the staging folders that local workers stopped mid-write (by Ctrl-C,
+    or killed for memory) left in `folder`; the local cluster has closed by then. Workers of
+    an existing cluster finish a running task, interrupted or not, and clear their own."""
     before = set(folder.glob(STAGING_PREFIX + "*"))
     try:
         yield
-    except KeyboardInterrupt:
+    finally:
         if local:
             for staging in set(folder.glob(STAGING_PREFIX + "*")) - before:
                 shutil.rmtree(staging, ignore_errors=True)
-        raise
 
 
 def run(args: argparse.Namespace) -> int:
@@ -174,11 +178,14 @@ def convert_pending(args: argparse.Namespace, worker_args: argparse.Namespace,
                     ) -> None:
     """Run `pairs` on the cluster, appending each record to `report` and `records` as it
     comes, failures on stderr, and a bar of files done with faces per second."""
-    start, faces = time.perf_counter(), 0
-    with tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
-              disable=not wants_bar(args)) as bar, \
-            staging_cleared(Path(args.output_dir), args.scheduler is None), \
-            cluster_client(args.scheduler, args.workers) as client:
+    from ..cluster.batch import convert_all  # dask loads only where a cluster is used
+    from ..cluster.client import cluster_client
+    with staging_cleared(Path(args.output_dir), args.scheduler is None), \
+            cluster_client(args.scheduler, args.workers) as client, \
+            tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
+                 disable=not wants_bar(args)) as bar:
+        start, faces = time.perf_counter(), 0
+
         def finished(record: dict) -> None:
             nonlocal faces
             append_record(report, record)

@@ -1,14 +1,12 @@
 """Many meshes on a cluster: one task per (input, output) pair, run where a worker reads and
 writes the files itself (only paths and small records pass through the scheduler). Records come
-back as tasks finish and the coordinator, alone, appends each to a JSON-lines report."""
+back as tasks finish, to the coordinator alone."""
 from __future__ import annotations
 
 import functools
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO
 
 from distributed import Client, as_completed, get_worker
 
@@ -60,8 +58,3 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     finally:
         client.cancel(list(running))
 
-
-def append_record(report: IO[str], record: dict) -> None:
-    """One JSON line in `report`, flushed at once: a run killed later keeps every line."""
-    report.write(json.dumps(record) + "\n")
-    report.flush()

@@ -10,6 +10,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -31,6 +33,32 @@ def pocl_environment(workers: int) -> dict[str, str]:
 
 
 @contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while worker processes start, which keeps them ignoring it: a terminal's
+    Ctrl-C goes to every process of its group, and only this one should act on it (cancel, then
+    stop the workers). A Ctrl-C in those seconds is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def stop_at_once(cluster: LocalCluster) -> None:
+    """Kill the local workers' processes, not to be restarted: the task a worker was running
+    when interrupted must not land its output afterwards. (Its staging folder stays; the
+    caller removes it once the cluster has closed.)"""
+    for nanny in list(cluster.workers.values()):
+        nanny.close_gracefully()  # the nanny's word for "do not restart the worker"
+        if nanny.pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(nanny.pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
 def cluster_client(scheduler: str | None = None, workers: int | None = None
                    ) -> Iterator[Client]:
     """A client of the scheduler at `scheduler` (an address such as tcp://host:8786, or the
@@ -39,10 +67,18 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
     its own workers."""
     if scheduler is None:
         workers = workers or default_workers()
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR,
-                          env=pocl_environment(workers)) as cluster, Client(cluster) as client:
-            yield client
+        with contextlib.ExitStack() as stack:
+            with sigint_ignored():
+                cluster = stack.enter_context(LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=logging.ERROR,
+                    env=pocl_environment(workers)))
+            client = stack.enter_context(Client(cluster))
+            try:
+                yield client
+            except KeyboardInterrupt:
+                stop_at_once(cluster)
+                raise
         return
     where = ({"scheduler_file": scheduler} if Path(scheduler).suffix == ".json"
              else {"address": scheduler})

@@ -12,6 +12,7 @@ import functools
 import itertools
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pymeshlab
@@ -22,6 +23,9 @@ from ..applications.importance import importance_preset
 from .meshfile import mesh_arrays
 from ..engine.raster import Progress
 from ..applications.saliency import polygonal_saliency
+
+if TYPE_CHECKING:
+    import distributed
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
@@ -99,7 +103,7 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
           importance: str | np.ndarray | None = None, colorize: bool = True,
           colour: str | Path | np.ndarray | None = None, saliency: bool = True,
           select_unseen: bool = False, device: str | None = None,
-          progress: Progress | None = None) -> dict:
+          progress: Progress | None = None, client: distributed.Client | None = None) -> dict:
     """Viewpoint-based ambient occlusion of the current mesh of `meshset`, in place.
 
     viewpoints: sphere level 0-5 or count 12..10242; resolution (W, H) pixels; distance in
@@ -107,7 +111,8 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
     p(V) or a preset 'all', 'best:N', 'saliency:N' or a weight file (`importance_preset`);
     colorize: vertex colour from AO, grey, or coloured by `colour`, light colours (V, 3) in
     [0, 1] or an equirectangular image (`colours_from_image`); saliency: store the face
-    attribute `saliency`; select_unseen: set the face selection to the faces no view sees.
+    attribute `saliency`; select_unseen: set the face selection to the faces no view sees;
+    client: a Dask client whose workers rasterise the views (`compute`).
     Returns I(V, O), best viewpoint, unseen faces, seconds and the like.
     """
     if meshset.mesh_number() == 0:
@@ -118,7 +123,7 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
     weights = None if isinstance(importance, str) else importance
     result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),
                      distance=distance, orthographic=orthographic, importance=weights,
-                     device=device, progress=progress)
+                     device=device, progress=progress, client=client)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     lights = None
