@@ -193,6 +193,9 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     assert len(written) < 6 and not list(out.glob(".vbao-*"))
 
 
+CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
+
+
 @pytest.mark.parametrize("orthographic", [False, True])
 def test_a_view_split_compute_equals_the_local_one_bit_for_bit(client, orthographic):
     vertices, faces = read_arrays(default_mesh_path())
@@ -202,9 +205,20 @@ def test_a_view_split_compute_equals_the_local_one_bit_for_bit(client, orthograp
     for part in ("indptr", "indices", "data"):
         np.testing.assert_array_equal(getattr(split.counts(), part),
                                       getattr(local.counts(), part))
-    for name in ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face"):
+    for name in CHANNEL:
         assert getattr(split, name).tobytes() == getattr(local, name).tobytes(), name
     assert split.mi == local.mi and split.device == local.device
+
+
+def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(client):
+    """162 views make several blocks of the channel's 32 views, split over several spans."""
+    vertices, faces = shapes.tiled_cube(8)
+    options = dict(viewpoints=162, resolution=(64, 48), importance=np.linspace(1, 2, 162))
+    split = vbao_mesh.compute(vertices, faces, **options, client=client, keep_counts=False)
+    local = vbao_mesh.compute(vertices, faces, **options, keep_counts=True)
+    for name in CHANNEL:
+        assert getattr(split, name).tobytes() == getattr(local, name).tobytes(), name
+    assert split.mi == local.mi
 
 
 def test_vbao_ao_with_a_scheduler_writes_the_same_bytes(tmp_path, scheduler_file):
