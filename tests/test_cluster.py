@@ -18,6 +18,7 @@ import shapes
 import vbao_mesh
 from vbao_mesh import cli
 from vbao_mesh.cli.batch import expanded_inputs
+from vbao_mesh.engine import api
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 distributed = pytest.importorskip("distributed")
@@ -210,12 +211,17 @@ def test_a_view_split_compute_equals_the_local_one_bit_for_bit(client, orthograp
     assert split.mi == local.mi and split.device == local.device
 
 
-def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(client):
-    """162 views make several blocks of the channel's 32 views, split over several spans."""
+@pytest.mark.parametrize("keep_counts", [False, None])
+def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(
+        client, keep_counts, monkeypatch):
+    """162 views make several blocks of the channel's 32 views over several spans; False: the
+    workers make the channel's sums, None past a budget of 0 bytes: their counts stream."""
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)
     vertices, faces = shapes.tiled_cube(8)
     options = dict(viewpoints=162, resolution=(64, 48), importance=np.linspace(1, 2, 162))
-    split = vbao_mesh.compute(vertices, faces, **options, client=client, keep_counts=False)
+    split = vbao_mesh.compute(vertices, faces, **options, client=client, keep_counts=keep_counts)
     local = vbao_mesh.compute(vertices, faces, **options, keep_counts=True)
+    assert split.pixel_counts is None
     for name in CHANNEL:
         assert getattr(split, name).tobytes() == getattr(local, name).tobytes(), name
     assert split.mi == local.mi

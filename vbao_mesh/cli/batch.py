@@ -88,21 +88,24 @@ class Plan:
 
 
 def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
-    """Every input's output in `folder`, checked up front like `vbao ao`; with --resume, the
-    inputs whose outputs exist are skipped."""
+    """Every input's output in `folder`, checked up front like `vbao ao` (a folder not made
+    yet holds nothing to check); with --resume, the inputs whose outputs exist are skipped."""
     inputs = expanded_inputs(args.inputs)
     pairs = [(source, folder / f"{source.stem}.{args.format.lstrip('.')}") for source in inputs]
     names = [target.name for _, target in pairs]
     if len(set(names)) != len(names):
         raise ValueError(f"two inputs would write the same output name in {folder}")
-    if report.absolute() in {source.absolute() for source in inputs}:
-        raise ValueError(f"{report}: is an input; refusing to write the report over it")
+    resolved = {source.resolve() for source in inputs}  # a set: 10^5 inputs check in O(n)
+    for path in (report, *(target for _, target in pairs)):
+        if path.resolve() in resolved:
+            raise ValueError(f"{path}: is an input; refusing to write over it")
     plan = Plan([], [])
     for source, target in pairs:
         if args.resume and target.exists():
             plan.skipped.append((source, target))
         else:
-            check_target(target, inputs, args.force)
+            if folder.is_dir():
+                check_target(target, (), args.force)
             plan.pending.append((source, target))
     return plan
 
@@ -123,7 +126,11 @@ def opened_report(path: Path, args: argparse.Namespace) -> Iterator[IO[str]]:
         raise ValueError(f"{path}: exists; use --resume to add to it or --force to replace it")
     mode = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | (os.O_APPEND if args.resume
                                                          else os.O_TRUNC)
-    with os.fdopen(os.open(path, mode, 0o644), "w", encoding="utf-8") as report:
+    try:
+        descriptor = os.open(path, mode, 0o644)
+    except OSError as error:
+        raise ValueError(f"{path}: cannot write the report ({error.strerror})") from None
+    with os.fdopen(descriptor, "w", encoding="utf-8") as report:
         yield report
 
 
@@ -153,10 +160,15 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers sizes a local cluster; an existing one (--scheduler) "
                          "keeps its own workers")
-    folder.mkdir(parents=True, exist_ok=True)
     plan = planned(args, folder, report_path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
-    worker_args = argparse.Namespace(**{**vars(args), "quiet": True, "json": False})
+    # what each task needs of the options (not the list of inputs)
+    worker_args = argparse.Namespace(**{**vars(args), "inputs": [], "quiet": True,
+                                        "json": False})
     with opened_report(report_path, args) as report:
         for source, target in plan.skipped:
             records.append({"input": str(source), "output": str(target), "status": "skipped",

@@ -3,6 +3,7 @@ writes the files itself (only paths and small records pass through the scheduler
 back as tasks finish, to the coordinator alone."""
 from __future__ import annotations
 
+import collections
 import functools
 import time
 from collections.abc import Callable
@@ -11,6 +12,7 @@ from pathlib import Path
 from distributed import Client, as_completed, get_worker
 
 Work = Callable[[str, str], dict]  # (input, output) paths -> what the run found
+TASKS_PER_WORKER = 4  # tasks submitted ahead per worker
 RECORD = ("input", "output", "status", "error", "seconds", "faces", "worker")  # first keys
 
 
@@ -37,16 +39,26 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     """Run `work` on every (input, output) pair as one task each on the workers of `client`
     and call finished(record) with each pair's record (input, output, status, error, seconds,
     faces, worker, then what `work` found) as it comes back; paths go to the workers
-    absolute. Interrupted, every task not yet done is cancelled."""
+    absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
+    scheduler holds a window of the inputs, not all. Interrupted, every task not yet done is
+    cancelled."""
     task = functools.partial(record_of, work)
-    futures = client.map(task, [str(source.absolute()) for source, _ in pairs],
-                         [str(target.absolute()) for _, target in pairs], pure=False)
-    pair_of = {future.key: pair for future, pair in zip(futures, pairs)}
-    running = set(futures)
-    del futures  # a finished task's record leaves the cluster once it is read
+    waiting = collections.deque(pairs)
+    pair_of: dict[str, tuple[Path, Path]] = {}
+    running = as_completed()
+
+    def submit(count: int) -> None:
+        for _ in range(min(count, len(waiting))):
+            source, target = pair = waiting.popleft()
+            future = client.submit(task, str(source.absolute()), str(target.absolute()),
+                                   pure=False)
+            pair_of[future.key] = pair
+            running.add(future)
+
+    submit(TASKS_PER_WORKER * max(1, len(client.scheduler_info()["workers"])))
     try:
-        for future in as_completed(running):
-            running.discard(future)
+        for future in running:
+            submit(1)
             source, target = pair_of.pop(future.key)
             shown = {"input": str(source), "output": str(target)}
             if future.status == "finished":
@@ -56,5 +68,4 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
                 finished({**shown, "status": "failed", "error": f"{type(failure).__name__}: "
                           f"{failure}", "seconds": None, "faces": None, "worker": None})
     finally:
-        client.cancel(list(running))
-
+        client.cancel(list(running.futures))
