@@ -1,10 +1,11 @@
 """Benchmarks of the Dask paths, printing wall seconds (run from the repository root):
 
-    .venv/bin/python benchmarks/cluster.py batch [--copies 8] [--rounds 1] [vbao options...]
+    .venv/bin/python benchmarks/cluster.py batch [--copies 8] [--rounds 1] [--batch-first] [OPTION]
     .venv/bin/python benchmarks/cluster.py split [--views 2562] [--resolution 1280x960] [--rounds 1]
 
 `batch`: COPIES links to each of ../shared/models' five meshes through `vbao ao -o DIR` and
-`vbao batch -o DIR --workers 2`, back to back, A and B interleaved in each round.
+`vbao batch -o DIR --workers 2` (both with the OPTIONs), back to back, the order alternating
+round by round.
 `split`: beast subdivided twice at edge midpoints (1,033,888 faces), `compute` local against
 `compute(client=...)` on a LocalCluster of two workers, interleaved, with the results compared.
 """
@@ -29,7 +30,7 @@ def seconds(command: list[str]) -> float:
     return time.perf_counter() - start
 
 
-def batch(copies: int, rounds: int, options: list[str]) -> None:
+def batch(copies: int, rounds: int, first: int, options: list[str]) -> None:
     with tempfile.TemporaryDirectory() as folder:
         inputs = Path(folder) / "in"
         inputs.mkdir()
@@ -42,8 +43,8 @@ def batch(copies: int, rounds: int, options: list[str]) -> None:
                 "vbao batch --workers 2": lambda out: [VBAO, "batch", *files, "-o", out,
                                                        "--workers", "2"]}
         print(f"{len(files)} files, options {' '.join(options) or '(defaults)'}")
-        for round_ in range(rounds):
-            for name, command in runs.items():
+        for round_ in range(rounds):  # the order alternates: A B, B A, ...
+            for name, command in list(runs.items())[::1 if (round_ + first) % 2 == 0 else -1]:
                 out = Path(folder) / f"out-{round_}-{name.split()[-1]}"
                 out.mkdir()
                 took = seconds(command(str(out)) + ["--quiet", *options])
@@ -93,9 +94,11 @@ def main() -> None:
     parser.add_argument("--views", type=int, default=2562)
     parser.add_argument("--resolution", default="1280x960")
     parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--batch-first", action="store_true",
+                        help="batch: start with vbao batch (rounds alternate from there)")
     args, options = parser.parse_known_args()
     if args.which == "batch":
-        batch(args.copies, args.rounds, options)
+        batch(args.copies, args.rounds, int(args.batch_first), options)
     else:
         split(args.views, tuple(int(v) for v in args.resolution.split("x")), args.rounds)
 
