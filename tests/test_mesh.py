@@ -1,10 +1,12 @@
-"""The order in which the kernels walk faces: a permutation that keeps neighbours together."""
+"""Mesh arrays: the checks on them, and the order in which the kernels walk faces."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import shapes
-from vbao_mesh.engine.mesh import spatial_order
+from vbao_mesh.engine import mesh
+from vbao_mesh.engine.mesh import MAX_FACES, spatial_order, subdivided
 
 
 def _step_lengths(vertices, faces, order):
@@ -26,3 +28,74 @@ def test_spatial_order_of_faces_at_one_point_is_the_identity():
     vertices = np.zeros((3, 3))
     faces = np.array([[0, 1, 2], [2, 1, 0], [1, 2, 0]])
     np.testing.assert_array_equal(spatial_order(vertices, faces), [0, 1, 2])
+
+
+def test_spatial_order_sorts_by_the_morton_code_of_the_first_corners_cell():
+    """Over a 32-cell grid spanning the used vertices (31 units here, a cell per unit), the
+    code interleaves the bits of the cell's x, y, z (x lowest); an unused vertex far away
+    changes nothing, equal cells keep mesh order."""
+    corners = np.array([[31, 31, 31], [0, 0, 1], [0, 1, 0], [1, 0, 0], [0, 0, 0], [2, 0, 0],
+                        [1, 1, 1], [0.5, 0.2, 0.9]], dtype=np.float64)
+    # codes: 32767, 4, 2, 1, 0, 8 (x = 2: bit 1 of x at bit 3), 7, 0 (cell 0, 0, 0)
+    vertices = np.vstack([corners, [[1e6, -1e6, 1e6]]])
+    faces = np.array([[i, 0, 4] for i in range(len(corners))])
+    np.testing.assert_array_equal(spatial_order(vertices, faces), [4, 7, 3, 2, 1, 6, 5, 0])
+    assert (mesh.used_vertices(faces, len(vertices)) == np.r_[[True] * 8, False]).all()
+
+
+def test_checked_mesh_gives_float64_vertices_and_uint32_faces():
+    vertices, faces = mesh.checked_mesh(np.eye(3, dtype=np.float32), [[0, 1, 2]])
+    assert vertices.dtype == np.float64 and faces.dtype == np.uint32
+    assert vertices.flags.c_contiguous and faces.flags.c_contiguous
+    vertices, _ = mesh.checked_mesh(np.eye(3, dtype=np.int64), np.array([[0, 1, 2]]))
+    np.testing.assert_array_equal(vertices, np.eye(3))
+
+
+@pytest.mark.parametrize("vertices, faces, message", [
+    (np.eye(4)[:, :2], [[0, 1, 2]], "vertices must have shape (N, 3), got (4, 2)"),
+    (np.eye(3).astype(complex), [[0, 1, 2]], "vertices must be real numbers, got dtype complex128"),
+    (np.eye(3), [[0, 1]], "faces must be triangles with shape (F, 3), got (1, 2)"),
+    (np.eye(3), np.zeros((0, 3), int), "the mesh has no faces (a point cloud has nothing to "
+                                       "occlude)"),
+    (np.eye(3), [[0, 1, 2.0]], "face indices must be integers, got dtype float64"),
+    (np.eye(3), [[0, 1, 3]], "face indices must lie in 0..2, found 0..3"),
+    (np.eye(3), [[-1, 1, 2]], "face indices must lie in 0..2, found -1..2"),
+    (np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0], [np.inf, 0, 0]]), [[0, 1, 2]],
+     "1 vertices used by faces have NaN or infinite coordinates"),
+])
+def test_bad_meshes_are_refused_saying_exactly_what_is_wrong(vertices, faces, message):
+    with pytest.raises(ValueError) as error:
+        mesh.checked_mesh(vertices, np.asarray(faces))
+    assert str(error.value) == message
+
+
+def test_a_nan_vertex_that_no_face_uses_is_no_problem():
+    vertices = np.vstack([np.eye(3), [[np.nan, 0, 0]]])
+    checked, _ = mesh.checked_mesh(vertices, np.array([[0, 1, 2]]))
+    assert np.isnan(checked[3, 0])
+
+
+def test_face_ids_and_the_background_value_fit_32_bits():
+    """Ids 0..MAX_FACES - 1 stay below the item buffer's background value 2^32 - 1."""
+    from vbao_mesh.engine.raster import NO_FACE
+    assert NO_FACE == 2**32 - 1 and MAX_FACES - 1 < NO_FACE and MAX_FACES >= 2**32 - 2
+
+
+def test_more_faces_than_the_limit_are_refused(monkeypatch):
+    monkeypatch.setattr(mesh, "MAX_FACES", 2)
+    mesh.checked_mesh(np.eye(3), np.array([[0, 1, 2], [0, 2, 1]]))
+    with pytest.raises(ValueError) as error:
+        mesh.checked_mesh(np.eye(3), np.array([[0, 1, 2], [0, 2, 1], [1, 2, 0]]))
+    assert str(error.value) == "the mesh has 3 faces; at most 2 are supported"
+
+
+def test_midpoint_subdivision_quadruples_faces_and_keeps_the_surface():
+    vertices, faces = shapes.cube()
+    finer, finer_faces = subdivided(vertices, faces, 2)
+    assert len(finer_faces) == 16 * len(faces)
+    np.testing.assert_array_equal(finer[:len(vertices)], vertices)
+    assert len(finer) == 8 + 18 + 72  # every edge split once: V - E + F = 2 stays
+    corners = finer[finer_faces]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                          axis=1).sum() / 2
+    assert area == pytest.approx(6.0)

@@ -8,7 +8,6 @@ import functools
 import glob
 import json
 import os
-import shutil
 import sys
 import time
 from collections.abc import Iterator
@@ -17,7 +16,7 @@ from typing import IO
 
 from tqdm import tqdm
 
-from ..meshlab.output import STAGING_PREFIX, check_target
+from ..meshlab.output import check_target, remove_stale_staging
 from .ao import convert_one
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
                       add_output_options, add_scheduler_option, at_least_one)
@@ -143,15 +142,14 @@ def convert_task(args: argparse.Namespace, source: str, target: str) -> dict:
 @contextlib.contextmanager
 def staging_cleared(folder: Path, local: bool) -> Iterator[None]:
     """Afterwards, remove the staging folders that local workers stopped mid-write (by Ctrl-C,
-    or killed for memory) left in `folder`; the local cluster has closed by then. Workers of
-    an existing cluster finish a running task, interrupted or not, and clear their own."""
-    before = set(folder.glob(STAGING_PREFIX + "*"))
+    or killed for memory) left in `folder`: the local cluster has closed, so their pids are
+    gone. Workers of an existing cluster finish a running task, interrupted or not, and clear
+    their own."""
     try:
         yield
     finally:
         if local:
-            for staging in set(folder.glob(STAGING_PREFIX + "*")) - before:
-                shutil.rmtree(staging, ignore_errors=True)
+            remove_stale_staging(folder)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ from typing import Any
 
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
+from ..meshlab.filter import MAX_SMOOTHING, check_smoothing
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -22,6 +23,19 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return width, height
 
 
+MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
+
+
+def picture_size(text: str) -> tuple[int, int]:
+    """'WxH' in pixels like `parse_resolution`, at most MAX_PICTURE_PIXELS in all."""
+    width, height = parse_resolution(text)
+    if width * height > MAX_PICTURE_PIXELS:
+        raise argparse.ArgumentTypeError(f"{width}x{height} is {width * height:,} pixels, more "
+                                         f"than a picture may have ({MAX_PICTURE_PIXELS:,}, "
+                                         "4096x4096)")
+    return width, height
+
+
 def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     """An argparse type from a parser that raises ValueError, keeping the parser's message."""
     def parsed(text: str) -> Any:
@@ -31,6 +45,26 @@ def argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(str(error)) from None
     parsed.__name__ = parse.__name__
     return parsed
+
+
+MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
+
+
+def subdivision_level(text: str) -> int:
+    """A whole number 0..MAX_SUBDIVISION."""
+    if not text.isdigit() or int(text) > MAX_SUBDIVISION:
+        raise argparse.ArgumentTypeError(f"expected a subdivision level 0-{MAX_SUBDIVISION}, "
+                                         f"got {text!r}")
+    return int(text)
+
+
+def smoothing_passes(text: str) -> int:
+    """A whole number of smoothing passes, 0 to MAX_SMOOTHING."""
+    try:
+        return check_smoothing(int(text))
+    except ValueError:
+        raise ValueError(f"--smooth must be a whole number 0 to {MAX_SMOOTHING}, "
+                         f"got {text!r}") from None
 
 
 def at_least_one(text: str) -> int:
@@ -64,9 +98,10 @@ def add_camera_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--smooth", type=int, default=DEFAULT_SMOOTHING, metavar="N",
-                        help="vertex quality smoothing passes after the face-to-vertex transfer; "
-                             f"default {DEFAULT_SMOOTHING}")
+    parser.add_argument("--smooth", type=argument(smoothing_passes), default=DEFAULT_SMOOTHING,
+                        metavar="N", help="vertex quality smoothing passes after the "
+                        f"face-to-vertex transfer, 0 to {MAX_SMOOTHING}; default "
+                        f"{DEFAULT_SMOOTHING}")
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:

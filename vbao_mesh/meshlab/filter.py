@@ -18,10 +18,12 @@ import numpy as np
 import pymeshlab
 
 from ..engine.api import Result, compute
-from ..applications.colour import colour_ambient_occlusion, colours_from_image, vertex_colours
-from ..applications.importance import importance_preset
+from ..applications.colour import (colour_ambient_occlusion, colours_from_image,
+                                   open_colour_image, vertex_colours)
+from ..applications.importance import check_importance, importance_preset
 from .meshfile import mesh_arrays
 from ..engine.raster import Progress
+from ..engine.sphere import viewpoint_directions
 from ..applications.saliency import polygonal_saliency
 
 if TYPE_CHECKING:
@@ -29,6 +31,7 @@ if TYPE_CHECKING:
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
+MAX_SMOOTHING = 100  # more passes flatten any map (and take 5 s on 50k vertices)
 COLOUR_ATTRIBUTES = ("ao_red", "ao_green", "ao_blue")  # vertex attributes of colour AO
 _staging = itertools.count()
 
@@ -82,6 +85,26 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     meshset.compute_scalar_by_function_per_face(q="pmi")
 
 
+def check_smoothing(passes: int) -> int:
+    """`passes` if it is a whole number of smoothing passes in 0..MAX_SMOOTHING, else
+    ValueError."""
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or \
+            not 0 <= passes <= MAX_SMOOTHING:
+        raise ValueError(f"smoothing must be 0 to {MAX_SMOOTHING} passes, got {passes!r}")
+    return int(passes)
+
+
+def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
+                  colour: str | Path | np.ndarray | None) -> None:
+    """The checks that need no mesh, run before any is read or computed: smoothing passes,
+    the importance preset or weight file, the colour image's header."""
+    check_smoothing(smoothing)
+    if isinstance(importance, str):
+        check_importance(importance, len(viewpoint_directions(viewpoints)))
+    if isinstance(colour, (str, Path)):
+        open_colour_image(colour)
+
+
 def summary(result: Result) -> dict:
     """What the filter reports, like pymeshlab's measuring filters: a dict of plain values."""
     return {
@@ -117,8 +140,7 @@ def apply(meshset: pymeshlab.MeshSet, viewpoints: int = 162,
     """
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    if smoothing < 0:
-        raise ValueError(f"smoothing must be >= 0 passes, got {smoothing}")
+    check_options(viewpoints, smoothing, importance, colour)
     vertices, faces = mesh_arrays(meshset.current_mesh())
     weights = None if isinstance(importance, str) else importance
     result = compute(vertices, faces, viewpoints=viewpoints, resolution=tuple(resolution),
