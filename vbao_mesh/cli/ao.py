@@ -58,14 +58,15 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
 
 def convert_one(source: Path, target: Path, args: argparse.Namespace,
                 inputs: list[Path]) -> dict:
-    """Read `source`, compute its map with the options in `args`, write `target` through the
-    output rules (never over any of `inputs`); the record of the run: input, output and the
-    filter's report."""
+    """Read `source`, compute its map with the options in `args` (its views split over the
+    Dask client args.client, if not None), write `target` through the output rules (never over
+    any of `inputs`); the record of the run: input, output and the filter's report."""
     meshset = load_meshset(source)
     carried_textures(meshset, source)  # a texture it cannot carry is refused before the work
     had_face_colour = meshset.current_mesh().has_face_color()
     with progress_bar(wants_bar(args)) as progress:
-        report = meshlab.apply(meshset, **filter_options(args), progress=progress)
+        report = meshlab.apply(meshset, **filter_options(args), client=args.client,
+                               progress=progress)
     save_mesh(meshset, target, inputs=inputs, force=args.force, face_colour=had_face_colour,
               textures_from=source)
     return {"input": str(source), "output": str(target), **report}

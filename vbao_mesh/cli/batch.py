@@ -164,9 +164,9 @@ def run(args: argparse.Namespace) -> int:
     except OSError as error:
         raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
-    # what each task needs of the options (not the list of inputs)
+    # what each task needs of the options (not the list of inputs); it rasterises on its worker
     worker_args = argparse.Namespace(**{**vars(args), "inputs": [], "quiet": True,
-                                        "json": False})
+                                        "json": False, "client": None})
     with opened_report(report_path, args) as report:
         for source, target in plan.skipped:
             records.append({"input": str(source), "output": str(target), "status": "skipped",

@@ -148,7 +148,6 @@ def compute_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def filter_options(args: argparse.Namespace) -> dict:
-    """Keyword arguments of meshlab.apply from the shared command-line options, with the Dask
-    client a subcommand's `run` put in args.client (none: this machine rasterises)."""
+    """Keyword arguments of meshlab.apply from the shared command-line options."""
     return dict(compute_options(args), smoothing=args.smooth, importance=args.importance,
-                colour=args.colour, client=vars(args).get("client"))
+                colour=args.colour)
