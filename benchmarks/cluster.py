@@ -1,7 +1,7 @@
 """Benchmarks of the Dask paths, printing wall seconds (run from the repository root):
 
     .venv/bin/python benchmarks/cluster.py batch [--copies 8] [--rounds 1] [--batch-first] [OPTION]
-    .venv/bin/python benchmarks/cluster.py split [--views 2562] [--resolution 1280x960] [--rounds 1]
+    .venv/bin/python benchmarks/cluster.py split [--views 2562] [--resolution WxH] [--stream]
 
 `batch`: COPIES links to each of ../shared/models' five meshes through `vbao ao -o DIR` and
 `vbao batch -o DIR --workers 2` (both with the OPTIONs), back to back, the order alternating
@@ -64,15 +64,16 @@ def subdivided(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.
     return np.vstack([vertices, vertices[unique].mean(axis=1)]), finer
 
 
-def split(views: int, resolution: tuple[int, int], rounds: int) -> None:
+def split(views: int, resolution: tuple[int, int], rounds: int, stream: bool) -> None:
     import vbao_mesh
     from vbao_mesh.cluster.client import cluster_client
     from vbao_mesh.meshlab.meshfile import read_arrays
     vertices, faces = read_arrays(MODELS / "beast.ply")
     for _ in range(2):
         vertices, faces = subdivided(vertices, faces)
-    print(f"{len(faces)} faces, {views} views, {resolution[0]}x{resolution[1]}", flush=True)
-    options = dict(viewpoints=views, resolution=resolution)
+    print(f"{len(faces)} faces, {views} views, {resolution[0]}x{resolution[1]}"
+          + (", keep_counts=False" if stream else ""), flush=True)
+    options = dict(viewpoints=views, resolution=resolution, keep_counts=False if stream else None)
     with cluster_client(workers=2) as client:
         results = {}
         for round_ in range(rounds):
@@ -94,13 +95,16 @@ def main() -> None:
     parser.add_argument("--views", type=int, default=2562)
     parser.add_argument("--resolution", default="1280x960")
     parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--stream", action="store_true",
+                        help="split: keep_counts=False (the workers make the channel's sums)")
     parser.add_argument("--batch-first", action="store_true",
                         help="batch: start with vbao batch (rounds alternate from there)")
     args, options = parser.parse_known_args()
     if args.which == "batch":
         batch(args.copies, args.rounds, int(args.batch_first), options)
     else:
-        split(args.views, tuple(int(v) for v in args.resolution.split("x")), args.rounds)
+        split(args.views, tuple(int(v) for v in args.resolution.split("x")), args.rounds,
+              args.stream)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Local workers are processes with one thread each (the GIL-bound parts of a file, reading,
 pymeshlab's filters, writing, run side by side), and each worker's PoCL gets an equal share of
-the cores, so the workers together use every core once. Dask starts them with the `spawn`
+the cores, so the workers together use every core once. They are started with the `spawn`
 method: no worker inherits this process's OpenCL runtime.
 """
 from __future__ import annotations
@@ -15,6 +15,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+import dask.config
 from distributed import Client, LocalCluster
 
 CONNECT_SECONDS = 10  # how long to wait for an existing scheduler
@@ -68,7 +69,10 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
     if scheduler is None:
         workers = workers or default_workers()
         with contextlib.ExitStack() as stack:
-            with sigint_ignored():
+            # spawned, whatever the user's Dask configuration says: PoCL's threads do not
+            # survive a fork, and a worker must build its own OpenCL runtime
+            with sigint_ignored(), dask.config.set(
+                    {"distributed.worker.multiprocessing-method": "spawn"}):
                 cluster = stack.enter_context(LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None, silence_logs=logging.ERROR,
