@@ -10,7 +10,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -19,7 +19,8 @@ from tqdm import tqdm
 from ..meshlab.output import check_target, remove_stale_staging
 from .ao import convert_one
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, add_scheduler_option, at_least_one)
+                      add_output_options, add_scheduler_option, at_least_one,
+                      filter_options)
 from .progress import wants_bar
 
 REPORT_NAME = "vbao-batch.jsonl"
@@ -133,10 +134,10 @@ def opened_report(path: Path, args: argparse.Namespace) -> Iterator[IO[str]]:
         yield report
 
 
-def convert_task(args: argparse.Namespace, source: str, target: str) -> dict:
-    """On a worker: `vbao ao` of one input (never over the input itself; the coordinator has
-    checked every output against every input)."""
-    return convert_one(Path(source), Path(target), args, [Path(source)])
+def convert_task(options: dict, force: bool, source: str, target: str) -> dict:
+    """On a worker: `vbao ao` of one input with meshlab.apply's `options` (never over the input
+    itself; the coordinator has checked every output against every input)."""
+    return convert_one(Path(source), Path(target), options, inputs=[Path(source)], force=force)
 
 
 @contextlib.contextmanager
@@ -164,16 +165,14 @@ def run(args: argparse.Namespace) -> int:
     except OSError as error:
         raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
-    # what each task needs of the options (not the list of inputs); it rasterises on its worker
-    worker_args = argparse.Namespace(**{**vars(args), "inputs": [], "quiet": True,
-                                        "json": False, "client": None})
+    work = functools.partial(convert_task, filter_options(args), args.force)
     with opened_report(report_path, args) as report:
         for source, target in plan.skipped:
             records.append({"input": str(source), "output": str(target), "status": "skipped",
                             "error": None, "seconds": None, "faces": None, "worker": None})
             append_record(report, records[-1])
         if plan.pending:
-            convert_pending(args, worker_args, plan.pending, report, records)
+            convert_pending(args, work, plan.pending, report, records)
     failed = [record for record in records if record["status"] == "failed"]
     if args.json:
         print(json.dumps(records, indent=2))
@@ -183,10 +182,10 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_INPUT if failed else EXIT_OK
 
 
-def convert_pending(args: argparse.Namespace, worker_args: argparse.Namespace,
+def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
                     pairs: list[tuple[Path, Path]], report: IO[str], records: list[dict]
                     ) -> None:
-    """Run `pairs` on the cluster, appending each record to `report` and `records` as it
+    """Run work(input, output) of `pairs` on the cluster, appending each record to `report` and `records` as it
     comes, failures on stderr, and a bar of files done with faces per second."""
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
     from ..cluster.client import cluster_client
@@ -208,4 +207,4 @@ def convert_pending(args: argparse.Namespace, worker_args: argparse.Namespace,
             bar.set_postfix_str(f"{faces / (time.perf_counter() - start):,.0f} faces/s",
                                 refresh=False)
             bar.update()
-        convert_all(client, pairs, functools.partial(convert_task, worker_args), finished)
+        convert_all(client, pairs, work, finished)

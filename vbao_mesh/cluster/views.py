@@ -71,13 +71,13 @@ class SplitViews:
                 total = block if total is None else total + block
         return total
 
-    def view_sums(self, per_face: np.ndarray) -> np.ndarray:
+    def view_sums(self, per_face: np.ndarray, progress: Progress | None = None) -> np.ndarray:
         """(V, 2) `view_sums` of every view against per_face (F, 2), made on the workers."""
         shared = self.client.scatter(per_face, broadcast=True, hash=False)
         spans = view_spans(len(self.cameras.eyes), self._workers(), whole_blocks=True)
         try:
             return np.concatenate(list(self._in_order(_span_view_sums, spans,
-                                                      lambda span: (shared,))))
+                                                      lambda span: (shared,), progress)))
         finally:
             self.client.cancel(shared)
 

@@ -16,7 +16,8 @@ from .cameras import Cameras, bounding_sphere
 from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
                       ordered_sum, regrouped, view_sums)
 from .mesh import checked_mesh
-from .occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
+                        smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
 from .sphere import viewpoint_directions
 from ..applications.views import best_views
@@ -31,7 +32,8 @@ class Result:
 
     viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
     the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
-    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1].
+    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1]
+    is PMI mapped with the percentiles clip = (low, high) (`occlusion_from_pmi`).
     """
 
     viewpoints: np.ndarray
@@ -44,6 +46,7 @@ class Result:
     orthographic: bool
     channel: Channel
     ao_face: np.ndarray
+    clip: tuple[float, float]
     seconds: float
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
@@ -97,10 +100,14 @@ class Result:
         values = face_to_vertex(self.vertices, self.faces, self.ao_face)
         return smooth_vertex_values(self.faces, values, smooth)
 
-    def reweighted(self, importance: np.ndarray | None) -> "Result":
-        """The same views and counts with another input distribution p(V) (None: projected area)."""
+    def reweighted(self, importance: np.ndarray | None,
+                   clip: tuple[float, float] | None = None) -> "Result":
+        """The same views and counts with another input distribution p(V) (None: projected area)
+        and another clip (None: this result's)."""
+        clip = self.clip if clip is None else checked_clip(clip)
         channel = information_channel(self.counts(), importance)
-        return dataclasses.replace(self, channel=channel, ao_face=occlusion_from_pmi(channel.pmi))
+        return dataclasses.replace(self, channel=channel, clip=clip,
+                                   ao_face=occlusion_from_pmi(channel.pmi, clip))
 
 
 def checked_distance(distance: float) -> float:
@@ -117,16 +124,18 @@ def checked_distance(distance: float) -> float:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            device: str | None = None, progress: Progress | None = None,
-            keep_counts: bool | None = None,
+            clip: tuple[float, float] = DEFAULT_CLIP, device: str | None = None,
+            progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; importance (V,) optional weights for p(V); device a substring of an OpenCL
-    'platform: device' name (default PoCL); progress(views_done, views_total) after each batch.
-    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
+    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); device a
+    substring of an OpenCL 'platform: device' name (default PoCL); progress(views_done,
+    views_total) after each batch (a streamed run goes over the views twice, and counts 2V in
+    all). keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while they fit
     KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
@@ -135,6 +144,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     channel; the result is the same, bit for bit.
     """
     start = time.perf_counter()
+    clip = checked_clip(clip)
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
@@ -156,20 +166,28 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         kept = _Kept(keep_counts)
         if client is not None and keep_counts is False:  # the workers make the sums
             measures = FaceMeasures.of(rasteriser.block_sums(weights, progress), weights)
-            channel = measures.channel(rasteriser.view_sums(measures.per_face))
+            channel = measures.channel(rasteriser.view_sums(measures.per_face,
+                                                            _second_pass(progress)))
         else:
             sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))),
                                weights)
             measures = FaceMeasures.of(sums, weights)
             per_face = measures.per_face
-            blocks = (kept.blocks if kept.blocks is not None
-                      else regrouped(rasteriser.count_batches()))
+            blocks = kept.blocks if kept.blocks is not None else regrouped(
+                rasteriser.count_batches(_second_pass(progress)))
             channel = measures.channel(np.concatenate([view_sums(block, per_face)
                                                        for block in blocks]))
     counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi),
+                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+
+
+def _second_pass(progress: Progress | None) -> Progress | None:
+    """Progress of a streamed run's second pass over the views: each view counts twice."""
+    if progress is None:
+        return None
+    return lambda done, total: progress(total + done, 2 * total)
 
 
 KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_counts=None streams

@@ -215,7 +215,8 @@ def _record_sizes(block: bytes, element: tuple, order: str) -> np.ndarray | None
     """Index counts of the face records in `block`: one numpy read where every record has the
     first record's list lengths (all triangles, say), else one record at a time."""
     _, count, properties = element
-    kinds = [(words[0] == "list", [np.dtype(order + _PLY_TYPES[w]) for w in words[1:-1]],
+    kinds = [(words[0] == "list", [np.dtype(order + _PLY_TYPES[w])
+                                   for w in (words[1:-1] if words[0] == "list" else words[:1])],
               words[-1]) for words in properties]
     first, cursor = [], 0
     for is_list, types, _ in kinds:

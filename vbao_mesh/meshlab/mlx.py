@@ -16,6 +16,7 @@ import re
 import sys
 import tempfile
 import xml.etree.ElementTree as ElementTree
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,22 +25,35 @@ import defusedxml.ElementTree
 import pymeshlab
 
 from . import filter as meshlab
+from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
+from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
+                             VERTEX_COLOURS, checked_options)
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
 # Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
+# A RichEnum's value is an index into ENUMS[name]; a RichColor's value is "r,g,b,a" (0-255)
+# gathered from the r, g, b, a attributes MeshLab writes.
+ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS}
 PARAMETERS = {
     "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
     "height": ("RichInt", "960", "Image height per view, pixels"),
     "distance": ("RichFloat", "3", "Camera distance, bounding-sphere radii (> 1)"),
     "orthographic": ("RichBool", "false", "Orthographic views"),
-    "smoothing": ("RichInt", str(meshlab.DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
-    "colorize": ("RichBool", "true", "Grey vertex colour from AO"),
+    "smoothing": ("RichInt", str(DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
+    "clip_low": ("RichFloat", f"{DEFAULT_CLIP[0]:g}", "Low PMI percentile of the map, %"),
+    "clip_high": ("RichFloat", f"{DEFAULT_CLIP[1]:g}", "High PMI percentile of the map, %"),
+    "face_quality": ("RichEnum", "0", "Face quality: 0 PMI (high = occluded), 1 AO (high = open)"),
+    "vertex_colour": ("RichEnum", "0", "Vertex colour: 0 grey AO, 1 keep, 2 multiply by AO"),
+    "colorize": ("RichBool", "", "Old name: true = vertex_colour grey, false = keep"),
     "importance": ("RichString", "", "p(V): empty, all, best:N, saliency:N or a weight file"),
     "colour": ("RichString", "", "Equirectangular image of light colours; empty for grey"),
-    "saliency": ("RichBool", "true", "Store polygonal saliency in the face attribute saliency"),
+    "mark_unseen": ("RichBool", "false", "Face colour unseen_colour on faces no view sees"),
+    "unseen_colour": ("RichColor", ",".join(map(str, DEFAULT_UNSEEN_COLOUR)),
+                      "Face colour of unseen faces with mark_unseen"),
+    "saliency": ("RichBool", "false", "Store polygonal saliency in the face attribute saliency"),
     "select_unseen": ("RichBool", "false", "Select the faces no viewpoint sees"),
     "device": ("RichString", "", "OpenCL device name part; empty for PoCL"),
 }
@@ -48,6 +62,7 @@ PARAMETERS = {
 _VALUE_SYNTAX = {
     "RichBool": r"(?i:true|false)", "RichInt": r"[+-]?\d+", "RichEnum": r"\d+",
     "RichMesh": r"\d+", "RichFloat": r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?",
+    "RichColor": r"\d{1,3},\d{1,3},\d{1,3},\d{1,3}",
 }
 _VALUE_SYNTAX["RichDynamicFloat"] = _VALUE_SYNTAX["RichAbsPerc"] = _VALUE_SYNTAX["RichFloat"]
 _FEEDS = {
@@ -109,17 +124,53 @@ def parse_script(text: str) -> list[Step]:
 
 
 def _step(position: int, element: ElementTree.Element) -> Step:
-    if element.tag not in ("filter", "xmlfilter") or not element.get("name"):
+    if element.tag == "xmlfilter" and element.get("name"):
+        element = _translated(position, element)
+    if element.tag != "filter" or not element.get("name"):
         raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
     params = {}
     for param in element:
         name = param.get("name")
-        if param.tag not in ("Param", "xmlparam") or not name:
+        if param.tag != "Param" or not name:
             raise ValueError(f"step {position} ({element.get('name')!r}): expected "
                              f"<Param name=...>, got <{param.tag}>")
-        params[name] = (param.get("type", "RichString" if param.tag == "xmlparam" else ""),
-                        param.get("value", ""))
+        kind = param.get("type", "")
+        value = (",".join(param.get(c, "") for c in "rgba") if kind == "RichColor"
+                 else param.get("value", ""))
+        params[name] = (kind, value)
     return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
+
+
+# pymeshlab's parameter types -> the MeshLab type a <Param> of today writes for them
+_RICH_FOR = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "str": "RichString"}
+
+
+def _translated(position: int, element: ElementTree.Element) -> ElementTree.Element:
+    """A MeshLab <= 2020 <xmlfilter> step (untyped <xmlparam>s) as the <filter> MeshLab writes
+    today, each parameter typed by pymeshlab's signature of the filter; ValueError where that
+    cannot be done, saying why."""
+    name = element.get("name")
+    where = f"step {position} ({name!r}, a MeshLab 2020 or older <xmlfilter> step)"
+    method = python_filter_name(name)
+    if not hasattr(pymeshlab.MeshSet, method):
+        raise ValueError(f"{where}: pymeshlab has no filter of that name to run it with")
+    signature = stock_signature(method)
+    modern = ElementTree.Element("filter", name=name)
+    for param in element:
+        pname = param.get("name")
+        if param.tag != "xmlparam" or not pname:
+            raise ValueError(f"{where}: expected <xmlparam name=...>, got <{param.tag}>")
+        expected = signature.get(pname.lower())
+        if expected is None:
+            raise ValueError(f"{where}: {pname!r} is not a parameter of today's filter; "
+                             f"pymeshlab's {method} takes {', '.join(signature) or 'none'}")
+        kind = _RICH_FOR.get(expected.split()[0])
+        if kind is None:
+            raise ValueError(f"{where}: parameter {pname!r} takes {expected}, which an "
+                             "untyped <xmlparam> cannot give; rewrite the step as <filter>")
+        ElementTree.SubElement(modern, "Param", type=kind, name=pname,
+                               value=param.get("value", ""))
+    return modern
 
 
 def read_script(path: Path) -> list[Step]:
@@ -163,8 +214,8 @@ def _check_ours(step: Step) -> None:
             raise ValueError(f"{step.where()}: parameter {name!r} must be "
                              f"{PARAMETERS[name][0]}, not {kind or 'untyped'}")
         _check_value(step, name, kind, value)
-    options = _our_options(step)
     try:
+        options = checked_options(_our_options(step))
         meshlab.check_options(options["viewpoints"], options["smoothing"],
                               options["importance"], options["colour"])
     except ValueError as error:
@@ -259,19 +310,42 @@ def _native_output(action) -> str:
         return sink.read()
 
 
+def marks_unseen(steps: list[Step]) -> bool:
+    """Whether any of our steps colours the unseen faces (then face colour must be written)."""
+    return any(step.ours and step.params.get("mark_unseen", ("", ""))[1].lower() == "true"
+               for step in steps)
+
+
 def _our_options(step: Step) -> dict:
     value = {name: step.params.get(name, (kind, default))[1]
              for name, (kind, default, _) in PARAMETERS.items()}
-    return dict(viewpoints=int(value["viewpoints"]),
-                resolution=(int(value["width"]), int(value["height"])),
-                distance=float(value["distance"]),
-                orthographic=value["orthographic"].lower() == "true",
-                smoothing=int(value["smoothing"]),
-                colorize=value["colorize"].lower() == "true",
-                importance=value["importance"] or None, colour=value["colour"] or None,
-                saliency=value["saliency"].lower() == "true",
-                select_unseen=value["select_unseen"].lower() == "true",
-                device=value["device"] or None)
+
+    def flag(name: str) -> bool:
+        return value[name].lower() == "true"
+
+    def enum(name: str) -> str:
+        choices = ENUMS[name]
+        if int(value[name]) >= len(choices):
+            raise ValueError(f"{step.where()}: parameter {name!r} is an index 0-"
+                             f"{len(choices) - 1} ({', '.join(choices)}), got {value[name]}")
+        return choices[int(value[name])]
+
+    options = dict(viewpoints=int(value["viewpoints"]),
+                   resolution=(int(value["width"]), int(value["height"])),
+                   distance=float(value["distance"]), orthographic=flag("orthographic"),
+                   smoothing=int(value["smoothing"]),
+                   clip=(float(value["clip_low"]), float(value["clip_high"])),
+                   face_quality=enum("face_quality"), vertex_colour=enum("vertex_colour"),
+                   importance=value["importance"] or None, colour=value["colour"] or None,
+                   mark_unseen=flag("mark_unseen"),
+                   unseen_colour=tuple(int(c) for c in value["unseen_colour"].split(",")),
+                   saliency=flag("saliency"), select_unseen=flag("select_unseen"),
+                   device=value["device"] or None)
+    if "colorize" in step.params:  # the old name stands for vertex_colour unless both are given
+        options["colorize"] = flag("colorize")
+        if "vertex_colour" not in step.params:
+            del options["vertex_colour"]
+    return options
 
 
 def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
@@ -294,12 +368,19 @@ def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
 
 
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
-               progress: Progress | None = None) -> list[dict]:
-    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs."""
+               progress: Progress | None = None,
+               announce: Callable[[str], None] | None = None) -> list[dict]:
+    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs.
+    announce(text) is told each step as it begins; progress follows our filter's views."""
     reports = []
     for step in steps:
+        if announce is not None:
+            announce(f"step {step.position}/{len(steps)}: {step.name}")
         if step.ours:
-            reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+            try:
+                reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+            except ValueError as error:
+                raise ValueError(f"{step.where()}: {error}") from None
         else:
             _run_stock(meshset, step)
     return reports

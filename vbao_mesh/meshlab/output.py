@@ -37,8 +37,16 @@ _STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(\d+)-")
 _RENAME_NOREPLACE = 1
 
 
+def refuse_standard_output(output: Path) -> None:
+    """ValueError for '-': only `vbao ao` and the picture commands write to standard output."""
+    if str(output) == "-":
+        raise ValueError("-: standard output is taken only by `vbao ao` (one input) and the "
+                         "picture commands; give a file")
+
+
 def check_mesh_format(output: Path) -> None:
     """ValueError unless the output's extension names a format that keeps the result."""
+    refuse_standard_output(output)
     if Path(output).suffix.lower() not in MESH_FORMATS:
         kept = "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())
         raise ValueError(f"{output}: {Path(output).suffix or 'no extension'} cannot hold the "
@@ -47,6 +55,7 @@ def check_mesh_format(output: Path) -> None:
 
 def check_writable_format(output: Path) -> None:
     """ValueError unless pymeshlab writes the output's format whole (not .u3d, .e57, .xyz)."""
+    refuse_standard_output(output)
     suffix = Path(output).suffix.lower()
     if suffix not in WRITABLE_FORMATS:
         raise ValueError(f"{output}: cannot write {suffix or 'a file without an extension'}; "
@@ -56,6 +65,7 @@ def check_writable_format(output: Path) -> None:
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
     """The output path (its folder resolved, its own name not followed), or ValueError when
     it may not be written."""
+    refuse_standard_output(output)
     output = Path(output)
     folder = output.parent.resolve()
     target = folder / output.name
@@ -248,4 +258,6 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
                 textures.restore_names(list(path.parent.iterdir()), names)
             except ValueError as error:
                 raise ValueError(f"{output}: {error}") from None
+    if textures_from is not None:  # its .mtl and textures are inputs too
+        inputs = [*inputs, *textures.input_files(Path(textures_from))]
     return write_atomically(output, write, inputs=inputs, force=force, companions=images)
