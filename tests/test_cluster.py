@@ -214,8 +214,8 @@ def test_a_view_split_compute_equals_the_local_one_bit_for_bit(client, orthograp
 @pytest.mark.parametrize("keep_counts", [False, None])
 def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(
         client, keep_counts, monkeypatch):
-    """162 views make several blocks of the channel's 32 views over several spans; False: the
-    workers make the channel's sums, None past a budget of 0 bytes: their counts stream."""
+    """162 views make several blocks of the channel's 32 views over several spans, streamed
+    (False, or None past a budget of 0 bytes): the views go over the workers twice."""
     monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)
     vertices, faces = shapes.tiled_cube(8)
     options = dict(viewpoints=162, resolution=(64, 48), importance=np.linspace(1, 2, 162))

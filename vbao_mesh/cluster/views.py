@@ -1,40 +1,39 @@
 """One mesh's views split into spans that a cluster's workers rasterise. The mesh goes to every
 worker once (scattered, then kept on the device by each worker's rasteriser). Each span's pixel
 counts come back as a sparse CSR block, read in view order, and `compute` takes them where it
-would take the local rasteriser's batches; or, when the counts are not kept, each span comes
-back as its 32-view blocks' channel sums, which the coordinator adds in view order. Either way
-the result equals the local one bit for bit."""
+would take the local rasteriser's batches: kept or streamed, the channel is computed here from
+the same blocks in the same order, and the result equals the local one bit for bit."""
 from __future__ import annotations
 
 import collections
 import threading
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import scipy.sparse
 from distributed import Client
 
 from ..engine.cameras import Cameras
-from ..engine.channel import BLOCK_VIEWS, BlockSums, in_blocks, view_sums
+from ..engine.channel import BLOCK_VIEWS
 from ..engine.raster import Progress, Rasteriser
 
 SPANS_PER_WORKER = 4  # spans each worker gets on average: late spans balance uneven workers
 IN_FLIGHT = 2  # spans per worker submitted ahead of the one being read
 
 
-def view_spans(views: int, workers: int, whole_blocks: bool = False) -> list[slice]:
+def view_spans(views: int, workers: int) -> list[slice]:
     """Consecutive spans of `views`, about SPANS_PER_WORKER per worker, whole blocks of the
-    channel's BLOCK_VIEWS views where spans are longer than one (always, with whole_blocks)."""
+    channel's BLOCK_VIEWS views where spans are longer than one."""
     size = -(-views // max(1, SPANS_PER_WORKER * workers))
-    if size > BLOCK_VIEWS or whole_blocks:
+    if size > BLOCK_VIEWS:
         size = -(-size // BLOCK_VIEWS) * BLOCK_VIEWS
     return [slice(first, min(first + size, views)) for first in range(0, views, size)]
 
 
 class SplitViews:
-    """The rasteriser's `count_batches` on the workers of `client`, and the channel's sums
-    made there; a context that, closed, drops what the workers keep of the mesh.
+    """The rasteriser's `count_batches` on the workers of `client`; a context that, closed,
+    drops what the workers keep of the mesh.
 
     vertices (N, 3) float64 and faces (F, 3) uint32 as `checked_mesh` returns them.
     """
@@ -57,38 +56,16 @@ class SplitViews:
         """Per span of views, in view order, its pixel counts, a sparse (B, F) uint32 array;
         progress(views_done, views_total) as they come."""
         spans = view_spans(len(self.cameras.eyes), self._workers())
-        return self._in_order(_span_counts, spans, lambda span: (), progress)
-
-    def block_sums(self, weights: np.ndarray | None, progress: Progress | None = None
-                   ) -> BlockSums:
-        """The channel's sums of every BLOCK_VIEWS-view block (`ordered_sum` of the counts),
-        made on the workers and added here in view order; weights (V,) or None."""
-        spans = view_spans(len(self.cameras.eyes), self._workers(), whole_blocks=True)
-        total = None
-        for blocks in self._in_order(_span_block_sums, spans, lambda span: (
-                None if weights is None else weights[span],), progress):
-            for block in blocks:
-                total = block if total is None else total + block
-        return total
-
-    def view_sums(self, per_face: np.ndarray, progress: Progress | None = None) -> np.ndarray:
-        """(V, 2) `view_sums` of every view against per_face (F, 2), made on the workers."""
-        shared = self.client.scatter(per_face, broadcast=True, hash=False)
-        spans = view_spans(len(self.cameras.eyes), self._workers(), whole_blocks=True)
-        try:
-            return np.concatenate(list(self._in_order(_span_view_sums, spans,
-                                                      lambda span: (shared,), progress)))
-        finally:
-            self.client.cancel(shared)
+        return self._in_order(spans, progress)
 
     def _workers(self) -> int:
         return max(1, len(self.client.scheduler_info()["workers"]))
 
-    def _in_order(self, task: Callable, spans: list[slice], extra: Callable[[slice], tuple],
-                  progress: Progress | None = None) -> Iterator:
-        """task(job, vertices, faces, cameras, device, span, *extra(span)) of every span on
-        the workers, its results in span order; at most IN_FLIGHT spans per worker submitted
-        and not yet read, so that the workers' memory holds a few spans' results."""
+    def _in_order(self, spans: list[slice], progress: Progress | None = None
+                  ) -> Iterator[scipy.sparse.csr_array]:
+        """The counts of every span, made on the workers, in span order; at most IN_FLIGHT
+        spans per worker submitted and not yet read, so that the workers' memory holds a few
+        spans' counts."""
         waiting, futures = collections.deque(spans), collections.deque()
         views, done = len(self.cameras.eyes), 0
         try:
@@ -96,9 +73,8 @@ class SplitViews:
                 while waiting and len(futures) < IN_FLIGHT * self._workers():
                     span = waiting.popleft()
                     futures.append((span, self.client.submit(
-                        task, self.job, *self.mesh, self.cameras, self.device, span,
-                        *extra(span), key=f"vbao-{task.__name__}-{span.start}-"
-                                          f"{uuid.uuid4().hex}")))
+                        _span_counts, self.job, *self.mesh, self.cameras, self.device, span,
+                        key=f"vbao-views-{span.start}-{uuid.uuid4().hex}")))
                 span, future = futures.popleft()
                 result, self.device_name = future.result()
                 done += span.stop - span.start
@@ -124,27 +100,6 @@ def _span_counts(job: str, vertices: np.ndarray, faces: np.ndarray, cameras: Cam
             rasteriser = _rasterisers[job] = Rasteriser(vertices, faces, cameras, device)
         batches = list(rasteriser.count_batches(views=span))
         return scipy.sparse.vstack(batches, format="csr"), rasteriser.device_name
-
-
-def _span_block_sums(job: str, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                     device: str | None, span: slice, weights: np.ndarray | None
-                     ) -> tuple[list[BlockSums], str]:
-    """On a worker: the BlockSums of each BLOCK_VIEWS-view block of `span` (which starts on a
-    block), with the span's weights."""
-    counts, device_name = _span_counts(job, vertices, faces, cameras, device, span)
-    blocks = in_blocks(counts)
-    starts = np.cumsum([0, *(block.shape[0] for block in blocks)])
-    return [BlockSums.of(block, None if weights is None else weights[first:first + block.shape[0]])
-            for block, first in zip(blocks, starts)], device_name
-
-
-def _span_view_sums(job: str, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                    device: str | None, span: slice, per_face: np.ndarray
-                    ) -> tuple[np.ndarray, str]:
-    """On a worker: (B, 2) `view_sums` of the views of `span`, block by block."""
-    counts, device_name = _span_counts(job, vertices, faces, cameras, device, span)
-    return np.concatenate([view_sums(block, per_face) for block in in_blocks(counts)]), \
-        device_name
 
 
 def _forget(job: str) -> None:

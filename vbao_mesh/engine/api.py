@@ -140,8 +140,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     does not grow with views x faces; None (default) keeps them while they fit
     KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
-    each worker once) and send back their counts, or with keep_counts=False their sums for the
-    channel; the result is the same, bit for bit.
+    each worker once) and send back their counts; the result is the same, bit for bit.
     """
     start = time.perf_counter()
     clip = checked_clip(clip)
@@ -164,19 +163,13 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         views = SplitViews(client, vertices, faces, cameras, device)
     with views as rasteriser:
         kept = _Kept(keep_counts)
-        if client is not None and keep_counts is False:  # the workers make the sums
-            measures = FaceMeasures.of(rasteriser.block_sums(weights, progress), weights)
-            channel = measures.channel(rasteriser.view_sums(measures.per_face,
-                                                            _second_pass(progress)))
-        else:
-            sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))),
-                               weights)
-            measures = FaceMeasures.of(sums, weights)
-            per_face = measures.per_face
-            blocks = kept.blocks if kept.blocks is not None else regrouped(
-                rasteriser.count_batches(_second_pass(progress)))
-            channel = measures.channel(np.concatenate([view_sums(block, per_face)
-                                                       for block in blocks]))
+        sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
+        measures = FaceMeasures.of(sums, weights)
+        per_face = measures.per_face
+        blocks = kept.blocks if kept.blocks is not None else regrouped(
+            rasteriser.count_batches(_second_pass(progress)))
+        channel = measures.channel(np.concatenate([view_sums(block, per_face)
+                                                   for block in blocks]))
     counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
