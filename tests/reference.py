@@ -9,7 +9,8 @@ Coverage (§3) follows the documented arithmetic, so its counts must equal the k
 pixel: mesh and cameras moved into the bounding sphere's frame (x -> (x - c) 2^-e), float64
 projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a plane of the
 documented depth interpolant (affine in z, or in 1/z in perspective) solved in float64 and
-evaluated in float32, then the lower face index on equal depth.
+evaluated in float32, then the lower face index on equal depth. With sub-pixel faces it applies
+§3's visibility test to every face that covered no pixel centre, in the same arithmetic.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import numpy as np
 
 SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max
+AREA2_CAP = 2**31 - 1
 POLE_COSINE = 0.99  # |d . Y| above which the up hint is +Z
 
 
@@ -123,9 +125,10 @@ def unit_frame(vertices: np.ndarray, faces: np.ndarray, views: Views
 
 
 def project(vertices: np.ndarray, views: Views, view: int,
-            radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed-point screen coordinates (N, 2) int64 and depth interpolants (N,) of one view, for
-    vertices and views in the unit frame, where the bounding sphere (at the origin) has `radius`.
+            radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Fixed-point screen coordinates (N, 2) int64, depth interpolants (N,) and the constant b
+    of one view, for vertices and views in the unit frame, where the bounding sphere (at the
+    origin) has `radius`.
 
     §3's depth: with the centre's view depth z_c, (z - a) b orthographic, a = z_c - 2R,
     b = 1/(4R); (a - z) b / z perspective, a = z_c + 2R, b = n/(a - n), n = max(z_c - R, a/1024).
@@ -143,7 +146,7 @@ def project(vertices: np.ndarray, views: Views, view: int,
         b = near / (a - near)
         depth = (a - z) * b * (1.0 / z)
     fixed = np.stack([np.rint(sx * SUBPIXEL), np.rint(sy * SUBPIXEL)], axis=1).astype(np.int64)
-    return fixed, depth
+    return fixed, depth, b
 
 
 def top_left(dx: int, dy: int) -> bool:
@@ -152,14 +155,33 @@ def top_left(dx: int, dy: int) -> bool:
 
 def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras, view: int) -> np.ndarray:
     """Face index seen by each pixel (H, W) int64, -1 for background."""
+    return faces_seen(rasterise(vertices, faces, cameras, view)[0])
+
+
+def faces_seen(keys: np.ndarray) -> np.ndarray:
+    """The face index in each (depth, face) key, -1 where empty."""
+    return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
+
+
+def plane_depth(da, dw_dx, dw_dy, a, X, Y):
+    """The depth plane at fixed-point (X, Y) in float32, as the kernel evaluates it."""
+    rows = np.float32(da) + np.asarray(Y - a[1]).astype(np.float32) * np.float32(dw_dy)
+    return rows + np.asarray(X - a[0]).astype(np.float32) * np.float32(dw_dx)
+
+
+def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
+    """The view's (depth, face) keys (H, W) uint64; its sub-pixel candidates, the faces that
+    covered no pixel centre with their centroid's pixel on the image, as (face, x, y, depth at
+    that pixel's centre, twice the area on the grid); its pixels per unit and depth constant b."""
     views = as_views(cameras)
     width, height = views.resolution
     vertices, views, radius = unit_frame(vertices, faces, views)  # all float work in the frame
-    fixed, depth = project(vertices, views, view, radius)
+    fixed, depth, depth_b = project(vertices, views, view, radius)
     keys = np.full((height, width), EMPTY, dtype=np.uint64)
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     X, Y = np.meshgrid(px, py)
+    candidates = []
     for o, (ia, ib, ic) in enumerate(faces):
         if not np.cross(vertices[ib] - vertices[ia], vertices[ic] - vertices[ia]).any():
             continue  # zero area in space: covers nothing
@@ -174,36 +196,58 @@ def item_buffer(vertices: np.ndarray, faces: np.ndarray, cameras, view: int) -> 
         x0, y0 = np.maximum(0, -(-(corners.min(axis=0) - SUBPIXEL // 2) // SUBPIXEL))
         x1, y1 = np.minimum([width - 1, height - 1],
                             (corners.max(axis=0) - SUBPIXEL // 2) // SUBPIXEL)
-        if x0 > x1 or y0 > y1:
-            continue
         window = (slice(y0, y1 + 1), slice(x0, x1 + 1))
         Xw, Yw = X[window], Y[window]
         inside = np.ones_like(Xw, dtype=bool)
         for p, q in ((b, c), (c, a), (a, b)):
             e = (q[0] - p[0]) * (Yw - p[1]) - (q[1] - p[1]) * (Xw - p[0])
             inside &= e >= (0 if top_left(q[0] - p[0], q[1] - p[1]) else 1)
-        if not inside.any():
-            continue
         da, db, dc = depth[ia], depth[ib], depth[ic]
         dw_dx = (-float(c[1] - b[1]) * da - float(a[1] - c[1]) * db - float(b[1] - a[1]) * dc) \
             / float(area2)
         dw_dy = (float(c[0] - b[0]) * da + float(a[0] - c[0]) * db + float(b[0] - a[0]) * dc) \
             / float(area2)
-        rows = np.float32(da) + (Yw[inside] - a[1]).astype(np.float32) * np.float32(dw_dy)
-        w = rows + (Xw[inside] - a[0]).astype(np.float32) * np.float32(dw_dx)
+        if not inside.any():
+            cx, cy = (a + b + c) // (3 * SUBPIXEL)  # the pixel holding the centroid
+            if 0 <= cx < width and 0 <= cy < height:
+                w = plane_depth(da, dw_dx, dw_dy, a, cx * SUBPIXEL + SUBPIXEL // 2,
+                                cy * SUBPIXEL + SUBPIXEL // 2)
+                candidates.append((o, cx, cy, float(w), min(int(area2), AREA2_CAP)))
+            continue
+        w = plane_depth(da, dw_dx, dw_dy, a, Xw[inside], Yw[inside])
         bits = w.view(np.uint32)
         nearness = bits if views.orthographic else ~bits  # grows / shrinks with distance
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
-    return np.where(keys == EMPTY, -1, (keys & np.uint64(0xFFFFFFFF)).astype(np.int64))
+    return keys, candidates, pixels_per_unit(views, view), depth_b
 
 
-def counts(vertices: np.ndarray, faces: np.ndarray, cameras) -> np.ndarray:
-    """Pixel counts a(v, o), dense (V, F) int64."""
+def visible(key: np.uint64, depth: float, scale: float, b: float, orthographic: bool) -> bool:
+    """§3's test for a face that covered no pixel centre: its z at its centroid's pixel centre
+    is at most one pixel's footprint behind the z that pixel resolved (z / scale in perspective,
+    1 / scale orthographic), written in the depth interpolants d with the view's constant b:
+    z = a b / (d + b) in perspective, z = d / b + a orthographic."""
+    if key == EMPTY:
+        return True
+    nearness = np.uint32(int(key) >> 32)
+    resolved = float((nearness if orthographic else ~nearness).view(np.float32))
+    if orthographic:
+        return depth <= resolved + b / scale
+    return (depth + b) * (1.0 + 1.0 / scale) >= resolved + b
+
+
+def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = False
+           ) -> np.ndarray:
+    """Counts a(v, o), dense (V, F): pixel counts (int64), plus with `subpixel` the projected
+    area in pixels of each visible face that covered no pixel centre (float64)."""
     views = as_views(cameras)
-    result = np.zeros((len(views.eyes), len(faces)), dtype=np.int64)
+    result = np.zeros((len(views.eyes), len(faces)), np.float64 if subpixel else np.int64)
     for view in range(len(views.eyes)):
-        seen = item_buffer(vertices, faces, views, view)
+        keys, candidates, scale, b = rasterise(vertices, faces, views, view)
+        seen = faces_seen(keys)
         result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
+        for o, x, y, depth, area2 in candidates if subpixel else ():
+            if visible(keys[y, x], depth, scale, b, views.orthographic):
+                result[view, o] = area2 / (2.0 * SUBPIXEL**2)
     return result

@@ -9,6 +9,7 @@ import numpy as np
 import pymeshlab
 import pytest
 
+import shapes
 import vbao_mesh
 from vbao_mesh import cli
 from vbao_mesh.meshlab import output
@@ -234,14 +235,20 @@ def test_a_textured_obj_record_lists_its_mtl_and_texture(tmp_path, capsys):
 
 
 def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_path):
-    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "a.ply"), *FAST, "--quiet",
+    """A closed box around a smaller one no view sees: the options land in the PLY as the API
+    computes them, and exactly the inner box's faces carry the unseen colour."""
+    vertices, faces = shapes.nested_cubes()
+    source = tmp_path / "box.ply"
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    meshset.save_current_mesh(str(source), save_vertex_color=False)
+    assert cli.main(["ao", str(source), str(tmp_path / "a.ply"), *FAST, "--quiet",
                      "--face-quality", "ao", "--vertex-colour", "keep", "--clip", "0,100",
                      "--mark-unseen", "--unseen-colour", "#00ff00"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "a.ply"))
     mesh = meshset.current_mesh()
-    vertices, faces = read_arrays(default_mesh_path())
-    result = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(320, 240),
+    result = vbao_mesh.compute(*read_arrays(source), viewpoints=42, resolution=(320, 240),
                                clip=(0, 100))
     np.testing.assert_allclose(mesh.face_scalar_array(), result.ao_face, atol=1e-6)
     green = np.all(mesh.face_color_matrix() == [0, 1, 0, 1], axis=1)
@@ -261,18 +268,22 @@ def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path, 
 
 
 def test_a_script_that_marks_unseen_faces_writes_face_colour(tmp_path):
+    """The inner box of two nested ones, which no view sees, comes out magenta, and only it."""
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*shapes.nested_cubes()))
+    meshset.save_current_mesh(str(tmp_path / "boxes.ply"))
     text = ('<FilterScript><filter name="Viewpoint-Based Ambient Occlusion">'
             '<Param type="RichInt" name="viewpoints" value="42"/>'
             '<Param type="RichInt" name="width" value="320"/>'
             '<Param type="RichInt" name="height" value="240"/>'
             '<Param type="RichBool" name="mark_unseen" value="true"/></filter></FilterScript>')
     (tmp_path / "mark.mlx").write_text(text)
-    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(default_mesh_path()),
+    assert cli.main(["script", str(tmp_path / "mark.mlx"), str(tmp_path / "boxes.ply"),
                      str(tmp_path / "out.ply"), "--quiet"]) == 0
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(tmp_path / "out.ply"))
     magenta = np.all(meshset.current_mesh().face_color_matrix() == [1, 0, 1, 1], axis=1)
-    assert 0 < magenta.sum() < 10000
+    np.testing.assert_array_equal(np.flatnonzero(magenta), np.arange(12, 24))
 
 
 @pytest.mark.parametrize("companion", ["bunny.obj.mtl", "TextureDouble_A.png"])

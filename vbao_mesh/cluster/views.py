@@ -39,8 +39,9 @@ class SplitViews:
     """
 
     def __init__(self, client: Client, vertices: np.ndarray, faces: np.ndarray,
-                 cameras: Cameras, device: str | None = None):
+                 cameras: Cameras, device: str | None = None, subpixel: bool = True):
         self.client, self.cameras, self.device = client, cameras, device
+        self.subpixel = subpixel
         self.job = uuid.uuid4().hex
         self.mesh = client.scatter([vertices, faces], broadcast=True, hash=False)
         self.device_name = ""
@@ -73,7 +74,8 @@ class SplitViews:
                 while waiting and len(futures) < IN_FLIGHT * self._workers():
                     span = waiting.popleft()
                     futures.append((span, self.client.submit(
-                        _span_counts, self.job, *self.mesh, self.cameras, self.device, span,
+                        _span_counts, self.job, *self.mesh, self.cameras, self.device,
+                        self.subpixel, span,
                         key=f"vbao-views-{span.start}-{uuid.uuid4().hex}")))
                 span, future = futures.popleft()
                 result, self.device_name = future.result()
@@ -90,14 +92,16 @@ _lock = threading.Lock()
 
 
 def _span_counts(job: str, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                 device: str | None, span: slice) -> tuple[scipy.sparse.csr_array, str]:
+                 device: str | None, subpixel: bool, span: slice
+                 ) -> tuple[scipy.sparse.csr_array, str]:
     """On a worker: the counts of the views in `span` and the device's name, on the rasteriser
     this worker keeps for `job` (the mesh goes to the device once per worker, not per span)."""
     with _lock:
         rasteriser = _rasterisers.get(job)
         if rasteriser is None:
             _rasterisers.clear()
-            rasteriser = _rasterisers[job] = Rasteriser(vertices, faces, cameras, device)
+            rasteriser = _rasterisers[job] = Rasteriser(vertices, faces, cameras, device,
+                                                        subpixel)
         batches = list(rasteriser.count_batches(views=span))
         return scipy.sparse.vstack(batches, format="csr"), rasteriser.device_name
 

@@ -10,19 +10,22 @@ import pyopencl as cl
 import scipy.sparse
 
 from .cameras import Cameras, UnitFrame
-from .mesh import checked_mesh, spatial_order, used_vertices
+from .mesh import checked_mesh, spatial_order
 from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
 MAX_BATCH = 32            # views per launch, shared by one work-item per core
-BATCH_BYTES = 1 << 30     # device memory a batch's outputs may use
+BATCH_BYTES = 1 << 28     # device memory a batch's outputs may use (views x faces x 8 bytes)
 WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
+SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
+AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
+CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -87,15 +90,38 @@ def _padded(n: int) -> int:
     return -(-n // GROUP) * GROUP
 
 
+def numbered_by_first_use(vertices: np.ndarray, faces: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that `faces` use, (N', 3), in the order the faces first use them, and the
+    faces (F, 3) uint32 renumbered to match: the kernels then read screen positions nearly in
+    sequence as they walk the faces, not scattered over the whole vertex array."""
+    used, first = np.unique(faces.ravel(), return_index=True)
+    by_first_use = used[np.argsort(first)]
+    number = np.empty(len(vertices), np.uint32)
+    number[by_first_use] = np.arange(len(by_first_use), dtype=np.uint32)
+    return np.ascontiguousarray(vertices[by_first_use]), number[faces]
+
+
+def counts_dtype(subpixel: bool, resolution: tuple[int, int]) -> np.dtype:
+    """The dtype of a(v, o): uint32 pixel counts, or with sub-pixel faces floats that hold
+    every pixel count exactly (float32 up to 2^24 pixels per image)."""
+    if not subpixel:
+        return np.dtype(np.uint32)
+    return np.dtype(np.float32 if resolution[0] * resolution[1] <= 2**24 else np.float64)
+
+
 class Rasteriser:
     """The mesh on one OpenCL device, rasterised view batch by view batch.
 
-    vertices (N, 3) float64, faces (F, 3) uint32, both already checked.
+    vertices (N, 3) float64, faces (F, 3) uint32, both already checked. With `subpixel`, a
+    visible face that wins no pixel centre in a view counts its projected area there
+    (docs/conventions.md §3); without, counts are pure pixel-centre counts.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                 device: str | None = None):
+                 device: str | None = None, subpixel: bool = True):
         self.rt: Runtime = runtime(device)
+        self.subpixel = bool(subpixel)
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
         self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
@@ -104,17 +130,16 @@ class Rasteriser:
         self.key_rows = self.height + BLOCK - 1
         # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
         order = spatial_order(vertices, faces)
-        # they see only the vertices faces use, in the bounding sphere's frame (within the unit
-        # ball, whatever the mesh's units), and the cameras in that frame
+        # they see only the vertices faces use, in the order the walked faces first use them,
+        # in the bounding sphere's frame (within the unit ball, whatever the mesh's units), and
+        # the cameras in that frame
         frame = UnitFrame.of(vertices, faces)
-        used = used_vertices(faces, len(vertices))
-        renumbered = np.cumsum(used, dtype=np.uint32) - np.uint32(1)
-        unit_vertices = frame.points(vertices[used])
-        unit_faces = renumbered[faces[order]]
+        used, walked = numbered_by_first_use(vertices, faces[order])
+        unit_vertices = frame.points(used)
         self.n_vertices, self.n_faces = len(unit_vertices), len(faces)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=unit_vertices)
-        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=unit_faces)
+        self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
@@ -137,16 +162,16 @@ class Rasteriser:
     def workers(self, views: int) -> int:
         """Work-items sharing a batch of `views`: one per compute unit, fewer when their
         scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
-        vertex) would exceed WORKER_BYTES."""
+        vertex, kept sub-pixel faces) would exceed WORKER_BYTES."""
         per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
-                      + self.n_vertices * 16)
+                      + self.n_vertices * 16 + self.n_faces * CANDIDATE_BYTES * self.subpixel)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None,
                 views: slice = slice(None)
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
-        """Per batch of the cameras' `views` (default all), yield its pixel counts, a sparse
-        (B, F) uint32 array, and its item buffers (B, H, W) uint32 or None.
+        """Per batch of the cameras' `views` (default all), yield its counts, a sparse (B, F)
+        array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
@@ -160,12 +185,12 @@ class Rasteriser:
 
     def count_batches(self, progress: Progress | None = None, views: slice = slice(None)
                       ) -> Iterator[scipy.sparse.csr_array]:
-        """Per batch of the cameras' `views` (default all), its pixel counts, a sparse (B, F)
-        uint32 array."""
+        """Per batch of the cameras' `views` (default all), its counts, a sparse (B, F) array
+        of `counts_dtype`."""
         return (counts for counts, _ in self.batches(progress=progress, views=views))
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
-        """Pixel counts a(v, o) of every view, a sparse (V, F) uint32 array."""
+        """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""
         blocks = list(self.count_batches(progress))
         return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
 
@@ -206,6 +231,8 @@ class Rasteriser:
         nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = scratch("items", items.nbytes if with_items else 4)
+        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.n_faces
+                             if self.subpixel else CANDIDATE_BYTES)
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
                next_view, np.int32(self.width), np.int32(self.height),
@@ -214,7 +241,7 @@ class Rasteriser:
                scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
                np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
                scratch("counts", per_face, 0), nonzero_faces, nonzero_counts, nonzeros_buffer,
-               np.int32(with_items), items_buffer)
+               np.int32(with_items), items_buffer, np.int32(self.subpixel), candidates)
         flag, nonzeros = np.empty(1, np.int32), np.empty(views, np.uint32)
         cl.enqueue_copy(queue, flag, status, is_blocking=False)
         cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
@@ -228,8 +255,8 @@ class Rasteriser:
 
     def _read_counts(self, nonzeros: np.ndarray, nonzero_faces: cl.Buffer,
                      nonzero_counts: cl.Buffer) -> scipy.sparse.csr_array:
-        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count) pairs lie
-        at [v][0..] in the two device arrays."""
+        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count word) pairs
+        lie at [v][0..] in the two device arrays; a word with SUBPIXEL_FLAG holds an area."""
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
         faces, counts = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
@@ -242,27 +269,40 @@ class Rasteriser:
         # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
         small = max(self.n_faces, indptr[-1]) < 2**31
         indices = faces.view(np.int32) if small else faces.astype(np.int64)
+        if self.subpixel:
+            counts = _decoded(counts, counts_dtype(True, (self.width, self.height)))
         return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
                                       shape=(len(nonzeros), self.n_faces))
 
 
+def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """Count words as a(v, o): pixel counts, and areas in pixels where SUBPIXEL_FLAG is set
+    (scaled by a power of two, so exactly the word's value rounded once to `dtype`)."""
+    counts = (words & np.uint32(SUBPIXEL_FLAG - 1)).astype(dtype)
+    exponent = (words >> 31).view(np.int32) * -AREA2_BITS     # the flag is the top bit
+    return np.ldexp(counts, exponent, out=counts)
+
+
 def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: np.ndarray,
              fovy: float, resolution: tuple[int, int], *, orthographic: bool = False,
-             device: str | None = None, progress: Progress | None = None) -> scipy.sparse.csr_array:
-    """Pixel counts a(v, o) of every face o in every view v, a sparse (V, F) uint32 array.
+             subpixel: bool = True, device: str | None = None,
+             progress: Progress | None = None) -> scipy.sparse.csr_array:
+    """Counts a(v, o) of every face o in every view v, a sparse (V, F) array: pixels, and the
+    projected area in pixels of visible faces that win no pixel centre when `subpixel`
+    (float32, or float64 above 2^24 pixels per image); uint32 pixel counts without.
 
     eyes (V, 3) and target (3,) in mesh units, fovy in radians, resolution (W, H) in pixels.
     """
     vertices, faces = checked_mesh(vertices, faces)
     cameras = _checked_cameras(eyes, target, fovy, resolution, orthographic)
-    return Rasteriser(vertices, faces, cameras, device).counts(progress)
+    return Rasteriser(vertices, faces, cameras, device, subpixel).counts(progress)
 
 
 def item_buffers(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras, *,
                  device: str | None = None) -> np.ndarray:
     """Index of the face each pixel sees, (V, H, W) int64 with -1 for background."""
     vertices, faces = checked_mesh(vertices, faces)
-    rasteriser = Rasteriser(vertices, faces, cameras, device)
+    rasteriser = Rasteriser(vertices, faces, cameras, device, subpixel=False)  # centres only
     buffers = np.concatenate([items for _, items in rasteriser.batches(with_items=True)])
     return np.where(buffers == NO_FACE, -1, buffers.astype(np.int64))
 
