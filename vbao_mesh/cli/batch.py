@@ -185,8 +185,9 @@ def run(args: argparse.Namespace) -> int:
 def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
                     pairs: list[tuple[Path, Path]], report: IO[str], records: list[dict]
                     ) -> None:
-    """Run work(input, output) of `pairs` on the cluster, appending each record to `report` and `records` as it
-    comes, failures on stderr, and a bar of files done with faces per second."""
+    """Run work(input, output) of `pairs` on the cluster, appending each record to `report`
+    and `records` as it comes, failures on stderr, and a bar of files done with faces per
+    second."""
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
     from ..cluster.client import cluster_client
     with staging_cleared(Path(args.output_dir), args.scheduler is None), \
