@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -16,7 +17,7 @@ from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, filter_options, named)
+                      add_output_options, add_scheduler_option, filter_options, named)
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -37,6 +38,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_channel_options(convert)
     add_map_options(convert)
     add_output_options(convert)
+    add_scheduler_option(convert, "rasterise spans of the views (the same result)")
     convert.set_defaults(run=run)
 
 
@@ -128,20 +130,24 @@ def run(args: argparse.Namespace) -> int:
     inputs = [source for source, _ in pairs]
     report = sys.stderr if to_stdout else sys.stdout
     records = []
-    for source, target in pairs:
-        with steps_bar(wants_bar(args)) as shown:
-            if to_stdout:
-                record = convert_to_stdout(source, args.format.lstrip("."), filter_options(args),
-                                           shown)
-            else:
-                record = convert_one(source, target, filter_options(args), inputs=inputs,
-                                     force=args.force, progress=shown and shown.views,
-                                     step=shown and shown.step)
-        records.append(record)
-        if record["status"] != "ok":
-            print(f"vbao: error: {record['error']}", file=sys.stderr)
-        elif not args.json and not args.quiet:
-            print(f"{source} -> {target}\n{describe(record)}", file=report)
+    with contextlib.ExitStack() as cluster:
+        options = filter_options(args)
+        if args.scheduler is not None:  # the views of each input split over its workers
+            from ..cluster.client import cluster_client  # dask loads only where it is used
+            options["client"] = cluster.enter_context(cluster_client(args.scheduler))
+        for source, target in pairs:
+            with steps_bar(wants_bar(args)) as shown:
+                if to_stdout:
+                    record = convert_to_stdout(source, args.format.lstrip("."), options, shown)
+                else:
+                    record = convert_one(source, target, options, inputs=inputs,
+                                         force=args.force, progress=shown and shown.views,
+                                         step=shown and shown.step)
+            records.append(record)
+            if record["status"] != "ok":
+                print(f"vbao: error: {record['error']}", file=sys.stderr)
+            elif not args.json and not args.quiet:
+                print(f"{source} -> {target}\n{describe(record)}", file=report)
     if args.json:
         print(json.dumps(records if args.output_dir is not None else records[0], indent=2))
     return EXIT_OK if all(r["status"] == "ok" for r in records) else EXIT_INPUT
