@@ -19,8 +19,9 @@ def test_the_defaults_are_the_documented_ones():
     assert DEFAULT_SMOOTHING == 2
     assert filter_options(parsed()) == dict(
         viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
-        smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), face_quality="pmi",
-        vertex_colour="grey", mark_unseen=False, unseen_colour=(255, 0, 255, 255))
+        smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), subpixel=True,
+        face_quality="pmi", vertex_colour="grey", mark_unseen=False,
+        unseen_colour=(255, 0, 255, 255))
     args = parsed()
     assert not (args.force or args.json or args.quiet)
 
@@ -30,10 +31,10 @@ def test_every_option_reaches_the_filter_under_its_own_name():
                   "--ortho", "--device", "pocl", "--smooth", "3", "--importance", "best:2",
                   "--colour", "sky.png", "--force", "--json", "--quiet", "--clip", "5,95",
                   "--face-quality", "ao", "--vertex-colour", "multiply", "--mark-unseen",
-                  "--unseen-colour", "1,2,3")
+                  "--unseen-colour", "1,2,3", "--no-subpixel")
     assert filter_options(args) == dict(
         viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
-        smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0),
+        smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), subpixel=False,
         face_quality="ao", vertex_colour="multiply", mark_unseen=True,
         unseen_colour=(1, 2, 3, 255))
     assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
