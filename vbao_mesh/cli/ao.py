@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -16,7 +17,7 @@ from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, filter_options)
+                      add_output_options, add_scheduler_option, filter_options, named)
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -37,6 +38,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_channel_options(convert)
     add_map_options(convert)
     add_output_options(convert)
+    add_scheduler_option(convert, "rasterise spans of the views (the same result)")
     convert.set_defaults(run=run)
 
 
@@ -60,11 +62,6 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
         raise ValueError(f"{folder}: exists and is not a folder")
     folder.mkdir(parents=True, exist_ok=True)
     return pairs
-
-
-def named(source: Path, message: str) -> str:
-    """The message, beginning with the input's name unless it already does."""
-    return message if message.startswith(str(source)) else f"{source}: {message}"
 
 
 def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],
@@ -110,10 +107,12 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
         record = convert_one(source, Path(folder) / f"{source.stem}.{suffix}", options,
                              inputs=[source], progress=shown and shown.views,
                              step=shown and shown.step)
-        if record["status"] == "ok" and len(record["files"]) != 1:
+        others = len(record["files"]) - 1
+        if record["status"] == "ok" and others:
             record.update(status="failed", files=[],
-                          error=f"-: a .{suffix} mesh comes with {len(record['files']) - 1} "
-                                "other files (.mtl, textures); write it to a file instead")
+                          error=f"-: a .{suffix} mesh comes with {others} other "
+                                f"file{'s' if others > 1 else ''} (.mtl, textures); write it "
+                                "to a file instead")
         if record["status"] == "ok":
             sys.stdout.buffer.write(Path(record["files"][0]).read_bytes())
             sys.stdout.flush()
@@ -131,20 +130,24 @@ def run(args: argparse.Namespace) -> int:
     inputs = [source for source, _ in pairs]
     report = sys.stderr if to_stdout else sys.stdout
     records = []
-    for source, target in pairs:
-        with steps_bar(wants_bar(args)) as shown:
-            if to_stdout:
-                record = convert_to_stdout(source, args.format.lstrip("."), filter_options(args),
-                                           shown)
-            else:
-                record = convert_one(source, target, filter_options(args), inputs=inputs,
-                                     force=args.force, progress=shown and shown.views,
-                                     step=shown and shown.step)
-        records.append(record)
-        if record["status"] != "ok":
-            print(f"vbao: error: {record['error']}", file=sys.stderr)
-        elif not args.json and not args.quiet:
-            print(f"{source} -> {target}\n{describe(record)}", file=report)
+    with contextlib.ExitStack() as cluster:
+        options = filter_options(args)
+        if args.scheduler is not None:  # the views of each input split over its workers
+            from ..cluster.client import cluster_client  # dask loads only where it is used
+            options["client"] = cluster.enter_context(cluster_client(args.scheduler))
+        for source, target in pairs:
+            with steps_bar(wants_bar(args)) as shown:
+                if to_stdout:
+                    record = convert_to_stdout(source, args.format.lstrip("."), options, shown)
+                else:
+                    record = convert_one(source, target, options, inputs=inputs,
+                                         force=args.force, progress=shown and shown.views,
+                                         step=shown and shown.step)
+            records.append(record)
+            if record["status"] != "ok":
+                print(f"vbao: error: {record['error']}", file=sys.stderr)
+            elif not args.json and not args.quiet:
+                print(f"{source} -> {target}\n{describe(record)}", file=report)
     if args.json:
         print(json.dumps(records if args.output_dir is not None else records[0], indent=2))
     return EXIT_OK if all(r["status"] == "ok" for r in records) else EXIT_INPUT

@@ -8,7 +8,8 @@ from pathlib import Path
 from ..applications import clean
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
-from .options import EXIT_OK, add_channel_options, add_mesh_in_and_out, compute_options
+from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, at_least_one,
+                      compute_options, errors_named, refuse_clip)
 from .progress import progress_bar, wants_bar
 
 
@@ -23,7 +24,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                     "more of them, --keep-subpixel keeps them all.")
     add_mesh_in_and_out(cleaner)
     add_channel_options(cleaner)
-    cleaner.add_argument("--min-pixels", type=int, default=1, metavar="K",
+    cleaner.add_argument("--min-pixels", type=at_least_one, default=1, metavar="K",
                          help="remove faces seen in fewer than K pixels over all views; "
                               "default 1 (only faces never seen)")
     cleaner.add_argument("--keep-subpixel", action="store_true",
@@ -31,6 +32,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     cleaner.add_argument("--no-verify", action="store_true",
                          help="skip the second run at twice the resolution (4x faster, "
                               "removes more faces that are merely small)")
+    refuse_clip(cleaner, "it removes faces by their pixel counts")
     cleaner.set_defaults(run=run)
 
 
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     check_target(target, [source], args.force)
     meshset = load_meshset(source)
     had_face_colour = meshset.current_mesh().has_face_color()
-    with progress_bar(wants_bar(args)) as progress:
+    with progress_bar(wants_bar(args)) as progress, errors_named(source):
         report = clean.remove_hidden_faces(
             meshset, **compute_options(args), min_pixels=args.min_pixels,
             keep_subpixel=args.keep_subpixel, verify=not args.no_verify, progress=progress)

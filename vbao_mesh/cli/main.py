@@ -8,7 +8,7 @@ import traceback
 import warnings
 
 from .. import __version__
-from . import ao, bench, clean, demo, pictures, script, views
+from . import ao, batch, bench, clean, demo, pictures, script, views
 from .options import EXIT_INPUT, EXIT_INTERNAL
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
     parser.add_argument("--version", action="version", version=f"vbao {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, ao, script, views, clean, bench):
+    for module in (demo, ao, batch, script, views, clean, bench):
         module.add_parser(commands)
     pictures.add_parsers(commands)
     return parser

@@ -8,8 +8,13 @@ from pathlib import Path
 from ..meshlab import mlx
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_mesh_format, check_target, save_mesh
-from .options import EXIT_OK, add_mesh_in_and_out
+from .options import EXIT_OK, add_mesh_in_and_out, errors_named
 from .progress import describe, steps_bar, wants_bar
+
+
+def shown_default(kind: str, default: str) -> str:
+    """A parameter's default as the help shows it: an unset string is empty, anything else unset."""
+    return default or ("empty" if kind == "RichString" else "unset")
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -18,7 +23,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
                     f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
                     f"filter run by pymeshlab. Our filter's parameters: "
-                    + "; ".join(f"{name} ({kind}, default {default or 'empty'}): {text}"
+                    + "; ".join(f"{name} ({kind}, default {shown_default(kind, default)}): {text}"
                                 for name, (kind, default, text) in mlx.PARAMETERS.items()))
     script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
     add_mesh_in_and_out(script)
@@ -27,7 +32,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
-    steps = mlx.read_script(script)
+    with errors_named(script):
+        steps = mlx.read_script(script)
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)
@@ -37,8 +43,9 @@ def run(args: argparse.Namespace) -> int:
         announce(f"reading {source.name}")
         meshset = load_meshset(source)
         face_colour = meshset.current_mesh().has_face_color() or mlx.marks_unseen(steps)
-        reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
-                                 announce=shown and shown.step)
+        with errors_named(source):
+            reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
+                                     announce=shown and shown.step)
         announce(f"writing {target.name}")
         save_mesh(meshset, target, inputs=[source, script], force=args.force,
                   face_colour=face_colour, textures_from=source)

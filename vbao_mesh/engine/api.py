@@ -1,11 +1,13 @@
 """`compute`: from a triangle mesh to the viewpoint channel and its occlusion map."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import numbers
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse
@@ -19,6 +21,9 @@ from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_fr
 from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
 from .sphere import viewpoint_directions
 from ..applications.views import best_views
+
+if TYPE_CHECKING:
+    import distributed
 
 
 @dataclass(frozen=True)
@@ -122,7 +127,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             orthographic: bool = False, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, subpixel: bool = True,
             device: str | None = None,
-            progress: Progress | None = None, keep_counts: bool | None = None) -> Result:
+            progress: Progress | None = None, keep_counts: bool | None = None,
+            client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
@@ -137,6 +143,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while they fit
     KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
+    client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
+    each worker once) and send back their counts; the result is the same, bit for bit.
     """
     start = time.perf_counter()
     clip = checked_clip(clip)
@@ -154,18 +162,25 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     if not radius > 0:
         raise ValueError("the mesh has zero extent: all its vertices coincide")
     cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
-    rasteriser = Rasteriser(vertices, faces, cameras, device, bool(subpixel))
-    kept = _Kept(keep_counts)
-    sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
-    measures = FaceMeasures.of(sums, weights)
-    per_face = measures.per_face
-    blocks = kept.blocks if kept.blocks is not None else regrouped(
-        rasteriser.count_batches(_second_pass(progress)))
-    channel = measures.channel(np.concatenate([view_sums(block, per_face) for block in blocks]))
+    if client is None:
+        views = contextlib.nullcontext(Rasteriser(vertices, faces, cameras, device,
+                                                     bool(subpixel)))
+    else:
+        from ..cluster.views import SplitViews  # dask loads only where a cluster is used
+        views = SplitViews(client, vertices, faces, cameras, device, bool(subpixel))
+    with views as rasteriser:
+        kept = _Kept(keep_counts)
+        sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
+        measures = FaceMeasures.of(sums, weights)
+        per_face = measures.per_face
+        blocks = kept.blocks if kept.blocks is not None else regrouped(
+            rasteriser.count_batches(_second_pass(progress)))
+        channel = measures.channel(np.concatenate([view_sums(block, per_face)
+                                                   for block in blocks]))
     counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
-                  time.perf_counter() - start, rasteriser.rt.device_name, vertices, faces, counts)
+                  time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
 
 
 def _second_pass(progress: Progress | None) -> Progress | None:

@@ -148,6 +148,11 @@ class Rasteriser:
         radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
         self.camera_table = camera_table(frame.cameras(cameras), radius)
 
+    @property
+    def device_name(self) -> str:
+        """'platform: device' name of the OpenCL device it runs on."""
+        return self.rt.device_name
+
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
         and the item buffer when asked)."""
@@ -162,24 +167,27 @@ class Rasteriser:
                       + self.n_vertices * 16 + self.n_faces * CANDIDATE_BYTES * self.subpixel)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
-    def batches(self, with_items: bool = False, progress: Progress | None = None
+    def batches(self, with_items: bool = False, progress: Progress | None = None,
+                views: slice = slice(None)
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
-        """Per view batch, yield its counts, a sparse (B, F) array of `counts_dtype`, and its
-        item buffers (B, H, W) uint32 or None.
+        """Per batch of the cameras' `views` (default all), yield its counts, a sparse (B, F)
+        array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
-        total = len(self.camera_table)
+        table = self.camera_table[views]
+        total = len(table)
         size = self.batch_size(with_items)
         for first in range(0, total, size):
-            yield self._rasterise(self.camera_table[first:first + size], with_items)
+            yield self._rasterise(table[first:first + size], with_items)
             if progress is not None:
                 progress(min(first + size, total), total)
 
-    def count_batches(self, progress: Progress | None = None
+    def count_batches(self, progress: Progress | None = None, views: slice = slice(None)
                       ) -> Iterator[scipy.sparse.csr_array]:
-        """Per view batch, its counts, a sparse (B, F) array of `counts_dtype`."""
-        return (counts for counts, _ in self.batches(progress=progress))
+        """Per batch of the cameras' `views` (default all), its counts, a sparse (B, F) array
+        of `counts_dtype`."""
+        return (counts for counts, _ in self.batches(progress=progress, views=views))
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import itertools
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pymeshlab
@@ -28,6 +28,9 @@ from ..engine.sphere import viewpoint_directions
 from .filter_options import (DEFAULT_SMOOTHING, MAX_SMOOTHING, check_smoothing, checked_options,
                              distance_factor, parameter_listing)
 from .meshfile import mesh_arrays
+
+if TYPE_CHECKING:
+    import distributed
 
 FILTER_METHOD = "compute_scalar_by_viewpoint_ambient_occlusion"
 __all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "MAX_SMOOTHING", "apply", "check_options",
@@ -153,11 +156,13 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an equirectangular
     image for colour AO; mark_unseen with unseen_colour (pymeshlab.Color), a face colour on the
     faces no view sees; saliency, store the face attribute `saliency`; select_unseen, select
-    the faces no view sees; device; progress(views_done, views_total). Wrong types or values
+    the faces no view sees; device; progress(views_done, views_total); client, a Dask client
+    whose workers rasterise spans of the views (`compute`). Wrong types or values
     raise ValueError before anything changes. Returns I(V, O), best viewpoint, unseen faces,
     seconds and the like.
     """
     progress: Progress | None = options.pop("progress", None)
+    client: distributed.Client | None = options.pop("client", None)
     value = checked_options(options)
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
@@ -174,7 +179,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      orthographic=value["orthographic"], importance=weights, clip=value["clip"],
                      subpixel=value["subpixel"],
                      device=value["device"], progress=progress,
-                     keep_counts=needs_counts or None)
+                     keep_counts=needs_counts or None, client=client)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     colour = value["colour"]
