@@ -30,7 +30,7 @@
 
 #define SUBPIXEL 256            // 8 sub-pixel bits
 #define HALF_PIXEL 128          // pixel centres sit at (i + 0.5) pixels
-#define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels, keeps edge products in 64 bits
+#define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels: edge products fit 64 bits
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define NO_FACE 0xFFFFFFFFu
 #define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a sub-pixel face's area
