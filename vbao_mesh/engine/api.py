@@ -18,7 +18,7 @@ from .channel import (Channel, FaceMeasures, checked_importance, information_cha
 from .mesh import checked_mesh
 from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
                         smooth_vertex_values)
-from .raster import Progress, Rasteriser, checked_orthographic, checked_resolution
+from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
 from ..applications.views import best_views
 
@@ -152,10 +152,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
     distance = checked_distance(distance)
-    orthographic = checked_orthographic(orthographic)
+    orthographic = checked_flag("orthographic", orthographic)
+    subpixel = checked_flag("subpixel", subpixel)
     weights = checked_importance(importance, len(directions))
-    if not isinstance(subpixel, (bool, np.bool_)):
-        raise ValueError(f"subpixel must be True or False, got {subpixel!r}")
     if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
         raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
     centre, radius = bounding_sphere(vertices, faces)
@@ -164,10 +163,10 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
     if client is None:
         views = contextlib.nullcontext(Rasteriser(vertices, faces, cameras, device,
-                                                     bool(subpixel)))
+                                                     subpixel))
     else:
         from ..cluster.views import SplitViews  # dask loads only where a cluster is used
-        views = SplitViews(client, vertices, faces, cameras, device, bool(subpixel))
+        views = SplitViews(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
         kept = _Kept(keep_counts)
         sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)

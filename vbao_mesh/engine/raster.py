@@ -53,11 +53,11 @@ def _is_whole_number(value) -> bool:
     return isinstance(value, numbers.Real) and float(value).is_integer()
 
 
-def checked_orthographic(orthographic: bool) -> bool:
-    """`orthographic` as a bool; only True, False and numpy bools are accepted."""
-    if not isinstance(orthographic, (bool, np.bool_)):
-        raise ValueError(f"orthographic must be True or False, got {orthographic!r}")
-    return bool(orthographic)
+def checked_flag(name: str, value: bool) -> bool:
+    """`value` as a bool; only True, False and numpy bools are accepted (not 0, 1 or "no")."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def camera_table(cameras: Cameras, radius: float) -> np.ndarray:
@@ -317,4 +317,4 @@ def _checked_cameras(eyes, target, fovy, resolution, orthographic) -> Cameras:
     if (np.linalg.norm(eyes - target, axis=1) == 0).any():
         raise ValueError("an eye coincides with the target")
     return Cameras(eyes, target, float(fovy), checked_resolution(resolution),
-                   checked_orthographic(orthographic))
+                   checked_flag("orthographic", orthographic))

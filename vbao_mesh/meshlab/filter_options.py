@@ -19,6 +19,7 @@ import numpy as np
 import pymeshlab
 
 from ..engine.occlusion import DEFAULT_CLIP, checked_clip
+from ..engine.raster import checked_flag
 
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
 MAX_SMOOTHING = 100  # more passes flatten any map (and take 5 s on 50k vertices)
@@ -86,12 +87,6 @@ def _whole(name: str, value: Any) -> int:
     return int(value)
 
 
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
 def _choice(name: str, value: Any, choices: Sequence[str]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
@@ -154,7 +149,7 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown option {unknown[0]!r}; the filter takes {', '.join(DEFAULTS)}")
     if colorize is not None:
-        implied = "grey" if _flag("colorize", colorize) else "keep"
+        implied = "grey" if checked_flag("colorize", colorize) else "keep"
         if options.setdefault("vertex_colour", implied) != implied:
             raise ValueError(f"colorize={colorize} contradicts vertex_colour="
                              f"{options['vertex_colour']!r}")
@@ -177,11 +172,11 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
     return dict(
         value, viewpoints=_whole("viewpoints", value["viewpoints"]),
         resolution=checked_resolution_pair(value["resolution"]),
-        orthographic=_flag("orthographic", value["orthographic"]), smoothing=smoothing,
-        clip=checked_clip(value["clip"]), subpixel=_flag("subpixel", value["subpixel"]),
+        orthographic=checked_flag("orthographic", value["orthographic"]), smoothing=smoothing,
+        clip=checked_clip(value["clip"]), subpixel=checked_flag("subpixel", value["subpixel"]),
         face_quality=_choice("face_quality", value["face_quality"], FACE_QUALITIES),
         vertex_colour=_choice("vertex_colour", value["vertex_colour"], VERTEX_COLOURS),
-        mark_unseen=_flag("mark_unseen", value["mark_unseen"]),
+        mark_unseen=checked_flag("mark_unseen", value["mark_unseen"]),
         unseen_colour=checked_colour("unseen_colour", value["unseen_colour"]),
-        saliency=_flag("saliency", value["saliency"]),
-        select_unseen=_flag("select_unseen", value["select_unseen"]))
+        saliency=checked_flag("saliency", value["saliency"]),
+        select_unseen=checked_flag("select_unseen", value["select_unseen"]))
