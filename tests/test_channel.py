@@ -1,5 +1,8 @@
 """SPEC §4: the channel's measures equal formulas (4)-(11) of the paper, computed densely."""
 import dataclasses
+import os
+import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -83,8 +86,35 @@ def test_a_view_that_sees_one_pixel_takes_part_with_its_weight():
     want = dense_channel(a, w)
     np.testing.assert_allclose(got.p_v, [0.5, 0.25, 0.25], rtol=1e-12)
     np.testing.assert_allclose(got.pmi, want["pmi"], rtol=1e-12)
+    np.testing.assert_allclose(got.pmi_v, want["pmi_v"], rtol=1e-12)
+    np.testing.assert_allclose(got.vmi, want["vmi"], rtol=1e-12)
+    assert got.pmi_v[0] > 0 and got.vmi[0] > 0
     joint = joint_matrix(scipy.sparse.csr_array(a), got).toarray()
     np.testing.assert_allclose(joint, got.p_v[:, None] * a / a.sum(axis=1)[:, None], rtol=1e-12)
+
+
+def test_sub_pixel_counts_below_one_pixel_per_view_take_part_in_every_measure():
+    """Sub-pixel counts are areas in pixels: a view that sees less than one pixel in all still
+    has its p(v), VMI and PMI(v) by the formulas."""
+    a = np.array([[0.25, 0.0, 0.5], [0.0, 3.0, 2.0], [4.0, 0.0, 5.0]])
+    got = information_channel(scipy.sparse.csr_array(a))
+    want = dense_channel(a)
+    for name in ("p_v", "p_o", "vmi", "pmi", "pmi_v"):
+        np.testing.assert_allclose(getattr(got, name), want[name], rtol=1e-12, err_msg=name)
+    assert got.pmi_v[0] > 0
+
+
+def test_a_view_of_zero_importance_that_alone_sees_a_face_gets_pmi_v_zero():
+    """With importances a view of weight 0 may see faces no weighted view sees: those faces are
+    unseen (p(o) = 0, PMI NaN), the view's p(v) and so its PMI(v) are 0, not NaN."""
+    a = np.array([[2, 1, 0], [0, 3, 4], [1, 1, 0]])
+    w = np.array([1.0, 0.0, 1.0])
+    got = information_channel(scipy.sparse.csr_array(a), w)
+    with np.errstate(invalid="ignore"):  # the reference's I(V, O) meets 0 x inf
+        want = dense_channel(a, w)
+    assert np.isnan(got.pmi[2]) and not got.seen[2]
+    np.testing.assert_allclose(got.pmi_v, want["pmi_v"], rtol=1e-12, atol=1e-15)
+    assert got.pmi_v[1] == 0
 
 
 @pytest.mark.parametrize("weighted", [False, True])
@@ -144,3 +174,82 @@ def test_zero_area_is_said_exactly():
     with pytest.raises(ValueError, match="^no face covers any pixel in any view: the mesh has "
                                          "zero area$"):
         information_channel(scipy.sparse.csr_array(np.zeros((3, 4))))
+
+
+@pytest.mark.parametrize("sizes", [[5, 40, 1, 30, 64, 3], [32, 32], [1] * 70, [100], [31, 1],
+                                   [7]])
+def test_batches_of_any_sizes_regroup_into_the_blocks_of_the_stacked_counts(sizes):
+    """A streamed run's batches (any number of views each) become exactly the blocks of
+    BLOCK_VIEWS views that the kept counts make, so both sum alike."""
+    rng = np.random.default_rng(3)
+    a = scipy.sparse.csr_array(rng.poisson(1.0, (sum(sizes), 6)))
+    edges = np.cumsum([0, *sizes])
+    batches = [a[first:last] for first, last in zip(edges[:-1], edges[1:])]
+    got = list(channel_module.regrouped(iter(batches)))
+    want = channel_module.in_blocks(a)
+    assert [block.shape for block in got] == [block.shape for block in want]
+    for got_block, want_block in zip(got, want):
+        np.testing.assert_array_equal(got_block.toarray(), want_block.toarray())
+
+
+def test_a_block_is_handed_on_as_soon_as_its_views_are_counted():
+    """Streaming holds no more than a block's worth of batches: a full block goes out before
+    the next batch is asked for."""
+    asked = []
+
+    def batches():
+        for number in range(3):
+            asked.append(number)
+            yield scipy.sparse.csr_array(np.ones((channel_module.BLOCK_VIEWS, 2)))
+
+    blocks = channel_module.regrouped(batches())
+    for number in range(3):
+        assert next(blocks).shape == (channel_module.BLOCK_VIEWS, 2)
+        assert asked == list(range(number + 1))
+
+
+def test_blocks_add_in_runs_of_chunk_blocks_then_the_runs_left_to_right(monkeypatch):
+    """ordered_sum's order, as documented: each run of CHUNK_BLOCKS blocks left to right, then
+    the runs' sums left to right; float sums depend on that order, so a different one shows in
+    the last bits of the per-face sums."""
+    monkeypatch.setattr(channel_module, "BLOCK_VIEWS", 1)
+    rng = np.random.default_rng(11)
+    a = scipy.sparse.csr_array(rng.random((5 * channel_module.CHUNK_BLOCKS + 3, 40)) *
+                               10.0 ** rng.integers(-3, 4, (5 * channel_module.CHUNK_BLOCKS + 3,
+                                                            40)))
+    blocks = channel_module.in_blocks(a)
+    sums = [channel_module.BlockSums.of(block, None) for block in blocks]
+    runs = []
+    for first in range(0, len(sums), channel_module.CHUNK_BLOCKS):
+        run = sums[first]
+        for block in sums[first + 1:first + channel_module.CHUNK_BLOCKS]:
+            run = run + block
+        runs.append(run)
+    want = runs[0]
+    for run in runs[1:]:
+        want = want + run
+    got = channel_module.ordered_sum(blocks, None)
+    for name in ("a_v", "sum_a_log_a", "faces"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+def test_the_channel_runs_on_one_pool_of_one_thread_per_core(counts):
+    """One pool per process, made once: repeated channels start no new threads."""
+    assert channel_module.THREADS == (os.cpu_count() or 1)
+    assert channel_module._threads() is channel_module._threads()
+    for _ in range(3):
+        information_channel(scipy.sparse.csr_array(counts))
+    workers = [thread for thread in threading.enumerate()
+               if thread.name.startswith("vbao-channel")]
+    assert 1 <= len(workers) <= channel_module.THREADS
+
+
+def test_blind_views_and_unseen_faces_raise_no_floating_point_warning(counts):
+    """0 / 0 and log 0 are kept inside the channel: a caller sees NaN, never a RuntimeWarning."""
+    sparse = scipy.sparse.csr_array(counts)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for weights in (None, np.linspace(1, 3, len(counts))):
+            got = information_channel(sparse, weights)
+            joint_matrix(sparse, got)
+            posterior_matrix(sparse, got)
