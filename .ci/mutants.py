@@ -19,12 +19,17 @@ from pathlib import Path
 
 from mutmut import Context, list_mutations, mutate
 
+# hypothesis's pytest plugin takes half of a small test run's start (3 s of 6); the modules'
+# test files in .ci/mutate do not use hypothesis
+NO_HYPOTHESIS = ("-p", "no:hypothesispytest")
+
 
 def run_tests(pytest_args: list[str], timeout: float) -> str:
     """'killed', 'survived' or 'timeout' for the tests against the module as it is on disk."""
     try:
         done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               *pytest_args], capture_output=True, timeout=timeout)
+                               *NO_HYPOTHESIS, *pytest_args], capture_output=True,
+                              timeout=timeout)
     except subprocess.TimeoutExpired:
         return "timeout"
     return "survived" if done.returncode == 0 else "killed"
