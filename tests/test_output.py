@@ -112,9 +112,9 @@ def test_disk_full_is_one_clear_error_and_leaves_nothing(tmp_path):
     def full(staged: Path) -> None:
         staged.write_text("half")
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    with pytest.raises(ValueError, match="No space left") as refused:
+    with pytest.raises(ValueError) as refused:
         output.write_atomically(tmp_path / "out.png", full)
-    assert "\n" not in str(refused.value)
+    assert str(refused.value) == f"{tmp_path / 'out.png'}: cannot write (No space left on device)"
     assert list(tmp_path.iterdir()) == []
 
 
@@ -122,8 +122,10 @@ def test_an_unwritable_output_folder_is_one_clear_error(tmp_path, monkeypatch):
     def read_only(*args, **kwargs):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(tmp_path))
     monkeypatch.setattr(output.tempfile, "mkdtemp", read_only)
-    with pytest.raises(ValueError, match="cannot write .*Read-only file system"):
+    with pytest.raises(ValueError) as refused:
         output.write_atomically(tmp_path / "out.ply", lambda s: write_text(s, "x"))
+    assert str(refused.value) == (f"{tmp_path / 'out.ply'}: cannot write in {tmp_path} "
+                                  "(Read-only file system)")
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -147,6 +149,57 @@ def test_mesh_formats_that_cannot_hold_the_result_are_refused_naming_those_that_
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".off", ".PLY"])
 def test_formats_that_keep_the_result_pass(suffix):
     output.check_mesh_format(Path(f"out{suffix}"))
+
+
+def test_a_refused_format_is_told_what_each_format_keeps():
+    """The message carries the README's table of what each format keeps ("The converter")."""
+    with pytest.raises(ValueError) as refused:
+        output.check_mesh_format(Path("out.stl"))
+    assert str(refused.value) == (
+        "out.stl: .stl cannot hold the occlusion map; write one of .ply (face quality (PMI), "
+        "vertex quality (AO), vertex colour, normals, UVs, textures); .obj (vertex colour, "
+        "normals, UVs, materials and textures; no quality); .off (vertex colour, normals; no "
+        "quality)")
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".obj", ".off", ".stl", ".wrl", ".x3d", ".dae",
+                                    ".dxf", ".3ds", ".ctm", ".STL"])
+def test_formats_pymeshlab_writes_whole_pass(suffix):
+    output.check_writable_format(Path(f"out{suffix}"))
+
+
+@pytest.mark.parametrize("name, said", [("out.u3d", ".u3d"), ("out.xyz", ".xyz"),
+                                        ("out", "a file without an extension")])
+def test_formats_pymeshlab_cannot_write_whole_are_refused_naming_those_it_can(name, said):
+    with pytest.raises(ValueError) as refused:
+        output.check_writable_format(Path(name))
+    assert str(refused.value) == (f"{name}: cannot write {said}; write one of .ply .obj .off "
+                                  ".stl .wrl .x3d .dae .dxf .3ds .ctm")
+
+
+def test_an_input_is_never_written_over_even_with_force_under_any_name(tmp_path):
+    source = tmp_path / "in.ply"
+    source.write_text("input")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "link.ply").hardlink_to(source)  # the same file under another name
+    for target in (source, tmp_path / "sub" / ".." / "in.ply", tmp_path / "link.ply"):
+        with pytest.raises(ValueError) as refused:
+            output.write_atomically(target, lambda s: write_text(s, "x"), inputs=[source],
+                                    force=True)
+        assert str(refused.value) == f"{target}: is an input; refusing to write over it"
+    assert source.read_text() == "input"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.ply", "link.ply", "sub"]
+
+
+def test_an_existing_output_is_replaced_only_with_force(tmp_path):
+    target = tmp_path / "out.ply"
+    target.write_text("keep me")
+    with pytest.raises(ValueError) as refused:
+        output.write_atomically(target, lambda s: write_text(s, "new"))
+    assert str(refused.value) == f"{target}: exists; use --force to replace it"
+    assert target.read_text() == "keep me"
+    assert output.write_atomically(target, lambda s: write_text(s, "new"), force=True) == [target]
+    assert target.read_text() == "new"
 
 
 def textured_obj(folder: Path, reference: str, image: Path) -> Path:
@@ -235,8 +288,11 @@ def test_two_unreadable_textures_keep_their_order_in_a_ply_and_refuse_an_obj(tmp
     saved(mesh, tmp_path / "out" / "x.ply")
     header = (tmp_path / "out" / "x.ply").read_bytes().split(b"end_header")[0]
     assert b"TextureFile a.jpg\ncomment TextureFile b.jpg\n" in header
-    with pytest.raises(ValueError, match=r"x\.obj: .*2 textures .*write a PLY"):
+    with pytest.raises(ValueError) as refused:
         saved(mesh, tmp_path / "out" / "x.obj")
+    assert str(refused.value) == (f"{tmp_path / 'out' / 'x.obj'}: pymeshlab could not read 2 "
+                                  "textures (a.jpg, b.jpg) and writes them as one material in "
+                                  "an OBJ; write a PLY, or convert the textures to PNG")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.jpg", "b.jpg", "x.ply"]
 
 
@@ -249,9 +305,29 @@ def test_without_hard_links_the_placing_step_still_never_replaces(tmp_path, monk
     assert (tmp_path / "a.ply").read_text() == "first"
     staged = tmp_path / "staged"
     staged.write_text("second")
-    with pytest.raises(ValueError, match="exists"):
-        output._place(staged, tmp_path / "a.ply", replace=False)
+    for links in (True, False):
+        if links:
+            monkeypatch.undo()
+        with pytest.raises(ValueError) as refused:
+            output._place(staged, tmp_path / "a.ply", replace=False)
+        assert str(refused.value) == (f"{tmp_path / 'a.ply'}: exists (written by another run "
+                                      "meanwhile); use --force to replace it")
+        monkeypatch.setattr(output.os, "link", no_links)
     assert (tmp_path / "a.ply").read_text() == "first"
+
+
+def test_without_hard_links_or_renameat2_a_file_is_never_placed_by_replacing(tmp_path,
+                                                                             monkeypatch):
+    def no_links(*args, **kwargs):
+        raise OSError(errno.EPERM, os.strerror(errno.EPERM))
+    monkeypatch.setattr(output.os, "link", no_links)
+    monkeypatch.setattr(output.ctypes, "CDLL", lambda *args, **kwargs: object())
+    with pytest.raises(ValueError) as refused:
+        output.write_atomically(tmp_path / "a.ply", lambda s: write_text(s, "x"))
+    assert str(refused.value) == (f"{tmp_path / 'a.ply'}: cannot write (this file system cannot "
+                                  "place a file atomically without replacing (no hard links, "
+                                  "no renameat2))")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_inputs_material_file_is_never_replaced_even_when_named_like_the_outputs(tmp_path):
@@ -263,3 +339,184 @@ def test_the_inputs_material_file_is_never_replaced_even_when_named_like_the_out
     with pytest.raises(ValueError, match="y.obj.mtl: exists with other content"):
         saved(source, tmp_path / "y.obj", force=True)
     assert (tmp_path / "y.obj.mtl").read_text() == before and not (tmp_path / "y.obj").exists()
+
+
+@pytest.mark.parametrize("check", [output.check_target, output.check_mesh_format,
+                                   output.check_writable_format])
+def test_standard_output_is_refused_where_a_file_is_needed(check):
+    arguments = (Path("-"), [], False) if check is output.check_target else (Path("-"),)
+    with pytest.raises(ValueError) as refused:
+        check(*arguments)
+    assert str(refused.value) == ("-: standard output is taken only by `vbao ao` (one input) "
+                                  "and the picture commands; give a file")
+
+
+def test_an_output_without_an_extension_is_told_so():
+    with pytest.raises(ValueError, match="^out: no extension cannot hold the occlusion map; "):
+        output.check_mesh_format(Path("out"))
+
+
+def test_each_refused_target_is_one_line_saying_why(tmp_path):
+    (tmp_path / "folder.ply").mkdir()
+    (tmp_path / "link.ply").symlink_to(tmp_path / "elsewhere.ply")
+    for target, why in [(Path(""), "not a file name"), (tmp_path / "sub" / "..", "not a file name"),
+                        (tmp_path / "none" / "out.ply",
+                         f"folder {tmp_path / 'none'} does not exist"),
+                        (tmp_path / "folder.ply", "is a folder"),
+                        (tmp_path / "link.ply", "is a symbolic link; refusing to follow it "
+                                                "(--force replaces the link itself)")]:
+        with pytest.raises(ValueError) as refused:
+            output.check_target(target, [], force=False)
+        assert str(refused.value) == f"{target}: {why}"
+
+
+def test_the_staging_folder_is_a_hidden_one_of_this_run_beside_the_target(tmp_path):
+    """`.vbao-<pid>-*` beside the target, which the next run removes once this pid is gone."""
+    seen = []
+    output.write_atomically(tmp_path / "out.ply", lambda staged: (seen.append(staged),
+                                                                   write_text(staged, "x")))
+    assert seen[0].parent.parent == tmp_path and seen[0].name == "out.ply"
+    assert seen[0].parent.name.startswith(f".vbao-{os.getpid()}-")
+
+
+def test_a_writer_that_writes_nothing_is_one_clear_error_and_leaves_nothing(tmp_path):
+    with pytest.raises(ValueError) as refused:
+        output.write_atomically(tmp_path / "out.ply", lambda staged: None)
+    assert str(refused.value) == f"{tmp_path / 'out.ply'}: the writer wrote no .ply file"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cleaning_up_never_hides_why_a_write_failed(tmp_path):
+    """A writer that takes its staging folder away: the reason is said, not a clean-up error."""
+    def gone(staged: Path) -> None:
+        staged.parent.rmdir()
+    with pytest.raises(ValueError, match="the writer wrote no .ply file$"):
+        output.write_atomically(tmp_path / "out.ply", gone)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_with_force_the_outputs_own_companion_is_replaced_and_others_never(tmp_path):
+    """x.obj.mtl belongs to x.obj and is replaced with it; y.mtl may be another file's."""
+    def obj_with(companion: str):
+        def write(staged: Path) -> None:
+            staged.write_text("new mesh")
+            (staged.parent / companion).write_text("new material")
+        return write
+    for name in ("out.obj", "out.obj.mtl", "other.mtl"):
+        (tmp_path / name).write_text("old")
+    placed = output.write_atomically(tmp_path / "out.obj", obj_with("out.obj.mtl"), force=True)
+    assert placed == [tmp_path / "out.obj.mtl", tmp_path / "out.obj"]
+    assert (tmp_path / "out.obj.mtl").read_text() == "new material"
+    with pytest.raises(ValueError, match="other.mtl: exists with other content"):
+        output.write_atomically(tmp_path / "out.obj", obj_with("other.mtl"), force=True)
+    assert (tmp_path / "other.mtl").read_text() == "old"
+
+
+def test_a_companion_with_other_bytes_is_refused_even_when_its_size_and_time_match(tmp_path):
+    existing = tmp_path / "t.png"
+    existing.write_bytes(b"theirs")
+    when = existing.stat().st_mtime_ns
+
+    def write(staged: Path) -> None:
+        staged.write_text("mesh")
+        companion = staged.parent / "t.png"
+        companion.write_bytes(b"mine!!")  # the same size
+        os.utime(companion, ns=(when, when))
+    with pytest.raises(ValueError) as refused:
+        output.write_atomically(tmp_path / "out.obj", write)
+    assert str(refused.value) == (f"{existing}: exists with other content; refusing to replace "
+                                  "it (another file may use it)")
+    assert existing.read_bytes() == b"theirs" and not (tmp_path / "out.obj").exists()
+
+
+def test_a_companion_already_there_with_the_same_bytes_does_not_stop_the_others(tmp_path):
+    (tmp_path / "a.mtl").write_text("same")
+
+    def write(staged: Path) -> None:
+        staged.write_text("mesh")
+        (staged.parent / "a.mtl").write_text("same")
+        (staged.parent / "b.png").write_text("new")
+    placed = output.write_atomically(tmp_path / "out.obj", write)
+    assert placed == [tmp_path / "b.png", tmp_path / "out.obj"]
+    assert (tmp_path / "b.png").read_text() == "new"
+
+
+def test_a_stale_staging_folder_another_run_removes_first_is_no_error(tmp_path, monkeypatch):
+    """Two runs starting in one folder may both clean the same stale folder."""
+    stale = tmp_path / ".vbao-999999999-abcd1234"
+    stale.mkdir()
+
+    def dead_and_cleaned_by_another_run(pid: int) -> bool:
+        stale.rmdir()
+        return False
+    monkeypatch.setattr(output, "_alive", dead_and_cleaned_by_another_run)
+    output.write_atomically(tmp_path / "out.ply", lambda s: write_text(s, "x"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.ply"]
+
+
+def test_the_staging_folder_of_another_users_run_is_left_alone(tmp_path, monkeypatch):
+    """A process that may not be signalled (another user's) is alive."""
+    def not_ours(pid: int, signal_number: int) -> None:
+        raise PermissionError(errno.EPERM, os.strerror(errno.EPERM))
+    monkeypatch.setattr(output.os, "kill", not_ours)
+    theirs = tmp_path / ".vbao-1-abcd1234"
+    theirs.mkdir()
+    output.remove_stale_staging(tmp_path)
+    assert theirs.is_dir()
+
+
+def coloured_tetrahedron() -> pymeshlab.MeshSet:
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(
+        vertex_matrix=np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float),
+        face_matrix=np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], dtype=np.int32),
+        f_color_matrix=np.tile([1.0, 0.0, 0.0, 1.0], (4, 1))))
+    return meshset
+
+
+def test_by_default_a_save_keeps_face_colour_and_never_replaces_a_file(tmp_path):
+    target = tmp_path / "out.ply"
+    assert output.save_mesh(coloured_tetrahedron(), target) == [target]
+    written = pymeshlab.MeshSet()
+    written.load_new_mesh(str(target))
+    assert written.current_mesh().has_face_color()
+    with pytest.raises(ValueError, match="exists; use --force"):
+        output.save_mesh(coloured_tetrahedron(), target)
+
+
+@pytest.mark.parametrize("suffix", [".wrl", ".dae", ".stl"])
+def test_formats_with_and_without_face_colour_are_saved_whole(tmp_path, suffix):
+    """pymeshlab's VRML and Collada writers take no save_face_color: saved without it."""
+    target = tmp_path / f"out{suffix}"
+    output.save_mesh(coloured_tetrahedron(), target)
+    assert target.stat().st_size > 0
+
+
+def test_a_textured_mesh_saved_without_its_source_carries_no_texture(tmp_path):
+    meshset = load_meshset(textured_obj(tmp_path / "in", "t.png", tmp_path / "in" / "t.png"))
+    assert output.carried_textures(meshset, None) == ([], [])
+    (tmp_path / "out").mkdir()
+    output.save_mesh(meshset, tmp_path / "out" / "x.ply")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["x.ply"]
+
+
+class RefusingMeshSet:
+    """A MeshSet stand-in whose writer fails with pymeshlab's `message`."""
+
+    def __init__(self, message: str):
+        self.message, self.meshset = message, coloured_tetrahedron()
+
+    def current_mesh(self):
+        return self.meshset.current_mesh()
+
+    def save_current_mesh(self, *args, **kwargs):
+        raise pymeshlab.PyMeshLabException(self.message)
+
+
+@pytest.mark.parametrize("message, reason", [("Unknown format\nmore detail", "Unknown format"),
+                                             ("  ", "failed")])
+def test_a_pymeshlab_write_failure_is_its_first_line(tmp_path, message, reason):
+    with pytest.raises(ValueError) as refused:
+        output.save_mesh(RefusingMeshSet(message), tmp_path / "out.ply")
+    assert str(refused.value) == f"{tmp_path / 'out.ply'}: cannot write ({reason})"
+    assert list(tmp_path.iterdir()) == []
