@@ -1,0 +1,95 @@
+"""Reading meshes (`vbao_mesh.meshlab.meshfile`): each failure one line naming the file, and
+the arrays, colours and bundled mesh as documented."""
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+import pytest
+
+from vbao_mesh.meshlab import meshfile
+from vbao_mesh.meshlab.meshfile import (default_mesh_path, load_meshset, mesh_arrays,
+                                        read_arrays, vertex_colours)
+
+TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+
+
+def refusal(path: Path) -> str:
+    with pytest.raises(ValueError) as refused:
+        load_meshset(path)
+    return str(refused.value)
+
+
+def test_the_bundled_mesh_is_the_decimated_dragon():
+    vertices, faces = read_arrays(default_mesh_path())
+    assert default_mesh_path().name == "dragon.ply" and faces.shape == (10_000, 3)
+    assert vertices.shape[1] == 3 and vertices.dtype == np.float64
+
+
+def test_each_unreadable_path_is_one_line_saying_why(tmp_path):
+    assert refusal(Path("-")) == ("-: a mesh cannot be read from standard input (pymeshlab "
+                                  "reads a mesh by its file name's extension); give a file")
+    assert refusal(tmp_path / "none.ply") == f"{tmp_path / 'none.ply'}: no such file"
+    assert refusal(tmp_path) == f"{tmp_path}: no such file"
+    points = tmp_path / "points.obj"
+    points.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    assert refusal(points) == (f"{points}: has 3 vertices and no faces (a point cloud has "
+                               "nothing to occlude)")
+
+
+class FailingMeshSet:
+    """pymeshlab.MeshSet whose reader fails with `message`."""
+    message = ""
+
+    def load_new_mesh(self, path: str) -> None:
+        raise pymeshlab.PyMeshLabException(self.message)
+
+
+@pytest.mark.parametrize("message, reason", [
+    ("Unable to open file: x\nError details: No vertex field found", "Unable to open file: x"),
+    (" \n", "unreadable")])
+def test_a_pymeshlab_read_failure_is_its_first_line_or_unreadable(tmp_path, monkeypatch,
+                                                                   message, reason):
+    path = tmp_path / "mesh.obj"
+    path.write_text(TRIANGLE)
+    monkeypatch.setattr(FailingMeshSet, "message", message)
+    monkeypatch.setattr(meshfile.pymeshlab, "MeshSet", FailingMeshSet)
+    assert refusal(path) == f"{path}: cannot read mesh ({reason})"
+
+
+class HoldingDeleted:
+    """A mesh that holds deleted elements until compacted (pymeshlab's API compacts after
+    each filter, so a stand-in plays the mesh a MeshLab plugin may hand over)."""
+
+    def __init__(self):
+        self.compacted = False
+
+    def is_compact(self) -> bool:
+        return self.compacted
+
+    def compact(self) -> None:
+        assert not self.compacted, "compacting a compact mesh"
+        self.compacted = True
+
+    def vertex_matrix(self) -> np.ndarray:
+        assert self.compacted, "matrices read before compacting"
+        return np.zeros((3, 3))
+
+    def face_matrix(self) -> np.ndarray:
+        assert self.compacted, "matrices read before compacting"
+        return np.array([[0, 1, 2]])
+
+
+def test_a_mesh_holding_deleted_elements_is_compacted_before_its_arrays_are_read():
+    mesh = HoldingDeleted()
+    vertices, faces = mesh_arrays(mesh)
+    assert mesh.compacted and vertices.shape == (3, 3) and faces.shape == (1, 3)
+    mesh_arrays(mesh)  # compact already: left alone
+
+
+def test_vertex_colours_are_rgb_in_zero_to_one_or_none(tmp_path):
+    plain, coloured = tmp_path / "plain.obj", tmp_path / "coloured.obj"
+    plain.write_text(TRIANGLE)
+    coloured.write_text("v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nf 1 2 3\n")
+    assert vertex_colours(load_meshset(plain).current_mesh()) is None
+    meshset = load_meshset(coloured)
+    np.testing.assert_allclose(vertex_colours(meshset.current_mesh()), np.eye(3), atol=1 / 255)
