@@ -1,11 +1,14 @@
 """Viewpoint importance (paper, Figure 7): the presets, the floor weight and weight files."""
+import re
+
 import numpy as np
 import pytest
 
 from formulas import dense_channel
 import shapes
 import vbao_mesh
-from vbao_mesh.applications.importance import FLOOR, floored, importance_preset
+from vbao_mesh.applications.importance import (FLOOR, check_importance, floored,
+                                              importance_preset, read_weights)
 from vbao_mesh.applications.views import best_views, representative_views
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
@@ -112,3 +115,55 @@ def test_the_floor_goes_to_the_unweighted_views_that_see_the_mesh_and_none_to_bl
     np.testing.assert_allclose(p_v, [0.9 * 0.75, 0.05, 0.0, 0.05, 0.9 * 0.25], rtol=1e-12)
     everyone = floored(np.array([1.0, 1.0, 1.0, 1.0, 2.0]), a_v, 0.1)  # nobody to floor
     np.testing.assert_allclose(everyone, [0.2, 0.2, 0.0, 0.2, 0.4], rtol=1e-12)
+
+
+def test_a_sub_pixel_view_without_weight_shares_the_floor():
+    """Sub-pixel counts: a view that sees 0.5 pixels sees the mesh, so it gets its floor share."""
+    p_v = floored(np.array([1.0, 0.0, 0.0]), np.array([4.0, 0.5, 0.0]), 0.1)
+    np.testing.assert_allclose(p_v, [0.9, 0.1, 0.0], rtol=1e-12)
+
+
+def test_weight_files_up_to_one_mebibyte_are_read_and_larger_ones_refused(tmp_path):
+    path = tmp_path / "weights.txt"
+    path.write_text("1\n" * (1 << 19))  # exactly 1 MiB
+    assert read_weights(path).shape == (1 << 19,)
+    path.write_text("1\n" * (1 << 19) + " ")
+    with pytest.raises(ValueError) as refused:
+        read_weights(path)
+    assert str(refused.value) == (f"{path}: 1,048,577 bytes, too large for a weight file (at "
+                                  "most 1,048,576)")
+
+
+def test_a_pickled_npy_file_is_never_loaded(tmp_path):
+    """np.load with pickles would run code from the file: an object array is not weights."""
+    path = tmp_path / "weights.npy"
+    np.save(path, np.array([1.0] * 42, dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError) as refused:
+        read_weights(path)
+    assert str(refused.value) == (f"{path}: not a weight file (one number per line, or a .npy "
+                                  "array of numbers)")
+
+
+def test_n_may_be_every_view():
+    check_importance("best:42", 42)
+    check_importance("saliency:42", 42)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("most", "unknown importance 'most': expected all, best:N, saliency:N or a file of one "
+             "weight per viewpoint (text or .npy)"),
+    ("best:43", "importance 'best:43': N must be an integer in 1..42"),
+])
+def test_bad_presets_are_said_exactly(soup, spec, message):
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        importance_preset(soup, spec)
+
+
+def test_a_floor_or_weights_refused_are_said_exactly(soup, tmp_path):
+    with pytest.raises(ValueError, match=r"^the floor weight must lie in \[0, 1\), got 1\.5$"):
+        importance_preset(soup, "all", floor=1.5)
+    path = tmp_path / "w.txt"
+    path.write_text("0\n" * 42)
+    message = f"importance '{path}': importance gives no weight to any view that sees the mesh"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        importance_preset(soup, str(path))

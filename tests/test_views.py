@@ -1,8 +1,11 @@
 """Viewpoint selection: rankings by PMI(v), VMI and saliency, the greedy representative set, the
 cameras handed out, and `vbao views`."""
 import json
+import types
+import warnings
 
 import numpy as np
+import scipy.sparse
 import pytest
 
 import shapes
@@ -10,9 +13,10 @@ import vbao_mesh
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 from vbao_mesh.applications.saliency import viewpoint_saliency
-from vbao_mesh.applications.views import (best_views, picture_camera, ranked_views,
-                                          representative_views, view_camera, view_scores,
-                                          worst_views)
+from vbao_mesh.applications.views import (best_views, parse_view, picture_camera,
+                                          ranked_views, representative_views, view_camera,
+                                          view_direction, view_scores, worst_views)
+from vbao_mesh.engine.channel import information_channel
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 SMALL_ARGS = ["--viewpoints", "42", "--resolution", "160x120"]
@@ -184,3 +188,69 @@ def test_vbao_views_prints_a_table_and_refuses_a_bad_count(capsys):
     assert main(["views", str(default_mesh_path()), "--n", "0", *SMALL_ARGS]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "1..42" in err
+
+
+def test_by_default_one_view_is_ranked_by_pmi(flat_grid):
+    r = flat_grid
+    np.testing.assert_array_equal(ranked_views(r), ranked_views(r, "pmi"))
+    assert best_views(r).tolist() == ranked_views(r, "pmi")[:1].tolist()
+    assert worst_views(r).tolist() == worst_views(r, 1, "pmi").tolist()
+    assert len(worst_views(r)) == 1
+
+
+def test_a_view_that_sees_less_than_a_pixel_is_ranked_not_blind():
+    """Sub-pixel counts: a view whose faces cover 0.5 pixels in all still sees the mesh."""
+    result = types.SimpleNamespace(a_v=np.array([0.5, 3.0, 0.0]), pmi_v=np.array([2.0, 1.0, 0.0]),
+                                   viewpoints=np.zeros((3, 3)))
+    np.testing.assert_array_equal(view_scores(result), [2.0, 1.0, -np.inf])
+    assert ranked_views(result).tolist() == [0, 1, 2]
+    assert worst_views(result, 3).tolist() == [1, 0]
+
+
+def test_a_stopping_ratio_is_a_strict_bound_and_may_be_one(flat_grid):
+    """The set stops at the first view whose merged-to-total ratio is below `ratio` (I(V, O)
+    here is below 1 bit); a ratio equal to a step's does not stop there; ratio 1 is allowed."""
+    r = flat_grid
+    assert r.mi < 1
+    views, vmi = representative_views(r, 42)
+    ratios = vmi / r.mi
+    # a step whose ratio is below every earlier one's, and a later step's below that
+    k = next(k for k in range(1, len(ratios)) if ratios[:k].min() > ratios[k] > ratios[k:].min())
+    stopped, _ = representative_views(r, 42, ratio=ratios[k])
+    assert len(stopped) == 1 + int(np.argmax(ratios < ratios[k])) > k + 1
+    below, _ = representative_views(r, 42, ratio=float(np.nextafter(ratios[k], 1)))
+    assert len(below) == k + 1
+    assert len(representative_views(r, 42, ratio=1.0)[0]) == 1 + int(np.argmax(ratios < 1))
+
+
+def test_no_warning_where_the_channel_carries_no_information():
+    """I(V, O) = 0 (one face, every view sees only it): no ratio to compare, every view kept."""
+    counts = scipy.sparse.csr_array(np.array([[3.0], [5.0], [2.0]]))
+    channel = information_channel(counts)
+    result = types.SimpleNamespace(viewpoints=np.zeros((3, 3)), counts=lambda: counts,
+                                   channel=channel, p_o=channel.p_o, p_v=channel.p_v, mi=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        views, _ = representative_views(result, 3, ratio=0.5)
+    assert sorted(views.tolist()) == [0, 1, 2]
+
+
+def test_the_first_view_and_the_poles_are_views_too(flat_grid):
+    assert view_camera(flat_grid, 0)["eye"] == flat_grid.cameras().eyes[0].tolist()
+    np.testing.assert_array_equal(view_direction(0, flat_grid.viewpoints),
+                                  flat_grid.viewpoints[0])
+    assert parse_view("0,90") == (0.0, 90.0) and parse_view("10,-90") == (10.0, -90.0)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: parse_view("0,-90.5"), "view must be best, worst, a viewpoint index or AZ,EL in "
+                                    "degrees (elevation -90..90), got '0,-90.5'"),
+    (lambda: view_direction("worst", np.zeros((12, 3))),
+     "the worst view needs PMI(v), which was not computed"),
+    (lambda: view_direction(12, np.zeros((12, 3))),
+     "viewpoint index 12 is out of range 0..11"),
+])
+def test_bad_picture_views_are_said_exactly(call, message):
+    with pytest.raises(ValueError) as refused:
+        call()
+    assert str(refused.value) == message
