@@ -5,8 +5,10 @@ import argparse
 import pytest
 
 from vbao_mesh.cli.main import build_parser, main
-from vbao_mesh.cli.options import (argument, at_least_one, compute_options, filter_options,
-                                   parse_resolution)
+from vbao_mesh.cli import options
+from vbao_mesh.cli.options import (argument, at_least_one, compute_options, errors_named,
+                                   filter_options, named, parse_clip, parse_resolution,
+                                   parse_rgb, picture_size, smoothing_passes, subdivision_level)
 from vbao_mesh.meshlab import DEFAULT_SMOOTHING
 from vbao_mesh.meshlab.meshfile import default_mesh_path
 
@@ -122,3 +124,182 @@ def test_ao_with_a_folder_writes_each_input_by_its_stem_and_the_format(tmp_path,
                  "--viewpoints", "12", "--resolution", "32x24", "--quiet"]) == 0
     assert capsys.readouterr().out == ""
     assert (tmp_path / "out" / "a.obj").is_file()
+
+
+def test_exit_codes_are_the_documented_ones(monkeypatch, capsys):
+    """README: 0 success, 2 usage or input errors, 1 internal errors."""
+    assert (options.EXIT_OK, options.EXIT_INTERNAL, options.EXIT_INPUT) == (0, 1, 2)
+
+    def bug(args):
+        raise ZeroDivisionError("a bug")
+    args = parsed()
+    monkeypatch.setattr(args, "run", bug)
+    monkeypatch.setattr(build_parser().__class__, "parse_args", lambda self, argv=None: args)
+    assert main(["ao", "a.ply", "b.ply"]) == 1
+    assert capsys.readouterr().err == "vbao: internal error: ZeroDivisionError: a bug\n"
+
+
+def test_errors_are_named_by_their_input_once():
+    assert named("a.ply", "no faces") == "a.ply: no faces"
+    assert named("a.ply", "a.ply: no faces") == "a.ply: no faces"
+    with pytest.raises(ValueError) as refused:
+        with errors_named("a.ply"):
+            raise ValueError("no faces")
+    assert str(refused.value) == "a.ply: no faces"
+
+
+@pytest.mark.parametrize("text, size", [("4096x4096", (4096, 4096)), ("16384x1024",
+                                                                      (16384, 1024)),
+                                        ("1x1", (1, 1))])
+def test_pictures_have_at_most_4096_x_4096_pixels_in_all(text, size):
+    assert picture_size(text) == size
+
+
+def test_a_larger_picture_is_refused_saying_its_size():
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        picture_size("4097x4096")
+    assert str(error.value) == ("4097x4096 is 16,781,312 pixels, more than a picture may have "
+                                "(16,777,216, 4096x4096)")
+    with pytest.raises(argparse.ArgumentTypeError, match="^resolution must be at least 1x1"):
+        picture_size("0x5")
+
+
+@pytest.mark.parametrize("text, rgba", [("255,0,128", (255, 0, 128, 255)),
+                                        ("0,0,0", (0, 0, 0, 255)),
+                                        ("#ff0080", (255, 0, 128, 255)),
+                                        ("#0A1b2C", (10, 27, 44, 255)),
+                                        ("#000000", (0, 0, 0, 255))])
+def test_colours_are_r_g_b_or_hex_with_full_alpha(text, rgba):
+    assert parse_rgb(text) == rgba
+
+
+@pytest.mark.parametrize("text", ["256,0,0", "0,-1,0", "#ff008", "#ff00800", "ff0080", "1,2",
+                                  "#gg0000", "1,2,3,4"])
+def test_bad_colours_say_what_is_expected(text):
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        parse_rgb(text)
+    assert str(error.value) == f"expected R,G,B in 0..255 or #rrggbb, got {text!r}"
+
+
+def test_clips_are_percentiles_and_bad_ones_say_the_rule():
+    assert parse_clip("0,100") == (0.0, 100.0) and parse_clip("2.5,97") == (2.5, 97.0)
+    for text in ("50,50", "-1,90", "1", "a,b"):
+        with pytest.raises(argparse.ArgumentTypeError) as error:
+            parse_clip(text)
+        assert str(error.value) == (f"expected LOW,HIGH percentiles with 0 <= LOW < HIGH <= 100, "
+                                    f"got {text!r}")
+
+
+def test_subdivision_levels_are_0_to_5_and_smoothing_passes_whole_numbers():
+    assert [subdivision_level(str(level)) for level in range(6)] == list(range(6))
+    for text in ("6", "-1", "x", "1.5", ""):
+        with pytest.raises(argparse.ArgumentTypeError) as error:
+            subdivision_level(text)
+        assert str(error.value) == f"expected a subdivision level 0-5, got {text!r}"
+    assert smoothing_passes("0") == 0 and smoothing_passes("3") == 3
+    with pytest.raises(ValueError) as error:
+        smoothing_passes("1.5")
+    assert str(error.value) == (f"--smooth must be a whole number 0 to "
+                                f"{options.MAX_SMOOTHING}, got '1.5'")
+
+
+@pytest.mark.parametrize("command, opening, why", [
+    ("clean", "Write INPUT without the faces", "it removes faces by their pixel counts"),
+    ("views", "Compute the viewpoint channel", "it ranks views by PMI(v), VMI and saliency")])
+def test_commands_without_a_map_refuse_clip_and_say_so_in_their_help(command, opening, why,
+                                                                     capsys):
+    subcommand = build_parser()._subparsers._group_actions[0].choices[command]
+    assert subcommand.description.startswith(opening)
+    assert subcommand.description.endswith(f". No --clip: {why}, never the map.")
+    with pytest.raises(SystemExit) as leaving:
+        main([command, "in.ply", "out.ply", "--clip", "1,99"])
+    assert leaving.value.code == 2
+    assert capsys.readouterr().err == (f"vbao {command}: error: --clip does not apply to "
+                                       f"{command}: {why}, never the occlusion map\n")
+
+
+# The shared options' help, word for word: what `vbao ao --help` and the other subcommands
+# print. The README's CLI sections describe the same options in prose; a change to any of
+# these lines is a change of the documented interface and should be made here on purpose.
+SHARED_HELP = {
+    "--viewpoints": ("N", "viewpoint sphere: a level 0-5 or a count (12, 42, 162, 642, 2562, "
+                          "10242); default 162"),
+    "--resolution": ("WxH", "image size per view in pixels; default 1280x960"),
+    "--distance": ("K", "camera distance in bounding-sphere radii, > 1; default 3"),
+    "--ortho": (None, "orthographic views instead of perspective"),
+    "--device": ("NAME", "OpenCL device whose 'platform: device' name contains NAME; default "
+                         "PoCL on the CPU"),
+    "--smooth": ("N", "vertex quality smoothing passes after the face-to-vertex transfer, 0 to "
+                      "100; default 2"),
+    "--clip": ("LOW,HIGH", "percentiles of PMI over the seen faces where the map saturates "
+                           "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
+                           "default 2,98"),
+    "--no-subpixel": (None, "count only pixel centres: a visible face smaller than a pixel then "
+                            "counts as unseen (the paper's literal counts); default: such a face "
+                            "adds its projected area"),
+    "--face-quality": (None, "face quality: pmi (bits, high = occluded) or ao (0-1, high = "
+                             "open, as MeshLab's own AO filter writes it); default pmi"),
+    "--vertex-colour": (None, "grey: AO as grey (or colour AO with --colour); keep: the "
+                              "input's colours untouched; multiply: the input's colours times "
+                              "AO; default grey"),
+    "--mark-unseen": (None, "give the faces no view sees the face colour --unseen-colour "
+                            "(written to PLY, OBJ and OFF; other faces keep theirs or white)"),
+    "--unseen-colour": ("R,G,B", "face colour of unseen faces with --mark-unseen, R,G,B or "
+                                 "#rrggbb; default 255,0,255"),
+    "--importance": ("SPEC", "viewpoint importance p(V): all, best:N (the N most representative "
+                             "views), saliency:N (the N most salient) or a FILE of one weight "
+                             "per viewpoint; the other views keep 1% in all; default: projected "
+                             "areas"),
+    "--colour": ("IMAGE", "colour AO: light colours from an equirectangular IMAGE warped onto "
+                          "the viewpoint sphere; default grey AO"),
+    "--quiet": (None, "no progress bar and no summary (errors still go to stderr)"),
+    "--force": (None, "replace existing output files (an input is never replaced)"),
+    "--json": (None, "print a machine-readable summary on stdout"),
+    "--scheduler": ("ADDRESS", "Dask scheduler (tcp://host:8786, or the JSON file of dask "
+                               "scheduler --scheduler-file) whose workers rasterise spans of the "
+                               "views (the same result)"),
+}
+MESH_IN_AND_OUT_HELP = {"input": ("INPUT", "mesh to read"), "output": ("OUTPUT", "mesh to write"),
+                        "--quiet": (None, "no progress bar and no summary")}
+
+
+def shown_help(command: str) -> dict[str, tuple[str | None, str]]:
+    """Each option of a subcommand (its last option string, or a positional's name) with its
+    metavar and its help as printed (argparse's %% unescaped)."""
+    subcommand = build_parser()._subparsers._group_actions[0].choices[command]
+    return {(action.option_strings or [action.dest])[-1]:
+            (action.metavar, action.help.replace("%%", "%")) for action in subcommand._actions
+            if action.help}
+
+
+def test_the_shared_options_help_says_units_and_defaults_word_for_word():
+    assert {option: shown for option, shown in shown_help("ao").items()
+            if option in SHARED_HELP} == SHARED_HELP
+    clean = shown_help("clean")
+    assert {option: clean[option] for option in MESH_IN_AND_OUT_HELP} == MESH_IN_AND_OUT_HELP
+    args = build_parser().parse_args(["clean", "a.ply", "b.obj", "--quiet"])
+    assert (args.input, args.output, args.quiet) == ("a.ply", "b.obj", True)
+
+
+AO_HELP = {
+    "paths": ("PATH", "INPUT OUTPUT (OUTPUT - writes the mesh to standard output in --format), "
+                      "or several INPUTs with -o DIR"),
+    "--output-dir": ("DIR", "write each INPUT to DIR/<input name>.<format>"),
+    "--format": ("EXT", "output extension with -o DIR or OUTPUT -; default ply"),
+}
+
+
+def test_vbao_ao_says_what_each_output_format_keeps():
+    """`vbao ao --help`: its own options, and the formats that keep the map with what each
+    keeps (the table `check_mesh_format` refuses other formats with)."""
+    commands = build_parser()._subparsers._group_actions[0]
+    assert {action.dest: action.help for action in commands._choices_actions}["ao"] == \
+        "compute the occlusion map of meshes and write them"
+    assert commands.choices["ao"].description == (
+        "Read meshes (any format pymeshlab reads), compute viewpoint-based AO and write them by "
+        "the output's extension, one of those that keep the map: .ply (face quality (PMI), "
+        "vertex quality (AO), vertex colour, normals, UVs, textures); .obj (vertex colour, "
+        "normals, UVs, materials and textures; no quality); .off (vertex colour, normals; no "
+        "quality). Textures are copied beside the output byte for byte.")
+    assert {option: shown for option, shown in shown_help("ao").items()
+            if option in AO_HELP} == AO_HELP
