@@ -376,6 +376,10 @@ def test_an_obj_with_a_material_is_refused_on_standard_output_counting_its_compa
                      "--viewpoints", "12", "--resolution", "32x24"]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "comes with 1 other file (.mtl" in error
+    assert cli.main(["ao", str(TEXTURED), "-", "--format", "obj", "--viewpoints", "12",
+                     "--resolution", "32x24"]) == 2
+    assert capsys.readouterr().err == ("vbao: error: -: a .obj mesh comes with 2 other files "
+                                       "(.mtl, textures); write it to a file instead\n")
 
 
 def test_no_subpixel_gives_the_pixel_centre_counts_of_the_api(tmp_path):

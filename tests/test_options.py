@@ -1,9 +1,16 @@
 """The CLI's option plumbing: every shared option reaches `compute` and the filter under its own
 name with its documented default, and bad values are refused with a message saying why."""
 import argparse
+import contextlib
+import json
+import re
+import time
+from pathlib import Path
 
 import pytest
 
+import shapes
+from vbao_mesh.cli.ao import convert_one
 from vbao_mesh.cli.main import build_parser, main
 from vbao_mesh.cli import options
 from vbao_mesh.cli.options import (argument, at_least_one, compute_options, errors_named,
@@ -303,3 +310,100 @@ def test_vbao_ao_says_what_each_output_format_keeps():
         "quality). Textures are copied beside the output byte for byte.")
     assert {option: shown for option, shown in shown_help("ao").items()
             if option in AO_HELP} == AO_HELP
+
+
+TINY = ["--viewpoints", "12", "--resolution", "32x24"]
+
+
+def cube_obj(folder: Path) -> Path:
+    vertices, faces = shapes.cube()
+    path = folder / "cube.obj"
+    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in vertices)
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces))
+    return path
+
+
+def test_ao_refuses_a_folder_that_is_a_file_and_an_output_format_it_cannot_keep(tmp_path,
+                                                                                 capsys):
+    source = cube_obj(tmp_path)
+    (tmp_path / "taken").write_text("a file")
+    assert ao_error(capsys, str(source), "-o", str(tmp_path / "taken")) == \
+        f"{tmp_path / 'taken'}: exists and is not a folder"
+    assert ao_error(capsys, str(source), "-o", str(tmp_path / "out"), "--format", "Xply") == \
+        (f"{tmp_path / 'out' / 'cube.Xply'}: .Xply cannot hold the occlusion map; write one of "
+         ".ply (face quality (PMI), vertex quality (AO), vertex colour, normals, UVs, textures); "
+         ".obj (vertex colour, normals, UVs, materials and textures; no quality); .off (vertex "
+         "colour, normals; no quality)")
+
+
+def test_a_failed_conversion_record_holds_every_key_and_says_why(tmp_path):
+    """convert_one never raises: a record with each documented key, None where nothing ran;
+    an existing output is refused unless `force` is given."""
+    source = cube_obj(tmp_path)
+    target = tmp_path / "out.ply"
+    target.write_text("keep me")
+    record = convert_one(source, target, filter_options(parsed(*TINY)), inputs=[source])
+    seconds = record.pop("seconds")
+    assert record == dict(input=str(source), output=str(target), files=[], status="failed",
+                          error=f"{source}: {target}: exists; use --force to replace it",
+                          faces=None, mutual_information=None, unseen_faces=None)
+    assert 0 <= seconds < 60 and target.read_text() == "keep me"
+
+
+def test_a_conversion_announces_each_step_and_times_itself(tmp_path):
+    source = cube_obj(tmp_path)
+    steps = []
+    start = time.perf_counter()
+    record = convert_one(source, tmp_path / "out.ply", filter_options(parsed(*TINY)),
+                         inputs=[source], step=steps.append)
+    wall = time.perf_counter() - start
+    assert record["status"] == "ok" and record["faces"] == 12
+    assert steps == ["reading cube.obj", "rasterising the views", "writing out.ply"]
+    assert 0 < record["seconds"] <= wall
+
+
+def test_ao_refuses_json_on_standard_output(tmp_path, capsys):
+    assert ao_error(capsys, str(cube_obj(tmp_path)), "-", "--json") == \
+        "-: standard output carries the mesh; --json cannot share it"
+
+
+@pytest.mark.parametrize("scheduler", [None, "tcp://scheduler:8786"])
+def test_only_a_scheduler_given_sends_the_views_to_a_cluster(tmp_path, monkeypatch, capsys,
+                                                              scheduler):
+    """Without --scheduler no cluster is started (not even a local one); with it the filter
+    gets that scheduler's client."""
+    from vbao_mesh import meshlab
+    from vbao_mesh.cluster import client
+    clients, calls = [], []
+
+    @contextlib.contextmanager
+    def fake_client(address):
+        clients.append(address)
+        yield "the client"
+
+    def apply(meshset, **options):
+        calls.append(options.get("client"))
+        raise ValueError("stop here")
+    monkeypatch.setattr(client, "cluster_client", fake_client)
+    monkeypatch.setattr(meshlab, "apply", apply)
+    words = ["ao", str(cube_obj(tmp_path)), str(tmp_path / "out.ply"), *TINY, "--quiet"]
+    assert main(words + (["--scheduler", scheduler] if scheduler else [])) == 2
+    assert "stop here" in capsys.readouterr().err
+    assert clients == ([scheduler] if scheduler else [])
+    assert calls == ["the client" if scheduler else None]
+
+
+def test_ao_summarises_each_input_in_two_lines_or_as_two_space_json(tmp_path, capsys):
+    source = cube_obj(tmp_path)
+    target = tmp_path / "out.ply"
+    assert main(["ao", str(source), str(target), *TINY]) == 0
+    out = capsys.readouterr().out
+    assert re.fullmatch(rf"{re.escape(str(source))} -> {re.escape(str(target))}\n"
+                        r"faces 12, views 12, 32x24 px, \d+\.\d\d s\n"
+                        r"I\(V,O\) = \d+\.\d{4} bits; best viewpoint \d+ \(direction "
+                        r"[-+]\d\.\d{3}, [-+]\d\.\d{3}, [-+]\d\.\d{3}\); unseen faces 0\n",
+                        out), out
+    assert main(["ao", str(source), str(tmp_path / "again.ply"), *TINY, "--json"]) == 0
+    out = capsys.readouterr().out
+    record = json.loads(out)
+    assert record["status"] == "ok" and out == json.dumps(record, indent=2) + "\n"
