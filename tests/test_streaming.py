@@ -58,6 +58,27 @@ def test_by_default_counts_are_kept_within_the_memory_budget_and_streamed_beyond
     assert_same_channel(streamed, vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS))
 
 
+def test_counts_that_will_not_fit_are_streamed_from_the_first_block(soup, monkeypatch):
+    """keep_counts=None extrapolates the first blocks' size to all the views: when that is over
+    the budget the run streams at once, instead of holding the budget's worth of counts first
+    (the peak memory of a 4 M-face run)."""
+    total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", (total.data.nbytes + total.indices.nbytes) // 2)
+    held = []
+
+    class Spy(api._Kept):
+        def passing(self, blocks):
+            for block in super().passing(blocks):
+                held.append(0 if self.blocks is None else len(self.blocks))
+                yield block
+
+    monkeypatch.setattr(api, "_Kept", Spy)
+    streamed = vbao_mesh.compute(*soup, **OPTIONS)
+    assert len(held) > 2 and held == [0] * len(held)
+    with pytest.raises(ValueError, match="keep_counts=True"):
+        streamed.counts()
+
+
 def test_keep_counts_must_be_a_bool_or_none(soup):
     with pytest.raises(ValueError, match="keep_counts"):
         vbao_mesh.compute(*soup, keep_counts="yes", **OPTIONS)

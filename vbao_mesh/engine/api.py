@@ -141,8 +141,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for
     `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
-    does not grow with views x faces; None (default) keeps them while they fit
-    KEEP_COUNTS_BYTES and streams beyond. The result is the same, bit for bit, either way.
+    does not grow with views x faces; None (default) keeps them while all the views' counts,
+    extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is the same, bit for bit, either way.
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
@@ -168,9 +168,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         from ..cluster.views import SplitViews  # dask loads only where a cluster is used
         views = SplitViews(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
-        kept = _Kept(keep_counts)
-        sums = ordered_sum(kept.passing(regrouped(rasteriser.count_batches(progress))), weights)
-        measures = FaceMeasures.of(sums, weights)
+        kept = _Kept(keep_counts, len(directions))
+        measures = FaceMeasures.of(ordered_sum(kept.passing(regrouped(
+            rasteriser.count_batches(progress))), weights), weights)
         per_face = measures.per_face
         blocks = kept.blocks if kept.blocks is not None else regrouped(
             rasteriser.count_batches(_second_pass(progress)))
@@ -193,12 +193,13 @@ KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_c
 
 
 class _Kept:
-    """The blocks of counts that pass through, kept as `keep` says (None: within the budget)."""
+    """The blocks of counts that pass through, kept as `keep` says (None: while the counts of
+    all `views`, extrapolated from the blocks so far, fit the budget)."""
 
-    def __init__(self, keep: bool | None):
-        self.keep = keep
+    def __init__(self, keep: bool | None, views: int):
+        self.keep, self.views = keep, views
         self.blocks: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
-        self.nbytes = 0
+        self.nbytes = self.rows = 0
 
     def passing(self, blocks: Iterator[scipy.sparse.csr_array]
                 ) -> Iterator[scipy.sparse.csr_array]:
@@ -206,6 +207,7 @@ class _Kept:
             if self.blocks is not None:
                 self.blocks.append(block)
                 self.nbytes += block.data.nbytes + block.indices.nbytes
-                if self.keep is None and self.nbytes > KEEP_COUNTS_BYTES:
+                self.rows += block.shape[0]
+                if self.keep is None and self.nbytes * self.views > KEEP_COUNTS_BYTES * self.rows:
                     self.blocks = None
             yield block

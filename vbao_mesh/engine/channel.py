@@ -44,7 +44,8 @@ class Channel:
         return np.flatnonzero(self.a_v == 0)
 
 
-BLOCK_VIEWS = 32  # the channel's sums run over blocks of this many consecutive views, in order
+BLOCK_VIEWS = 8  # the channel's sums run over blocks of this many consecutive views, in order:
+# a block of a 4 M-face mesh's sub-pixel counts holds about 14 M non-zeros
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
@@ -84,8 +85,9 @@ class BlockSums:
     """What a run of consecutive views adds to the channel, before p(o) is known: per view,
     a_v and sum_o a log a (B,); per face (3, F), sum_v t(v) a(v, o), sum_v t(v) a log a_v and
     sum_v t(v) a log a, with t(v) = 1 for p(v) by area, or w_v / a_v for importances (0 for
-    blind views). Blocks add (`+`) in view order, so that the same blocks added in the same
-    order give the same sums, bit for bit, wherever they were computed."""
+    blind views). Views add one after another (`of`, `then`) and runs of them add (`+`) in
+    view order, so that the same views in the same runs give the same sums, bit for bit,
+    wherever they were computed."""
 
     a_v: np.ndarray
     sum_a_log_a: np.ndarray
@@ -94,17 +96,29 @@ class BlockSums:
     @classmethod
     def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
         """The sums of a (B, F) block of counts (no stored zeros), with its views' weights."""
-        a = counts.data.astype(np.float64)
-        block = scipy.sparse.csr_array((a, counts.indices, counts.indptr), shape=counts.shape)
-        a_log_a = scipy.sparse.csr_array((a * _log2(a), counts.indices, counts.indptr),
-                                         shape=counts.shape)
-        a_v = _row_sums(block)
-        seeing = a_v > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
-            t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
-        faces = np.vstack([np.stack([t, t_log_a_v]) @ block, t @ a_log_a])
-        return cls(a_v, _row_sums(a_log_a), faces)
+        return cls(np.zeros(0), np.zeros(0), np.zeros((3, counts.shape[1]))).then(counts, weights)
+
+    def then(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
+        """These sums followed by those of a later (B, F) block, view by view. The per-face
+        sums are added in place (these sums are spent), so that memory beyond them is one
+        view's non-zeros; a view's faces are distinct, so each face's sums run over the views
+        in order."""
+        views = counts.shape[0]
+        a_v, sum_a_log_a, faces = np.zeros(views), np.zeros(views), self.faces
+        for view in range(views):
+            span = slice(counts.indptr[view], counts.indptr[view + 1])
+            if span.start == span.stop:
+                continue
+            a = counts.data[span].astype(np.float64)
+            a_log_a = a * _log2(a)
+            a_v[view], sum_a_log_a[view] = a.sum(), a_log_a.sum()
+            t = 1.0 if weights is None else weights[view] / a_v[view]
+            seen = counts.indices[span]
+            faces[0, seen] += t * a
+            faces[1, seen] += (t * _log2(a_v[view])) * a
+            faces[2, seen] += t * a_log_a
+        return BlockSums(np.concatenate([self.a_v, a_v]),
+                         np.concatenate([self.sum_a_log_a, sum_a_log_a]), faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
         return BlockSums(np.concatenate([self.a_v, later.a_v]),
@@ -134,9 +148,12 @@ class FaceMeasures:
             # q(v, o) = s(v) a(v, o) with s = t / total: p(o) = sum_v q(v, o) and
             # I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
             s = np.where(a_v > 0, (1.0 if weights is None else weights / a_v) / total, 0.0)
-            p_o, q_log_a_v, q_log_a = sums.faces / total
-            pmi = np.where(p_o > 0, (q_log_a - q_log_a_v) / p_o - _log2(p_o), np.nan)
-        return cls(sums, p_v, s, p_o, pmi)
+            p_o = sums.faces[0] / total
+            pmi = np.where(p_o > 0, (sums.faces[2] / total - sums.faces[1] / total) / p_o
+                           - _log2(p_o), np.nan)
+        # the per-face sums are spent on p(o) and PMI: only the per-view ones are kept
+        views = BlockSums(a_v, sums.sum_a_log_a, np.zeros((3, 0)))
+        return cls(views, p_v, s, p_o, pmi)
 
     @property
     def per_face(self) -> np.ndarray:
@@ -162,10 +179,13 @@ class FaceMeasures:
 
 
 def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
-    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o)."""
-    a = scipy.sparse.csr_array((counts.data.astype(np.float64), counts.indices, counts.indptr),
-                               shape=counts.shape)
-    return a @ per_face
+    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o);
+    view by view, in memory of one view's non-zeros."""
+    sums = np.zeros((counts.shape[0], 2))
+    for view in range(counts.shape[0]):
+        span = slice(counts.indptr[view], counts.indptr[view + 1])
+        sums[view] = counts.data[span].astype(np.float64) @ per_face[counts.indices[span]]
+    return sums
 
 
 def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
@@ -201,39 +221,41 @@ def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse
 
 def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
                 weights: np.ndarray | None) -> BlockSums:
-    """BlockSums of every block, computed on this process's threads (a few blocks at a time,
-    so memory stays at a few blocks' sums) and added in a fixed order: blocks in runs of
-    CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
+    """The sums of every block of counts, in a fixed order: the views of each run of
+    CHUNK_BLOCKS blocks one after another, then the runs' sums from left to right. So a run of
     CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
-    anywhere, by this function, adds into the whole as if summed here."""
+    anywhere, by this function, adds into the whole as if summed here. The sums run on one
+    background thread while the caller makes the next block (the rasteriser's next views); at
+    most two blocks wait, so memory stays at two blocks and two runs' (3, F) sums."""
     pending: collections.deque = collections.deque()
     first = 0
     chunks = _ChunkedSum()
     for block in blocks:
         rows = slice(first, first + block.shape[0])
         first = rows.stop
-        pending.append(_threads().submit(BlockSums.of, block,
-                                         None if weights is None else weights[rows]))
-        while len(pending) > THREADS:
-            chunks.add(pending.popleft().result())
+        pending.append(_threads(1).submit(chunks.add, block,
+                                          None if weights is None else weights[rows]))
+        while len(pending) > 1:
+            pending.popleft().result()
     while pending:
-        chunks.add(pending.popleft().result())
+        pending.popleft().result()
     return chunks.total()
 
 
-CHUNK_BLOCKS = 8  # blocks summed together before their sum joins the total
+CHUNK_BLOCKS = 32  # blocks summed together before their sum joins the total
 
 
 class _ChunkedSum:
-    """Left-to-right sums of runs of CHUNK_BLOCKS blocks, added left to right."""
+    """Sums of runs of CHUNK_BLOCKS blocks, view after view, and the runs' sums left to right."""
 
     def __init__(self):
         self.done: BlockSums | None = None
         self.run: BlockSums | None = None
         self.in_run = 0
 
-    def add(self, block: BlockSums) -> None:
-        self.run = _added(self.run, block)
+    def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
+        self.run = (BlockSums.of(counts, weights) if self.run is None
+                    else self.run.then(counts, weights))
         self.in_run += 1
         if self.in_run == CHUNK_BLOCKS:
             self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
@@ -250,9 +272,9 @@ def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,).
 
-    Two passes over blocks of BLOCK_VIEWS views: their BlockSums, added in block order, give
-    p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o) give VMI
-    and PMI(v). Blocks run on one thread per core (numpy and scipy release the GIL); the result
+    Two passes over blocks of BLOCK_VIEWS views: their sums in a fixed order (`ordered_sum`)
+    give p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o)
+    give VMI and PMI(v), on one thread per core (numpy and scipy release the GIL). The result
     is the same on every run, and the same as `compute`'s when it streams the counts.
     """
     counts = scipy.sparse.csr_array(counts)
@@ -270,22 +292,15 @@ def information_channel(counts: scipy.sparse.csr_array,
 THREADS = os.cpu_count() or 1
 
 
-def _threads() -> concurrent.futures.ThreadPoolExecutor:
-    """This process's pool (a forked child has none of its parent's threads)."""
-    return _pool(os.getpid())
+def _threads(workers: int | None = None) -> concurrent.futures.ThreadPoolExecutor:
+    """This process's pool of `workers` threads (default THREADS; a forked child has none of
+    its parent's threads). One thread runs its tasks in the order they were submitted."""
+    return _pool(os.getpid(), THREADS if workers is None else workers)
 
 
 @functools.cache
-def _pool(pid: int) -> concurrent.futures.ThreadPoolExecutor:
-    return concurrent.futures.ThreadPoolExecutor(THREADS, thread_name_prefix="vbao-channel")
-
-
-def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
-    """Sum of each row's non-zeros (0 for an empty row)."""
-    sums = np.zeros(matrix.shape[0])
-    nonempty = np.diff(matrix.indptr) > 0
-    sums[nonempty] = np.add.reduceat(matrix.data, matrix.indptr[:-1][nonempty])
-    return sums
+def _pool(pid: int, workers: int) -> concurrent.futures.ThreadPoolExecutor:
+    return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="vbao-channel")
 
 
 def _log2(x: np.ndarray) -> np.ndarray:
