@@ -44,8 +44,8 @@ class Channel:
         return np.flatnonzero(self.a_v == 0)
 
 
-BLOCK_VIEWS = 8  # the channel's sums run over blocks of this many consecutive views, in order:
-# a block of a 4 M-face mesh's sub-pixel counts holds about 14 M non-zeros
+BLOCK_VIEWS = 4  # the channel's sums run over blocks of this many consecutive views, in order:
+# a block of a 4 M-face mesh's sub-pixel counts holds about 7 M non-zeros
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
@@ -85,9 +85,8 @@ class BlockSums:
     """What a run of consecutive views adds to the channel, before p(o) is known: per view,
     a_v and sum_o a log a (B,); per face (3, F), sum_v t(v) a(v, o), sum_v t(v) a log a_v and
     sum_v t(v) a log a, with t(v) = 1 for p(v) by area, or w_v / a_v for importances (0 for
-    blind views). Views add one after another (`of`, `then`) and runs of them add (`+`) in
-    view order, so that the same views in the same runs give the same sums, bit for bit,
-    wherever they were computed."""
+    blind views). Blocks add (`+`, `add_in_place`) in view order, so that the same blocks
+    added in the same order give the same sums, bit for bit, wherever they were computed."""
 
     a_v: np.ndarray
     sum_a_log_a: np.ndarray
@@ -96,34 +95,29 @@ class BlockSums:
     @classmethod
     def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
         """The sums of a (B, F) block of counts (no stored zeros), with its views' weights."""
-        return cls(np.zeros(0), np.zeros(0), np.zeros((3, counts.shape[1]))).then(counts, weights)
-
-    def then(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
-        """These sums followed by those of a later (B, F) block, view by view. The per-face
-        sums are added in place (these sums are spent), so that memory beyond them is one
-        view's non-zeros; a view's faces are distinct, so each face's sums run over the views
-        in order."""
-        views = counts.shape[0]
-        a_v, sum_a_log_a, faces = np.zeros(views), np.zeros(views), self.faces
-        for view in range(views):
-            span = slice(counts.indptr[view], counts.indptr[view + 1])
-            if span.start == span.stop:
-                continue
-            a = counts.data[span].astype(np.float64)
-            a_log_a = a * _log2(a)
-            a_v[view], sum_a_log_a[view] = a.sum(), a_log_a.sum()
-            t = 1.0 if weights is None else weights[view] / a_v[view]
-            seen = counts.indices[span]
-            faces[0, seen] += t * a
-            faces[1, seen] += (t * _log2(a_v[view])) * a
-            faces[2, seen] += t * a_log_a
-        return BlockSums(np.concatenate([self.a_v, a_v]),
-                         np.concatenate([self.sum_a_log_a, sum_a_log_a]), faces)
+        a = counts.data.astype(np.float64)
+        block = scipy.sparse.csr_array((a, counts.indices, counts.indptr), shape=counts.shape)
+        a_log_a = scipy.sparse.csr_array((a * _log2(a), counts.indices, counts.indptr),
+                                         shape=counts.shape)
+        a_v = _row_sums(block)
+        seeing = a_v > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
+            t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
+        faces = np.vstack([np.stack([t, t_log_a_v]) @ block, t @ a_log_a])
+        return cls(a_v, _row_sums(a_log_a), faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
         return BlockSums(np.concatenate([self.a_v, later.a_v]),
                          np.concatenate([self.sum_a_log_a, later.sum_a_log_a]),
                          self.faces + later.faces)
+
+    def add_in_place(self, later: "BlockSums") -> "BlockSums":
+        """self + later, the per-face sums added into these (which are spent): the same
+        values, without a third (3, F) array."""
+        self.faces.__iadd__(later.faces)
+        return BlockSums(np.concatenate([self.a_v, later.a_v]),
+                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]), self.faces)
 
 
 @dataclass(frozen=True)
@@ -179,13 +173,10 @@ class FaceMeasures:
 
 
 def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
-    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o);
-    view by view, in memory of one view's non-zeros."""
-    sums = np.zeros((counts.shape[0], 2))
-    for view in range(counts.shape[0]):
-        span = slice(counts.indptr[view], counts.indptr[view + 1])
-        sums[view] = counts.data[span].astype(np.float64) @ per_face[counts.indices[span]]
-    return sums
+    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o)."""
+    a = scipy.sparse.csr_array((counts.data.astype(np.float64), counts.indices, counts.indptr),
+                               shape=counts.shape)
+    return a @ per_face
 
 
 def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
@@ -221,12 +212,12 @@ def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse
 
 def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
                 weights: np.ndarray | None) -> BlockSums:
-    """The sums of every block of counts, in a fixed order: the views of each run of
-    CHUNK_BLOCKS blocks one after another, then the runs' sums from left to right. So a run of
+    """The sums of every block of counts, added in a fixed order: blocks in runs of
+    CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
     CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
     anywhere, by this function, adds into the whole as if summed here. The sums run on one
     background thread while the caller makes the next block (the rasteriser's next views); at
-    most two blocks wait, so memory stays at two blocks and two runs' (3, F) sums."""
+    most two blocks wait, so memory stays at two blocks and three (3, F) sums."""
     pending: collections.deque = collections.deque()
     first = 0
     chunks = _ChunkedSum()
@@ -242,11 +233,11 @@ def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
     return chunks.total()
 
 
-CHUNK_BLOCKS = 32  # blocks summed together before their sum joins the total
+CHUNK_BLOCKS = 64  # blocks summed together before their sum joins the total
 
 
 class _ChunkedSum:
-    """Sums of runs of CHUNK_BLOCKS blocks, view after view, and the runs' sums left to right."""
+    """Left-to-right sums of runs of CHUNK_BLOCKS blocks, added left to right."""
 
     def __init__(self):
         self.done: BlockSums | None = None
@@ -254,8 +245,8 @@ class _ChunkedSum:
         self.in_run = 0
 
     def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
-        self.run = (BlockSums.of(counts, weights) if self.run is None
-                    else self.run.then(counts, weights))
+        block = BlockSums.of(counts, weights)
+        self.run = block if self.run is None else self.run.add_in_place(block)
         self.in_run += 1
         if self.in_run == CHUNK_BLOCKS:
             self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
@@ -265,7 +256,7 @@ class _ChunkedSum:
 
 
 def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
-    return block if total is None else total + block
+    return block if total is None else total.add_in_place(block)
 
 
 def information_channel(counts: scipy.sparse.csr_array,
@@ -301,6 +292,14 @@ def _threads(workers: int | None = None) -> concurrent.futures.ThreadPoolExecuto
 @functools.cache
 def _pool(pid: int, workers: int) -> concurrent.futures.ThreadPoolExecutor:
     return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="vbao-channel")
+
+
+def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
+    """Sum of each row's non-zeros (0 for an empty row)."""
+    sums = np.zeros(matrix.shape[0])
+    nonempty = np.diff(matrix.indptr) > 0
+    sums[nonempty] = np.add.reduceat(matrix.data, matrix.indptr[:-1][nonempty])
+    return sums
 
 
 def _log2(x: np.ndarray) -> np.ndarray:
