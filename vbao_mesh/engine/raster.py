@@ -155,9 +155,12 @@ class Rasteriser:
 
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
-        and the item buffer when asked)."""
+        and the item buffer when asked), a multiple of the compute units where it has more
+        (every core then gets as many views)."""
         per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
-        return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
+        size = int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
+        cores = self.rt.compute_units
+        return size - size % cores if size > cores else size
 
     def workers(self, views: int) -> int:
         """Work-items sharing a batch of `views`: one per compute unit, fewer when their
