@@ -96,16 +96,50 @@ def test_a_termination_signal_during_the_save_leaves_no_staging_folder(tmp_path,
     assert list(tmp_path.iterdir()) == []
 
 
-def test_stale_staging_folders_of_dead_runs_are_cleaned_by_the_next_run(tmp_path):
+def dead_pid() -> int:
+    """The pid of a process that has ended."""
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    stale = tmp_path / f".vbao-{dead.pid}-abcd1234"
+    return dead.pid
+
+
+def test_stale_staging_folders_of_dead_runs_on_this_host_are_cleaned_by_the_next_run(tmp_path):
+    host = output.staging_host()
+    stale = tmp_path / f".vbao-{host}-{dead_pid()}-abcd1234"
     stale.mkdir()
     (stale / "out.ply").write_text("half a mesh")
-    alive = tmp_path / f".vbao-{os.getpid()}-efgh5678"  # a run still going: left alone
+    alive = tmp_path / f".vbao-{host}-{os.getpid()}-efgh5678"  # a run still going: left alone
     alive.mkdir()
     output.write_atomically(tmp_path / "other.ply", lambda s: write_text(s, "mesh"))
     assert not stale.exists() and alive.is_dir()
+
+
+def test_staging_folders_of_another_host_survive_a_sweep_whatever_their_pid(tmp_path,
+                                                                           monkeypatch):
+    """On a shared file system a pid says nothing about another host's runs: only this host's
+    staging folders are swept. "node" must not take "node-<pid>"'s folder for its own."""
+    monkeypatch.setattr(output.socket, "gethostname", lambda: "node")
+    dead = dead_pid()
+    others = [tmp_path / f".vbao-elsewhere-{dead}-abcd1234",
+              tmp_path / f".vbao-node-{dead}-{os.getpid()}-abcd1234",  # host node-<dead>
+              tmp_path / f".vbao-{dead}-abcd1234"]  # no host in the name: whose is unknown
+    for folder in others:
+        folder.mkdir()
+    mine = tmp_path / f".vbao-node-{dead}-efgh5678"
+    mine.mkdir()
+    output.write_atomically(tmp_path / "out.ply", lambda s: write_text(s, "mesh"))
+    assert not mine.exists(), "this host's folder of a dead run goes"
+    assert all(folder.is_dir() for folder in others), "another host's folders stay"
+
+
+def test_the_staging_name_holds_the_host_sanitised_and_the_pid(tmp_path, monkeypatch):
+    monkeypatch.setattr(output.socket, "gethostname", lambda: "büro 7.lab/../_x")
+    staged = []
+    output.write_atomically(tmp_path / "out.ply", lambda s: (staged.append(s),
+                                                             write_text(s, "mesh")))
+    name = staged[0].parent.name
+    assert name.startswith(f".vbao-b-ro-7-lab-----x-{os.getpid()}-"), name
+    assert output.staging_host() == "b-ro-7-lab-----x"
 
 
 def test_disk_full_is_one_clear_error_and_leaves_nothing(tmp_path):

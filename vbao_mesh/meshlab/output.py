@@ -1,10 +1,11 @@
 """Writing results safely: never over an input, never over an existing file without `force`,
 never through a symbolic link, never a partial file, and no check that another process can
-race. Everything is written into a hidden staging folder beside the target, `.vbao-<pid>-*`,
-and placed by one atomic step each: a hard link that fails if the name exists (or, with
-`force`, a rename over it). SIGTERM and SIGHUP during the write are turned into
-KeyboardInterrupt so the staging folder goes too; one left by a run that was killed outright
-is removed by the next run in that folder."""
+race. Everything is written into a hidden staging folder beside the target,
+`.vbao-<host>-<pid>-*`, and placed by one atomic step each: a hard link that fails if the name
+exists (or, with `force`, a rename over it). SIGTERM and SIGHUP during the write are turned
+into KeyboardInterrupt so the staging folder goes too; one left by a run that was killed
+outright is removed by the next run on the same host in that folder (on a shared file system
+another host's pid says nothing here, so another host's folders are never touched)."""
 from __future__ import annotations
 
 import contextlib
@@ -15,6 +16,7 @@ import os
 import re
 import shutil
 import signal
+import socket
 import tempfile
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -33,7 +35,7 @@ MESH_FORMATS = {
 # Formats pymeshlab writes whole, for outputs that need not hold the map (`vbao clean`).
 WRITABLE_FORMATS = (*MESH_FORMATS, ".stl", ".wrl", ".x3d", ".dae", ".dxf", ".3ds", ".ctm")
 STAGING_PREFIX = ".vbao-"
-_STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(\d+)-")
+HOST_CHARACTERS = 63  # a DNS label's length: the staging name stays short
 _RENAME_NOREPLACE = 1
 
 
@@ -104,7 +106,7 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
     remove_stale_staging(target.parent)
     try:
         staging = Path(tempfile.mkdtemp(dir=target.parent,
-                                        prefix=f"{STAGING_PREFIX}{os.getpid()}-"))
+                                        prefix=f"{STAGING_PREFIX}{staging_host()}-{os.getpid()}-"))
     except OSError as error:
         raise ValueError(f"{output}: cannot write in {target.parent} ({error.strerror})") from None
     try:
@@ -180,14 +182,24 @@ def _rename_no_replace(source: Path, destination: Path) -> None:
         raise OSError(code, os.strerror(code), str(destination))
 
 
+def staging_host() -> str:
+    """This host's name as staging folders carry it: every character but A-Z, a-z, 0-9 and
+    '-' made '-', at most HOST_CHARACTERS long ("host" if the system names none)."""
+    name = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:HOST_CHARACTERS]
+    return name or "host"
+
+
 def remove_stale_staging(folder: Path) -> None:
-    """Remove the staging folders in `folder` whose run (the pid in the name) is gone."""
+    """Remove the staging folders in `folder` of this host's runs that are gone (the pid in the
+    name is dead here). Another host's, and any whose host cannot be told, are left alone."""
     try:
         entries = list(folder.iterdir())
     except OSError:
         return
+    # mkdtemp's random tail has no '-', so "node" never reads "node-12"'s folder as its own
+    own = re.compile(rf"{re.escape(STAGING_PREFIX + staging_host())}-(\d+)-[^-]*")
     for entry in entries:
-        found = _STAGING_NAME.match(entry.name)
+        found = own.fullmatch(entry.name)
         if found and entry.is_dir() and not entry.is_symlink() and \
                 not _alive(int(found.group(1))):
             shutil.rmtree(entry, ignore_errors=True)
