@@ -137,6 +137,15 @@ def test_a_batch_on_the_cluster_writes_what_vbao_ao_writes_and_reports_a_corrupt
     assert not list(out.glob(".vbao-*")), "no staging folder is left"
 
 
+def waited_for_records(run: subprocess.Popen, report: Path, count: int) -> None:
+    """Return once `report` holds `count` records or `run` has ended (AssertionError after
+    START_SECONDS: a test never hangs)."""
+    deadline = time.monotonic() + START_SECONDS
+    while run.poll() is None and not (report.exists() and len(records(report)) >= count):
+        assert time.monotonic() < deadline, f"no {count} records in {report} in time"
+        time.sleep(0.02)
+
+
 def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_the_rest(
         tmp_path, scheduler_file, client):
     folder, out = tmp_path / "in", tmp_path / "out"
@@ -144,22 +153,24 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
     copies = 10
     for number in range(copies):
         (folder / f"dragon{number:02}.ply").symlink_to(default_mesh_path())
-    command = [sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o", str(out), *FAST,
-               "--quiet", "--scheduler", str(scheduler_file)]
-    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    options = ["batch", str(folder), "-o", str(out), *FAST, "--quiet",
+               "--scheduler", str(scheduler_file)]
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", *options], start_new_session=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     report = out / "vbao-batch.jsonl"
-    while run.poll() is None and not (report.exists() and len(records(report)) >= 2):
-        time.sleep(0.02)
-    run.send_signal(signal.SIGINT)
-    _, err = run.communicate(timeout=START_SECONDS)
+    try:
+        waited_for_records(run, report, 2)
+        run.send_signal(signal.SIGINT)
+        _, err = run.communicate(timeout=START_SECONDS)
+    finally:
+        killed([run])
     assert run.returncode != 0 and "Traceback" not in err, err
     idle(client)
     done = {path.name for path in out.glob("*.ply")}
     assert 2 <= len(done) < copies, "the run stopped part way"
     assert not list(out.glob(".vbao-*")), "no staging folder is left"
 
-    resumed = subprocess.run(command + ["--resume"], capture_output=True, text=True)
-    assert resumed.returncode == 0, resumed.stderr
+    assert cli.main(options + ["--resume"]) == 0
     second = records(report)[-copies:]
     assert {Path(r["output"]).name for r in second if r["status"] == "skipped"} == done
     recomputed = {Path(r["output"]).name for r in second if r["status"] == "ok"}
@@ -181,8 +192,7 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     report = out / "vbao-batch.jsonl"
     try:
-        while run.poll() is None and not (report.exists() and records(report)):
-            time.sleep(0.02)
+        waited_for_records(run, report, 1)
         os.killpg(run.pid, signal.SIGINT)  # a terminal's Ctrl-C goes to the whole group
         _, err = run.communicate(timeout=START_SECONDS)
     finally:
