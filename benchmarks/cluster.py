@@ -6,12 +6,18 @@
 `batch`: COPIES links to each of ../shared/models' five meshes through `vbao ao -o DIR` and
 `vbao batch -o DIR --workers 2` (both with the OPTIONs), back to back, the order alternating
 round by round.
-`split`: beast subdivided twice at edge midpoints (1,033,888 faces), `compute` local against
-`compute(client=...)` on a LocalCluster of two workers, interleaved, with the results compared.
+`split`: beast subdivided twice at edge midpoints (`engine.mesh.subdivided`, 1,033,888 faces),
+`compute` local against `compute(client=...)` on a LocalCluster of two workers, each run in a
+fresh process (`split-side`), the order alternating round by round: wall seconds of `compute`
+(the cluster's start apart), peak resident memory of the coordinating process and of each
+worker, and every result compared bit for bit.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -52,45 +58,77 @@ def batch(copies: int, rounds: int, first: int, options: list[str]) -> None:
                 print(f"round {round_ + 1}: {name}: {took:.1f} s ({written} written)", flush=True)
 
 
-def subdivided(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each triangle cut into four at its edge midpoints (shared edges share a midpoint)."""
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-    middle = (len(vertices) + inverse.reshape(-1, 3)).astype(faces.dtype)
-    a, b, c = faces.T
-    ab, bc, ca = middle.T
-    finer = np.concatenate([np.stack(t, axis=1) for t in
-                            ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    return np.vstack([vertices, vertices[unique].mean(axis=1)]), finer
+CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
+
+
+def peak_mib() -> float:
+    """This process's peak resident memory so far, MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def split_side(side: str, views: int, resolution: tuple[int, int], stream: bool,
+               save: Path) -> None:
+    """In this process: one `compute` of the subdivided beast, local or on a LocalCluster of two
+    workers; its channel (and counts, if kept) saved to `save`, one JSON line printed."""
+    import vbao_mesh
+    from vbao_mesh.cluster.client import cluster_client
+    from vbao_mesh.engine.mesh import subdivided
+    from vbao_mesh.meshlab.meshfile import read_arrays
+    vertices, faces = subdivided(*read_arrays(MODELS / "beast.ply"), 2)
+    options = dict(viewpoints=views, resolution=resolution, keep_counts=False if stream else None)
+    with contextlib.ExitStack() as stack:
+        start = time.perf_counter()
+        client = stack.enter_context(cluster_client(workers=2)) if side == "split" else None
+        started = time.perf_counter() - start
+        start = time.perf_counter()
+        result = vbao_mesh.compute(vertices, faces, **options, client=client)
+        took = time.perf_counter() - start
+        workers = sorted(client.run(peak_mib).values()) if client else []
+    arrays = {name: getattr(result, name) for name in CHANNEL}
+    if result.pixel_counts is not None:
+        arrays.update({f"counts_{part}": getattr(result.counts(), part)
+                       for part in ("indptr", "indices", "data")})
+    np.savez(save, mi=result.mi, **arrays)
+    print(json.dumps({"faces": len(faces), "seconds": took, "cluster_start": started,
+                      "peak_mib": peak_mib(), "workers_peak_mib": workers,
+                      "counts_kept": result.pixel_counts is not None}), flush=True)
 
 
 def split(views: int, resolution: tuple[int, int], rounds: int, stream: bool) -> None:
-    import vbao_mesh
-    from vbao_mesh.cluster.client import cluster_client
-    from vbao_mesh.meshlab.meshfile import read_arrays
-    vertices, faces = read_arrays(MODELS / "beast.ply")
-    for _ in range(2):
-        vertices, faces = subdivided(vertices, faces)
-    print(f"{len(faces)} faces, {views} views, {resolution[0]}x{resolution[1]}"
+    """Each side in a fresh process of its own (so that each peak memory is its own), the order
+    alternating round by round; then every round's results compared bit for bit."""
+    print(f"{views} views, {resolution[0]}x{resolution[1]}"
           + (", keep_counts=False" if stream else ""), flush=True)
-    options = dict(viewpoints=views, resolution=resolution, keep_counts=False if stream else None)
-    with cluster_client(workers=2) as client:
-        results = {}
+    sides = {"local": "local", "split": "2 workers"}
+    with tempfile.TemporaryDirectory() as folder:
+        saved = []
         for round_ in range(rounds):
-            for name in ("local", "2 workers"):
-                start = time.perf_counter()
-                results[name] = vbao_mesh.compute(
-                    vertices, faces, **options, client=client if name != "local" else None)
-                print(f"round {round_ + 1}: {name}: {time.perf_counter() - start:.1f} s",
-                      flush=True)
-        same = all(np.array_equal(getattr(results["local"], name), getattr(results["2 workers"],
-                                  name), equal_nan=True) for name in ("pmi", "vmi", "pmi_v"))
-        print("results equal:", same, "; counts kept:", results["local"].pixel_counts is not None)
+            for side in list(sides)[::1 if round_ % 2 == 0 else -1]:
+                path = Path(folder) / f"{side}-{round_}.npz"
+                command = [sys.executable, __file__, "split-side", "--side", side, "--views",
+                           str(views), "--resolution", "x".join(map(str, resolution)),
+                           "--save", str(path), *(["--stream"] if stream else [])]
+                found = json.loads(subprocess.run(command, check=True, stdout=subprocess.PIPE,
+                                                  text=True).stdout.splitlines()[-1])
+                workers = " + ".join(f"{mib:.0f}" for mib in found["workers_peak_mib"])
+                print(f"round {round_ + 1}: {sides[side]}: {found['faces']} faces, "
+                      f"{found['seconds']:.1f} s, peak {found['peak_mib']:.0f} MiB"
+                      + (f" + workers {workers} MiB (cluster start {found['cluster_start']:.1f}"
+                         " s, not counted)" if workers else "")
+                      + f"; counts kept: {found['counts_kept']}", flush=True)
+                saved.append(path)
+        results = [np.load(path) for path in saved]
+        same = all(set(result) == set(results[0]) and all(
+            result[name].tobytes() == results[0][name].tobytes() for name in result)
+            for result in results)
+        print("every result equal, bit for bit:", same, flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("which", choices=["batch", "split"])
+    parser.add_argument("which", choices=["batch", "split", "split-side"])
+    parser.add_argument("--side", choices=["local", "split"], help="split-side: which")
+    parser.add_argument("--save", type=Path, help="split-side: where its result goes (.npz)")
     parser.add_argument("--copies", type=int, default=8)
     parser.add_argument("--views", type=int, default=2562)
     parser.add_argument("--resolution", default="1280x960")
@@ -100,11 +138,13 @@ def main() -> None:
     parser.add_argument("--batch-first", action="store_true",
                         help="batch: start with vbao batch (rounds alternate from there)")
     args, options = parser.parse_known_args()
+    resolution = tuple(int(v) for v in args.resolution.split("x"))
     if args.which == "batch":
         batch(args.copies, args.rounds, int(args.batch_first), options)
+    elif args.which == "split":
+        split(args.views, resolution, args.rounds, args.stream)
     else:
-        split(args.views, tuple(int(v) for v in args.resolution.split("x")), args.rounds,
-              args.stream)
+        split_side(args.side, args.views, resolution, args.stream, args.save)
 
 
 if __name__ == "__main__":
