@@ -1,7 +1,8 @@
 """Benchmarks of the Dask paths, printing wall seconds (run from the repository root):
 
     .venv/bin/python benchmarks/cluster.py batch [--copies 8] [--rounds 1] [--batch-first] [OPTION]
-    .venv/bin/python benchmarks/cluster.py split [--views 2562] [--resolution WxH] [--stream]
+    .venv/bin/python benchmarks/cluster.py split [--views 2562] [--resolution WxH] [--rounds 1]
+        [--split-first] [--stream]
 
 `batch`: COPIES links to each of ../shared/models' five meshes through `vbao ao -o DIR` and
 `vbao batch -o DIR --workers 2` (both with the OPTIONs), back to back, the order alternating
@@ -94,7 +95,8 @@ def split_side(side: str, views: int, resolution: tuple[int, int], stream: bool,
                       "counts_kept": result.pixel_counts is not None}), flush=True)
 
 
-def split(views: int, resolution: tuple[int, int], rounds: int, stream: bool) -> None:
+def split(views: int, resolution: tuple[int, int], rounds: int, first: int,
+          stream: bool) -> None:
     """Each side in a fresh process of its own (so that each peak memory is its own), the order
     alternating round by round; then every round's results compared bit for bit."""
     print(f"{views} views, {resolution[0]}x{resolution[1]}"
@@ -103,7 +105,7 @@ def split(views: int, resolution: tuple[int, int], rounds: int, stream: bool) ->
     with tempfile.TemporaryDirectory() as folder:
         saved = []
         for round_ in range(rounds):
-            for side in list(sides)[::1 if round_ % 2 == 0 else -1]:
+            for side in list(sides)[::1 if (round_ + first) % 2 == 0 else -1]:
                 path = Path(folder) / f"{side}-{round_}.npz"
                 command = [sys.executable, __file__, "split-side", "--side", side, "--views",
                            str(views), "--resolution", "x".join(map(str, resolution)),
@@ -137,12 +139,14 @@ def main() -> None:
                         help="split: keep_counts=False (the workers make the channel's sums)")
     parser.add_argument("--batch-first", action="store_true",
                         help="batch: start with vbao batch (rounds alternate from there)")
+    parser.add_argument("--split-first", action="store_true",
+                        help="split: start with the 2 workers (rounds alternate from there)")
     args, options = parser.parse_known_args()
     resolution = tuple(int(v) for v in args.resolution.split("x"))
     if args.which == "batch":
         batch(args.copies, args.rounds, int(args.batch_first), options)
     elif args.which == "split":
-        split(args.views, resolution, args.rounds, args.stream)
+        split(args.views, resolution, args.rounds, int(args.split_first), args.stream)
     else:
         split_side(args.side, args.views, resolution, args.stream, args.save)
 
