@@ -224,8 +224,8 @@ def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
     for block in blocks:
         rows = slice(first, first + block.shape[0])
         first = rows.stop
-        pending.append(_threads(1).submit(chunks.add, block,
-                                          None if weights is None else weights[rows]))
+        pending.append(_summing_thread().submit(chunks.add, block,
+                                                None if weights is None else weights[rows]))
         while len(pending) > 1:
             pending.popleft().result()
     while pending:
@@ -283,15 +283,20 @@ def information_channel(counts: scipy.sparse.csr_array,
 THREADS = os.cpu_count() or 1
 
 
-def _threads(workers: int | None = None) -> concurrent.futures.ThreadPoolExecutor:
-    """This process's pool of `workers` threads (default THREADS; a forked child has none of
-    its parent's threads). One thread runs its tasks in the order they were submitted."""
-    return _pool(os.getpid(), THREADS if workers is None else workers)
+def _threads() -> concurrent.futures.ThreadPoolExecutor:
+    """This process's pool of THREADS threads (a forked child has none of its parent's)."""
+    return _pool(os.getpid(), "vbao-channel")
+
+
+def _summing_thread() -> concurrent.futures.ThreadPoolExecutor:
+    """This process's one thread for `ordered_sum`: it runs the sums in the order submitted."""
+    return _pool(os.getpid(), "vbao-channel-sums")
 
 
 @functools.cache
-def _pool(pid: int, workers: int) -> concurrent.futures.ThreadPoolExecutor:
-    return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="vbao-channel")
+def _pool(pid: int, name: str) -> concurrent.futures.ThreadPoolExecutor:
+    workers = 1 if name == "vbao-channel-sums" else THREADS
+    return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix=name)
 
 
 def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
