@@ -104,7 +104,10 @@ class BlockSums:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
             t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
-        faces = np.vstack([np.stack([t, t_log_a_v]) @ block, t @ a_log_a])
+        faces = np.empty((3, counts.shape[1]))     # one row at a time: (F,) temporaries
+        for row, (matrix, per_view) in enumerate(((block, t), (block, t_log_a_v),
+                                                  (a_log_a, t))):
+            faces[row] = matrix.T @ per_view
         return cls(a_v, _row_sums(a_log_a), faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
