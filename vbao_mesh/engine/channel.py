@@ -44,7 +44,8 @@ class Channel:
         return np.flatnonzero(self.a_v == 0)
 
 
-BLOCK_VIEWS = 32  # the channel's sums run over blocks of this many consecutive views, in order
+BLOCK_VIEWS = 4  # the channel's sums run over blocks of this many consecutive views, in order:
+# a block of a 4 M-face mesh's sub-pixel counts holds about 7 M non-zeros
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
@@ -84,8 +85,8 @@ class BlockSums:
     """What a run of consecutive views adds to the channel, before p(o) is known: per view,
     a_v and sum_o a log a (B,); per face (3, F), sum_v t(v) a(v, o), sum_v t(v) a log a_v and
     sum_v t(v) a log a, with t(v) = 1 for p(v) by area, or w_v / a_v for importances (0 for
-    blind views). Blocks add (`+`) in view order, so that the same blocks added in the same
-    order give the same sums, bit for bit, wherever they were computed."""
+    blind views). Blocks add (`+`, `add_in_place`) in view order, so that the same blocks
+    added in the same order give the same sums, bit for bit, wherever they were computed."""
 
     a_v: np.ndarray
     sum_a_log_a: np.ndarray
@@ -103,13 +104,23 @@ class BlockSums:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
             t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
-        faces = np.vstack([np.stack([t, t_log_a_v]) @ block, t @ a_log_a])
+        faces = np.empty((3, counts.shape[1]))     # one row at a time: (F,) temporaries
+        for row, (matrix, per_view) in enumerate(((block, t), (block, t_log_a_v),
+                                                  (a_log_a, t))):
+            faces[row] = matrix.T @ per_view
         return cls(a_v, _row_sums(a_log_a), faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
         return BlockSums(np.concatenate([self.a_v, later.a_v]),
                          np.concatenate([self.sum_a_log_a, later.sum_a_log_a]),
                          self.faces + later.faces)
+
+    def add_in_place(self, later: "BlockSums") -> "BlockSums":
+        """self + later, the per-face sums added into these (which are spent): the same
+        values, without a third (3, F) array."""
+        self.faces.__iadd__(later.faces)
+        return BlockSums(np.concatenate([self.a_v, later.a_v]),
+                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]), self.faces)
 
 
 @dataclass(frozen=True)
@@ -134,9 +145,12 @@ class FaceMeasures:
             # q(v, o) = s(v) a(v, o) with s = t / total: p(o) = sum_v q(v, o) and
             # I(o, V) p(o) = sum_v q(v, o) (log a(v, o) - log a_v)
             s = np.where(a_v > 0, (1.0 if weights is None else weights / a_v) / total, 0.0)
-            p_o, q_log_a_v, q_log_a = sums.faces / total
-            pmi = np.where(p_o > 0, (q_log_a - q_log_a_v) / p_o - _log2(p_o), np.nan)
-        return cls(sums, p_v, s, p_o, pmi)
+            p_o = sums.faces[0] / total
+            pmi = np.where(p_o > 0, (sums.faces[2] / total - sums.faces[1] / total) / p_o
+                           - _log2(p_o), np.nan)
+        # the per-face sums are spent on p(o) and PMI: only the per-view ones are kept
+        views = BlockSums(a_v, sums.sum_a_log_a, np.zeros((3, 0)))
+        return cls(views, p_v, s, p_o, pmi)
 
     @property
     def per_face(self) -> np.ndarray:
@@ -201,27 +215,28 @@ def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse
 
 def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
                 weights: np.ndarray | None) -> BlockSums:
-    """BlockSums of every block, computed on this process's threads (a few blocks at a time,
-    so memory stays at a few blocks' sums) and added in a fixed order: blocks in runs of
+    """The sums of every block of counts, added in a fixed order: blocks in runs of
     CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
     CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
-    anywhere, by this function, adds into the whole as if summed here."""
+    anywhere, by this function, adds into the whole as if summed here. The sums run on one
+    background thread while the caller makes the next block (the rasteriser's next views); at
+    most two blocks wait, so memory stays at two blocks and three (3, F) sums."""
     pending: collections.deque = collections.deque()
     first = 0
     chunks = _ChunkedSum()
     for block in blocks:
         rows = slice(first, first + block.shape[0])
         first = rows.stop
-        pending.append(_threads().submit(BlockSums.of, block,
-                                         None if weights is None else weights[rows]))
-        while len(pending) > THREADS:
-            chunks.add(pending.popleft().result())
+        pending.append(_summing_thread().submit(chunks.add, block,
+                                                None if weights is None else weights[rows]))
+        while len(pending) > 1:
+            pending.popleft().result()
     while pending:
-        chunks.add(pending.popleft().result())
+        pending.popleft().result()
     return chunks.total()
 
 
-CHUNK_BLOCKS = 8  # blocks summed together before their sum joins the total
+CHUNK_BLOCKS = 64  # blocks summed together before their sum joins the total
 
 
 class _ChunkedSum:
@@ -232,8 +247,9 @@ class _ChunkedSum:
         self.run: BlockSums | None = None
         self.in_run = 0
 
-    def add(self, block: BlockSums) -> None:
-        self.run = _added(self.run, block)
+    def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
+        block = BlockSums.of(counts, weights)
+        self.run = block if self.run is None else self.run.add_in_place(block)
         self.in_run += 1
         if self.in_run == CHUNK_BLOCKS:
             self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
@@ -243,16 +259,16 @@ class _ChunkedSum:
 
 
 def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
-    return block if total is None else total + block
+    return block if total is None else total.add_in_place(block)
 
 
 def information_channel(counts: scipy.sparse.csr_array,
                         importance: np.ndarray | None = None) -> Channel:
     """The channel of pixel counts a(v, o), a sparse (V, F) array, with optional importances (V,).
 
-    Two passes over blocks of BLOCK_VIEWS views: their BlockSums, added in block order, give
-    p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o) give VMI
-    and PMI(v). Blocks run on one thread per core (numpy and scipy release the GIL); the result
+    Two passes over blocks of BLOCK_VIEWS views: their sums in a fixed order (`ordered_sum`)
+    give p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o)
+    give VMI and PMI(v), on one thread per core (numpy and scipy release the GIL). The result
     is the same on every run, and the same as `compute`'s when it streams the counts.
     """
     counts = scipy.sparse.csr_array(counts)
@@ -271,13 +287,19 @@ THREADS = os.cpu_count() or 1
 
 
 def _threads() -> concurrent.futures.ThreadPoolExecutor:
-    """This process's pool (a forked child has none of its parent's threads)."""
-    return _pool(os.getpid())
+    """This process's pool of THREADS threads (a forked child has none of its parent's)."""
+    return _pool(os.getpid(), "vbao-channel")
+
+
+def _summing_thread() -> concurrent.futures.ThreadPoolExecutor:
+    """This process's one thread for `ordered_sum`: it runs the sums in the order submitted."""
+    return _pool(os.getpid(), "vbao-channel-sums")
 
 
 @functools.cache
-def _pool(pid: int) -> concurrent.futures.ThreadPoolExecutor:
-    return concurrent.futures.ThreadPoolExecutor(THREADS, thread_name_prefix="vbao-channel")
+def _pool(pid: int, name: str) -> concurrent.futures.ThreadPoolExecutor:
+    workers = 1 if name == "vbao-channel-sums" else THREADS
+    return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix=name)
 
 
 def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
