@@ -233,15 +233,17 @@ def test_blocks_add_in_runs_of_chunk_blocks_then_the_runs_left_to_right(monkeypa
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
 
 
-def test_the_channel_runs_on_one_pool_of_one_thread_per_core(counts):
-    """One pool per process, made once: repeated channels start no new threads."""
+def test_the_channel_runs_on_one_pool_of_one_thread_per_core_and_one_summing_thread(counts):
+    """Each pool made once per process: repeated channels start no new threads."""
     assert channel_module.THREADS == (os.cpu_count() or 1)
     assert channel_module._threads() is channel_module._threads()
+    assert channel_module._summing_thread() is channel_module._summing_thread()
     for _ in range(3):
         information_channel(scipy.sparse.csr_array(counts))
-    workers = [thread for thread in threading.enumerate()
-               if thread.name.startswith("vbao-channel")]
-    assert 1 <= len(workers) <= channel_module.THREADS
+    names = [thread.name for thread in threading.enumerate()]
+    workers = [name for name in names if name.startswith("vbao-channel_")]
+    summing = [name for name in names if name.startswith("vbao-channel-sums_")]
+    assert 1 <= len(workers) <= channel_module.THREADS and summing == ["vbao-channel-sums_0"]
 
 
 def test_blind_views_and_unseen_faces_raise_no_floating_point_warning(counts):

@@ -405,12 +405,13 @@ def test_each_refused_target_is_one_line_saying_why(tmp_path):
 
 
 def test_the_staging_folder_is_a_hidden_one_of_this_run_beside_the_target(tmp_path):
-    """`.vbao-<pid>-*` beside the target, which the next run removes once this pid is gone."""
+    """`.vbao-<host>-<pid>-*` beside the target, which the next run on this host removes once
+    this pid is gone."""
     seen = []
     output.write_atomically(tmp_path / "out.ply", lambda staged: (seen.append(staged),
                                                                    write_text(staged, "x")))
     assert seen[0].parent.parent == tmp_path and seen[0].name == "out.ply"
-    assert seen[0].parent.name.startswith(f".vbao-{os.getpid()}-")
+    assert seen[0].parent.name.startswith(f".vbao-{output.staging_host()}-{os.getpid()}-")
 
 
 def test_a_writer_that_writes_nothing_is_one_clear_error_and_leaves_nothing(tmp_path):
@@ -477,7 +478,7 @@ def test_a_companion_already_there_with_the_same_bytes_does_not_stop_the_others(
 
 def test_a_stale_staging_folder_another_run_removes_first_is_no_error(tmp_path, monkeypatch):
     """Two runs starting in one folder may both clean the same stale folder."""
-    stale = tmp_path / ".vbao-999999999-abcd1234"
+    stale = tmp_path / f".vbao-{output.staging_host()}-{dead_pid()}-abcd1234"
     stale.mkdir()
 
     def dead_and_cleaned_by_another_run(pid: int) -> bool:
@@ -493,7 +494,7 @@ def test_the_staging_folder_of_another_users_run_is_left_alone(tmp_path, monkeyp
     def not_ours(pid: int, signal_number: int) -> None:
         raise PermissionError(errno.EPERM, os.strerror(errno.EPERM))
     monkeypatch.setattr(output.os, "kill", not_ours)
-    theirs = tmp_path / ".vbao-1-abcd1234"
+    theirs = tmp_path / f".vbao-{output.staging_host()}-1-abcd1234"
     theirs.mkdir()
     output.remove_stale_staging(tmp_path)
     assert theirs.is_dir()
