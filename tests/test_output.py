@@ -555,3 +555,10 @@ def test_a_pymeshlab_write_failure_is_its_first_line(tmp_path, message, reason):
         output.save_mesh(RefusingMeshSet(message), tmp_path / "out.ply")
     assert str(refused.value) == f"{tmp_path / 'out.ply'}: cannot write ({reason})"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_long_host_name_is_cut_to_a_dns_label_and_a_missing_one_reads_host(monkeypatch):
+    monkeypatch.setattr(output.socket, "gethostname", lambda: "n" * 100)
+    assert output.staging_host() == "n" * 63
+    monkeypatch.setattr(output.socket, "gethostname", lambda: "")
+    assert output.staging_host() == "host"
