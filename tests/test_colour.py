@@ -47,6 +47,9 @@ def test_a_uniform_colour_gives_the_grey_map_in_every_channel(dragon, grey):
     np.testing.assert_allclose(vertex_colours(dragon, colour, smooth=2),
                                np.repeat(dragon.ao_vertex(smooth=2)[:, None], 3, axis=1),
                                atol=1e-10)
+    # unsmoothed unless asked, as the grey map's ao_vertex()
+    np.testing.assert_allclose(vertex_colours(dragon, colour),
+                               np.repeat(dragon.ao_vertex()[:, None], 3, axis=1), atol=1e-10)
 
 
 def test_the_three_channels_share_one_min_and_max(dragon):

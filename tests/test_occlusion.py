@@ -1,4 +1,6 @@
 """SPEC §5: face values move to vertices exactly as MeshLab's own filters move them."""
+import warnings
+
 import numpy as np
 import pymeshlab
 import pytest
@@ -107,3 +109,21 @@ def test_a_vertex_no_face_uses_gets_zero_and_negative_smoothing_is_refused_in_fu
     with pytest.raises(ValueError) as error:
         smooth_vertex_values(np.array([[0, 1, 2]]), np.zeros(3), -2)
     assert str(error.value) == "smoothing iterations must be >= 0, got -2"
+
+
+def test_smoothing_leaves_a_vertex_no_face_uses_as_it_was():
+    """A vertex with no neighbours has no mean to take: it keeps its value (not 0 / 0 = NaN)."""
+    faces = np.array([[0, 1, 2]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        smoothed = smooth_vertex_values(faces, np.array([1.0, 2.0, 3.0, 7.0]), 2)
+    assert smoothed[3] == 7.0 and np.isfinite(smoothed).all()
+
+
+def test_a_border_vertex_on_one_border_edge_takes_its_one_border_neighbour():
+    """Non-manifold: edge 0-1 bounds three faces, so vertex 0's only border edge is 0-4 (its
+    other edges are used twice or three times); one pass gives vertex 0 the value of vertex 4,
+    its one neighbour along the border, as vcglib's border rule does."""
+    faces = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 2, 3]])
+    smoothed = smooth_vertex_values(faces, np.arange(5, dtype=np.float64), 1)
+    assert smoothed[0] == 4.0
