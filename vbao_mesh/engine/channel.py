@@ -219,18 +219,18 @@ def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
     CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
     CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
     anywhere, by this function, adds into the whole as if summed here. The sums run on one
-    background thread while the caller makes the next block (the rasteriser's next views); at
-    most two blocks wait, so memory stays at two blocks and three (3, F) sums."""
+    background thread while the caller makes the next block (the rasteriser's next views), so
+    memory stays at two blocks and three (3, F) sums."""
     pending: collections.deque = collections.deque()
     first = 0
     chunks = _ChunkedSum()
     for block in blocks:
         rows = slice(first, first + block.shape[0])
         first = rows.stop
+        while pending:
+            pending.popleft().result()
         pending.append(_summing_thread().submit(chunks.add, block,
                                                 None if weights is None else weights[rows]))
-        while len(pending) > 1:
-            pending.popleft().result()
     while pending:
         pending.popleft().result()
     return chunks.total()
