@@ -142,7 +142,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while all the views' counts,
-    extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is the same, bit for bit, either way.
+    extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is
+    the same, bit for bit, either way.
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """

@@ -85,8 +85,9 @@ class BlockSums:
     """What a run of consecutive views adds to the channel, before p(o) is known: per view,
     a_v and sum_o a log a (B,); per face (3, F), sum_v t(v) a(v, o), sum_v t(v) a log a_v and
     sum_v t(v) a log a, with t(v) = 1 for p(v) by area, or w_v / a_v for importances (0 for
-    blind views). Blocks add (`+`, `add_in_place`) in view order, so that the same blocks
-    added in the same order give the same sums, bit for bit, wherever they were computed."""
+    blind views). Blocks add (`+`, or `+=` into sums that are spent) in view order, so that the
+    same blocks added in the same order give the same sums, bit for bit, wherever they were
+    computed."""
 
     a_v: np.ndarray
     sum_a_log_a: np.ndarray
@@ -111,16 +112,17 @@ class BlockSums:
         return cls(a_v, _row_sums(a_log_a), faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
-        return BlockSums(np.concatenate([self.a_v, later.a_v]),
-                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]),
-                         self.faces + later.faces)
+        return self._followed_by(later, self.faces + later.faces)
 
-    def add_in_place(self, later: "BlockSums") -> "BlockSums":
-        """self + later, the per-face sums added into these (which are spent): the same
-        values, without a third (3, F) array."""
+    def __iadd__(self, later: "BlockSums") -> "BlockSums":
+        """self + later, its per-face sums added into these (which are spent): the same values,
+        without a third (3, F) array."""
         self.faces.__iadd__(later.faces)
+        return self._followed_by(later, self.faces)
+
+    def _followed_by(self, later: "BlockSums", faces: np.ndarray) -> "BlockSums":
         return BlockSums(np.concatenate([self.a_v, later.a_v]),
-                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]), self.faces)
+                         np.concatenate([self.sum_a_log_a, later.sum_a_log_a]), faces)
 
 
 @dataclass(frozen=True)
@@ -128,7 +130,8 @@ class FaceMeasures:
     """The channel's first pass: p(v) and p(o), and PMI per face. The rest needs one more
     pass over the counts: `view_sums` of each block with `per_face`, then `channel`."""
 
-    sums: BlockSums
+    a_v: np.ndarray
+    sum_a_log_a: np.ndarray  # (V,) sum_o a log a, for VMI
     p_v: np.ndarray
     s: np.ndarray           # (V,) p(v) / a_v, so that q(v, o) = s(v) a(v, o)
     p_o: np.ndarray
@@ -148,9 +151,7 @@ class FaceMeasures:
             p_o = sums.faces[0] / total
             pmi = np.where(p_o > 0, (sums.faces[2] / total - sums.faces[1] / total) / p_o
                            - _log2(p_o), np.nan)
-        # the per-face sums are spent on p(o) and PMI: only the per-view ones are kept
-        views = BlockSums(a_v, sums.sum_a_log_a, np.zeros((3, 0)))
-        return cls(views, p_v, s, p_o, pmi)
+        return cls(a_v, sums.sum_a_log_a, p_v, s, p_o, pmi)  # the (3, F) sums are spent
 
     @property
     def per_face(self) -> np.ndarray:
@@ -161,14 +162,14 @@ class FaceMeasures:
 
     def channel(self, view_sums: np.ndarray) -> Channel:
         """The channel, from every view's `view_sums` (V, 2), in view order."""
-        a_v, seen = self.sums.a_v, self.p_o > 0
+        a_v, seen = self.a_v, self.p_o > 0
         a_log_p_o, a_pmi_per_p_o = view_sums.T
         with np.errstate(divide="ignore", invalid="ignore"):
             blind = a_v == 0
             log_a_v = np.where(blind, 0.0, _log2(a_v))
             # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero
             # importance may see faces no weighted view sees: its VMI is infinite.
-            vmi = np.where(blind, np.nan, (self.sums.sum_a_log_a - a_log_p_o) / a_v - log_a_v)
+            vmi = np.where(blind, np.nan, (self.sum_a_log_a - a_log_p_o) / a_v - log_a_v)
         pmi_v = self.s * a_pmi_per_p_o
         p_v = self.p_v
         mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
@@ -249,7 +250,7 @@ class _ChunkedSum:
 
     def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
         block = BlockSums.of(counts, weights)
-        self.run = block if self.run is None else self.run.add_in_place(block)
+        self.run = _added(self.run, block)
         self.in_run += 1
         if self.in_run == CHUNK_BLOCKS:
             self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
@@ -259,7 +260,10 @@ class _ChunkedSum:
 
 
 def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
-    return block if total is None else total.add_in_place(block)
+    if total is None:
+        return block
+    total += block
+    return total
 
 
 def information_channel(counts: scipy.sparse.csr_array,
