@@ -16,8 +16,7 @@ from ..engine.raster import Progress
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
-from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, add_scheduler_option, filter_options, named)
+from .options import EXIT_INPUT, EXIT_OK, add_ao_options, filter_options, named
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -35,10 +34,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                          help="write each INPUT to DIR/<input name>.<format>")
     convert.add_argument("--format", default="ply", metavar="EXT",
                          help="output extension with -o DIR or OUTPUT -; default ply")
-    add_channel_options(convert)
-    add_map_options(convert)
-    add_output_options(convert)
-    add_scheduler_option(convert, "rasterise spans of the views (the same result)")
+    add_ao_options(convert, "rasterise spans of the views (the same result)")
     convert.set_defaults(run=run)
 
 

@@ -18,9 +18,7 @@ from tqdm import tqdm
 
 from ..meshlab.output import check_target, remove_stale_staging
 from .ao import convert_one
-from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_map_options,
-                      add_output_options, add_scheduler_option, at_least_one,
-                      filter_options)
+from .options import EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, filter_options
 from .progress import wants_bar
 
 REPORT_NAME = "vbao-batch.jsonl"
@@ -43,10 +41,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                        help="write each INPUT to DIR/<input name>.<format> (DIR is created)")
     batch.add_argument("--format", default="ply", metavar="EXT",
                        help="output extension; default ply")
-    add_channel_options(batch)
-    add_map_options(batch)
-    add_output_options(batch)
-    add_scheduler_option(batch, "run the inputs; default a local cluster")
+    add_ao_options(batch, "run the inputs; default a local cluster")
     batch.add_argument("--workers", type=at_least_one, metavar="N",
                        help="processes of the local cluster, one thread each, the cores "
                             "shared out among them; default one per core")

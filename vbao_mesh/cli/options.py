@@ -199,6 +199,15 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar and no summary (errors still go to stderr)")
 
 
+def add_ao_options(parser: argparse.ArgumentParser, scheduler_purpose: str) -> None:
+    """The options of `vbao ao` that `vbao batch` shares: channel, map and output options and
+    --scheduler, whose workers do `scheduler_purpose`."""
+    add_channel_options(parser)
+    add_map_options(parser)
+    add_output_options(parser)
+    add_scheduler_option(parser, scheduler_purpose)
+
+
 def add_scheduler_option(parser: argparse.ArgumentParser, purpose: str) -> None:
     """--scheduler: the Dask cluster that does the subcommand's work."""
     parser.add_argument("--scheduler", metavar="ADDRESS",
