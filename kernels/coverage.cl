@@ -28,7 +28,8 @@
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
 
-#define SUBPIXEL 256            // 8 sub-pixel bits
+#define SUBPIXEL_BITS 8
+#define SUBPIXEL 256            // 1 << SUBPIXEL_BITS
 #define HALF_PIXEL 128          // pixel centres sit at (i + 0.5) pixels
 #define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels: edge products fit 64 bits
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
@@ -59,6 +60,26 @@ typedef float16 floatv;
 #define INT_BLOCK_X CONVERT(int, BLOCK_X)
 #define INT_BLOCK_Y CONVERT(int, BLOCK_Y)
 
+// Vertices are projected and faces set up LANES at a time, one per vector lane: at a million
+// faces and more most faces hold at most one pixel centre, and their setup, not their pixels,
+// is the work.
+#define LANES 8
+typedef int8 intf;
+typedef uint8 uintf;
+typedef long8 longf;
+typedef double8 doublef;
+typedef float8 floatf;
+typedef uint8 __attribute__((aligned(4))) unaligned_uintf;
+
+// The lanes where a mask is set, as the bits of a uint.
+INLINE uint lane_bits(const intf mask)
+{
+    const intf bits = mask & (intf)(1, 2, 4, 8, 16, 32, 64, 128);
+    const int4 halves = bits.lo | bits.hi;
+    const int2 quarters = halves.lo | halves.hi;
+    return (uint)(quarters.x | quarters.y);
+}
+
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
 // Vector operators only, through an 8-byte aligned vector type: PoCL calls its min, select and
 // vload builtins out of line.
@@ -74,70 +95,63 @@ INLINE void update_block_row(__global ulong *row, const ulong4 candidate, const 
 // status bit set when a vertex lies behind a camera or outside the guard band
 #define STATUS_OUT_OF_RANGE 1
 
-// rint() for |x| < 2^51 without PoCL's out-of-line call: adding and removing 1.5 * 2^52 leaves
-// the nearest integer, ties to even, in round-to-nearest arithmetic.
-INLINE int round_half_even(const double x)
+// rint() per lane for |x| < 2^51 without PoCL's out-of-line call: adding and removing
+// 1.5 * 2^52 leaves the nearest integer, ties to even, in round-to-nearest arithmetic.
+INLINE intf round_half_even(const doublef x)
 {
     const double shift = 6755399441055744.0;
-    return (int)((x + shift) - shift);
+    return convert_int8((x + shift) - shift);
 }
 
-// min and max, inline (PoCL calls its min and max builtins out of line)
-INLINE int smaller(const int a, const int b) { return a < b ? a : b; }
-INLINE int larger(const int a, const int b) { return a > b ? a : b; }
+// min and max of scalars or vectors, inline (PoCL calls its min and max builtins out of line)
+#define SMALLER(a, b) ((a) < (b) ? (a) : (b))
+#define LARGER(a, b) ((a) > (b) ? (a) : (b))
 
-// Project one view's vertices: fixed-point screen positions and depth interpolants, affine on
-// screen and of order 1 at any camera distance: (z - a) b orthographic, (a - z) b / z
-// perspective, for the camera's constants a, b. A vertex behind the camera or outside the guard
-// band sets the status bit.
 // A projected vertex: fixed-point screen position and depth interpolant, in one 16 bytes.
 typedef struct {
     int2 screen;
     double depth;
 } Projected;
 
+// Project one view's vertices, LANES at a time: fixed-point screen positions and depth
+// interpolants, affine on screen and of order 1 at any camera distance: (z - a) b orthographic,
+// (a - z) b / z perspective, for the camera's constants a, b. A vertex behind the camera or
+// outside the guard band sets the status bit.
 INLINE void project_vertices(__global const double *vertices,     // [n_vertices][3]
                              __global const double *cam,          // [CAMERA_STRIDE]
-                             const uint n_vertices, const int width, const int height,
-                             const int orthographic,
+                             const uint n_vertices,               // a multiple of LANES
+                             const int width, const int height, const int orthographic,
                              __global Projected *projected,       // [n_vertices]
                              __global int *status)
 {
-    for (uint i = 0; i < n_vertices; ++i) {
-        const double px = vertices[3 * (size_t)i] - cam[0];
-        const double py = vertices[3 * (size_t)i + 1] - cam[1];
-        const double pz = vertices[3 * (size_t)i + 2] - cam[2];
-        const double x = px * cam[3] + py * cam[4] + pz * cam[5];
-        const double y = px * cam[6] + py * cam[7] + pz * cam[8];
-        const double z = px * cam[9] + py * cam[10] + pz * cam[11];
-        const double scale = cam[12];
-        const double w = orthographic ? 1.0 : 1.0 / z;   // one division: they are slow
-        const double sx = 0.5 * width + scale * (x * w);
-        const double sy = 0.5 * height - scale * (y * w);
-        if (!(z > 0.0 && sx < GUARD_BAND && sx > -GUARD_BAND && sy < GUARD_BAND
-              && sy > -GUARD_BAND)) {
-            atomic_or(status, STATUS_OUT_OF_RANGE);
-            projected[i].screen = (int2)(0, 0);
-            projected[i].depth = 1.0;
-            continue;
+    const double scale = cam[12], a = cam[13], b = cam[14];
+    for (uint first = 0; first < n_vertices; first += LANES) {
+        doublef px, py, pz;
+        for (int i = 0; i < LANES; ++i) {
+            __global const double *vertex = vertices + 3 * ((size_t)first + i);
+            px[i] = vertex[0] - cam[0]; py[i] = vertex[1] - cam[1]; pz[i] = vertex[2] - cam[2];
         }
-        projected[i].screen = (int2)(round_half_even(sx * SUBPIXEL),
-                                     round_half_even(sy * SUBPIXEL));
-        const double a = cam[13], b = cam[14];
-        projected[i].depth = orthographic ? (z - a) * b : (a - z) * b * w;
+        const doublef x = px * cam[3] + py * cam[4] + pz * cam[5];
+        const doublef y = px * cam[6] + py * cam[7] + pz * cam[8];
+        const doublef z = px * cam[9] + py * cam[10] + pz * cam[11];
+        const doublef w = orthographic ? (doublef)1.0 : 1.0 / z;
+        const doublef sx = 0.5 * width + scale * (x * w);
+        const doublef sy = 0.5 * height - scale * (y * w);
+        const longf in_range = (z > 0.0) & (sx < GUARD_BAND) & (sx > -GUARD_BAND)
+                               & (sy < GUARD_BAND) & (sy > -GUARD_BAND);
+        const intf in_range32 = convert_int8(in_range);
+        if (lane_bits(in_range32) != (1u << LANES) - 1)
+            atomic_or(status, STATUS_OUT_OF_RANGE);
+        const intf X = in_range32 ? round_half_even(sx * SUBPIXEL) : (intf)0;
+        const intf Y = in_range32 ? round_half_even(sy * SUBPIXEL) : (intf)0;
+        const doublef depth = in_range ? (orthographic ? (z - a) * b : (a - z) * b * w)
+                                       : (doublef)1.0;
+#pragma unroll
+        for (int i = 0; i < LANES; ++i) {
+            projected[first + i].screen = (int2)(X[i], Y[i]);
+            projected[first + i].depth = depth[i];
+        }
     }
-}
-
-// First pixel index whose centre is at or right of a fixed-point coordinate, clamped at 0.
-INLINE int first_pixel(const int fixed)
-{
-    return fixed <= HALF_PIXEL ? 0 : (fixed - HALF_PIXEL + SUBPIXEL - 1) / SUBPIXEL;
-}
-
-// Last pixel index whose centre is at or left of a fixed-point coordinate (-1 if none).
-INLINE int last_pixel(const int fixed)
-{
-    return fixed < HALF_PIXEL ? -1 : (fixed - HALF_PIXEL) / SUBPIXEL;
 }
 
 // Once per mesh: flag the faces with zero area in space (a point, or collinear corners). They
@@ -156,66 +170,149 @@ __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][
     flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
 
-// What rasterisation needs of one triangle in one view.
+// First pixel index whose centre is at or right of a fixed-point coordinate, clamped at 0.
+INLINE intf first_pixels(const intf fixed)
+{
+    return fixed <= HALF_PIXEL ? (intf)0 : (fixed - HALF_PIXEL + SUBPIXEL - 1) >> SUBPIXEL_BITS;
+}
+
+// Last pixel index whose centre is at or left of a fixed-point coordinate (-1 if none).
+INLINE intf last_pixels(const intf fixed)
+{
+    return fixed < HALF_PIXEL ? (intf)-1 : (fixed - HALF_PIXEL) >> SUBPIXEL_BITS;
+}
+
+// Edge functions of p -> q at fixed-point (X, Y), per lane: positive on the interior side.
+INLINE longf edge_values(const intf px, const intf py, const intf qx, const intf qy,
+                         const intf X, const intf Y)
+{
+    return convert_long8(qx - px) * convert_long8(Y - py)
+           - convert_long8(qy - py) * convert_long8(X - px);
+}
+
+// The top-left rule of edge_bias, per lane.
+INLINE longf edge_biases(const intf dx, const intf dy)
+{
+    return convert_long8(((dy < 0) | ((dy == 0) & (dx > 0))) + 1);   // a set mask is -1
+}
+
+// LANES faces of one view, set up together.
+typedef struct {
+    intf ax, ay, bx, by, cx, cy;   // fixed-point corners, ordered so the interior is on the left
+    intf x0, y0, x1, y1;           // pixel range of the centres in the box, inclusive
+    floatf w_a, dw_dx, dw_dy;      // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
+    uintf face;                    // mesh index
+    ulong8 sample_key;             // (depth, face) key at the box's one pixel centre
+    uintf centroid_pixel;          // key index (y * stride + x) of the pixel holding the centroid
+    floatf centroid_depth;         // the plane's depth interpolant at that pixel's centre
+    uintf area2;                   // twice the area on the grid, 1/65536 pixel^2, <= AREA2_CAP
+    uint covers_sample;            // lanes whose box holds one pixel centre, inside the face
+    uint several;                  // lanes whose box holds several pixel centres
+    uint kept_if_uncovered;        // with sub-pixel faces: lanes whose centroid is on the image
+    uint uncovered;                // of those, the lanes that cover no pixel centre for sure
+} FaceLanes;
+
+// The plane's depth interpolant at fixed-point (X, Y), per lane, as fine rasterisation
+// evaluates it.
+INLINE floatf plane_depths(const __private FaceLanes *f, const intf X, const intf Y)
+{
+    return (f->w_a + convert_float8(Y - f->ay) * f->dw_dy) + convert_float8(X - f->ax) * f->dw_dx;
+}
+
+// (depth, face) keys per lane: nearer keys are smaller, equal depths order by face index.
+INLINE ulong8 depth_keys(const floatf w, const uintf o, const int orthographic)
+{
+    const uintf nearness = orthographic ? as_uint8(w) : ~as_uint8(w);  // grows, or shrinks, with z
+    return (convert_ulong8(nearness) << 32) | convert_ulong8(o);
+}
+
+// Triangle setup of faces k .. k + LANES - 1 (in walk order) from their projected corners:
+// which lanes can cover something, their oriented corners, pixel boxes and depth planes, and
+// the one-sample test of those whose box holds one pixel centre (most faces of big meshes).
+// A face covers nothing when it has zero area in space or on the grid or, unless `subpixel`,
+// when its box holds no pixel centre of the image.
+INLINE void setup_faces(__global const uint *faces, __global const uint *face_ids,
+                        __global const uchar *flat, __global const Projected *p, const uint k,
+                        const int width, const int height, const int stride,
+                        const int orthographic, const int subpixel, __private FaceLanes *f)
+{
+    intf ax, ay, bx0, by0, cx0, cy0, flats;
+    doublef da, db0, dc0;
+    for (int i = 0; i < LANES; ++i) {
+        __global const uint *corners = faces + 3 * ((size_t)k + i);
+        const Projected a = p[corners[0]], b = p[corners[1]], c = p[corners[2]];
+        ax[i] = a.screen.x; ay[i] = a.screen.y; da[i] = a.depth;
+        bx0[i] = b.screen.x; by0[i] = b.screen.y; db0[i] = b.depth;
+        cx0[i] = c.screen.x; cy0[i] = c.screen.y; dc0[i] = c.depth;
+        flats[i] = flat[k + i];
+    }
+    f->face = *(__global const unaligned_uintf *)(face_ids + k);
+    const longf signed_area2 = convert_long8(bx0 - ax) * convert_long8(cy0 - ay)
+                               - convert_long8(by0 - ay) * convert_long8(cx0 - ax);
+    f->x0 = first_pixels(SMALLER(ax, SMALLER(bx0, cx0)));
+    f->y0 = first_pixels(SMALLER(ay, SMALLER(by0, cy0)));
+    f->x1 = SMALLER((intf)(width - 1), last_pixels(LARGER(ax, LARGER(bx0, cx0))));
+    f->y1 = SMALLER((intf)(height - 1), last_pixels(LARGER(ay, LARGER(by0, cy0))));
+    const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
+    const intf alive = convert_int8(signed_area2 != 0) & (flats == 0)
+                       & (has_centre | (intf)-(subpixel != 0));
+    // two-sided: reorder so the interior is on the positive side
+    const longf flip = signed_area2 < 0;
+    const intf flip32 = convert_int8(flip);
+    f->ax = ax; f->ay = ay;
+    f->bx = flip32 ? cx0 : bx0; f->by = flip32 ? cy0 : by0;
+    f->cx = flip32 ? bx0 : cx0; f->cy = flip32 ? by0 : cy0;
+    const doublef db = flip ? dc0 : db0, dc = flip ? db0 : dc0;
+    const longf area2 = flip ? -signed_area2 : signed_area2;
+    // the depth interpolant as a plane over the screen, solved in double, evaluated in float
+    const doublef area = convert_double8(area2 == 0 ? (longf)1 : area2);
+    f->w_a = convert_float8(da);
+    f->dw_dx = convert_float8((-convert_double8(f->cy - f->by) * da
+                               - convert_double8(ay - f->cy) * db
+                               - convert_double8(f->by - ay) * dc) / area);
+    f->dw_dy = convert_float8((convert_double8(f->cx - f->bx) * da
+                               + convert_double8(ax - f->cx) * db
+                               + convert_double8(f->bx - ax) * dc) / area);
+    // the one sample of a box that holds one pixel centre
+    const intf one = alive & (f->x0 == f->x1) & (f->y0 == f->y1);
+    const intf X = f->x0 * SUBPIXEL + HALF_PIXEL, Y = f->y0 * SUBPIXEL + HALF_PIXEL;
+    const longf inside = (edge_values(f->bx, f->by, f->cx, f->cy, X, Y)
+                          >= edge_biases(f->cx - f->bx, f->cy - f->by))
+                         & (edge_values(f->cx, f->cy, ax, ay, X, Y)
+                            >= edge_biases(ax - f->cx, ay - f->cy))
+                         & (edge_values(ax, ay, f->bx, f->by, X, Y)
+                            >= edge_biases(f->bx - ax, f->by - ay));
+    const intf covers_sample = one & convert_int8(inside);
+    f->sample_key = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
+    f->covers_sample = lane_bits(covers_sample);
+    f->several = lane_bits(alive & has_centre & ~one);
+    // with sub-pixel faces, one that covers no pixel centre is kept with its centroid's pixel
+    const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
+    const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
+    const intf on_image = (sum_x >= 0) & (sum_y >= 0) & (x < width) & (y < height);
+    f->centroid_pixel = as_uint8(y * stride + x);
+    f->centroid_depth = plane_depths(f, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
+    f->area2 = convert_uint8(area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
+    const intf kept = alive & on_image & (intf)-(subpixel != 0);
+    f->kept_if_uncovered = lane_bits(kept);
+    f->uncovered = lane_bits(kept & (~has_centre | (one & ~covers_sample)));
+}
+
+// Fine rasterisation needs of one triangle: lane i of a FaceLanes.
 typedef struct {
     int2 a, b, c;                // fixed-point corners, ordered so the interior is on the left
     int x0, y0, x1, y1;          // pixel range of the centres in the box, inclusive
-    long area2;                  // twice the area on the grid, in 1/65536 pixel^2, > 0
-    double da, db, dc;           // depth interpolants of a, b and c
     float w_a, dw_dx, dw_dy;     // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
 } Triangle;
 
-// Setup of face k (in walk order) from its projected corners: false when it can cover
-// nothing (zero area in space or on the grid) or, unless `subpixel`, when its box holds no
-// pixel centre of the image.
-INLINE bool setup_triangle(__global const uint *faces, __global const uchar *flat,
-                           __global const Projected *p, const uint k, const int width,
-                           const int height, const int subpixel, __private Triangle *t)
+INLINE Triangle lane_triangle(const __private FaceLanes *f, const int i)
 {
-    const uint ia = faces[3 * (size_t)k], ib0 = faces[3 * (size_t)k + 1];
-    const uint ic0 = faces[3 * (size_t)k + 2];
-    const int2 a = p[ia].screen, b0 = p[ib0].screen, c0 = p[ic0].screen;
-    const long signed_area2 = (long)(b0.x - a.x) * (c0.y - a.y) - (long)(b0.y - a.y) * (c0.x - a.x);
-    t->x0 = first_pixel(smaller(a.x, smaller(b0.x, c0.x)));
-    t->y0 = first_pixel(smaller(a.y, smaller(b0.y, c0.y)));
-    t->x1 = smaller(width - 1, last_pixel(larger(a.x, larger(b0.x, c0.x))));
-    t->y1 = smaller(height - 1, last_pixel(larger(a.y, larger(b0.y, c0.y))));
-    const bool no_centre = t->x0 > t->x1 || t->y0 > t->y1;
-    if (signed_area2 == 0 || (no_centre && !subpixel) || flat[k]) return false;
-    // two-sided: reorder so the interior is on the positive side, by selects (a branch on the
-    // orientation would be mispredicted half the time)
-    const bool flip = signed_area2 < 0;
-    const uint ib = flip ? ic0 : ib0, ic = flip ? ib0 : ic0;
-    t->a = a; t->b = flip ? c0 : b0; t->c = flip ? b0 : c0;
-    t->area2 = flip ? -signed_area2 : signed_area2;
-    t->da = p[ia].depth; t->db = p[ib].depth; t->dc = p[ic].depth;
-    return true;
-}
-
-// The depth interpolant (see project_vertices) as a plane over the screen, solved in double
-// and evaluated in float.
-INLINE void solve_depth_plane(__private Triangle *t)
-{
-    const int2 a = t->a, b = t->b, c = t->c;
-    const double da = t->da, db = t->db, dc = t->dc;
-    t->w_a = (float)da;
-    t->dw_dx = (float)((-(double)(c.y - b.y) * da - (double)(a.y - c.y) * db
-                        - (double)(b.y - a.y) * dc) / (double)t->area2);
-    t->dw_dy = (float)(((double)(c.x - b.x) * da + (double)(a.x - c.x) * db
-                        + (double)(b.x - a.x) * dc) / (double)t->area2);
-}
-
-// The plane's depth interpolant at fixed-point (X, Y), as fine rasterisation evaluates it.
-INLINE float plane_depth(const __private Triangle *t, const int X, const int Y)
-{
-    return (t->w_a + (float)(Y - t->a.y) * t->dw_dy) + (float)(X - t->a.x) * t->dw_dx;
-}
-
-// A (depth, face) key: nearer keys are smaller, equal depths order by face index.
-INLINE ulong depth_key(const float w, const uint o, const int orthographic)
-{
-    const uint nearness = orthographic ? as_uint(w) : ~as_uint(w);   // grows, or shrinks, with z
-    return ((ulong)nearness << 32) | (ulong)o;
+    Triangle t;
+    t.a = (int2)(f->ax[i], f->ay[i]); t.b = (int2)(f->bx[i], f->by[i]);
+    t.c = (int2)(f->cx[i], f->cy[i]);
+    t.x0 = f->x0[i]; t.y0 = f->y0[i]; t.x1 = f->x1[i]; t.y1 = f->y1[i];
+    t.w_a = f->w_a[i]; t.dw_dx = f->dw_dx[i]; t.dw_dy = f->dw_dy[i];
+    return t;
 }
 
 // Coarse rasterisation: flag every tile the triangle's pixel box touches.
@@ -246,26 +343,6 @@ INLINE long edge_bias(const int dx, const int dy)
 INLINE long edge_value(const int2 p, const int2 q, const long X, const long Y)
 {
     return (long)(q.x - p.x) * (Y - p.y) - (long)(q.y - p.y) * (X - p.x);
-}
-
-// A triangle whose box holds one pixel centre: test that sample alone and, where inside, keep
-// the nearer key; the same arithmetic as fine_rasterise without the 16-lane block. Returns
-// whether the centre is inside.
-INLINE bool one_sample(const __private Triangle *t, const uint o, const int orthographic,
-                       __global ulong *keys, const int stride, __global uchar *marks,
-                       const int tiles_x)
-{
-    const int2 a = t->a, b = t->b, c = t->c;
-    const int X = t->x0 * SUBPIXEL + HALF_PIXEL, Y = t->y0 * SUBPIXEL + HALF_PIXEL;
-    const bool inside = edge_value(b, c, X, Y) >= edge_bias(c.x - b.x, c.y - b.y)
-                        && edge_value(c, a, X, Y) >= edge_bias(a.x - c.x, a.y - c.y)
-                        && edge_value(a, b, X, Y) >= edge_bias(b.x - a.x, b.y - a.y);
-    if (!inside) return false;
-    const ulong candidate = depth_key(plane_depth(t, X, Y), o, orthographic);
-    __global ulong *key = keys + t->y0 * stride + t->x0;
-    *key = candidate < *key ? candidate : *key;
-    marks[(t->y0 / TILE) * tiles_x + t->x0 / TILE] = 1;
-    return true;
 }
 
 // Fine rasterisation of face o: keep its key in every covered pixel where it is nearer, and
@@ -318,20 +395,37 @@ typedef struct {
     uint area2;                  // twice its area on the grid, 1/65536 pixel^2, at most AREA2_CAP
 } Candidate;
 
-// Keep face o, which covered no pixel centre, in *kept when its centroid lies on the image;
-// returns how many were kept (0 or 1).
-INLINE uint add_candidate(const __private Triangle *t, const uint o, const int width,
-                          const int height, const int stride, __global Candidate *kept)
+// The lanes' keys, in lane order: one-sample faces keep theirs where nearer, faces of several
+// samples are rasterised, and with sub-pixel faces those that covered no pixel centre are
+// appended to *kept. Returns how many were kept.
+INLINE uint rasterise_lanes(const __private FaceLanes *f, const int orthographic,
+                            __global ulong *keys, const int stride, __global uchar *marks,
+                            const int tiles_x, __global Candidate *kept)
 {
-    const int2 sum = t->a + t->b + t->c;    // three times the centroid
-    if (sum.x < 0 || sum.y < 0) return 0;
-    const int x = sum.x / (3 * SUBPIXEL), y = sum.y / (3 * SUBPIXEL);
-    if (x >= width || y >= height) return 0;
-    kept->face = o;
-    kept->pixel = y * stride + x;
-    kept->depth = plane_depth(t, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
-    kept->area2 = (uint)(t->area2 < AREA2_CAP ? t->area2 : AREA2_CAP);
-    return 1;
+    for (uint lanes = f->covers_sample; lanes != 0; lanes &= lanes - 1) {
+        const int i = __builtin_ctz(lanes);
+        __global ulong *key = keys + f->y0[i] * stride + f->x0[i];
+        *key = f->sample_key[i] < *key ? f->sample_key[i] : *key;
+        marks[(f->y0[i] / TILE) * tiles_x + f->x0[i] / TILE] = 1;
+    }
+    uint uncovered = f->uncovered;
+    for (uint lanes = f->several; lanes != 0; lanes &= lanes - 1) {
+        const int i = __builtin_ctz(lanes);
+        const Triangle t = lane_triangle(f, i);
+        mark_tiles(&t, marks, tiles_x);
+        if (!fine_rasterise(&t, f->face[i], orthographic, keys, stride))
+            uncovered |= f->kept_if_uncovered & (1u << i);
+    }
+    // every lane's candidate is written, in order, over the slot after the last one kept:
+    // unrolled, each lane's fields are read from registers, and no branch is mispredicted
+    uint n = 0;
+#pragma unroll
+    for (int i = 0; i < LANES; ++i) {
+        *(__global uint4 *)(kept + n) = (uint4)(f->face[i], f->centroid_pixel[i],
+                                                as_uint(f->centroid_depth[i]), f->area2[i]);
+        n += (uncovered >> i) & 1;
+    }
+    return n;
 }
 
 // The kept faces that are visible get their area in their count word. Visible: its pixel saw
@@ -370,7 +464,7 @@ INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar
         if (!marked && !write_items) continue;
         marks[tile] = 0;
         const int x0 = (tile % tiles_x) * TILE, y0 = (tile / tiles_x) * TILE;
-        const int x1 = smaller(x0 + TILE, width), y1 = smaller(y0 + TILE, height);
+        const int x1 = SMALLER(x0 + TILE, width), y1 = SMALLER(y0 + TILE, height);
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
                 __global ulong *key = keys + y * stride + x;
@@ -429,7 +523,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
                               const int write_items,
                               __global uint *items,                 // [n_views][height][width]
                               const int subpixel,
-                              __global Candidate *candidates)       // [workers][n_faces]
+                              __global Candidate *candidates)       // [workers][walked faces]
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
@@ -437,28 +531,19 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
     __global ulong *own_keys = keys + worker * stride * (height + BLOCK - 1);
     __global uchar *own_marks = marks + worker * tiles_x * tiles_y;
     __global uint *own_counts = counts + worker * n_faces;
-    __global Candidate *own_candidates = candidates + (subpixel ? worker * n_faces : 0);
+    const size_t walked_faces = (n_faces + LANES - 1) / LANES * LANES;   // padded to whole lanes
+    __global Candidate *own_candidates = candidates + (subpixel ? worker * walked_faces : 0);
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
         __global const double *camera = cameras + view * CAMERA_STRIDE;
         project_vertices(vertices, camera, n_vertices, width, height, orthographic,
                          own_projected, status);
         uint n_candidates = 0;
-        for (uint k = 0; k < n_faces; ++k) {
-            Triangle t;
-            if (!setup_triangle(faces, flat, own_projected, k, width, height, subpixel, &t))
-                continue;
-            solve_depth_plane(&t);
-            const uint o = face_ids[k];
-            bool covered = false;
-            if (t.x0 == t.x1 && t.y0 == t.y1) {
-                covered = one_sample(&t, o, orthographic, own_keys, stride, own_marks, tiles_x);
-            } else if (t.x0 <= t.x1 && t.y0 <= t.y1) {
-                mark_tiles(&t, own_marks, tiles_x);
-                covered = fine_rasterise(&t, o, orthographic, own_keys, stride);
-            }
-            if (subpixel && !covered)
-                n_candidates += add_candidate(&t, o, width, height, stride,
-                                              own_candidates + n_candidates);
+        for (uint k = 0; k < n_faces; k += LANES) {      // faces are padded to whole lanes
+            FaceLanes f;
+            setup_faces(faces, face_ids, flat, own_projected, k, width, height, stride,
+                        orthographic, subpixel, &f);
+            n_candidates += rasterise_lanes(&f, orthographic, own_keys, stride, own_marks,
+                                            tiles_x, own_candidates + n_candidates);
         }
         test_candidates(own_candidates, n_candidates, own_keys, camera, orthographic, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,

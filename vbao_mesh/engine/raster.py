@@ -26,6 +26,7 @@ NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
 SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
 AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
+LANES = 8                 # faces the kernels set up at once, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -136,15 +137,21 @@ class Rasteriser:
         frame = UnitFrame.of(vertices, faces)
         used, walked = numbered_by_first_use(vertices, faces[order])
         unit_vertices = frame.points(used)
+        # whole lanes of vertices: the padding repeats the first, which a face uses
+        unit_vertices = np.concatenate([unit_vertices, np.repeat(unit_vertices[:1],
+                                        -len(unit_vertices) % LANES, axis=0)])
         self.n_vertices, self.n_faces = len(unit_vertices), len(faces)
+        # whole lanes of faces: the padding faces (0, 0, 0) have no area and cover nothing
+        lanes = self.walked_faces = -(-self.n_faces // LANES) * LANES
+        walked = np.concatenate([walked, np.zeros((lanes - self.n_faces, 3), np.uint32)])
+        order = np.concatenate([order.astype(np.uint32), np.zeros(lanes - self.n_faces, np.uint32)])
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=unit_vertices)
         self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
-        self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order.astype(np.uint32))
-        self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, max(1, len(faces)))
-        self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(self.n_faces),), None,
-                                           self.faces, self.vertices, np.uint32(self.n_faces),
-                                           self.flat)
+        self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order)
+        self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, lanes)
+        self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(lanes),), None,
+                                           self.faces, self.vertices, np.uint32(lanes), self.flat)
         radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
         self.camera_table = camera_table(frame.cameras(cameras), radius)
 
@@ -167,7 +174,7 @@ class Rasteriser:
         scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
         vertex, kept sub-pixel faces) would exceed WORKER_BYTES."""
         per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
-                      + self.n_vertices * 16 + self.n_faces * CANDIDATE_BYTES * self.subpixel)
+                      + self.n_vertices * 16 + self.walked_faces * CANDIDATE_BYTES * self.subpixel)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None,
@@ -234,7 +241,7 @@ class Rasteriser:
         nonzeros_buffer = scratch("nonzeros", 4 * views)
         items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
         items_buffer = scratch("items", items.nbytes if with_items else 4)
-        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.n_faces
+        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
