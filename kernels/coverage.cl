@@ -127,6 +127,7 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
     const double scale = cam[12], a = cam[13], b = cam[14];
     for (uint first = 0; first < n_vertices; first += LANES) {
         doublef px, py, pz;
+#pragma unroll
         for (int i = 0; i < LANES; ++i) {
             __global const double *vertex = vertices + 3 * ((size_t)first + i);
             px[i] = vertex[0] - cam[0]; py[i] = vertex[1] - cam[1]; pz[i] = vertex[2] - cam[2];
@@ -183,18 +184,25 @@ INLINE intf last_pixels(const intf fixed)
 }
 
 // Edge functions of p -> q at fixed-point (X, Y), per lane: positive on the interior side.
-INLINE longf edge_values(const intf px, const intf py, const intf qx, const intf qy,
-                         const intf X, const intf Y)
+// Exact in 32 bits for a triangle of extent below SMALL_EXTENT and a sample in its box.
+INLINE intf edge_values(const intf px, const intf py, const intf qx, const intf qy,
+                        const intf X, const intf Y)
 {
-    return convert_long8(qx - px) * convert_long8(Y - py)
-           - convert_long8(qy - py) * convert_long8(X - px);
+    return (qx - px) * (Y - py) - (qy - py) * (X - px);
 }
 
 // The top-left rule of edge_bias, per lane.
-INLINE longf edge_biases(const intf dx, const intf dy)
+INLINE intf edge_biases(const intf dx, const intf dy)
 {
-    return convert_long8(((dy < 0) | ((dy == 0) & (dx > 0))) + 1);   // a set mask is -1
+    return ((dy < 0) | ((dy == 0) & (dx > 0))) + 1;   // a set mask is -1
 }
+
+// A small face: its box holds at most SMALL_BOX x SMALL_BOX pixel centres and it spans less
+// than SMALL_EXTENT in x and y on the fixed-point grid (edge products then fit 32 bits).
+// Most faces of big meshes are small: their samples are tested in setup, lane by lane.
+#define SMALL_BOX 2
+#define SAMPLES (SMALL_BOX * SMALL_BOX)
+#define SMALL_EXTENT (1 << 14)
 
 // LANES faces of one view, set up together.
 typedef struct {
@@ -202,12 +210,14 @@ typedef struct {
     intf x0, y0, x1, y1;           // pixel range of the centres in the box, inclusive
     floatf w_a, dw_dx, dw_dy;      // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
     uintf face;                    // mesh index
-    ulong8 sample_key;             // (depth, face) key at the box's one pixel centre
+    ulong8 sample_key[SAMPLES];    // small faces: (depth, face) key at sample s of the box,
+    uintf sample_pixel[SAMPLES];   // its key index (y * stride + x), pixel (x0, y0) + (s % 2,
+    uintf sample_tile[SAMPLES];    // s / 2), and its tile
     uintf centroid_pixel;          // key index (y * stride + x) of the pixel holding the centroid
     floatf centroid_depth;         // the plane's depth interpolant at that pixel's centre
     uintf area2;                   // twice the area on the grid, 1/65536 pixel^2, <= AREA2_CAP
-    uint covers_sample;            // lanes whose box holds one pixel centre, inside the face
-    uint several;                  // lanes whose box holds several pixel centres
+    uint covers_sample[SAMPLES];   // lanes of small faces that cover sample s
+    uint large;                    // lanes of faces that are not small but hold a pixel centre
     uint kept_if_uncovered;        // with sub-pixel faces: lanes whose centroid is on the image
     uint uncovered;                // of those, the lanes that cover no pixel centre for sure
 } FaceLanes;
@@ -228,16 +238,18 @@ INLINE ulong8 depth_keys(const floatf w, const uintf o, const int orthographic)
 
 // Triangle setup of faces k .. k + LANES - 1 (in walk order) from their projected corners:
 // which lanes can cover something, their oriented corners, pixel boxes and depth planes, and
-// the one-sample test of those whose box holds one pixel centre (most faces of big meshes).
+// the samples of small faces.
 // A face covers nothing when it has zero area in space or on the grid or, unless `subpixel`,
-// when its box holds no pixel centre of the image.
-INLINE void setup_faces(__global const uint *faces, __global const uint *face_ids,
+// when its box holds no pixel centre of the image. False when no lane can cover anything.
+INLINE bool setup_faces(__global const uint *faces, __global const uint *face_ids,
                         __global const uchar *flat, __global const Projected *p, const uint k,
                         const int width, const int height, const int stride,
-                        const int orthographic, const int subpixel, __private FaceLanes *f)
+                        const int tiles_x, const int orthographic, const int subpixel,
+                        __private FaceLanes *f)
 {
     intf ax, ay, bx0, by0, cx0, cy0, flats;
     doublef da, db0, dc0;
+#pragma unroll
     for (int i = 0; i < LANES; ++i) {
         __global const uint *corners = faces + 3 * ((size_t)k + i);
         const Projected a = p[corners[0]], b = p[corners[1]], c = p[corners[2]];
@@ -256,6 +268,7 @@ INLINE void setup_faces(__global const uint *faces, __global const uint *face_id
     const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
     const intf alive = convert_int8(signed_area2 != 0) & (flats == 0)
                        & (has_centre | (intf)-(subpixel != 0));
+    if (lane_bits(alive) == 0) return false;    // common: faces come in patches
     // two-sided: reorder so the interior is on the positive side
     const longf flip = signed_area2 < 0;
     const intf flip32 = convert_int8(flip);
@@ -273,19 +286,30 @@ INLINE void setup_faces(__global const uint *faces, __global const uint *face_id
     f->dw_dy = convert_float8((convert_double8(f->cx - f->bx) * da
                                + convert_double8(ax - f->cx) * db
                                + convert_double8(f->bx - ax) * dc) / area);
-    // the one sample of a box that holds one pixel centre
-    const intf one = alive & (f->x0 == f->x1) & (f->y0 == f->y1);
-    const intf X = f->x0 * SUBPIXEL + HALF_PIXEL, Y = f->y0 * SUBPIXEL + HALF_PIXEL;
-    const longf inside = (edge_values(f->bx, f->by, f->cx, f->cy, X, Y)
-                          >= edge_biases(f->cx - f->bx, f->cy - f->by))
-                         & (edge_values(f->cx, f->cy, ax, ay, X, Y)
-                            >= edge_biases(ax - f->cx, ay - f->cy))
-                         & (edge_values(ax, ay, f->bx, f->by, X, Y)
-                            >= edge_biases(f->bx - ax, f->by - ay));
-    const intf covers_sample = one & convert_int8(inside);
-    f->sample_key = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
-    f->covers_sample = lane_bits(covers_sample);
-    f->several = lane_bits(alive & has_centre & ~one);
+    // the samples of small faces
+    const intf small = alive & has_centre & (f->x1 - f->x0 < SMALL_BOX)
+                       & (f->y1 - f->y0 < SMALL_BOX)
+                       & (LARGER(ax, LARGER(bx0, cx0)) - SMALLER(ax, SMALLER(bx0, cx0)) < SMALL_EXTENT)
+                       & (LARGER(ay, LARGER(by0, cy0)) - SMALLER(ay, SMALLER(by0, cy0)) < SMALL_EXTENT);
+    const intf bias_bc = edge_biases(f->cx - f->bx, f->cy - f->by);
+    const intf bias_ca = edge_biases(ax - f->cx, ay - f->cy);
+    const intf bias_ab = edge_biases(f->bx - ax, f->by - ay);
+    intf covered = 0;
+#pragma unroll
+    for (int s = 0; s < SAMPLES; ++s) {
+        const intf x = f->x0 + s % SMALL_BOX, y = f->y0 + s / SMALL_BOX;
+        const intf X = x * SUBPIXEL + HALF_PIXEL, Y = y * SUBPIXEL + HALF_PIXEL;
+        const intf inside = small & (x <= f->x1) & (y <= f->y1)
+                            & (edge_values(f->bx, f->by, f->cx, f->cy, X, Y) >= bias_bc)
+                            & (edge_values(f->cx, f->cy, ax, ay, X, Y) >= bias_ca)
+                            & (edge_values(ax, ay, f->bx, f->by, X, Y) >= bias_ab);
+        f->sample_key[s] = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
+        f->sample_pixel[s] = as_uint8(y * stride + x);
+        f->sample_tile[s] = as_uint8((y / TILE) * tiles_x + x / TILE);
+        f->covers_sample[s] = lane_bits(inside);
+        covered |= inside;
+    }
+    f->large = lane_bits(alive & has_centre & ~small);
     // with sub-pixel faces, one that covers no pixel centre is kept with its centroid's pixel
     const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
     const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
@@ -295,7 +319,8 @@ INLINE void setup_faces(__global const uint *faces, __global const uint *face_id
     f->area2 = convert_uint8(area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
     const intf kept = alive & on_image & (intf)-(subpixel != 0);
     f->kept_if_uncovered = lane_bits(kept);
-    f->uncovered = lane_bits(kept & (~has_centre | (one & ~covers_sample)));
+    f->uncovered = lane_bits(kept & (~has_centre | (small & ~covered)));
+    return true;
 }
 
 // Fine rasterisation needs of one triangle: lane i of a FaceLanes.
@@ -395,21 +420,22 @@ typedef struct {
     uint area2;                  // twice its area on the grid, 1/65536 pixel^2, at most AREA2_CAP
 } Candidate;
 
-// The lanes' keys, in lane order: one-sample faces keep theirs where nearer, faces of several
-// samples are rasterised, and with sub-pixel faces those that covered no pixel centre are
-// appended to *kept. Returns how many were kept.
+// The lanes' keys: small faces keep theirs where nearer, large ones are rasterised, and with
+// sub-pixel faces those that covered no pixel centre are appended to *kept, in lane order.
+// Returns how many were kept.
 INLINE uint rasterise_lanes(const __private FaceLanes *f, const int orthographic,
                             __global ulong *keys, const int stride, __global uchar *marks,
                             const int tiles_x, __global Candidate *kept)
 {
-    for (uint lanes = f->covers_sample; lanes != 0; lanes &= lanes - 1) {
-        const int i = __builtin_ctz(lanes);
-        __global ulong *key = keys + f->y0[i] * stride + f->x0[i];
-        *key = f->sample_key[i] < *key ? f->sample_key[i] : *key;
-        marks[(f->y0[i] / TILE) * tiles_x + f->x0[i] / TILE] = 1;
-    }
+    for (int s = 0; s < SAMPLES; ++s)
+        for (uint lanes = f->covers_sample[s]; lanes != 0; lanes &= lanes - 1) {
+            const int i = __builtin_ctz(lanes);
+            __global ulong *key = keys + f->sample_pixel[s][i];
+            *key = f->sample_key[s][i] < *key ? f->sample_key[s][i] : *key;
+            marks[f->sample_tile[s][i]] = 1;
+        }
     uint uncovered = f->uncovered;
-    for (uint lanes = f->several; lanes != 0; lanes &= lanes - 1) {
+    for (uint lanes = f->large; lanes != 0; lanes &= lanes - 1) {
         const int i = __builtin_ctz(lanes);
         const Triangle t = lane_triangle(f, i);
         mark_tiles(&t, marks, tiles_x);
@@ -540,8 +566,9 @@ __kernel void rasterise_views(__global const double *vertices,      // [n_vertic
         uint n_candidates = 0;
         for (uint k = 0; k < n_faces; k += LANES) {      // faces are padded to whole lanes
             FaceLanes f;
-            setup_faces(faces, face_ids, flat, own_projected, k, width, height, stride,
-                        orthographic, subpixel, &f);
+            if (!setup_faces(faces, face_ids, flat, own_projected, k, width, height, stride,
+                             tiles_x, orthographic, subpixel, &f))
+                continue;
             n_candidates += rasterise_lanes(&f, orthographic, own_keys, stride, own_marks,
                                             tiles_x, own_candidates + n_candidates);
         }
