@@ -4,6 +4,7 @@ from __future__ import annotations
 import functools
 import numbers
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 import pyopencl as cl
@@ -184,14 +185,26 @@ class Rasteriser:
         array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
+        A batch is read back before the next is launched, and used while the next one runs.
         """
         table = self.camera_table[views]
         total = len(table)
         size = self.batch_size(with_items)
+        buffers = self.rt.borrow_scratch()
+        read: _ReadBack | None = None      # the batch before
         for first in range(0, total, size):
-            yield self._rasterise(table[first:first + size], with_items)
+            launched = self._launch(buffers, table[first:first + size], with_items)
+            if read is not None:
+                yield read.result()
+                if progress is not None:
+                    progress(first, total)
+            read = self._read_back(launched)
+        if read is not None:
+            yield read.result()
             if progress is not None:
-                progress(min(first + size, total), total)
+                progress(total, total)
+        self.rt.return_scratch(buffers)   # only when every batch succeeded (cleared buffers
+                                          # stay cleared)
 
     def count_batches(self, progress: Progress | None = None, views: slice = slice(None)
                       ) -> Iterator[scipy.sparse.csr_array]:
@@ -217,15 +230,9 @@ class Rasteriser:
                 cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
         return buffer
 
-    def _rasterise(self, table: np.ndarray, with_items: bool):
-        """One batch on buffers borrowed from the runtime, given back only when it succeeds
-        (cleared buffers stay cleared)."""
-        buffers = self.rt.borrow_scratch()
-        result = self._rasterise_on(buffers, table, with_items)
-        self.rt.return_scratch(buffers)
-        return result
-
-    def _rasterise_on(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool):
+    def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool
+                ) -> _Launched:
+        """Enqueue one batch's rasterisation on `buffers`."""
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
         views = len(table)
@@ -236,11 +243,11 @@ class Rasteriser:
         for counter in (next_view, status):
             cl.enqueue_fill_buffer(queue, counter, np.uint8(0), 0, 4)
         per_face, per_view_face = 4 * workers * self.n_faces, 4 * views * self.n_faces
-        nonzero_faces = scratch("nonzero_faces", per_view_face)
-        nonzero_counts = scratch("nonzero_counts", per_view_face)
-        nonzeros_buffer = scratch("nonzeros", 4 * views)
-        items = np.empty((views, self.height, self.width), np.uint32) if with_items else None
-        items_buffer = scratch("items", items.nbytes if with_items else 4)
+        launched = _Launched(views, status, scratch("nonzeros", 4 * views),
+                             scratch("nonzero_faces", per_view_face),
+                             scratch("nonzero_counts", per_view_face),
+                             scratch("items", 4 * views * self.width * self.height
+                                     if with_items else 4), with_items)
         candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
@@ -250,39 +257,81 @@ class Rasteriser:
                scratch("projected", 16 * workers * self.n_vertices), status,
                scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
                np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
-               scratch("counts", per_face, 0), nonzero_faces, nonzero_counts, nonzeros_buffer,
-               np.int32(with_items), items_buffer, np.int32(self.subpixel), candidates)
-        flag, nonzeros = np.empty(1, np.int32), np.empty(views, np.uint32)
-        cl.enqueue_copy(queue, flag, status, is_blocking=False)
-        cl.enqueue_copy(queue, nonzeros, nonzeros_buffer)
+               scratch("counts", per_face, 0), launched.nonzero_faces, launched.nonzero_counts,
+               launched.nonzeros, np.int32(with_items), launched.items,
+               np.int32(self.subpixel), candidates)
+        return launched
+
+    def _read_back(self, launched: _Launched) -> _ReadBack:
+        """Wait for a launched batch and enqueue the copies of its outputs, which run before
+        any batch launched after: its buffers are then free for that batch."""
+        queue = self.rt.queue
+        flag, nonzeros = np.empty(1, np.int32), np.empty(launched.views, np.uint32)
+        cl.enqueue_copy(queue, flag, launched.status, is_blocking=False)
+        cl.enqueue_copy(queue, nonzeros, launched.nonzeros)
         if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(more than 2^19 pixels); move the cameras back")
-        counts = self._read_counts(nonzeros, nonzero_faces, nonzero_counts)
-        if with_items:
-            cl.enqueue_copy(queue, items, items_buffer)
-        return counts, items
-
-    def _read_counts(self, nonzeros: np.ndarray, nonzero_faces: cl.Buffer,
-                     nonzero_counts: cl.Buffer) -> scipy.sparse.csr_array:
-        """The batch's counts as one CSR block: view v's nonzeros[v] (face, count word) pairs
-        lie at [v][0..] in the two device arrays; a word with SUBPIXEL_FLAG holds an area."""
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
-        faces, counts = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
-        for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:])):
-            for host, device in ((faces, nonzero_faces), (counts, nonzero_counts)):
-                if last > first:
-                    cl.enqueue_copy(self.rt.queue, host[first:last], device,
-                                    src_offset=4 * view * self.n_faces, is_blocking=False)
-        self.rt.queue.finish()
+        faces, words = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
+        copies = [cl.enqueue_copy(queue, host[first:last], device,
+                                  src_offset=4 * view * self.n_faces, is_blocking=False)
+                  for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:]))
+                  if last > first
+                  for host, device in ((faces, launched.nonzero_faces),
+                                       (words, launched.nonzero_counts))]
+        items = None
+        if launched.with_items:
+            items = np.empty((launched.views, self.height, self.width), np.uint32)
+            copies.append(cl.enqueue_copy(queue, items, launched.items, is_blocking=False))
+        queue.flush()
+        return _ReadBack(self._counts, copies, indptr, faces, words, items)
+
+    def _counts(self, indptr: np.ndarray, faces: np.ndarray, words: np.ndarray
+                ) -> scipy.sparse.csr_array:
+        """A batch's counts as one CSR block, from its rows' (face, count word) pairs; a word
+        with SUBPIXEL_FLAG holds an area."""
         # scipy wants signed indices, int32 where they fit (face ids and non-zeros below 2^31)
         small = max(self.n_faces, indptr[-1]) < 2**31
         indices = faces.view(np.int32) if small else faces.astype(np.int64)
+        counts = words
         if self.subpixel:
-            counts = _decoded(counts, counts_dtype(True, (self.width, self.height)))
+            counts = _decoded(words, counts_dtype(True, (self.width, self.height)))
         return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
-                                      shape=(len(nonzeros), self.n_faces))
+                                      shape=(len(indptr) - 1, self.n_faces))
+
+
+@dataclass
+class _Launched:
+    """A batch of `views` on the queue, and its output buffers."""
+
+    views: int
+    status: cl.Buffer
+    nonzeros: cl.Buffer
+    nonzero_faces: cl.Buffer
+    nonzero_counts: cl.Buffer
+    items: cl.Buffer
+    with_items: bool
+
+
+@dataclass
+class _ReadBack:
+    """A batch whose outputs the queue's `copies` are copying to host arrays, and how its
+    counts are assembled from them (Rasteriser._counts)."""
+
+    assemble: Callable[[np.ndarray, np.ndarray, np.ndarray], scipy.sparse.csr_array]
+    copies: list[cl.Event]
+    indptr: np.ndarray
+    faces: np.ndarray
+    words: np.ndarray
+    items: np.ndarray | None
+
+    def result(self) -> tuple[scipy.sparse.csr_array, np.ndarray | None]:
+        """The batch's counts and item buffers (or None), once copied."""
+        if self.copies:
+            cl.wait_for_events(self.copies)
+        return self.assemble(self.indptr, self.faces, self.words), self.items
 
 
 def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
