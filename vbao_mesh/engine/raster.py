@@ -97,8 +97,10 @@ def numbered_by_first_use(vertices: np.ndarray, faces: np.ndarray
     """The vertices that `faces` use, (N', 3), in the order the faces first use them, and the
     faces (F, 3) uint32 renumbered to match: the kernels then read screen positions nearly in
     sequence as they walk the faces, not scattered over the whole vertex array."""
-    used, first = np.unique(faces.ravel(), return_index=True)
-    by_first_use = used[np.argsort(first)]
+    corners = faces.ravel()
+    first = np.full(len(vertices), len(corners), np.int64)   # unused: after every corner
+    np.minimum.at(first, corners, np.arange(len(corners)))   # linear, unlike np.unique's sort
+    by_first_use = np.argsort(first)[:np.count_nonzero(first < len(corners))]
     number = np.empty(len(vertices), np.uint32)
     number[by_first_use] = np.arange(len(by_first_use), dtype=np.uint32)
     return np.ascontiguousarray(vertices[by_first_use]), number[faces]
