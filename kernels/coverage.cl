@@ -2,17 +2,20 @@
 //   flag_flat_faces    -> once per mesh: faces of zero area in space cover nothing
 //   rasterise_views    -> one work-item per core takes views one by one; for each view
 //     project_vertices -> vertex transform and snapping to the 1/256-pixel fixed-point grid,
-//   then it walks the view's faces in order, and for each
-//     setup_triangle   -> oriented corners and pixel bounding box, or a rejection (degenerate
-//                         faces; off-screen ones too unless sub-pixel faces are asked for)
-//     solve_depth_plane-> the depth interpolant as a plane over the screen
-//     one_sample       -> a box holding one pixel centre (most faces of big meshes): that
-//                         sample alone, in scalar code
+//                         LANES vertices at a time in vector lanes,
+//   then it walks the view's faces in order, LANES at a time, one per vector lane:
+//     setup_faces      -> oriented corners, pixel bounding boxes and depth planes, and which
+//                         faces can cover nothing (degenerate faces; off-screen ones too
+//                         unless sub-pixel faces are asked for): a patch of such faces ends
+//                         here; the samples of small faces (at most 2 x 2 pixel centres, most
+//                         faces of big meshes) are tested here too, with 32-bit edge functions
+//     rasterise_lanes  -> lane by lane: small faces keep their samples' keys, larger ones go
+//                         through coarse and fine rasterisation, and with sub-pixel faces a face
+//                         that covered no pixel centre is kept with its centroid's pixel, its
+//                         depth there and its projected area
 //     mark_tiles       -> coarse rasterisation: the TILE x TILE screen tiles the box touches
 //     fine_rasterise   -> 4 x 4 pixel blocks in vector lanes, fixed-point edge functions with a
 //                         top-left rule, a depth test on (depth, face) keys in the view's buffer
-//     add_candidate    -> with sub-pixel faces: a face that covered no pixel centre is kept
-//                         with its centroid's pixel, its depth there and its projected area
 //   then, per view,
 //     test_candidates  -> a kept face whose depth at its centroid's pixel centre is not behind
 //                         the depth that pixel resolved (by more than a pixel's footprint) is
@@ -21,7 +24,7 @@
 //                         the item buffer); keys and marks are left cleared for the next view
 //     compact_counts   -> the view's non-zero counts in face order, counts left cleared.
 // There is no binning pass: on a CPU a view's key buffer stays in cache while its faces stream
-// by in mesh order, and copying every triangle into per-tile lists cost more than it saved.
+// by in walk order, and copying every triangle into per-tile lists cost more than it saved.
 // Coverage is exact integer arithmetic; depth is a plane solved in double and evaluated in float
 // at pixel centres, and equal depths go to the lower face index, bit for bit on every run.
 
@@ -261,10 +264,12 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     f->face = *(__global const unaligned_uintf *)(face_ids + k);
     const longf signed_area2 = convert_long8(bx0 - ax) * convert_long8(cy0 - ay)
                                - convert_long8(by0 - ay) * convert_long8(cx0 - ax);
-    f->x0 = first_pixels(SMALLER(ax, SMALLER(bx0, cx0)));
-    f->y0 = first_pixels(SMALLER(ay, SMALLER(by0, cy0)));
-    f->x1 = SMALLER((intf)(width - 1), last_pixels(LARGER(ax, LARGER(bx0, cx0))));
-    f->y1 = SMALLER((intf)(height - 1), last_pixels(LARGER(ay, LARGER(by0, cy0))));
+    const intf left = SMALLER(ax, SMALLER(bx0, cx0)), right = LARGER(ax, LARGER(bx0, cx0));
+    const intf top = SMALLER(ay, SMALLER(by0, cy0)), bottom = LARGER(ay, LARGER(by0, cy0));
+    f->x0 = first_pixels(left);
+    f->y0 = first_pixels(top);
+    f->x1 = SMALLER((intf)(width - 1), last_pixels(right));
+    f->y1 = SMALLER((intf)(height - 1), last_pixels(bottom));
     const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
     const intf alive = convert_int8(signed_area2 != 0) & (flats == 0)
                        & (has_centre | (intf)-(subpixel != 0));
@@ -289,14 +294,19 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     // the samples of small faces
     const intf small = alive & has_centre & (f->x1 - f->x0 < SMALL_BOX)
                        & (f->y1 - f->y0 < SMALL_BOX)
-                       & (LARGER(ax, LARGER(bx0, cx0)) - SMALLER(ax, SMALLER(bx0, cx0)) < SMALL_EXTENT)
-                       & (LARGER(ay, LARGER(by0, cy0)) - SMALLER(ay, SMALLER(by0, cy0)) < SMALL_EXTENT);
+                       & (right - left < SMALL_EXTENT) & (bottom - top < SMALL_EXTENT);
+    // no sample where no lane is small, one where every small box holds one pixel centre
+    const int samples = lane_bits(small) == 0 ? 0
+                        : lane_bits(small & ((f->x1 > f->x0) | (f->y1 > f->y0))) == 0 ? 1
+                        : SAMPLES;
     const intf bias_bc = edge_biases(f->cx - f->bx, f->cy - f->by);
     const intf bias_ca = edge_biases(ax - f->cx, ay - f->cy);
     const intf bias_ab = edge_biases(f->bx - ax, f->by - ay);
     intf covered = 0;
 #pragma unroll
     for (int s = 0; s < SAMPLES; ++s) {
+        f->covers_sample[s] = 0;
+        if (s >= samples) continue;
         const intf x = f->x0 + s % SMALL_BOX, y = f->y0 + s / SMALL_BOX;
         const intf X = x * SUBPIXEL + HALF_PIXEL, Y = y * SUBPIXEL + HALF_PIXEL;
         const intf inside = small & (x <= f->x1) & (y <= f->y1)

@@ -227,6 +227,30 @@ def test_face_indices_beyond_2_to_the_24_are_counted():
                                   kernel_counts(vertices, faces, cameras))
 
 
+@pytest.mark.parametrize("subpixel", [False, True], ids=["centres", "subpixel"])
+def test_long_faces_whose_boxes_on_the_image_hold_few_centres_equal_the_reference(subpixel):
+    """Faces reaching thousands of pixels off the image, whose boxes clamped to it hold at most
+    2 x 2 pixel centres: the kernels' small-face path must not take them (its 32-bit edge
+    functions would overflow)."""
+    rng = np.random.default_rng(3)
+    size, pixels_per_unit = 16, 8.0
+    camera = facing_camera((size, size), pixels_per_unit)
+    triangles = []
+    for corner in rng.integers(0, 2, size=(60, 2)):      # (0, 0): top left, (1, 1): bottom right
+        outward = np.where(corner, 1.0, -1.0)            # towards the outside, in pixels
+        near = np.where(corner, size, 0) - outward * rng.uniform(0.2, 2.4, 2)
+        far = near + outward * rng.uniform(500, 3000, (2, 2)) * [[1, 0.01], [0.01, 1]]
+        triangles.append(np.stack([near, far[0], far[1]]))
+    pixels = np.array(triangles).reshape(-1, 2)
+    depth = np.repeat(rng.permutation(len(triangles)) * 0.01, 3)
+    vertices = np.column_stack([(pixels[:, 0] - size / 2) / pixels_per_unit,
+                                (size / 2 - pixels[:, 1]) / pixels_per_unit, depth])
+    faces = np.arange(len(vertices)).reshape(-1, 3)
+    expected = reference.counts(vertices, faces, camera, subpixel)
+    assert (expected >= 1).sum() >= 4                    # some win corner pixels
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, camera, subpixel), expected)
+
+
 def test_a_4096_square_image_counts_an_exact_square():
     side = 4000  # pixels; corners on pixel centres, 1 unit = 1 pixel
     h = (side / 2)

@@ -17,7 +17,7 @@ from .opencl import TILE, Runtime, runtime
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range
 MAX_BATCH = 32            # views per launch, shared by one work-item per core
-BATCH_BYTES = 1 << 27     # device memory a batch's outputs may use (views x faces x 8 bytes)
+BATCH_BYTES = 1 << 26     # device memory a batch's outputs may use (views x faces x 8 bytes)
 WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
