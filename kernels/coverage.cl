@@ -187,11 +187,12 @@ INLINE intf last_pixels(const intf fixed)
 }
 
 // Edge functions of p -> q at fixed-point (X, Y), per lane: positive on the interior side.
-// Exact in 32 bits for a triangle of extent below SMALL_EXTENT and a sample in its box.
+// Exact in 32 bits for a triangle of extent below SMALL_EXTENT and a sample in its box; in
+// other lanes the products wrap (unsigned, so defined) and the caller ignores them.
 INLINE intf edge_values(const intf px, const intf py, const intf qx, const intf qy,
                         const intf X, const intf Y)
 {
-    return (qx - px) * (Y - py) - (qy - py) * (X - px);
+    return as_int8(as_uint8(qx - px) * as_uint8(Y - py) - as_uint8(qy - py) * as_uint8(X - px));
 }
 
 // The top-left rule of edge_bias, per lane.
@@ -314,7 +315,7 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
                             & (edge_values(f->cx, f->cy, ax, ay, X, Y) >= bias_ca)
                             & (edge_values(ax, ay, f->bx, f->by, X, Y) >= bias_ab);
         f->sample_key[s] = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
-        f->sample_pixel[s] = as_uint8(y * stride + x);
+        f->sample_pixel[s] = as_uint8(y) * stride + as_uint8(x);
         f->sample_tile[s] = as_uint8((y / TILE) * tiles_x + x / TILE);
         f->covers_sample[s] = lane_bits(inside);
         covered |= inside;
@@ -324,7 +325,7 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
     const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
     const intf on_image = (sum_x >= 0) & (sum_y >= 0) & (x < width) & (y < height);
-    f->centroid_pixel = as_uint8(y * stride + x);
+    f->centroid_pixel = as_uint8(y) * stride + as_uint8(x);   // wraps off the image: unused
     f->centroid_depth = plane_depths(f, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
     f->area2 = convert_uint8(area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
     const intf kept = alive & on_image & (intf)-(subpixel != 0);
@@ -452,6 +453,7 @@ INLINE uint rasterise_lanes(const __private FaceLanes *f, const int orthographic
         if (!fine_rasterise(&t, f->face[i], orthographic, keys, stride))
             uncovered |= f->kept_if_uncovered & (1u << i);
     }
+    if (f->kept_if_uncovered == 0) return 0;     // always so without sub-pixel faces
     // every lane's candidate is written, in order, over the slot after the last one kept:
     // unrolled, each lane's fields are read from registers, and no branch is mispredicted
     uint n = 0;
