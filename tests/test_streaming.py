@@ -79,6 +79,25 @@ def test_counts_that_will_not_fit_are_streamed_from_the_first_block(soup, monkey
         streamed.counts()
 
 
+def test_kept_blocks_hold_their_own_non_zeros_not_the_batch_they_came_from(soup, monkeypatch):
+    """A kept block that is a view of its batch keeps the whole batch alive beside the copies
+    scipy makes of smaller views: 1.5 x the counts at the peak of a 1 M-face run."""
+    monkeypatch.setattr(raster, "MAX_BATCH", 8)       # two blocks of views per batch
+    kept = []
+
+    class Spy(api._Kept):
+        def passing(self, blocks):
+            yield from super().passing(blocks)
+            kept.extend(self.blocks)
+
+    monkeypatch.setattr(api, "_Kept", Spy)
+    vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
+    assert len(kept) > 2
+    for block in kept:
+        for array in (block.data, block.indices):
+            assert array.base is None or array.base.nbytes == array.nbytes
+
+
 def test_keep_counts_must_be_a_bool_or_none(soup):
     with pytest.raises(ValueError, match="keep_counts"):
         vbao_mesh.compute(*soup, keep_counts="yes", **OPTIONS)

@@ -206,9 +206,17 @@ class _Kept:
                 ) -> Iterator[scipy.sparse.csr_array]:
         for block in blocks:
             if self.blocks is not None:
-                self.blocks.append(block)
+                self.blocks.append(_owning(block))
                 self.nbytes += block.data.nbytes + block.indices.nbytes
                 self.rows += block.shape[0]
                 if self.keep is None and self.nbytes * self.views > KEEP_COUNTS_BYTES * self.rows:
                     self.blocks = None
             yield block
+
+
+def _owning(block: scipy.sparse.csr_array) -> scipy.sparse.csr_array:
+    """`block`, or a copy where its arrays are views of a larger batch's arrays, which they would
+    keep alive (scipy copies only views of less than half)."""
+    views = any(array.base is not None and array.base.nbytes > array.nbytes
+                for array in (block.data, block.indices))
+    return block.copy() if views else block
