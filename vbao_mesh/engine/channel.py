@@ -94,8 +94,11 @@ class BlockSums:
     faces: np.ndarray
 
     @classmethod
-    def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> "BlockSums":
-        """The sums of a (B, F) block of counts (no stored zeros), with its views' weights."""
+    def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None,
+           after: "BlockSums | None" = None) -> "BlockSums":
+        """The sums of a (B, F) block of counts (no stored zeros), with its views' weights; with
+        `after`, whose sums are spent, `after + ` these, each per-face row added into `after`'s
+        (the same values, without a (3, F) array for the block)."""
         a = counts.data.astype(np.float64)
         block = scipy.sparse.csr_array((a, counts.indices, counts.indptr), shape=counts.shape)
         a_log_a = scipy.sparse.csr_array((a * _log2(a), counts.indices, counts.indptr),
@@ -105,11 +108,12 @@ class BlockSums:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
             t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
-        faces = np.empty((3, counts.shape[1]))     # one row at a time: (F,) temporaries
+        faces = np.zeros((3, counts.shape[1])) if after is None else after.faces
         for row, (matrix, per_view) in enumerate(((block, t), (block, t_log_a_v),
                                                   (a_log_a, t))):
-            faces[row] = matrix.T @ per_view
-        return cls(a_v, _row_sums(a_log_a), faces)
+            faces[row] += matrix.T @ per_view     # one row at a time: (F,) temporaries
+        sums = cls(a_v, _row_sums(a_log_a), faces)
+        return sums if after is None else after._followed_by(sums, faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
         return self._followed_by(later, self.faces + later.faces)
@@ -249,8 +253,7 @@ class _ChunkedSum:
         self.in_run = 0
 
     def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
-        block = BlockSums.of(counts, weights)
-        self.run = _added(self.run, block)
+        self.run = BlockSums.of(counts, weights, after=self.run)
         self.in_run += 1
         if self.in_run == CHUNK_BLOCKS:
             self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
