@@ -225,7 +225,8 @@ def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
     CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
     anywhere, by this function, adds into the whole as if summed here. The sums run on one
     background thread while the caller makes the next block (the rasteriser's next views), so
-    memory stays at two blocks and three (3, F) sums."""
+    memory stays at two blocks, two (3, F) sums (the runs' and the total) and (F,)
+    temporaries."""
     pending: collections.deque = collections.deque()
     first = 0
     chunks = _ChunkedSum()
