@@ -73,6 +73,7 @@ typedef long8 longf;
 typedef double8 doublef;
 typedef float8 floatf;
 typedef uint8 __attribute__((aligned(4))) unaligned_uintf;
+typedef double8 __attribute__((aligned(8))) unaligned_doublef;
 
 // The lanes where a mask is set, as the bits of a uint.
 INLINE uint lane_bits(const intf mask)
@@ -120,7 +121,7 @@ typedef struct {
 // interpolants, affine on screen and of order 1 at any camera distance: (z - a) b orthographic,
 // (a - z) b / z perspective, for the camera's constants a, b. A vertex behind the camera or
 // outside the guard band sets the status bit.
-INLINE void project_vertices(__global const double *vertices,     // [n_vertices][3]
+INLINE void project_vertices(__global const double *vertices,     // [3][n_vertices]
                              __global const double *cam,          // [CAMERA_STRIDE]
                              const uint n_vertices,               // a multiple of LANES
                              const int width, const int height, const int orthographic,
@@ -128,13 +129,11 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
                              __global int *status)
 {
     const double scale = cam[12], a = cam[13], b = cam[14];
+    __global const unaligned_doublef *rows = (__global const unaligned_doublef *)vertices;
     for (uint first = 0; first < n_vertices; first += LANES) {
-        doublef px, py, pz;
-#pragma unroll
-        for (int i = 0; i < LANES; ++i) {
-            __global const double *vertex = vertices + 3 * ((size_t)first + i);
-            px[i] = vertex[0] - cam[0]; py[i] = vertex[1] - cam[1]; pz[i] = vertex[2] - cam[2];
-        }
+        const doublef px = rows[first / LANES] - cam[0];
+        const doublef py = rows[(n_vertices + first) / LANES] - cam[1];
+        const doublef pz = rows[(2 * (size_t)n_vertices + first) / LANES] - cam[2];
         const doublef x = px * cam[3] + py * cam[4] + pz * cam[5];
         const doublef y = px * cam[6] + py * cam[7] + pz * cam[8];
         const doublef z = px * cam[9] + py * cam[10] + pz * cam[11];
@@ -158,18 +157,24 @@ INLINE void project_vertices(__global const double *vertices,     // [n_vertices
     }
 }
 
+// Vertex i of the vertices' x, y and z rows.
+INLINE double3 vertex(__global const double *vertices, const uint n_vertices, const uint i)
+{
+    return (double3)(vertices[i], vertices[n_vertices + i], vertices[2 * (size_t)n_vertices + i]);
+}
+
 // Once per mesh: flag the faces with zero area in space (a point, or collinear corners). They
 // cover nothing, even where snapping to the pixel grid would give their projection some area.
 __kernel void flag_flat_faces(__global const uint *faces,          // [n_faces][3]
-                              __global const double *vertices,     // [n_vertices][3]
-                              const uint n_faces,
+                              __global const double *vertices,     // [3][n_vertices]
+                              const uint n_vertices, const uint n_faces,
                               __global uchar *flat)                // [n_faces]
 {
     const uint o = get_global_id(0);
     if (o >= n_faces) return;
-    const double3 a = vload3(faces[3 * (size_t)o], vertices);
-    const double3 b = vload3(faces[3 * (size_t)o + 1], vertices);
-    const double3 c = vload3(faces[3 * (size_t)o + 2], vertices);
+    const double3 a = vertex(vertices, n_vertices, faces[3 * (size_t)o]);
+    const double3 b = vertex(vertices, n_vertices, faces[3 * (size_t)o + 1]);
+    const double3 c = vertex(vertices, n_vertices, faces[3 * (size_t)o + 2]);
     const double3 n = cross(b - a, c - a);
     flat[o] = n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
 }
@@ -539,7 +544,7 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces,
 // non-zero count words (nonzeros[view] of them, in face order, at [view][0..]: a pixel count,
 // or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre) and, with
 // write_items, its item buffer.
-__kernel void rasterise_views(__global const double *vertices,      // [n_vertices][3]
+__kernel void rasterise_views(__global const double *vertices,      // [3][n_vertices]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
                               __global const uchar *flat,           // [n_faces], walk order

@@ -149,12 +149,14 @@ class Rasteriser:
         walked = np.concatenate([walked, np.zeros((lanes - self.n_faces, 3), np.uint32)])
         order = np.concatenate([order.astype(np.uint32), np.zeros(lanes - self.n_faces, np.uint32)])
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-        self.vertices = cl.Buffer(self.rt.context, flags, hostbuf=unit_vertices)
+        self.vertices = cl.Buffer(self.rt.context, flags,   # rows of x, y and z: vector loads
+                                  hostbuf=np.ascontiguousarray(unit_vertices.T))
         self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order)
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, lanes)
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(lanes),), None,
-                                           self.faces, self.vertices, np.uint32(lanes), self.flat)
+                                           self.faces, self.vertices, np.uint32(self.n_vertices),
+                                           np.uint32(lanes), self.flat)
         radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
         self.camera_table = camera_table(frame.cameras(cameras), radius)
 
