@@ -106,6 +106,7 @@ def measure_level(mesh: str, level: int, viewpoints: int, resolution: list[int],
     options = dict(viewpoints=viewpoints, resolution=tuple(resolution), device=device)
     times = []
     for _ in range(1 + repeats):
+        result = None      # the peak is one run's: the last result goes before the next run
         began = time.perf_counter()
         result = compute(vertices, faces, **options)
         times.append(time.perf_counter() - began)
