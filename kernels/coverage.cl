@@ -414,7 +414,7 @@ INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int 
             const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
             const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy)
                              + CONVERT(float, dX) * t->dw_dx;
-            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // as depth_key
+            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // as depth_keys
             const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
             __global ulong *block = keys + by * stride + bx;
             update_block_row(block, candidate.s0123, inside.s0123);
