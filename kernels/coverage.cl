@@ -22,7 +22,8 @@
 //                         visible: its count word holds its projected area (SUBPIXEL_FLAG set)
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
-//     compact_counts   -> the view's non-zero counts in face order, counts left cleared.
+//     compact_counts   -> the view's non-zero counts in face order, counts left cleared
+//                         (or weighted_sums -> the channel's sums of them, for a second pass).
 // There is no binning pass: on a CPU a view's key buffer stays in cache while its faces stream
 // by in walk order, and copying every triangle into per-tile lists cost more than it saved.
 // Coverage is exact integer arithmetic; depth is a plane solved in double and evaluated in float
@@ -39,6 +40,7 @@
 #define NO_FACE 0xFFFFFFFFu
 #define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a sub-pixel face's area
 #define AREA2_CAP 0x7FFFFFFF       // in 1/65536 pixel^2, below the flag
+#define AREA_SCALE 0x1p-17         // 2^-AREA2_BITS: pixels of area per unit of a flagged word
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
 // PoCL leaves plain inline functions out of line, and a call per face or pixel costs dearly.
@@ -521,20 +523,47 @@ INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar
     }
 }
 
-// The non-zero counts in face order as (face, count) pairs; returns how many, clears counts.
-INLINE uint compact_counts(__global uint *counts, const uint n_faces,
+// a(v, o) of a count word, in double, exactly as the host's counts hold it: a pixel count, or
+// with SUBPIXEL_FLAG an area in pixels (its low bits times 2^-AREA2_BITS), rounded to float32
+// where `float_counts` (host dtype float32), else exact (uint32 or float64).
+INLINE double count_value(const uint word, const int float_counts)
+{
+    const uint low = word & ~SUBPIXEL_FLAG;
+    const double scale = (word & SUBPIXEL_FLAG) ? AREA_SCALE : 1.0;
+    return (float_counts ? (double)(float)low : (double)low) * scale;
+}
+
+// The non-zero counts in face order as (face, count word) pairs, with float_counts the words
+// as float32 counts (count_value's); returns how many, clears counts.
+INLINE uint compact_counts(__global uint *counts, const uint n_faces, const int float_counts,
                            __global uint *nonzero_faces, __global uint *nonzero_counts)
 {
     uint n = 0;
     for (uint o = 0; o < n_faces; ++o) {
-        const uint count = counts[o];
-        if (count == 0) continue;
+        const uint word = counts[o];
+        if (word == 0) continue;
         counts[o] = 0;
         nonzero_faces[n] = o;
-        nonzero_counts[n] = count;
+        nonzero_counts[n] = float_counts ? as_uint((float)count_value(word, 1)) : word;
         ++n;
     }
     return n;
+}
+
+// In place of compaction, for the channel's second pass: sum_o a(v, o) per_face[o] over the
+// view's faces in order, the sums weighted_view_sums (kernels/channel.cl) makes of the
+// compacted counts, bit for bit; clears counts.
+INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const int float_counts,
+                             __global const double2 *per_face)
+{
+    double2 sum = 0.0;
+    for (uint o = 0; o < n_faces; ++o) {
+        const uint word = counts[o];
+        if (word == 0) continue;
+        counts[o] = 0;
+        sum += count_value(word, float_counts) * per_face[o];
+    }
+    return sum;
 }
 
 // A few work-items (one per core) share a batch of views: each takes the next view from
@@ -542,8 +571,9 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces,
 // per vertex, keys per pixel (all EMPTY_KEY), marks per tile and counts per face (all zero),
 // which it leaves as it found them, and the kept sub-pixel faces. Outputs per view: its
 // non-zero count words (nonzeros[view] of them, in face order, at [view][0..]: a pixel count,
-// or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre) and, with
-// write_items, its item buffer.
+// or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre; float32
+// counts with float_counts) and, with write_items, its item buffer; or, given per_face, only
+// its weighted_sums.
 __kernel void rasterise_views(__global const double *vertices,      // [3][n_vertices]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
@@ -566,7 +596,11 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               const int write_items,
                               __global uint *items,                 // [n_views][height][width]
                               const int subpixel,
-                              __global Candidate *candidates)       // [workers][walked faces]
+                              __global Candidate *candidates,       // [workers][walked faces]
+                              const int float_counts,
+                              const int sum_views,
+                              __global const double2 *per_face,     // [n_faces] if sum_views
+                              __global double2 *view_sums)          // [n_views] if sum_views
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
@@ -592,7 +626,11 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
         test_candidates(own_candidates, n_candidates, own_keys, camera, orthographic, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height);
-        nonzeros[view] = compact_counts(own_counts, n_faces, nonzero_faces + view * n_faces,
-                                        nonzero_counts + view * n_faces);
+        if (sum_views)
+            view_sums[view] = weighted_sums(own_counts, n_faces, float_counts, per_face);
+        else
+            nonzeros[view] = compact_counts(own_counts, n_faces, float_counts,
+                                            nonzero_faces + view * n_faces,
+                                            nonzero_counts + view * n_faces);
     }
 }

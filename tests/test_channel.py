@@ -255,3 +255,40 @@ def test_blind_views_and_unseen_faces_raise_no_floating_point_warning(counts):
             got = information_channel(sparse, weights)
             joint_matrix(sparse, got)
             posterior_matrix(sparse, got)
+
+
+def test_a_pair_split_over_duplicate_entries_counts_once_as_their_sum(counts):
+    """scipy's meaning of duplicates: a(v, o) is the sum of its entries, so a log a is taken of
+    the sum, not of each part."""
+    sparse = scipy.sparse.csr_array(counts.astype(np.float64))
+    halves = np.repeat(sparse.data, 2) * np.tile([0.25, 0.75], sparse.nnz)
+    split = scipy.sparse.csr_array((halves, np.repeat(sparse.indices, 2), 2 * sparse.indptr),
+                                   shape=counts.shape)
+    assert not split.has_canonical_format
+    got, want = information_channel(split), information_channel(scipy.sparse.csr_array(counts))
+    for name in ("p_o", "pmi", "vmi", "pmi_v"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+def test_faces_in_any_order_within_a_view_give_the_same_channel_bit_for_bit(counts):
+    sparse = scipy.sparse.csr_array(counts)
+    shuffled = sparse.copy()
+    rng = np.random.default_rng(2)
+    for view in range(shuffled.shape[0]):
+        span = slice(shuffled.indptr[view], shuffled.indptr[view + 1])
+        order = rng.permutation(span.stop - span.start)
+        shuffled.indices[span] = shuffled.indices[span][order]
+        shuffled.data[span] = shuffled.data[span][order]
+    shuffled.has_sorted_indices = False
+    got, want = information_channel(shuffled), information_channel(sparse)
+    for name in ("p_o", "pmi", "vmi", "pmi_v"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+def test_counts_naming_faces_beyond_their_shape_are_refused_not_summed(counts):
+    """scipy builds such an array without a full check; summing it would write past the
+    per-face sums."""
+    sparse = scipy.sparse.csr_array(counts)
+    sparse.indices[0] = 1000
+    with pytest.raises(ValueError, match="^counts must be a valid sparse array: "):
+        information_channel(sparse)

@@ -35,6 +35,15 @@ def test_streamed_counts_give_the_kept_result_bit_for_bit(soup, importance, monk
                                           **OPTIONS), kept)
 
 
+def test_float64_counts_of_images_over_2_24_pixels_stream_to_the_kept_result_bit_for_bit(soup):
+    """Above 2^24 pixels per image, sub-pixel counts are float64 (float32 would round pixel
+    counts): the second pass sums them as the kept counts hold them."""
+    big = dict(viewpoints=12, resolution=(4100, 4100))
+    kept = vbao_mesh.compute(*soup, keep_counts=True, **big)
+    assert kept.counts().dtype == np.float64
+    assert_same_channel(vbao_mesh.compute(*soup, keep_counts=False, **big), kept)
+
+
 def test_the_channel_of_kept_counts_is_the_computed_one(soup):
     kept = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
     assert_same_channel(kept.reweighted(None), kept)

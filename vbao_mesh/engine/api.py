@@ -173,10 +173,11 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         measures = FaceMeasures.of(ordered_sum(kept.passing(regrouped(
             rasteriser.count_batches(progress))), weights), weights)
         per_face = measures.per_face
-        blocks = kept.blocks if kept.blocks is not None else regrouped(
-            rasteriser.count_batches(_second_pass(progress)))
-        channel = measures.channel(np.concatenate([view_sums(block, per_face)
-                                                   for block in blocks]))
+        if kept.blocks is not None:
+            sums = np.concatenate([view_sums(block, per_face) for block in kept.blocks])
+        else:
+            sums = rasteriser.view_sums(per_face, _second_pass(progress))
+        channel = measures.channel(sums)
     counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,

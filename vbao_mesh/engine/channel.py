@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
+from .sums import add_block_sums, weighted_view_sums
+
 
 @dataclass(frozen=True)
 class Channel:
@@ -96,27 +98,29 @@ class BlockSums:
     @classmethod
     def of(cls, counts: scipy.sparse.csr_array, weights: np.ndarray | None,
            after: "BlockSums | None" = None) -> "BlockSums":
-        """The sums of a (B, F) block of counts (no stored zeros), with its views' weights; with
-        `after`, whose sums are spent, `after + ` these, each per-face row added into `after`'s
-        (the same values, without a (3, F) array for the block)."""
+        """The sums of a (B, F) block of counts (positive, faces sorted in each view), with its
+        views' weights; with `after`, whose sums are spent, `after + ` these, each view's terms
+        added into `after`'s per-face sums (one pass, kernels/channel.cl)."""
         a = counts.data.astype(np.float64)
-        block = scipy.sparse.csr_array((a, counts.indices, counts.indptr), shape=counts.shape)
-        a_log_a = scipy.sparse.csr_array((a * _log2(a), counts.indices, counts.indptr),
-                                         shape=counts.shape)
-        a_v = _row_sums(block)
+        a_log_a = np.log(a)                   # a * log2(a), as _log2 gives it, in place
+        a_log_a *= 1.0 / np.log(2.0)
+        a_log_a *= a
+        a_v = _row_sums(scipy.sparse.csr_array((a, counts.indices, counts.indptr),
+                                               shape=counts.shape))
         seeing = a_v > 0
         with np.errstate(divide="ignore", invalid="ignore"):
             t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
             t_log_a_v = np.where(seeing, t * _log2(a_v), 0.0)
-        faces = np.zeros((3, counts.shape[1])) if after is None else after.faces
-        for row, (matrix, per_view) in enumerate(((block, t), (block, t_log_a_v),
-                                                  (a_log_a, t))):
-            faces[row] += matrix.T @ per_view     # one row at a time: (F,) temporaries
-        sums = cls(a_v, _row_sums(a_log_a), faces)
+        faces = _face_sums(counts.shape[1]) if after is None else after.faces
+        sum_a_log_a = add_block_sums(a, a_log_a, counts.indices, counts.indptr, t, t_log_a_v,
+                                     faces.T)
+        sums = cls(a_v, sum_a_log_a, faces)
         return sums if after is None else after._followed_by(sums, faces)
 
     def __add__(self, later: "BlockSums") -> "BlockSums":
-        return self._followed_by(later, self.faces + later.faces)
+        faces = _face_sums(self.faces.shape[1])
+        np.add(self.faces, later.faces, out=faces)
+        return self._followed_by(later, faces)
 
     def __iadd__(self, later: "BlockSums") -> "BlockSums":
         """self + later, its per-face sums added into these (which are spent): the same values,
@@ -181,10 +185,9 @@ class FaceMeasures:
 
 
 def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
-    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o)."""
-    a = scipy.sparse.csr_array((counts.data.astype(np.float64), counts.indices, counts.indptr),
-                               shape=counts.shape)
-    return a @ per_face
+    """(B, 2) per view of a (B, F) block: sum_o a(v, o) log p(o), sum_o a(v, o) PMI / p(o),
+    over its faces in order."""
+    return weighted_view_sums(counts, per_face)
 
 
 def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
@@ -279,16 +282,29 @@ def information_channel(counts: scipy.sparse.csr_array,
     give VMI and PMI(v), on one thread per core (numpy and scipy release the GIL). The result
     is the same on every run, and the same as `compute`'s when it streams the counts.
     """
-    counts = scipy.sparse.csr_array(counts)
-    if not counts.data.all():  # a stored zero would meet log 0; the caller's array stays
-        counts = counts.copy()
-        counts.eliminate_zeros()
+    counts = _canonical(counts)
     weights = checked_importance(importance, counts.shape[0])
     blocks = in_blocks(counts)
     measures = FaceMeasures.of(ordered_sum(blocks, weights), weights)
     per_face = measures.per_face
     sums = list(_threads().map(lambda block: view_sums(block, per_face), blocks))
     return measures.channel(np.concatenate([np.zeros((0, 2)), *sums]))
+
+
+def _canonical(counts) -> scipy.sparse.csr_array:
+    """`counts` as CSR with each view's faces sorted, duplicates summed and no stored zero (a
+    zero would meet log 0); the caller's array stays as it is. ValueError where its faces or
+    rows are out of range."""
+    counts = scipy.sparse.csr_array(counts)
+    try:
+        counts.check_format(full_check=True)
+    except ValueError as error:
+        raise ValueError(f"counts must be a valid sparse array: {error}") from None
+    if not counts.has_canonical_format or not counts.data.all():
+        counts = counts.copy()
+        counts.sum_duplicates()
+        counts.eliminate_zeros()
+    return counts
 
 
 THREADS = os.cpu_count() or 1
@@ -308,6 +324,12 @@ def _summing_thread() -> concurrent.futures.ThreadPoolExecutor:
 def _pool(pid: int, name: str) -> concurrent.futures.ThreadPoolExecutor:
     workers = 1 if name == "vbao-channel-sums" else THREADS
     return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix=name)
+
+
+def _face_sums(n_faces: int) -> np.ndarray:
+    """Zeroed (3, F) per-face sums, face by face in memory (a face's three sums share a cache
+    line in add_block_sums)."""
+    return np.zeros((n_faces, 3)).T
 
 
 def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:

@@ -39,11 +39,13 @@ def _find_device(name: str | None) -> cl.Device:
 
 @dataclass
 class Runtime:
-    """A context, an in-order queue and the coverage kernels, by name, for one device, and
-    the scratch buffers the last batch left (fresh memory costs page faults on first touch)."""
+    """A context, an in-order queue and the kernels of kernels/*.cl, by name, for one device,
+    a second queue for the channel's sums (they run while the first queue rasterises), and the
+    scratch buffers the last batch left (fresh memory costs page faults on first touch)."""
 
     context: cl.Context
     queue: cl.CommandQueue
+    sums_queue: cl.CommandQueue
     kernels: dict[str, cl.Kernel]
     _scratch: dict[str, cl.Buffer] = field(default_factory=dict, repr=False)
 
@@ -92,7 +94,8 @@ def _runtime(device: str | None) -> Runtime:
     if "cl_khr_fp64" not in found.extensions:
         raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
     context = cl.Context([found])
-    source = shipped_file("kernels", "coverage.cl").read_text()
-    program = cl.Program(context, source).build(options=[f"-DTILE={TILE}"])
-    kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
-    return Runtime(context, cl.CommandQueue(context), kernels)
+    kernels = {kernel.function_name: kernel
+               for name in ("coverage.cl", "channel.cl")
+               for kernel in cl.Program(context, shipped_file("kernels", name).read_text())
+               .build(options=[f"-DTILE={TILE}"]).all_kernels()}
+    return Runtime(context, cl.CommandQueue(context), cl.CommandQueue(context), kernels)

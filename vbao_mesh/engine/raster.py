@@ -126,6 +126,8 @@ class Rasteriser:
                  device: str | None = None, subpixel: bool = True):
         self.rt: Runtime = runtime(device)
         self.subpixel = bool(subpixel)
+        # the kernels write float32 counts where the host holds them so
+        self.float_counts = counts_dtype(self.subpixel, cameras.resolution) == np.float32
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
         self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
@@ -167,12 +169,9 @@ class Rasteriser:
 
     def batch_size(self, with_items: bool) -> int:
         """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
-        and the item buffer when asked), a multiple of the compute units where it has more
-        (every core then gets as many views)."""
+        and the item buffer when asked)."""
         per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
-        size = int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
-        cores = self.rt.compute_units
-        return size - size % cores if size > cores else size
+        return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
     def workers(self, views: int) -> int:
         """Work-items sharing a batch of `views`: one per compute unit, fewer when their
@@ -189,22 +188,43 @@ class Rasteriser:
         array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
-        A batch is read back before the next is launched, and used while the next one runs.
         """
+        launch = functools.partial(self._launch, with_items=with_items)
+        return self._pipelined(launch, self._read_back, self.batch_size(with_items), progress,
+                               views)
+
+    def view_sums(self, per_face: np.ndarray, progress: Progress | None = None,
+                  views: slice = slice(None)) -> np.ndarray:
+        """(V, 2) for the cameras' `views` (default all): per view, sum_o a(v, o) per_face[o]
+        over its faces in order, for per_face (F, 2) float64; the same bits as
+        `channel.view_sums` of its counts, which are not read back."""
+        weights = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                            hostbuf=np.ascontiguousarray(per_face, np.float64))
+        launch = functools.partial(self._launch, with_items=False, per_face=weights)
+        sums = self._pipelined(launch, self._read_sums, MAX_BATCH, progress, views)
+        return np.concatenate([np.zeros((0, 2)), *sums])
+
+    def _pipelined(self, launch: Callable[..., _Launched],
+                   read: Callable[[_Launched], Callable[[], object]], size: int,
+                   progress: Progress | None, views: slice) -> Iterator:
+        """What `read` makes of each batch of at most `size` of the cameras' `views` that
+        `launch` enqueued: a batch is read back before the next is launched, and used while
+        the next one runs."""
         table = self.camera_table[views]
         total = len(table)
-        size = self.batch_size(with_items)
+        cores = self.rt.compute_units
+        size = size - size % cores if size > cores else size
         buffers = self.rt.borrow_scratch()
-        read: _ReadBack | None = None      # the batch before
+        result: Callable[[], object] | None = None      # the batch before
         for first in range(0, total, size):
-            launched = self._launch(buffers, table[first:first + size], with_items)
-            if read is not None:
-                yield read.result()
+            launched = launch(buffers, table[first:first + size])
+            if result is not None:
+                yield result()
                 if progress is not None:
                     progress(first, total)
-            read = self._read_back(launched)
-        if read is not None:
-            yield read.result()
+            result = read(launched)
+        if result is not None:
+            yield result()
             if progress is not None:
                 progress(total, total)
         self.rt.return_scratch(buffers)   # only when every batch succeeded (cleared buffers
@@ -234,9 +254,10 @@ class Rasteriser:
                 cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
         return buffer
 
-    def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool
-                ) -> _Launched:
-        """Enqueue one batch's rasterisation on `buffers`."""
+    def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool,
+                per_face: cl.Buffer | None = None) -> _Launched:
+        """Enqueue one batch's rasterisation on `buffers`: its counts or, given `per_face`
+        (F, 2) float64, only their view sums."""
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
         views = len(table)
@@ -246,12 +267,15 @@ class Rasteriser:
         next_view, status = scratch("next_view", 4), scratch("status", 4)
         for counter in (next_view, status):
             cl.enqueue_fill_buffer(queue, counter, np.uint8(0), 0, 4)
-        per_face, per_view_face = 4 * workers * self.n_faces, 4 * views * self.n_faces
+        summing = per_face is not None
+        per_worker_face = 4 * workers * self.n_faces
+        per_view_face = 0 if summing else 4 * views * self.n_faces
         launched = _Launched(views, status, scratch("nonzeros", 4 * views),
                              scratch("nonzero_faces", per_view_face),
                              scratch("nonzero_counts", per_view_face),
                              scratch("items", 4 * views * self.width * self.height
-                                     if with_items else 4), with_items)
+                                     if with_items else 4), with_items,
+                             scratch("view_sums", 16 * views) if summing else None)
         candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
@@ -261,21 +285,22 @@ class Rasteriser:
                scratch("projected", 16 * workers * self.n_vertices), status,
                scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
                np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
-               scratch("counts", per_face, 0), launched.nonzero_faces, launched.nonzero_counts,
-               launched.nonzeros, np.int32(with_items), launched.items,
-               np.int32(self.subpixel), candidates)
+               scratch("counts", per_worker_face, 0), launched.nonzero_faces,
+               launched.nonzero_counts, launched.nonzeros, np.int32(with_items), launched.items,
+               np.int32(self.subpixel), candidates, np.int32(self.float_counts),
+               np.int32(summing), per_face if summing else cameras,
+               launched.view_sums if summing else cameras)
         return launched
 
-    def _read_back(self, launched: _Launched) -> _ReadBack:
+    def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
+                                                                      np.ndarray | None]]:
         """Wait for a launched batch and enqueue the copies of its outputs, which run before
-        any batch launched after: its buffers are then free for that batch."""
+        any batch launched after: its buffers are then free for that batch. Returns what
+        gives its counts and item buffers (or None) once copied."""
         queue = self.rt.queue
-        flag, nonzeros = np.empty(1, np.int32), np.empty(launched.views, np.uint32)
-        cl.enqueue_copy(queue, flag, launched.status, is_blocking=False)
-        cl.enqueue_copy(queue, nonzeros, launched.nonzeros)
-        if flag[0]:
-            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
-                             "(more than 2^19 pixels); move the cameras back")
+        nonzeros = np.empty(launched.views, np.uint32)
+        cl.enqueue_copy(queue, nonzeros, launched.nonzeros, is_blocking=False)
+        self._check_status(launched)
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
         faces, words = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
@@ -290,7 +315,23 @@ class Rasteriser:
             items = np.empty((launched.views, self.height, self.width), np.uint32)
             copies.append(cl.enqueue_copy(queue, items, launched.items, is_blocking=False))
         queue.flush()
-        return _ReadBack(self._counts, copies, indptr, faces, words, items)
+        return _ReadBack(self._counts, copies, indptr, faces, words, items).result
+
+    def _read_sums(self, launched: _Launched) -> Callable[[], np.ndarray]:
+        """Wait for a batch launched with per_face; returns what gives its view sums (B, 2)."""
+        sums = np.empty((launched.views, 2))
+        cl.enqueue_copy(self.rt.queue, sums, launched.view_sums, is_blocking=False)
+        self._check_status(launched)
+        return lambda: sums
+
+    def _check_status(self, launched: _Launched) -> None:
+        """Wait for a launched batch (and the copies enqueued before); ValueError if a vertex
+        was out of range."""
+        flag = np.empty(1, np.int32)
+        cl.enqueue_copy(self.rt.queue, flag, launched.status)
+        if flag[0]:
+            raise ValueError("a vertex lies behind a camera or projects too far outside the image "
+                             "(more than 2^19 pixels); move the cameras back")
 
     def _counts(self, indptr: np.ndarray, faces: np.ndarray, words: np.ndarray
                 ) -> scipy.sparse.csr_array:
@@ -300,7 +341,9 @@ class Rasteriser:
         small = max(self.n_faces, indptr[-1]) < 2**31
         indices = faces.view(np.int32) if small else faces.astype(np.int64)
         counts = words
-        if self.subpixel:
+        if self.float_counts:
+            counts = words.view(np.float32)   # decoded by the kernels
+        elif self.subpixel:
             counts = _decoded(words, counts_dtype(True, (self.width, self.height)))
         return scipy.sparse.csr_array((counts, indices, indptr.astype(indices.dtype)),
                                       shape=(len(indptr) - 1, self.n_faces))
@@ -317,6 +360,7 @@ class _Launched:
     nonzero_counts: cl.Buffer
     items: cl.Buffer
     with_items: bool
+    view_sums: cl.Buffer | None
 
 
 @dataclass

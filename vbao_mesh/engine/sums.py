@@ -1,0 +1,79 @@
+"""The channel's sums over blocks of sparse counts, in one pass over their non-zeros, on the
+CPU's OpenCL device (kernels/channel.cl): the same bits whatever the number of cores, and on
+a queue of their own, so that they run beside the rasteriser's batches."""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pyopencl as cl
+import scipy.sparse
+
+from .opencl import POCL_PLATFORM, Runtime, runtime
+
+FACE_RANGE = 1 << 14  # faces per work-item of add_block_sums
+_launching = threading.Lock()  # a kernel's arguments are set, then it is enqueued
+
+
+def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
+                   indptr: np.ndarray, t: np.ndarray, t_log_a_v: np.ndarray,
+                   faces: np.ndarray) -> np.ndarray:
+    """Add a CSR block's per-face sums into `faces` (F, 3) float64, C-contiguous:
+    (t(v) a, t(v) log2(a_v) a, t(v) a log2 a) over its B views in order, from its counts `a`
+    and their `a_log_a`, float64 per non-zero; return sum_o a log2 a per view (B,). The counts
+    are positive and each view's `indices` sorted."""
+    rt = _runtime()
+    views, n_faces = len(indptr) - 1, len(faces)
+    ranges = max(1, -(-n_faces // FACE_RANGE))
+    partials = np.empty((ranges, views))
+    faces_buffer = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.USE_HOST_PTR,
+                             hostbuf=faces)
+    partials_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, partials.nbytes)
+    inputs = [_read_only(rt, np.ascontiguousarray(x, dtype))
+              for x, dtype in ((a, np.float64), (a_log_a, np.float64), (indices, np.uint32),
+                               (indptr, np.uint64), (t, np.float64), (t_log_a_v, np.float64))]
+    with _launching:
+        rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), None, *inputs[:4],
+                                     np.uint32(views), np.uint32(n_faces),
+                                     np.uint32(FACE_RANGE), *inputs[4:], faces_buffer,
+                                     partials_buffer)
+    mapped, _ = cl.enqueue_map_buffer(rt.sums_queue, faces_buffer, cl.map_flags.READ, 0,
+                                      faces.shape, faces.dtype, is_blocking=True)
+    mapped.base.release()
+    cl.enqueue_copy(rt.sums_queue, partials, partials_buffer)
+    return partials.sum(axis=0)
+
+
+def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
+    """(B, 2): per view of a (B, F) block, sum_o a(v, o) per_face[o], over its faces in order;
+    per_face (F, 2) float64."""
+    rt = _runtime()
+    views = counts.shape[0]
+    sums = np.empty((views, 2))
+    if counts.nnz == 0:
+        sums[:] = 0.0
+        return sums
+    data, indices, indptr = (_read_only(rt, np.ascontiguousarray(x, dtype)) for x, dtype in
+                             ((counts.data, np.float64), (counts.indices, np.uint32),
+                              (counts.indptr, np.uint64)))
+    sums_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, sums.nbytes)
+    with _launching:
+        rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), None, data, indices, indptr,
+                                         np.uint32(views),
+                                         _read_only(rt, np.ascontiguousarray(per_face,
+                                                                             np.float64)),
+                                         sums_buffer)
+    cl.enqueue_copy(rt.sums_queue, sums, sums_buffer)
+    return sums
+
+
+def _runtime() -> Runtime:
+    """PoCL's runtime, whatever device rasterises: the sums are the same bits on every run."""
+    return runtime(POCL_PLATFORM)
+
+
+def _read_only(rt: Runtime, array: np.ndarray) -> cl.Buffer:
+    if array.nbytes == 0:
+        array = np.zeros(1, array.dtype)
+    return cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.USE_HOST_PTR,
+                     hostbuf=array)
