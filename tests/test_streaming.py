@@ -67,8 +67,8 @@ def test_by_default_counts_are_kept_within_the_memory_budget_and_streamed_beyond
     assert_same_channel(streamed, vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS))
 
 
-def test_counts_that_will_not_fit_are_streamed_from_the_first_block(soup, monkeypatch):
-    """keep_counts=None extrapolates the first blocks' size to all the views: when that is over
+def test_counts_that_will_not_fit_are_streamed_from_the_first_batch(soup, monkeypatch):
+    """keep_counts=None extrapolates the first batches' size to all the views: when that is over
     the budget the run streams at once, instead of holding the budget's worth of counts first
     (the peak memory of a 4 M-face run)."""
     total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
@@ -76,10 +76,10 @@ def test_counts_that_will_not_fit_are_streamed_from_the_first_block(soup, monkey
     held = []
 
     class Spy(api._Kept):
-        def passing(self, blocks):
-            for block in super().passing(blocks):
-                held.append(0 if self.blocks is None else len(self.blocks))
-                yield block
+        def passing(self, batches):
+            for batch in super().passing(batches):
+                held.append(0 if self.batches is None else len(self.batches))
+                yield batch
 
     monkeypatch.setattr(api, "_Kept", Spy)
     streamed = vbao_mesh.compute(*soup, **OPTIONS)
@@ -88,22 +88,23 @@ def test_counts_that_will_not_fit_are_streamed_from_the_first_block(soup, monkey
         streamed.counts()
 
 
-def test_kept_blocks_hold_their_own_non_zeros_not_the_batch_they_came_from(soup, monkeypatch):
-    """A kept block that is a view of its batch keeps the whole batch alive beside the copies
-    scipy makes of smaller views: 1.5 x the counts at the peak of a 1 M-face run."""
+def test_kept_counts_hold_their_own_non_zeros_not_views_of_larger_arrays(soup, monkeypatch):
+    """A kept view of a larger array keeps all of it alive: a block of views cut from its batch
+    held the whole batch beside the copies scipy makes of smaller views, 1.5 x the counts at the
+    peak of a 1 M-face run. Whole batches are kept, as the rasteriser made them."""
     monkeypatch.setattr(raster, "MAX_BATCH", 8)       # two blocks of views per batch
     kept = []
 
     class Spy(api._Kept):
-        def passing(self, blocks):
-            yield from super().passing(blocks)
-            kept.extend(self.blocks)
+        def passing(self, batches):
+            yield from super().passing(batches)
+            kept.extend(self.batches)
 
     monkeypatch.setattr(api, "_Kept", Spy)
     vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
     assert len(kept) > 2
-    for block in kept:
-        for array in (block.data, block.indices):
+    for batch in kept:
+        for array in (batch.data, batch.indices):
             assert array.base is None or array.base.nbytes == array.nbytes
 
 

@@ -170,15 +170,15 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         views = SplitViews(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
         kept = _Kept(keep_counts, len(directions))
-        measures = FaceMeasures.of(ordered_sum(kept.passing(regrouped(
+        measures = FaceMeasures.of(ordered_sum(regrouped(kept.passing(
             rasteriser.count_batches(progress))), weights), weights)
         per_face = measures.per_face
-        if kept.blocks is not None:
-            sums = np.concatenate([view_sums(block, per_face) for block in kept.blocks])
+        if kept.batches is not None:
+            sums = np.concatenate([view_sums(batch, per_face) for batch in kept.batches])
         else:
             sums = rasteriser.view_sums(per_face, _second_pass(progress))
         channel = measures.channel(sums)
-    counts = None if kept.blocks is None else scipy.sparse.vstack(kept.blocks, format="csr")
+    counts = None if kept.batches is None else scipy.sparse.vstack(kept.batches, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
@@ -195,29 +195,22 @@ KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_c
 
 
 class _Kept:
-    """The blocks of counts that pass through, kept as `keep` says (None: while the counts of
-    all `views`, extrapolated from the blocks so far, fit the budget)."""
+    """The batches of counts that pass through, kept as `keep` says (None: while the counts of
+    all `views`, extrapolated from the batches so far, fit the budget). A batch owns its arrays:
+    kept, it holds no more memory than its counts."""
 
     def __init__(self, keep: bool | None, views: int):
         self.keep, self.views = keep, views
-        self.blocks: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
+        self.batches: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
         self.nbytes = self.rows = 0
 
-    def passing(self, blocks: Iterator[scipy.sparse.csr_array]
+    def passing(self, batches: Iterator[scipy.sparse.csr_array]
                 ) -> Iterator[scipy.sparse.csr_array]:
-        for block in blocks:
-            if self.blocks is not None:
-                self.blocks.append(_owning(block))
-                self.nbytes += block.data.nbytes + block.indices.nbytes
-                self.rows += block.shape[0]
+        for batch in batches:
+            if self.batches is not None:
+                self.batches.append(batch)
+                self.nbytes += batch.data.nbytes + batch.indices.nbytes
+                self.rows += batch.shape[0]
                 if self.keep is None and self.nbytes * self.views > KEEP_COUNTS_BYTES * self.rows:
-                    self.blocks = None
-            yield block
-
-
-def _owning(block: scipy.sparse.csr_array) -> scipy.sparse.csr_array:
-    """`block`, or a copy where its arrays are views of a larger batch's arrays, which they would
-    keep alive (scipy copies only views of less than half)."""
-    views = any(array.base is not None and array.base.nbytes > array.nbytes
-                for array in (block.data, block.indices))
-    return block.copy() if views else block
+                    self.batches = None
+            yield batch
