@@ -12,6 +12,8 @@ import scipy.sparse
 from .opencl import POCL_PLATFORM, Runtime, runtime
 
 FACE_RANGE = 1 << 14  # faces per work-item of add_block_sums
+ONE = (1,)  # work-items per work-group: PoCL gives each core a share of the groups, where one
+# group of all the work-items would run on one core while the others wait for it
 _launching = threading.Lock()  # a kernel's arguments are set, then it is enqueued
 
 
@@ -33,7 +35,7 @@ def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
               for x, dtype in ((a, np.float64), (a_log_a, np.float64), (indices, np.uint32),
                                (indptr, np.uint64), (t, np.float64), (t_log_a_v, np.float64))]
     with _launching:
-        rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), None, *inputs[:4],
+        rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), ONE, *inputs[:4],
                                      np.uint32(views), np.uint32(n_faces),
                                      np.uint32(FACE_RANGE), *inputs[4:], faces_buffer,
                                      partials_buffer)
@@ -58,7 +60,7 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> 
                               (counts.indptr, np.uint64)))
     sums_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, sums.nbytes)
     with _launching:
-        rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), None, data, indices, indptr,
+        rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), ONE, data, indices, indptr,
                                          np.uint32(views),
                                          _read_only(rt, np.ascontiguousarray(per_face,
                                                                              np.float64)),
