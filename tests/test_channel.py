@@ -3,6 +3,7 @@ import dataclasses
 import os
 import threading
 import warnings
+import weakref
 
 import numpy as np
 import pytest
@@ -144,12 +145,10 @@ def test_stored_zeros_count_as_nothing_and_the_callers_array_is_left_alone(count
     assert sparse.nnz == stored and (sparse.data[::4] == 0).all()
 
 
-@pytest.mark.parametrize("threads, block", [(1, 32), (3, 5), (7, 1), (2, 4)])
-def test_any_number_of_threads_and_views_per_block_gives_the_paper_formulas(monkeypatch, threads,
-                                                                            block):
-    """Views are summed in blocks of consecutive views on a pool of threads; every view lands
-    in exactly one block, whatever their numbers."""
-    monkeypatch.setattr(channel_module, "THREADS", threads)
+@pytest.mark.parametrize("block", [32, 5, 1, 4])
+def test_any_number_of_views_per_block_gives_the_paper_formulas(monkeypatch, block):
+    """information_channel sums its counts in blocks of consecutive views; every view lands in
+    exactly one block, whatever their number."""
     monkeypatch.setattr(channel_module, "BLOCK_VIEWS", block)
     rng = np.random.default_rng(8)
     a = rng.poisson(2.0, (23, 17)) * (rng.random((23, 17)) < 0.5)
@@ -176,74 +175,70 @@ def test_zero_area_is_said_exactly():
         information_channel(scipy.sparse.csr_array(np.zeros((3, 4))))
 
 
-@pytest.mark.parametrize("sizes", [[5, 40, 1, 30, 64, 3], [32, 32], [1] * 70, [100], [31, 1],
-                                   [7]])
-def test_batches_of_any_sizes_regroup_into_the_blocks_of_the_stacked_counts(sizes):
-    """A streamed run's batches (any number of views each) become exactly the blocks of
-    BLOCK_VIEWS views that the kept counts make, so both sum alike."""
-    rng = np.random.default_rng(3)
-    a = scipy.sparse.csr_array(rng.poisson(1.0, (sum(sizes), 6)))
-    edges = np.cumsum([0, *sizes])
-    batches = [a[first:last] for first, last in zip(edges[:-1], edges[1:])]
-    got = list(channel_module.regrouped(iter(batches)))
-    want = channel_module.in_blocks(a)
-    assert [block.shape for block in got] == [block.shape for block in want]
-    for got_block, want_block in zip(got, want):
-        np.testing.assert_array_equal(got_block.toarray(), want_block.toarray())
+def _random_counts(views: int, faces: int, seed: int) -> scipy.sparse.csr_array:
+    """Counts over seven orders of magnitude, so that a different order of additions shows in
+    the last bits of the sums."""
+    rng = np.random.default_rng(seed)
+    return scipy.sparse.csr_array(rng.random((views, faces)) * (rng.random((views, faces)) < 0.7)
+                                  * 10.0 ** rng.integers(-3, 4, (views, faces)))
 
 
-def test_a_block_is_handed_on_as_soon_as_its_views_are_counted():
-    """Streaming holds no more than a block's worth of batches: a full block goes out before
-    the next batch is asked for."""
-    asked = []
-
-    def batches():
-        for number in range(3):
-            asked.append(number)
-            yield scipy.sparse.csr_array(np.ones((channel_module.BLOCK_VIEWS, 2)))
-
-    blocks = channel_module.regrouped(batches())
-    for number in range(3):
-        assert next(blocks).shape == (channel_module.BLOCK_VIEWS, 2)
-        assert asked == list(range(number + 1))
-
-
-def test_blocks_add_in_runs_of_chunk_blocks_then_the_runs_left_to_right(monkeypatch):
-    """ordered_sum's order, as documented: each run of CHUNK_BLOCKS blocks left to right, then
-    the runs' sums left to right; float sums depend on that order, so a different one shows in
-    the last bits of the per-face sums."""
-    monkeypatch.setattr(channel_module, "BLOCK_VIEWS", 1)
-    rng = np.random.default_rng(11)
-    a = scipy.sparse.csr_array(rng.random((5 * channel_module.CHUNK_BLOCKS + 3, 40)) *
-                               10.0 ** rng.integers(-3, 4, (5 * channel_module.CHUNK_BLOCKS + 3,
-                                                            40)))
-    blocks = channel_module.in_blocks(a)
-    sums = [channel_module.BlockSums.of(block, None) for block in blocks]
-    runs = []
-    for first in range(0, len(sums), channel_module.CHUNK_BLOCKS):
-        run = sums[first]
-        for block in sums[first + 1:first + channel_module.CHUNK_BLOCKS]:
-            run = run + block
-        runs.append(run)
-    want = runs[0]
-    for run in runs[1:]:
-        want = want + run
-    got = channel_module.ordered_sum(blocks, None)
+def _assert_same_sums(got, want):
     for name in ("a_v", "sum_a_log_a", "faces"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
 
 
-def test_the_channel_runs_on_one_pool_of_one_thread_per_core_and_one_summing_thread(counts):
-    """Each pool made once per process: repeated channels start no new threads."""
-    assert channel_module.THREADS == (os.cpu_count() or 1)
-    assert channel_module._threads() is channel_module._threads()
+@pytest.mark.parametrize("sizes", [[5, 40, 1, 30, 64, 3], [32, 32, 79], [1] * 143, [143],
+                                   [31, 1, 111], [7, 136]])
+def test_batches_of_any_sizes_give_the_sums_of_the_stacked_counts_bit_for_bit(monkeypatch,
+                                                                              sizes):
+    """A streamed run's batches (any number of views each, across the runs' boundaries) add
+    exactly as the kept counts' blocks do."""
+    monkeypatch.setattr(channel_module, "RUN_VIEWS", 16)
+    a = _random_counts(sum(sizes), 9, seed=3)
+    edges = np.cumsum([0, *sizes])
+    batches = [a[first:last] for first, last in zip(edges[:-1], edges[1:])]
+    _assert_same_sums(channel_module.ordered_sum(iter(batches), None),
+                      channel_module.ordered_sum(channel_module.in_blocks(a), None))
+
+
+def test_ordered_sum_holds_two_batches_at_most():
+    """A streamed run's memory: when the third batch is asked for, the first is gone (its sums
+    done, nothing of it kept)."""
+    alive = []
+
+    def batches():
+        for number in range(6):
+            if number >= 2:
+                assert alive[number - 2]() is None, f"batch {number - 2} alive at {number}"
+            batch = scipy.sparse.csr_array(np.ones((3, 5)))
+            alive.append(weakref.ref(batch.data))
+            yield batch
+
+    channel_module.ordered_sum(batches(), None)
+    assert len(alive) == 6
+
+
+def test_views_add_one_by_one_in_runs_of_run_views_then_the_runs_left_to_right(monkeypatch):
+    """ordered_sum's order, as documented: view by view within each run of RUN_VIEWS views, then
+    the runs' sums left to right; float sums depend on that order, so a different one shows in
+    the last bits of the per-face sums."""
+    monkeypatch.setattr(channel_module, "RUN_VIEWS", 8)
+    a = _random_counts(5 * 8 + 3, 40, seed=11)
+    runs = [channel_module.BlockSums.of(a[first:first + 8], None) for first in range(0, 43, 8)]
+    want = runs[0]
+    for run in runs[1:]:
+        want = want + run
+    _assert_same_sums(channel_module.ordered_sum((a[[v]] for v in range(43)), None), want)
+
+
+def test_the_channel_sums_on_one_thread_made_once_per_process(counts):
+    """Repeated channels start no new threads."""
     assert channel_module._summing_thread() is channel_module._summing_thread()
     for _ in range(3):
         information_channel(scipy.sparse.csr_array(counts))
     names = [thread.name for thread in threading.enumerate()]
-    workers = [name for name in names if name.startswith("vbao-channel_")]
-    summing = [name for name in names if name.startswith("vbao-channel-sums_")]
-    assert 1 <= len(workers) <= channel_module.THREADS and summing == ["vbao-channel-sums_0"]
+    assert [name for name in names if name.startswith("vbao-channel")] == ["vbao-channel-sums_0"]
 
 
 def test_blind_views_and_unseen_faces_raise_no_floating_point_warning(counts):

@@ -116,16 +116,15 @@ def test_keep_counts_must_be_a_bool_or_none(soup):
 
 
 def test_runs_of_views_summed_apart_add_into_the_whole_bit_for_bit(soup):
-    """A distributed run sums each run of CHUNK_BLOCKS x BLOCK_VIEWS views on its own: adding
-    those sums in order must give what one process gives."""
+    """A distributed run may sum each run of RUN_VIEWS views on its own: adding those sums in
+    order must give what one process gives."""
     from vbao_mesh.engine import channel
     counts = vbao_mesh.compute(*soup, viewpoints=642, resolution=(48, 36)).counts()
-    blocks = channel.in_blocks(counts)
-    whole = channel.ordered_sum(blocks, None)
-    step = channel.CHUNK_BLOCKS
-    assert len(blocks) > step  # 642 views: more than one run
-    parts = [channel.ordered_sum(blocks[first:first + step], None)
-             for first in range(0, len(blocks), step)]
+    whole = channel.ordered_sum(channel.in_blocks(counts), None)
+    step = channel.RUN_VIEWS
+    assert counts.shape[0] > step  # 642 views: more than one run
+    parts = [channel.ordered_sum([counts[first:first + step]], None)
+             for first in range(0, counts.shape[0], step)]
     total = parts[0]
     for part in parts[1:]:
         total = total + part

@@ -15,7 +15,7 @@ import scipy.sparse
 from distributed import Client
 
 from ..engine.cameras import Cameras
-from ..engine.channel import BLOCK_VIEWS, view_sums
+from ..engine.channel import view_sums
 from ..engine.raster import Progress, Rasteriser
 
 SPANS_PER_WORKER = 4  # spans each worker gets on average: late spans balance uneven workers
@@ -23,11 +23,8 @@ IN_FLIGHT = 2  # spans per worker submitted ahead of the one being read
 
 
 def view_spans(views: int, workers: int) -> list[slice]:
-    """Consecutive spans of `views`, about SPANS_PER_WORKER per worker, whole blocks of the
-    channel's BLOCK_VIEWS views where spans are longer than one."""
+    """Consecutive spans of `views`, about SPANS_PER_WORKER per worker."""
     size = -(-views // max(1, SPANS_PER_WORKER * workers))
-    if size > BLOCK_VIEWS:
-        size = -(-size // BLOCK_VIEWS) * BLOCK_VIEWS
     return [slice(first, min(first + size, views)) for first in range(0, views, size)]
 
 

@@ -14,7 +14,7 @@ import scipy.sparse
 
 from .cameras import Cameras, bounding_sphere
 from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
-                      ordered_sum, regrouped, view_sums)
+                      ordered_sum, view_sums)
 from .mesh import checked_mesh
 from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
                         smooth_vertex_values)
@@ -170,8 +170,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         views = SplitViews(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
         kept = _Kept(keep_counts, len(directions))
-        measures = FaceMeasures.of(ordered_sum(regrouped(kept.passing(
-            rasteriser.count_batches(progress))), weights), weights)
+        measures = FaceMeasures.of(ordered_sum(kept.passing(rasteriser.count_batches(progress)),
+                                               weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = np.concatenate([view_sums(batch, per_face) for batch in kept.batches])

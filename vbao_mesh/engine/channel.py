@@ -2,9 +2,10 @@
 
 Everything is computed from the sparse pixel counts a(v, o), without a dense views x faces
 matrix, using q(v, o) = p(v) p(o|v): p(o) = sum_v q(v, o) and
-I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o). The counts come in blocks of
-views, kept or streamed: a block's contribution (`BlockSums`) is small, O(views + faces), and
-blocks add in a fixed order, so kept, streamed and distributed runs agree bit for bit.
+I(o, V) = [sum_v q(v, o) log(a(v, o) / a_v)] / p(o) - log p(o). The counts come in batches of
+consecutive views, kept or streamed: what a batch adds (`BlockSums`) is small, O(views +
+faces), and it adds view by view in a fixed order, so kept, streamed and distributed runs agree
+bit for bit, however their views are batched.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import collections
 import concurrent.futures
 import functools
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,8 +47,8 @@ class Channel:
         return np.flatnonzero(self.a_v == 0)
 
 
-BLOCK_VIEWS = 4  # the channel's sums run over blocks of this many consecutive views, in order:
-# a block of a 4 M-face mesh's sub-pixel counts holds about 7 M non-zeros
+BLOCK_VIEWS = 4  # views per block where `information_channel` cuts its counts
+RUN_VIEWS = 256  # views whose sums add up from zero before the run's sums join the total
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
@@ -196,23 +197,6 @@ def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
             for first in range(0, counts.shape[0], BLOCK_VIEWS)]
 
 
-def regrouped(batches: Iterable[scipy.sparse.csr_array]) -> Iterator[scipy.sparse.csr_array]:
-    """Batches of consecutive views, of any sizes, as blocks of BLOCK_VIEWS views (the last
-    may have fewer): the blocks `in_blocks` makes of the stacked batches."""
-    pending: list[scipy.sparse.csr_array] = []
-    for batch in batches:
-        pending.append(batch)
-        rows = sum(block.shape[0] for block in pending)
-        if rows < BLOCK_VIEWS:
-            continue
-        stacked = scipy.sparse.vstack(pending, format="csr") if len(pending) > 1 else batch
-        whole = rows - rows % BLOCK_VIEWS
-        yield from in_blocks(_rows(stacked, 0, whole))
-        pending = [_rows(stacked, whole, rows)] if whole < rows else []
-    if pending:
-        yield scipy.sparse.vstack(pending, format="csr")
-
-
 def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse.csr_array:
     """Rows first..last-1 of CSR counts, sharing their data."""
     span = slice(counts.indptr[first], counts.indptr[last])
@@ -221,55 +205,55 @@ def _rows(counts: scipy.sparse.csr_array, first: int, last: int) -> scipy.sparse
                                   shape=(last - first, counts.shape[1]))
 
 
-def ordered_sum(blocks: Iterable[scipy.sparse.csr_array],
+def ordered_sum(batches: Iterable[scipy.sparse.csr_array],
                 weights: np.ndarray | None) -> BlockSums:
-    """The sums of every block of counts, added in a fixed order: blocks in runs of
-    CHUNK_BLOCKS from left to right, then the runs' sums from left to right. So a run of
-    CHUNK_BLOCKS blocks (CHUNK_BLOCKS x BLOCK_VIEWS views from a multiple of that) summed
-    anywhere, by this function, adds into the whole as if summed here. The sums run on one
-    background thread while the caller makes the next block (the rasteriser's next views), so
-    memory stays at two blocks, two (3, F) sums (the runs' and the total) and (F,)
+    """The sums of batches of consecutive views (any sizes, in view order), added in a fixed
+    order: view by view within each run of RUN_VIEWS views (from view 0), then the runs' sums
+    from left to right. So they are the same bits however the views are batched, and a run
+    summed anywhere by this function adds into the whole as if summed here. The sums run on one
+    background thread while the caller makes the next batch (the rasteriser's next views), so
+    memory stays at two batches, two (3, F) sums (the run's and the total) and (F,)
     temporaries."""
     pending: collections.deque = collections.deque()
     first = 0
-    chunks = _ChunkedSum()
-    for block in blocks:
-        rows = slice(first, first + block.shape[0])
-        first = rows.stop
-        while pending:
-            pending.popleft().result()
-        pending.append(_summing_thread().submit(chunks.add, block,
-                                                None if weights is None else weights[rows]))
+    runs = _RunSums()
+    for batch in batches:
+        views = batch.shape[0]
+        cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
+        for start, stop in zip(cuts[:-1], cuts[1:]):
+            while pending:
+                pending.popleft().result()
+            pending.append(_summing_thread().submit(
+                runs.add, _rows(batch, start, stop), first + start,
+                None if weights is None else weights[first + start:first + stop]))
+        first += views
     while pending:
         pending.popleft().result()
-    return chunks.total()
+    return runs.total()
 
 
-CHUNK_BLOCKS = 64  # blocks summed together before their sum joins the total
-
-
-class _ChunkedSum:
-    """Left-to-right sums of runs of CHUNK_BLOCKS blocks, added left to right."""
+class _RunSums:
+    """Sums of runs of RUN_VIEWS views, view by view, the runs' added left to right."""
 
     def __init__(self):
         self.done: BlockSums | None = None
         self.run: BlockSums | None = None
-        self.in_run = 0
 
-    def add(self, counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> None:
+    def add(self, counts: scipy.sparse.csr_array, first_view: int,
+            weights: np.ndarray | None) -> None:
+        """Add views first_view.. of one run (`counts`, (B, F))."""
+        if first_view % RUN_VIEWS == 0 and self.run is not None:
+            self.done, self.run = _added(self.done, self.run), None
         self.run = BlockSums.of(counts, weights, after=self.run)
-        self.in_run += 1
-        if self.in_run == CHUNK_BLOCKS:
-            self.done, self.run, self.in_run = _added(self.done, self.run), None, 0
 
     def total(self) -> BlockSums:
         return self.done if self.run is None else _added(self.done, self.run)
 
 
-def _added(total: BlockSums | None, block: BlockSums) -> BlockSums:
+def _added(total: BlockSums | None, run: BlockSums) -> BlockSums:
     if total is None:
-        return block
-    total += block
+        return run
+    total += run
     return total
 
 
@@ -279,16 +263,16 @@ def information_channel(counts: scipy.sparse.csr_array,
 
     Two passes over blocks of BLOCK_VIEWS views: their sums in a fixed order (`ordered_sum`)
     give p(v), p(o) and PMI; then each view's sums against per-face log p(o) and PMI / p(o)
-    give VMI and PMI(v), on one thread per core (numpy and scipy release the GIL). The result
-    is the same on every run, and the same as `compute`'s when it streams the counts.
+    give VMI and PMI(v). The result is the same on every run, and the same as `compute`'s,
+    kept or streamed.
     """
     counts = _canonical(counts)
     weights = checked_importance(importance, counts.shape[0])
     blocks = in_blocks(counts)
     measures = FaceMeasures.of(ordered_sum(blocks, weights), weights)
     per_face = measures.per_face
-    sums = list(_threads().map(lambda block: view_sums(block, per_face), blocks))
-    return measures.channel(np.concatenate([np.zeros((0, 2)), *sums]))
+    return measures.channel(np.concatenate([np.zeros((0, 2)),
+                                            *(view_sums(block, per_face) for block in blocks)]))
 
 
 def _canonical(counts) -> scipy.sparse.csr_array:
@@ -307,23 +291,15 @@ def _canonical(counts) -> scipy.sparse.csr_array:
     return counts
 
 
-THREADS = os.cpu_count() or 1
-
-
-def _threads() -> concurrent.futures.ThreadPoolExecutor:
-    """This process's pool of THREADS threads (a forked child has none of its parent's)."""
-    return _pool(os.getpid(), "vbao-channel")
+@functools.cache
+def _summing_pool(pid: int) -> concurrent.futures.ThreadPoolExecutor:
+    return concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="vbao-channel-sums")
 
 
 def _summing_thread() -> concurrent.futures.ThreadPoolExecutor:
-    """This process's one thread for `ordered_sum`: it runs the sums in the order submitted."""
-    return _pool(os.getpid(), "vbao-channel-sums")
-
-
-@functools.cache
-def _pool(pid: int, name: str) -> concurrent.futures.ThreadPoolExecutor:
-    workers = 1 if name == "vbao-channel-sums" else THREADS
-    return concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix=name)
+    """This process's one thread for `ordered_sum` (a forked child has none of its parent's):
+    it runs the sums in the order submitted."""
+    return _summing_pool(os.getpid())
 
 
 def _face_sums(n_faces: int) -> np.ndarray:
