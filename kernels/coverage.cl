@@ -98,6 +98,10 @@ INLINE void update_block_row(__global ulong *row, const ulong4 candidate, const 
     *keys = (inside & (candidate < old)) ? candidate : old;
 }
 
+// rasterise_views' visibility modes
+#define RECORD_VISIBLE 1
+#define ONLY_VISIBLE 2
+
 // status bit set when a vertex lies behind a camera or outside the guard band
 #define STATUS_OUT_OF_RANGE 1
 
@@ -251,10 +255,11 @@ INLINE ulong8 depth_keys(const floatf w, const uintf o, const int orthographic)
 // which lanes can cover something, their oriented corners, pixel boxes and depth planes, and
 // the samples of small faces.
 // A face covers nothing when it has zero area in space or on the grid or, unless `subpixel`,
-// when its box holds no pixel centre of the image. False when no lane can cover anything.
+// when its box holds no pixel centre of the image; only the lanes set in `wanted` are set up.
+// False when no lane can cover anything.
 INLINE bool setup_faces(__global const uint *faces, __global const uint *face_ids,
                         __global const uchar *flat, __global const Projected *p, const uint k,
-                        const int width, const int height, const int stride,
+                        const uint wanted, const int width, const int height, const int stride,
                         const int tiles_x, const int orthographic, const int subpixel,
                         __private FaceLanes *f)
 {
@@ -280,7 +285,8 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     f->y1 = SMALLER((intf)(height - 1), last_pixels(bottom));
     const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
     const intf alive = convert_int8(signed_area2 != 0) & (flats == 0)
-                       & (has_centre | (intf)-(subpixel != 0));
+                       & (has_centre | (intf)-(subpixel != 0))
+                       & -(((intf)wanted >> (intf)(0, 1, 2, 3, 4, 5, 6, 7)) & 1);
     if (lane_bits(alive) == 0) return false;    // common: faces come in patches
     // two-sided: reorder so the interior is on the positive side
     const longf flip = signed_area2 < 0;
@@ -534,10 +540,15 @@ INLINE double count_value(const uint word, const int float_counts)
 }
 
 // The non-zero counts in face order as (face, count word) pairs, with float_counts the words
-// as float32 counts (count_value's); returns how many, clears counts.
+// as float32 counts (count_value's); returns how many, clears counts. With `visible`, the bit
+// of each such face's walk position is set there, the others cleared.
 INLINE uint compact_counts(__global uint *counts, const uint n_faces, const int float_counts,
-                           __global uint *nonzero_faces, __global uint *nonzero_counts)
+                           __global uint *nonzero_faces, __global uint *nonzero_counts,
+                           __global const uint *walk_positions, __global uint *visible)
 {
+    if (visible)
+        for (uint word = 0; word < (n_faces + 31) / 32; ++word)
+            visible[word] = 0;
     uint n = 0;
     for (uint o = 0; o < n_faces; ++o) {
         const uint word = counts[o];
@@ -546,6 +557,10 @@ INLINE uint compact_counts(__global uint *counts, const uint n_faces, const int 
         nonzero_faces[n] = o;
         nonzero_counts[n] = float_counts ? as_uint((float)count_value(word, 1)) : word;
         ++n;
+        if (visible) {
+            const uint k = walk_positions[o];
+            visible[k / 32] |= 1u << (k % 32);
+        }
     }
     return n;
 }
@@ -574,6 +589,10 @@ INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const in
 // or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre; float32
 // counts with float_counts) and, with write_items, its item buffer; or, given per_face, only
 // its weighted_sums.
+// Visibility: RECORD_VISIBLE writes each view's bits of the faces with a non-zero count, by walk
+// position, into visible[view]; ONLY_VISIBLE rasterises only the faces whose bits are set there.
+// Those faces alone give the same keys, so the same counts: a face whose count is zero holds
+// the nearest key of no pixel, and a kept face's test reads only the final keys.
 __kernel void rasterise_views(__global const double *vertices,      // [3][n_vertices]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
@@ -600,7 +619,10 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               const int float_counts,
                               const int sum_views,
                               __global const double2 *per_face,     // [n_faces] if sum_views
-                              __global double2 *view_sums)          // [n_views] if sum_views
+                              __global double2 *view_sums,          // [n_views] if sum_views
+                              __global const uint *walk_positions,  // [n_faces] of mesh faces
+                              const int visibility,
+                              __global uint *visible)               // [n_views][walked / 32]
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
@@ -612,13 +634,18 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
     __global Candidate *own_candidates = candidates + (subpixel ? worker * walked_faces : 0);
     for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
         __global const double *camera = cameras + view * CAMERA_STRIDE;
+        __global uint *own_visible = visible + view * ((walked_faces + 31) / 32);
         project_vertices(vertices, camera, n_vertices, width, height, orthographic,
                          own_projected, status);
         uint n_candidates = 0;
         for (uint k = 0; k < n_faces; k += LANES) {      // faces are padded to whole lanes
+            const uint wanted = visibility == ONLY_VISIBLE
+                                ? (own_visible[k / 32] >> (k % 32)) & ((1u << LANES) - 1)
+                                : (1u << LANES) - 1;
             FaceLanes f;
-            if (!setup_faces(faces, face_ids, flat, own_projected, k, width, height, stride,
-                             tiles_x, orthographic, subpixel, &f))
+            if (wanted == 0
+                || !setup_faces(faces, face_ids, flat, own_projected, k, wanted, width, height,
+                                stride, tiles_x, orthographic, subpixel, &f))
                 continue;
             n_candidates += rasterise_lanes(&f, orthographic, own_keys, stride, own_marks,
                                             tiles_x, own_candidates + n_candidates);
@@ -631,6 +658,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
         else
             nonzeros[view] = compact_counts(own_counts, n_faces, float_counts,
                                             nonzero_faces + view * n_faces,
-                                            nonzero_counts + view * n_faces);
+                                            nonzero_counts + view * n_faces, walk_positions,
+                                            visibility == RECORD_VISIBLE ? own_visible : 0);
     }
 }

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse
 
 import shapes
 import vbao_mesh
-from vbao_mesh.engine import api, raster
+from vbao_mesh.engine import api, channel, raster
+from vbao_mesh.engine.mesh import spatial_order
 
 OPTIONS = dict(viewpoints=162, resolution=(96, 72))  # 162 views: several blocks of views
 FIELDS = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen")
@@ -118,7 +120,6 @@ def test_keep_counts_must_be_a_bool_or_none(soup):
 def test_runs_of_views_summed_apart_add_into_the_whole_bit_for_bit(soup):
     """A distributed run may sum each run of RUN_VIEWS views on its own: adding those sums in
     order must give what one process gives."""
-    from vbao_mesh.engine import channel
     counts = vbao_mesh.compute(*soup, viewpoints=642, resolution=(48, 36)).counts()
     whole = channel.ordered_sum(channel.in_blocks(counts), None)
     step = channel.RUN_VIEWS
@@ -138,3 +139,42 @@ def test_a_streamed_run_reports_progress_over_both_passes(soup):
     assert calls[-1] == (2 * 162, 2 * 162)
     done = [d for d, _ in calls]
     assert done == sorted(done) and calls[0][1] == 162
+
+
+def _rasteriser(mesh, orthographic: bool, subpixel: bool) -> raster.Rasteriser:
+    from vbao_mesh.engine.cameras import Cameras, bounding_sphere
+    from vbao_mesh.engine.sphere import viewpoint_directions
+    centre, radius = bounding_sphere(*mesh)
+    cameras = Cameras.around(centre, radius, viewpoint_directions(42).copy(), 3.0, (64, 48),
+                             orthographic)
+    return raster.Rasteriser(*mesh, cameras, None, subpixel)
+
+
+MESHES = {"soup": lambda: shapes.triangle_soup(300, seed=9), "nested cubes": shapes.nested_cubes,
+          "subdivided sphere": lambda: shapes.icosphere(4)}
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+@pytest.mark.parametrize("subpixel", [True, False], ids=["sub-pixel", "centres"])
+@pytest.mark.parametrize("mesh", MESHES)
+def test_the_second_pass_sees_only_the_faces_the_first_counted_and_sums_the_same_bits(
+        mesh, orthographic, subpixel, monkeypatch):
+    """The first pass marks, per view, the faces with a non-zero count; the second rasterises
+    only those (a face of count zero is nearest at no pixel, and a kept face's test reads only
+    the final keys), and its sums equal those of every face, bit for bit."""
+    monkeypatch.setattr(raster, "MAX_BATCH", 4)      # several batches in each pass
+    rasteriser = _rasteriser(MESHES[mesh](), orthographic, subpixel)
+    visible = rasteriser.visibility_masks(42)
+    counts = scipy.sparse.vstack(list(rasteriser.count_batches(visible=visible)), format="csr")
+    walk_of_face = np.empty(rasteriser.n_faces, np.int64)
+    walk_of_face[spatial_order(*MESHES[mesh]())] = np.arange(rasteriser.n_faces)
+    bits = np.unpackbits(visible.view(np.uint8), axis=1, bitorder="little")
+    np.testing.assert_array_equal(bits[:, walk_of_face], counts.toarray() != 0)
+    assert bits[:, rasteriser.n_faces:].sum() == 0
+    per_face = np.random.default_rng(1).random((rasteriser.n_faces, 2))
+    every_face = rasteriser.view_sums(per_face)
+    np.testing.assert_array_equal(rasteriser.view_sums(per_face, visible=visible), every_face)
+    np.testing.assert_array_equal(channel.view_sums(counts, per_face), every_face)
+    seen = walk_of_face[counts.indices[0]]           # a face view 0 counts, unmarked there
+    visible[0, seen // 32] &= ~np.uint32(1 << (seen % 32))
+    assert rasteriser.view_sums(per_face, visible=visible)[0, 0] != every_face[0, 0]

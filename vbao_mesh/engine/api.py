@@ -170,18 +170,34 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         views = SplitViews(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
         kept = _Kept(keep_counts, len(directions))
-        measures = FaceMeasures.of(ordered_sum(kept.passing(rasteriser.count_batches(progress)),
-                                               weights), weights)
+        visible = _visibility_masks(rasteriser, keep_counts, len(directions))
+        passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
+        measures = FaceMeasures.of(ordered_sum(kept.passing(
+            rasteriser.count_batches(progress, **passes)), weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = np.concatenate([view_sums(batch, per_face) for batch in kept.batches])
         else:
-            sums = rasteriser.view_sums(per_face, _second_pass(progress))
+            sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
     counts = None if kept.batches is None else scipy.sparse.vstack(kept.batches, format="csr")
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+
+
+VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run
+# that may stream keeps for its second pass, which then rasterises only those faces
+
+
+def _visibility_masks(rasteriser, keep_counts: bool | None, views: int) -> np.ndarray | None:
+    """Zeroed marks for the local rasteriser's first pass where the counts may be streamed and
+    the marks fit VISIBLE_BYTES; else None (the second pass rasterises every face)."""
+    if keep_counts is True or not isinstance(rasteriser, Rasteriser):
+        return None
+    if views * -(-rasteriser.walked_faces // 32) * 4 > VISIBLE_BYTES:
+        return None
+    return rasteriser.visibility_masks(views)
 
 
 def _second_pass(progress: Progress | None) -> Progress | None:

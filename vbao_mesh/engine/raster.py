@@ -28,6 +28,7 @@ SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel cen
 AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 LANES = 8                 # faces the kernels set up at once, as in the kernels
+RECORD_VISIBLE, ONLY_VISIBLE = 1, 2  # rasterise_views' visibility modes, as in the kernels
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -149,12 +150,15 @@ class Rasteriser:
         # whole lanes of faces: the padding faces (0, 0, 0) have no area and cover nothing
         lanes = self.walked_faces = -(-self.n_faces // LANES) * LANES
         walked = np.concatenate([walked, np.zeros((lanes - self.n_faces, 3), np.uint32)])
+        walk_positions = np.empty(self.n_faces, np.uint32)
+        walk_positions[order] = np.arange(self.n_faces, dtype=np.uint32)
         order = np.concatenate([order.astype(np.uint32), np.zeros(lanes - self.n_faces, np.uint32)])
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         self.vertices = cl.Buffer(self.rt.context, flags,   # rows of x, y and z: vector loads
                                   hostbuf=np.ascontiguousarray(unit_vertices.T))
         self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order)
+        self.walk_positions = cl.Buffer(self.rt.context, flags, hostbuf=walk_positions)
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, lanes)
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(lanes),), None,
                                            self.faces, self.vertices, np.uint32(self.n_vertices),
@@ -182,25 +186,37 @@ class Rasteriser:
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None,
-                views: slice = slice(None)
+                views: slice = slice(None), visible: np.ndarray | None = None
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
         """Per batch of the cameras' `views` (default all), yield its counts, a sparse (B, F)
-        array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None.
+        array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None; with `visible`
+        (`visibility_masks`), each view's faces of non-zero count are marked there.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         """
-        launch = functools.partial(self._launch, with_items=with_items)
+        launch = functools.partial(self._launch, with_items=with_items, visible=visible,
+                                   visibility=RECORD_VISIBLE if visible is not None else 0)
         return self._pipelined(launch, self._read_back, self.batch_size(with_items), progress,
                                views)
 
+    def visibility_masks(self, views: int) -> np.ndarray:
+        """Zeroed marks (views, W) uint32 of the faces that `views` views see, a bit per face,
+        for `batches` to write and `view_sums` to read."""
+        return np.zeros((views, -(-self.walked_faces // 32)), np.uint32)
+
     def view_sums(self, per_face: np.ndarray, progress: Progress | None = None,
-                  views: slice = slice(None)) -> np.ndarray:
+                  views: slice = slice(None), visible: np.ndarray | None = None
+                  ) -> np.ndarray:
         """(V, 2) for the cameras' `views` (default all): per view, sum_o a(v, o) per_face[o]
         over its faces in order, for per_face (F, 2) float64; the same bits as
-        `channel.view_sums` of its counts, which are not read back."""
+        `channel.view_sums` of its counts, which are not read back. Given the `visible` marks
+        that `batches` wrote for these views, only the faces marked are rasterised: alone they
+        give every pixel the same nearest face, so the same counts."""
         weights = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                             hostbuf=np.ascontiguousarray(per_face, np.float64))
-        launch = functools.partial(self._launch, with_items=False, per_face=weights)
+        launch = functools.partial(self._launch, with_items=False, per_face=weights,
+                                   visible=visible,
+                                   visibility=ONLY_VISIBLE if visible is not None else 0)
         sums = self._pipelined(launch, self._read_sums, MAX_BATCH, progress, views)
         return np.concatenate([np.zeros((0, 2)), *sums])
 
@@ -217,7 +233,8 @@ class Rasteriser:
         buffers = self.rt.borrow_scratch()
         result: Callable[[], object] | None = None      # the batch before
         for first in range(0, total, size):
-            launched = launch(buffers, table[first:first + size])
+            rows = slice(first, min(first + size, total))
+            launched = launch(buffers, table[rows], rows)
             if result is not None:
                 yield result()
                 if progress is not None:
@@ -230,11 +247,12 @@ class Rasteriser:
         self.rt.return_scratch(buffers)   # only when every batch succeeded (cleared buffers
                                           # stay cleared)
 
-    def count_batches(self, progress: Progress | None = None, views: slice = slice(None)
-                      ) -> Iterator[scipy.sparse.csr_array]:
+    def count_batches(self, progress: Progress | None = None, views: slice = slice(None),
+                      visible: np.ndarray | None = None) -> Iterator[scipy.sparse.csr_array]:
         """Per batch of the cameras' `views` (default all), its counts, a sparse (B, F) array
-        of `counts_dtype`."""
-        return (counts for counts, _ in self.batches(progress=progress, views=views))
+        of `counts_dtype` (and the `visible` marks, as `batches` writes them)."""
+        return (counts for counts, _ in self.batches(progress=progress, views=views,
+                                                     visible=visible))
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""
@@ -254,10 +272,12 @@ class Rasteriser:
                 cl.enqueue_fill_buffer(self.rt.queue, buffer, np.uint8(cleared), 0, buffer.size)
         return buffer
 
-    def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, with_items: bool,
-                per_face: cl.Buffer | None = None) -> _Launched:
-        """Enqueue one batch's rasterisation on `buffers`: its counts or, given `per_face`
-        (F, 2) float64, only their view sums."""
+    def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, rows: slice,
+                with_items: bool, per_face: cl.Buffer | None = None,
+                visible: np.ndarray | None = None, visibility: int = 0) -> _Launched:
+        """Enqueue the rasterisation of one batch, `table`, the `rows` of the views asked for,
+        on `buffers`: its counts or, given `per_face` (F, 2) float64, only their view sums;
+        with `visible` marks, RECORD_VISIBLE writes them and ONLY_VISIBLE reads them."""
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
         views = len(table)
@@ -278,6 +298,11 @@ class Rasteriser:
                              scratch("view_sums", 16 * views) if summing else None)
         candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
+        visible_marks = scratch("visible", 4 if visible is None else visible[rows].nbytes)
+        if visibility == ONLY_VISIBLE:
+            cl.enqueue_copy(queue, visible_marks, np.ascontiguousarray(visible[rows]))
+        elif visibility == RECORD_VISIBLE:
+            launched.visible = visible[rows]
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
                next_view, np.int32(self.width), np.int32(self.height),
@@ -289,7 +314,9 @@ class Rasteriser:
                launched.nonzero_counts, launched.nonzeros, np.int32(with_items), launched.items,
                np.int32(self.subpixel), candidates, np.int32(self.float_counts),
                np.int32(summing), per_face if summing else cameras,
-               launched.view_sums if summing else cameras)
+               launched.view_sums if summing else cameras, self.walk_positions,
+               np.int32(visibility), visible_marks)
+        launched.visible_marks = visible_marks
         return launched
 
     def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
@@ -310,6 +337,9 @@ class Rasteriser:
                   if last > first
                   for host, device in ((faces, launched.nonzero_faces),
                                        (words, launched.nonzero_counts))]
+        if launched.visible is not None:
+            copies.append(cl.enqueue_copy(queue, launched.visible, launched.visible_marks,
+                                          is_blocking=False))
         items = None
         if launched.with_items:
             items = np.empty((launched.views, self.height, self.width), np.uint32)
@@ -361,6 +391,8 @@ class _Launched:
     items: cl.Buffer
     with_items: bool
     view_sums: cl.Buffer | None
+    visible: np.ndarray | None = None       # host marks that RECORD_VISIBLE fills
+    visible_marks: cl.Buffer | None = None  # the batch's marks on the device
 
 
 @dataclass
