@@ -24,6 +24,8 @@ def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
     (t(v) a, t(v) log2(a_v) a, t(v) a log2 a) over its B views in order, from its counts `a`
     and their `a_log_a`, float64 per non-zero; return sum_o a log2 a per view (B,). The counts
     are positive and each view's `indices` sorted."""
+    if not faces.flags.c_contiguous:
+        raise ValueError("the per-face sums must be (F, 3), face by face in memory")
     rt = _runtime()
     views, n_faces = len(indptr) - 1, len(faces)
     ranges = max(1, -(-n_faces // FACE_RANGE))
