@@ -33,9 +33,11 @@ def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
     faces_buffer = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.USE_HOST_PTR,
                              hostbuf=faces)
     partials_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, partials.nbytes)
-    inputs = [_read_only(rt, np.ascontiguousarray(x, dtype))
-              for x, dtype in ((a, np.float64), (a_log_a, np.float64), (indices, np.uint32),
-                               (indptr, np.uint64), (t, np.float64), (t_log_a_v, np.float64))]
+    inputs = [_read_only(rt, x) for x in (np.ascontiguousarray(a, np.float64),
+                                          np.ascontiguousarray(a_log_a, np.float64),
+                                          _faces(indices), indptr.astype(np.uint64),
+                                          np.ascontiguousarray(t, np.float64),
+                                          np.ascontiguousarray(t_log_a_v, np.float64))]
     with _launching:
         rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), ONE, *inputs[:4],
                                      np.uint32(views), np.uint32(n_faces),
@@ -57,9 +59,9 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> 
     if counts.nnz == 0:
         sums[:] = 0.0
         return sums
-    data, indices, indptr = (_read_only(rt, np.ascontiguousarray(x, dtype)) for x, dtype in
-                             ((counts.data, np.float64), (counts.indices, np.uint32),
-                              (counts.indptr, np.uint64)))
+    data, indices, indptr = (_read_only(rt, x) for x in (
+        np.ascontiguousarray(counts.data, np.float64), _faces(counts.indices),
+        counts.indptr.astype(np.uint64)))
     sums_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, sums.nbytes)
     with _launching:
         rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), ONE, data, indices, indptr,
@@ -74,6 +76,13 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> 
 def _runtime() -> Runtime:
     """PoCL's runtime, whatever device rasterises: the sums are the same bits on every run."""
     return runtime(POCL_PLATFORM)
+
+
+def _faces(indices: np.ndarray) -> np.ndarray:
+    """CSR face indices as uint32, without a copy where they are int32 (non-negative)."""
+    if indices.dtype == np.int32 and indices.flags.c_contiguous:
+        return indices.view(np.uint32)
+    return indices.astype(np.uint32)
 
 
 def _read_only(rt: Runtime, array: np.ndarray) -> cl.Buffer:
