@@ -23,13 +23,13 @@ def available_devices() -> list[str]:
     return [f"{p.name}: {d.name}" for p in platforms for d in p.get_devices()]
 
 
-def _find_device(name: str | None) -> cl.Device:
+def _find_device(wanted: str) -> cl.Device:
+    """The first device whose 'platform: device' name contains `wanted` (lower case)."""
     try:
         platforms = cl.get_platforms()
     except cl.Error as error:
         raise RuntimeError(f"no OpenCL platform found ({error}); install pyopencl[pocl]") from None
     devices = [(p, d) for p in platforms for d in p.get_devices()]
-    wanted = (name or os.environ.get("VBAO_DEVICE") or POCL_PLATFORM).lower()
     for platform, device in devices:
         if wanted in f"{platform.name}: {device.name}".lower():
             return device
@@ -74,7 +74,8 @@ _opencl_pid: int | None = None  # the process that built a runtime (and so start
 
 
 def runtime(device: str | None = None) -> Runtime:
-    """The cached runtime for the device whose 'platform: device' name contains `device`.
+    """The cached runtime for the device whose 'platform: device' name contains `device` (by
+default $VBAO_DEVICE, else PoCL's): one per device, whatever names it.
 
     RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
     survive a fork, and any queue the child makes, even on a new context, would wait forever.
@@ -83,14 +84,19 @@ def runtime(device: str | None = None) -> Runtime:
         raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
                            "(PoCL's threads stay in the parent); start workers with the "
                            "'spawn' or 'forkserver' method instead")
-    return _runtime(device)
+    return _device_runtime(_named_device((device or os.environ.get("VBAO_DEVICE")
+                                          or POCL_PLATFORM).lower()))
 
 
 @lru_cache(maxsize=None)
-def _runtime(device: str | None) -> Runtime:
+def _named_device(wanted: str) -> cl.Device:
+    return _find_device(wanted)
+
+
+@lru_cache(maxsize=None)
+def _device_runtime(found: cl.Device) -> Runtime:
     global _opencl_pid
     _opencl_pid = os.getpid()
-    found = _find_device(device)
     if "cl_khr_fp64" not in found.extensions:
         raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
     context = cl.Context([found])
