@@ -178,3 +178,17 @@ def test_the_second_pass_sees_only_the_faces_the_first_counted_and_sums_the_same
     seen = walk_of_face[counts.indices[0]]           # a face view 0 counts, unmarked there
     visible[0, seen // 32] &= ~np.uint32(1 << (seen % 32))
     assert rasteriser.view_sums(per_face, visible=visible)[0, 0] != every_face[0, 0]
+
+
+def test_kept_batches_are_stacked_once_when_the_counts_are_first_asked_for(soup, monkeypatch):
+    """compute holds the kept counts once (its batches): stacking them into one array, which
+    holds them a second time, waits for `counts()`, and happens once."""
+    stacked = []
+    vstack = scipy.sparse.vstack
+    monkeypatch.setattr(scipy.sparse, "vstack", lambda *a, **k: stacked.append(1) or
+                        vstack(*a, **k))
+    kept = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
+    assert stacked == []
+    counts = kept.counts()
+    assert kept.counts() is counts and stacked == [1]
+    assert counts.shape == (162, len(soup[1])) and counts.has_canonical_format

@@ -51,7 +51,7 @@ class Result:
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
     faces: np.ndarray = dataclasses.field(repr=False)
-    pixel_counts: scipy.sparse.csr_array | None = dataclasses.field(repr=False)
+    pixel_counts: "KeptCounts | None" = dataclasses.field(repr=False)
 
     p_v = property(lambda self: self.channel.p_v, doc="p(v), shape (V,)")
     p_o = property(lambda self: self.channel.p_o, doc="p(o), shape (F,)")
@@ -94,7 +94,7 @@ class Result:
                              "(keep_counts=False, or None and more than "
                              f"{KEEP_COUNTS_BYTES >> 20} MiB of them): pass keep_counts=True to "
                              "compute to keep them")
-        return self.pixel_counts
+        return self.pixel_counts.matrix()
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
         """AO per vertex (N,): area-weighted face-to-vertex transfer, then `smooth` passes."""
@@ -180,7 +180,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         else:
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
-    counts = None if kept.batches is None else scipy.sparse.vstack(kept.batches, format="csr")
+    counts = None if kept.batches is None else KeptCounts(kept.batches)
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
                   resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
@@ -208,6 +208,21 @@ def _second_pass(progress: Progress | None) -> Progress | None:
 
 
 KEEP_COUNTS_BYTES = 1 << 30  # kept non-zeros (8 bytes each) beyond which keep_counts=None streams
+
+
+class KeptCounts:
+    """Kept batches of counts, stacked into one sparse (V, F) array when first asked for (until
+    then the counts are held once, in their batches)."""
+
+    def __init__(self, batches: list[scipy.sparse.csr_array]):
+        self._batches: list[scipy.sparse.csr_array] | None = batches
+        self._stacked: scipy.sparse.csr_array | None = None
+
+    def matrix(self) -> scipy.sparse.csr_array:
+        if self._stacked is None:
+            self._stacked = scipy.sparse.vstack(self._batches, format="csr")
+            self._batches = None
+        return self._stacked
 
 
 class _Kept:
