@@ -287,3 +287,10 @@ def test_counts_naming_faces_beyond_their_shape_are_refused_not_summed(counts):
     sparse.indices[0] = 1000
     with pytest.raises(ValueError, match="^counts must be a valid sparse array: "):
         information_channel(sparse)
+
+
+@pytest.mark.parametrize("shape", [(0, 5), (3, 0)], ids=["no view", "no face"])
+def test_counts_without_views_or_faces_are_a_clear_error(shape):
+    with pytest.raises(ValueError, match=r"^counts must hold at least one view and one face, "
+                                         rf"got shape \({shape[0]}, {shape[1]}\)$"):
+        information_channel(scipy.sparse.csr_array(shape))

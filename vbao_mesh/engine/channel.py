@@ -277,9 +277,12 @@ def information_channel(counts: scipy.sparse.csr_array,
 
 def _canonical(counts) -> scipy.sparse.csr_array:
     """`counts` as CSR with each view's faces sorted, duplicates summed and no stored zero (a
-    zero would meet log 0); the caller's array stays as it is. ValueError where its faces or
-    rows are out of range."""
+    zero would meet log 0); the caller's array stays as it is. ValueError where it has no view
+    or no face, or its faces or rows are out of range."""
     counts = scipy.sparse.csr_array(counts)
+    if 0 in counts.shape:
+        raise ValueError(f"counts must hold at least one view and one face, got shape "
+                         f"({counts.shape[0]}, {counts.shape[1]})")
     try:
         counts.check_format(full_check=True)
     except ValueError as error:
