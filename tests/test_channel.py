@@ -294,3 +294,13 @@ def test_counts_without_views_or_faces_are_a_clear_error(shape):
     with pytest.raises(ValueError, match=r"^counts must hold at least one view and one face, "
                                          rf"got shape \({shape[0]}, {shape[1]}\)$"):
         information_channel(scipy.sparse.csr_array(shape))
+
+
+@pytest.mark.parametrize("bad", [-1.0, np.nan, np.inf])
+def test_counts_that_are_negative_or_not_finite_are_a_clear_error(counts, bad):
+    """Pixel counts and areas are finite and non-negative; anything else would spread NaN
+    through every measure."""
+    sparse = scipy.sparse.csr_array(counts.astype(np.float64))
+    sparse.data[3] = bad
+    with pytest.raises(ValueError, match="^counts must be finite and non-negative$"):
+        information_channel(sparse)

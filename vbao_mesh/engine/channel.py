@@ -278,7 +278,7 @@ def information_channel(counts: scipy.sparse.csr_array,
 def _canonical(counts) -> scipy.sparse.csr_array:
     """`counts` as CSR with each view's faces sorted, duplicates summed and no stored zero (a
     zero would meet log 0); the caller's array stays as it is. ValueError where it has no view
-    or no face, or its faces or rows are out of range."""
+    or no face, its faces or rows are out of range, or a count is negative or not finite."""
     counts = scipy.sparse.csr_array(counts)
     if 0 in counts.shape:
         raise ValueError(f"counts must hold at least one view and one face, got shape "
@@ -287,6 +287,8 @@ def _canonical(counts) -> scipy.sparse.csr_array:
         counts.check_format(full_check=True)
     except ValueError as error:
         raise ValueError(f"counts must be a valid sparse array: {error}") from None
+    if not (np.isfinite(counts.data).all() and (counts.data >= 0).all()):
+        raise ValueError("counts must be finite and non-negative")
     if not counts.has_canonical_format or not counts.data.all():
         counts = counts.copy()
         counts.sum_duplicates()
