@@ -188,18 +188,20 @@ def _assert_same_sums(got, want):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
 
 
+@pytest.mark.parametrize("weighted", [False, True], ids=["area", "weights"])
 @pytest.mark.parametrize("sizes", [[5, 40, 1, 30, 64, 3], [32, 32, 79], [1] * 143, [143],
                                    [31, 1, 111], [7, 136]])
 def test_batches_of_any_sizes_give_the_sums_of_the_stacked_counts_bit_for_bit(monkeypatch,
-                                                                              sizes):
+                                                                              sizes, weighted):
     """A streamed run's batches (any number of views each, across the runs' boundaries) add
-    exactly as the kept counts' blocks do."""
+    exactly as the kept counts' blocks do, each view with its own weight."""
     monkeypatch.setattr(channel_module, "RUN_VIEWS", 16)
     a = _random_counts(sum(sizes), 9, seed=3)
+    weights = np.linspace(0.5, 2.0, sum(sizes)) if weighted else None
     edges = np.cumsum([0, *sizes])
     batches = [a[first:last] for first, last in zip(edges[:-1], edges[1:])]
-    _assert_same_sums(channel_module.ordered_sum(iter(batches), None),
-                      channel_module.ordered_sum(channel_module.in_blocks(a), None))
+    _assert_same_sums(channel_module.ordered_sum(iter(batches), weights),
+                      channel_module.ordered_sum(channel_module.in_blocks(a), weights))
 
 
 def test_ordered_sum_holds_two_batches_at_most():
@@ -304,3 +306,44 @@ def test_counts_that_are_negative_or_not_finite_are_a_clear_error(counts, bad):
     sparse.data[3] = bad
     with pytest.raises(ValueError, match="^counts must be finite and non-negative$"):
         information_channel(sparse)
+
+
+def test_sums_over_many_face_ranges_give_the_paper_formulas(counts, monkeypatch):
+    """The channel's kernels split the faces into ranges (one work-item each); every face lands
+    in exactly one range, whatever their number."""
+    from vbao_mesh.engine import sums
+    monkeypatch.setattr(sums, "FACE_RANGE", 3)            # 14 faces: five ranges
+    w = np.linspace(1, 3, len(counts))
+    got, want = information_channel(scipy.sparse.csr_array(counts), w), dense_channel(counts, w)
+    for name in ("p_o", "pmi", "pmi_v"):
+        np.testing.assert_allclose(getattr(got, name), want[name], rtol=1e-12, atol=1e-15,
+                                   err_msg=name)
+    np.testing.assert_allclose(got.vmi[got.a_v > 0], want["vmi"][got.a_v > 0], rtol=1e-12)
+
+
+def test_counts_with_64_bit_face_indices_give_the_same_channel_bit_for_bit(counts):
+    sparse = scipy.sparse.csr_array(counts)
+    wide = scipy.sparse.csr_array((sparse.data, sparse.indices.astype(np.int64),
+                                   sparse.indptr.astype(np.int64)), shape=sparse.shape)
+    assert wide.indices.dtype == np.int64
+    got, want = information_channel(wide), information_channel(sparse)
+    for name in ("p_o", "pmi", "vmi", "pmi_v"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+def test_views_that_see_nothing_sum_to_zero():
+    from vbao_mesh.engine import sums
+    blind = scipy.sparse.csr_array((3, 5))
+    np.testing.assert_array_equal(sums.weighted_view_sums(blind, np.ones((5, 2))),
+                                  np.zeros((3, 2)))
+
+
+def test_per_face_sums_in_the_wrong_layout_are_refused_not_summed():
+    """The kernel reads a face's three sums side by side: a (3, F) array's memory would be
+    summed as the wrong faces."""
+    from vbao_mesh.engine import sums
+    a = np.ones(2)
+    with pytest.raises(ValueError, match=r"^the per-face sums must be \(F, 3\), face by face in "
+                                         r"memory$"):
+        sums.add_block_sums(a, a, np.array([0, 1]), np.array([0, 2]), np.ones(1), np.ones(1),
+                            np.zeros((3, 2)).T)

@@ -56,9 +56,6 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> 
     rt = _runtime()
     views = counts.shape[0]
     sums = np.empty((views, 2))
-    if counts.nnz == 0:
-        sums[:] = 0.0
-        return sums
     data, indices, indptr = (_read_only(rt, x) for x in (
         np.ascontiguousarray(counts.data, np.float64), _faces(counts.indices),
         counts.indptr.astype(np.uint64)))
