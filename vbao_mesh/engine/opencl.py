@@ -23,6 +23,7 @@ def available_devices() -> list[str]:
     return [f"{p.name}: {d.name}" for p in platforms for d in p.get_devices()]
 
 
+@lru_cache(maxsize=None)
 def _find_device(wanted: str) -> cl.Device:
     """The first device whose 'platform: device' name contains `wanted` (lower case)."""
     try:
@@ -75,7 +76,7 @@ _opencl_pid: int | None = None  # the process that built a runtime (and so start
 
 def runtime(device: str | None = None) -> Runtime:
     """The cached runtime for the device whose 'platform: device' name contains `device` (by
-default $VBAO_DEVICE, else PoCL's): one per device, whatever names it.
+    default $VBAO_DEVICE, else PoCL's): one per device, whatever names it.
 
     RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
     survive a fork, and any queue the child makes, even on a new context, would wait forever.
@@ -84,13 +85,8 @@ default $VBAO_DEVICE, else PoCL's): one per device, whatever names it.
         raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
                            "(PoCL's threads stay in the parent); start workers with the "
                            "'spawn' or 'forkserver' method instead")
-    return _device_runtime(_named_device((device or os.environ.get("VBAO_DEVICE")
-                                          or POCL_PLATFORM).lower()))
-
-
-@lru_cache(maxsize=None)
-def _named_device(wanted: str) -> cl.Device:
-    return _find_device(wanted)
+    return _device_runtime(_find_device((device or os.environ.get("VBAO_DEVICE")
+                                         or POCL_PLATFORM).lower()))
 
 
 @lru_cache(maxsize=None)

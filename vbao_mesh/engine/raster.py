@@ -290,19 +290,19 @@ class Rasteriser:
         summing = per_face is not None
         per_worker_face = 4 * workers * self.n_faces
         per_view_face = 0 if summing else 4 * views * self.n_faces
+        visible_marks = scratch("visible", 4 if visible is None else visible[rows].nbytes)
+        if visibility == ONLY_VISIBLE:
+            cl.enqueue_copy(queue, visible_marks, np.ascontiguousarray(visible[rows]))
         launched = _Launched(views, status, scratch("nonzeros", 4 * views),
                              scratch("nonzero_faces", per_view_face),
                              scratch("nonzero_counts", per_view_face),
                              scratch("items", 4 * views * self.width * self.height
                                      if with_items else 4), with_items,
-                             scratch("view_sums", 16 * views) if summing else None)
+                             scratch("view_sums", 16 * views) if summing else None,
+                             visible[rows] if visibility == RECORD_VISIBLE else None,
+                             visible_marks)
         candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
-        visible_marks = scratch("visible", 4 if visible is None else visible[rows].nbytes)
-        if visibility == ONLY_VISIBLE:
-            cl.enqueue_copy(queue, visible_marks, np.ascontiguousarray(visible[rows]))
-        elif visibility == RECORD_VISIBLE:
-            launched.visible = visible[rows]
         kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
                np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
                next_view, np.int32(self.width), np.int32(self.height),
@@ -316,7 +316,6 @@ class Rasteriser:
                np.int32(summing), per_face if summing else cameras,
                launched.view_sums if summing else cameras, self.walk_positions,
                np.int32(visibility), visible_marks)
-        launched.visible_marks = visible_marks
         return launched
 
     def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
@@ -391,8 +390,8 @@ class _Launched:
     items: cl.Buffer
     with_items: bool
     view_sums: cl.Buffer | None
-    visible: np.ndarray | None = None       # host marks that RECORD_VISIBLE fills
-    visible_marks: cl.Buffer | None = None  # the batch's marks on the device
+    visible: np.ndarray | None   # host marks that RECORD_VISIBLE fills
+    visible_marks: cl.Buffer     # the batch's marks on the device
 
 
 @dataclass
