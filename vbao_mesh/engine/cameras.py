@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import used_vertices
+from .mesh import box, largest_distance, used_points
 
 UP_HINT = np.array([0.0, 1.0, 0.0])
 UP_HINT_NEAR_POLE = np.array([0.0, 0.0, 1.0])
@@ -15,9 +15,10 @@ POLE_COSINE = 0.99
 
 def bounding_sphere(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
     """Centre (3,) of the AABB of the vertices that faces use, and radius max |x - c|."""
-    used = vertices[used_vertices(faces, len(vertices))]
-    centre = (used.min(axis=0) + used.max(axis=0)) / 2.0
-    return centre, float(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))
+    used = used_points(vertices, faces)
+    low, high = box(used)
+    centre = (low + high) / 2.0
+    return centre, largest_distance(used, centre)
 
 
 @dataclass(frozen=True)

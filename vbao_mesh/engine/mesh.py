@@ -41,6 +41,27 @@ def used_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     return used
 
 
+def used_points(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The vertices (M, 3) that at least one face uses: `vertices` itself when all are."""
+    used = used_vertices(faces, len(vertices))
+    return vertices if used.all() else vertices[used]
+
+
+def box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest coordinate per axis, (3,) each, of points (M, 3): a column at a time,
+    which numpy reduces several times faster than the rows of three."""
+    columns = points.T
+    return (np.array([column.min() for column in columns]),
+            np.array([column.max() for column in columns]))
+
+
+def largest_distance(points: np.ndarray, centre: np.ndarray | float = 0.0) -> float:
+    """max |p - centre| over points (M, 3); the squares add as numpy's row sum adds them,
+    (x² + y²) + z², a column at a time."""
+    columns = (points - centre).T
+    return float(np.sqrt(sum(column * column for column in columns).max()))
+
+
 MORTON_BITS = 5      # per axis: a 15-bit code, which numpy sorts by radix in linear time
 ORDER_CHUNK = 1 << 16  # faces coded at a time: temporaries stay in cache (fresh memory is slow)
 
@@ -49,9 +70,8 @@ def spatial_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Face indices (F,) sorted by the Morton (Z-order) code of the cell of a 32^3 grid over the
     mesh that holds each face's first corner, mesh order kept within a cell: faces near in space
     come near in order, so a rasteriser walking them reuses cached pixels."""
-    used = used_vertices(faces, len(vertices))[:, None]
-    low = np.min(vertices, axis=0, where=used, initial=np.inf)
-    extent = float((np.max(vertices, axis=0, where=used, initial=-np.inf) - low).max())
+    low, high = box(used_points(vertices, faces))
+    extent = float((high - low).max())
     scale = (2**MORTON_BITS - 1) / extent if extent > 0 else 0.0
     code = np.zeros(len(faces), dtype=np.uint16)
     for start in range(0, len(faces), ORDER_CHUNK):

@@ -11,7 +11,7 @@ import pyopencl as cl
 import scipy.sparse
 
 from .cameras import Cameras, UnitFrame
-from .mesh import checked_mesh, spatial_order
+from .mesh import checked_mesh, largest_distance, spatial_order
 from .opencl import TILE, Runtime, runtime
 
 Progress = Callable[[int, int], None]
@@ -163,7 +163,7 @@ class Rasteriser:
         self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(lanes),), None,
                                            self.faces, self.vertices, np.uint32(self.n_vertices),
                                            np.uint32(lanes), self.flat)
-        radius = float(np.sqrt((unit_vertices**2).sum(axis=1).max()))
+        radius = largest_distance(unit_vertices)
         self.camera_table = camera_table(frame.cameras(cameras), radius)
 
     @property
