@@ -109,3 +109,21 @@ def test_each_new_vertex_is_the_midpoint_of_its_edge():
     # edges in sorted order: 0-1, 0-2, 1-2
     np.testing.assert_array_equal(finer[3:], [[2, 0, 0], [0, 1, 0], [2, 1, 0]])
     np.testing.assert_array_equal(finer_faces, [[0, 3, 4], [1, 5, 3], [2, 4, 5], [3, 5, 4]])
+
+
+def test_largest_distance_is_the_row_sums_value_bit_for_bit_and_from_the_origin_by_default():
+    # the unit frame's radius and the bounding sphere's must not move by a bit when the sum of
+    # squares is taken a column at a time (the cameras' depth range is built from them)
+    points = np.random.default_rng(7).normal(size=(1000, 3)) * [1.0, 1e-3, 1e3]
+    assert mesh.largest_distance(points) == float(np.sqrt((points**2).sum(axis=1).max()))
+    centre = np.array([0.5, -2.0, 3.0])
+    assert mesh.largest_distance(points, centre) == float(
+        np.sqrt(((points - centre) ** 2).sum(axis=1).max()))
+    assert mesh.largest_distance(np.array([[3.0, 4.0, 0.0], [0.0, 0.0, -2.0]])) == 5.0
+
+
+def test_box_is_the_lowest_and_highest_coordinate_on_each_axis():
+    points = np.array([[1.0, -5.0, 2.0], [-3.0, 4.0, 2.5], [0.0, 0.0, -7.0]])
+    low, high = mesh.box(points)
+    np.testing.assert_array_equal(low, [-3.0, -5.0, -7.0])
+    np.testing.assert_array_equal(high, [1.0, 4.0, 2.5])
