@@ -15,7 +15,7 @@ import scipy.sparse
 from distributed import Client
 
 from ..engine.cameras import Cameras
-from ..engine.channel import view_sums
+from ..engine.channel import stacked_view_sums
 from ..engine.raster import Progress, Rasteriser
 
 SPANS_PER_WORKER = 4  # spans each worker gets on average: late spans balance uneven workers
@@ -59,8 +59,7 @@ class SplitViews:
     def view_sums(self, per_face: np.ndarray, progress: Progress | None = None) -> np.ndarray:
         """(V, 2): per view, sum_o a(v, o) per_face[o], from the counts of every span (the
         local rasteriser's `view_sums`, bit for bit)."""
-        return np.concatenate([np.zeros((0, 2)), *(view_sums(counts, per_face)
-                                                   for counts in self.count_batches(progress))])
+        return stacked_view_sums(self.count_batches(progress), per_face)
 
     def _workers(self) -> int:
         return max(1, len(self.client.scheduler_info()["workers"]))

@@ -14,7 +14,7 @@ import scipy.sparse
 
 from .cameras import Cameras, bounding_sphere
 from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
-                      ordered_sum, view_sums)
+                      ordered_sum, stacked_view_sums)
 from .mesh import checked_mesh
 from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
                         smooth_vertex_values)
@@ -176,7 +176,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             rasteriser.count_batches(progress, **passes)), weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
-            sums = np.concatenate([view_sums(batch, per_face) for batch in kept.batches])
+            sums = stacked_view_sums(kept.batches, per_face)
         else:
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
@@ -195,7 +195,7 @@ def _visibility_masks(rasteriser, keep_counts: bool | None, views: int) -> np.nd
     the marks fit VISIBLE_BYTES; else None (the second pass rasterises every face)."""
     if keep_counts is True or not isinstance(rasteriser, Rasteriser):
         return None
-    if views * -(-rasteriser.walked_faces // 32) * 4 > VISIBLE_BYTES:
+    if views * rasteriser.mark_words * 4 > VISIBLE_BYTES:
         return None
     return rasteriser.visibility_masks(views)
 

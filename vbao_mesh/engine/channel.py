@@ -103,8 +103,7 @@ class BlockSums:
         views' weights; with `after`, whose sums are spent, `after + ` these, each view's terms
         added into `after`'s per-face sums (one pass, kernels/channel.cl)."""
         a = counts.data.astype(np.float64)
-        a_log_a = np.log(a)                   # a * log2(a), as _log2 gives it, in place
-        a_log_a *= 1.0 / np.log(2.0)
+        a_log_a = _log2(a)
         a_log_a *= a
         a_v = _row_sums(scipy.sparse.csr_array((a, counts.indices, counts.indptr),
                                                shape=counts.shape))
@@ -191,6 +190,12 @@ def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarra
     return weighted_view_sums(counts, per_face)
 
 
+def stacked_view_sums(batches: Iterable[scipy.sparse.csr_array],
+                      per_face: np.ndarray) -> np.ndarray:
+    """(V, 2): the `view_sums` of batches of consecutive views, stacked in view order."""
+    return np.concatenate([np.zeros((0, 2)), *(view_sums(batch, per_face) for batch in batches)])
+
+
 def in_blocks(counts: scipy.sparse.csr_array) -> list[scipy.sparse.csr_array]:
     """The (V, F) counts as consecutive blocks of BLOCK_VIEWS views (rows)."""
     return [_rows(counts, first, min(first + BLOCK_VIEWS, counts.shape[0]))
@@ -271,8 +276,7 @@ def information_channel(counts: scipy.sparse.csr_array,
     blocks = in_blocks(counts)
     measures = FaceMeasures.of(ordered_sum(blocks, weights), weights)
     per_face = measures.per_face
-    return measures.channel(np.concatenate([np.zeros((0, 2)),
-                                            *(view_sums(block, per_face) for block in blocks)]))
+    return measures.channel(stacked_view_sums(blocks, per_face))
 
 
 def _canonical(counts) -> scipy.sparse.csr_array:
@@ -322,7 +326,10 @@ def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
 
 
 def _log2(x: np.ndarray) -> np.ndarray:
-    return np.log(x) * (1.0 / np.log(2.0))  # numpy's log is several times faster than log2
+    """log2 x in a new array (numpy's log is several times faster than its log2)."""
+    logs = np.log(x)
+    logs *= 1.0 / np.log(2.0)
+    return logs
 
 
 def joint_matrix(counts: scipy.sparse.csr_array, channel: Channel) -> scipy.sparse.csr_array:

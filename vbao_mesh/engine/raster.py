@@ -149,6 +149,7 @@ class Rasteriser:
         self.n_vertices, self.n_faces = len(unit_vertices), len(faces)
         # whole lanes of faces: the padding faces (0, 0, 0) have no area and cover nothing
         lanes = self.walked_faces = -(-self.n_faces // LANES) * LANES
+        self.mark_words = -(-lanes // 32)   # uint32 words of one view's visibility marks
         walked = np.concatenate([walked, np.zeros((lanes - self.n_faces, 3), np.uint32)])
         walk_positions = np.empty(self.n_faces, np.uint32)
         walk_positions[order] = np.arange(self.n_faces, dtype=np.uint32)
@@ -202,7 +203,7 @@ class Rasteriser:
     def visibility_masks(self, views: int) -> np.ndarray:
         """Zeroed marks (views, W) uint32 of the faces that `views` views see, a bit per face,
         for `batches` to write and `view_sums` to read."""
-        return np.zeros((views, -(-self.walked_faces // 32)), np.uint32)
+        return np.zeros((views, self.mark_words), np.uint32)
 
     def view_sums(self, per_face: np.ndarray, progress: Progress | None = None,
                   views: slice = slice(None), visible: np.ndarray | None = None
