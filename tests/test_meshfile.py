@@ -29,7 +29,8 @@ def test_each_unreadable_path_is_one_line_saying_why(tmp_path):
     assert refusal(Path("-")) == ("-: a mesh cannot be read from standard input (pymeshlab "
                                   "reads a mesh by its file name's extension); give a file")
     assert refusal(tmp_path / "none.ply") == f"{tmp_path / 'none.ply'}: no such file"
-    assert refusal(tmp_path) == f"{tmp_path}: no such file"
+    assert refusal(tmp_path) == f"{tmp_path}: is a folder, not a file"
+    assert refusal(Path("/dev/null")) == "/dev/null: not a regular file (a device, pipe or socket)"
     points = tmp_path / "points.obj"
     points.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
     assert refusal(points) == (f"{points}: has 3 vertices and no faces (a point cloud has "

@@ -407,3 +407,22 @@ def test_ao_summarises_each_input_in_two_lines_or_as_two_space_json(tmp_path, ca
     out = capsys.readouterr().out
     record = json.loads(out)
     assert record["status"] == "ok" and out == json.dumps(record, indent=2) + "\n"
+
+
+@pytest.mark.parametrize("words", [["ao", "{dir}", "{out}.ply"], ["clean", "{dir}", "{out}.ply"],
+                                   ["script", "{dir}", "{mesh}", "{out}.ply"],
+                                   ["script", "{mlx}", "{dir}", "{out}.ply"],
+                                   ["render", "{dir}", "{out}.png"],
+                                   ["sphere", "{dir}.npz", "{out}.png"]])
+def test_a_folder_given_for_an_input_file_is_refused_as_a_folder(tmp_path, capsys, words):
+    folder = tmp_path / "given"
+    Path(f"{folder}.npz").mkdir()
+    folder.mkdir()
+    script = tmp_path / "empty.mlx"
+    script.write_text("<!DOCTYPE FilterScript>\n<FilterScript>\n</FilterScript>\n")
+    fields = dict(dir=folder, out=tmp_path / "out", mesh=default_mesh_path(), mlx=script)
+    assert main([word.format(**fields) for word in words]) == 2
+    error = capsys.readouterr().err
+    named = f"{folder}.npz" if words[0] == "sphere" else folder
+    assert error == f"vbao: error: {named}: is a folder, not a file\n"
+    assert not list(tmp_path.glob("out*"))

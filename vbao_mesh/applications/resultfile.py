@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.api import Result
+from ..meshlab.meshfile import existing_file
 
 MAX_RESULT_BYTES = 1 << 30  # 1 GiB: 16 bytes a face, so 67 million faces
 FORMAT = "vbao-result"
@@ -55,9 +56,7 @@ def _inflated_size(path: Path) -> int:
 
 def load_result(path: str | Path) -> SavedResult:
     """The result saved at `path`, or ValueError saying why it cannot be read."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+    path = existing_file(path)
     inflated = _inflated_size(path)
     if inflated > MAX_RESULT_BYTES:
         raise ValueError(f"{path}: inflates to {inflated:,} bytes, more than a result file "

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from ..applications import clean
-from ..meshlab.meshfile import load_meshset
+from ..meshlab.meshfile import existing_file, load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, at_least_one,
                       compute_options, errors_named, refuse_clip)
@@ -37,9 +37,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    source, target = Path(args.input), Path(args.output)
-    if not source.is_file():
-        raise ValueError(f"{source}: no such file")
+    source, target = existing_file(args.input), Path(args.output)
     check_writable_format(target)
     check_target(target, [source], args.force)
     meshset = load_meshset(source)

@@ -15,15 +15,26 @@ def default_mesh_path() -> Path:
     return Path(str(resources.files("vbao_mesh").joinpath("data/dragon.ply")))
 
 
+def existing_file(path: str | Path) -> Path:
+    """`path` as a Path if it names a regular file (through links), else ValueError saying
+    what it names instead."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a file")
+    if not path.exists():
+        raise ValueError(f"{path}: no such file")
+    if not path.is_file():
+        raise ValueError(f"{path}: not a regular file (a device, pipe or socket)")
+    return path
+
+
 def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
     """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads)."""
     path = Path(path)
     if str(path) == "-":
         raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
                          "by its file name's extension); give a file")
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
-    declared = check_mesh_file(path)
+    declared = check_mesh_file(existing_file(path))
     meshset = pymeshlab.MeshSet()
     try:
         meshset.load_new_mesh(str(path))

@@ -29,6 +29,7 @@ from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
+from .meshfile import existing_file
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
@@ -176,9 +177,7 @@ def _translated(position: int, element: ElementTree.Element) -> ElementTree.Elem
 
 def read_script(path: Path) -> list[Step]:
     """The checked steps of the script file at `path`; a file too large is refused unread."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+    path = existing_file(path)
     if path.stat().st_size > MAX_SCRIPT_CHARS:
         raise ValueError(f"{path}: {path.stat().st_size:,} bytes, too large for a MeshLab "
                          f"filter script (at most {MAX_SCRIPT_CHARS:,})")
