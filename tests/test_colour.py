@@ -1,5 +1,7 @@
 """Colour ambient occlusion (paper, formula 12) and the equirectangular warp of an image onto the
 viewpoint sphere."""
+from pathlib import Path
+
 import numpy as np
 import PIL.Image
 import pytest
@@ -148,11 +150,13 @@ def test_the_default_limit_is_16_megapixels():
 def test_an_unreadable_image_raises_a_clear_value_error(cube, tmp_path):
     text = tmp_path / "notes.png"
     text.write_text("not a picture")
-    for path, reason in ((text, "UnidentifiedImageError"),
-                         (tmp_path / "missing.png", "FileNotFoundError")):
+    for path, reason in ((text, "cannot read image (UnidentifiedImageError)"),
+                         (tmp_path / "missing.png", "no such file"),
+                         (tmp_path, "is a folder, not a file"),
+                         (Path("/dev/zero"), "not a regular file (a device, pipe or socket)")):
         with pytest.raises(ValueError) as error:
             colours_from_image(path, cube.viewpoints)
-        assert str(error.value) == f"{path}: cannot read image ({reason})"
+        assert str(error.value) == f"{path}: {reason}"
 
 
 def test_a_decompression_bomb_and_a_truncated_image_are_refused_in_one_line(cube, tmp_path,

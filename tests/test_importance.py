@@ -1,4 +1,5 @@
 """Viewpoint importance (paper, Figure 7): the presets, the floor weight and weight files."""
+import os
 import re
 
 import numpy as np
@@ -7,6 +8,7 @@ import pytest
 from formulas import dense_channel
 import shapes
 import vbao_mesh
+from vbao_mesh.applications import importance
 from vbao_mesh.applications.importance import (FLOOR, check_importance, floored,
                                               importance_preset, read_weights)
 from vbao_mesh.applications.views import best_views, representative_views
@@ -157,6 +159,43 @@ def test_n_may_be_every_view():
 def test_bad_presets_are_said_exactly(soup, spec, message):
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         importance_preset(soup, spec)
+
+
+def test_a_weight_file_that_is_a_folder_or_a_device_is_refused_as_such(tmp_path):
+    device = "/dev/zero: not a regular file (a device, pipe or socket)"
+    for spec, message in ((str(tmp_path), f"{tmp_path}: is a folder, not a file"),
+                          ("/dev/zero", device)):
+        with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+            check_importance(spec, 42)
+
+
+def test_a_weight_file_replaced_while_it_is_read_gives_the_weights_of_the_one_opened(
+        tmp_path, monkeypatch):
+    path, other = tmp_path / "w.txt", tmp_path / "other.txt"
+    path.write_text("1\n2\n")
+    other.write_text("7\n")
+    loadtxt = np.loadtxt
+
+    def replaced_first(source, **options):
+        os.replace(other, path)
+        return loadtxt(source, **options)
+
+    monkeypatch.setattr(np, "loadtxt", replaced_first)
+    np.testing.assert_array_equal(read_weights(path), [1.0, 2.0])
+
+
+def test_a_weight_file_is_read_once_so_a_swap_after_its_check_cannot_slip_in(soup, tmp_path,
+                                                                          monkeypatch):
+    path = tmp_path / "w.txt"
+    path.write_text("1\n" * 42)
+    reads = []
+
+    def swapped_after_the_first_read(file):
+        reads.append(file)
+        return np.ones(42 if len(reads) == 1 else 41)
+
+    monkeypatch.setattr(importance, "read_weights", swapped_after_the_first_read)
+    assert importance_preset(soup, str(path)).shape == (42,) and len(reads) == 1
 
 
 def test_a_floor_or_weights_refused_are_said_exactly(soup, tmp_path):

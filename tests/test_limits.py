@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import shapes
+import vbao_mesh
 from vbao_mesh.applications import resultfile
 from vbao_mesh.applications.colour import colours_from_image
 from vbao_mesh.cli import main
@@ -77,6 +79,24 @@ def test_a_zip_bomb_result_file_is_refused_before_inflating(tmp_path, monkeypatc
         resultfile.load_result(path)
 
 
+def test_a_result_file_swapped_for_a_zip_bomb_after_its_size_check_is_not_read(tmp_path,
+                                                                              monkeypatch):
+    path, bomb = tmp_path / "result.npz", tmp_path / "bomb.npz"
+    result = vbao_mesh.compute(*shapes.cube(), viewpoints=12, resolution=(32, 24))
+    resultfile.save_result(result, path)
+    np.savez_compressed(bomb, pmi=np.zeros(4_000_000))
+    monkeypatch.setattr(resultfile, "MAX_RESULT_BYTES", 1 << 20, raising=False)
+    checked = resultfile._inflated_size
+
+    def swapped_after_the_check(source):
+        size = checked(source)
+        os.replace(bomb, path)
+        return size
+
+    monkeypatch.setattr(resultfile, "_inflated_size", swapped_after_the_check)
+    np.testing.assert_array_equal(resultfile.load_result(path).pmi, result.pmi)
+
+
 def test_an_importance_file_is_checked_before_the_compute_and_never_quoted(tmp_path, capsys):
     secret = tmp_path / "secret.txt"
     secret.write_text("password: hunter2\n")
@@ -135,6 +155,22 @@ def test_a_huge_script_is_refused_unread(tmp_path, capsys):
                       f'<Param name="q" type="RichString" value="{"x" * 3_000_000}"/>'
                       "</filter></FilterScript>")
     refused(capsys, ("script", script, default_mesh_path(), tmp_path / "out.ply"), "too large")
+
+
+def test_a_script_that_grows_after_its_size_is_read_is_refused_past_the_limit(tmp_path, capsys,
+                                                                            monkeypatch):
+    script = tmp_path / "grown.mlx"
+    script.write_text("<FilterScript>" + " " * 2_000_000 + "</FilterScript>")
+    real_stat, real_fstat = os.stat, os.fstat
+
+    def small(stat_result):  # the size seen before the file grew
+        return os.stat_result((stat_result.st_mode, *stat_result[1:6], 100, *stat_result[7:]))
+
+    monkeypatch.setattr(os, "stat", lambda *a, **k: small(real_stat(*a, **k)))
+    monkeypatch.setattr(os, "fstat", lambda *a, **k: small(real_fstat(*a, **k)))
+    error = refused(capsys, ("script", script, default_mesh_path(), tmp_path / "out.ply"),
+                    "grown.mlx")
+    assert "1,048,577 bytes, too large for a MeshLab filter script" in error
 
 
 def test_library_warnings_never_reach_stderr():

@@ -1,5 +1,7 @@
 """Reading meshes (`vbao_mesh.meshlab.meshfile`): each failure one line naming the file, and
 the arrays, colours and bundled mesh as documented."""
+import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -8,7 +10,8 @@ import pytest
 
 from vbao_mesh.meshlab import meshfile
 from vbao_mesh.meshlab.meshfile import (default_mesh_path, load_meshset, mesh_arrays,
-                                        read_arrays, vertex_colours)
+                                        opened_file, read_arrays, read_at_most,
+                                        vertex_colours)
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
 
@@ -35,6 +38,27 @@ def test_each_unreadable_path_is_one_line_saying_why(tmp_path):
     points.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
     assert refusal(points) == (f"{points}: has 3 vertices and no faces (a point cloud has "
                                "nothing to occlude)")
+
+
+def test_a_pipe_is_refused_on_the_open_file_without_waiting_for_a_writer(tmp_path):
+    pipe = tmp_path / "pipe.ply"
+    os.mkfifo(pipe)
+    with pytest.raises(ValueError) as refused:
+        opened_file(pipe)
+    assert str(refused.value) == f"{pipe}: not a regular file (a device, pipe or socket)"
+    for path, message in ((tmp_path / "none", "no such file"),
+                          (tmp_path, "is a folder, not a file")):
+        with pytest.raises(ValueError, match=f"^{re.escape(f'{path}: {message}')}$"):
+            read_at_most(path, 10, "a test file")
+
+
+def test_read_at_most_reads_up_to_the_limit_and_names_a_larger_size(tmp_path):
+    path = tmp_path / "ten.txt"
+    path.write_bytes(b"0123456789")
+    assert read_at_most(path, 10, "a test file") == b"0123456789"
+    with pytest.raises(ValueError) as refused:
+        read_at_most(path, 9, "a test file")
+    assert str(refused.value) == f"{path}: 10 bytes, too large for a test file (at most 9)"
 
 
 class FailingMeshSet:

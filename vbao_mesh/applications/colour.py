@@ -17,6 +17,7 @@ import scipy.sparse
 
 from ..engine.channel import posterior_matrix
 from ..engine.occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
+from ..meshlab.meshfile import existing_file
 
 if TYPE_CHECKING:
     from ..engine.api import Result
@@ -42,10 +43,11 @@ def open_colour_image(image: str | Path | PIL.Image.Image) -> PIL.Image.Image:
     if isinstance(image, PIL.Image.Image):
         opened = image
     else:
+        path = existing_file(image)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", PIL.Image.DecompressionBombWarning)
-                opened = PIL.Image.open(image)
+                opened = PIL.Image.open(path)
         except (PIL.Image.DecompressionBombWarning, PIL.Image.DecompressionBombError):
             raise ValueError(f"{image}: image too large (a decompression bomb?)") from None
         except (OSError, ValueError) as error:

@@ -9,6 +9,7 @@ no view saw it; with it that face gets a high but defined PMI and stays comparab
 """
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..engine.channel import view_probabilities
+from ..meshlab.meshfile import read_at_most
 from .views import best_views, representative_views
 
 if TYPE_CHECKING:
@@ -39,35 +41,34 @@ def floored(weights: np.ndarray, a_v: np.ndarray, floor: float) -> np.ndarray:
 
 def read_weights(path: Path) -> np.ndarray:
     """Weights from a .npy file or a text file with one number per line (at most
-    MAX_WEIGHT_FILE_BYTES). An error never quotes the file: it may be anything."""
-    if path.stat().st_size > MAX_WEIGHT_FILE_BYTES:
-        raise ValueError(f"{path}: {path.stat().st_size:,} bytes, too large for a weight file "
-                         f"(at most {MAX_WEIGHT_FILE_BYTES:,})")
+    MAX_WEIGHT_FILE_BYTES, read once). An error never quotes the file: it may be anything."""
+    data = read_at_most(path, MAX_WEIGHT_FILE_BYTES, "a weight file")
     try:
-        weights = (np.load(path, allow_pickle=False) if path.suffix == ".npy"
-                   else np.loadtxt(path, ndmin=1))
+        weights = (np.load(io.BytesIO(data), allow_pickle=False) if path.suffix == ".npy"
+                   else np.loadtxt(io.StringIO(data.decode()), ndmin=1))
         return np.asarray(weights, dtype=np.float64)
     except (OSError, ValueError, TypeError, EOFError):
         raise ValueError(f"{path}: not a weight file (one number per line, or a .npy array "
                          "of numbers)") from None
 
 
-def check_importance(spec: str, views: int) -> None:
+def check_importance(spec: str, views: int) -> np.ndarray | None:
     """ValueError unless `spec` is a preset or a readable file of `views` weights; cheap, so
-    it runs before any mesh is read."""
+    it runs before any mesh is read. Returns the file's weights (V,), None for a preset."""
     preset = re.fullmatch(r"(best|saliency):(.*)", spec)
     if spec == "all":
-        return
+        return None
     if preset:
         if not re.fullmatch(r"\d+", preset.group(2)) or not 1 <= int(preset.group(2)) <= views:
             raise ValueError(f"importance {spec!r}: N must be an integer in 1..{views}")
-        return
-    if not Path(spec).is_file():
+        return None
+    if not Path(spec).exists():
         raise ValueError(f"unknown importance {spec!r}: expected {PRESETS}")
-    weights = read_weights(Path(spec))
+    weights = read_weights(Path(spec))   # a folder or a device says so
     if weights.shape != (views,):
         raise ValueError(f"{spec}: {weights.size} weights for {views} viewpoints (one value "
                          "per viewpoint)")
+    return weights
 
 
 def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> np.ndarray:
@@ -83,7 +84,7 @@ def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> n
     if not (np.isfinite(floor) and 0.0 <= floor < 1.0):
         raise ValueError(f"the floor weight must lie in [0, 1), got {floor}")
     views = len(result.viewpoints)
-    check_importance(spec, views)
+    weights = check_importance(spec, views)   # a file is read once, here, and checked
     preset = re.fullmatch(r"(best|saliency):(\d+)", spec)
     if spec == "all":
         weights = result.a_v.astype(np.float64)
@@ -93,8 +94,6 @@ def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> n
                   else best_views(result, count, by="saliency"))
         weights = np.zeros(views)
         weights[chosen] = 1.0
-    else:
-        weights = read_weights(Path(spec))
     try:
         return floored(weights, result.a_v, floor)
     except ValueError as error:

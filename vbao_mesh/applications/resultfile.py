@@ -9,11 +9,12 @@ from __future__ import annotations
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 from ..engine.api import Result
-from ..meshlab.meshfile import existing_file
+from ..meshlab.meshfile import opened_file
 
 MAX_RESULT_BYTES = 1 << 30  # 1 GiB: 16 bytes a face, so 67 million faces
 FORMAT = "vbao-result"
@@ -44,29 +45,32 @@ def save_result(result: Result, path: str | Path) -> None:
                             distance=result.distance, orthographic=result.orthographic)
 
 
-def _inflated_size(path: Path) -> int:
-    """What the members of the zip file at `path` say they inflate to, read from its directory
+def _inflated_size(file: BinaryIO) -> int:
+    """What the members of the open zip `file` say they inflate to, read from its directory
     alone (0 for a file that is no zip: np.load says why)."""
     try:
-        with zipfile.ZipFile(path) as archive:
+        with zipfile.ZipFile(file) as archive:
             return sum(member.file_size for member in archive.infolist())
     except (OSError, zipfile.BadZipFile):
         return 0
 
 
 def load_result(path: str | Path) -> SavedResult:
-    """The result saved at `path`, or ValueError saying why it cannot be read."""
-    path = existing_file(path)
-    inflated = _inflated_size(path)
-    if inflated > MAX_RESULT_BYTES:
-        raise ValueError(f"{path}: inflates to {inflated:,} bytes, more than a result file "
-                         f"holds (at most {MAX_RESULT_BYTES:,}); refusing to read it")
-    try:
-        with np.load(path, allow_pickle=False) as stored:
-            arrays = {name: stored[name] for name in stored.files}
-    except (OSError, ValueError, EOFError, MemoryError, zipfile.BadZipFile) as error:
-        reason = "pickled" if "pickle" in str(error) else type(error).__name__  # never quoted
-        raise ValueError(f"{path}: not a vbao result file ({reason})") from None
+    """The result saved at `path`, or ValueError saying why it cannot be read. The file is
+    opened once: what its size check saw is what is read."""
+    path = Path(path)
+    with opened_file(path) as file:
+        inflated = _inflated_size(file)
+        if inflated > MAX_RESULT_BYTES:
+            raise ValueError(f"{path}: inflates to {inflated:,} bytes, more than a result file "
+                             f"holds (at most {MAX_RESULT_BYTES:,}); refusing to read it")
+        file.seek(0)
+        try:
+            with np.load(file, allow_pickle=False) as stored:
+                arrays = {name: stored[name] for name in stored.files}
+        except (OSError, ValueError, EOFError, MemoryError, zipfile.BadZipFile) as error:
+            reason = "pickled" if "pickle" in str(error) else type(error).__name__  # unquoted
+            raise ValueError(f"{path}: not a vbao result file ({reason})") from None
     if str(arrays.get("format", "")) != FORMAT:
         raise ValueError(f"{path}: not a vbao result file (no format '{FORMAT}')")
     if int(arrays.get("version", -1)) != VERSION:

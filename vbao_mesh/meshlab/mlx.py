@@ -29,7 +29,7 @@ from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
-from .meshfile import existing_file
+from .meshfile import read_at_most
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
@@ -177,12 +177,9 @@ def _translated(position: int, element: ElementTree.Element) -> ElementTree.Elem
 
 def read_script(path: Path) -> list[Step]:
     """The checked steps of the script file at `path`; a file too large is refused unread."""
-    path = existing_file(path)
-    if path.stat().st_size > MAX_SCRIPT_CHARS:
-        raise ValueError(f"{path}: {path.stat().st_size:,} bytes, too large for a MeshLab "
-                         f"filter script (at most {MAX_SCRIPT_CHARS:,})")
+    data = read_at_most(path, MAX_SCRIPT_CHARS, "a MeshLab filter script")
     try:
-        return parse_script(path.read_text())
+        return parse_script(data.decode())
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a text file") from None
 
