@@ -9,8 +9,8 @@ import pymeshlab
 import pytest
 
 from vbao_mesh.meshlab import meshfile
-from vbao_mesh.meshlab.meshfile import (default_mesh_path, load_meshset, mesh_arrays,
-                                        opened_file, read_arrays, read_at_most,
+from vbao_mesh.meshlab.meshfile import (default_mesh_path, existing_file, load_meshset,
+                                        mesh_arrays, opened_file, read_arrays, read_at_most,
                                         vertex_colours)
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
@@ -59,6 +59,28 @@ def test_read_at_most_reads_up_to_the_limit_and_names_a_larger_size(tmp_path):
     with pytest.raises(ValueError) as refused:
         read_at_most(path, 9, "a test file")
     assert str(refused.value) == f"{path}: 10 bytes, too large for a test file (at most 9)"
+
+
+def test_read_at_most_stops_a_byte_past_the_limit_in_a_file_that_grew_after_its_size(
+        tmp_path, monkeypatch):
+    path = tmp_path / "grown.txt"
+    path.write_bytes(b"x" * 100)
+    fstat = os.fstat
+    monkeypatch.setattr(os, "fstat", lambda fd: os.stat_result((fstat(fd).st_mode, *fstat(fd)[1:6],
+                                                                5, *fstat(fd)[7:])))
+    with pytest.raises(ValueError) as refused:
+        read_at_most(path, 9, "a test file")
+    assert str(refused.value) == f"{path}: 10 bytes, too large for a test file (at most 9)"
+
+
+def test_a_path_through_a_file_cannot_be_read_and_says_why(tmp_path):
+    path = tmp_path / "file.txt"
+    path.write_text("")
+    inside = path / "mesh.ply"
+    for read in (existing_file, opened_file):
+        with pytest.raises(ValueError) as refused:
+            read(inside)
+        assert str(refused.value) == f"{inside}: cannot be read (Not a directory)"
 
 
 class FailingMeshSet:

@@ -41,8 +41,7 @@ def opened_file(path: str | Path) -> BinaryIO:
         raise _unopenable(path, error) from None
     try:
         _check_regular(path, os.fstat(descriptor).st_mode)
-        os.set_blocking(descriptor, True)
-        return os.fdopen(descriptor, "rb")
+        return os.fdopen(descriptor, "rb")   # regular: reads block as usual
     except BaseException:
         os.close(descriptor)
         raise
@@ -53,10 +52,11 @@ def read_at_most(path: str | Path, limit: int, what: str) -> bytes:
     than `limit` bytes, found from the open file and never read past limit + 1."""
     with opened_file(path) as file:
         size = os.fstat(file.fileno()).st_size
-        data = file.read(limit + 1) if size <= limit else b""
-    if size > limit or len(data) > limit:
-        raise ValueError(f"{path}: {max(size, len(data)):,} bytes, too large for {what} (at "
-                         f"most {limit:,})")
+        if size <= limit:
+            data = file.read(limit + 1)   # a byte more where it grew since
+            size = len(data)
+    if size > limit:
+        raise ValueError(f"{path}: {size:,} bytes, too large for {what} (at most {limit:,})")
     return data
 
 
