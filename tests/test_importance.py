@@ -31,6 +31,7 @@ def test_equal_importance_on_all_views_is_the_papers_default_p_v(soup):
     """"all": p(v) = a_v / sum a_v from the counts, and the channel of the paper's formulas."""
     counts = soup.counts().toarray().astype(np.float64)
     want = dense_channel(counts)
+    np.testing.assert_array_equal(importance_preset(soup, "all"), soup.p_v)   # bit for bit
     plain = soup.reweighted(importance_preset(soup, "all"))
     np.testing.assert_allclose(plain.p_v, counts.sum(axis=1) / counts.sum(), rtol=1e-12)
     np.testing.assert_allclose(plain.pmi, want["pmi"], rtol=1e-9, atol=1e-12)

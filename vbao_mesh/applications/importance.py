@@ -28,9 +28,10 @@ MAX_WEIGHT_FILE_BYTES = 1 << 20  # 10,242 views (the finest sphere) need a few k
 PRESETS = "all, best:N, saliency:N or a file of one weight per viewpoint (text or .npy)"
 
 
-def floored(weights: np.ndarray, a_v: np.ndarray, floor: float) -> np.ndarray:
-    """p(V) (V,) from non-negative weights (V,): views that see the mesh with weight 0 share
-    `floor`, the weighted ones share 1 - floor in proportion to their weights, blind views get 0."""
+def floored(weights: np.ndarray | None, a_v: np.ndarray, floor: float) -> np.ndarray:
+    """p(V) (V,) from non-negative weights (V,), None for projected areas: views that see the
+    mesh with weight 0 share `floor`, the weighted ones share 1 - floor in proportion to their
+    weights, blind views get 0."""
     p_v = view_probabilities(a_v, weights)
     rest = (a_v > 0) & (p_v == 0)
     if rest.any():
@@ -84,11 +85,10 @@ def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> n
     if not (np.isfinite(floor) and 0.0 <= floor < 1.0):
         raise ValueError(f"the floor weight must lie in [0, 1), got {floor}")
     views = len(result.viewpoints)
-    weights = check_importance(spec, views)   # a file is read once, here, and checked
+    # a file's weights, read once and checked; None for "all": p(V) by projected area
+    weights = check_importance(spec, views)
     preset = re.fullmatch(r"(best|saliency):(\d+)", spec)
-    if spec == "all":
-        weights = result.a_v.astype(np.float64)
-    elif preset:
+    if preset:
         kind, count = preset.group(1), int(preset.group(2))
         chosen = (representative_views(result, count)[0] if kind == "best"
                   else best_views(result, count, by="saliency"))
