@@ -2,9 +2,11 @@
 the arrays, colours and bundled mesh as documented."""
 import os
 import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
+import PIL.Image
 import pymeshlab
 import pytest
 
@@ -83,6 +85,63 @@ def test_a_path_through_a_file_cannot_be_read_and_says_why(tmp_path):
         assert str(refused.value) == f"{inside}: cannot be read (Not a directory)"
 
 
+TWO_TRIANGLES = TRIANGLE + "v 1 1 0\nf 2 4 3\n"
+
+
+def test_a_mesh_swapped_after_its_check_is_not_what_pymeshlab_reads(tmp_path, monkeypatch):
+    path, swapped = tmp_path / "mesh.obj", tmp_path / "other.obj"
+    path.write_text(TRIANGLE)
+    swapped.write_text(TWO_TRIANGLES)   # checked by nobody: past the check it may be anything
+    checked = meshfile.check_mesh_file
+
+    def swapping_after_the_check(*args):
+        declared = checked(*args)
+        os.replace(swapped, path)
+        return declared
+
+    monkeypatch.setattr(meshfile, "check_mesh_file", swapping_after_the_check)
+    meshset = load_meshset(path)   # a mesh lives only as long as its MeshSet
+    assert meshset.current_mesh().face_number() == 1
+
+
+@pytest.mark.parametrize("name, files", [
+    ("mesh.obj", {"mesh.obj": "mtllib look.mtl\n" + TRIANGLE.replace("f 1 2 3", "vt 0 0\nvt 1 0\n"
+                                                                 "vt 0 1\nusemtl a\nf 1/1 2/2 3/3"),
+                  "look.mtl": "newmtl a\nmap_Kd skin.png\n"}),
+    ("mesh.ply", {"mesh.ply": "ply\nformat ascii 1.0\ncomment TextureFile maps/skin.png\n"
+                              "element vertex 3\nproperty float x\nproperty float y\n"
+                              "property float z\nproperty float texture_u\n"
+                              "property float texture_v\nelement face 1\nproperty list uchar "
+                              "int vertex_indices\nend_header\n0 0 0 0 0\n1 0 0 1 0\n"
+                              "0 1 0 0 1\n3 0 1 2\n"})])
+def test_a_mesh_read_through_its_checked_file_finds_its_materials_and_textures_beside_it(
+        tmp_path, monkeypatch, name, files):
+    (tmp_path / "maps").mkdir()
+    for file, text in files.items():
+        (tmp_path / file).write_text(text)
+    for image in (tmp_path / "skin.png", tmp_path / "maps" / "skin.png"):
+        PIL.Image.fromarray(np.full((4, 4, 3), 200, np.uint8)).save(image)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "scratch"))
+    (tmp_path / "scratch").mkdir()
+    meshset = load_meshset(tmp_path / name)   # a mesh lives only as long as its MeshSet
+    mesh = meshset.current_mesh()
+    direct = pymeshlab.MeshSet()
+    direct.load_new_mesh(str(tmp_path / name))
+    assert list(mesh.textures()) == list(direct.current_mesh().textures()) != ["dummy.png"]
+    assert mesh.texture_number() == 1 and not list((tmp_path / "scratch").iterdir())
+
+
+def test_a_mesh_pymeshlab_fails_to_read_leaves_the_working_folder_where_it_was(tmp_path,
+                                                                               monkeypatch):
+    (tmp_path / "meshes").mkdir()
+    corrupt = tmp_path / "meshes" / "corrupt.ply"
+    corrupt.write_bytes(b"ply\nformat binary_little_endian 1.0\nnonsense\n")
+    monkeypatch.chdir(tmp_path)   # pymeshlab moves it to the mesh's folder and leaves it there
+    with pytest.raises(ValueError, match="cannot read mesh"):
+        load_meshset(corrupt)
+    assert Path.cwd() == tmp_path
+
+
 class FailingMeshSet:
     """pymeshlab.MeshSet whose reader fails with `message`."""
     message = ""
@@ -137,6 +196,7 @@ def test_vertex_colours_are_rgb_in_zero_to_one_or_none(tmp_path):
     plain, coloured = tmp_path / "plain.obj", tmp_path / "coloured.obj"
     plain.write_text(TRIANGLE)
     coloured.write_text("v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nf 1 2 3\n")
-    assert vertex_colours(load_meshset(plain).current_mesh()) is None
+    bare = load_meshset(plain)   # a mesh lives only as long as its MeshSet
+    assert vertex_colours(bare.current_mesh()) is None
     meshset = load_meshset(coloured)
     np.testing.assert_allclose(vertex_colours(meshset.current_mesh()), np.eye(3), atol=1 / 255)

@@ -22,18 +22,18 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
               "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
               "float64": "f8"}
 _NOT_FINITE = "NaN or infinite coordinates"
+CHECKED_SUFFIXES = frozenset({".ply", ".obj", ".off", ".stl"})  # the formats checked here
 
 
-def check_mesh_file(path: Path) -> int | None:
-    """ValueError naming what is wrong if the file at `path` is corrupt in a way pymeshlab
-    does not report; else how many vertices it declares (PLY, OBJ), or None. Runs before
-    pymeshlab reads the file: out-of-range indices make pymeshlab write out of bounds."""
+def check_mesh_file(path: Path, data: bytes) -> int | None:
+    """ValueError naming what is wrong if `data`, the bytes of the file at `path` (a format of
+    CHECKED_SUFFIXES), are corrupt in a way pymeshlab does not report; else how many vertices
+    it declares (PLY, OBJ), or None. Runs before pymeshlab reads the file: out-of-range
+    indices make pymeshlab write out of bounds."""
     check = {".ply": _check_ply, ".obj": _check_obj, ".off": _check_off,
-             ".stl": _check_stl}.get(path.suffix.lower())
-    if check is None:
-        return None
+             ".stl": _check_stl}[path.suffix.lower()]
     try:
-        problem, declared = check(path.read_bytes())
+        problem, declared = check(data)
     except (ValueError, IndexError, KeyError, struct.error):
         return None  # not the format its name says: pymeshlab says why
     if problem:

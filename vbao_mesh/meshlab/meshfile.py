@@ -1,16 +1,20 @@
 """Reading meshes with pymeshlab, turning every failure into one clear ValueError."""
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
+import tempfile
+from collections.abc import Iterator
 from importlib import resources
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import BinaryIO
 
 import numpy as np
 import pymeshlab
 
-from .meshcheck import check_mesh_file, check_vertices_read
+from .meshcheck import CHECKED_SUFFIXES, check_mesh_file, check_vertices_read
+from .textures import referenced_names
 
 
 def default_mesh_path() -> Path:
@@ -74,24 +78,63 @@ def _check_regular(path: Path, mode: int) -> None:
 
 
 def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
-    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads)."""
+    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads). pymeshlab
+    reads the very file whose bytes were checked, whatever replaces the path meanwhile."""
     path = Path(path)
     if str(path) == "-":
         raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
                          "by its file name's extension); give a file")
-    declared = check_mesh_file(existing_file(path))
     meshset = pymeshlab.MeshSet()
-    try:
-        meshset.load_new_mesh(str(path))
-    except pymeshlab.PyMeshLabException as error:
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
-        raise ValueError(f"{path}: cannot read mesh ({reason})") from None
+    declared = None
+    with opened_file(path) as file:
+        if path.suffix.lower() not in CHECKED_SUFFIXES:   # nothing checked, nothing to race
+            _load(meshset, path, str(path))
+        else:
+            data = file.read()
+            declared = check_mesh_file(path, data)
+            with _checked_file_name(path, file.fileno(), referenced_names(path, data)) as name:
+                _load(meshset, path, name)
     mesh = meshset.current_mesh()
     check_vertices_read(path, declared, mesh.vertex_number())
     if mesh.face_number() == 0:
         raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
                          "(a point cloud has nothing to occlude)")
     return meshset
+
+
+def _load(meshset: pymeshlab.MeshSet, path: Path, name: str) -> None:
+    """pymeshlab reads the mesh file `path` under `name`; ValueError with its first line. A
+    read that fails moves the working folder to the file's; it is moved back."""
+    working = os.open(".", os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        meshset.load_new_mesh(name)
+    except pymeshlab.PyMeshLabException as error:
+        lines = str(error).replace(name, str(path)).strip().splitlines()
+        reason = lines[0] if lines else "unreadable"
+        raise ValueError(f"{path}: cannot read mesh ({reason})") from None
+    finally:
+        os.fchdir(working)
+        os.close(working)
+
+
+@contextlib.contextmanager
+def _checked_file_name(path: Path, descriptor: int, references: list[str]) -> Iterator[str]:
+    """A name for pymeshlab to open the file `descriptor` holds (the one checked, not what
+    `path` names by then): in a private folder, `path`'s own name linked to the descriptor,
+    and the first folder or file of each name in `references` linked to `path`'s folder, so
+    that materials and textures are found as beside `path`. Without /proc, `path` itself."""
+    if not Path(f"/proc/self/fd/{descriptor}").exists():
+        yield str(path)
+        return
+    with tempfile.TemporaryDirectory(prefix="vbao-read-") as private:
+        os.symlink(f"/proc/self/fd/{descriptor}", os.path.join(private, path.name))
+        for first in dict.fromkeys(PurePath(name).parts[0] for name in references
+                                   if name and "\0" not in name):
+            if first in (".", "..", path.name) or os.path.isabs(first):
+                continue
+            with contextlib.suppress(OSError):   # a name no folder can hold is not found
+                os.symlink(path.parent.absolute() / first, os.path.join(private, first))
+        yield os.path.join(private, path.name)
 
 
 def mesh_arrays(mesh: pymeshlab.Mesh) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ anywhere, outside the output's folder included, and is refused.
 """
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path, PurePosixPath, PureWindowsPath
 
@@ -18,13 +19,17 @@ import pymeshlab
 DUMMY = "dummy.png"  # the name MeshLab gives a texture it could not read
 
 
-def material_libraries(source: Path) -> list[Path]:
-    """The .mtl files an OBJ names (`mtllib`), as paths; [] for other formats."""
+def material_libraries(source: Path, data: bytes | None = None) -> list[Path]:
+    """The .mtl files an OBJ names (`mtllib`), as paths; [] for other formats. From `data`,
+    the file's bytes, where given."""
+    return [source.parent / name for name in _library_names(source, data)]
+
+
+def _library_names(source: Path, data: bytes | None) -> list[str]:
     if source.suffix.lower() != ".obj":
         return []
-    text = source.read_text(errors="replace")
-    return [source.parent / name
-            for name in re.findall(r"^mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE)]
+    text = (source.read_bytes() if data is None else data).decode(errors="replace")
+    return re.findall(r"^mtllib[ \t]+(.+?)[ \t]*$", text, re.MULTILINE)
 
 
 def input_files(source: Path) -> list[Path]:
@@ -33,13 +38,20 @@ def input_files(source: Path) -> list[Path]:
                                          for name in input_references(source)]
 
 
-def input_references(source: Path) -> list[str]:
+def referenced_names(source: Path, data: bytes) -> list[str]:
+    """The names of every file reading the mesh file `source`, whose bytes are `data`, reads
+    besides it (material libraries, then textures), as the files spell them."""
+    return _library_names(source, data) + input_references(source, data)
+
+
+def input_references(source: Path, data: bytes | None = None) -> list[str]:
     """Texture names an OBJ (through its .mtl files' `map_Kd`) or a PLY (`comment
-    TextureFile`) gives, in order of first appearance; [] for other formats."""
+    TextureFile`) gives, in order of first appearance; [] for other formats. From `data`, the
+    mesh file's bytes, where given."""
     suffix = source.suffix.lower()
     found: list[str] = []
     if suffix == ".ply":
-        with open(source, "rb") as file:
+        with open(source, "rb") if data is None else io.BytesIO(data) as file:
             for line in file:
                 if line.strip() == b"end_header":
                     break
@@ -47,7 +59,7 @@ def input_references(source: Path) -> list[str]:
                 if words[:2] == ["comment", "TextureFile"] and len(words) == 3:
                     found.append(words[2].strip())
     else:
-        for material in material_libraries(source):
+        for material in material_libraries(source, data):
             if material.is_file():
                 found += re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                                     material.read_text(errors="replace"), re.MULTILINE)
