@@ -131,6 +131,53 @@ def test_a_mesh_read_through_its_checked_file_finds_its_materials_and_textures_b
     assert mesh.texture_number() == 1 and not list((tmp_path / "scratch").iterdir())
 
 
+class RecordingMeshSet:
+    """pymeshlab.MeshSet that records the private folder it is given, then fails."""
+    seen: dict = {}
+
+    def load_new_mesh(self, name: str) -> None:
+        folder = Path(name).parent
+        RecordingMeshSet.seen = dict(name=name, folder=folder.name, links={
+            entry.name: os.readlink(entry) for entry in folder.iterdir()})
+        raise pymeshlab.PyMeshLabException(f"Unable to open file: {name}")
+
+
+def test_pymeshlab_gets_the_open_file_and_links_to_the_plain_names_the_mesh_gives(
+        tmp_path, monkeypatch):
+    path = tmp_path / "mesh.obj"
+    libraries = ["look.mtl", "./look.mtl", "../up.mtl", "/abs/a.mtl", ".", "mesh.obj",
+                 "bad\0name.mtl", "x" * 300 + ".mtl", "maps/more.mtl"]
+    path.write_text("".join(f"mtllib {name}\n" for name in libraries) + TRIANGLE)
+    (tmp_path / "look.mtl").write_text("newmtl a\nmap_Kd skin.png\n")
+    monkeypatch.setattr(meshfile.pymeshlab, "MeshSet", RecordingMeshSet)
+    with pytest.raises(ValueError) as refused:
+        load_meshset(path)
+    assert str(refused.value) == f"{path}: cannot read mesh (Unable to open file: {path})"
+    seen = RecordingMeshSet.seen
+    assert Path(seen["name"]).name == "mesh.obj" and seen["folder"].startswith("vbao-read-")
+    descriptor = seen["links"].pop("mesh.obj")
+    assert re.fullmatch(r"/proc/self/fd/\d+", descriptor)
+    assert seen["links"] == {name: str(tmp_path / name) for name in ("look.mtl", "maps",
+                                                                      "skin.png")}
+    assert not Path(seen["name"]).parent.exists()
+
+
+@pytest.mark.parametrize("library", ["x" * 300 + ".mtl", "a\0b.mtl"])
+def test_a_material_library_no_folder_can_hold_is_missing_not_an_error(tmp_path, library):
+    path = tmp_path / "mesh.obj"
+    path.write_text(f"mtllib {library}\n" + TRIANGLE)
+    meshset = load_meshset(path)   # a mesh lives only as long as its MeshSet
+    assert meshset.current_mesh().face_number() == 1
+
+
+def test_a_format_we_do_not_check_is_read_by_its_name(tmp_path):
+    source = load_meshset(default_mesh_path())
+    path = tmp_path / "dragon.wrl"
+    source.save_current_mesh(str(path))
+    meshset = load_meshset(path)   # a mesh lives only as long as its MeshSet
+    assert meshset.current_mesh().face_number() == 10_000
+
+
 def test_a_mesh_pymeshlab_fails_to_read_leaves_the_working_folder_where_it_was(tmp_path,
                                                                                monkeypatch):
     (tmp_path / "meshes").mkdir()

@@ -266,6 +266,14 @@ def test_a_texture_reference_that_leaves_the_folder_never_writes_outside_it(tmp_
     assert everything(tmp_path) == before
 
 
+@pytest.mark.parametrize("library", ["x" * 300 + ".mtl", "a\0b.mtl"])
+def test_a_material_library_no_folder_can_hold_is_missing_and_the_mesh_is_saved(tmp_path,
+                                                                              library):
+    mesh = tmp_path / "mesh.obj"
+    mesh.write_text(f"mtllib {library}\n" + TRIANGLES)
+    assert saved(mesh, tmp_path / "out.ply") == [tmp_path / "out.ply"]
+
+
 def test_an_absolute_texture_reference_is_refused(tmp_path):
     image = tmp_path / "img" / "t.png"
     mesh = textured_obj(tmp_path / "a", str(image), image)

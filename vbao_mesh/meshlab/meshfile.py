@@ -14,7 +14,7 @@ import numpy as np
 import pymeshlab
 
 from .meshcheck import CHECKED_SUFFIXES, check_mesh_file, check_vertices_read
-from .textures import referenced_names
+from .textures import is_plain, referenced_names
 
 
 def default_mesh_path() -> Path:
@@ -85,9 +85,9 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
         raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
                          "by its file name's extension); give a file")
     meshset = pymeshlab.MeshSet()
-    declared = None
     with opened_file(path) as file:
         if path.suffix.lower() not in CHECKED_SUFFIXES:   # nothing checked, nothing to race
+            declared = None
             _load(meshset, path, str(path))
         else:
             data = file.read()
@@ -105,7 +105,7 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
 def _load(meshset: pymeshlab.MeshSet, path: Path, name: str) -> None:
     """pymeshlab reads the mesh file `path` under `name`; ValueError with its first line. A
     read that fails moves the working folder to the file's; it is moved back."""
-    working = os.open(".", os.O_RDONLY | os.O_DIRECTORY)
+    working = os.open(".", os.O_RDONLY)
     try:
         meshset.load_new_mesh(name)
     except pymeshlab.PyMeshLabException as error:
@@ -128,12 +128,12 @@ def _checked_file_name(path: Path, descriptor: int, references: list[str]) -> It
         return
     with tempfile.TemporaryDirectory(prefix="vbao-read-") as private:
         os.symlink(f"/proc/self/fd/{descriptor}", os.path.join(private, path.name))
-        for first in dict.fromkeys(PurePath(name).parts[0] for name in references
-                                   if name and "\0" not in name):
-            if first in (".", "..", path.name) or os.path.isabs(first):
-                continue
-            with contextlib.suppress(OSError):   # a name no folder can hold is not found
-                os.symlink(path.parent.absolute() / first, os.path.join(private, first))
+        for first in dict.fromkeys(PurePath(name).parts[:1] for name in references):
+            if first and is_plain(first[0]):   # a folder, ".." and "/" are not linked
+                # a name linked already (the mesh's own) or that no folder can hold is skipped
+                with contextlib.suppress(OSError, ValueError):
+                    os.symlink(path.parent.absolute() / first[0],
+                               os.path.join(private, first[0]))
         yield os.path.join(private, path.name)
 
 

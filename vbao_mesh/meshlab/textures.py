@@ -33,9 +33,11 @@ def _library_names(source: Path, data: bytes | None) -> list[str]:
 
 
 def input_files(source: Path) -> list[Path]:
-    """Every file reading `source` reads besides it: material libraries and textures."""
-    return material_libraries(source) + [source.parent / name
-                                         for name in input_references(source)]
+    """Every file reading `source` reads besides it: material libraries and textures (not a
+    name with a NUL, which no file has and nothing can write over)."""
+    return [path for path in material_libraries(source)
+            + [source.parent / name for name in input_references(source)]
+            if "\0" not in str(path)]
 
 
 def referenced_names(source: Path, data: bytes) -> list[str]:
@@ -60,7 +62,7 @@ def input_references(source: Path, data: bytes | None = None) -> list[str]:
                     found.append(words[2].strip())
     else:
         for material in material_libraries(source, data):
-            if material.is_file():
+            if names_a_file(material):
                 found += re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                                     material.read_text(errors="replace"), re.MULTILINE)
     return list(dict.fromkeys(found))
@@ -78,6 +80,15 @@ def texture_names(mesh: pymeshlab.Mesh, source: Path) -> list[str]:
     return named
 
 
+def names_a_file(path: Path) -> bool:
+    """Whether `path` is a file; False, like a missing one, where it is a name no folder can
+    hold (too long, or with a NUL), which a hostile mesh may give."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def is_plain(name: str) -> bool:
     """A file name without any folder, absolute or relative, in POSIX or Windows spelling."""
     return (name not in ("", ".", "..") and PurePosixPath(name).name == name
@@ -92,7 +103,7 @@ def carried_textures(mesh: pymeshlab.Mesh, source: Path) -> tuple[list[str], lis
         if not is_plain(name):
             raise ValueError(f"{source}: texture {name!r} is not a plain file name beside the "
                              "mesh; move the texture beside it and name it without a folder")
-    return names, [source.parent / name for name in names if (source.parent / name).is_file()]
+    return names, [source.parent / name for name in names if names_a_file(source.parent / name)]
 
 
 def restore_names(written: list[Path], names: list[str]) -> None:
