@@ -128,12 +128,11 @@ def _checked_file_name(path: Path, descriptor: int, references: list[str]) -> It
         return
     with tempfile.TemporaryDirectory(prefix="vbao-read-") as private:
         os.symlink(f"/proc/self/fd/{descriptor}", os.path.join(private, path.name))
-        for first in dict.fromkeys(PurePath(name).parts[:1] for name in references):
-            if first and is_plain(first[0]):   # a folder, ".." and "/" are not linked
+        for parts in (PurePath(name).parts for name in references):
+            if parts and is_plain(parts[0]):   # not "..", nor "/" of an absolute name
                 # a name linked already (the mesh's own) or that no folder can hold is skipped
                 with contextlib.suppress(OSError, ValueError):
-                    os.symlink(path.parent.absolute() / first[0],
-                               os.path.join(private, first[0]))
+                    os.symlink(path.parent.absolute() / parts[0], os.path.join(private, parts[0]))
         yield os.path.join(private, path.name)
 
 
