@@ -162,6 +162,12 @@ def test_bad_presets_are_said_exactly(soup, spec, message):
         importance_preset(soup, spec)
 
 
+def test_a_name_no_folder_can_hold_is_an_unknown_importance_not_an_error():
+    spec = "x" * 300
+    with pytest.raises(ValueError, match=f"^unknown importance '{spec}': expected all, "):
+        check_importance(spec, 42)
+
+
 def test_a_weight_file_that_is_a_folder_or_a_device_is_refused_as_such(tmp_path):
     device = "/dev/zero: not a regular file (a device, pipe or socket)"
     for spec, message in ((str(tmp_path), f"{tmp_path}: is a folder, not a file"),

@@ -10,6 +10,7 @@ no view saw it; with it that face gets a high but defined PMI and stays comparab
 from __future__ import annotations
 
 import io
+import os
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -63,7 +64,7 @@ def check_importance(spec: str, views: int) -> np.ndarray | None:
         if not re.fullmatch(r"\d+", preset.group(2)) or not 1 <= int(preset.group(2)) <= views:
             raise ValueError(f"importance {spec!r}: N must be an integer in 1..{views}")
         return None
-    if not Path(spec).exists():
+    if not os.path.exists(spec):   # False, too, for a name no folder can hold
         raise ValueError(f"unknown importance {spec!r}: expected {PRESETS}")
     weights = read_weights(Path(spec))   # a folder or a device says so
     if weights.shape != (views,):

@@ -62,7 +62,7 @@ def input_references(source: Path, data: bytes | None = None) -> list[str]:
                     found.append(words[2].strip())
     else:
         for material in material_libraries(source, data):
-            if names_a_file(material):
+            if _names_a_file(material):
                 found += re.findall(r"^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*$",
                                     material.read_text(errors="replace"), re.MULTILINE)
     return list(dict.fromkeys(found))
@@ -80,7 +80,7 @@ def texture_names(mesh: pymeshlab.Mesh, source: Path) -> list[str]:
     return named
 
 
-def names_a_file(path: Path) -> bool:
+def _names_a_file(path: Path) -> bool:
     """Whether `path` is a file; False, like a missing one, where it is a name no folder can
     hold (too long, or with a NUL), which a hostile mesh may give."""
     try:
@@ -103,7 +103,7 @@ def carried_textures(mesh: pymeshlab.Mesh, source: Path) -> tuple[list[str], lis
         if not is_plain(name):
             raise ValueError(f"{source}: texture {name!r} is not a plain file name beside the "
                              "mesh; move the texture beside it and name it without a folder")
-    return names, [source.parent / name for name in names if names_a_file(source.parent / name)]
+    return names, [source.parent / name for name in names if _names_a_file(source.parent / name)]
 
 
 def restore_names(written: list[Path], names: list[str]) -> None:
