@@ -50,40 +50,39 @@
 #define TILE 8                  // edge of the tiles that resolve_tiles walks, in pixels
 #endif
 
-// Fine rasterisation covers a triangle's pixels in BLOCK x BLOCK blocks, one lane per pixel,
-// in OpenCL vector types: lane i is pixel (i % BLOCK, i / BLOCK) of the block.
+// Fine rasterisation covers a triangle's pixels in BLOCK x BLOCK blocks, a row of the block at
+// a time in OpenCL vector types: lane i is pixel i of the row.
 #define BLOCK 4
-#define CONVERT(type, x) convert_##type##16(x)
-#define AS(type, x) as_##type##16(x)
-typedef long16 longv;
-typedef ulong16 ulongv;
-typedef uint16 uintv;
-typedef int16 intv;
-typedef float16 floatv;
-#define BLOCK_X ((longv)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3))
-#define BLOCK_Y ((longv)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3))
-#define INT_BLOCK_X CONVERT(int, BLOCK_X)
-#define INT_BLOCK_Y CONVERT(int, BLOCK_Y)
+#define ROW_X ((long4)(0, 1, 2, 3))
+#define INT_ROW_X ((int4)(0, 1, 2, 3))
 
 // Vertices are projected and faces set up LANES at a time, one per vector lane: at a million
 // faces and more most faces hold at most one pixel centre, and their setup, not their pixels,
 // is the work.
-#define LANES 8
-typedef int8 intf;
-typedef uint8 uintf;
-typedef long8 longf;
-typedef double8 doublef;
-typedef float8 floatf;
-typedef uint8 __attribute__((aligned(4))) unaligned_uintf;
-typedef double8 __attribute__((aligned(8))) unaligned_doublef;
+// No vector is wider than 256 bits: PoCL 3.0 (LLVM 14) compiles for a CPU it does not know,
+// such as AMD Zen 4, without AVX-512 but links a kernel library built with it, and a 512-bit
+// vector passed to or from that library changes its calling convention (wrong values, crashes).
+#define LANES 4
+#define LANE_VECTOR(type) type##4
+#define CONVERT_LANES(type, x) convert_##type##4(x)
+#define AS_LANES(type, x) as_##type##4(x)
+#define LANE_BIT_VALUES ((intf)(1, 2, 4, 8))
+#define LANE_INDICES ((intf)(0, 1, 2, 3))
+typedef LANE_VECTOR(int) intf;
+typedef LANE_VECTOR(uint) uintf;
+typedef LANE_VECTOR(long) longf;
+typedef LANE_VECTOR(ulong) ulongf;
+typedef LANE_VECTOR(double) doublef;
+typedef LANE_VECTOR(float) floatf;
+typedef LANE_VECTOR(uint) __attribute__((aligned(4))) unaligned_uintf;
+typedef LANE_VECTOR(double) __attribute__((aligned(8))) unaligned_doublef;
 
 // The lanes where a mask is set, as the bits of a uint.
 INLINE uint lane_bits(const intf mask)
 {
-    const intf bits = mask & (intf)(1, 2, 4, 8, 16, 32, 64, 128);
-    const int4 halves = bits.lo | bits.hi;
-    const int2 quarters = halves.lo | halves.hi;
-    return (uint)(quarters.x | quarters.y);
+    const intf bits = mask & LANE_BIT_VALUES;
+    const int2 halves = bits.lo | bits.hi;
+    return (uint)(halves.x | halves.y);
 }
 
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
@@ -110,7 +109,7 @@ INLINE void update_block_row(__global ulong *row, const ulong4 candidate, const 
 INLINE intf round_half_even(const doublef x)
 {
     const double shift = 6755399441055744.0;
-    return convert_int8((x + shift) - shift);
+    return CONVERT_LANES(int, (x + shift) - shift);
 }
 
 // min and max of scalars or vectors, inline (PoCL calls its min and max builtins out of line)
@@ -148,7 +147,7 @@ INLINE void project_vertices(__global const double *vertices,     // [3][n_verti
         const doublef sy = 0.5 * height - scale * (y * w);
         const longf in_range = (z > 0.0) & (sx < GUARD_BAND) & (sx > -GUARD_BAND)
                                & (sy < GUARD_BAND) & (sy > -GUARD_BAND);
-        const intf in_range32 = convert_int8(in_range);
+        const intf in_range32 = CONVERT_LANES(int, in_range);
         if (lane_bits(in_range32) != (1u << LANES) - 1)
             atomic_or(status, STATUS_OUT_OF_RANGE);
         const intf X = in_range32 ? round_half_even(sx * SUBPIXEL) : (intf)0;
@@ -203,7 +202,7 @@ INLINE intf last_pixels(const intf fixed)
 INLINE intf edge_values(const intf px, const intf py, const intf qx, const intf qy,
                         const intf X, const intf Y)
 {
-    return as_int8(as_uint8(qx - px) * as_uint8(Y - py) - as_uint8(qy - py) * as_uint8(X - px));
+    return AS_LANES(int, AS_LANES(uint, qx - px) * AS_LANES(uint, Y - py) - AS_LANES(uint, qy - py) * AS_LANES(uint, X - px));
 }
 
 // The top-left rule of edge_bias, per lane.
@@ -225,7 +224,7 @@ typedef struct {
     intf x0, y0, x1, y1;           // pixel range of the centres in the box, inclusive
     floatf w_a, dw_dx, dw_dy;      // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
     uintf face;                    // mesh index
-    ulong8 sample_key[SAMPLES];    // small faces: (depth, face) key at sample s of the box,
+    ulongf sample_key[SAMPLES];    // small faces: (depth, face) key at sample s of the box,
     uintf sample_pixel[SAMPLES];   // its key index (y * stride + x), pixel (x0, y0) + (s % 2,
     uintf sample_tile[SAMPLES];    // s / 2), and its tile
     uintf centroid_pixel;          // key index (y * stride + x) of the pixel holding the centroid
@@ -241,14 +240,14 @@ typedef struct {
 // evaluates it.
 INLINE floatf plane_depths(const __private FaceLanes *f, const intf X, const intf Y)
 {
-    return (f->w_a + convert_float8(Y - f->ay) * f->dw_dy) + convert_float8(X - f->ax) * f->dw_dx;
+    return (f->w_a + CONVERT_LANES(float, Y - f->ay) * f->dw_dy) + CONVERT_LANES(float, X - f->ax) * f->dw_dx;
 }
 
 // (depth, face) keys per lane: nearer keys are smaller, equal depths order by face index.
-INLINE ulong8 depth_keys(const floatf w, const uintf o, const int orthographic)
+INLINE ulongf depth_keys(const floatf w, const uintf o, const int orthographic)
 {
-    const uintf nearness = orthographic ? as_uint8(w) : ~as_uint8(w);  // grows, or shrinks, with z
-    return (convert_ulong8(nearness) << 32) | convert_ulong8(o);
+    const uintf nearness = orthographic ? AS_LANES(uint, w) : ~AS_LANES(uint, w);  // grows, or shrinks, with z
+    return (CONVERT_LANES(ulong, nearness) << 32) | CONVERT_LANES(ulong, o);
 }
 
 // Triangle setup of faces k .. k + LANES - 1 (in walk order) from their projected corners:
@@ -275,8 +274,8 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
         flats[i] = flat[k + i];
     }
     f->face = *(__global const unaligned_uintf *)(face_ids + k);
-    const longf signed_area2 = convert_long8(bx0 - ax) * convert_long8(cy0 - ay)
-                               - convert_long8(by0 - ay) * convert_long8(cx0 - ax);
+    const longf signed_area2 = CONVERT_LANES(long, bx0 - ax) * CONVERT_LANES(long, cy0 - ay)
+                               - CONVERT_LANES(long, by0 - ay) * CONVERT_LANES(long, cx0 - ax);
     const intf left = SMALLER(ax, SMALLER(bx0, cx0)), right = LARGER(ax, LARGER(bx0, cx0));
     const intf top = SMALLER(ay, SMALLER(by0, cy0)), bottom = LARGER(ay, LARGER(by0, cy0));
     f->x0 = first_pixels(left);
@@ -284,27 +283,27 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     f->x1 = SMALLER((intf)(width - 1), last_pixels(right));
     f->y1 = SMALLER((intf)(height - 1), last_pixels(bottom));
     const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
-    const intf alive = convert_int8(signed_area2 != 0) & (flats == 0)
+    const intf alive = CONVERT_LANES(int, signed_area2 != 0) & (flats == 0)
                        & (has_centre | (intf)-(subpixel != 0))
-                       & -(((intf)wanted >> (intf)(0, 1, 2, 3, 4, 5, 6, 7)) & 1);
+                       & -(((intf)wanted >> LANE_INDICES) & 1);
     if (lane_bits(alive) == 0) return false;    // common: faces come in patches
     // two-sided: reorder so the interior is on the positive side
     const longf flip = signed_area2 < 0;
-    const intf flip32 = convert_int8(flip);
+    const intf flip32 = CONVERT_LANES(int, flip);
     f->ax = ax; f->ay = ay;
     f->bx = flip32 ? cx0 : bx0; f->by = flip32 ? cy0 : by0;
     f->cx = flip32 ? bx0 : cx0; f->cy = flip32 ? by0 : cy0;
     const doublef db = flip ? dc0 : db0, dc = flip ? db0 : dc0;
     const longf area2 = flip ? -signed_area2 : signed_area2;
     // the depth interpolant as a plane over the screen, solved in double, evaluated in float
-    const doublef area = convert_double8(area2 == 0 ? (longf)1 : area2);
-    f->w_a = convert_float8(da);
-    f->dw_dx = convert_float8((-convert_double8(f->cy - f->by) * da
-                               - convert_double8(ay - f->cy) * db
-                               - convert_double8(f->by - ay) * dc) / area);
-    f->dw_dy = convert_float8((convert_double8(f->cx - f->bx) * da
-                               + convert_double8(ax - f->cx) * db
-                               + convert_double8(f->bx - ax) * dc) / area);
+    const doublef area = CONVERT_LANES(double, area2 == 0 ? (longf)1 : area2);
+    f->w_a = CONVERT_LANES(float, da);
+    f->dw_dx = CONVERT_LANES(float, (-CONVERT_LANES(double, f->cy - f->by) * da
+                               - CONVERT_LANES(double, ay - f->cy) * db
+                               - CONVERT_LANES(double, f->by - ay) * dc) / area);
+    f->dw_dy = CONVERT_LANES(float, (CONVERT_LANES(double, f->cx - f->bx) * da
+                               + CONVERT_LANES(double, ax - f->cx) * db
+                               + CONVERT_LANES(double, f->bx - ax) * dc) / area);
     // the samples of small faces
     const intf small = alive & has_centre & (f->x1 - f->x0 < SMALL_BOX)
                        & (f->y1 - f->y0 < SMALL_BOX)
@@ -328,8 +327,8 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
                             & (edge_values(f->cx, f->cy, ax, ay, X, Y) >= bias_ca)
                             & (edge_values(ax, ay, f->bx, f->by, X, Y) >= bias_ab);
         f->sample_key[s] = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
-        f->sample_pixel[s] = as_uint8(y) * stride + as_uint8(x);
-        f->sample_tile[s] = as_uint8((y / TILE) * tiles_x + x / TILE);
+        f->sample_pixel[s] = AS_LANES(uint, y) * stride + AS_LANES(uint, x);
+        f->sample_tile[s] = AS_LANES(uint, (y / TILE) * tiles_x + x / TILE);
         f->covers_sample[s] = lane_bits(inside);
         covered |= inside;
     }
@@ -338,9 +337,9 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
     const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
     const intf on_image = (sum_x >= 0) & (sum_y >= 0) & (x < width) & (y < height);
-    f->centroid_pixel = as_uint8(y) * stride + as_uint8(x);   // wraps off the image: unused
+    f->centroid_pixel = AS_LANES(uint, y) * stride + AS_LANES(uint, x);   // wraps off the image: unused
     f->centroid_depth = plane_depths(f, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
-    f->area2 = convert_uint8(area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
+    f->area2 = CONVERT_LANES(uint, area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
     const intf kept = alive & on_image & (intf)-(subpixel != 0);
     f->kept_if_uncovered = lane_bits(kept);
     f->uncovered = lane_bits(kept & (~has_centre | (small & ~covered)));
@@ -404,36 +403,33 @@ INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int 
     const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
     const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
     const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
-    // edge functions across a block (dE/dX = p.y - q.y, dE/dY = q.x - p.x per pixel)
-    const longv offset0 = (BLOCK_X * (long)(b.y - c.y) + BLOCK_Y * (long)(c.x - b.x)) * SUBPIXEL;
-    const longv offset1 = (BLOCK_X * (long)(c.y - a.y) + BLOCK_Y * (long)(a.x - c.x)) * SUBPIXEL;
-    const longv offset2 = (BLOCK_X * (long)(a.y - b.y) + BLOCK_Y * (long)(b.x - a.x)) * SUBPIXEL;
-    longv covered = 0;
+    // edge functions along a row of a block (dE/dX = p.y - q.y per pixel)
+    const long4 along0 = ROW_X * ((long)(b.y - c.y) * SUBPIXEL);
+    const long4 along1 = ROW_X * ((long)(c.y - a.y) * SUBPIXEL);
+    const long4 along2 = ROW_X * ((long)(a.y - b.y) * SUBPIXEL);
+    long4 covered = 0;
     for (int by = t->y0; by <= t->y1; by += BLOCK) {
         for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
-            const int X = bx * SUBPIXEL + HALF_PIXEL, Y = by * SUBPIXEL + HALF_PIXEL;
-            const longv inside = (edge_value(b, c, X, Y) + offset0 >= bias0)
-                                 & (edge_value(c, a, X, Y) + offset1 >= bias1)
-                                 & (edge_value(a, b, X, Y) + offset2 >= bias2)
-                                 & (BLOCK_X <= (long)(t->x1 - bx))
-                                 & (BLOCK_Y <= (long)(t->y1 - by));
+            const int X = bx * SUBPIXEL + HALF_PIXEL;
+            const long4 in_box_x = ROW_X <= (long)(t->x1 - bx);
             // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
-            const intv dX = (intv)(X - a.x) + INT_BLOCK_X * SUBPIXEL;
-            const intv dY = (intv)(Y - a.y) + INT_BLOCK_Y * SUBPIXEL;
-            const floatv w = (t->w_a + CONVERT(float, dY) * t->dw_dy)
-                             + CONVERT(float, dX) * t->dw_dx;
-            const uintv nearness = orthographic ? AS(uint, w) : ~AS(uint, w);  // as depth_keys
-            const ulongv candidate = (CONVERT(ulong, nearness) << 32) | (ulong)o;
-            __global ulong *block = keys + by * stride + bx;
-            update_block_row(block, candidate.s0123, inside.s0123);
-            update_block_row(block + stride, candidate.s4567, inside.s4567);
-            update_block_row(block + 2 * stride, candidate.s89ab, inside.s89ab);
-            update_block_row(block + 3 * stride, candidate.scdef, inside.scdef);
-            covered |= inside;
+            const float4 dX = convert_float4((int4)(X - a.x) + INT_ROW_X * SUBPIXEL);
+#pragma unroll
+            for (int row = 0; row < BLOCK; ++row) {
+                const int Y = (by + row) * SUBPIXEL + HALF_PIXEL;
+                const long4 inside = (edge_value(b, c, X, Y) + along0 >= bias0)
+                                     & (edge_value(c, a, X, Y) + along1 >= bias1)
+                                     & (edge_value(a, b, X, Y) + along2 >= bias2)
+                                     & in_box_x & (long4)-(long)(by + row <= t->y1);
+                const float4 w = (t->w_a + (float)(Y - a.y) * t->dw_dy) + dX * t->dw_dx;
+                const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);  // as depth_keys
+                const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
+                update_block_row(keys + (by + row) * stride + bx, candidate, inside);
+                covered |= inside;
+            }
         }
     }
-    const long4 any = covered.s0123 | covered.s4567 | covered.s89ab | covered.scdef;
-    return (any.x | any.y | any.z | any.w) != 0;
+    return (covered.x | covered.y | covered.z | covered.w) != 0;
 }
 
 // A face that covered no pixel centre, kept until the view's keys are final.

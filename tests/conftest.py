@@ -30,3 +30,18 @@ def model_path():
             pytest.skip(message)
         return found
     return path
+
+
+def opencl_platforms() -> list:
+    """One pytest param per OpenCL device with double precision, its device name as value and
+    its platform ("pocl-3.1+debian", say) in the test's id: the exactness tests run on each."""
+    from pyopencl import device_type
+
+    from vbao_mesh.engine.opencl import all_devices, device_name, platform_version
+    return [pytest.param(device_name(device), id=platform_version(device.platform).lower()
+                         .replace(" ", "-")
+                         + ("" if device.type & device_type.CPU else "-" + device.name))
+            for device in all_devices() if "cl_khr_fp64" in device.extensions]
+
+
+PLATFORMS = opencl_platforms()

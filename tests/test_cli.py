@@ -39,7 +39,8 @@ def test_the_installed_package_finds_its_kernels_and_scripts_from_any_folder(tmp
 def test_version_module_entry_and_bare_vbao_prints_usage(capsys):
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "--version"], capture_output=True,
                          text=True)
-    assert run.returncode == 0 and run.stdout.strip() == f"vbao {vbao_mesh.__version__}"
+    assert run.returncode == 0
+    assert run.stdout.startswith(f"vbao {vbao_mesh.__version__}; OpenCL device: ")
     assert main([]) == 2
     bare = capsys.readouterr()
     assert bare.out.startswith("usage: vbao") and "COMMAND" in bare.out and bare.err == ""

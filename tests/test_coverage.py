@@ -10,6 +10,7 @@ import pytest
 
 import reference
 import shapes
+from conftest import PLATFORMS
 import vbao_mesh
 from vbao_mesh.engine import raster
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
@@ -23,11 +24,12 @@ def around(vertices, faces, count=12, resolution=(61, 47), orthographic=False):
                           orthographic)
 
 
-def kernel_counts(vertices, faces, cameras: Cameras, subpixel=False) -> np.ndarray:
-    """Dense counts; pixel-centre counts alone unless `subpixel`."""
+def kernel_counts(vertices, faces, cameras: Cameras, subpixel=False, device=None) -> np.ndarray:
+    """Dense counts on `device` (default the default's); pixel-centre counts alone unless
+    `subpixel`."""
     return coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
                     cameras.resolution, orthographic=cameras.orthographic,
-                    subpixel=subpixel).toarray()
+                    subpixel=subpixel, device=device).toarray()
 
 
 def facing_camera(resolution=(64, 64), pixels_per_unit=8.0, orthographic=True) -> Cameras:
@@ -45,23 +47,26 @@ SHAPES = {"cube": shapes.cube(), "icosphere": shapes.icosphere(1),
           "soup": shapes.triangle_soup(), "grid": shapes.planar_grid()}
 
 
+@pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("subpixel", [False, True], ids=["centres", "subpixel"])
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 @pytest.mark.parametrize("name", SHAPES)
-def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic, subpixel):
+def test_counts_equal_the_slow_reference_pixel_for_pixel(name, orthographic, subpixel, device):
     vertices, faces = SHAPES[name]
     cameras = around(vertices, faces, 12, (61, 47), orthographic)
     expected = reference.counts(vertices, faces, cameras, subpixel)
     assert expected.sum() > 0
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, subpixel), expected)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, subpixel, device),
+                                  expected)
 
 
-def test_subpixel_counts_equal_the_reference_on_a_mesh_of_mostly_subpixel_faces():
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_subpixel_counts_equal_the_reference_on_a_mesh_of_mostly_subpixel_faces(device):
     vertices, faces = shapes.icosphere(3)    # 1,280 faces on about 600 pixels
     cameras = around(vertices, faces, 12, (32, 24))
     expected = reference.counts(vertices, faces, cameras, subpixel=True)
     assert (expected % 1 != 0).sum() > expected.shape[0] * 200   # mostly sub-pixel entries
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True), expected)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True, device), expected)
 
 
 def test_subpixel_faces_leave_every_pixel_count_as_it_was_and_only_add_areas_below_a_pixel():
@@ -91,12 +96,13 @@ def test_the_apis_counts_equal_the_reference_with_cameras_built_from_the_rules(n
         np.testing.assert_array_equal(got, reference.counts(vertices, faces, views, True))
 
 
+@pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
-def test_item_buffer_equals_the_reference_at_any_aspect_and_partial_tiles(resolution):
+def test_item_buffer_equals_the_reference_at_any_aspect_and_partial_tiles(resolution, device):
     vertices, faces = shapes.triangle_soup(25, seed=3)
     cameras = around(vertices, faces, 12, resolution)
     expected = np.stack([reference.item_buffer(vertices, faces, cameras, v) for v in range(12)])
-    np.testing.assert_array_equal(item_buffers(vertices, faces, cameras), expected)
+    np.testing.assert_array_equal(item_buffers(vertices, faces, cameras, device=device), expected)
 
 
 def test_a_closed_mesh_loses_and_doubles_no_pixel():
@@ -113,8 +119,9 @@ def test_a_closed_mesh_loses_and_doubles_no_pixel():
         assert kernel_counts(vertices, faces[~front], one).sum() == whole[view]
 
 
+@pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("orthographic", [True, False], ids=["orthographic", "perspective"])
-def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(orthographic):
+def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(orthographic, device):
     """Grid vertices and cell diagonals pass exactly through pixel centres: covering each
     triangle alone adds up to covering the grid, which is the half-open square of centres."""
     n, cell = 5, 8
@@ -126,8 +133,9 @@ def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(orthographic):
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                             np.stack([a, c, d], -1).reshape(-1, 3)])
     camera = facing_camera(orthographic=orthographic)
-    union = kernel_counts(vertices, faces, camera).sum()
-    alone = sum(kernel_counts(vertices, faces[[o]], camera).sum() for o in range(len(faces)))
+    union = kernel_counts(vertices, faces, camera, device=device).sum()
+    alone = sum(kernel_counts(vertices, faces[[o]], camera, device=device).sum()
+                for o in range(len(faces)))
     assert alone == union
     if orthographic:
         assert union == (n * cell) ** 2
@@ -227,8 +235,10 @@ def test_face_indices_beyond_2_to_the_24_are_counted():
                                   kernel_counts(vertices, faces, cameras))
 
 
+@pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("subpixel", [False, True], ids=["centres", "subpixel"])
-def test_long_faces_whose_boxes_on_the_image_hold_few_centres_equal_the_reference(subpixel):
+def test_long_faces_whose_boxes_on_the_image_hold_few_centres_equal_the_reference(subpixel,
+                                                                                   device):
     """Faces reaching thousands of pixels off the image, whose boxes clamped to it hold at most
     2 x 2 pixel centres: the kernels' small-face path must not take them (its 32-bit edge
     functions would overflow)."""
@@ -248,7 +258,8 @@ def test_long_faces_whose_boxes_on_the_image_hold_few_centres_equal_the_referenc
     faces = np.arange(len(vertices)).reshape(-1, 3)
     expected = reference.counts(vertices, faces, camera, subpixel)
     assert (expected >= 1).sum() >= 4                    # some win corner pixels
-    np.testing.assert_array_equal(kernel_counts(vertices, faces, camera, subpixel), expected)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, camera, subpixel, device),
+                                  expected)
 
 
 def test_a_4096_square_image_counts_an_exact_square():

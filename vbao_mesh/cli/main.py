@@ -8,7 +8,7 @@ import traceback
 import warnings
 
 from .. import __version__
-from . import ao, batch, bench, clean, demo, pictures, script, views
+from . import ao, batch, bench, clean, demo, devices, pictures, script, views
 from .options import EXIT_INPUT, EXIT_INTERNAL
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
@@ -22,14 +22,26 @@ class Parser(argparse.ArgumentParser):
         sys.exit(EXIT_INPUT)
 
 
+class VersionAction(argparse.Action):
+    """--version: vbao's version and the default OpenCL device, found only when asked."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"vbao {__version__}; {devices.default_device_line()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="vbao", description="Viewpoint-based ambient occlusion (González, Sbert, Feixas "
         "2008): PMI per face in face quality, AO in vertex quality and grey vertex colour.")
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
-    parser.add_argument("--version", action="version", version=f"vbao {__version__}")
+    parser.add_argument("--version", action=VersionAction,
+                        help="show the version and the OpenCL device a run uses, and exit")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, ao, batch, script, views, clean, bench):
+    for module in (demo, ao, batch, script, views, clean, bench, devices):
         module.add_parser(commands)
     pictures.add_parsers(commands)
     return parser

@@ -1,41 +1,72 @@
-"""OpenCL device selection and kernel programs (PoCL on the CPU unless another device is named)."""
+"""OpenCL devices and kernel programs: which devices there are, the one a run uses (the newest
+PoCL that passes the known-answer self-test, unless another device is named), and its kernels."""
 from __future__ import annotations
 
 import os
+import re
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import pyopencl as cl
 
 from ..shipped import shipped_file
+from .kernelcache import remove_damaged_entries, remove_entries_used_since
 
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
+KERNEL_FILES = ("coverage.cl", "channel.cl")
+ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "
+          "or name another device with --device or VBAO_DEVICE (`vbao devices` lists them)")
 
 
-def available_devices() -> list[str]:
-    """'platform: device' names of every OpenCL device this machine offers."""
+class DeviceError(ValueError):
+    """No OpenCL device can be used: none matches, or every match fails to build the kernels
+    or computes wrong counts in the self-test. Its message is one line for the user."""
+
+
+def kernel_sources() -> dict[str, str]:
+    """The OpenCL C source of each file in kernels/, by file name."""
+    return {name: shipped_file("kernels", name).read_text() for name in KERNEL_FILES}
+
+
+def device_name(device: cl.Device) -> str:
+    """'platform (version): device', as a device is named and matched: "Portable Computing
+    Language (PoCL 3.1+debian): pthread-skylake-avx512-AMD EPYC"."""
+    return f"{device.platform.name} ({platform_version(device.platform)}): {device.name}"
+
+
+def platform_version(platform: cl.Platform) -> str:
+    """The implementation and its version from the platform's version string, "PoCL 3.0-rc2"
+    of "OpenCL 3.0 PoCL 3.0-rc2  Linux, Release, ...", or the whole string where it has no
+    such words."""
+    words = platform.version.split()
+    return " ".join(words[2:4]).rstrip(",") if len(words) > 2 else platform.version
+
+
+def pocl_version(platform: cl.Platform) -> tuple[int, ...] | None:
+    """PoCL's version numbers (3, 1) of a PoCL platform, None for any other platform."""
+    found = re.search(r"PoCL (\d+(?:\.\d+)*)", platform.version)
+    if platform.name != POCL_PLATFORM or found is None:
+        return None
+    return tuple(int(number) for number in found.group(1).split("."))
+
+
+def all_devices() -> list[cl.Device]:
+    """Every OpenCL device of every platform, in the order the ICD loader lists them."""
     try:
         platforms = cl.get_platforms()
     except cl.Error:
         return []
-    return [f"{p.name}: {d.name}" for p in platforms for d in p.get_devices()]
+    return [device for platform in platforms for device in platform.get_devices()]
 
 
-@lru_cache(maxsize=None)
-def _find_device(wanted: str) -> cl.Device:
-    """The first device whose 'platform: device' name contains `wanted` (lower case)."""
-    try:
-        platforms = cl.get_platforms()
-    except cl.Error as error:
-        raise RuntimeError(f"no OpenCL platform found ({error}); install pyopencl[pocl]") from None
-    devices = [(p, d) for p in platforms for d in p.get_devices()]
-    for platform, device in devices:
-        if wanted in f"{platform.name}: {device.name}".lower():
-            return device
-    listed = "; ".join(available_devices()) or "none"
-    raise ValueError(f"no OpenCL device matches {wanted!r}; available: {listed}")
+def candidates(wanted: str) -> list[cl.Device]:
+    """The devices whose name (`device_name`) contains `wanted`, case apart: PoCL's newest
+    first, then the others as listed."""
+    matching = [d for d in all_devices() if wanted.lower() in device_name(d).lower()]
+    return sorted(matching, key=lambda d: tuple(-n for n in pocl_version(d.platform) or (-1,)))
 
 
 @dataclass
@@ -61,22 +92,97 @@ class Runtime:
             self._scratch = buffers
 
     @property
+    def device(self) -> cl.Device:
+        return self.context.devices[0]
+
+    @property
     def compute_units(self) -> int:
         """The device's parallel compute units (cores, for PoCL)."""
-        return self.context.devices[0].max_compute_units
+        return self.device.max_compute_units
 
     @property
     def device_name(self) -> str:
-        device = self.context.devices[0]
-        return f"{device.platform.name}: {device.name}"
+        """'platform (version): device' (`device_name`)."""
+        return device_name(self.device)
+
+
+def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
+    """A runtime of `sources`' kernels on `device`; DeviceError where it lacks double precision
+    or the kernels do not build. A program that comes back from a kernel cache without its
+    kernels is built once more past the caches (and its cache entry removed), then refused."""
+    if "cl_khr_fp64" not in device.extensions:
+        raise DeviceError(f"OpenCL device {device_name(device)!r} lacks cl_khr_fp64 (double "
+                          f"precision); {ADVICE}")
+    context = cl.Context([device])
+    kernels: dict[str, cl.Kernel] = {}
+    for name, source in sources.items():
+        expected = set(re.findall(r"__kernel\s+void\s+(\w+)", source))
+        began = time.time()
+        found = _kernels(context, source, [f"-DTILE={TILE}"])
+        if set(found) != expected:
+            remove_entries_used_since(began)   # so that the next run finds no broken entry
+            found = _kernels(context, source, [f"-DTILE={TILE}",
+                                               f"-DVBAO_UNCACHED={os.getpid()}_{time.time_ns()}"])
+        if set(found) != expected:
+            missing = ", ".join(sorted(expected - set(found)))
+            raise DeviceError(f"OpenCL device {device_name(device)!r} built {name} without its "
+                              f"kernels {missing}, even past its kernel cache; {ADVICE}")
+        kernels.update(found)
+    return Runtime(context, cl.CommandQueue(context), cl.CommandQueue(context), kernels)
+
+
+def _kernels(context: cl.Context, source: str, options: list[str]) -> dict[str, cl.Kernel]:
+    try:
+        program = cl.Program(context, source).build(options=options)
+    except cl.Error as error:
+        device = context.devices[0]
+        raise DeviceError(f"OpenCL device {device_name(device)!r} cannot build vbao's kernels "
+                          f"({str(error).splitlines()[0]}); {ADVICE}") from None
+    return {kernel.function_name: kernel for kernel in program.all_kernels()}
+
+
+@dataclass(frozen=True)
+class Checked:
+    """A device and what its check found: its runtime where it passed, else why it failed."""
+
+    device: cl.Device
+    runtime: Runtime | None
+    failure: str | None
 
 
 _opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
 
 
+@lru_cache(maxsize=None)
+def checked(device: cl.Device) -> Checked:
+    """The device's kernels built and its self-test run, once per process and device."""
+    from .selftest import self_test_failures   # it rasterises, and the rasteriser imports this
+    global _opencl_pid
+    if _opencl_pid is None:
+        remove_damaged_entries()   # before PoCL reads its cache: a damaged entry aborts it
+    _opencl_pid = os.getpid()
+    try:
+        built = built_runtime(device, kernel_sources())
+    except DeviceError as error:
+        return Checked(device, None, str(error))
+    failures = self_test_failures(built)
+    if failures:
+        return Checked(device, None, f"OpenCL device {device_name(device)!r} fails vbao's "
+                                     f"known-answer self-test ({'; '.join(failures)}), so it "
+                                     f"computes wrong counts and is not used; {ADVICE}")
+    return Checked(device, built, None)
+
+
+def default_device_spec() -> str:
+    """What names the device a run uses by default: $VBAO_DEVICE, else PoCL."""
+    return os.environ.get("VBAO_DEVICE") or POCL_PLATFORM
+
+
 def runtime(device: str | None = None) -> Runtime:
-    """The cached runtime for the device whose 'platform: device' name contains `device` (by
-    default $VBAO_DEVICE, else PoCL's): one per device, whatever names it.
+    """The runtime of the first device whose name (`device_name`) contains `device` (default
+    `default_device_spec()`) that builds the kernels and passes the self-test, PoCL's newest
+    first: one per device, whatever names it. DeviceError, one line naming the device and
+    what to do, where none does.
 
     RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
     survive a fork, and any queue the child makes, even on a new context, would wait forever.
@@ -85,19 +191,17 @@ def runtime(device: str | None = None) -> Runtime:
         raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
                            "(PoCL's threads stay in the parent); start workers with the "
                            "'spawn' or 'forkserver' method instead")
-    return _device_runtime(_find_device((device or os.environ.get("VBAO_DEVICE")
-                                         or POCL_PLATFORM).lower()))
-
-
-@lru_cache(maxsize=None)
-def _device_runtime(found: cl.Device) -> Runtime:
-    global _opencl_pid
-    _opencl_pid = os.getpid()
-    if "cl_khr_fp64" not in found.extensions:
-        raise ValueError(f"OpenCL device {found.name!r} lacks cl_khr_fp64 (double precision)")
-    context = cl.Context([found])
-    kernels = {kernel.function_name: kernel
-               for name in ("coverage.cl", "channel.cl")
-               for kernel in cl.Program(context, shipped_file("kernels", name).read_text())
-               .build(options=[f"-DTILE={TILE}"]).all_kernels()}
-    return Runtime(context, cl.CommandQueue(context), cl.CommandQueue(context), kernels)
+    wanted = device or default_device_spec()
+    found = candidates(wanted)
+    if not found:
+        listed = "; ".join(device_name(d) for d in all_devices()) or "none"
+        raise DeviceError(f"no OpenCL device matches {wanted!r}; available: {listed}"
+                          + ("" if all_devices() else "; install pyopencl[pocl]"))
+    failures = []
+    for candidate in found:
+        result = checked(candidate)
+        if result.runtime is not None:
+            return result.runtime
+        failures.append(result.failure)
+    raise DeviceError(failures[0] if len(failures) == 1 else
+                      f"no OpenCL device matching {wanted!r} can be used: " + " | ".join(failures))

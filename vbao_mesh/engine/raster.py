@@ -27,7 +27,7 @@ NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
 SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
 AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
-LANES = 8                 # faces the kernels set up at once, as in the kernels
+LANES = 4                 # faces the kernels set up at once, as in the kernels
 RECORD_VISIBLE, ONLY_VISIBLE = 1, 2  # rasterise_views' visibility modes, as in the kernels
 
 
@@ -118,14 +118,15 @@ def counts_dtype(subpixel: bool, resolution: tuple[int, int]) -> np.dtype:
 class Rasteriser:
     """The mesh on one OpenCL device, rasterised view batch by view batch.
 
-    vertices (N, 3) float64, faces (F, 3) uint32, both already checked. With `subpixel`, a
+    vertices (N, 3) float64, faces (F, 3) uint32, both already checked; `device` names the
+    OpenCL device (`opencl.runtime`) or is its runtime. With `subpixel`, a
     visible face that wins no pixel centre in a view counts its projected area there
     (docs/conventions.md §3); without, counts are pure pixel-centre counts.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
-                 device: str | None = None, subpixel: bool = True):
-        self.rt: Runtime = runtime(device)
+                 device: str | Runtime | None = None, subpixel: bool = True):
+        self.rt: Runtime = device if isinstance(device, Runtime) else runtime(device)
         self.subpixel = bool(subpixel)
         # the kernels write float32 counts where the host holds them so
         self.float_counts = counts_dtype(self.subpixel, cameras.resolution) == np.float32

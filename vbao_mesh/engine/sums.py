@@ -9,7 +9,7 @@ import numpy as np
 import pyopencl as cl
 import scipy.sparse
 
-from .opencl import POCL_PLATFORM, Runtime, runtime
+from .opencl import POCL_PLATFORM, Runtime, pocl_version, runtime
 
 FACE_RANGE = 1 << 14  # faces per work-item of add_block_sums
 ONE = (1,)  # work-items per work-group: PoCL gives each core a share of the groups, where one
@@ -19,14 +19,14 @@ _launching = threading.Lock()  # a kernel's arguments are set, then it is enqueu
 
 def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
                    indptr: np.ndarray, t: np.ndarray, t_log_a_v: np.ndarray,
-                   faces: np.ndarray) -> np.ndarray:
+                   faces: np.ndarray, rt: Runtime | None = None) -> np.ndarray:
     """Add a CSR block's per-face sums into `faces` (F, 3) float64, C-contiguous:
     (t(v) a, t(v) log2(a_v) a, t(v) a log2 a) over its B views in order, from its counts `a`
     and their `a_log_a`, float64 per non-zero; return sum_o a log2 a per view (B,). The counts
-    are positive and each view's `indices` sorted."""
+    are positive and each view's `indices` sorted. On `rt`, by default `sums_runtime()`."""
     if not faces.flags.c_contiguous:
         raise ValueError("the per-face sums must be (F, 3), face by face in memory")
-    rt = _runtime()
+    rt = sums_runtime() if rt is None else rt
     views, n_faces = len(indptr) - 1, len(faces)
     ranges = max(1, -(-n_faces // FACE_RANGE))
     partials = np.empty((ranges, views))
@@ -50,10 +50,11 @@ def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
     return partials.sum(axis=0)
 
 
-def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
+def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray,
+                       rt: Runtime | None = None) -> np.ndarray:
     """(B, 2): per view of a (B, F) block, sum_o a(v, o) per_face[o], over its faces in order;
-    per_face (F, 2) float64."""
-    rt = _runtime()
+    per_face (F, 2) float64. On `rt`, by default `sums_runtime()`."""
+    rt = sums_runtime() if rt is None else rt
     views = counts.shape[0]
     sums = np.empty((views, 2))
     data, indices, indptr = (_read_only(rt, x) for x in (
@@ -70,9 +71,12 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> 
     return sums
 
 
-def _runtime() -> Runtime:
-    """PoCL's runtime, whatever device rasterises: the sums are the same bits on every run."""
-    return runtime(POCL_PLATFORM)
+def sums_runtime() -> Runtime:
+    """The runtime of the default device where it is a PoCL, else of the newest PoCL that
+    passes the self-test, whatever device rasterises: the sums are the same bits on every
+    run, and on a CPU."""
+    default = runtime()
+    return default if pocl_version(default.device.platform) else runtime(POCL_PLATFORM)
 
 
 def _faces(indices: np.ndarray) -> np.ndarray:

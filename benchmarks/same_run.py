@@ -1,0 +1,68 @@
+"""Same-run comparison of source trees: `compute` of one mesh timed for each tree in turn, each
+run in a fresh process, the trees interleaved, so that the machine's swings touch them alike.
+
+    .venv/bin/python benchmarks/same_run.py MESH TREE [TREE ...] [--subdivide L] [--rounds N]
+                                            [--device NAME] [--viewpoints 162] [--resolution WxH]
+
+Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
+kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
+seconds (the best of a second and third compute in that process; the first builds the kernels)
+with its CPU seconds.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+
+RUN_ONE = r"""
+import json, sys, time
+from pathlib import Path
+tree, mesh, level, device, views, width, height = sys.argv[1:8]
+sys.path.insert(0, tree)
+import vbao_mesh.engine.opencl as opencl
+opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
+from vbao_mesh import compute
+from vbao_mesh.engine.mesh import subdivided
+from vbao_mesh.meshlab.meshfile import read_arrays
+vertices, faces = read_arrays(mesh)
+for _ in range(int(level)):
+    vertices, faces = subdivided(vertices, faces)
+best = None
+for run in range(3):
+    wall, cpu = time.perf_counter(), time.process_time()
+    compute(vertices, faces, viewpoints=int(views), resolution=(int(width), int(height)),
+            device=device or None)
+    took = (time.perf_counter() - wall, time.process_time() - cpu)
+    if run and (best is None or took[0] < best[0]):
+        best = took
+print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1],
+                      device=opencl.runtime(device or None).device_name)))
+"""
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mesh")
+    parser.add_argument("trees", nargs="+")
+    parser.add_argument("--subdivide", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--device", default="")
+    parser.add_argument("--viewpoints", type=int, default=162)
+    parser.add_argument("--resolution", default="1280x960")
+    args = parser.parse_args()
+    width, height = args.resolution.split("x")
+    for round_number in range(args.rounds):
+        for tree in args.trees:
+            done = subprocess.run([sys.executable, "-c", RUN_ONE, tree, args.mesh,
+                                   str(args.subdivide), args.device, str(args.viewpoints),
+                                   width, height], capture_output=True, text=True, check=True)
+            row = json.loads(done.stdout.splitlines()[-1])
+            print(f"round {round_number + 1} {tree}: {row['faces']} faces, {row['wall']:.3f} s "
+                  f"wall ({row['cpu']:.2f} s CPU) on {row['device']}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

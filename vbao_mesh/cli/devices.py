@@ -1,0 +1,50 @@
+"""`vbao devices`: every OpenCL platform and device, its double precision, the self-test's
+outcome and which one a run uses; and the default device that `vbao --version` names."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..engine.opencl import DeviceError, all_devices, checked, device_name, runtime
+from .options import EXIT_INPUT, EXIT_OK
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    listing = commands.add_parser(
+        "devices", help="list the OpenCL devices and the one vbao uses",
+        description="List every OpenCL platform and device: its version, double precision, "
+                    "the outcome of vbao's known-answer self-test, and the default device (the "
+                    "newest PoCL that passes, or the first match of VBAO_DEVICE). Exit 2 where "
+                    "no device can be used.")
+    listing.set_defaults(run=run)
+
+
+def default_device_line() -> str:
+    """'OpenCL device: NAME' of the device a run uses, or why there is none."""
+    try:
+        return f"OpenCL device: {runtime().device_name}"
+    except DeviceError as error:
+        return f"no usable OpenCL device: {error}"
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        default = runtime().device_name
+    except DeviceError as error:
+        default, problem = None, str(error)
+    platform = None
+    for device in all_devices():
+        if device.platform != platform:
+            platform = device.platform
+            print(f"platform {platform.name}: {platform.version}")
+        found = checked(device)
+        fp64 = "yes" if "cl_khr_fp64" in device.extensions else "no"
+        outcome = "passed" if found.runtime is not None else f"failed: {found.failure}"
+        mark = "  [default]" if device_name(device) == default else ""
+        print(f"  device {device.name}: {device.version}, driver {device.driver_version}; "
+              f"double precision {fp64}; self-test {outcome}{mark}")
+    if default is None:
+        print(f"vbao: error: {problem}", file=sys.stderr)
+        return EXIT_INPUT
+    print(f"default: {default}")
+    return EXIT_OK

@@ -1,0 +1,113 @@
+"""PoCL's per-user kernel cache, kept from turning a good build into a broken one.
+
+PoCL keeps each built program in an entry folder, cache/XX/HASH/, holding program.bc (LLVM
+bitcode) and a shared object per kernel and work-group shape (KERNEL/SHAPE/KERNEL.so). An entry
+cut short (a full disk, a killed build) is read back without its kernels by PoCL 3.0 and aborts
+PoCL 3.1; so before PoCL first reads the cache, entries whose files are not whole are removed,
+and an entry that a build used and that gave no kernels is removed after it. Removing an entry
+costs only its rebuild. Symbolic links are never followed.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+from pathlib import Path
+
+BITCODE_MAGIC = b"BC\xc0\xde"
+ELF_MAGIC = b"\x7fELF"
+ENTER_SUBBLOCK = 1     # the only abbreviation id at the top level of a bitcode file
+
+
+def cache_folder() -> Path:
+    """The folder PoCL caches kernels in: $POCL_CACHE_DIR, else $XDG_CACHE_HOME/pocl/kcache,
+    else ~/.cache/pocl/kcache."""
+    if os.environ.get("POCL_CACHE_DIR"):
+        return Path(os.environ["POCL_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "pocl" / "kcache"
+
+
+def entries() -> list[Path]:
+    """The cache's entry folders, cache/XX/HASH, that are folders and not links."""
+    root = cache_folder()
+    try:
+        groups = [g for g in root.iterdir() if g.is_dir() and not g.is_symlink()]
+        return [e for g in groups for e in g.iterdir() if e.is_dir() and not e.is_symlink()]
+    except OSError:
+        return []
+
+
+def bitcode_is_whole(data: bytes) -> bool:
+    """Whether `data` is a bitcode file whose top-level blocks end exactly where it ends: each
+    block says its length in 32-bit words, so a file cut short, or holding anything else,
+    fails."""
+    if len(data) < 8 or data[:4] != BITCODE_MAGIC or len(data) % 4:
+        return False
+    bits, position = 8 * len(data), 32
+    number = int.from_bytes(data, "little")
+    while position < bits:
+        if (number >> position) & 3 != ENTER_SUBBLOCK:
+            return False
+        position += 2
+        for width in (8, 4):        # the block's id and its abbreviation width, variable-width
+            while (number >> position) & (1 << (width - 1)):
+                position += width
+            position += width
+        position = -(-position // 32) * 32
+        if position + 32 > bits:
+            return False
+        position += 32 + 32 * ((number >> position) & 0xFFFFFFFF)
+    return position == bits
+
+
+def elf_is_whole(data: bytes) -> bool:
+    """Whether `data` is a 64-bit little-endian ELF file that holds its program and section
+    header tables (the section headers come last: a file cut short loses them)."""
+    if len(data) < 64 or data[:4] != ELF_MAGIC or data[4:6] != b"\x02\x01":
+        return False
+    program_offset, section_offset = struct.unpack_from("<QQ", data, 0x20)
+    program_size, program_count, section_size, section_count = struct.unpack_from("<HHHH",
+                                                                                 data, 0x36)
+    return (program_offset + program_size * program_count <= len(data)
+            and section_offset + section_size * section_count <= len(data))
+
+
+def entry_is_whole(entry: Path) -> bool:
+    """Whether every program.bc and shared object in the entry is whole."""
+    for folder, _, names in os.walk(entry):     # does not follow links
+        for name in names:
+            path = Path(folder, name)
+            check = (bitcode_is_whole if name.endswith(".bc")
+                     else elf_is_whole if name.endswith(".so") else None)
+            if check is None or path.is_symlink():
+                continue
+            try:
+                if not check(path.read_bytes()):
+                    return False
+            except OSError:
+                return False
+    return True
+
+
+def remove_damaged_entries() -> list[Path]:
+    """Remove the entries that are not whole; returns them."""
+    damaged = [entry for entry in entries() if not entry_is_whole(entry)]
+    for entry in damaged:
+        shutil.rmtree(entry, ignore_errors=True)
+    return damaged
+
+
+def remove_entries_used_since(seconds: float) -> list[Path]:
+    """Remove the entries PoCL used since `seconds` (time.time()): it touches an entry's
+    last_accessed file as it reads the entry. Returns them."""
+    used = []
+    for entry in entries():
+        try:
+            if (entry / "last_accessed").stat().st_mtime >= seconds - 1:
+                used.append(entry)
+        except OSError:
+            continue
+    for entry in used:
+        shutil.rmtree(entry, ignore_errors=True)
+    return used

@@ -1,0 +1,143 @@
+"""The known-answer self-test a device passes before it is used: a tiny scene whose counts
+follow from the coverage rules alone (docs/conventions.md §3), rasterised orthographic and in
+perspective, and a block of the channel's sums whose values are exact in binary.
+
+The scene lies in the plane facing a camera on +z, on a SIDE x SIDE image at one pixel per
+unit, its corners on the 1/8-pixel grid, so that snapping to the 1/256-pixel grid moves none.
+It takes every path a real mesh takes: faces of many pixels (fine rasterisation), faces whose
+box holds one pixel centre or 2 x 2, a face that holds no pixel centre (its area, with sub-pixel
+faces), a shared edge through pixel centres (the top-left rule), two coincident faces (the lower
+index wins) and a face in front of another (the depth test).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from .cameras import Cameras
+from .opencl import Runtime
+from .raster import Rasteriser
+from .sums import add_block_sums, weighted_view_sums
+
+SIDE = 32                 # image edge in pixels; the image centre is at (16, 16)
+ORTHOGRAPHIC_EYE = 32.0   # orthographic: fovy 60 degrees, half-height 32 sin 30 = 16 units
+PERSPECTIVE_EYE = 16.0    # perspective: fovy 90 degrees, 16 units at z = 0 span 16 pixels
+
+
+@dataclass(frozen=True)
+class KnownFace:
+    """A triangle by its corners on the image, (x, y) in pixels, y down, at height z (towards
+    the camera, in pixels), with the pixel centres it wins or, holding none, its area."""
+
+    what: str
+    corners: tuple[tuple[float, float], ...]
+    z: float
+    centres: int
+    area: float = 0.0
+
+
+def _halves(what: str, x0: float, y0: float, x1: float, y1: float, z: float, upper: int,
+            lower: int, lower_area: float = 0.0) -> tuple[KnownFace, KnownFace]:
+    """The rectangle [x0, x1] x [y0, y1] cut along its diagonal from (x0, y0) to (x1, y1): the
+    upper right half, then the lower left, winning `upper` and `lower` pixel centres (and the
+    lower one, if it wins none, counting `lower_area` with sub-pixel faces)."""
+    return (KnownFace(f"{what}, upper half", ((x0, y0), (x1, y0), (x1, y1)), z, upper),
+            KnownFace(f"{what}, lower half", ((x0, y0), (x1, y1), (x0, y1)), z, lower,
+                      lower_area))
+
+
+# By central symmetry each half of a rectangle wins half its centres where no centre lies on
+# the diagonal (12 x 8: (i + 1/2) / 12 = (j + 1/2) / 8 has no integer solution). A square's
+# diagonal holds one centre per row, which the top-left rule gives to the upper right half
+# (its diagonal edge runs up and left, a left edge): 8 x 8 is 28 + 8 and 28, and so for the
+# small faces of squares whose boxes hold 2 x 2 and 1 centres, 1 + 2 and 1, and 1 and 0 (the
+# lower half then a visible sub-pixel face, which counts its area, 1/8 pixel). A
+# square of 4 x 4 in front of an 8 x 8 one on the same diagonal hides 6 + 4 and 6 of its
+# halves' centres.
+SCENE = (
+    *_halves("large faces", 2, 2, 14, 10, 0.0, 48, 48),
+    *_halves("shared edge", 18, 2, 26, 10, 0.0, 36, 28),
+    KnownFace("one sample", ((3.25, 14.25), (3.875, 14.375), (3.375, 14.875)), 0.0, 1),
+    KnownFace("2 x 2 samples", ((6.25, 14.25), (7.875, 14.25), (6.25, 15.875)), 0.0, 3),
+    *_halves("small shared edge", 14.25, 14.25, 15.75, 15.75, 0.0, 3, 1),
+    *_halves("one-sample shared edge", 18.25, 14.25, 18.75, 14.75, 0.0, 1, 0, lower_area=1 / 8),
+    KnownFace("sub-pixel face", ((10.125, 14.125), (10.375, 14.125), (10.125, 14.375)), 0.0,
+              0, area=1 / 32),
+    KnownFace("depth tie, lower index", ((2, 18), (14, 18), (2, 26)), 0.0, 48),
+    KnownFace("depth tie, higher index", ((2, 18), (14, 18), (2, 26)), 0.0, 0),
+    *_halves("hidden face", 18, 18, 26, 26, 0.0, 36 - 10, 28 - 6),
+    *_halves("face in front", 20, 20, 24, 24, 1.0, 10, 6),
+)
+
+
+def scene_mesh(orthographic: bool) -> tuple[np.ndarray, np.ndarray, Cameras]:
+    """The scene's vertices (3 per face, (3F, 3) float64), faces (F, 3) and its one camera.
+    In perspective a corner at height z is moved towards the axis by (eye - z) / eye, so that
+    it projects where it is drawn."""
+    eye = ORTHOGRAPHIC_EYE if orthographic else PERSPECTIVE_EYE
+    corners = np.array([[x, y, face.z] for face in SCENE for x, y in face.corners])
+    shrink = 1.0 if orthographic else (eye - corners[:, 2]) / eye
+    vertices = np.column_stack([(corners[:, 0] - SIDE / 2) * shrink,
+                                (SIDE / 2 - corners[:, 1]) * shrink, corners[:, 2]])
+    faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
+    fovy = np.pi / 3 if orthographic else np.pi / 2
+    cameras = Cameras(np.array([[0.0, 0.0, eye]]), np.zeros(3), fovy, (SIDE, SIDE), orthographic)
+    return vertices, faces, cameras
+
+
+def expected_counts(subpixel: bool) -> np.ndarray:
+    """(F,) the scene's counts: pixel centres, and areas with sub-pixel faces."""
+    return np.array([face.centres or (face.area if subpixel else 0.0) for face in SCENE])
+
+
+def coverage_failures(rt: Runtime) -> list[str]:
+    """What the scene's counts on `rt` get wrong, orthographic with sub-pixel faces and in
+    perspective without; empty where all are right."""
+    failures = []
+    for orthographic, subpixel in ((True, True), (False, False)):
+        view = "orthographic" if orthographic else "perspective"
+        vertices, faces, cameras = scene_mesh(orthographic)
+        try:
+            counts = Rasteriser(vertices, faces, cameras, rt, subpixel).counts().toarray()[0]
+        except ValueError as error:   # a vertex the kernels took to be out of range, say
+            failures.append(f"{view}: {error}")
+            continue
+        wrong = [f"{face.what} {got:g} where {want:g}" for face, got, want
+                 in zip(SCENE, counts, expected_counts(subpixel)) if got != want]
+        if wrong:
+            failures.append(f"{view}: " + ", ".join(wrong))
+    return failures
+
+
+def sums_failures(rt: Runtime) -> list[str]:
+    """What the channel's sums on `rt` get wrong for two views of three faces, of counts and
+    weights that are powers of two, so that every sum is exact in any order."""
+    counts = scipy.sparse.csr_array(np.array([[1.0, 4.0, 0.0], [2.0, 0.0, 8.0]]))
+    a = counts.data
+    a_log_a = a * np.log2(a)
+    t, t_log_a_v = np.array([0.5, 0.25]), np.array([2.0, 4.0])
+    face_sums = np.zeros((3, 3))
+    view_sums = add_block_sums(a, a_log_a, counts.indices, counts.indptr, t, t_log_a_v,
+                               face_sums, rt)
+    dense = counts.toarray()
+    dense_a_log_a = np.where(dense > 0, dense * np.log2(np.maximum(dense, 1.0)), 0.0)
+    want_faces = np.column_stack([(t[:, None] * dense).sum(axis=0),
+                                  (t_log_a_v[:, None] * dense).sum(axis=0),
+                                  (t[:, None] * dense_a_log_a).sum(axis=0)])
+    per_face = np.array([[1.0, 0.5], [2.0, 0.25], [4.0, 0.125]])
+    failures = []
+    if not np.array_equal(face_sums, want_faces):
+        failures.append(f"per-face channel sums {face_sums.tolist()} where {want_faces.tolist()}")
+    if not np.array_equal(view_sums, dense_a_log_a.sum(axis=1)):
+        failures.append(f"per-view sums of a log a {view_sums.tolist()}")
+    weighted = weighted_view_sums(counts, per_face, rt)
+    if not np.array_equal(weighted, dense @ per_face):
+        failures.append(f"weighted view sums {weighted.tolist()} where {(dense @ per_face).tolist()}")
+    return failures
+
+
+def self_test_failures(rt: Runtime) -> list[str]:
+    """Everything the self-test finds wrong on `rt`; empty where the device is right."""
+    return coverage_failures(rt) + sums_failures(rt)
