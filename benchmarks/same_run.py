@@ -27,8 +27,7 @@ from vbao_mesh import compute
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.meshlab.meshfile import read_arrays
 vertices, faces = read_arrays(mesh)
-for _ in range(int(level)):
-    vertices, faces = subdivided(vertices, faces)
+vertices, faces = subdivided(vertices, faces, int(level))
 best = None
 for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
@@ -57,7 +56,10 @@ def main() -> int:
         for tree in args.trees:
             done = subprocess.run([sys.executable, "-c", RUN_ONE, tree, args.mesh,
                                    str(args.subdivide), args.device, str(args.viewpoints),
-                                   width, height], capture_output=True, text=True, check=True)
+                                   width, height], capture_output=True, text=True)
+            if done.returncode:
+                print(f"round {round_number + 1} {tree}: failed: {done.stderr.strip()}")
+                continue
             row = json.loads(done.stdout.splitlines()[-1])
             print(f"round {round_number + 1} {tree}: {row['faces']} faces, {row['wall']:.3f} s "
                   f"wall ({row['cpu']:.2f} s CPU) on {row['device']}", flush=True)

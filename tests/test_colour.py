@@ -69,6 +69,23 @@ def test_the_three_channels_share_one_min_and_max(dragon):
                                    atol=1e-10)
 
 
+def test_a_light_whose_r_g_and_b_all_differ_gives_each_channel_its_own_formula(dragon):
+    """Light (0.2, 0.5, 0.9) everywhere: I_a = (1 - c_a) PMI per channel a, so R = 0.8 PMI,
+    G = 0.5 PMI, B = 0.1 PMI, normalised together over [0.1 min PMI, 0.8 max PMI] with clip
+    (0, 100). Checked channel by channel: swapped or repeated channels fail."""
+    dragon = dragon.reweighted(None, clip=(0, 100))
+    light = np.array([0.2, 0.5, 0.9])
+    colour = colour_ambient_occlusion(dragon, np.tile(light, (42, 1)))
+    pmi = dragon.pmi[dragon.seen]
+    low, high = 0.1 * pmi.min(), 0.8 * pmi.max()
+    for channel, share in enumerate(1 - light):
+        np.testing.assert_allclose(colour[dragon.seen, channel],
+                                   1 - (share * pmi - low) / (high - low), atol=1e-10,
+                                   err_msg=f"channel {'RGB'[channel]}")
+    assert (colour[dragon.seen, 2] >= colour[dragon.seen, 1]).all()   # more light, lighter
+    assert (colour[dragon.seen, 1] >= colour[dragon.seen, 0]).all()
+
+
 def test_two_colours_on_opposite_hemispheres_tint_the_faces_that_face_them(cube):
     """Red light from x > 0, blue from x < 0, white on the x = 0 circle: the +x side is red, the
     -x side blue, and the sides between, seen from both halves alike, are neutral."""

@@ -120,25 +120,39 @@ def test_a_closed_mesh_loses_and_doubles_no_pixel():
 
 
 @pytest.mark.parametrize("device", PLATFORMS)
+@pytest.mark.parametrize("subpixel", [False, True], ids=["centres", "subpixel"])
 @pytest.mark.parametrize("orthographic", [True, False], ids=["orthographic", "perspective"])
-def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(orthographic, device):
-    """Grid vertices and cell diagonals pass exactly through pixel centres: covering each
-    triangle alone adds up to covering the grid, which is the half-open square of centres."""
-    n, cell = 5, 8
-    u = (np.arange(n + 1) * cell + 0.5 - 32) / cell  # units; pixel centres at 8 px per unit
+@pytest.mark.parametrize("cell, on", [(1, "corners"), (1, "centres"), (2, "corners"),
+                                      (2, "centres"), (8, "centres")],
+                         ids=["1px-one-sample", "1px-2x2", "2px-2x2", "2px-general",
+                              "8px-general"])
+def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(cell, on, orthographic,
+                                                                   subpixel, device):
+    """A grid of square cells of `cell` pixels, each cut along its diagonal, its vertices on
+    pixel corners or centres, so that diagonals (and with centres, every edge) pass through
+    pixel centres. Each face's box then holds 1 centre (1 px cells on corners), 2 x 2 (1 px on
+    centres, 2 px on corners) or more: every path of the kernels. The upper halves alone and the
+    lower halves alone share no edge; together they must cover the grid's centres exactly once:
+    a centre on a shared edge lost or won twice changes their sum, and orthographic the grid
+    holds (5 cell)^2 centres. With sub-pixel faces, faces that win none add their area alike."""
+    n, pixels_per_unit = 5, 8.0
+    offset = 0.5 if on == "centres" else 0.0
+    u = (np.arange(n + 1) * cell + offset - 32) / pixels_per_unit  # units, 8 px per unit
     x, y = np.meshgrid(u, -u)
     vertices = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
     index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
     a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
-    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
-                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    upper, lower = np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)
     camera = facing_camera(orthographic=orthographic)
-    union = kernel_counts(vertices, faces, camera, device=device).sum()
-    alone = sum(kernel_counts(vertices, faces[[o]], camera, device=device).sum()
-                for o in range(len(faces)))
-    assert alone == union
+
+    def counts(faces):
+        return kernel_counts(vertices, faces, camera, subpixel, device)
+
+    union = counts(np.concatenate([upper, lower]))
+    assert counts(upper).sum() + counts(lower).sum() == union.sum()
     if orthographic:
-        assert union == (n * cell) ** 2
+        assert union[union >= 1].sum() == (n * cell) ** 2
+        assert (union[(union > 0) & (union < 1)] == 0.5 * cell ** 2).all()
 
 
 def test_jittered_grid_covers_as_many_pixels_as_its_outline():

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from vbao_mesh.engine.cameras import Cameras
 from vbao_mesh.engine.sphere import COUNTS, level_of, viewpoint_directions
 
 
@@ -21,6 +22,18 @@ def test_levels_nest_in_order():
     for level in range(len(COUNTS) - 1):
         coarse, fine = viewpoint_directions(level), viewpoint_directions(level + 1)
         np.testing.assert_array_equal(fine[:len(coarse)], coarse)
+
+
+@pytest.mark.parametrize("count", COUNTS)
+def test_directions_are_unit_and_eyes_at_the_distance_asked_at_every_level(count):
+    """Every direction has length 1 to 1e-15 and every eye of `Cameras.around` lies at k R from
+    the centre, at all six levels: a direction of length 4 would put an eye 4 times as far."""
+    directions = viewpoint_directions(count)
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, rtol=0, atol=1e-15)
+    centre, radius, k = np.array([1.0, -2.0, 0.5]), 3.0, 2.5
+    cameras = Cameras.around(centre, radius, directions, k, (64, 48))
+    np.testing.assert_allclose(np.linalg.norm(cameras.eyes - centre, axis=1), k * radius,
+                               rtol=1e-14)
 
 
 def test_directions_are_unit_distinct_and_evenly_spread():
