@@ -10,7 +10,8 @@ import reference
 import shapes
 import vbao_mesh
 from vbao_mesh import cli
-from vbao_mesh.applications.clean import faces_to_remove, remove_hidden_faces
+from vbao_mesh.applications.clean import faces_to_remove
+from vbao_mesh.meshlab.clean import remove_hidden_faces
 from vbao_mesh.meshlab.meshfile import load_meshset, read_arrays
 
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"

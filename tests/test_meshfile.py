@@ -11,8 +11,8 @@ import pymeshlab
 import pytest
 
 from vbao_mesh.meshlab import meshfile
-from vbao_mesh.meshlab.meshfile import (default_mesh_path, existing_file, load_meshset,
-                                        mesh_arrays, opened_file, read_arrays, read_at_most,
+from vbao_mesh.files import existing_file, opened_file, read_at_most
+from vbao_mesh.meshlab.meshfile import (default_mesh_path, load_meshset, mesh_arrays, read_arrays,
                                         vertex_colours)
 
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"

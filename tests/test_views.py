@@ -57,7 +57,7 @@ def test_a_view_that_sees_the_high_pmi_faces_ranks_above_one_that_does_not():
     assert counts[above, plate].all() and not counts[below, plate].any()
     ranking = ranked_views(r, "pmi").tolist()
     assert ranking[0] == above and ranking.index(below) >= 21
-    assert r.best_views(1).tolist() == [above] == [r.best_view]
+    assert best_views(r, 1).tolist() == [above] == [r.best_view]
 
 
 @pytest.mark.parametrize("by", ["pmi", "vmi", "saliency"])
@@ -70,7 +70,6 @@ def test_rankings_sort_their_score_and_put_blind_views_last(flat_grid, by):
     assert sorted(ranking.tolist()) == list(range(42)) and set(ranking[-8:]) == set(blind)
     assert (np.diff(score[ranking[:-8]]) <= 0).all()
     np.testing.assert_array_equal(best_views(r, 5, by), ranking[:5])
-    np.testing.assert_array_equal(r.best_views(5, by), ranking[:5])
     np.testing.assert_array_equal(worst_views(r, 3, by), ranking[:-8][::-1][:3])
     assert len(worst_views(r, 42, by)) == 34  # only views that see the mesh can be worst
 
@@ -109,7 +108,7 @@ def test_greedy_set_skips_views_without_weight(flat_grid):
 
 def test_a_views_camera_renders_exactly_what_the_channel_counted(dragon):
     r = dragon
-    view = int(r.best_views(1)[0])
+    view = int(best_views(r, 1)[0])
     camera = view_camera(r, view)
     eye, target, up, forward = (np.array(camera[k]) for k in ("eye", "target", "up", "forward"))
     np.testing.assert_allclose(forward, (target - eye) / np.linalg.norm(target - eye))

@@ -4,7 +4,8 @@
 default), builds the viewpoint information channel and returns PMI, VMI and the occlusion map.
 """
 from . import meshlab
-from .engine.api import Result, compute
+from .cluster import split_views
+from .engine.api import Result, compute, use_view_splitter
 from .engine.cameras import Cameras, bounding_sphere
 from .engine.channel import Channel, information_channel
 from .engine.raster import coverage
@@ -16,3 +17,4 @@ __all__ = ["Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bounding_sphere"
 __version__ = "0.1.0"
 
 meshlab.register()  # MeshSet.compute_scalar_by_viewpoint_ambient_occlusion
+use_view_splitter(split_views)  # compute(client=...): the engine imports nothing above it

@@ -17,7 +17,7 @@ import scipy.sparse
 
 from ..engine.channel import posterior_matrix
 from ..engine.occlusion import face_to_vertex, occlusion_from_pmi, smooth_vertex_values
-from ..meshlab.meshfile import existing_file
+from ..files import existing_file
 
 if TYPE_CHECKING:
     from ..engine.api import Result

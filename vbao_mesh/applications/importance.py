@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..engine.channel import view_probabilities
-from ..meshlab.meshfile import read_at_most
+from ..files import read_at_most
 from .views import best_views, representative_views
 
 if TYPE_CHECKING:

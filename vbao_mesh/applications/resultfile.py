@@ -14,7 +14,7 @@ from typing import BinaryIO
 import numpy as np
 
 from ..engine.api import Result
-from ..meshlab.meshfile import opened_file
+from ..files import opened_file
 
 MAX_RESULT_BYTES = 1 << 30  # 1 GiB: 16 bytes a face, so 67 million faces
 FORMAT = "vbao-result"

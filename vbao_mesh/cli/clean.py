@@ -5,8 +5,9 @@ import argparse
 import json
 from pathlib import Path
 
-from ..applications import clean
-from ..meshlab.meshfile import existing_file, load_meshset
+from ..meshlab import clean
+from ..files import existing_file
+from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import check_target, check_writable_format, save_mesh
 from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, at_least_one,
                       compute_options, errors_named, refuse_clip)

@@ -5,9 +5,9 @@ import contextlib
 import dataclasses
 import numbers
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ContextManager
 
 import numpy as np
 import scipy.sparse
@@ -20,7 +20,6 @@ from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_fr
                         smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
-from ..applications.views import best_views
 
 if TYPE_CHECKING:
     import distributed
@@ -53,37 +52,33 @@ class Result:
     faces: np.ndarray = dataclasses.field(repr=False)
     pixel_counts: "KeptCounts | None" = dataclasses.field(repr=False)
 
-    p_v = property(lambda self: self.channel.p_v, doc="p(v), shape (V,)")
-    p_o = property(lambda self: self.channel.p_o, doc="p(o), shape (F,)")
-    a_v = property(lambda self: self.channel.a_v, doc="pixels each view sees, shape (V,)")
-    vmi = property(lambda self: self.channel.vmi, doc="I(v, O) in bits, shape (V,)")
-    mi = property(lambda self: self.channel.mi, doc="I(V, O) in bits")
-    pmi = property(lambda self: self.channel.pmi, doc="I(o, V) in bits, NaN where unseen, (F,)")
-    pmi_v = property(lambda self: self.channel.pmi_v, doc="PMI(v), formula 11, shape (V,)")
-    seen = property(lambda self: self.channel.seen, doc="faces with p(o) > 0, shape (F,)")
+    p_v = property(lambda self: self.channel.p_v, doc="p(v), (V,) float64, sums to 1")
+    p_o = property(lambda self: self.channel.p_o, doc="p(o), (F,) float64, sums to 1")
+    a_v = property(lambda self: self.channel.a_v, doc="a_v, pixels each view sees, (V,) float64")
+    vmi = property(lambda self: self.channel.vmi, doc="VMI I(v, O) in bits, (V,) float64, NaN for blind views")
+    mi = property(lambda self: self.channel.mi, doc="I(V, O) in bits, a float")
+    pmi = property(lambda self: self.channel.pmi, doc="PMI I(o, V) in bits, (F,) float64, NaN where unseen")
+    pmi_v = property(lambda self: self.channel.pmi_v, doc="PMI(v) (formula 11) in bits, (V,) float64")
+    seen = property(lambda self: self.channel.seen, doc="faces with p(o) > 0, (F,) bool")
 
     @property
     def blind_views(self) -> np.ndarray:
-        """Indices of views that see no face (p(v) = 0)."""
+        """Indices (int64) of the views that see no face (p(v) = 0), ascending."""
         return self.channel.blind_views
 
     @property
     def unseen_faces(self) -> int:
-        """How many faces no viewpoint sees."""
+        """How many faces no viewpoint sees (p(o) = 0), an int."""
         return int((~self.seen).sum())
 
     @property
     def best_view(self) -> int:
-        """Index of the view that sees the most PMI (highest PMI(v), the paper's Figure 6)."""
+        """Index (int) of the view that sees the most PMI (highest PMI(v), the paper's Figure 6);
+        `vbao_mesh.applications.views.best_views` ranks more, by PMI, VMI or saliency."""
         return int(np.argmax(self.pmi_v))
 
-    def best_views(self, n: int = 1, by: str = "pmi") -> np.ndarray:
-        """The `n` best view indices, best first, by "pmi" (most PMI seen, formula 11), "vmi"
-        (least I(v, O), the most representative) or "saliency" (most viewpoint saliency)."""
-        return best_views(self, n, by)
-
     def cameras(self) -> Cameras:
-        """The cameras of every view."""
+        """The cameras of every view: eyes (V, 3) and target (3,) in mesh units, fovy in radians."""
         return Cameras(self.eyes, self.target, self.fovy, self.resolution, self.orthographic)
 
     def counts(self) -> scipy.sparse.csr_array:
@@ -97,18 +92,35 @@ class Result:
         return self.pixel_counts.matrix()
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
-        """AO per vertex (N,): area-weighted face-to-vertex transfer, then `smooth` passes."""
+        """AO per vertex, (N,) float64 in [0, 1]: the area-weighted face-to-vertex transfer of
+        ao_face, then `smooth` (an int >= 0) passes of vertex smoothing."""
         values = face_to_vertex(self.vertices, self.faces, self.ao_face)
         return smooth_vertex_values(self.faces, values, smooth)
 
     def reweighted(self, importance: np.ndarray | None,
                    clip: tuple[float, float] | None = None) -> "Result":
-        """The same views and counts with another input distribution p(V) (None: projected area)
-        and another clip (None: this result's)."""
+        """A new Result from the same views and counts with another input distribution p(V):
+        importance (V,) non-negative weights, or None for the projected areas; and another clip
+        (low, high) in percent (None: this result's). Needs the counts (ValueError if streamed)."""
         clip = self.clip if clip is None else checked_clip(clip)
         channel = information_channel(self.counts(), importance)
         return dataclasses.replace(self, channel=channel, clip=clip,
                                    ao_face=occlusion_from_pmi(channel.pmi, clip))
+
+
+ViewSplitter = Callable[[Any, np.ndarray, np.ndarray, Cameras, "str | None", bool],
+                        ContextManager[Any]]
+_view_splitter: ViewSplitter | None = None
+
+
+def use_view_splitter(splitter: ViewSplitter) -> None:
+    """Set how `compute(client=...)` rasterises on a cluster: splitter(client, vertices (N, 3)
+    float64, faces (F, 3) uint32, cameras, device, subpixel) returns a context whose value has
+    the local `Rasteriser`'s `count_batches`, `view_sums` and `device_name`. The cluster layer
+    provides it (`vbao_mesh.cluster.split_views`) and `import vbao_mesh` sets it, so the engine
+    imports nothing above it."""
+    global _view_splitter
+    _view_splitter = splitter
 
 
 def checked_distance(distance: float) -> float:
@@ -165,9 +177,10 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     if client is None:
         views = contextlib.nullcontext(Rasteriser(vertices, faces, cameras, device,
                                                      subpixel))
+    elif _view_splitter is None:
+        raise ValueError("compute(client=...) needs the cluster layer: import vbao_mesh")
     else:
-        from ..cluster.views import SplitViews  # dask loads only where a cluster is used
-        views = SplitViews(client, vertices, faces, cameras, device, subpixel)
+        views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
     with views as rasteriser:
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))

@@ -14,7 +14,8 @@ POLE_COSINE = 0.99
 
 
 def bounding_sphere(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centre (3,) of the AABB of the vertices that faces use, and radius max |x - c|."""
+    """Centre c, (3,) float64, of the AABB of the vertices (N, 3) that faces (F, 3) use, and the
+    radius max |x - c| over them (a float), both in mesh units."""
     used = used_points(vertices, faces)
     low, high = box(used)
     centre = (low + high) / 2.0

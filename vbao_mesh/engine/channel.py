@@ -43,7 +43,7 @@ class Channel:
 
     @property
     def blind_views(self) -> np.ndarray:
-        """Indices of views that see no face at all."""
+        """Indices (int64) of the views that see no face at all, ascending."""
         return np.flatnonzero(self.a_v == 0)
 
 

@@ -119,8 +119,10 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
 
 def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
                   colour: str | Path | np.ndarray | None) -> None:
-    """The checks that need no mesh, run before any is read or computed: smoothing passes,
-    the importance preset or weight file, the colour image's header."""
+    """The checks that need no mesh, run before any is read or computed, as the filter takes
+    them: viewpoints (level or count), smoothing passes (int, 0 to 100), the importance preset
+    or weight file (or (V,) weights), the colour image's header (or (V, 3) colours in [0, 1]).
+    Returns None; ValueError saying what is wrong."""
     check_smoothing(smoothing)
     if isinstance(importance, str):
         check_importance(importance, len(viewpoint_directions(viewpoints)))
@@ -129,7 +131,8 @@ def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray 
 
 
 def summary(result: Result) -> dict:
-    """What the filter reports, like pymeshlab's measuring filters: a dict of plain values."""
+    """What the filter reports, like pymeshlab's measuring filters: a dict of plain values
+    (floats in bits, ints, lists) from a `Result`."""
     return {
         "mutual_information": result.mi,
         "best_viewpoint": result.best_view,
@@ -215,7 +218,8 @@ def print_parameter_list() -> None:
 
 
 def register() -> None:
-    """Make the filter a MeshSet method, named like pymeshlab's own `compute_scalar_...`."""
+    """Make the filter a method of every `pymeshlab.MeshSet`, named FILTER_METHOD like
+    pymeshlab's own `compute_scalar_...` (`import vbao_mesh` does it). Returns None."""
     @functools.wraps(apply)
     def method(self: pymeshlab.MeshSet, **options: Any) -> dict:
         return apply(self, **options)

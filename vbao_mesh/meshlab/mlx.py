@@ -29,7 +29,7 @@ from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
-from .meshfile import read_at_most
+from ..files import read_at_most
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
