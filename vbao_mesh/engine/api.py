@@ -29,10 +29,15 @@ if TYPE_CHECKING:
 class Result:
     """Everything `compute` found, for V viewpoints and F faces.
 
-    viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
-    the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
-    (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1]
-    is PMI mapped with the percentiles clip = (low, high) (`occlusion_from_pmi`).
+    viewpoints (V, 3) float64 unit directions u_v; eyes (V, 3) float64 and target (3,) in mesh
+    units; radius R of the bounding sphere in mesh units; distance the factor k (eyes at k R from
+    the target); fovy the vertical field of view in radians; resolution (W, H) in pixels;
+    orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
+    seen, a_v) are also properties here. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or
+    unseen) is PMI mapped with the percentiles clip = (low, high) (`occlusion_from_pmi`).
+    seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
+    vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
+    behind `counts()` (None when they were streamed).
     """
 
     viewpoints: np.ndarray
@@ -145,7 +150,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
+    radii; orthographic: parallel rays, the image half-height the bounding radius;
+    importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
     (False: pixel-centre counts alone, as uint32); device a substring of an OpenCL 'platform:
