@@ -150,7 +150,7 @@ def test_absurd_options_raise_a_clear_value_error(options, message):
     (dict(viewpoints="42"), "viewpoints must be"),
 ])
 def test_options_of_the_wrong_type_raise_a_value_error_naming_them(options, message):
-    """The README promises a ValueError for absurd options; a wrong type is never coerced."""
+    """docs/api.md promises a ValueError for absurd options; a wrong type is never coerced."""
     with pytest.raises(ValueError, match=message):
         vbao_mesh.compute(*shapes.cube(), **{**SMALL, **options})
 

@@ -253,7 +253,8 @@ def call_form(name: str, function) -> str:
 
 
 def test_the_result_table_is_the_result_and_its_docstrings():
-    rows = {row[0].strip("`").split("(")[0]: row[0].strip("`") for row in table("api.md", "## Result")}
+    rows = {row[0].strip("`").split("(")[0]: row[0].strip("`")
+            for row in table("api.md", "## Result")}
     members = public_members(vbao_mesh.Result)
     assert set(rows) == set(members)
     for name, member in members.items():

@@ -27,7 +27,8 @@ def module_name(path: Path) -> str:
 
 
 def part_of(module: str) -> str:
-    """The layer's key of a vbao_mesh module: its first name below vbao_mesh ('' for the package)."""
+    """The layer's key of a vbao_mesh module: its first name below vbao_mesh ('' for the
+    package itself)."""
     names = module.split(".")
     return names[1] if len(names) > 1 else ""
 

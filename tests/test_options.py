@@ -134,7 +134,7 @@ def test_ao_with_a_folder_writes_each_input_by_its_stem_and_the_format(tmp_path,
 
 
 def test_exit_codes_are_the_documented_ones(monkeypatch, capsys):
-    """README: 0 success, 2 usage or input errors, 1 internal errors."""
+    """docs/cli.md, "Exit codes": 0 success, 2 usage or input errors, 1 internal errors."""
     assert (options.EXIT_OK, options.EXIT_INTERNAL, options.EXIT_INPUT) == (0, 1, 2)
 
     def bug(args):
@@ -226,7 +226,7 @@ def test_commands_without_a_map_refuse_clip_and_say_so_in_their_help(command, op
 
 
 # The shared options' help, word for word: what `vbao ao --help` and the other subcommands
-# print. The README's CLI sections describe the same options in prose; a change to any of
+# print. docs/cli.md describes the same options in prose; a change to any of
 # these lines is a change of the documented interface and should be made here on purpose.
 SHARED_HELP = {
     "--viewpoints": ("N", "viewpoint sphere: a level 0-5 or a count (12, 42, 162, 642, 2562, "

@@ -186,7 +186,8 @@ def test_formats_that_keep_the_result_pass(suffix):
 
 
 def test_a_refused_format_is_told_what_each_format_keeps():
-    """The message carries the README's table of what each format keeps ("The converter")."""
+    """The message carries docs/cli.md's table of what each format keeps ("vbao ao, the
+    converter")."""
     with pytest.raises(ValueError) as refused:
         output.check_mesh_format(Path("out.stl"))
     assert str(refused.value) == (

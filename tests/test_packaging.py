@@ -10,8 +10,8 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# The oldest pymeshlab checked by hand to import beside pyopencl in either order (README,
-# "The pymeshlab floor"); 2023.12.post3 fails: its bundled libsqlite3 lacks
+# The oldest pymeshlab checked by hand to import beside pyopencl in either order
+# (docs/developing.md, "The pymeshlab floor"); 2023.12.post3 fails: its bundled libsqlite3 lacks
 # sqlite3_deserialize, which Python's _sqlite3 (imported by pytools) needs.
 KNOWN_WORKING_FLOOR = "2025.7"
 

@@ -60,10 +60,13 @@ class Result:
     p_v = property(lambda self: self.channel.p_v, doc="p(v), (V,) float64, sums to 1")
     p_o = property(lambda self: self.channel.p_o, doc="p(o), (F,) float64, sums to 1")
     a_v = property(lambda self: self.channel.a_v, doc="a_v, pixels each view sees, (V,) float64")
-    vmi = property(lambda self: self.channel.vmi, doc="VMI I(v, O) in bits, (V,) float64, NaN for blind views")
+    vmi = property(lambda self: self.channel.vmi,
+                   doc="VMI I(v, O) in bits, (V,) float64, NaN for blind views")
     mi = property(lambda self: self.channel.mi, doc="I(V, O) in bits, a float")
-    pmi = property(lambda self: self.channel.pmi, doc="PMI I(o, V) in bits, (F,) float64, NaN where unseen")
-    pmi_v = property(lambda self: self.channel.pmi_v, doc="PMI(v) (formula 11) in bits, (V,) float64")
+    pmi = property(lambda self: self.channel.pmi,
+                   doc="PMI I(o, V) in bits, (F,) float64, NaN where unseen")
+    pmi_v = property(lambda self: self.channel.pmi_v,
+                     doc="PMI(v) (formula 11) in bits, (V,) float64")
     seen = property(lambda self: self.channel.seen, doc="faces with p(o) > 0, (F,) bool")
 
     @property

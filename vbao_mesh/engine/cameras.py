@@ -72,13 +72,15 @@ class Cameras:
     @staticmethod
     def around(centre: np.ndarray, radius: float, directions: np.ndarray, distance: float,
                resolution: tuple[int, int], orthographic: bool = False) -> "Cameras":
-        """Cameras at e_v = c + k R u_v for unit directions u_v (V, 3) and distance factor k."""
+        """Cameras at e_v = c + k R u_v looking at c: centre c (3,) and radius R in mesh units,
+        unit directions u_v (V, 3), distance factor k > 1, resolution (W, H) in pixels; the
+        vertical field of view 2 asin(1/k) radians."""
         eyes = centre[None, :] + distance * radius * directions
         return Cameras(eyes, np.asarray(centre, dtype=np.float64), fovy_for_distance(distance),
                        resolution, orthographic)
 
     def frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Right, image-up and forward unit vectors, each (V, 3)."""
+        """Right, image-up and forward unit vectors, each (V, 3) float64."""
         forward = self.target[None, :] - self.eyes
         forward /= np.linalg.norm(forward, axis=1)[:, None]
         near_pole = np.abs(forward[:, 1]) > POLE_COSINE  # |d . Y|
@@ -88,7 +90,8 @@ class Cameras:
         return right, np.cross(right, forward), forward
 
     def scales(self) -> np.ndarray:
-        """Pixels per unit of x/z (perspective) or of x (orthographic), shape (V,)."""
+        """Pixels per unit of x/z (perspective) or of x in mesh units (orthographic), (V,)
+        float64."""
         half_height = self.resolution[1] / 2.0
         if self.orthographic:
             reach = np.linalg.norm(self.eyes - self.target[None, :], axis=1)

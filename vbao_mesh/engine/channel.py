@@ -26,10 +26,11 @@ from .sums import add_block_sums, weighted_view_sums
 class Channel:
     """Channel measures for V views and F faces; NaN marks what is undefined.
 
-    a_v (V,) pixels each view sees; p_v (V,) view probabilities; p_o (F,) face probabilities;
-    vmi (V,) viewpoint mutual information I(v, O) in bits (NaN for blind views); mi = I(V, O);
-    pmi (F,) polygonal mutual information I(o, V) in bits (NaN where unseen); pmi_v (V,) the
-    PMI each view sees, formula 11; seen (F,) faces with p(o) > 0.
+    Arrays are float64 unless said: a_v (V,) pixels each view sees; p_v (V,) view
+    probabilities; p_o (F,) face probabilities; vmi (V,) viewpoint mutual information I(v, O) in
+    bits (NaN for blind views); mi = I(V, O) in bits, a float; pmi (F,) polygonal mutual
+    information I(o, V) in bits (NaN where unseen); pmi_v (V,) the PMI each view sees, formula
+    11, in bits; seen (F,) bool, faces with p(o) > 0.
     """
 
     a_v: np.ndarray

@@ -26,7 +26,8 @@ import pymeshlab
 
 from . import textures
 
-# The mesh formats that keep the result, and what each keeps of it (README "The converter").
+# The mesh formats that keep the result, and what each keeps of it (docs/cli.md, "vbao ao, the
+# converter").
 MESH_FORMATS = {
     ".ply": "face quality (PMI), vertex quality (AO), vertex colour, normals, UVs, textures",
     ".obj": "vertex colour, normals, UVs, materials and textures; no quality",
