@@ -25,6 +25,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,6 +121,8 @@ def run_in_process(words: list[str], stdout: Path | None) -> int:
         if words[0] == ".venv/bin/vbao":
             return vbao(words[1:])
         stack.enter_context(pytest.MonkeyPatch.context()).setattr(sys, "argv", words[2:])
+        stack.enter_context(warnings.catch_warnings())
+        warnings.filterwarnings("ignore", "'.*' found in sys.modules", RuntimeWarning)  # imported
         try:
             runpy.run_module(words[2], run_name="__main__")
         except SystemExit as done:
