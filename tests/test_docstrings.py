@@ -1,9 +1,11 @@
 """The docstrings are the reference (docs/api.md points to them): every public function and
 class of `vbao_mesh` and `vbao_mesh.meshlab` (their `__all__`), and every public method and
-property of those classes, has one."""
+property of those classes, has one; a public constant, which cannot, is named in docs/api.md or
+docs/pymeshlab.md."""
 from __future__ import annotations
 
 import inspect
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +13,7 @@ import vbao_mesh
 import vbao_mesh.meshlab
 
 PACKAGES = (vbao_mesh, vbao_mesh.meshlab)
+PAGES_OF_CONSTANTS = ("api.md", "pymeshlab.md")
 
 
 def public_names() -> list[tuple[str, object]]:
@@ -20,7 +23,7 @@ def public_names() -> list[tuple[str, object]]:
         for name in package.__all__:
             thing = getattr(package, name)
             if not (inspect.isclass(thing) or inspect.isfunction(thing)):
-                continue  # a constant: documented in docs/api.md, where it has no docstring
+                continue  # a constant, which has no docstring of its own: see below
             names.append((f"{package.__name__}.{name}", thing))
             if inspect.isclass(thing):
                 names += [(f"{package.__name__}.{name}.{member}", value)
@@ -46,3 +49,11 @@ def test_the_list_holds_the_public_api():
 @pytest.mark.parametrize("name, thing", public_names(), ids=[n for n, _ in public_names()])
 def test_every_public_name_has_a_docstring(name, thing):
     assert len(docstring(thing).strip()) >= 10, f"{name} has no docstring"
+
+
+def test_every_public_constant_is_documented_in_the_reference():
+    pages = (Path(__file__).resolve().parents[1] / "docs" / page for page in PAGES_OF_CONSTANTS)
+    text = "".join(page.read_text(encoding="utf-8") for page in pages)
+    constants = [f"{package.__name__}.{name}" for package in PACKAGES for name in package.__all__
+                 if not callable(getattr(package, name))]
+    assert constants and [name for name in constants if f"`{name}`" not in text] == []
