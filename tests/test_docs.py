@@ -35,6 +35,7 @@ import vbao_mesh
 from vbao_mesh.cli import reference
 from vbao_mesh.cli.main import build_parser
 from vbao_mesh.cli.main import main as vbao
+from vbao_mesh.meshlab.filter_options import OPTIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -212,8 +213,9 @@ def test_the_cli_reference_lists_every_subcommand_and_option():
                 assert f"`{option}" in text or f", {option}" in text, (name, option)
 
 
-def table(page: str, heading: str) -> list[list[str]]:
-    """The cells of the first table under `heading` in docs/`page`, header rows left out."""
+def table(page: str, heading: str, header: int = 2) -> list[list[str]]:
+    """The cells of the first table from the line `heading` on in docs/`page`, its first
+    `header` rows (a heading line's none, a table's header and rule) left out."""
     text = (ROOT / "docs" / page).read_text(encoding="utf-8")
     section = text.split(f"\n{heading}\n", 1)[1]
     rows = []
@@ -222,7 +224,7 @@ def table(page: str, heading: str) -> list[list[str]]:
             rows.append([cell.strip() for cell in re.split(r"(?<!\\)\|", line.strip()[1:-1])])
         elif rows:
             break
-    return rows[2:]
+    return rows[header:]
 
 
 def words_of(docstring: str | None) -> set[str]:
@@ -268,3 +270,16 @@ def test_the_result_table_is_the_result_and_its_docstrings():
             assert inspect.getdoc(member), name
         else:
             assert member.__doc__, name
+
+
+def test_the_filter_page_lists_every_option_of_the_filter():
+    """docs/pymeshlab.md's table names every option (and the old `colorize`), and its example
+    calls the filter with all of them, as it says."""
+    options = [option.name for option in OPTIONS]
+    named = {name for row in table("pymeshlab.md", "| option | meaning |", header=1)
+             for name in re.findall(r"`(\w+)`", row[0])}
+    assert named == {*options, "colorize"}
+    example = next(example.code for example in examples(ROOT / "docs" / "pymeshlab.md")
+                   if example.language == "python")
+    call = example.split("compute_scalar_by_viewpoint_ambient_occlusion(", 1)[1].split(")\n", 1)[0]
+    assert re.findall(r"(\w+)=", call) == options
