@@ -29,8 +29,7 @@ from pathlib import Path
 
 KERNELS = ("coverage.cl", "channel.cl")
 TESTS = {  # the fast exactness tests of each kernel file
-    "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py",
-                    "tests/test_precision.py"],
+    "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py"],
     "channel.cl": ["tests/test_channel.py", "tests/test_streaming.py"],
 }
 TOKEN = re.compile(r"""

@@ -19,8 +19,8 @@ RED, BLUE = [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]
 
 @pytest.fixture(scope="module")
 def dragon():
-    """The bundled dragon at 42 views of 160 x 120, pixel centres alone: 66 faces (all smaller
-    than a pixel) stay unseen."""
+    """The bundled dragon at 42 views of 160 x 120, pixel centres alone: faces smaller than a
+    pixel in every view stay unseen."""
     return vbao_mesh.compute(*read_arrays(default_mesh_path()), subpixel=False, **SMALL)
 
 
@@ -43,7 +43,10 @@ def test_the_information_matrix_holds_the_elements_of_i_o_v_and_sums_to_pmi(cube
 @pytest.mark.parametrize("grey", [0.0, 0.25, 0.7])
 def test_a_uniform_colour_gives_the_grey_map_in_every_channel(dragon, grey):
     colour = colour_ambient_occlusion(dragon, np.full((42, 3), grey))
-    assert dragon.unseen_faces == 66 and (colour[~dragon.seen] == 0).all()
+    never_counted = dragon.counts().sum(axis=0) == 0
+    assert dragon.unseen_faces == never_counted.sum() > 0     # the test has unseen faces
+    np.testing.assert_array_equal(~dragon.seen, never_counted)
+    assert (colour[~dragon.seen] == 0).all()
     for channel in colour.T:
         np.testing.assert_allclose(channel, dragon.ao_face, atol=1e-10)
     np.testing.assert_allclose(vertex_colours(dragon, colour, smooth=2),

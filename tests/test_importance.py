@@ -72,7 +72,9 @@ def test_the_important_view_lights_the_side_it_sees(cube, tmp_path):
 
 
 def test_the_floor_keeps_every_seen_face_defined(cube, tmp_path):
-    """Without the floor, the faces the important view does not see would drop out as unseen."""
+    """Without the floor, the faces the important view does not see would drop out as unseen:
+    the view along +x sees the two triangles of the +x side and the other four sides edge-on,
+    with no area, so 12 - 2 = 10 faces are unseen."""
     path = plus_x_weights(cube, tmp_path / "w.npy")
     floored = cube.reweighted(importance_preset(cube, path))
     bare = cube.reweighted(importance_preset(cube, path, floor=0.0))

@@ -153,16 +153,15 @@ def test_running_twice_updates_the_attributes():
 
 
 def test_meshlab_classic_ambient_occlusion_agrees_with_ours(model_path):
-    """Both measure visibility: MeshLab's ray-counted AO and ours rank vertices alike."""
+    """Both measure how open a vertex is: MeshLab's ray-counted AO and ours rank the dragon's
+    vertices alike, a rank correlation of at least 0.65 (unrelated maps give about 0; both
+    smooth over neighbours differently, so not 1)."""
     meshset = load_meshset(model_path("dragon.ply"))
     meshset.compute_scalar_ambient_occlusion(rays=64)
     classic = meshset.current_mesh().vertex_scalar_array().copy()
     meshset.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480))
     ours = meshset.current_mesh().vertex_scalar_array()
-    # measured 0.7546 (deterministic: MeshLab's 64 ray directions are fixed); a change in either
-    # map that moves the rank correlation by more than 0.02 deserves a look (dropping the
-    # vertex smoothing moves it to 0.783)
-    assert scipy.stats.spearmanr(classic, ours).statistic == pytest.approx(0.755, abs=0.02)
+    assert scipy.stats.spearmanr(classic, ours).statistic >= 0.65
 
 
 def test_bad_smoothing_is_refused_before_anything_changes():

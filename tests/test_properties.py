@@ -4,14 +4,18 @@ pixel, and a converter that never crashes on junk. Small meshes, few views, low 
 few examples keep this file within seconds."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import scipy.spatial
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+import reference
 import shapes
 import vbao_mesh
+from conftest import PLATFORMS
 from vbao_mesh import cli
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.raster import coverage
@@ -197,3 +201,70 @@ def test_junk_files_never_crash_the_converter(tmp_path_factory, capfd, content, 
     else:
         assert (folder / "out.ply").is_file()
     assert "Traceback" not in error
+
+
+EXAMPLES = int(os.environ.get("VBAO_HYPOTHESIS_EXAMPLES", "20"))  # more for mutation runs
+
+
+def random_small_mesh(kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A small mesh of one `kind`, in about [-1, 1]^3: random triangles, a fan around a shared
+    vertex, slivers (nearly collinear corners), a strip of faces that share edges, or faces
+    that come twice (coincident: the lower index wins their ties)."""
+    if kind == "triangles":
+        vertices = rng.uniform(-1, 1, (3 * int(rng.integers(1, 12)), 3))
+        return vertices, np.arange(len(vertices)).reshape(-1, 3)
+    if kind == "fan":
+        count = int(rng.integers(3, 12))
+        angles = np.sort(rng.uniform(0, 2 * np.pi, count))
+        rim = np.column_stack([np.cos(angles), np.sin(angles), rng.uniform(-0.3, 0.3, count)])
+        vertices = np.vstack([rng.uniform(-0.2, 0.2, (1, 3)), rim])
+        return vertices, np.array([[0, 1 + i, 1 + (i + 1) % count] for i in range(count)])
+    if kind == "slivers":
+        count = int(rng.integers(1, 10))
+        start, end = rng.uniform(-1, 1, (2, count, 3))
+        off_line = (start + end) / 2 + rng.normal(scale=1e-3, size=(count, 3))
+        vertices = np.stack([start, end, off_line], axis=1).reshape(-1, 3)
+        return vertices, np.arange(len(vertices)).reshape(-1, 3)
+    if kind == "strip":
+        count = int(rng.integers(2, 12))
+        vertices = np.column_stack([np.repeat(np.linspace(-1, 1, count), 2) +
+                                    rng.normal(scale=0.05, size=2 * count),
+                                    np.tile([-0.5, 0.5], count), rng.uniform(-0.2, 0.2, 2 * count)])
+        return vertices, np.array([[i, i + 1, i + 2] for i in range(2 * count - 2)])
+    vertices, faces = random_small_mesh("triangles", rng)      # coincident
+    twice = rng.integers(0, len(faces), int(rng.integers(1, len(faces) + 1)))
+    return vertices, rng.permutation(np.vstack([faces, faces[twice]]))
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(kind=st.sampled_from(["triangles", "fan", "slivers", "strip", "coincident"]),
+       seed=seeds, orthographic=st.booleans(), subpixel=st.booleans(), on_grid=st.booleans())
+def test_kernel_counts_equal_the_slow_reference_on_random_small_meshes(device, kind, seed,
+                                                                       orthographic, subpixel,
+                                                                       on_grid):
+    """Kernel counts a(v, o) equal the reference rasteriser's pixel for pixel, sub-pixel areas
+    included. On the grid, corners snap to half pixels of a view along -z at 8 pixels per unit,
+    so that edges run through pixel centres and the top-left rule decides them."""
+    rng = np.random.default_rng(seed)
+    vertices, faces = random_small_mesh(kind, rng)
+    if on_grid:
+        vertices = np.round(vertices * 16) / 16
+        cameras = Cameras(np.array([[0.0, 0.0, 4.0]]), np.zeros(3), 2 * np.arctan(2 / 4.0),
+                          (32, 32), orthographic)
+        if orthographic:
+            cameras = Cameras(cameras.eyes, cameras.target, 2 * np.arcsin(2 / 4.0), (32, 32), True)
+    else:
+        direction = rng.normal(size=(1, 3))
+        centre, radius = bounding_sphere(vertices, faces)
+        assume(radius > 0)
+        cameras = Cameras.around(centre, radius, direction / np.linalg.norm(direction),
+                                 float(rng.uniform(1.5, 4.0)), (40, 30), orthographic)
+    try:
+        got = coverage(vertices, faces, cameras.eyes, cameras.target, cameras.fovy,
+                       cameras.resolution, orthographic=orthographic, subpixel=subpixel,
+                       device=device).toarray()
+    except ValueError as error:                # a mesh of no area at all, say
+        assert "area" in str(error) or "extent" in str(error) or "vertex lies" in str(error)
+        return
+    np.testing.assert_array_equal(got, reference.counts(vertices, faces, cameras, subpixel))

@@ -160,8 +160,8 @@ def add_camera_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ortho", action="store_true",
                         help="orthographic views instead of perspective")
     parser.add_argument("--device", default=None, metavar="NAME",
-                        help="OpenCL device whose 'platform: device' name contains NAME; "
-                             "default PoCL on the CPU")
+                        help="OpenCL device whose name (as `vbao devices` prints it) contains "
+                             "NAME; default the newest PoCL that passes the self-test")
 
 
 def add_smoothing_option(parser: argparse.ArgumentParser) -> None:

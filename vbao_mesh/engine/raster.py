@@ -170,7 +170,7 @@ class Rasteriser:
 
     @property
     def device_name(self) -> str:
-        """'platform: device' name of the OpenCL device it runs on."""
+        """'platform (version): device' name of the OpenCL device it runs on."""
         return self.rt.device_name
 
     def batch_size(self, with_items: bool) -> int:

@@ -2,8 +2,9 @@
 follow from the coverage rules alone (docs/conventions.md §3), rasterised orthographic and in
 perspective, and a block of the channel's sums whose values are exact in binary.
 
-The scene lies in the plane facing a camera on +z, on a SIDE x SIDE image at one pixel per
-unit, its corners on the 1/8-pixel grid, so that snapping to the 1/256-pixel grid moves none.
+The scene lies in the plane facing its camera, on a SIDE x SIDE image at one pixel per unit, its
+corners on the 1/8-pixel grid, so that snapping to the 1/256-pixel grid moves none (rounding in
+the turned frame moves a corner by some 1e-13 pixels, far from a rounding boundary).
 It takes every path a real mesh takes: faces of many pixels (fine rasterisation), faces whose
 box holds one pixel centre or 2 x 2, a face that holds no pixel centre (its area, with sub-pixel
 faces), a shared edge through pixel centres (the top-left rule), two coincident faces (the lower
@@ -72,19 +73,33 @@ SCENE = (
 )
 
 
+def _turn(yaw: float, pitch: float) -> np.ndarray:
+    """(3, 3): a pitch about x, then a yaw about y. A camera on +z looking at the origin, turned
+    so with its target, keeps its roll (its right axis stays horizontal, `Cameras.frames`), so
+    that the scene turned with it projects where it did."""
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    return (np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+            @ np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]]))
+
+
+TURN = _turn(0.9, 0.4)                 # the cameras' frames then mix every axis
+SHIFT = np.array([40.0, -24.0, 12.0])  # and the eye off the origin
+
+
 def scene_mesh(orthographic: bool) -> tuple[np.ndarray, np.ndarray, Cameras]:
-    """The scene's vertices (3 per face, (3F, 3) float64), faces (F, 3) and its one camera.
-    In perspective a corner at height z is moved towards the axis by (eye - z) / eye, so that
-    it projects where it is drawn."""
+    """The scene's vertices (3 per face, (3F, 3) float64), faces (F, 3) and its one camera,
+    turned and shifted together (`TURN`, `SHIFT`). In perspective a corner at height z is moved
+    towards the axis by (eye - z) / eye, so that it projects where it is drawn."""
     eye = ORTHOGRAPHIC_EYE if orthographic else PERSPECTIVE_EYE
     corners = np.array([[x, y, face.z] for face in SCENE for x, y in face.corners])
     shrink = 1.0 if orthographic else (eye - corners[:, 2]) / eye
-    vertices = np.column_stack([(corners[:, 0] - SIDE / 2) * shrink,
-                                (SIDE / 2 - corners[:, 1]) * shrink, corners[:, 2]])
-    faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
+    facing = np.column_stack([(corners[:, 0] - SIDE / 2) * shrink,
+                              (SIDE / 2 - corners[:, 1]) * shrink, corners[:, 2]])
+    faces = np.arange(len(facing), dtype=np.uint32).reshape(-1, 3)
     fovy = np.pi / 3 if orthographic else np.pi / 2
-    cameras = Cameras(np.array([[0.0, 0.0, eye]]), np.zeros(3), fovy, (SIDE, SIDE), orthographic)
-    return vertices, faces, cameras
+    cameras = Cameras((TURN @ [0.0, 0.0, eye] + SHIFT)[None], SHIFT.copy(), fovy, (SIDE, SIDE),
+                      orthographic)
+    return facing @ TURN.T + SHIFT, faces, cameras
 
 
 def expected_counts(subpixel: bool) -> np.ndarray:

@@ -69,7 +69,7 @@ OPTIONS = (
                                                             "with mark_unseen"),
     Option("saliency", "bool", False, "store polygonal saliency in the face attribute saliency"),
     Option("select_unseen", "bool", False, "set the face selection to the faces no view sees"),
-    Option("device", "str", None, "OpenCL device whose 'platform: device' name holds this"),
+    Option("device", "str", None, "OpenCL device whose name (vbao devices) holds this"),
 )
 DEFAULTS = {option.name: option.default for option in OPTIONS}
 
