@@ -7,8 +7,10 @@ one kernel function (its stage): a comparison, arithmetic, bit or logical operat
 integer constant +1 or -1, SMALLER/LARGER or min/max swapped, or a statement dropped. Per mutant:
   1. the mutated kernels are built and vbao's own known-answer self-test run on them
      (engine/selftest.py): "did not compile" ends it; whether the self-test caught it is noted;
-  2. the kernel's fast exactness tests run with the self-test passing everything, so that what
-     kills a mutant is a test: "killed" (a test failed or timed out) or "survived".
+  2. the kernel's fast exactness tests run with the self-test passing everything (a pytest
+     plugin of the harness), so that what kills a mutant is a test: "killed" (a test failed or
+     timed out) or "survived". VBAO_HYPOTHESIS_EXAMPLES (default 100 here) sets the examples
+     of the hypothesis tests among them.
 Survivors listed as equivalent in docs/mutation.md ("- `ID` reason") count as "equivalent".
 One JSON line per mutant goes to .kernel-mutants.jsonl (a rerun skips mutants already decided
 for the same kernel source), then the score per stage is printed.
@@ -29,7 +31,8 @@ from pathlib import Path
 
 KERNELS = ("coverage.cl", "channel.cl")
 TESTS = {  # the fast exactness tests of each kernel file
-    "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py"],
+    "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py",
+                    "tests/test_properties.py::test_kernel_counts_equal_the_slow_reference_on_random_small_meshes"],
     "channel.cl": ["tests/test_channel.py", "tests/test_streaming.py"],
 }
 TOKEN = re.compile(r"""
@@ -53,8 +56,8 @@ REPLACEMENTS = {
 }
 FUNCTION = re.compile(r"(?:__kernel\s+void|INLINE\s+[\w ]+?|static\s+inline\s+[\w ]+?)\s+"
                       r"(\w+)\s*\(", re.S)
-STATEMENT = re.compile(r"^[ \t]+(?!const |return |if |for |while |else|typedef |#)"
-                       r"[^;{}\n]*;[ \t]*(?://[^\n]*)?$", re.M)
+DECLARATION = re.compile(r"(?:(?:__\w+|const)\s+)*[A-Za-z_]\w*(?:\s+const)?\s+\**\s*[A-Za-z_]\w*\s*[=;\[,]")
+KEYWORD = re.compile(r"(?:const|return|if|for|while|else|typedef|break|continue)\b")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,25 @@ def function_spans(source: str) -> list[tuple[str, int, int]]:
     return spans
 
 
+def statements(source: str, start: int, end: int) -> list[tuple[int, int]]:
+    """(first, last) character spans of the statements ending in ';' in source[start:end] that
+    begin after '{', '}' or ';' (not the parts of a for (...;...;...) header)."""
+    spans, begin, depth = [], None, 0
+    for token in TOKEN.finditer(source, start, end):
+        kind, text = token.lastgroup, token.group()
+        if kind in ("space", "comment", "preprocessor"):
+            continue
+        if depth == 0 and text in "{};":
+            if text == ";" and begin is not None:
+                spans.append((begin, token.end()))
+            begin = None
+            continue
+        depth += (text == "(") - (text == ")")
+        if begin is None:
+            begin = token.start()
+    return spans
+
+
 def mutants_of(name: str, source: str) -> list[Mutant]:
     """Every mutant of one kernel file, in order."""
     found = []
@@ -115,11 +137,10 @@ def mutants_of(name: str, source: str) -> list[Mutant]:
             for replacement in options:
                 found.append(_mutant(name, source, stage, token.start(), token.end(), text,
                                      replacement))
-        for statement in STATEMENT.finditer(source, start, end):
-            text = statement.group().strip()
-            found.append(_mutant(name, source, stage, statement.start() +
-                                 len(statement.group()) - len(statement.group().lstrip()),
-                                 statement.end(), text, ""))
+        for first, last in statements(source, start, end):
+            text = source[first:last]
+            if not KEYWORD.match(text) and not DECLARATION.match(text):
+                found.append(_mutant(name, source, stage, first, last, text, ""))
     return found
 
 
@@ -164,20 +185,20 @@ def self_test(device: str, env: dict) -> str:
 def run_tests(files: list[str], select: str, env: dict, timeout: float) -> str:
     try:
         done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               "-p", "no:hypothesispytest", *files, "-k", select],
+                               "-p", "_vbao_no_self_test", *files, "-k", select],
                               capture_output=True, env=env, timeout=timeout)
     except subprocess.TimeoutExpired:
         return "killed"
     return "survived" if done.returncode == 0 else "killed"
 
 
-def neutralised_self_test(root: Path) -> None:
-    """In the scratch copy: the self-test passes everything, so that tests alone kill."""
-    path = root / "vbao_mesh" / "engine" / "selftest.py"
-    source = path.read_text()
-    marker = "    return coverage_failures(rt) + sums_failures(rt)"
-    assert marker in source, "engine/selftest.py changed: update the harness"
-    path.write_text(source.replace(marker, "    return []"))
+NO_SELF_TEST = '''"""A pytest plugin of the harness: the self-test passes everything, so that tests alone kill."""
+
+
+def pytest_configure(config):
+    from vbao_mesh.engine import selftest
+    selftest.self_test_failures = lambda rt: []
+'''
 
 
 def main() -> int:
@@ -203,6 +224,7 @@ def main() -> int:
     device = all_devices()[0]
     env = dict(os.environ, PYTHONPATH=str(root), VBAO_DEVICE=device_name(device),
                POCL_CACHE_DIR=str(root / ".pocl-mutants"))
+    env.setdefault("VBAO_HYPOTHESIS_EXAMPLES", "100")
     platform_id = platform_version(device.platform).lower().replace(" ", "-")
     select = f"not pocl or {platform_id}"   # the exactness tests on one platform
     digest = hashlib.sha256("".join(sources.values()).encode()).hexdigest()
@@ -213,7 +235,7 @@ def main() -> int:
             record = json.loads(line)
             if record["source"] == digest:
                 done[record["id"]] = record
-    neutralised_self_test(root)
+    (root / "_vbao_no_self_test.py").write_text(NO_SELF_TEST)
     start = time.monotonic()
     for name in KERNELS:
         if run_tests(TESTS[name], select, env, 3600) != "survived":

@@ -199,11 +199,16 @@ def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches):
     codes = list((caches / "pocl").glob("*/*/program.bc"))
     objects = list((caches / "pocl").glob("*/*/*/*/*.so"))
     assert codes and objects
-    for path, whole in [(p, kernelcache.bitcode_is_whole) for p in codes] + \
-                       [(p, kernelcache.elf_is_whole) for p in objects]:
+    for path in codes:
         data = path.read_bytes()
-        assert whole(data)
-        assert not any(whole(data[:n]) for n in (0, 8, len(data) // 2, len(data) - 4))
+        assert kernelcache.bitcode_is_whole(data)
+        assert not any(kernelcache.bitcode_is_whole(data[:n])
+                       for n in (0, 8, len(data) // 2, len(data) - 4))
+    for path in objects:
+        data = path.read_bytes()
+        assert kernelcache.elf_is_whole(data[:64], len(data))
+        assert not any(kernelcache.elf_is_whole(data[:64], n) for n in (64, len(data) - 1))
+        assert not kernelcache.elf_is_whole(data[:8], len(data))
 
 
 def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):

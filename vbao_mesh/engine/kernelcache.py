@@ -45,49 +45,62 @@ def bitcode_is_whole(data: bytes) -> bool:
     if len(data) < 8 or data[:4] != BITCODE_MAGIC or len(data) % 4:
         return False
     bits, position = 8 * len(data), 32
-    number = int.from_bytes(data, "little")
     while position < bits:
-        if (number >> position) & 3 != ENTER_SUBBLOCK:
+        if _bits(data, position, 2) != ENTER_SUBBLOCK:
             return False
         position += 2
         for width in (8, 4):        # the block's id and its abbreviation width, variable-width
-            while (number >> position) & (1 << (width - 1)):
+            while _bits(data, position, width) & (1 << (width - 1)):
                 position += width
             position += width
         position = -(-position // 32) * 32
         if position + 32 > bits:
             return False
-        position += 32 + 32 * ((number >> position) & 0xFFFFFFFF)
+        position += 32 + 32 * _bits(data, position, 32)
     return position == bits
 
 
-def elf_is_whole(data: bytes) -> bool:
-    """Whether `data` is a 64-bit little-endian ELF file that holds its program and section
-    header tables (the section headers come last: a file cut short loses them)."""
-    if len(data) < 64 or data[:4] != ELF_MAGIC or data[4:6] != b"\x02\x01":
+ELF_HEADER = 64
+
+
+def _bits(data: bytes, position: int, width: int) -> int:
+    """The `width` bits (at most 32) of `data` from bit `position` on, least significant first,
+    as bitcode packs them; bits past the end read as 0."""
+    first = position // 8
+    return (int.from_bytes(data[first:first + 5], "little") >> (position % 8)) & ((1 << width) - 1)
+
+
+def elf_is_whole(header: bytes, size: int) -> bool:
+    """Whether a file of `size` bytes that starts with `header` is a 64-bit little-endian ELF
+    file that holds its program and section header tables (the section headers come last: a
+    file cut short loses them)."""
+    if len(header) < ELF_HEADER or header[:4] != ELF_MAGIC or header[4:6] != b"\x02\x01":
         return False
-    program_offset, section_offset = struct.unpack_from("<QQ", data, 0x20)
+    program_offset, section_offset = struct.unpack_from("<QQ", header, 0x20)
     program_size, program_count, section_size, section_count = struct.unpack_from("<HHHH",
-                                                                                 data, 0x36)
-    return (program_offset + program_size * program_count <= len(data)
-            and section_offset + section_size * section_count <= len(data))
+                                                                                 header, 0x36)
+    return (program_offset + program_size * program_count <= size
+            and section_offset + section_size * section_count <= size)
+
+
+def file_is_whole(path: Path) -> bool:
+    """Whether a cached program.bc or shared object is whole (other files are not checked)."""
+    try:
+        if path.suffix == ".bc":
+            return bitcode_is_whole(path.read_bytes())
+        if path.suffix == ".so":
+            with path.open("rb") as file:
+                return elf_is_whole(file.read(ELF_HEADER), os.fstat(file.fileno()).st_size)
+    except OSError:
+        return False
+    return True
 
 
 def entry_is_whole(entry: Path) -> bool:
     """Whether every program.bc and shared object in the entry is whole."""
-    for folder, _, names in os.walk(entry):     # does not follow links
-        for name in names:
-            path = Path(folder, name)
-            check = (bitcode_is_whole if name.endswith(".bc")
-                     else elf_is_whole if name.endswith(".so") else None)
-            if check is None or path.is_symlink():
-                continue
-            try:
-                if not check(path.read_bytes()):
-                    return False
-            except OSError:
-                return False
-    return True
+    return all(file_is_whole(Path(folder, name))
+               for folder, _, names in os.walk(entry)          # does not follow links
+               for name in names if not Path(folder, name).is_symlink())
 
 
 def remove_damaged_entries() -> list[Path]:
