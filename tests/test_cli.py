@@ -107,7 +107,7 @@ def test_script_errors_name_the_script_or_the_input_they_come_from(tmp_path, mon
         '</FilterScript>\n')
     assert main(["script", "ours.mlx", "flat.obj", "out.ply"]) == 2
     error = capsys.readouterr().err
-    assert error.startswith("vbao: error: flat.obj: step 1 (") and error.endswith("zero area\n")
+    assert error.startswith("vbao: error: ours.mlx: step 1 (") and error.endswith("zero area\n")
     assert not (tmp_path / "out.ply").exists()
 
 

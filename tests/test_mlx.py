@@ -113,10 +113,11 @@ def test_entity_expansion_and_external_references_are_refused(text):
         mlx.parse_script(text)
 
 
-def test_an_unknown_stock_filter_is_named_when_it_would_run():
-    steps = mlx.parse_script(script('<filter name="Make It Beautiful"/>'))
+def test_an_unknown_stock_filter_is_refused_before_anything_runs_with_a_near_name():
     with pytest.raises(ValueError, match="step 1 \\('Make It Beautiful'\\): not a filter"):
-        mlx.run_script(load_meshset(default_mesh_path()), steps)
+        mlx.parse_script(script('<filter name="Make It Beautiful"/>'))
+    with pytest.raises(ValueError, match="did you mean 'Remove Duplicate Faces'"):
+        mlx.parse_script(script('<filter name="Remove Duplicate Face"/>'))
 
 
 def test_stock_names_map_through_pymeshlabs_rename_table():

@@ -50,5 +50,6 @@ def test_the_sdist_carries_the_tests_their_data_kernels_filters_and_license(tmp_
     needed = {str(path.relative_to(ROOT)) for folder in ("tests", "kernels", "filters")
               for path in (ROOT / folder).rglob("*")
               if path.is_file() and "__pycache__" not in path.parts}
-    needed |= {"LICENSE", "README.md", "setup.cfg", "pyproject.toml", "vbao_mesh/data/dragon.ply"}
+    needed |= {"LICENSE", "README.md", "setup.cfg", "pyproject.toml", "vbao_mesh/data/dragon.ply",
+               "vbao_mesh/meshlab/history/meshlab-history.json", "tools/meshlab_history.py"}
     assert needed <= names, sorted(needed - names)

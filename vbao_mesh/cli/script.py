@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from ..meshlab import mlx
@@ -22,10 +23,15 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "script", help="run a MeshLab .mlx filter script that may use our filter",
         description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
                     f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
-                    f"filter run by pymeshlab. Our filter's parameters: "
+                    f"filter run by pymeshlab, old MeshLab names (1.3.3 to 2023.12) mapped to "
+                    f"today's. INPUT may be a point cloud if a step before our filter makes "
+                    f"faces. Our filter's parameters: "
                     + "; ".join(f"{name} ({kind}, default {shown_default(kind, default)}): {text}"
                                 for name, (kind, default, text) in mlx.PARAMETERS.items()))
     script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
+    script.add_argument("--strict", action="store_true",
+                        help="refuse parameters that MeshLab dropped without successor and "
+                             "filters that do nothing today, instead of a warning each")
     add_mesh_in_and_out(script)
     script.set_defaults(run=run)
 
@@ -33,7 +39,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
     with errors_named(script):
-        steps = mlx.read_script(script)
+        steps = mlx.read_script(script, args.strict)
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)
@@ -41,9 +47,12 @@ def run(args: argparse.Namespace) -> int:
     with steps_bar(wants_bar(args)) as shown:
         announce = shown.step if shown else (lambda text: None)
         announce(f"reading {source.name}")
-        meshset = load_meshset(source)
+        meshset = load_meshset(source, points=True)
         face_colour = meshset.current_mesh().has_face_color() or mlx.marks_unseen(steps)
-        with errors_named(source):
+        with errors_named(script):
+            mlx.check_layers(meshset, steps)
+            for note in (note for step in steps for note in step.notes):
+                print(f"vbao: warning: {script}: {note}", file=sys.stderr)
             reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
                                      announce=shown and shown.step)
         announce(f"writing {target.name}")

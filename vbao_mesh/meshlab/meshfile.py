@@ -77,9 +77,10 @@ def _check_regular(path: Path, mode: int) -> None:
         raise ValueError(f"{path}: not a regular file (a device, pipe or socket)")
 
 
-def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
-    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads). pymeshlab
-    reads the very file whose bytes were checked, whatever replaces the path meanwhile."""
+def load_meshset(path: str | Path, points: bool = False) -> pymeshlab.MeshSet:
+    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads), or with
+    `points` also a mesh without faces (a point cloud). pymeshlab reads the very file whose
+    bytes were checked, whatever replaces the path meanwhile."""
     path = Path(path)
     if str(path) == "-":
         raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
@@ -96,7 +97,7 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
                 _load(meshset, path, name)
     mesh = meshset.current_mesh()
     check_vertices_read(path, declared, mesh.vertex_number())
-    if mesh.face_number() == 0:
+    if mesh.face_number() == 0 and not points:
         raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
                          "(a point cloud has nothing to occlude)")
     return meshset

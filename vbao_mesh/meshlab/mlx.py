@@ -3,13 +3,16 @@
 Scripts come from strangers: they are parsed with defusedxml (no entity expansion, no external
 references), anything but a <FilterScript> is refused, and every step is checked before any
 runs: our filter against its parameter table, stock filters against the signature pymeshlab
-gives for them. A script only changes meshes in memory: steps that are not mesh filters
-(`clear`, `load new mesh`, `save current mesh`) and stock filters that read or write files or
-reach the network are refused. Stock filters are executed by pymeshlab itself, one step at a
-time.
+gives for them, and the mesh indices against the meshes the script will have (layers.py). Old
+MeshLab names of filters and parameters (1.3.3 to 2023.12) are mapped to today's (legacy.py).
+A script only changes meshes in memory: steps that are not mesh filters (`clear`, `load new
+mesh`, `save current mesh`) and stock filters that read or write files or reach the network
+are refused. Stock filters are executed by pymeshlab's apply_filter, one step at a time.
 """
 from __future__ import annotations
 
+import copy
+import difflib
 import functools
 import os
 import re
@@ -22,20 +25,30 @@ from pathlib import Path
 
 import defusedxml
 import defusedxml.ElementTree
+import numpy as np
 import pymeshlab
 
 from . import filter as meshlab
 from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
+from .layers import Layers
+from .legacy import (Legacy, labelled, legacy_filter, python_parameter_name,
+                     today_filter_names, today_parameters,
+                     today_python_name)
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
 from .meshfile import read_at_most
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 
+# Parameter types MeshLab writes as several attributes, gathered as "a,b,c" in this order
+_POINT = ("x", "y", "z")
+_STRUCTURED = {"RichColor": tuple("rgba"), "RichPoint3f": _POINT, "RichDirection": _POINT,
+               "RichPosition": _POINT, "RichMatrix44f": tuple(f"val{i}" for i in range(16))}
+
 # Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
 # A RichEnum's value is an index into ENUMS[name]; a RichColor's value is "r,g,b,a" (0-255)
-# gathered from the r, g, b, a attributes MeshLab writes.
+# gathered from the r, g, b, a attributes MeshLab writes (_STRUCTURED).
 ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS}
 PARAMETERS = {
     "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
@@ -67,15 +80,19 @@ _VALUE_SYNTAX = {
     "RichColor": r"\d{1,3},\d{1,3},\d{1,3},\d{1,3}",
 }
 _VALUE_SYNTAX["RichDynamicFloat"] = _VALUE_SYNTAX["RichAbsPerc"] = _VALUE_SYNTAX["RichFloat"]
+_VALUE_SYNTAX["RichPercentage"] = _VALUE_SYNTAX["RichFloat"]
+for _kind, _parts in _STRUCTURED.items():
+    if _kind != "RichColor":
+        _VALUE_SYNTAX[_kind] = ",".join([_VALUE_SYNTAX["RichFloat"]] * len(_parts))
 _FEEDS = {
     "RichBool": ("bool",), "RichInt": ("int",), "RichMesh": ("int",),
     "RichEnum": ("str", "int"), "RichFloat": ("float",), "RichDynamicFloat": ("float",),
     "RichAbsPerc": ("PercentageValue", "PureValue", "float"),
+    "RichPercentage": ("PercentageValue", "PureValue", "float"),
     "RichString": ("str",), "RichFileOpen": ("str",), "RichSaveFile": ("str",),
     "RichOpenFile": ("str",), "RichColor": ("Color",), "RichPoint3f": ("numpy",),
     "RichDirection": ("numpy",), "RichMatrix44f": ("numpy",), "RichPosition": ("numpy",),
 }
-_REPORTED_FAILURE = "Something really bad happened"
 MAX_SCRIPT_CHARS = 1 << 20  # MeshLab's scripts are a few kB; larger ones are refused unread
 MAX_VALUE_CHARS = 1 << 14  # one parameter value; MeshLab's expressions are short
 # MeshLab's kinds of file parameters, in old and new spellings: refused in any filter.
@@ -90,23 +107,41 @@ _INT32 = (-(1 << 31), (1 << 31) - 1)  # MeshLab's RichInt is a C int
 
 @dataclass(frozen=True)
 class Step:
-    """One filter of a script: its 1-based position, name, parameters and XML text."""
+    """One filter of a script: its 1-based position, name (today's MeshLab name), parameters
+    (today's names); `old_name` the name the script gave where MeshLab renamed
+    it, `notes` warnings about it, `action` how it runs: "filter" (our filter or a stock one
+    run by pymeshlab), a pymeshlab MeshSet method ("set_current_mesh") or "noop"."""
 
     position: int
     name: str
     params: dict[str, tuple[str, str]]  # name -> (MeshLab type, value)
-    xml: str
+    old_name: str | None = None
+    notes: tuple[str, ...] = ()
+    action: str = "filter"
 
     @property
     def ours(self) -> bool:
         return self.name == FILTER_NAME
 
     def where(self) -> str:
-        return f"step {self.position} ({self.name!r})"
+        return step_label(self.position, self.old_name or self.name,
+                          self.name if self.old_name else None)
+
+    def mesh_indices(self) -> dict[str, int]:
+        """Its mesh parameters (RichMesh) -> the mesh id each names."""
+        return {name: int(value) for name, (kind, value) in self.params.items()
+                if kind == "RichMesh" and re.fullmatch(r"\d+", value.strip())}
 
 
-def parse_script(text: str) -> list[Step]:
-    """The checked steps of a filter script, or ValueError naming what is wrong."""
+def step_label(position: int, name: str, today: str | None = None) -> str:
+    """How messages name a step: "step 3 ('Old Name', today 'New Name')"."""
+    return f"step {position} ({name!r}" + (f", today {today!r})" if today else ")")
+
+
+def parse_script(text: str, strict: bool = False) -> list[Step]:
+    """The checked steps of a filter script, or ValueError naming what is wrong. Old MeshLab
+    names are mapped to today's; a parameter MeshLab dropped without successor is left out
+    with a note on its step, or refused where `strict` or where its value mattered."""
     if len(text) > MAX_SCRIPT_CHARS:
         raise ValueError(f"the script is {len(text):,} characters, too large for a MeshLab "
                          f"filter script (at most {MAX_SCRIPT_CHARS:,})")
@@ -119,40 +154,118 @@ def parse_script(text: str) -> list[Step]:
     if root.tag != "FilterScript":
         raise ValueError(f"not a MeshLab filter script: the root element is <{root.tag}>, "
                          "not <FilterScript>")
-    steps = [_step(position, element) for position, element in enumerate(root, start=1)]
+    steps = [_step(position, element, strict)
+             for position, element in enumerate(root, start=1)]
     for step in steps:
-        _check_ours(step) if step.ours else _check_stock(step)
+        if step.ours:
+            _check_ours(step)
+        elif step.action == "filter":
+            _check_stock(step)
+        else:
+            for name, (kind, value) in step.params.items():
+                _check_value(step, name, kind, value)
     return steps
 
 
-def _step(position: int, element: ElementTree.Element) -> Step:
+def _step(position: int, element: ElementTree.Element, strict: bool) -> Step:
+    legacy = legacy_filter(element.get("name") or "")
+    notes: list[str] = []
+    action = "filter"
+    if legacy is not None and (legacy.meshset or legacy.noop):
+        action = legacy.meshset or "noop"
+        where = step_label(position, legacy.old)
+        if legacy.noop:
+            if strict:
+                raise ValueError(f"{where}: refused (--strict): MeshLab no longer has this "
+                                 f"filter and it does nothing today ({legacy.noop})")
+            notes.append(f"{where}: skipped, it does nothing today ({legacy.noop})")
+    elif element.get("name") and element.get("name") != FILTER_NAME:
+        element, notes = _modernised(position, element, legacy, strict)
     if element.tag == "xmlfilter" and element.get("name"):
-        element = _translated(position, element)
+        element = _translated(position, element, legacy)
     if element.tag != "filter" or not element.get("name"):
         raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
     params = {}
     for param in element:
         name = param.get("name")
         if param.tag != "Param" or not name:
-            raise ValueError(f"step {position} ({element.get('name')!r}): expected "
+            raise ValueError(f"{step_label(position, element.get('name'))}: expected "
                              f"<Param name=...>, got <{param.tag}>")
         kind = param.get("type", "")
-        value = (",".join(param.get(c, "") for c in "rgba") if kind == "RichColor"
+        parts = _STRUCTURED.get(kind)
+        value = (",".join(param.get(part, "") for part in parts) if parts
                  else param.get("value", ""))
         params[name] = (kind, value)
-    return Step(position, element.get("name"), params, ElementTree.tostring(element, "unicode"))
+    return Step(position, element.get("name"), params,
+                old_name=legacy.old if legacy and legacy.name not in (None, legacy.old) else None,
+                notes=tuple(notes), action=action)
+
+
+def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | None,
+                strict: bool) -> tuple[ElementTree.Element, list[str]]:
+    """The step as today's MeshLab names it (filter and parameters), and its notes; a dropped
+    parameter whose value would change the result is an error saying so."""
+    element = copy.deepcopy(element)
+    notes = []
+    where = step_label(position, element.get("name"))
+    if legacy is not None:
+        where = step_label(position, legacy.old, legacy.name if legacy.name != legacy.old
+                           else None)
+        if legacy.name is None:
+            raise ValueError(f"{where}: MeshLab removed this filter ({legacy.releases}) "
+                             "and nothing replaces it")
+        element.set("name", legacy.name)
+    today = today_parameters(element.get("name"))
+    for param in list(element):
+        name = param.get("name") or ""
+        if legacy is not None and name in legacy.renamed:
+            param.set("name", legacy.renamed[name])
+        elif legacy is not None and name in legacy.dropped:
+            note = _dropped(where, name, param.get("value", ""), legacy.dropped[name], strict)
+            notes.append(note)
+            element.remove(param)
+        elif today and name not in today and labelled(element.get("name"), name):
+            param.set("name", labelled(element.get("name"), name))
+    for name, value in (legacy.fixed.items() if legacy is not None else ()):
+        if all(param.get("name") != name for param in element):
+            ElementTree.SubElement(element, "Param", type="RichEnum", name=name, value=value)
+    return element, notes
+
+
+def _dropped(where: str, name: str, value: str, dropped: dict, strict: bool) -> str:
+    """The warning for a parameter MeshLab dropped; ValueError where `strict`, or where the
+    script sets it away from the old default (today's filter cannot do what it asked)."""
+    default, releases = dropped["default"], dropped["releases"]
+    if not dropped["harmless"] and default is not None and not _same_value(value, default):
+        raise ValueError(f"{where}: parameter {name!r} = {value!r} asks for something today's "
+                         f"filter cannot do: MeshLab removed it (last in {releases}) and its "
+                         f"old default {default!r} is the only value that keeps the result")
+    if strict:
+        raise ValueError(f"{where}: parameter {name!r} no longer exists (last in MeshLab "
+                         f"{releases}) and has no successor (refused with --strict)")
+    return (f"{where}: parameter {name!r} no longer exists (last in MeshLab {releases}) and "
+            "has no successor; the step runs without it")
+
+
+def _same_value(value: str, default: str) -> bool:
+    try:
+        return float(value) == float(default)
+    except ValueError:
+        return value.strip().lower() == default.strip().lower()
 
 
 # pymeshlab's parameter types -> the MeshLab type a <Param> of today writes for them
 _RICH_FOR = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "str": "RichString"}
 
 
-def _translated(position: int, element: ElementTree.Element) -> ElementTree.Element:
+def _translated(position: int, element: ElementTree.Element,
+                legacy: Legacy | None) -> ElementTree.Element:
     """A MeshLab <= 2020 <xmlfilter> step (untyped <xmlparam>s) as the <filter> MeshLab writes
     today, each parameter typed by pymeshlab's signature of the filter; ValueError where that
     cannot be done, saying why."""
     name = element.get("name")
-    where = f"step {position} ({name!r}, a MeshLab 2020 or older <xmlfilter> step)"
+    where = (step_label(position, legacy.old, name) if legacy else step_label(position, name))
+    where = where[:-1] + ", a MeshLab 2020 or older <xmlfilter> step)"
     method = python_filter_name(name)
     if not hasattr(pymeshlab.MeshSet, method):
         raise ValueError(f"{where}: pymeshlab has no filter of that name to run it with")
@@ -162,7 +275,7 @@ def _translated(position: int, element: ElementTree.Element) -> ElementTree.Elem
         pname = param.get("name")
         if param.tag != "xmlparam" or not pname:
             raise ValueError(f"{where}: expected <xmlparam name=...>, got <{param.tag}>")
-        expected = signature.get(pname.lower())
+        expected = signature.get(python_parameter_name(pname))
         if expected is None:
             raise ValueError(f"{where}: {pname!r} is not a parameter of today's filter; "
                              f"pymeshlab's {method} takes {', '.join(signature) or 'none'}")
@@ -175,11 +288,11 @@ def _translated(position: int, element: ElementTree.Element) -> ElementTree.Elem
     return modern
 
 
-def read_script(path: Path) -> list[Step]:
+def read_script(path: Path, strict: bool = False) -> list[Step]:
     """The checked steps of the script file at `path`; a file too large is refused unread."""
     data = read_at_most(path, MAX_SCRIPT_CHARS, "a MeshLab filter script")
     try:
-        return parse_script(data.decode())
+        return parse_script(data.decode(), strict)
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a text file") from None
 
@@ -220,7 +333,10 @@ def _check_ours(step: Step) -> None:
 
 
 def python_filter_name(script_name: str) -> str:
-    """pymeshlab's method name for a MeshLab filter name, through pymeshlab's rename table."""
+    """pymeshlab's method name for a MeshLab filter name: the one today's MeshLab source gives
+    it, else its name in pymeshlab 2021's spelling through pymeshlab's rename table."""
+    if today_python_name(script_name):
+        return today_python_name(script_name)
     legacy = re.sub(r"[^a-z0-9]+", "_", script_name.lower()).strip("_")
     return _renames().get(legacy, legacy)
 
@@ -246,11 +362,9 @@ def stock_signature(method: str) -> dict[str, str]:
 
 
 def _check_stock(step: Step) -> None:
-    """Check names, types and values where pymeshlab tells the filter's signature.
-
-    A few MeshLab names are missing from pymeshlab's rename table; those are checked for value
-    syntax here and resolved by pymeshlab when they run.
-    """
+    """Check the filter's name, and its parameters' names, types and values against the
+    signature pymeshlab gives for it: a filter pymeshlab does not have is refused here, before
+    any step runs."""
     method = python_filter_name(step.name)
     known = method in _stock_filters()
     if not known and hasattr(pymeshlab.MeshSet, method):
@@ -258,17 +372,24 @@ def _check_stock(step: Step) -> None:
                          "a script holds mesh filters only")
     signature = stock_signature(method) if known else None
     _check_no_files(step, method, signature)
+    if signature is None:
+        raise ValueError(f"{step.where()}: not a filter pymeshlab knows"
+                         + _closest(step.name))
     for name, (kind, value) in step.params.items():
         _check_value(step, name, kind, value)
-        if signature is None:
-            continue
-        expected = signature.get(name.lower())
+        expected = signature.get(python_parameter_name(name))
         if expected is None:
             raise ValueError(f"{step.where()}: unknown parameter {name!r}; pymeshlab's "
                              f"{method} takes {', '.join(signature) or 'none'}")
         if not any(expected.startswith(feed) for feed in _FEEDS[kind]):
             raise ValueError(f"{step.where()}: parameter {name!r} is written as {kind} but "
                              f"{method} takes {expected}")
+
+
+def _closest(name: str) -> str:
+    """", did you mean 'X'?" for the closest filter name of today's MeshLab, if any is close."""
+    close = difflib.get_close_matches(name, list(today_filter_names()), n=1, cutoff=0.75)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _check_no_files(step: Step, method: str, signature: dict[str, str] | None) -> None:
@@ -347,29 +468,66 @@ def _our_options(step: Step) -> dict:
 
 
 def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
-    with tempfile.TemporaryDirectory() as folder:
-        script = Path(folder) / "step.mlx"
-        script.write_text(f"<FilterScript>{step.xml}</FilterScript>")
-        try:
-            printed = _native_output(lambda: (meshset.load_filter_script(str(script)),
-                                              meshset.apply_filter_script()))
-        except pymeshlab.PyMeshLabException as error:
-            reason = str(error).strip().splitlines()[0]
-            if _REPORTED_FAILURE in reason:
-                raise ValueError(f"{step.where()}: not a filter pymeshlab knows") from None
-            raise ValueError(f"{step.where()} failed: {reason}") from None
-        finally:
-            _native_output(meshset.clear_filter_script)
-    unknown = re.search(r"parameter (\S+) not required by filter", printed)
-    if unknown:
-        raise ValueError(f"{step.where()}: unknown parameter {unknown.group(1)!r}")
+    """Run a stock step through pymeshlab's apply_filter, each value converted to the type
+    pymeshlab's signature gives (its script loader reads an enum or a bounded float written
+    without MeshLab's enum_val/min/max attributes as 0, silently)."""
+    method = python_filter_name(step.name)
+    signature = stock_signature(method)
+    arguments = {python_parameter_name(name): _python_value(kind, value,
+                                                           signature[python_parameter_name(name)])
+                 for name, (kind, value) in step.params.items()}
+    try:
+        _native_output(lambda: meshset.apply_filter(method, **arguments))
+    except pymeshlab.PyMeshLabException as error:
+        reason = str(error).strip().splitlines()[0]
+        raise ValueError(f"{step.where()} failed: {reason}") from None
+
+
+def _python_value(kind: str, value: str, expected: str):
+    """A checked <Param> value as pymeshlab takes it for a parameter of type `expected`."""
+    value = value.strip()
+    if expected.startswith("bool"):
+        return value.lower() == "true"
+    if expected.startswith("int") or kind == "RichEnum":
+        return int(value)
+    if expected.startswith("float"):
+        return float(value)
+    if expected.startswith(("PercentageValue", "PureValue")):
+        return pymeshlab.PureValue(float(value))  # MeshLab writes the absolute value
+    if expected.startswith("Color"):
+        return pymeshlab.Color(*(int(part) for part in value.split(",")))
+    if expected.startswith("numpy"):
+        numbers = np.array([float(part) for part in value.split(",")])
+        return numbers.reshape(4, 4) if numbers.size == 16 else numbers
+    return value
+
+
+def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
+    """Follow the meshes the script will have, step by step, before any runs: every mesh
+    parameter must name a mesh that exists at its step (pymeshlab dies of SIGSEGV otherwise),
+    and our filter must find faces on the current mesh where that can be told beforehand."""
+    layers = Layers.of_meshset(meshset)
+    for step in steps:
+        for name, index in step.mesh_indices().items():
+            missing = layers.check_mesh_index(index)
+            if missing:
+                raise ValueError(f"{step.where()}: parameter {name!r} = {index}: {missing}")
+        if step.ours and layers.current_has_faces() is False:
+            raise ValueError(f"{step.where()}: mesh {layers.current} has no faces at this step "
+                             "(a point cloud has nothing to occlude); reconstruct a surface "
+                             "first, e.g. with 'Surface Reconstruction: Screened Poisson'")
+        if not step.ours and step.action != "noop":
+            layers.after(step.action if step.action != "filter"
+                         else python_filter_name(step.name), step.mesh_indices())
 
 
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                progress: Progress | None = None,
                announce: Callable[[str], None] | None = None) -> list[dict]:
-    """Apply the steps to `meshset` in order; returns our filter's report for each of its runs.
-    announce(text) is told each step as it begins; progress follows our filter's views."""
+    """Apply the steps to `meshset` in order, once check_layers finds them fit; returns our
+    filter's report for each of its runs. announce(text) is told each step as it begins;
+    progress follows our filter's views."""
+    check_layers(meshset, steps)
     reports = []
     for step in steps:
         if announce is not None:
@@ -379,6 +537,8 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                 reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
             except ValueError as error:
                 raise ValueError(f"{step.where()}: {error}") from None
-        else:
+        elif step.action == "set_current_mesh":
+            meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
+        elif step.action == "filter":
             _run_stock(meshset, step)
     return reports
