@@ -70,12 +70,12 @@ def test_the_table_was_read_from_meshlab_releases_and_names_only_what_pymeshlab_
         entry = legacy.legacy_filter(old)
         if entry.meshset:
             assert hasattr(pymeshlab.MeshSet, entry.meshset), old
-        elif entry.python in stock:
+        elif not entry.noop:
+            assert entry.python in stock, old
             signature = mlx.stock_signature(entry.python)
             for new in [*entry.renamed.values(), *entry.fixed]:
                 assert legacy.python_parameter_name(new) in signature, (old, new)
-        else:
-            assert entry.noop or entry.python is None or entry.python not in dir(pymeshlab), old
+            assert all(legacy.today_python_name(name) in stock for name in entry.choices)
 
 
 @pytest.mark.parametrize("old, today", [
@@ -296,3 +296,31 @@ def test_an_unknown_step_after_a_slow_one_fails_before_the_slow_one_runs(tmp_pat
     assert run.returncode == 2
     assert run.stderr == ("vbao: error: slow.mlx: step 2 ('Make It Beautiful'): not a filter "
                           "pymeshlab knows\n")
+
+
+def csg(operator: str) -> str:
+    return v2016("CSG Operation", FirstMesh=("RichMesh", "0"), SecondMesh=("RichMesh", "1"),
+                 Delta=("RichAbsPerc", "0.5"), SubDelta=("RichInt", "32"),
+                 Operator=("RichEnum", operator))
+
+
+def test_the_old_csg_runs_as_the_exact_boolean_its_operator_names():
+    """CSG Operation (to 2021.05) approximated on a voxel grid of size Delta; today's mesh
+    booleans are exact, so its grid parameters go with a warning each."""
+    text = script(v2016("Box/Cube", size=("RichFloat", "1")),
+                  v2016("Transform: Translate, Center, set Origin", axisX=("RichFloat", "0.5")),
+                  csg("1"))
+    steps = mlx.parse_script(text)
+    union = steps[2]
+    assert union.name == "Mesh Boolean: Union" and union.old_name == "CSG Operation"
+    assert set(union.params) == {"first_mesh", "second_mesh"} and len(union.notes) == 2
+    meshset = pymeshlab.MeshSet()
+    meshset.create_cube(size=1)
+    mlx.run_script(meshset, steps)
+    assert meshset.mesh_number() == 3
+    box = meshset.current_mesh().bounding_box()
+    assert box.dim_x() == pytest.approx(1.5) and box.dim_y() == pytest.approx(1)
+    assert mlx.parse_script(script(csg("2")))[0].name == "Mesh Boolean: Difference"
+    with pytest.raises(ValueError, match=r"step 1 \('CSG Operation'\): parameter 'Operator' = "
+                                         r"'3', expected one of 0, 1, 2"):
+        mlx.parse_script(script(csg("3")))

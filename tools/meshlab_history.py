@@ -38,7 +38,8 @@ XML_PORTS = {"filter_screened_poisson": "filter_screened_poisson",
 # (plugin folder, old ID) -> what a script's step of it becomes today. "filter": (plugin, ID) of
 # the successor, "fixed": parameters the successor needs to do what the old filter did,
 # "renamed": old parameter -> successor's, "harmless": dropped parameters that only tuned speed
-# or memory; "meshset": the pymeshlab MeshSet method that does it; "noop": why it does nothing.
+# or memory; "meshset": the pymeshlab MeshSet method that does it; "noop": why it does nothing;
+# "choose_by": the old parameter whose value picks the successor among "choices".
 SUCCESSORS = {
     ("filter_clean", "FP_REMOVE_NON_MANIF_EDGE"): {
         "filter": ("filter_clean", "FP_REPAIR_NON_MANIF_EDGE"), "fixed": {"method": "0"}},
@@ -48,6 +49,27 @@ SUCCESSORS = {
         "filter": ("filter_screened_poisson", "*"),
         "renamed": {"OctDepth": "depth", "SamplesPerNode": "samplesPerNode"},
         "harmless": ["SolverDivide"]},
+    ("filter_clean", "FP_REMOVE_TVERTEX_COLLAPSE"): {
+        "filter": ("filter_clean", "FP_REMOVE_TVERTEX"), "fixed": {"method": "0"}},
+    ("filter_clean", "FP_REMOVE_TVERTEX_FLIP"): {
+        "filter": ("filter_clean", "FP_REMOVE_TVERTEX"), "fixed": {"method": "1"}},
+    ("filter_ao", "FP_VERT_AMBIENT_OCCLUSION"): {
+        "filter": ("filter_ao", "FP_AMBIENT_OCCLUSION"), "fixed": {"occMode": "0"},
+        "harmless": ["useVBO"]},
+    ("filter_ao", "FP_FACE_AMBIENT_OCCLUSION"): {
+        "filter": ("filter_ao", "FP_AMBIENT_OCCLUSION"), "fixed": {"occMode": "1"},
+        "harmless": ["useVBO"]},
+    ("filter_func", "FF_DEF_VERT_ATTRIB"): {"filter": ("filter_func", "FF_DEF_VERT_SCALAR_ATTRIB")},
+    ("filter_func", "FF_DEF_FACE_ATTRIB"): {"filter": ("filter_func", "FF_DEF_FACE_SCALAR_ATTRIB")},
+    # The voxel-based CSG (removed in 2021.05) -> the exact mesh booleans, one filter per
+    # Operator value; its voxel size and marching-cubes options mean nothing to an exact result.
+    ("filter_csg", "FP_CSG"): {
+        "filter": ("filter_mesh_booleans", "MESH_INTERSECTION"), "choose_by": "Operator",
+        "choices": {"0": ("filter_mesh_booleans", "MESH_INTERSECTION"),
+                    "1": ("filter_mesh_booleans", "MESH_UNION"),
+                    "2": ("filter_mesh_booleans", "MESH_DIFFERENCE")},
+        "renamed": {"FirstMesh": "first_mesh", "SecondMesh": "second_mesh"},
+        "harmless": ["Delta", "SubDelta", "Extended"]},
     ("filter_layer", "FP_SELECTCURRENT"): {"meshset": "set_current_mesh"},
     ("filter_clean", "FP_COMPACT_VERT"): {
         "noop": "pymeshlab keeps its meshes compact; MeshLab removed the filter in 2016.12"},
@@ -239,7 +261,12 @@ def successor(old: dict, today: dict[tuple[str, str], dict], key: tuple[str, str
         plugin = hand["filter"][0]
         ported = [f for (p, i), f in today.items() if (p, i) == hand["filter"]
                   or (p == plugin and hand["filter"][1] == "*")]
-        return {**ported[0], **hand} if len(ported) == 1 else None
+        if len(ported) != 1:
+            return None
+        if "choices" in hand:  # value -> today's display name
+            hand = {**hand, "choices": {value: today[key]["name"]
+                                        for value, key in hand["choices"].items()}}
+        return {**ported[0], **hand}
     if key in today:
         return today[key]
     plugin, ident = key
@@ -258,6 +285,7 @@ def parameter_map(old: list[dict], new: list[dict], hand: dict) -> tuple[dict, d
                     if n.lower() in by_name})
     taken = {p["name"].lower() for p in old}
     renamed, dropped, unmatched = {}, {}, []
+    old = [p for p in old if p["name"] != hand.get("choose_by")]
     for p in old:
         same = by_name.get(p["name"].lower())
         if same is not None:
@@ -304,7 +332,7 @@ def main(repo: str) -> dict:
             entry = filters.setdefault(old["name"], {
                 "python": new["python"], "name": new["name"], "releases": [],
                 "renamed": {}, "dropped": {}})
-            for extra in ("fixed", "meshset", "noop"):
+            for extra in ("fixed", "meshset", "noop", "choose_by", "choices"):
                 if extra in new:
                     entry[extra] = new[extra]
             if entry["python"] != new["python"]:

@@ -6,7 +6,8 @@ tools/meshlab_history.py; docs/mlx.md says how. An entry, under the old display 
 `renamed` old parameter -> today's, `dropped` old parameter -> {type, default (as a script writes
 it, or null where MeshLab computed it), harmless (only tuned speed or memory)}, `fixed`
 parameters the successor needs to do what the old filter did, `meshset` the pymeshlab MeshSet
-method that does the step, `noop` why the step does nothing today.
+method that does the step, `noop` why the step does nothing today, `choose_by` the old parameter
+whose value picks today's filter among `choices` (value -> display name).
 """
 from __future__ import annotations
 
@@ -33,6 +34,8 @@ class Legacy:
     fixed: dict[str, str] = field(default_factory=dict)
     meshset: str | None = None
     noop: str | None = None
+    choose_by: str | None = None
+    choices: dict[str, str] = field(default_factory=dict)
 
 
 @functools.lru_cache(maxsize=None)
@@ -49,7 +52,8 @@ def legacy_filter(name: str) -> Legacy | None:
     return Legacy(old=name, name=entry["name"], python=entry["python"],
                   releases=entry["releases"], renamed=entry["renamed"],
                   dropped=entry["dropped"], fixed=entry.get("fixed", {}),
-                  meshset=entry.get("meshset"), noop=entry.get("noop"))
+                  meshset=entry.get("meshset"), noop=entry.get("noop"),
+                  choose_by=entry.get("choose_by"), choices=entry.get("choices", {}))
 
 
 def today_filter_names() -> list[str]:

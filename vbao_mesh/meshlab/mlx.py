@@ -209,12 +209,12 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
     notes = []
     where = step_label(position, element.get("name"))
     if legacy is not None:
-        where = step_label(position, legacy.old, legacy.name if legacy.name != legacy.old
-                           else None)
-        if legacy.name is None:
+        today = _chosen(position, element, legacy) if legacy.choose_by else legacy.name
+        where = step_label(position, legacy.old, today if today != legacy.old else None)
+        if today is None:
             raise ValueError(f"{where}: MeshLab removed this filter ({legacy.releases}) "
                              "and nothing replaces it")
-        element.set("name", legacy.name)
+        element.set("name", today)
     today = today_parameters(element.get("name"))
     for param in list(element):
         name = param.get("name") or ""
@@ -230,6 +230,19 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
         if all(param.get("name") != name for param in element):
             ElementTree.SubElement(element, "Param", type="RichEnum", name=name, value=value)
     return element, notes
+
+
+def _chosen(position: int, element: ElementTree.Element, legacy: Legacy) -> str:
+    """Today's filter for the value of the old parameter `legacy.choose_by` (which goes;
+    MeshLab's default, 0, where the step leaves it out)."""
+    chooser = next((p for p in element if p.get("name") == legacy.choose_by), None)
+    value = chooser.get("value", "").strip() if chooser is not None else "0"
+    if chooser is not None:
+        element.remove(chooser)
+    if value not in legacy.choices:
+        raise ValueError(f"{step_label(position, legacy.old)}: parameter {legacy.choose_by!r} = "
+                         f"{value!r}, expected one of {', '.join(legacy.choices)}")
+    return legacy.choices[value]
 
 
 def _dropped(where: str, name: str, value: str, dropped: dict, strict: bool) -> str:
