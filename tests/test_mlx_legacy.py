@@ -75,7 +75,7 @@ def test_the_table_was_read_from_meshlab_releases_and_names_only_what_pymeshlab_
             signature = mlx.stock_signature(entry.python)
             for new in [*entry.renamed.values(), *entry.fixed]:
                 assert legacy.python_parameter_name(new) in signature, (old, new)
-            assert all(legacy.today_python_name(name) in stock for name in entry.choices)
+            assert all(legacy.today_python_name(name) in stock for name in entry.choices.values())
 
 
 @pytest.mark.parametrize("old, today", [
