@@ -1,6 +1,11 @@
 """Build vbao_mesh/meshlab/history/meshlab-history.json from MeshLab's own git history.
 
 Usage: python tools/meshlab_history.py MESHLAB_GIT_DIR > vbao_mesh/meshlab/history/meshlab-history.json
+       python tools/meshlab_history.py --check MESHLAB_GIT_DIR   (with vbao_mesh importable)
+
+--check writes, for every release, a one-step script of each filter with the parameters whose
+defaults are plain literals, and counts how many `vbao script` accepts, refuses because the filter
+reads or writes files, finds no successor for, or refuses for another reason (listed).
 
 MESHLAB_GIT_DIR is a clone (or bare git directory) of github.com/cnr-isti-vclab/meshlab with its
 release tags. For every release in RELEASES it reads, with `git show`, each filter plugin's
@@ -270,9 +275,10 @@ def successor(old: dict, today: dict[tuple[str, str], dict], key: tuple[str, str
     if key in today:
         return today[key]
     plugin, ident = key
-    if ident.startswith("xml:"):
+    if ident.startswith("xml:"):  # the ported filter of the same name, or the plugin's only one
         ported = [f for (p, i), f in today.items() if p == XML_PORTS.get(plugin)]
-        return ported[0] if len(ported) == 1 else None
+        same = [f for f in ported if f["name"].strip() == old["name"].strip()]
+        return (same or ported)[0] if len(same) == 1 or len(ported) == 1 else None
     moved = [f for (p, i), f in today.items() if i == ident]
     return moved[0] if len(moved) == 1 else None
 
@@ -360,6 +366,41 @@ def main(repo: str) -> dict:
                       for f in sorted(today.values(), key=lambda f: f["name"])}}
 
 
+def check(repo: str) -> None:
+    from vbao_mesh.meshlab import mlx  # the table installed beside it is the one checked
+    for tag in RELEASES + [TODAY]:
+        filters = release(repo, tag)
+        counts = {"runs": 0, "files": 0, "no successor": 0, "other": 0}
+        others = []
+        for (_, ident), f in filters.items():
+            given = [p for p in f["params"] if p["default"] is not None]
+            if ident.startswith("xml:"):  # as MeshLab <= 2020 wrote them: untyped <xmlparam>s
+                step = (f'<xmlfilter name="{f["name"]}">'
+                        + "".join(f'<xmlparam name="{p["name"]}" value="{p["default"]}"/>'
+                                  for p in given) + "</xmlfilter>")
+            else:
+                step = (f'<filter name="{f["name"]}">'
+                        + "".join(f'<Param type="{p["type"]}" name="{p["name"]}" '
+                                  f'value="{p["default"]}"/>' for p in given) + "</filter>")
+            try:
+                mlx.parse_script(f"<FilterScript>{step}</FilterScript>")
+                counts["runs"] += 1
+            except ValueError as error:
+                gone = ("not a filter pymeshlab", "removed this", "pymeshlab has no filter")
+                why = ("files" if "files" in str(error) else "no successor"
+                       if any(text in str(error) for text in gone) else "other")
+                counts[why] += 1
+                if why == "other":
+                    others.append(str(error))
+        print(f"{LABELS.get(tag, tag)}: {len(filters)} filters, "
+              + ", ".join(f"{n} {what}" for what, n in counts.items()))
+        for error in others:
+            print(f"    {error[:160]}")
+
+
 if __name__ == "__main__":
-    json.dump(main(sys.argv[1]), sys.stdout, indent=1, sort_keys=False)
-    print()
+    if sys.argv[1] == "--check":
+        check(sys.argv[2])
+    else:
+        json.dump(main(sys.argv[1]), sys.stdout, indent=1, sort_keys=False)
+        print()

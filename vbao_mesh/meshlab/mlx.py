@@ -277,7 +277,8 @@ def _translated(position: int, element: ElementTree.Element,
     today, each parameter typed by pymeshlab's signature of the filter; ValueError where that
     cannot be done, saying why."""
     name = element.get("name")
-    where = (step_label(position, legacy.old, name) if legacy else step_label(position, name))
+    where = step_label(position, legacy.old if legacy else name,
+                       name if legacy and legacy.old != name else None)
     where = where[:-1] + ", a MeshLab 2020 or older <xmlfilter> step)"
     method = python_filter_name(name)
     if not hasattr(pymeshlab.MeshSet, method):
