@@ -30,7 +30,7 @@ RELEASES = ["5eb859bc7578af1b2a093ece379156fbe6538056", "43d3ea8adb8a5f3d055a9fa
             "Meshlab-2020.06", "Meshlab-2020.07", "Meshlab-2020.09", "Meshlab-2020.12",
             "Meshlab-2021.05", "Meshlab-2021.07", "Meshlab-2021.10", "MeshLab-2022.02",
             "MeshLab-2023.12"]
-LABELS = {RELEASES[0]: "1.3.3 (master 2014-04-08)", RELEASES[1]: "1.3.x (master 2016-05-31)"}
+LABELS = {RELEASES[0]: "1.3.3 (master 2014-04-08)", RELEASES[1]: "1.3.x (master 2016-05-23)"}
 TODAY = "MeshLab-2025.07"  # the MeshLab that pymeshlab 2025.7 is built from
 
 # XML-described filters of MeshLab <= 2020 -> (plugin folder, ID) of the C++ filter of today that
