@@ -324,3 +324,27 @@ def test_the_old_csg_runs_as_the_exact_boolean_its_operator_names():
     with pytest.raises(ValueError, match=r"step 1 \('CSG Operation'\): parameter 'Operator' = "
                                          r"'3', expected one of 0, 1, 2"):
         mlx.parse_script(script(csg("3")))
+
+
+def test_vbao_script_warns_once_per_dropped_parameter_naming_the_script_and_strict_refuses(
+        tmp_path, monkeypatch, capsys):
+    from vbao_mesh.cli.main import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "hull.mlx").write_text(script(v133("Convex Hull",
+                                                   reorient=("RichBool", "false"))))
+    assert main(["script", "hull.mlx", str(default_mesh_path()), "hull.ply", "--quiet"]) == 0
+    assert capsys.readouterr().err == (
+        "vbao: warning: hull.mlx: step 1 ('Convex Hull'): parameter 'reorient' no longer "
+        "exists (last in MeshLab 1.3.3 (master 2014-04-08) .. v2016.12) and has no successor; "
+        "the step runs without it\n")
+    assert main(["script", "--strict", "hull.mlx", str(default_mesh_path()), "strict.ply"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("vbao: error: hull.mlx: step 1 ('Convex Hull'): parameter "
+                            "'reorient' no longer exists") and error.count("\n") == 1
+    assert not (tmp_path / "strict.ply").exists()
+
+
+def test_change_the_current_layer_without_a_mesh_is_refused_not_crashed():
+    with pytest.raises(ValueError, match=r"step 1 \('Change the current layer'\): expected one "
+                                         r"mesh parameter"):
+        mlx.parse_script(script(v133("Change the current layer")))

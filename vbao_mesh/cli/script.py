@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
                   face_colour=face_colour, textures_from=source)
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
+                          "warnings": [note for step in steps for note in step.notes],
                           "reports": reports}, indent=2))
     elif not args.quiet:
         print(f"{source} -> {target}: {len(steps)} steps")

@@ -164,6 +164,9 @@ def parse_script(text: str, strict: bool = False) -> list[Step]:
         else:
             for name, (kind, value) in step.params.items():
                 _check_value(step, name, kind, value)
+            if step.action == "set_current_mesh" and len(step.mesh_indices()) != 1:
+                raise ValueError(f"{step.where()}: expected one mesh parameter (RichMesh) "
+                                 "naming the mesh to make current")
     return steps
 
 
