@@ -348,3 +348,33 @@ def test_change_the_current_layer_without_a_mesh_is_refused_not_crashed():
     with pytest.raises(ValueError, match=r"step 1 \('Change the current layer'\): expected one "
                                          r"mesh parameter"):
         mlx.parse_script(script(v133("Change the current layer")))
+
+
+def test_a_renamed_enum_whose_choices_moved_keeps_the_choice_the_old_index_meant():
+    """2016.12's CurvatureType choices were Mean, Gaussian, None; today's CurvColorMethod adds
+    four before None (index 6)."""
+    steps = mlx.parse_script(script(v2016("Compute curvature principal directions",
+                                          CurvatureType=("RichEnum", "2"))))
+    assert steps[0].params["CurvColorMethod"] == ("RichEnum", "6")
+
+
+def rotate_y(axis_param: str) -> str:
+    return script(' <filter name="Transform: Rotate">\n  ' + axis_param
+                  + '\n  <Param type="RichDynamicFloat" value="30" min="-360" max="360" '
+                    'name="angle"/>\n </filter>')
+
+
+def test_an_enum_written_with_its_choice_names_runs_the_choice_it_names():
+    """MeshLab writes enum_val0.. with every RichEnum; a release whose choices came in another
+    order means the named one, not the index."""
+    other_order = ('<Param type="RichEnum" value="0" name="rotAxis" enum_val0="Y axis" '
+                   'enum_val1="X axis" enum_cardinality="2"/>')
+    steps = mlx.parse_script(rotate_y(other_order))
+    assert steps[0].params["rotAxis"] == ("RichEnum", "1")
+    scripted, direct = dragon(), dragon()
+    mlx.run_script(scripted, steps)
+    direct.compute_matrix_from_rotation(rotaxis="Y axis", angle=30)
+    np.testing.assert_array_equal(vertices(scripted), vertices(direct))
+    with pytest.raises(ValueError, match=r"'rotAxis' = 'W axis': today's filter has no such "
+                                         r"choice \(it has 'X axis', 'Y axis'"):
+        mlx.parse_script(rotate_y(other_order.replace("Y axis", "W axis")))

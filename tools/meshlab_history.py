@@ -1,10 +1,11 @@
 """Build vbao_mesh/meshlab/history/meshlab-history.json from MeshLab's own git history.
 
-Usage: python tools/meshlab_history.py MESHLAB_GIT_DIR > vbao_mesh/meshlab/history/meshlab-history.json
-       python tools/meshlab_history.py --check MESHLAB_GIT_DIR   (with vbao_mesh importable)
+Usage:
+    python tools/meshlab_history.py MESHLAB_GIT_DIR > vbao_mesh/meshlab/history/meshlab-history.json
+    python tools/meshlab_history.py --check MESHLAB_GIT_DIR   (with vbao_mesh importable)
 
 --check writes, for every release, a one-step script of each filter with the parameters whose
-defaults are plain literals, and counts how many `vbao script` accepts, refuses because the filter
+defaults are plain literals (and its mesh parameters naming mesh 0), and counts how many `vbao script` accepts, refuses because the filter
 reads or writes files, finds no successor for, or refuses for another reason (listed).
 
 MESHLAB_GIT_DIR is a clone (or bare git directory) of github.com/cnr-isti-vclab/meshlab with its
@@ -203,13 +204,39 @@ def parameters(text: str | None) -> dict[str, list[dict]]:
             if kind in ("RichParameterList", "RichParameterSet", "RichParameter"):
                 continue
             args = split_arguments(code[match.end():].lstrip(", \t\n"))
-            strings = [re.search(STRING, a) for a in args]
+            enum = kind == "RichEnum" and len(args) > 1
+            strings = [re.search(STRING, a) for a in args[2 if enum else 0:]]
             label = next((s.group(1) for s in strings if s), "")
             params.append({"name": name, "type": kind,
-                           "default": literal(args[0]) if args else None, "label": label})
+                           "default": literal(args[0]) if args else None, "label": label,
+                           "choices": choices(args[1], code, text) if enum else None})
         for label in labels:
             found.setdefault(label, []).extend(params)
     return found
+
+
+def choices(arg: str, code: str, function: str) -> list[str] | None:
+    """The choices of a RichEnum: written in its argument (QStringList() << "a" << "b", or
+    {"a", "b"}), or put in the variable it names by `name << "a"`, `name.push_back("a")` or
+    `name.append("a")` in the filter's case (else anywhere in the function); None where
+    they cannot be read."""
+    if '"' in arg:
+        return re.findall(STRING, arg)
+    variable = re.fullmatch(r"\w+", arg.strip())
+    if not variable:
+        return None
+    name = re.escape(variable.group(0))
+    pattern = (rf"\b{name}\s*(?:=\s*QStringList\(\)\s*)?((?:<<\s*(?:tr\()?\s*{STRING}\s*\)?\s*)+)"
+               rf"|\b{name}\s*\.\s*(?:push_back|append)\s*\(\s*(?:tr\()?\s*{STRING}"
+               rf"|\b{name}\s*=\s*(?:QStringList\s*)?{{([^}}]*)}}")
+    for scope in (code, function):
+        found = []
+        for match in re.finditer(pattern, scope):
+            found += re.findall(STRING, match.group(1) or match.group(4) or "") \
+                or [match.group(3)]
+        if found:
+            return found
+    return None
 
 
 def xml_filters(text: str) -> dict[str, dict]:
@@ -259,6 +286,8 @@ def release(repo: str, tag: str) -> dict[tuple[str, str], dict]:
 
 
 def successor(old: dict, today: dict[tuple[str, str], dict], key: tuple[str, str]) -> dict | None:
+    """Today's filter (with SUCCESSORS' additions) that does what filter `old`, found at
+    (plugin folder, ID) `key` in an old release, did; None where none does."""
     hand = SUCCESSORS.get(key)
     if hand is not None:
         if "filter" not in hand:
@@ -269,8 +298,8 @@ def successor(old: dict, today: dict[tuple[str, str], dict], key: tuple[str, str
         if len(ported) != 1:
             return None
         if "choices" in hand:  # value -> today's display name
-            hand = {**hand, "choices": {value: today[key]["name"]
-                                        for value, key in hand["choices"].items()}}
+            hand = {**hand, "choices": {value: today[choice]["name"]
+                                        for value, choice in hand["choices"].items()}}
         return {**ported[0], **hand}
     if key in today:
         return today[key]
@@ -283,8 +312,22 @@ def successor(old: dict, today: dict[tuple[str, str], dict], key: tuple[str, str
     return moved[0] if len(moved) == 1 else None
 
 
-def parameter_map(old: list[dict], new: list[dict], hand: dict) -> tuple[dict, dict]:
-    """(renamed: old name -> today's name, dropped: old name -> {type, default}) of a filter."""
+def same_choice(a: str, b: str) -> bool:
+    return a.strip().lower() == b.strip().lower()
+
+
+def enum_map(old: dict, new: dict) -> dict[str, str | None] | None:
+    """Old index -> today's index (None: the choice is gone) of an enum whose choices moved."""
+    if old.get("choices") is None or new.get("choices") is None or \
+            [c.lower() for c in old["choices"]] == [c.lower() for c in new["choices"]]:
+        return None
+    return {str(i): next((str(j) for j, now in enumerate(new["choices"]) if same_choice(c, now)),
+                         None) for i, c in enumerate(old["choices"])}
+
+
+def parameter_map(old: list[dict], new: list[dict], hand: dict) -> tuple[dict, dict, dict]:
+    """(renamed: old name -> today's name, dropped: old name -> {type, default}, enums: old
+    name -> enum_map, for the renamed enums whose choices moved) of a filter."""
     by_name = {p["name"].lower(): p for p in new}
     renames = {**PARAMETER_RENAMES, **hand.get("renamed", {})}
     by_name.update({o.lower(): by_name[n.lower()] for o, n in renames.items()
@@ -318,7 +361,10 @@ def parameter_map(old: list[dict], new: list[dict], hand: dict) -> tuple[dict, d
         else:
             dropped[p["name"]] = {"type": p["type"], "default": p["default"],
                                   "harmless": p["name"] in hand.get("harmless", [])}
-    return renamed, dropped
+    by_new = {q["name"]: q for q in new}
+    enums = {o: enum_map(p, by_new[n]) for p in old
+             if (o := p["name"]) in renamed and (n := renamed[o]) in by_new}
+    return renamed, dropped, {o: m for o, m in enums.items() if m}
 
 
 def spans(releases: list[str]) -> str:
@@ -334,10 +380,10 @@ def main(repo: str) -> dict:
             new = successor(old, today, key)
             if new is None:
                 continue
-            renamed, dropped = parameter_map(old["params"], new["params"], new)
+            renamed, dropped, enums = parameter_map(old["params"], new["params"], new)
             entry = filters.setdefault(old["name"], {
                 "python": new["python"], "name": new["name"], "releases": [],
-                "renamed": {}, "dropped": {}})
+                "renamed": {}, "dropped": {}, "enums": {}})
             for extra in ("fixed", "meshset", "noop", "choose_by", "choices"):
                 if extra in new:
                     entry[extra] = new[extra]
@@ -346,6 +392,7 @@ def main(repo: str) -> dict:
                 continue
             entry["releases"].append(LABELS.get(tag, tag))
             entry["renamed"].update(renamed)
+            entry["enums"].update(enums)
             for name in entry["renamed"]:
                 entry["dropped"].pop(name, None)
             for name, what in dropped.items():
@@ -354,7 +401,8 @@ def main(repo: str) -> dict:
                 entry["dropped"].setdefault(name, {**what, "releases": []})["releases"].append(
                     LABELS.get(tag, tag))
     filters = {name: entry for name, entry in sorted(filters.items())
-               if name != entry["name"] or entry["renamed"] or entry["dropped"]}
+               if name != entry["name"] or entry["renamed"] or entry["dropped"]
+               or entry["enums"]}
     for entry in filters.values():
         for what in entry["dropped"].values():
             what["releases"] = spans(what["releases"])
@@ -362,7 +410,9 @@ def main(repo: str) -> dict:
     return {"made_from": "github.com/cnr-isti-vclab/meshlab, tags " + ", ".join(RELEASES)
                          + f"; today = {TODAY}", "filters": filters,
             "today": {f["name"]: {"python": f["python"],
-                                  "params": {p["name"]: p["label"] for p in f["params"]}}
+                                  "params": {p["name"]: p["label"] for p in f["params"]},
+                                  "enums": {p["name"]: p["choices"] for p in f["params"]
+                                            if p.get("choices")}}
                       for f in sorted(today.values(), key=lambda f: f["name"])}}
 
 
@@ -373,7 +423,8 @@ def check(repo: str) -> None:
         counts = {"runs": 0, "files": 0, "no successor": 0, "other": 0}
         others = []
         for (_, ident), f in filters.items():
-            given = [p for p in f["params"] if p["default"] is not None]
+            given = [{**p, "default": "0"} if p["type"] == "RichMesh" else p
+                     for p in f["params"] if p["default"] is not None or p["type"] == "RichMesh"]
             if ident.startswith("xml:"):  # as MeshLab <= 2020 wrote them: untyped <xmlparam>s
                 step = (f'<xmlfilter name="{f["name"]}">'
                         + "".join(f'<xmlparam name="{p["name"]}" value="{p["default"]}"/>'

@@ -3,7 +3,8 @@
 The table (history/meshlab-history.json) was read off MeshLab's own sources at each release by
 tools/meshlab_history.py; docs/mlx.md says how. An entry, under the old display name:
 `name`/`python` today's display and pymeshlab names (none for a filter with no successor),
-`renamed` old parameter -> today's, `dropped` old parameter -> {type, default (as a script writes
+`renamed` old parameter -> today's, `enums` old parameter -> {old index: today's index, or null
+for a choice that is gone} of a renamed enum whose choices moved, `dropped` old parameter -> {type, default (as a script writes
 it, or null where MeshLab computed it), harmless (only tuned speed or memory)}, `fixed`
 parameters the successor needs to do what the old filter did, `meshset` the pymeshlab MeshSet
 method that does the step, `noop` why the step does nothing today, `choose_by` the old parameter
@@ -30,6 +31,7 @@ class Legacy:
     python: str | None
     releases: str
     renamed: dict[str, str] = field(default_factory=dict)
+    enums: dict[str, dict[str, str | None]] = field(default_factory=dict)
     dropped: dict[str, dict] = field(default_factory=dict)
     fixed: dict[str, str] = field(default_factory=dict)
     meshset: str | None = None
@@ -50,7 +52,7 @@ def legacy_filter(name: str) -> Legacy | None:
     if entry is None:
         return None
     return Legacy(old=name, name=entry["name"], python=entry["python"],
-                  releases=entry["releases"], renamed=entry["renamed"],
+                  releases=entry["releases"], renamed=entry["renamed"], enums=entry["enums"],
                   dropped=entry["dropped"], fixed=entry.get("fixed", {}),
                   meshset=entry.get("meshset"), noop=entry.get("noop"),
                   choose_by=entry.get("choose_by"), choices=entry.get("choices", {}))
@@ -71,6 +73,12 @@ def today_parameters(name: str) -> dict[str, str]:
     """Today's parameter names of a filter (by display name) -> their GUI labels."""
     known = _table()["today"].get(name)
     return known["params"] if known else {}
+
+
+def today_choices(name: str, parameter: str) -> list[str] | None:
+    """The choices of an enum parameter of today's filter `name`, in index order."""
+    known = _table()["today"].get(name)
+    return known["enums"].get(parameter) if known else None
 
 
 def labelled(name: str, parameter: str) -> str | None:

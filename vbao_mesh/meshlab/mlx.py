@@ -32,9 +32,8 @@ from . import filter as meshlab
 from ..engine.occlusion import DEFAULT_CLIP
 from ..engine.raster import Progress
 from .layers import Layers
-from .legacy import (Legacy, labelled, legacy_filter, python_parameter_name,
-                     today_filter_names, today_parameters,
-                     today_python_name)
+from .legacy import (Legacy, labelled, legacy_filter, python_parameter_name, today_choices,
+                     today_filter_names, today_parameters, today_python_name)
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
 from .meshfile import read_at_most
@@ -214,25 +213,53 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
     if legacy is not None:
         today = _chosen(position, element, legacy) if legacy.choose_by else legacy.name
         where = step_label(position, legacy.old, today if today != legacy.old else None)
-        if today is None:
-            raise ValueError(f"{where}: MeshLab removed this filter ({legacy.releases}) "
-                             "and nothing replaces it")
         element.set("name", today)
-    today = today_parameters(element.get("name"))
+    known = today_parameters(element.get("name"))
     for param in list(element):
         name = param.get("name") or ""
-        if legacy is not None and name in legacy.renamed:
-            param.set("name", legacy.renamed[name])
-        elif legacy is not None and name in legacy.dropped:
+        if legacy is not None and name in legacy.dropped:
             note = _dropped(where, name, param.get("value", ""), legacy.dropped[name], strict)
             notes.append(note)
             element.remove(param)
-        elif today and name not in today and labelled(element.get("name"), name):
+            continue
+        if legacy is not None and name in legacy.renamed:
+            param.set("name", legacy.renamed[name])
+        elif known and name not in known and labelled(element.get("name"), name):
             param.set("name", labelled(element.get("name"), name))
+        if param.get("type") == "RichEnum" and param.get(f"enum_val{param.get('value', '')}"):
+            _choose_by_name(where, element.get("name"), param)
+        elif legacy is not None and name in legacy.enums:
+            _move_choice(where, param, legacy.enums[name])
     for name, value in (legacy.fixed.items() if legacy is not None else ()):
         if all(param.get("name") != name for param in element):
             ElementTree.SubElement(element, "Param", type="RichEnum", name=name, value=value)
     return element, notes
+
+
+def _move_choice(where: str, param: ElementTree.Element, moves: dict) -> None:
+    """Give a renamed enum today's index of the choice its old index meant."""
+    old = (param.get("value") or "").strip()
+    if old not in moves:
+        return
+    if moves[old] is None:
+        raise ValueError(f"{where}: parameter {param.get('name')!r} = {old}: that choice is "
+                         "gone from today's filter")
+    param.set("value", moves[old])
+
+
+def _choose_by_name(where: str, filter_name: str, param: ElementTree.Element) -> None:
+    """Give an enum written with MeshLab's enum_val<i> attributes today's index of the choice
+    it names (MeshLab reorders choices; the name says what the script meant)."""
+    choices = today_choices(filter_name, param.get("name"))
+    meant = param.get(f"enum_val{param.get('value')}").strip()
+    if choices is None:
+        return
+    for index, choice in enumerate(choices):
+        if choice.strip().lower() == meant.lower():
+            param.set("value", str(index))
+            return
+    raise ValueError(f"{where}: parameter {param.get('name')!r} = {meant!r}: today's filter has "
+                     f"no such choice (it has {', '.join(map(repr, choices))})")
 
 
 def _chosen(position: int, element: ElementTree.Element, legacy: Legacy) -> str:
