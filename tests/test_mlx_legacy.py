@@ -378,3 +378,15 @@ def test_an_enum_written_with_its_choice_names_runs_the_choice_it_names():
     with pytest.raises(ValueError, match=r"'rotAxis' = 'W axis': today's filter has no such "
                                          r"choice \(it has 'X axis', 'Y axis'"):
         mlx.parse_script(rotate_y(other_order.replace("Y axis", "W axis")))
+
+
+def test_a_missing_mesh_after_a_split_no_one_can_foresee_is_an_error_when_its_step_begins(
+        tmp_path):
+    (tmp_path / "split.mlx").write_text(script(
+        v2016("Split in Connected Components"),
+        v2016("Vertex Linear Morphing", TargetMesh=("RichMesh", "999"),
+              PercentMorph=("RichAbsPerc", "50"))))
+    run = vbao_script("split.mlx", default_mesh_path(), "out.ply", cwd=tmp_path)
+    assert run.returncode == 2 and run.stderr.startswith(
+        "vbao: error: split.mlx: step 2 ('Vertex Linear Morphing'): parameter 'TargetMesh' = "
+        "999: there is no mesh 999 (there are "), (run.returncode, run.stderr)

@@ -565,6 +565,15 @@ def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
                          else python_filter_name(step.name), step.mesh_indices())
 
 
+def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
+    """Where check_layers could not foresee the meshes (after a split into components), each
+    mesh parameter is checked as its step begins: pymeshlab dies of SIGSEGV on a missing one."""
+    for name, index in step.mesh_indices().items():
+        if not meshset.mesh_id_exists(index):
+            raise ValueError(f"{step.where()}: parameter {name!r} = {index}: there is no mesh "
+                             f"{index} (there are {meshset.mesh_number()})")
+
+
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                progress: Progress | None = None,
                announce: Callable[[str], None] | None = None) -> list[dict]:
@@ -581,8 +590,10 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                 reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
             except ValueError as error:
                 raise ValueError(f"{step.where()}: {error}") from None
-        elif step.action == "set_current_mesh":
-            meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
-        elif step.action == "filter":
-            _run_stock(meshset, step)
+        else:
+            _check_meshes_exist(meshset, step)
+            if step.action == "set_current_mesh":
+                meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
+            elif step.action == "filter":
+                _run_stock(meshset, step)
     return reports
