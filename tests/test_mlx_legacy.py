@@ -390,3 +390,15 @@ def test_a_missing_mesh_after_a_split_no_one_can_foresee_is_an_error_when_its_st
     assert run.returncode == 2 and run.stderr.startswith(
         "vbao: error: split.mlx: step 2 ('Vertex Linear Morphing'): parameter 'TargetMesh' = "
         "999: there is no mesh 999 (there are "), (run.returncode, run.stderr)
+
+
+def test_meshes_a_flag_adds_are_not_refused_as_missing():
+    """Hausdorff Distance with SaveSample adds two sample meshes; a later step may name them."""
+    steps = mlx.parse_script(script(
+        v133("Duplicate Current layer"),
+        v2016("Hausdorff Distance", SampledMesh=("RichMesh", "0"), TargetMesh=("RichMesh", "1"),
+              SaveSample=("RichBool", "true")),
+        v133("Change the current layer", mesh=("RichMesh", "3"))))
+    meshset = dragon()
+    mlx.run_script(meshset, steps)
+    assert meshset.mesh_number() == 4 and meshset.current_mesh_id() == 3

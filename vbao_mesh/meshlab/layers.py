@@ -21,6 +21,12 @@ _NEW_UNKNOWN = ("generate_from_selected_faces", "generate_from_selected_vertices
 # Filters that make faces on the current layer in place (MeshLab 2025.07's cleanfilter.cpp)
 _FACES_IN_PLACE = ("generate_surface_reconstruction_ball_pivoting",)
 _NO_FACES_IN_PLACE = ("meshing_remove_all_faces",)
+# Filters that add meshes only when one of these flags is set (their sample or hull layers;
+# read off MeshLab 2025.07's applyFilter): how many, and which is current, is not foreseen
+_OPTIONAL_LAYERS = {"get_hausdorff_distance": ("savesample",),
+                    "generate_sampling_poisson_disk": ("savemontecarlo",),
+                    "compute_selection_of_visible_convex_hull_per_vertex": ("convex_hullfp",
+                                                                            "triangvp")}
 
 
 @dataclass
@@ -54,18 +60,22 @@ class Layers:
     def current_has_faces(self) -> bool | None:
         return self.faces.get(self.current) if self.exact else None
 
-    def after(self, python: str | None, mesh_params: dict[str, int]) -> None:
-        """Follow a stock filter's effect on the layers (`python` its pymeshlab name)."""
+    def after(self, python: str | None, mesh_params: dict[str, int],
+              flags: dict[str, bool]) -> None:
+        """Follow a stock filter's effect on the layers (`python` its pymeshlab name, `flags`
+        its boolean parameters by pymeshlab name)."""
         if python is None:
             return
-        if python == "set_current_mesh":
+        if any(flags.get(flag) for flag in _OPTIONAL_LAYERS.get(python, ())):
+            self.exact = False
+        elif python == "set_current_mesh":
             self.current = next(iter(mesh_params.values()), self.current)
         elif python == "delete_current_mesh":
             self.faces.pop(self.current, None)
             self.current = max(self.faces, default=-1)
         elif python == "generate_splitting_by_connected_components":
             self.exact = False
-        elif python == "generate_copy_of_current_mesh":
+        elif python in ("generate_copy_of_current_mesh", "apply_texmap_defragmentation"):
             self._add(self.current_has_faces())
         elif python in _FACES_IN_PLACE or python in _NO_FACES_IN_PLACE:
             if self.current in self.faces:

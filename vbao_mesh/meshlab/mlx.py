@@ -561,8 +561,10 @@ def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
                              "(a point cloud has nothing to occlude); reconstruct a surface "
                              "first, e.g. with 'Surface Reconstruction: Screened Poisson'")
         if not step.ours and step.action != "noop":
+            flags = {python_parameter_name(name): value.strip().lower() == "true"
+                     for name, (kind, value) in step.params.items() if kind == "RichBool"}
             layers.after(step.action if step.action != "filter"
-                         else python_filter_name(step.name), step.mesh_indices())
+                         else python_filter_name(step.name), step.mesh_indices(), flags)
 
 
 def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
