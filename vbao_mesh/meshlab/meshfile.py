@@ -21,9 +21,10 @@ def default_mesh_path() -> Path:
     return Path(str(resources.files("vbao_mesh").joinpath("data/dragon.ply")))
 
 
-def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
-    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads). pymeshlab
-    reads the very file whose bytes were checked, whatever replaces the path meanwhile."""
+def load_meshset(path: str | Path, points: bool = False) -> pymeshlab.MeshSet:
+    """A MeshSet holding the triangle mesh at `path` (any format pymeshlab reads), or with
+    `points` also a mesh without faces (a point cloud). pymeshlab reads the very file whose
+    bytes were checked, whatever replaces the path meanwhile."""
     path = Path(path)
     if str(path) == "-":
         raise ValueError("-: a mesh cannot be read from standard input (pymeshlab reads a mesh "
@@ -40,7 +41,7 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
                 _load(meshset, path, name)
     mesh = meshset.current_mesh()
     check_vertices_read(path, declared, mesh.vertex_number())
-    if mesh.face_number() == 0:
+    if mesh.face_number() == 0 and not points:
         raise ValueError(f"{path}: has {mesh.vertex_number()} vertices and no faces "
                          "(a point cloud has nothing to occlude)")
     return meshset
