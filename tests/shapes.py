@@ -94,3 +94,75 @@ def nested_cubes() -> tuple[np.ndarray, np.ndarray]:
     """A closed cube of edge 2 around a cube of edge 0.5 (faces 12-23) that no view can see."""
     (outer, outer_faces), (inner, inner_faces) = cube(2.0), cube(0.5)
     return np.vstack([outer, inner]), np.vstack([outer_faces, inner_faces + len(outer)])
+
+
+def dented_sphere(level: int = 4, radius: float = 0.3,
+                  depth: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """The unit icosphere with one small smooth dent: the points within `radius` (chord) of +z
+    pushed in by up to `depth`, a cosine bump. Nearly convex: it should read as open."""
+    vertices, faces = icosphere(level)
+    distance = np.linalg.norm(vertices - [0.0, 0.0, 1.0], axis=1)
+    push = depth * 0.5 * (1 + np.cos(np.pi * np.minimum(distance / radius, 1.0)))
+    return vertices * (1 - push)[:, None], faces
+
+
+def heightfield(heights: np.ndarray, base: float = -1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A closed solid over [-1, 1]^2: its top z = heights (n+1, n+1) on a regular grid, four
+    walls down to z = base and a flat bottom, each grid cell two triangles."""
+    n = heights.shape[0] - 1
+    u = np.linspace(-1.0, 1.0, n + 1)
+    x, y = np.meshgrid(u, u, indexing="ij")
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    ring = np.concatenate([index[:-1, 0], index[-1, :-1], index[:0:-1, -1], index[0, :0:-1]])
+    top = np.stack([x.ravel(), y.ravel(), heights.ravel()], axis=1)
+    bottom = np.stack([x.ravel()[ring], y.ravel()[ring], np.full(len(ring), base)], axis=1)
+    below = np.arange(len(ring)) + len(top)
+    a, b, c, d = index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]
+    faces = [np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]
+    nxt, under_next = np.roll(ring, -1), np.roll(below, -1)
+    faces += [np.stack([ring, under_next, nxt], 1), np.stack([ring, below, under_next], 1)]
+    centre = len(top) + len(ring)
+    faces.append(np.stack([below, np.full(len(ring), centre), under_next], 1))
+    vertices = np.vstack([top, bottom, [[0.0, 0.0, base]]])
+    return vertices, np.concatenate(faces)
+
+
+def slotted_box(n: int = 40, width: float = 0.2,
+                depth: float = 1.4) -> tuple[np.ndarray, np.ndarray]:
+    """A box over [-1, 1]^2, top at z = 0.5, with a straight slot |x| < width / 2 cut `depth`
+    deep across it. top_and_slot_masks tells the slot's floor from the top."""
+    u = np.linspace(-1.0, 1.0, n + 1)
+    x, _ = np.meshgrid(u, u, indexing="ij")
+    heights = np.where(np.abs(x) < width / 2 + 1e-9, 0.5 - depth, 0.5)
+    return heightfield(heights, base=-1.0)
+
+
+def torus(major: float = 1.0, minor: float = 0.45, n: int = 64,
+          m: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """A closed torus about the z axis, n x m quads: the inner ring (distance from the axis
+    < major) faces the hole and is concave; the outer ring is convex."""
+    theta, phi = np.meshgrid(np.arange(n) * 2 * np.pi / n, np.arange(m) * 2 * np.pi / m,
+                             indexing="ij")
+    ring = major + minor * np.cos(phi)
+    vertices = np.stack([ring * np.cos(theta), ring * np.sin(theta), minor * np.sin(phi)],
+                        axis=-1).reshape(-1, 3)
+    index = np.arange(n * m).reshape(n, m)
+    a, b = index, np.roll(index, -1, axis=0)
+    c, d = np.roll(b, -1, axis=1), np.roll(a, -1, axis=1)
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return vertices, faces
+
+
+def bumped_sheet(n: int = 48, amplitude: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """An open square sheet over [-1, 1]^2 with gentle sine bumps of `amplitude` (4 x 4 of them,
+    slopes up to 4 pi amplitude, 14 degrees by default): seen from both sides, it should read as
+    open."""
+    u = np.linspace(-1.0, 1.0, n + 1)
+    x, y = np.meshgrid(u, u, indexing="ij")
+    z = amplitude * np.sin(4 * np.pi * x) * np.sin(4 * np.pi * y)
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1), faces

@@ -5,7 +5,7 @@ import pytest
 from formulas import dense_channel
 import shapes
 import vbao_mesh
-from vbao_mesh.engine.occlusion import DEFAULT_CLIP, occlusion_from_pmi
+from vbao_mesh.engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, occlusion_from_pmi
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 
@@ -51,23 +51,32 @@ def test_occlusion_is_pmi_normalised_and_inverted_with_unseen_faces_black():
     outer, faces = shapes.cube(4.0)
     inner, _ = shapes.cube(1.0)
     r = vbao_mesh.compute(np.vstack([outer, inner]), np.vstack([faces, faces + 8]), **SMALL,
-                          clip=(0, 100))
+                          clip=(0, 100), tone="linear")
     assert r.seen[:12].all() and not r.seen[12:].any() and r.unseen_faces == 12
     assert np.isnan(r.pmi[12:]).all() and (r.ao_face[12:] == 0).all()
     pmi = r.pmi[:12]
     np.testing.assert_array_equal(r.ao_face[:12], 1 - (pmi - pmi.min()) / (pmi.max() - pmi.min()))
 
 
-def test_the_result_remembers_its_clip_and_reweighting_keeps_or_replaces_it():
+def test_the_result_remembers_its_clip_and_tone_and_reweighting_keeps_or_replaces_them():
     vertices, faces = shapes.triangle_soup(20)
-    r = vbao_mesh.compute(vertices, faces, **SMALL, clip=(10, 90))
-    assert r.clip == (10.0, 90.0)
-    np.testing.assert_array_equal(r.ao_face, occlusion_from_pmi(r.pmi, (10, 90)))
-    assert r.reweighted(None).clip == (10.0, 90.0)
+    r = vbao_mesh.compute(vertices, faces, **SMALL, clip=(10, 90), tone="linear")
+    assert r.clip == (10.0, 90.0) and r.tone == "linear"
+    np.testing.assert_array_equal(r.ao_face, occlusion_from_pmi(r.pmi, (10, 90), "linear"))
+    assert r.reweighted(None).clip == (10.0, 90.0) and r.reweighted(None).tone == "linear"
     literal = r.reweighted(None, clip=(0, 100))
-    assert literal.clip == (0.0, 100.0)
-    np.testing.assert_array_equal(literal.ao_face, occlusion_from_pmi(r.pmi, (0, 100)))
-    assert vbao_mesh.compute(vertices, faces, **SMALL).clip == DEFAULT_CLIP
+    assert literal.clip == (0.0, 100.0) and literal.tone == "linear"
+    np.testing.assert_array_equal(literal.ao_face, occlusion_from_pmi(r.pmi, (0, 100), "linear"))
+    equalised = r.reweighted(None, tone="equalised")
+    assert equalised.clip == (10.0, 90.0) and equalised.tone == "equalised"
+    np.testing.assert_array_equal(equalised.ao_face,
+                                  occlusion_from_pmi(r.pmi, (10, 90), "equalised"))
+    default = vbao_mesh.compute(vertices, faces, **SMALL)
+    assert default.clip == DEFAULT_CLIP and default.tone == DEFAULT_TONE
+    with pytest.raises(ValueError, match="tone must be one of 'linear', 'equalised', got 'rank'"):
+        r.reweighted(None, tone="rank")
+    with pytest.raises(ValueError, match="tone must be one of"):
+        vbao_mesh.compute(vertices, faces, **SMALL, tone=None)
 
 
 def test_a_concave_corner_is_darker_than_an_open_face():

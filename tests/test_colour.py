@@ -58,7 +58,7 @@ def test_the_three_channels_share_one_min_and_max(dragon):
     """Lights (0.5, 0, 0) everywhere: I_R = PMI / 2 and I_G = I_B = PMI, normalised together over
     [min PMI / 2, max PMI] with clip (0, 100), so red is brighter than the grey map and green
     and blue darker."""
-    dragon = dragon.reweighted(None, clip=(0, 100))
+    dragon = dragon.reweighted(None, clip=(0, 100), tone="linear")
     colour = colour_ambient_occlusion(dragon, np.tile([0.5, 0.0, 0.0], (42, 1)))
     pmi = dragon.pmi[dragon.seen]
     low, high = pmi.min() / 2, pmi.max()
@@ -71,7 +71,10 @@ def test_the_three_channels_share_one_min_and_max(dragon):
 
 def test_two_colours_on_opposite_hemispheres_tint_the_faces_that_face_them(cube):
     """Red light from x > 0, blue from x < 0, white on the x = 0 circle: the +x side is red, the
-    -x side blue, and the sides between, seen from both halves alike, are neutral."""
+    -x side blue, and the sides between, seen from both halves alike, are neutral. Under the
+    linear map: the equalised tone spreads the 36 channel values of 12 faces by rank, which
+    leaves red and blue on the sides between up to 0.03 apart."""
+    cube = cube.reweighted(None, tone="linear")
     x = cube.viewpoints[:, 0]
     colours = np.where(x[:, None] > 0, RED, np.where(x[:, None] < 0, BLUE, 1.0))
     colour = colour_ambient_occlusion(cube, colours)

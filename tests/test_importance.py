@@ -65,10 +65,16 @@ def plus_x_weights(result, path) -> str:
 
 
 def test_the_important_view_lights_the_side_it_sees(cube, tmp_path):
-    """A one-hot weight file on the +x view: the +x side is white, the other sides nearly black."""
-    lit = cube.reweighted(importance_preset(cube, plus_x_weights(cube, tmp_path / "w.txt")))
+    """A one-hot weight file on the +x view: the +x side is white, the other sides nearly black
+    under the linear tone. Under the equalised one they are mid-grey: their ten PMIs lie within
+    0.01 bits, so each has the two lit faces and about half of the ten below it."""
+    weights = importance_preset(cube, plus_x_weights(cube, tmp_path / "w.txt"))
+    lit = cube.reweighted(weights, tone="linear")
     assert lit.ao_face[[2, 3]].min() > 0.999
     assert lit.ao_face[np.r_[0:2, 4:12]].max() < 0.01
+    equalised = cube.reweighted(weights, tone="equalised").ao_face
+    assert equalised[[2, 3]].min() > 0.999
+    assert (np.abs(equalised[np.r_[0:2, 4:12]] - 0.5) < 0.1).all()
 
 
 def test_the_floor_keeps_every_seen_face_defined(cube, tmp_path):

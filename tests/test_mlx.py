@@ -36,10 +36,12 @@ def test_vbao_mlx_gives_the_same_mesh_as_the_filter_with_smoothing_and_colour():
 def test_stock_only_script_gives_the_vertex_colours_vbao_ao_writes(tmp_path, model_path):
     """pmi-to-vertex-colour.mlx runs in stock MeshLab (here through pymeshlab's own loader) on
     the face quality (PMI) of a saved result, and crops at MeshLab's own percentiles (Colorize
-    by face Quality, perc = 2, i.e. clip (2, 98)): its grey matches the filter's within one
-    level of 255 (MeshLab's histogram percentiles and its 1,020-step colour ramp)."""
+    by face Quality, perc = 2, i.e. clip (2, 98)): its grey matches the filter's linear tone
+    within one level of 255 (MeshLab's histogram percentiles and its 1,020-step colour ramp).
+    Stock MeshLab has no equalised tone: vbao ao's vertex colours carry it (docs/tone.md)."""
     computed = load_meshset(model_path("dragon.ply"))
-    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480))
+    computed.compute_scalar_by_viewpoint_ambient_occlusion(viewpoints=162, resolution=(640, 480),
+                                                           tone="linear")
     ours = computed.current_mesh().vertex_color_matrix().copy()
     computed.save_current_mesh(str(tmp_path / "ours.ply"))
     meshset = pymeshlab.MeshSet()

@@ -52,30 +52,35 @@ def test_smoothing_keeps_constants_and_shrinks_the_range(dragon):
         smooth_vertex_values(faces, noisy, -1)
 
 
-def test_clip_0_100_is_the_papers_literal_min_max_and_white_when_all_pmi_agree():
-    ao = occlusion_from_pmi(np.array([2.0, 1.0, np.nan, 3.0]), clip=(0, 100))
+@pytest.mark.parametrize("tone", ["linear", "equalised"])
+def test_every_tone_is_white_where_all_pmi_agree(tone):
+    np.testing.assert_array_equal(occlusion_from_pmi(np.array([0.7, 0.7, np.nan]), tone=tone),
+                                  [1, 1, 0])
+
+
+def test_clip_0_100_is_the_papers_literal_min_max():
+    ao = occlusion_from_pmi(np.array([2.0, 1.0, np.nan, 3.0]), clip=(0, 100), tone="linear")
     np.testing.assert_array_equal(ao, [0.5, 1.0, 0.0, 0.0])
     pmi = np.random.default_rng(3).gamma(2.0, size=5000)
     pmi[::7] = np.nan
     seen = pmi[np.isfinite(pmi)]
     literal = np.where(np.isfinite(pmi), 1 - (pmi - seen.min()) / (seen.max() - seen.min()), 0)
-    np.testing.assert_array_equal(occlusion_from_pmi(pmi, clip=(0, 100)), literal)
-    np.testing.assert_array_equal(occlusion_from_pmi(np.array([0.7, 0.7, np.nan])), [1, 1, 0])
+    np.testing.assert_array_equal(occlusion_from_pmi(pmi, clip=(0, 100), tone="linear"), literal)
 
 
 def test_a_few_nearly_hidden_faces_do_not_wash_out_the_map():
     """Ten faces of huge PMI among 2,000 ordinary ones: min-max leaves the ordinary faces within
     a few percent of white, the default clip spreads them over most of the grey range."""
     pmi = np.concatenate([np.linspace(1.0, 2.0, 2000), np.full(10, 40.0)])
-    literal = occlusion_from_pmi(pmi, clip=(0, 100))[:2000]
-    clipped = occlusion_from_pmi(pmi)[:2000]
+    literal = occlusion_from_pmi(pmi, clip=(0, 100), tone="linear")[:2000]
+    clipped = occlusion_from_pmi(pmi, tone="linear")[:2000]
     assert np.ptp(literal) < 0.03
-    assert np.ptp(clipped) > 0.9 and occlusion_from_pmi(pmi)[2000:].max() == 0.0
+    assert np.ptp(clipped) > 0.9 and occlusion_from_pmi(pmi, tone="linear")[2000:].max() == 0.0
 
 
 def test_clipping_saturates_outside_the_percentiles_of_the_seen_faces_only():
     pmi = np.concatenate([np.arange(101.0), np.full(50, np.nan)])  # percentile p is PMI p
-    ao = occlusion_from_pmi(pmi, clip=(10, 60))
+    ao = occlusion_from_pmi(pmi, clip=(10, 60), tone="linear")
     np.testing.assert_array_equal(ao[:11], 1.0)
     np.testing.assert_array_equal(ao[60:101], 0.0)
     np.testing.assert_allclose(ao[10:61], 1 - (np.arange(10, 61) - 10) / 50)

@@ -28,7 +28,7 @@ def test_the_defaults_are_the_documented_ones():
     assert DEFAULT_SMOOTHING == 2
     assert filter_options(parsed()) == dict(
         viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
-        smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), subpixel=True,
+        smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), tone="equalised", subpixel=True,
         face_quality="pmi", vertex_colour="grey", mark_unseen=False,
         unseen_colour=(255, 0, 255, 255))
     args = parsed()
@@ -40,10 +40,11 @@ def test_every_option_reaches_the_filter_under_its_own_name():
                   "--ortho", "--device", "pocl", "--smooth", "3", "--importance", "best:2",
                   "--colour", "sky.png", "--force", "--json", "--quiet", "--clip", "5,95",
                   "--face-quality", "ao", "--vertex-colour", "multiply", "--mark-unseen",
-                  "--unseen-colour", "1,2,3", "--no-subpixel")
+                  "--unseen-colour", "1,2,3", "--no-subpixel", "--tone", "linear")
     assert filter_options(args) == dict(
         viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
-        smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), subpixel=False,
+        smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), tone="linear",
+        subpixel=False,
         face_quality="ao", vertex_colour="multiply", mark_unseen=True,
         unseen_colour=(1, 2, 3, 255))
     assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
@@ -213,16 +214,17 @@ def test_subdivision_levels_are_0_to_5_and_smoothing_passes_whole_numbers():
 @pytest.mark.parametrize("command, opening, why", [
     ("clean", "Write INPUT without the faces", "it removes faces by their pixel counts"),
     ("views", "Compute the viewpoint channel", "it ranks views by PMI(v), VMI and saliency")])
-def test_commands_without_a_map_refuse_clip_and_say_so_in_their_help(command, opening, why,
-                                                                     capsys):
+def test_commands_without_a_map_refuse_clip_and_tone_and_say_so_in_their_help(command, opening,
+                                                                              why, capsys):
     subcommand = build_parser()._subparsers._group_actions[0].choices[command]
     assert subcommand.description.startswith(opening)
-    assert subcommand.description.endswith(f". No --clip: {why}, never the map.")
-    with pytest.raises(SystemExit) as leaving:
-        main([command, "in.ply", "out.ply", "--clip", "1,99"])
-    assert leaving.value.code == 2
-    assert capsys.readouterr().err == (f"vbao {command}: error: --clip does not apply to "
-                                       f"{command}: {why}, never the occlusion map\n")
+    assert subcommand.description.endswith(f". No --clip, no --tone: {why}, never the map.")
+    for option, value in (("--clip", "1,99"), ("--tone", "linear")):
+        with pytest.raises(SystemExit) as leaving:
+            main([command, "in.ply", "out.ply", option, value])
+        assert leaving.value.code == 2
+        assert capsys.readouterr().err == (f"vbao {command}: error: {option} does not apply to "
+                                           f"{command}: {why}, never the occlusion map\n")
 
 
 # The shared options' help, word for word: what `vbao ao --help` and the other subcommands
@@ -241,6 +243,10 @@ SHARED_HELP = {
     "--clip": ("LOW,HIGH", "percentiles of PMI over the seen faces where the map saturates "
                            "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
                            "default 2,98"),
+    "--tone": (None, "how the clipped PMI becomes AO: linear (with --clip 0,100 the paper's "
+                     "literal map) or equalised (faces ranked, the middle of the distribution "
+                     "spread over the grey range, but AO never moves more than 0.4 per 0.2 bits "
+                     "of PMI; docs/tone.md); default equalised"),
     "--no-subpixel": (None, "count only pixel centres: a visible face smaller than a pixel then "
                             "counts as unseen (the paper's literal counts); default: such a face "
                             "adds its projected area"),

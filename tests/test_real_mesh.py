@@ -31,7 +31,8 @@ def test_the_dragon_map_is_sound(dragon):
     assert r.mi == pytest.approx(np.nansum(r.p_o * r.pmi), rel=1e-9)  # I(V,O) = I(O,V)
     assert r.unseen_faces < 0.05 * len(faces)
     assert np.isfinite(r.pmi[r.seen]).all() and (r.pmi[r.seen] >= -1e-9).all()
-    assert r.ao_face.min() == 0 and r.ao_face.max() == 1
+    assert r.ao_face.min() >= 0 and r.ao_face.max() == 1
+    assert r.reweighted(None, tone="linear").ao_face.min() == 0  # linear spans [0, 1]
     # SPEC §5: a vertex's value is the area-weighted mean of its faces' values
     corners = vertices[faces]
     area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
@@ -47,10 +48,11 @@ def test_the_dragon_map_is_sound(dragon):
 
 
 def test_the_default_clip_uses_the_grey_range_on_the_dragon(dragon):
-    """SPEC §5: vertex AO (2 smoothing passes, 162 views, 640x480) spans at least 0.4 between
-    its 5th and 95th percentiles; the paper's min-max leaves it at about 0.2."""
+    """SPEC §5: under the linear tone, vertex AO (2 smoothing passes, 162 views, 640x480) spans
+    at least 0.4 between its 5th and 95th percentiles; the paper's min-max leaves it at about
+    0.2."""
     vertices, faces = dragon
-    r = vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=(640, 480))
+    r = vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=(640, 480), tone="linear")
     low, high = np.percentile(r.ao_vertex(smooth=2), [5, 95])
     literal = np.percentile(r.reweighted(None, clip=(0, 100)).ao_vertex(smooth=2), [5, 95])
     assert high - low >= 0.4 > literal[1] - literal[0]

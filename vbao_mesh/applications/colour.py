@@ -2,8 +2,9 @@
 
 I_a(o, V) = sum_v I(o, v) (1 - c_a(v)) per channel a, with the matrix element
 I(o, v) = p(v|o) log2(p(v|o) / p(v)). The three channels are clipped and normalised together
-(the result's clip percentiles over all channels and seen faces) and inverted like the grey map,
-so a uniform colour gives exactly the grey map and a face that sees red views comes out red.
+(the result's clip percentiles and tone over all channels and seen faces, in bits of the grey
+map: divided by the lights' mean darkness) and inverted like the grey map, so a uniform colour
+gives the grey map and a face that sees red views comes out red.
 """
 from __future__ import annotations
 
@@ -95,8 +96,13 @@ def colour_ambient_occlusion(result: "Result", colours: np.ndarray) -> np.ndarra
     colours = checked_colours(colours, len(result.viewpoints))
     channels = information_matrix(result).T @ (1.0 - colours)  # I_a(o, V), (F, 3)
     channels[~result.seen] = np.nan
+    # in bits of the grey map: over the mean darkness of the lights, weighted by p(V), so that a
+    # tone with a width in bits (equalised) sees a uniform colour's channels as PMI itself
+    darkness = float(result.p_v @ (1.0 - colours).mean(axis=1))
+    if darkness > 0:
+        channels /= darkness
     # occlusion_from_pmi clips and normalises over everything finite it is given: all channels
-    return occlusion_from_pmi(channels.ravel(), result.clip).reshape(-1, 3)
+    return occlusion_from_pmi(channels.ravel(), result.clip, result.tone).reshape(-1, 3)
 
 
 def vertex_colours(result: "Result", face_colours: np.ndarray, smooth: int = 0) -> np.ndarray:

@@ -7,7 +7,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..engine.occlusion import DEFAULT_CLIP, checked_clip
+from ..engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, EQUALISED_WIDTH, TONES,
+                                checked_clip)
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
 from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX_SMOOTHING,
@@ -95,6 +96,12 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                         help="percentiles of PMI over the seen faces where the map saturates "
                              "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
                              f"default {DEFAULT_CLIP[0]:g},{DEFAULT_CLIP[1]:g}")
+    parser.add_argument("--tone", choices=TONES, default=DEFAULT_TONE,
+                        help="how the clipped PMI becomes AO: linear (with --clip 0,100 the "
+                             "paper's literal map) or equalised (faces ranked, the middle of "
+                             "the distribution spread over the grey range, but AO never moves "
+                             f"more than 0.4 per {EQUALISED_WIDTH:g} bits of PMI; docs/tone.md); "
+                             f"default {DEFAULT_TONE}")
     parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
                         help="count only pixel centres: a visible face smaller than a pixel "
                              "then counts as unseen (the paper's literal counts); default: "
@@ -102,16 +109,18 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
 
 
 def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
-    """Say in the help, and in the error for a --clip given anyway, that `why` needs no map."""
-    parser.description = f"{parser.description} No --clip: {why}, never the map."
+    """Say in the help, and in the error for a --clip or --tone given anyway, that `why` needs
+    no map."""
+    parser.description = f"{parser.description} No --clip, no --tone: {why}, never the map."
 
     class Refused(argparse.Action):
         def __call__(self, parser, namespace, values, option_string=None):
-            parser.error(f"--clip does not apply to {parser.prog.split()[-1]}: {why}, never the "
-                         "occlusion map")
+            parser.error(f"{option_string} does not apply to {parser.prog.split()[-1]}: {why}, "
+                         "never the occlusion map")
 
-    parser.add_argument("--clip", action=Refused, default=argparse.SUPPRESS,
-                        help=argparse.SUPPRESS)  # no args.clip: computing keeps its default
+    for option in ("--clip", "--tone"):  # no args.clip, args.tone: computing keeps its defaults
+        parser.add_argument(option, action=Refused, default=argparse.SUPPRESS,
+                            help=argparse.SUPPRESS)
 
 
 MAX_SUBDIVISION = 5  # 4^5 = 1024 times the faces
@@ -238,8 +247,9 @@ def compute_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def map_options(args: argparse.Namespace) -> dict[str, Any]:
-    """`compute_options`, --clip and --no-subpixel, for the subcommands that compute the map."""
-    return dict(compute_options(args), clip=args.clip, subpixel=args.subpixel)
+    """`compute_options`, --clip, --tone and --no-subpixel, for the subcommands that compute
+    the map."""
+    return dict(compute_options(args), clip=args.clip, tone=args.tone, subpixel=args.subpixel)
 
 
 def filter_options(args: argparse.Namespace) -> dict:

@@ -119,7 +119,7 @@ def run_compare(args: argparse.Namespace) -> int:
     classic = clipped_like_ours(meshlab_ambient_occlusion(vertices, faces, args.rays), faces,
                                 args.clip)
     direction = view_direction(args.view, result.viewpoints, result)
-    captions = (f"viewpoint-based, {len(result.viewpoints)} views",
+    captions = (f"viewpoint-based, {result.tone}, {len(result.viewpoints)} views",
                 f"MeshLab classic, {args.rays} rays")
     image = compare_picture(vertices, faces, (result.ao_vertex(args.smooth), classic), captions,
                             direction, args.size)
@@ -134,7 +134,8 @@ def run_grid(args: argparse.Namespace) -> int:
         vertices, faces = read_arrays(args.mesh)
         image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
                              smooth=args.smooth, distance=args.distance,
-                             orthographic=args.ortho, clip=args.clip, subpixel=args.subpixel,
+                             orthographic=args.ortho, clip=args.clip, tone=args.tone,
+                             subpixel=args.subpixel,
                              device=args.device)
     return save_png(image, output, args)
 
@@ -178,7 +179,8 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
         "(compute_scalar_ambient_occlusion, Embree), from the same camera, as in the paper's "
         "Figure 3: MeshLab's vertex AO goes through the same --clip percentiles over the "
-        "vertices as our map over the faces, then each panel is stretched to the grey range.",
+        "vertices as our map over the faces, mapped linearly; our panel takes --tone (linear "
+        "or equalised, the default); then each panel is stretched to the grey range.",
         (320, 240), "each of the two panels")
     compare.add_argument("--rays", type=at_least_one, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")

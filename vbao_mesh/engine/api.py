@@ -16,8 +16,8 @@ from .cameras import Cameras, bounding_sphere
 from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
                       ordered_sum, stacked_view_sums)
 from .mesh import checked_mesh
-from .occlusion import (DEFAULT_CLIP, checked_clip, face_to_vertex, occlusion_from_pmi,
-                        smooth_vertex_values)
+from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, face_to_vertex,
+                        occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
 from ..applications.views import best_views
@@ -33,7 +33,8 @@ class Result:
     viewpoints (V, 3) unit directions u_v; eyes (V, 3) and target (3,) in mesh units; radius R of
     the bounding sphere; fovy in radians; resolution (W, H) in pixels. The channel's arrays
     (p_v, p_o, vmi, mi, pmi, pmi_v, seen, a_v) are documented on `Channel`; ao_face (F,) in [0, 1]
-    is PMI mapped with the percentiles clip = (low, high) (`occlusion_from_pmi`).
+    is PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
+    "equalised", `occlusion_from_pmi`).
     """
 
     viewpoints: np.ndarray
@@ -47,6 +48,7 @@ class Result:
     channel: Channel
     ao_face: np.ndarray
     clip: tuple[float, float]
+    tone: str
     seconds: float
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
@@ -102,13 +104,15 @@ class Result:
         return smooth_vertex_values(self.faces, values, smooth)
 
     def reweighted(self, importance: np.ndarray | None,
-                   clip: tuple[float, float] | None = None) -> "Result":
-        """The same views and counts with another input distribution p(V) (None: projected area)
-        and another clip (None: this result's)."""
+                   clip: tuple[float, float] | None = None,
+                   tone: str | None = None) -> "Result":
+        """The same views and counts with another input distribution p(V) (None: projected area),
+        another clip and another tone (None: this result's)."""
         clip = self.clip if clip is None else checked_clip(clip)
+        tone = self.tone if tone is None else checked_tone(tone)
         channel = information_channel(self.counts(), importance)
-        return dataclasses.replace(self, channel=channel, clip=clip,
-                                   ao_face=occlusion_from_pmi(channel.pmi, clip))
+        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone,
+                                   ao_face=occlusion_from_pmi(channel.pmi, clip, tone))
 
 
 def checked_distance(distance: float) -> float:
@@ -125,8 +129,8 @@ def checked_distance(distance: float) -> float:
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
-            clip: tuple[float, float] = DEFAULT_CLIP, subpixel: bool = True,
-            device: str | None = None,
+            clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
+            subpixel: bool = True, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
@@ -134,7 +138,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
     radii; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
-    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); subpixel:
+    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
+    clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
+    middle of the distribution spread, docs/tone.md); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
     (False: pixel-centre counts alone, as uint32); device a substring of an OpenCL 'platform:
     device' name (default PoCL); progress(views_done, views_total) after each batch (a streamed
@@ -149,6 +155,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     """
     start = time.perf_counter()
     clip = checked_clip(clip)
+    tone = checked_tone(tone)
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
@@ -182,7 +189,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         channel = measures.channel(sums)
     counts = None if kept.batches is None else KeptCounts(kept.batches)
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip), clip,
+                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip, tone),
+                  clip, tone,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
 
 

@@ -1,12 +1,27 @@
-"""The occlusion map (SPEC §5): PMI to AO per face through percentile clipping, then MeshLab's
+"""The occlusion map (SPEC §5): PMI to AO per face through percentile clipping and a tone (the
+linear map, or one that spreads the middle of the distribution; docs/tone.md), then MeshLab's
 face-to-vertex transfer and vertex-quality smoothing, computed with the same weights as vcglib so
 the results agree."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import scipy.special
 
 
 DEFAULT_CLIP = (2.0, 98.0)  # percentiles of PMI over the seen faces, by face count (README)
+TONES = ("linear", "equalised")
+DEFAULT_TONE = "equalised"  # chosen by measurement on the real scans (docs/tone.md)
+EQUALISED_WIDTH = 0.2  # bits: the standard deviation h of the Gaussian each PMI is spread into
+LATTICE_STEPS = 16  # lattice points per h on which "equalised" counts the PMI
+
+
+def checked_tone(tone: object) -> str:
+    """The tone's name if it is one of TONES, else ValueError."""
+    if not isinstance(tone, str) or tone not in TONES:
+        raise ValueError(f"tone must be one of {', '.join(map(repr, TONES))}, got {tone!r}")
+    return tone
 
 
 def checked_clip(clip: object) -> tuple[float, float]:
@@ -22,23 +37,62 @@ def checked_clip(clip: object) -> tuple[float, float]:
     return low, high
 
 
-def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP) -> np.ndarray:
-    """AO in [0, 1] per face (F,): PMI clipped at its `clip` = (low, high) percentiles over the
-    seen faces, normalised to [0, 1], inverted; unseen (NaN) faces get 0. Percentile p is the
-    smallest seen PMI with at least p % of the seen faces at or below it (by face count, as
-    MeshLab's histogram crop counts). clip=(0, 100) is the paper's literal min-max.
+def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP,
+                       tone: str = DEFAULT_TONE) -> np.ndarray:
+    """AO in [0, 1] per face (F,) from PMI in bits (F,); unseen (NaN) faces get 0.
 
-    When the two percentiles coincide there is nothing to normalise and every seen face gets 1.
+    PMI is clipped at its `clip` = (low, high) percentiles over the seen faces; percentile p is
+    the smallest seen PMI with at least p % of the seen faces at or below it (by face count, as
+    MeshLab's histogram crop counts). tone "linear" normalises the clipped PMI to [0, 1] and
+    inverts it (clip=(0, 100): the paper's literal min-max); "equalised" inverts the share of
+    the seen faces between the low percentile and the face, each face's PMI spread over
+    EQUALISED_WIDTH bits (`equalised_position`). When the two percentiles coincide every seen
+    face gets 1.
     """
     low, high = checked_clip(clip)
+    tone = checked_tone(tone)
     seen = np.isfinite(pmi)
     ao = np.zeros(len(pmi))
     if seen.any():
         values = pmi[seen]
         bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
-        spread = top - bottom
-        ao[seen] = 1.0 - ((np.clip(values, bottom, top) - bottom) / spread if spread > 0 else 0.0)
+        if top == bottom:
+            ao[seen] = 1.0
+        elif tone == "linear":
+            ao[seen] = 1.0 - (np.clip(values, bottom, top) - bottom) / (top - bottom)
+        else:
+            ao[seen] = 1.0 - equalised_position(values, bottom, top)
     return ao
+
+
+def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndarray:
+    """T in [0, 1) for each of `values` (bits, shape (M,)) between `bottom` < `top`:
+    T(x) = (S(x) - S(bottom)) / M with S(x) = sum over the values y of Phi((x - y) / h), the
+    values' cumulative count once each is spread into a Gaussian of standard deviation
+    h = EQUALISED_WIDTH bits, and x clipped to [bottom, top].
+
+    Equalisation (T follows the values' ranks) where they are more than h apart, and never
+    steeper than 0.4 per h bits, so differences far below h stay small whatever the
+    distribution. Counted on the lattice bottom + k * h / LATTICE_STEPS: each value counts at
+    its nearest lattice point (those more than 8 h outside [bottom, top] at 8 h), the Gaussian
+    is cut at 8 h (Phi(-8) < 1e-15), and T between lattice points is interpolated linearly.
+    Integer counts make it independent of the values' order; a running maximum keeps S
+    non-decreasing where rounding might not, and capping each interpolated T at its interval's
+    upper end keeps T non-decreasing across lattice points.
+    """
+    step = EQUALISED_WIDTH / LATTICE_STEPS
+    margin = 8 * LATTICE_STEPS
+    steps = math.ceil((top - bottom) / step)
+    index = np.clip(np.rint((values - bottom) / step), -margin, steps + margin).astype(np.int64)
+    counts = np.bincount(index + margin, minlength=steps + 2 * margin + 1).astype(np.float64)
+    taps = scipy.special.ndtr(np.arange(-margin, margin + 1) / LATTICE_STEPS)
+    near = np.convolve(counts, taps)[2 * margin:2 * margin + steps + 1]
+    far_below = np.concatenate([[0.0], np.cumsum(counts)])[:steps + 1]
+    below = np.maximum.accumulate(near + far_below)
+    share = (below - below[0]) / len(values)
+    place = (np.clip(values, bottom, top) - bottom) / step
+    k = np.minimum(np.floor(place).astype(np.int64), steps - 1)
+    return np.minimum(share[k] + (place - k) * (share[k + 1] - share[k]), share[k + 1])
 
 
 def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) -> np.ndarray:

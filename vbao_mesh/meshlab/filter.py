@@ -150,8 +150,9 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     level 0-5 or count 12..10242; resolution (W, H) pixels; distance, a float in bounding-sphere
     radii (> 1), pymeshlab.PureValue in mesh units or PercentageValue of the bounding-box
     diagonal; orthographic; smoothing, vertex-quality passes; clip, the (low, high) PMI
-    percentiles where the map saturates; subpixel, whether a visible face smaller than a pixel
-    adds its projected area (False: pixel centres only); importance, weights (V,) for p(V) or a
+    percentiles where the map saturates; tone, 'linear' or 'equalised' (the default; how clipped
+    PMI becomes AO, docs/tone.md); subpixel, whether a visible face smaller than a pixel adds its
+    projected area (False: pixel centres only); importance, weights (V,) for p(V) or a
     preset 'all', 'best:N', 'saliency:N' or a weight file; face_quality 'pmi' or 'ao';
     vertex_colour 'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an
     equirectangular image for colour AO; mark_unseen with unseen_colour (pymeshlab.Color), a
@@ -177,7 +178,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      resolution=value["resolution"],
                      distance=_distance_in_radii(value["distance"], mesh, vertices, faces),
                      orthographic=value["orthographic"], importance=weights, clip=value["clip"],
-                     subpixel=value["subpixel"],
+                     tone=value["tone"], subpixel=value["subpixel"],
                      device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
     if isinstance(importance, str):

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pymeshlab
 
-from ..engine.occlusion import DEFAULT_CLIP, checked_clip
+from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES, checked_clip, checked_tone
 from ..engine.raster import checked_flag
 
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
@@ -52,6 +52,9 @@ OPTIONS = (
     Option("clip", "(float, float)", DEFAULT_CLIP,
            "percentiles (low, high) of PMI over the seen faces where the map saturates; "
            "(0, 100) is the paper's min-max"),
+    Option("tone", "str", DEFAULT_TONE,
+           f"how clipped PMI becomes AO: {' or '.join(map(repr, TONES))} (linear with clip "
+           "(0, 100): the paper's map)"),
     Option("subpixel", "bool", True, "a visible face smaller than a pixel adds its projected "
                                      "area (False: pixel centres only, the paper's counts)"),
     Option("importance", "str | numpy.ndarray", None,
@@ -173,7 +176,8 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
         value, viewpoints=_whole("viewpoints", value["viewpoints"]),
         resolution=checked_resolution_pair(value["resolution"]),
         orthographic=checked_flag("orthographic", value["orthographic"]), smoothing=smoothing,
-        clip=checked_clip(value["clip"]), subpixel=checked_flag("subpixel", value["subpixel"]),
+        clip=checked_clip(value["clip"]), tone=checked_tone(value["tone"]),
+        subpixel=checked_flag("subpixel", value["subpixel"]),
         face_quality=_choice("face_quality", value["face_quality"], FACE_QUALITIES),
         vertex_colour=_choice("vertex_colour", value["vertex_colour"], VERTEX_COLOURS),
         mark_unseen=checked_flag("mark_unseen", value["mark_unseen"]),

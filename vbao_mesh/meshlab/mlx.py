@@ -25,7 +25,7 @@ import defusedxml.ElementTree
 import pymeshlab
 
 from . import filter as meshlab
-from ..engine.occlusion import DEFAULT_CLIP
+from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES
 from ..engine.raster import Progress
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
@@ -36,7 +36,7 @@ FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
 # Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
 # A RichEnum's value is an index into ENUMS[name]; a RichColor's value is "r,g,b,a" (0-255)
 # gathered from the r, g, b, a attributes MeshLab writes.
-ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS}
+ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS, "tone": TONES}
 PARAMETERS = {
     "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
@@ -46,6 +46,8 @@ PARAMETERS = {
     "smoothing": ("RichInt", str(DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
     "clip_low": ("RichFloat", f"{DEFAULT_CLIP[0]:g}", "Low PMI percentile of the map, %"),
     "clip_high": ("RichFloat", f"{DEFAULT_CLIP[1]:g}", "High PMI percentile of the map, %"),
+    "tone": ("RichEnum", str(TONES.index(DEFAULT_TONE)),
+             "Tone: " + ", ".join(f"{i} {name}" for i, name in enumerate(TONES))),
     "subpixel": ("RichBool", "true", "Faces smaller than a pixel add their projected area"),
     "face_quality": ("RichEnum", "0", "Face quality: 0 PMI (high = occluded), 1 AO (high = open)"),
     "vertex_colour": ("RichEnum", "0", "Vertex colour: 0 grey AO, 1 keep, 2 multiply by AO"),
@@ -332,6 +334,7 @@ def _our_options(step: Step) -> dict:
                    distance=float(value["distance"]), orthographic=flag("orthographic"),
                    smoothing=int(value["smoothing"]),
                    clip=(float(value["clip_low"]), float(value["clip_high"])),
+                   tone=enum("tone"),
                    subpixel=flag("subpixel"),
                    face_quality=enum("face_quality"), vertex_colour=enum("vertex_colour"),
                    importance=value["importance"] or None, colour=value["colour"] or None,

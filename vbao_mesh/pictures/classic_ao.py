@@ -31,4 +31,4 @@ def clipped_like_ours(classic: np.ndarray, faces: np.ndarray,
     """MeshLab's vertex AO (N,), high where open, through the percentile clip of our map: its
     negation plays PMI's part over the vertices that faces use (the others get 0)."""
     used = used_vertices(faces, len(classic))
-    return occlusion_from_pmi(np.where(used, -classic, np.nan), clip)
+    return occlusion_from_pmi(np.where(used, -classic, np.nan), clip, tone="linear")

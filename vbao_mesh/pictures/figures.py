@@ -12,7 +12,7 @@ from ..engine.api import Result, compute
 from ..engine.cameras import Cameras
 from .layout import captioned, colour_bar, colour_ramp, column, row
 from ..engine.mesh import used_vertices
-from ..engine.occlusion import DEFAULT_CLIP
+from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE
 from .npr import npr_image, palette_edges
 from ..engine.opencl import runtime
 from .render import Fragments, grey, rasterise
@@ -87,16 +87,16 @@ def normalised(values: np.ndarray, used: np.ndarray) -> np.ndarray:
 def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[tuple[int, int]],
                  viewpoint_counts: Sequence[int], view: View, size: tuple[int, int], *,
                  smooth: int = 0, distance: float = 3.0, orthographic: bool = False,
-                 clip: tuple[float, float] = DEFAULT_CLIP, subpixel: bool = True,
-                 device: str | None = None) -> Image.Image:
+                 clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
+                 subpixel: bool = True, device: str | None = None) -> Image.Image:
     """Figure 5: a row per resolution (W, H), a column per viewpoint count, each tile the vertex
-    AO (mapped with `clip`) after `smooth` passes, labelled with the seconds `compute` took.
-    The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
+    AO (mapped with `clip` and `tone`) after `smooth` passes, labelled with the seconds `compute`
+    took. The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
     measured, so unlike every other picture the labels differ from run to run."""
     runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
         [compute(vertices, faces, viewpoints=count, resolution=resolution, distance=distance,
-                 orthographic=orthographic, clip=clip, subpixel=subpixel,
+                 orthographic=orthographic, clip=clip, tone=tone, subpixel=subpixel,
                  device=device)
          for count in viewpoint_counts]
         for resolution in resolutions]

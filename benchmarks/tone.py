@@ -1,0 +1,136 @@
+"""The tones of the occlusion map measured on every mesh we have (run from the repository root):
+
+    .venv/bin/python benchmarks/tone.py [--viewpoints 162] [--resolution 1280x960] [--smooth 2]
+        [--stability] [--save FOLDER]
+
+For each mesh of ../shared/models and of pymeshlab's bundled samples (tests/sample_meshes),
+`compute` once (the tone does not change the channel), then for each tone the vertex AO after
+the face-to-vertex transfer and `--smooth` passes, over the vertices faces use: IQR (p75 - p25),
+median, p5 and p95. Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
+tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
+IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
+(mean vertex AO of each). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
+subdivided twice (1,033,888 faces), 42 views, per tone (two long runs: several minutes).
+`--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy, to try tones on later.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pymeshlab
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import shapes  # noqa: E402  (the synthetic meshes the tests use)
+
+from vbao_mesh import compute  # noqa: E402
+from vbao_mesh.cli.options import parse_resolution  # noqa: E402
+from vbao_mesh.engine.mesh import subdivided, used_vertices  # noqa: E402
+from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, TONES, face_to_vertex,  # noqa: E402
+                                        occlusion_from_pmi, smooth_vertex_values)
+from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
+
+MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
+SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
+MESH_SUFFIXES = {".ply", ".obj", ".off", ".stl"}
+
+
+def vertex_ao(vertices: np.ndarray, faces: np.ndarray, pmi: np.ndarray, tone: str,
+              smooth: int) -> np.ndarray:
+    """Vertex AO (N,) of the PMI per face through `tone`, transferred and smoothed."""
+    face_ao = occlusion_from_pmi(pmi, DEFAULT_CLIP, tone)
+    return smooth_vertex_values(faces, face_to_vertex(vertices, faces, face_ao), smooth)
+
+
+def spread(values: np.ndarray) -> dict[str, float]:
+    p5, p25, median, p75, p95 = np.percentile(values, [5, 25, 50, 75, 95])
+    return dict(iqr=p75 - p25, median=median, p5=p5, p95=p95, open=(values >= 0.8).mean())
+
+
+def real_meshes() -> list[Path]:
+    found = sorted(p for p in MODELS.glob("*") if p.suffix.lower() in MESH_SUFFIXES)
+    return found + sorted(p for p in SAMPLES.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
+
+
+def table(args: argparse.Namespace) -> None:
+    print(f"vertex AO, {args.viewpoints} views, {args.resolution[0]}x{args.resolution[1]}, "
+          f"clip {DEFAULT_CLIP}, {args.smooth} smoothing passes")
+    print(f"{'mesh':<32} {'faces':>8} {'tone':<10} {'IQR':>5} {'median':>6} {'p5':>5} "
+          f"{'p95':>5} {'>=0.8':>6}")
+    for path in real_meshes():
+        try:
+            vertices, faces = read_arrays(path)
+        except ValueError as error:
+            print(f"{path.parent.name}/{path.name:<32} skipped: {error}")
+            continue
+        start = time.perf_counter()
+        result = compute(vertices, faces, viewpoints=args.viewpoints, resolution=args.resolution,
+                         keep_counts=False)
+        seconds = time.perf_counter() - start
+        name = f"{path.parent.name}/{path.name}"
+        if args.save:
+            np.save(Path(args.save) / f"{path.parent.name}-{path.stem}.npy", result.pmi)
+        used = used_vertices(faces, len(vertices))
+        for tone in TONES:
+            s = spread(vertex_ao(vertices, faces, result.pmi, tone, args.smooth)[used])
+            print(f"{name:<32} {len(faces):>8} {tone:<10} {s['iqr']:5.2f} {s['median']:6.2f} "
+                  f"{s['p5']:5.2f} {s['p95']:5.2f} {s['open']:6.1%}   ({seconds:.0f} s)",
+                  flush=True)
+
+
+def synthetic(args: argparse.Namespace) -> None:
+    print("\nopen shapes: share of vertices >= 0.8 (>= 95 %) and IQR (<= 0.1)")
+    open_shapes = {"dented sphere": shapes.dented_sphere(), "cube (16x16 a side)":
+                   shapes.tiled_cube(16), "bumped plane": shapes.bumped_sheet()}
+    for name, (vertices, faces) in open_shapes.items():
+        result = compute(vertices, faces, viewpoints=args.viewpoints, resolution=args.resolution)
+        for tone in TONES:
+            s = spread(vertex_ao(vertices, faces, result.pmi, tone, args.smooth))
+            print(f"{name:<22} {tone:<10} >=0.8 {s['open']:6.1%}  IQR {s['iqr']:.3f}  "
+                  f"median {s['median']:.2f}  p5 {s['p5']:.2f}", flush=True)
+    print("\nconcave parts darker: mean vertex AO, concave / outer")
+    torus = shapes.torus()
+    axis_distance = np.hypot(torus[0][:, 0], torus[0][:, 1])
+    box = shapes.slotted_box()
+    x, z = box[0][:, 0], box[0][:, 2]
+    concave = {"torus (inner / outer ring)": (torus, axis_distance < 0.8, axis_distance > 1.2),
+               "slotted box (floor / top)": (box, (z < -0.85) & (np.abs(x) < 0.1 + 1e-9),
+                                             np.isclose(z, 0.5) & (np.abs(x) > 0.3))}
+    for name, ((vertices, faces), inner, outer) in concave.items():
+        result = compute(vertices, faces, viewpoints=args.viewpoints, resolution=args.resolution)
+        for tone in TONES:
+            ao = vertex_ao(vertices, faces, result.pmi, tone, args.smooth)
+            print(f"{name:<28} {tone:<10} {ao[inner].mean():.2f} / {ao[outer].mean():.2f}",
+                  flush=True)
+
+
+def stability(args: argparse.Namespace) -> None:
+    vertices, faces = subdivided(*read_arrays(MODELS / "beast.ply"), 2)
+    print(f"\nresolution stability: beast subdivided twice ({len(faces):,} faces), 42 views, "
+          "mean |vertex AO 1280x960 - 3840x2880|")
+    results = [compute(vertices, faces, viewpoints=42, resolution=resolution, keep_counts=False)
+               for resolution in ((1280, 960), (3840, 2880))]
+    for tone in TONES:
+        coarse, fine = (vertex_ao(vertices, faces, r.pmi, tone, args.smooth) for r in results)
+        print(f"{tone:<10} {np.abs(coarse - fine).mean():.3f}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--viewpoints", type=int, default=162)
+    parser.add_argument("--resolution", type=parse_resolution, default=(1280, 960))
+    parser.add_argument("--smooth", type=int, default=2)
+    parser.add_argument("--stability", action="store_true")
+    parser.add_argument("--save", metavar="FOLDER")
+    args = parser.parse_args()
+    table(args)
+    synthetic(args)
+    if args.stability:
+        stability(args)
+
+
+if __name__ == "__main__":
+    main()

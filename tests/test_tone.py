@@ -1,0 +1,197 @@
+"""The tones of the occlusion map (SPEC §5, docs/tone.md): each is monotone, blind to the mesh's
+scale and face order, deterministic; the equalised tone keeps nearly open shapes open and
+spreads the middle of real scans; linear with clip (0, 100) is the paper's literal map."""
+import numpy as np
+import pytest
+
+import shapes
+import vbao_mesh
+from vbao_mesh import cli
+from vbao_mesh.engine import occlusion
+from vbao_mesh.engine.occlusion import DEFAULT_TONE, TONES, occlusion_from_pmi
+from vbao_mesh.meshlab import mlx
+from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset, read_arrays
+
+SMALL = dict(viewpoints=42, resolution=(320, 240))
+# The open and real-mesh properties are the default's (162 views, where PMI's noise on a sphere
+# stays far below the tone's width; at 42 views it does not), at a lower resolution to stay quick.
+VIEWS = dict(viewpoints=162, resolution=(400, 300))
+CLIPS = [(0, 100), (2, 98), (10, 60)]
+
+
+def distributions() -> dict[str, np.ndarray]:
+    """PMI-like samples in bits: skewed with a long tail, two separated modes, a very narrow
+    one (noise around 2 bits), ties, and some unseen faces (NaN)."""
+    rng = np.random.default_rng(11)
+    skewed = 1.0 + rng.gamma(2.0, 0.3, 4000)
+    skewed[::9] = np.nan
+    modes = np.concatenate([rng.normal(1.5, 0.05, 3000), rng.normal(3.0, 0.2, 500)])
+    narrow = 2.0 + rng.normal(0, 0.004, 3000)
+    ties = np.repeat([1.0, 1.25, 1.5, 4.0], 250)
+    return {"skewed": skewed, "modes": modes, "narrow": narrow, "ties": ties}
+
+
+@pytest.fixture(scope="module")
+def dragon_pmi():
+    """PMI of the bundled dragon (42 views, 160 x 120, pixel centres alone): a real
+    distribution with 66 unseen faces."""
+    return vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                             resolution=(160, 120), subpixel=False).pmi
+
+
+@pytest.mark.parametrize("tone", TONES)
+@pytest.mark.parametrize("clip", CLIPS)
+@pytest.mark.parametrize("name", list(distributions()))
+def test_more_pmi_is_never_lighter(tone, clip, name):
+    pmi = distributions()[name]
+    ao = occlusion_from_pmi(pmi, clip, tone)
+    seen = np.isfinite(pmi)
+    order = np.argsort(pmi[seen], kind="stable")
+    assert (np.diff(ao[seen][order]) <= 0).all()
+    assert ((0 <= ao) & (ao <= 1)).all() and (ao[~seen] == 0).all()
+
+
+@pytest.mark.parametrize("tone", TONES)
+def test_the_map_ignores_the_order_of_the_faces_and_is_the_same_on_every_run(tone, dragon_pmi):
+    ao = occlusion_from_pmi(dragon_pmi, tone=tone)
+    for seed in (1, 2):
+        order = np.random.default_rng(seed).permutation(len(dragon_pmi))
+        np.testing.assert_array_equal(occlusion_from_pmi(dragon_pmi[order], tone=tone), ao[order])
+    np.testing.assert_array_equal(occlusion_from_pmi(dragon_pmi.copy(), tone=tone), ao)
+
+
+@pytest.mark.parametrize("tone", TONES)
+def test_the_map_ignores_the_scale_and_place_of_the_mesh(tone):
+    """A power-of-two scale gives the same counts bit for bit (SPEC §3), hence the same map;
+    any other scale and a move give the same map to within rounding of the PMI."""
+    vertices, faces = read_arrays(default_mesh_path())
+    base = vbao_mesh.compute(vertices, faces, **SMALL, tone=tone)
+    exact = vbao_mesh.compute(vertices * 2.0 ** -20, faces, **SMALL, tone=tone)
+    np.testing.assert_array_equal(exact.ao_face, base.ao_face)
+    moved = vbao_mesh.compute(vertices * 3.7e3 + [1e4, -5.0, 2.0], faces, **SMALL, tone=tone)
+    assert np.abs(moved.ao_vertex(2) - base.ao_vertex(2)).mean() < 2e-3
+
+
+def test_linear_with_clip_0_100_is_the_papers_literal_map_bit_for_bit(dragon_pmi):
+    ao = occlusion_from_pmi(dragon_pmi, (0, 100), "linear")
+    seen = np.isfinite(dragon_pmi)
+    x = dragon_pmi[seen]
+    np.testing.assert_array_equal(ao[seen], 1 - (x - x.min()) / (x.max() - x.min()))
+    assert (ao[~seen] == 0).all() and (~seen).any()
+
+
+def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pmi):
+    """T(x) = (S(x) - S(bottom)) / M, S(x) = sum_y Phi((x - y) / h), evaluated directly at a few
+    faces (each value counts at the nearest point of a lattice h/16 fine, so within 0.4/32 and
+    rounding); two faces d bits apart never differ by more than 0.4 d / h; and it is continuous
+    (no two faces of distinct PMI share a grey)."""
+    from scipy.special import ndtr
+    seen = np.isfinite(dragon_pmi)
+    x = dragon_pmi[seen]
+    bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
+    ao = occlusion_from_pmi(dragon_pmi, (2, 98), "equalised")[seen]
+    h = occlusion.EQUALISED_WIDTH
+    picks = np.linspace(0, len(x) - 1, 25).astype(int)
+    for i in picks:
+        at = np.clip(x[i], bottom, top)
+        direct = (ndtr((at - x) / h).sum() - ndtr((bottom - x) / h).sum()) / len(x)
+        assert abs((1 - ao[i]) - direct) <= 0.4 / 32 + 1e-9
+    order = np.argsort(x)
+    gaps = np.diff(np.clip(x[order], bottom, top))
+    steps = np.abs(np.diff(ao[order]))
+    assert (steps <= 0.4 * gaps / h + 1e-12).all()
+    inside = (x > bottom) & (x < top)
+    assert np.unique(ao[inside]).size == np.unique(x[inside]).size
+
+
+def test_the_default_tone_is_equalised():
+    assert DEFAULT_TONE == "equalised" and TONES == ("linear", "equalised")
+
+
+def open_and_calm(vertices, faces) -> tuple[float, float]:
+    """Share of vertices with AO >= 0.8 and the vertex AO's IQR, default tone, 2 passes."""
+    ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
+    p25, p75 = np.percentile(ao, [25, 75])
+    return (ao >= 0.8).mean(), p75 - p25
+
+
+@pytest.mark.parametrize("shape", ["dented_sphere", "tiled_cube"])
+def test_a_dented_sphere_and_a_cube_stay_open_and_calm(shape):
+    """Their PMI differs from face to face by hundredths of a bit: the default tone keeps at
+    least 95 % of vertices at 0.8 or above with an IQR of at most 0.1 (the linear tone would
+    stretch that noise over the grey range)."""
+    vertices, faces = shapes.dented_sphere() if shape == "dented_sphere" else \
+        shapes.tiled_cube(16)
+    share, iqr = open_and_calm(vertices, faces)
+    assert share >= 0.95 and iqr <= 0.1
+
+
+def test_the_floor_of_a_deep_slot_is_darker_than_the_top_of_its_box():
+    vertices, faces = shapes.slotted_box()
+    ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
+    floor = (vertices[:, 2] < -0.85) & (np.abs(vertices[:, 0]) < 0.1 + 1e-9)
+    top = np.isclose(vertices[:, 2], 0.5) & (np.abs(vertices[:, 0]) > 0.3)
+    assert ao[floor].mean() < ao[top].mean() - 0.25
+
+
+@pytest.mark.parametrize("name", ["beast.ply", "lucy.ply", "nefertiti.ply", "dragon.ply",
+                                  "bunny.obj"])
+def test_the_default_tone_spreads_the_middle_of_every_real_scan(model_path, name):
+    """Vertex AO (2 passes) has an IQR of at least 0.3 and a median of at least 0.45 on each of
+    the shared scans. Measured at 162 views of 400 x 300 to stay quick (IQR 0.33 to 0.43 there;
+    1280 x 960 gives 0.33 to 0.43 too, docs/tone.md); at 42 views bunny falls to 0.30 and at
+    320 x 240 nefertiti to 0.27, so those cheaper settings would not state the property."""
+    vertices, faces = read_arrays(model_path(name))
+    ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
+    used = np.zeros(len(vertices), bool)
+    used[faces.ravel()] = True
+    p25, median, p75 = np.percentile(ao[used], [25, 50, 75])
+    assert p75 - p25 >= 0.3 and median >= 0.45
+
+
+def test_the_filter_and_its_script_take_the_tone():
+    meshset = load_meshset(default_mesh_path())
+    meshset.compute_scalar_by_viewpoint_ambient_occlusion(**SMALL, tone="linear", smoothing=0)
+    vertices, faces = read_arrays(default_mesh_path())
+    linear = vbao_mesh.compute(vertices, faces, **SMALL, tone="linear")
+    np.testing.assert_allclose(meshset.current_mesh().vertex_scalar_array(), linear.ao_vertex(),
+                               atol=1e-6)
+    with pytest.raises(ValueError, match="tone must be one of 'linear', 'equalised'"):
+        meshset.compute_scalar_by_viewpoint_ambient_occlusion(**SMALL, tone="rank")
+    step = ('<FilterScript><filter name="Viewpoint-Based Ambient Occlusion">'
+            '<Param name="tone" type="RichEnum" value="{}"/></filter></FilterScript>')
+    assert mlx._our_options(mlx.parse_script(step.format(0))[0])["tone"] == "linear"
+    assert mlx._our_options(mlx.parse_script(step.format(1))[0])["tone"] == "equalised"
+    with pytest.raises(ValueError, match="'tone' is an index 0-1"):
+        mlx.parse_script(step.format(2))
+
+
+def test_the_command_line_takes_tone_and_refuses_an_unknown_one(capsys):
+    with pytest.raises(SystemExit) as leaving:
+        cli.main(["ao", "in.ply", "out.ply", "--tone", "rank"])
+    error = capsys.readouterr().err
+    assert leaving.value.code == 2 and error.count("\n") == 1 and "--tone" in error
+    with pytest.raises(SystemExit) as leaving:
+        cli.main(["views", "in.ply", "--tone", "linear"])
+    assert leaving.value.code == 2
+    assert "--tone does not apply to views" in capsys.readouterr().err
+
+
+def test_stock_meshlab_shows_the_default_tone_from_the_vertex_quality_vbao_ao_writes(tmp_path):
+    """A PLY written with the input's colours kept carries the default tone's AO as vertex
+    quality; ao-to-vertex-colour.mlx, stock filters only, turns it into the grey that
+    vertex_colour="grey" writes, within one level of 255 (MeshLab rounds where we floor)."""
+    import pymeshlab
+    from vbao_mesh.shipped import shipped_file
+    grey = load_meshset(default_mesh_path())
+    grey.compute_scalar_by_viewpoint_ambient_occlusion(**SMALL)
+    kept = load_meshset(default_mesh_path())
+    kept.compute_scalar_by_viewpoint_ambient_occlusion(**SMALL, vertex_colour="keep")
+    kept.save_current_mesh(str(tmp_path / "kept.ply"))
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(tmp_path / "kept.ply"))
+    meshset.load_filter_script(str(shipped_file("filters", "ao-to-vertex-colour.mlx")))
+    meshset.apply_filter_script()
+    difference = np.abs(meshset.current_mesh().vertex_color_matrix()
+                        - grey.current_mesh().vertex_color_matrix())
+    assert difference.max() <= 1.01 / 255
