@@ -152,7 +152,7 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
     folder.mkdir()
     copies = 10
     for number in range(copies):
-        (folder / f"dragon{number:02}.ply").symlink_to(default_mesh_path())
+        (folder / f"dragon{number:02}.ply").write_bytes(default_mesh_path().read_bytes())
     options = ["batch", str(folder), "-o", str(out), *FAST, "--quiet",
                "--scheduler", str(scheduler_file)]
     run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", *options], start_new_session=True,
@@ -172,8 +172,11 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
 
     assert cli.main(options + ["--resume"]) == 0
     second = records(report)[-copies:]
-    assert {Path(r["output"]).name for r in second if r["status"] == "skipped"} == done
-    recomputed = {Path(r["output"]).name for r in second if r["status"] == "ok"}
+    # an output a running task landed after the interrupt gets its record from the output
+    assert {Path(r["output"]).name for r in second if r["status"] == "skipped"
+            or r.get("from_output")} == done
+    recomputed = {Path(r["output"]).name for r in second if r["status"] == "ok"
+                  and not r.get("from_output")}
     assert recomputed == {f"dragon{n:02}.ply" for n in range(copies)} - done
     reference = tmp_path / "reference.ply"
     assert cli.main(["ao", str(default_mesh_path()), str(reference), *FAST, "--quiet"]) == 0
@@ -182,14 +185,18 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
 
 
 def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folders(tmp_path):
+    """... and their temporary files (private read folders, Dask's scratch space)."""
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
     folder, out = tmp_path / "in", tmp_path / "out"
     folder.mkdir()
     for number in range(6):
-        (folder / f"dragon{number}.ply").symlink_to(default_mesh_path())
+        (folder / f"dragon{number}.ply").write_bytes(default_mesh_path().read_bytes())
     run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
                             str(out), "--viewpoints", "162", "--resolution", "320x240",
                             "--quiet", "--workers", "1"], start_new_session=True,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "TMPDIR": str(temporary)})
     report = out / "vbao-batch.jsonl"
     try:
         waited_for_records(run, report, 1)
@@ -202,6 +209,7 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     written = {Path(r["output"]).name for r in records(report) if r["status"] == "ok"}
     assert {path.name for path in out.glob("*.ply")} == written, "no output after the interrupt"
     assert len(written) < 6 and not list(out.glob(".vbao-*"))
+    assert list(temporary.iterdir()) == [], "no temporary file is left"
 
 
 CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
@@ -268,3 +276,289 @@ def test_existing_outputs_or_report_stop_a_batch_before_it_starts(tmp_path, caps
     assert cli.main(["batch", str(default_mesh_path()), "-o", str(out), *FAST]) == 2
     assert "--resume" in capsys.readouterr().err
     assert (out / "vbao-batch.jsonl").read_text() == "theirs" and not (out / "dragon.ply").exists()
+
+
+# --- the batch rules (docs/cluster.md): every check up front, before any cluster starts ---
+
+def vbao(*args: str, env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+    """`vbao ARGS` in a process of its own; a hang fails the test (TimeoutExpired)."""
+    return subprocess.run([sys.executable, "-m", "vbao_mesh", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+
+
+def exit_code(*argv: str) -> int:
+    """cli.main's exit code, argparse's own refusals (SystemExit) included."""
+    try:
+        return cli.main([str(word) for word in argv])
+    except SystemExit as stop:
+        return stop.code
+
+
+def one_error_line(run: subprocess.CompletedProcess) -> str:
+    """The run's stderr, asserted to be one line beginning `vbao: error:` with exit 2."""
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vbao: error: "), run.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", ["ao", "batch"])
+@pytest.mark.parametrize("extension", ["x/../../esc.ply", "../esc.ply", "/tmp/esc.ply", "",
+                                       "ply/", "p\nly"])
+def test_the_format_is_a_plain_extension_and_nothing_is_written_outside_the_folder(
+        tmp_path, capsys, command, extension):
+    out = tmp_path / "deep" / "out"
+    code = exit_code(command, default_mesh_path(), "-o", out, "--format", extension, *FAST,
+                     "--quiet")
+    assert code == 2 and "--format" in capsys.readouterr().err
+    assert [path.name for path in tmp_path.rglob("*")] == [], "nothing written anywhere"
+
+
+@pytest.mark.parametrize("extension", ["stl", "xyz", "wrl", "dae", "e57"])
+def test_a_batch_refuses_a_format_without_the_map_before_it_starts_like_vbao_ao(
+        tmp_path, capsys, extension):
+    out = tmp_path / "out"
+    assert cli.main(["batch", str(default_mesh_path()), "-o", str(out), "--format", extension,
+                     *FAST]) == 2
+    assert "cannot hold the occlusion map" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize("option", [["--importance", "nonsense"], ["--colour", "missing.png"],
+                                    ["--distance", "0.5"], ["--importance", "best:0"]])
+def test_a_batch_refuses_options_vbao_ao_refuses_before_any_cluster_starts(
+        tmp_path, capsys, option, monkeypatch):
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started for options refused up front")
+    monkeypatch.setattr("vbao_mesh.cluster.client.cluster_client", no_cluster)
+    out = tmp_path / "out"
+    assert cli.main(["batch", str(default_mesh_path()), "-o", str(out), *option, *FAST]) == 2
+    assert len(capsys.readouterr().err.splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("flag", ["--resume", "--force"])
+def test_a_report_hard_linked_to_an_input_is_refused_and_the_input_untouched(tmp_path, capsys,
+                                                                            flag):
+    source = tmp_path / "dragon.ply"
+    source.write_bytes(default_mesh_path().read_bytes())
+    os.link(source, tmp_path / "report.jsonl")
+    assert cli.main(["batch", str(source), "-o", str(tmp_path / "out"), "--report",
+                     str(tmp_path / "report.jsonl"), flag, *FAST]) == 2
+    assert "is an input" in capsys.readouterr().err
+    assert source.read_bytes() == default_mesh_path().read_bytes()
+
+
+def test_a_report_named_like_an_output_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["batch", str(default_mesh_path()), "-o", str(out), "--report",
+                     str(out / "dragon.ply"), "--force", *FAST]) == 2
+    assert "is an output" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_fifo_as_the_report_is_refused_up_front_without_waiting_for_a_reader(tmp_path):
+    fifo = tmp_path / "report"
+    os.mkfifo(fifo)
+    run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", "--report", fifo,
+               "--resume", *FAST, timeout=30)
+    assert "not a regular file" in one_error_line(run)
+
+
+@pytest.mark.parametrize("command", ["ao", "batch"])
+def test_a_missing_scheduler_file_is_one_line_at_once_not_a_wait_for_it(tmp_path, command):
+    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+               tmp_path / "missing.json", timeout=30)
+    assert "missing.json" in one_error_line(run)
+
+
+@pytest.mark.parametrize("command", ["ao", "batch"])
+@pytest.mark.parametrize("text", ['{"address": 12', '{"no address": "here"}', "[]"])
+def test_a_garbage_scheduler_file_is_one_line(tmp_path, capsys, command, text):
+    garbage = tmp_path / "garbage.json"
+    garbage.write_text(text)
+    assert cli.main([command, str(default_mesh_path()), "-o", str(tmp_path / "out"), *FAST,
+                     "--scheduler", str(garbage)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vbao: error: ") and "not a Dask scheduler file" in err
+    assert len(err.splitlines()) == 1
+
+
+@pytest.fixture
+def silent_listener():
+    """A TCP address that accepts connections and never says a word."""
+    import socket
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    server.close()
+
+
+@pytest.mark.parametrize("command", ["ao", "batch"])
+def test_a_scheduler_that_never_answers_is_one_line_within_the_timeout(
+        tmp_path, silent_listener, command):
+    start = time.monotonic()
+    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+               silent_listener, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=30)
+    assert silent_listener in one_error_line(run) and "did not answer" in run.stderr
+    assert time.monotonic() - start < 20, "the bound of 1 s applies to the whole contact"
+    assert not (tmp_path / "out" / "vbao-batch.jsonl").exists(), "no empty report is left"
+
+
+def held_report(tmp_path: Path) -> tuple[Path, list[str]]:
+    """A folder where the dragon's output exists (written by `vbao ao`), and the batch
+    options that resume on it, skipping that output: no cluster is needed."""
+    out = tmp_path / "out"
+    out.mkdir()
+    assert cli.main(["ao", str(default_mesh_path()), str(out / "dragon.ply"), *FAST,
+                     "--quiet"]) == 0
+    return out / "vbao-batch.jsonl", ["batch", str(default_mesh_path()), "-o", str(out), *FAST,
+                                      "--quiet", "--resume"]
+
+
+def test_a_second_batch_on_a_locked_report_is_refused(tmp_path, capsys):
+    import fcntl
+    report, options = held_report(tmp_path)
+    report.write_text("")
+    with open(report) as holder:
+        fcntl.flock(holder, fcntl.LOCK_EX)
+        assert cli.main(options) == 2
+    assert "in use by another batch" in capsys.readouterr().err and report.read_text() == ""
+
+
+def test_resume_starts_its_records_on_a_fresh_line_after_a_cut_one(tmp_path):
+    report, options = held_report(tmp_path)
+    cut = '{"input": "x", "output": "y", "status": "ok", "err'
+    report.write_text(cut)
+    assert cli.main(options) == 0
+    lines = report.read_text().splitlines()
+    assert lines[0] == cut and [json.loads(line)["input"] for line in lines[1:]] == [
+        str(default_mesh_path())]
+
+
+def test_resume_records_an_output_that_landed_without_a_record_from_the_output_itself(
+        tmp_path):
+    report, options = held_report(tmp_path)
+    assert cli.main(options) == 0
+    (record,) = records(report)
+    assert record["status"] == "ok" and record["faces"] == len(read_arrays(
+        default_mesh_path())[1]) and record["from_output"] is True
+    assert cli.main(options) == 0
+    assert [r["status"] for r in records(report)] == ["ok", "skipped"], "recorded once"
+
+
+@pytest.fixture(scope="module")
+def lonely_scheduler(tmp_path_factory):
+    """The JSON file of a scheduler that no worker ever joins."""
+    folder = tmp_path_factory.mktemp("lonely")
+    path = folder / "scheduler.json"
+    process = started("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                      "--scheduler-file", str(path), log=folder / "scheduler.log")
+    try:
+        deadline = time.monotonic() + START_SECONDS
+        while not path.exists():
+            assert time.monotonic() < deadline, "the scheduler did not start"
+            time.sleep(0.1)
+        yield path
+    finally:
+        killed([process])
+
+
+@pytest.mark.parametrize("command", ["ao", "batch"])
+def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path, lonely_scheduler,
+                                                                    command):
+    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+               lonely_scheduler, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=40)
+    assert "has no workers" in one_error_line(run)
+
+
+@pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_interrupt_like_ctrl_c(tmp_path, number):
+    import socket
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        server.settimeout(START_SECONDS)
+        run = subprocess.Popen(
+            [sys.executable, "-m", "vbao_mesh", "batch", str(default_mesh_path()), "-o",
+             str(tmp_path / "out"), *FAST, "--scheduler",
+             f"tcp://127.0.0.1:{server.getsockname()[1]}"], stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "60"}, start_new_session=True)
+        try:
+            connection, _ = server.accept()  # the batch waits for the scheduler's word
+            run.send_signal(number)
+            _, err = run.communicate(timeout=START_SECONDS)
+            connection.close()
+        finally:
+            killed([run])
+    assert run.returncode == 128 + number and err == "vbao: interrupted\n", err
+    assert not (tmp_path / "out" / "vbao-batch.jsonl").exists()
+
+
+def test_a_name_holding_a_line_break_cannot_add_a_line_to_an_error(tmp_path, capsys):
+    bad = tmp_path / "evil\nvbao: error: forged.ply"
+    bad.write_bytes(b"ply\nnonsense")
+    for command in (["ao", str(bad), str(tmp_path / "out.ply")],
+                    ["batch", str(tmp_path / "missing\n*.ply"), "-o", str(tmp_path / "out")],
+                    ["ao", str(tmp_path / "missing\n.ply"), str(tmp_path / "out.ply")]):
+        assert exit_code(*command, *FAST) == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and "\\n" in err, err
+
+
+def test_a_name_that_is_no_utf8_is_read_and_its_output_refused_in_one_line(tmp_path, capsys):
+    source = tmp_path / os.fsdecode(b"dr\xffgon.ply")
+    source.write_bytes(default_mesh_path().read_bytes())
+    assert exit_code("ao", source, tmp_path / "out.ply", *FAST, "--quiet") == 0
+    assert exit_code("ao", source, "-o", tmp_path / "out", *FAST, "--quiet") == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "not UTF-8" in err and "\\udcff" in err, err
+
+
+def test_a_symlink_loop_or_a_name_past_path_max_is_one_line(tmp_path, capsys):
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    long = tmp_path / (("x" * 200 + "/") * 25) / "out.ply"
+    for command in (["ao", default_mesh_path(), loop / "out.ply"], ["ao", loop, "out.ply"],
+                    ["ao", default_mesh_path(), long],
+                    ["batch", default_mesh_path(), "-o", loop],
+                    ["batch", loop / "*.ply", "-o", tmp_path / "out"]):
+        assert exit_code(*command, *FAST, "--quiet") == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and err.startswith("vbao: error: "), err
+
+
+def test_globs_take_each_real_file_once_through_a_link_to_a_parent(tmp_path):
+    (tmp_path / "in" / "sub").mkdir(parents=True)
+    (tmp_path / "in" / "a.ply").write_text("x")
+    (tmp_path / "in" / "sub" / "up").symlink_to(tmp_path / "in")
+    (tmp_path / "in" / "b.ply").symlink_to(tmp_path / "in" / "a.ply")
+    found = expanded_inputs([str(tmp_path / "in" / "**" / "*.ply")])
+    assert [path.name for path in found] == ["a.ply"]
+
+
+def test_globs_and_folders_never_take_the_batchs_own_outputs_or_report(tmp_path):
+    (tmp_path / "in" / "out").mkdir(parents=True)
+    for name in ("a.ply", "out/a.ply", "report.ply"):
+        (tmp_path / "in" / name).write_text("x")
+    leave_out = (tmp_path / "in" / "out", tmp_path / "in" / "report.ply")
+    for pattern in (tmp_path / "in" / "**" / "*.ply", tmp_path / "in"):
+        found = expanded_inputs([str(pattern)], leave_out=leave_out)
+        assert found == [tmp_path / "in" / "a.ply"], found
+
+
+def test_workers_are_at_most_the_cores(tmp_path, capsys):
+    assert cli.main(["batch", str(default_mesh_path()), "-o", str(tmp_path / "out"),
+                     "--workers", str((os.cpu_count() or 1) + 1)]) == 2
+    assert "cores" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_option_files_go_to_the_workers_absolute(tmp_path, monkeypatch):
+    from vbao_mesh.cli.batch import absolute_paths
+    monkeypatch.chdir(tmp_path)
+    Path("weights.txt").write_text("1\n" * 42)
+    Path("light.png").write_text("x")
+    options = absolute_paths({"importance": "weights.txt", "colour": "light.png", "clip": 1})
+    assert options == {"importance": str(tmp_path / "weights.txt"),
+                       "colour": str(tmp_path / "light.png"), "clip": 1}
+    assert absolute_paths({"importance": "best:3", "colour": None}) == {
+        "importance": "best:3", "colour": None}

@@ -213,3 +213,17 @@ def test_a_floor_or_weights_refused_are_said_exactly(soup, tmp_path):
     message = f"importance '{path}': importance gives no weight to any view that sees the mesh"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         importance_preset(soup, str(path))
+
+
+def test_weights_whose_sum_overflows_are_refused_not_made_uniform(tmp_path):
+    weights = tmp_path / "huge.txt"
+    weights.write_text("1e308\n" * 42)
+    with pytest.raises(ValueError, match="sum"):
+        check_importance(str(weights), 42)
+
+
+def test_a_complex_weight_file_is_refused_not_read_as_its_real_part(tmp_path):
+    weights = tmp_path / "complex.npy"
+    np.save(weights, np.ones(42) + 1j)
+    with pytest.raises(ValueError, match="not a weight file"):
+        check_importance(str(weights), 42)

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..engine.channel import view_probabilities
+from ..engine.channel import checked_importance, view_probabilities
 from ..meshlab.meshfile import read_at_most
 from .views import best_views, representative_views
 
@@ -48,6 +48,8 @@ def read_weights(path: Path) -> np.ndarray:
     try:
         weights = (np.load(io.BytesIO(data), allow_pickle=False) if path.suffix == ".npy"
                    else np.loadtxt(io.StringIO(data.decode()), ndmin=1))
+        if np.asarray(weights).dtype.kind not in "biuf":   # complex, strings, records
+            raise TypeError
         return np.asarray(weights, dtype=np.float64)
     except (OSError, ValueError, TypeError, EOFError):
         raise ValueError(f"{path}: not a weight file (one number per line, or a .npy array "
@@ -70,7 +72,10 @@ def check_importance(spec: str, views: int) -> np.ndarray | None:
     if weights.shape != (views,):
         raise ValueError(f"{spec}: {weights.size} weights for {views} viewpoints (one value "
                          "per viewpoint)")
-    return weights
+    try:
+        return checked_importance(weights, views)
+    except ValueError as error:
+        raise ValueError(f"{spec}: {error}") from None
 
 
 def importance_preset(result: "Result", spec: str, *, floor: float = FLOOR) -> np.ndarray:

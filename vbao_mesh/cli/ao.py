@@ -16,7 +16,8 @@ from ..engine.raster import Progress
 from ..meshlab.meshfile import load_meshset
 from ..meshlab.output import (MESH_FORMATS, carried_textures, check_mesh_format,
                                check_target, save_mesh)
-from .options import EXIT_INPUT, EXIT_OK, add_ao_options, filter_options, named
+from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, check_ao_options, filter_options,
+                      named, one_line, plain_extension)
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
@@ -32,7 +33,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                               "--format), or several INPUTs with -o DIR")
     convert.add_argument("-o", "--output-dir", metavar="DIR",
                          help="write each INPUT to DIR/<input name>.<format>")
-    convert.add_argument("--format", default="ply", metavar="EXT",
+    convert.add_argument("--format", default="ply", metavar="EXT", type=plain_extension,
                          help="output extension with -o DIR or OUTPUT -; default ply")
     add_ao_options(convert, "rasterise spans of the views (the same result)")
     convert.set_defaults(run=run)
@@ -49,7 +50,7 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
         check_mesh_format(paths[1] if str(paths[1]) != "-" else Path(f"-.{args.format}"))
         return [(paths[0], paths[1])]
     folder = Path(args.output_dir)
-    pairs = [(p, folder / f"{p.stem}.{args.format.lstrip('.')}") for p in paths]
+    pairs = [(p, folder / f"{p.stem}.{args.format}") for p in paths]
     names = [out.name for _, out in pairs]
     if len(set(names)) != len(names):
         raise ValueError("two inputs would write the same output name in " + str(folder))
@@ -118,7 +119,7 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
 
 
 def run(args: argparse.Namespace) -> int:
-    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
+    check_ao_options(args)
     pairs = planned_outputs(args)
     to_stdout = args.output_dir is None and str(pairs[0][1]) == "-"
     if to_stdout and args.json:
@@ -134,14 +135,14 @@ def run(args: argparse.Namespace) -> int:
         for source, target in pairs:
             with steps_bar(wants_bar(args)) as shown:
                 if to_stdout:
-                    record = convert_to_stdout(source, args.format.lstrip("."), options, shown)
+                    record = convert_to_stdout(source, args.format, options, shown)
                 else:
                     record = convert_one(source, target, options, inputs=inputs,
                                          force=args.force, progress=shown and shown.views,
                                          step=shown and shown.step)
             records.append(record)
             if record["status"] != "ok":
-                print(f"vbao: error: {record['error']}", file=sys.stderr)
+                print(f"vbao: error: {one_line(record['error'])}", file=sys.stderr)
             elif not args.json and not args.quiet:
                 print(f"{source} -> {target}\n{describe(record)}", file=report)
     if args.json:

@@ -4,21 +4,26 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import errno
+import fcntl
 import functools
 import glob
 import json
 import os
+import stat
 import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO
 
 from tqdm import tqdm
 
-from ..meshlab.output import check_target, remove_stale_staging
+from ..meshlab.meshfile import load_meshset
+from ..meshlab.output import (check_mesh_format, check_target, check_utf8_name,
+                              remove_stale_staging, resolved)
 from .ao import convert_one
-from .options import EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, filter_options
+from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, check_ao_options,
+                      filter_options, one_line, plain_extension)
 from .progress import wants_bar
 
 REPORT_NAME = "vbao-batch.jsonl"
@@ -39,7 +44,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                             "glob patterns (** for subfolders)")
     batch.add_argument("-o", "--output-dir", required=True, metavar="DIR",
                        help="write each INPUT to DIR/<input name>.<format> (DIR is created)")
-    batch.add_argument("--format", default="ply", metavar="EXT",
+    batch.add_argument("--format", default="ply", metavar="EXT", type=plain_extension,
                        help="output extension; default ply")
     add_ao_options(batch, "run the inputs; default a local cluster")
     batch.add_argument("--workers", type=at_least_one, metavar="N",
@@ -53,24 +58,31 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     batch.set_defaults(run=run)
 
 
-def expanded_inputs(patterns: list[str]) -> list[Path]:
-    """The files named by `patterns`, in order and once each: a file, the mesh files directly
-    inside a folder (not hidden, sorted), or the files a glob pattern matches (sorted)."""
+def expanded_inputs(patterns: list[str], leave_out: tuple[Path, ...] = ()) -> list[Path]:
+    """The files named by `patterns`, in order and each real file once (links followed, so a
+    loop of them adds nothing): a file, the mesh files directly inside a folder (not hidden,
+    sorted), or the files a glob pattern matches (sorted). What a folder or a pattern finds
+    inside a `leave_out` folder, or a `leave_out` file itself, is left out: a batch never takes
+    its own outputs or report as inputs."""
     found: dict[Path, Path] = {}
+    left_out = [resolved(path) for path in leave_out]
     for pattern in patterns:
         path = Path(pattern)
+        if path.is_file():
+            found.setdefault(resolved(path), path)
+            continue
         if path.is_dir():
             matches = sorted(p for p in path.iterdir() if p.suffix.lower() in MESH_SUFFIXES
                              and not p.name.startswith(".") and p.is_file())
-        elif path.is_file():
-            matches = [path]
         else:
             matches = sorted(Path(p) for p in glob.glob(pattern, recursive=True)
                              if Path(p).is_file())
             if not matches:
                 raise ValueError(f"{pattern}: no such file or folder, and no file matches it")
         for match in matches:
-            found.setdefault(match.absolute(), match)
+            real = resolved(match)
+            if not any(real == other or other in real.parents for other in left_out):
+                found.setdefault(real, match)
     return list(found.values())
 
 
@@ -82,18 +94,28 @@ class Plan:
     skipped: list[tuple[Path, Path]]
 
 
+def inode(path: Path) -> tuple[int, int] | None:
+    """(device, inode) of the file `path` names, None if it names none."""
+    try:
+        found = path.stat()
+    except OSError:
+        return None
+    return found.st_dev, found.st_ino
+
+
 def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
     """Every input's output in `folder`, checked up front like `vbao ao` (a folder not made
-    yet holds nothing to check); with --resume, the inputs whose outputs exist are skipped."""
-    inputs = expanded_inputs(args.inputs)
-    pairs = [(source, folder / f"{source.stem}.{args.format.lstrip('.')}") for source in inputs]
+    yet holds nothing to check), and the report against them all; with --resume, the inputs
+    whose outputs exist are skipped."""
+    check_mesh_format(folder / f"*.{args.format}")
+    inputs = expanded_inputs(args.inputs, leave_out=(folder, report))
+    pairs = [(source, folder / f"{source.stem}.{args.format}") for source in inputs]
     names = [target.name for _, target in pairs]
     if len(set(names)) != len(names):
-        raise ValueError(f"two inputs would write the same output name in {folder}")
-    resolved = {source.resolve() for source in inputs}  # a set: 10^5 inputs check in O(n)
-    for path in (report, *(target for _, target in pairs)):
-        if path.resolve() in resolved:
-            raise ValueError(f"{path}: is an input; refusing to write over it")
+        raise ValueError(f"{folder}: two inputs would write the same output name there")
+    for _, target in pairs:
+        check_utf8_name(target)
+    check_report(report, inputs, [target for _, target in pairs])
     plan = Plan([], [])
     for source, target in pairs:
         if args.resume and target.exists():
@@ -105,28 +127,130 @@ def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
     return plan
 
 
-def append_record(report: IO[str], record: dict) -> None:
-    """One JSON line in `report`, flushed at once: a run killed later keeps every line."""
-    report.write(json.dumps(record) + "\n")
-    report.flush()
+def check_report(report: Path, inputs: list[Path], outputs: list[Path]) -> None:
+    """ValueError unless `report` may be written: no link, no special file, no input (by name
+    or by inode, so a hard link counts), no output's name."""
+    resolved_inputs = {resolved(source) for source in inputs}  # sets: 10^5 inputs in O(n)
+    real = resolved(report)
+    for target in outputs:
+        if resolved(target) in resolved_inputs:
+            raise ValueError(f"{target}: is an input; refusing to write over it")
+    if real in {resolved(target) for target in outputs}:
+        raise ValueError(f"{report}: is an output of the batch; name another report")
+    try:
+        mode = report.lstat().st_mode
+    except FileNotFoundError:
+        return
+    except OSError as error:
+        raise ValueError(f"{report}: cannot write the report ({error.strerror})") from None
+    if stat.S_ISLNK(mode):
+        raise ValueError(f"{report}: is a symbolic link; refusing to write the report through it")
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{report}: not a regular file (a folder, device, pipe or socket); "
+                         "name a file for the report")
+    if real in resolved_inputs or inode(report) in {inode(source) for source in inputs}:
+        raise ValueError(f"{report}: is an input; refusing to write the report over it")
+
+
+class Report:
+    """The JSON-lines report, one record a line, each written whole and flushed at once. A
+    write that fails (a full disk) is said once on stderr; the batch goes on, and `failed`
+    holds the line for its end."""
+
+    def __init__(self, path: Path, descriptor: int):
+        self.path, self.descriptor, self.failed = path, descriptor, ""
+        self.written = 0
+
+    def append(self, record: dict) -> None:
+        if self.failed:
+            return
+        line = (json.dumps(record) + "\n").encode("utf-8", "backslashreplace")
+        try:
+            while line:
+                line = line[os.write(self.descriptor, line):]
+            self.written += 1
+        except OSError as error:
+            self.failed = (f"{self.path}: cannot write the report ({error.strerror}); the "
+                           "batch went on without it: --resume records what landed")
+            tqdm.write(f"vbao: error: {one_line(self.failed)}", file=sys.stderr)
 
 
 @contextlib.contextmanager
-def opened_report(path: Path, args: argparse.Namespace) -> Iterator[IO[str]]:
-    """The report, appended to with --resume, else new (or replaced with --force); never
-    through a symbolic link."""
-    if path.is_symlink():
-        raise ValueError(f"{path}: is a symbolic link; refusing to write the report through it")
-    if path.exists() and not (args.resume or args.force):
-        raise ValueError(f"{path}: exists; use --resume to add to it or --force to replace it")
-    mode = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | (os.O_APPEND if args.resume
-                                                         else os.O_TRUNC)
+def opened_report(path: Path, args: argparse.Namespace,
+                  inputs: list[Path]) -> Iterator[Report]:
+    """The report, appended to with --resume (from a fresh line), else new (or emptied with
+    --force); held under an exclusive lock, so a second batch on it is refused. Checked on
+    the open file: no link, no special file (a FIFO does not block), no input's inode. A
+    report this run made and left empty goes again."""
+    flags = os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
     try:
-        descriptor = os.open(path, mode, 0o644)
+        try:
+            descriptor, made = os.open(path, flags | os.O_CREAT | os.O_EXCL, 0o644), True
+        except FileExistsError:
+            descriptor, made = os.open(path, flags), False
     except OSError as error:
-        raise ValueError(f"{path}: cannot write the report ({error.strerror})") from None
-    with os.fdopen(descriptor, "w", encoding="utf-8") as report:
-        yield report
+        reason = ("is a symbolic link" if error.errno == errno.ELOOP
+                  else f"cannot write the report ({error.strerror})")
+        raise ValueError(f"{path}: {reason}") from None
+    try:
+        opened = os.fstat(descriptor)
+        if not stat.S_ISREG(opened.st_mode):
+            raise ValueError(f"{path}: not a regular file (a folder, device, pipe or "
+                             "socket); name a file for the report")
+        if (opened.st_dev, opened.st_ino) in {inode(source) for source in inputs}:
+            raise ValueError(f"{path}: is an input; refusing to write the report over it")
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(f"{path}: in use by another batch (locked); wait for it, or "
+                             "name another report") from None
+        os.set_blocking(descriptor, True)
+        if not made and not (args.resume or args.force):
+            raise ValueError(f"{path}: exists; use --resume to add to it or --force to "
+                             "replace it")
+        if not args.resume:
+            os.ftruncate(descriptor, 0)
+        elif opened.st_size and os.pread(descriptor, 1, opened.st_size - 1) != b"\n":
+            os.write(descriptor, b"\n")   # a cut last line stays alone on its line
+        report = Report(path, descriptor)
+        try:
+            yield report
+        except BaseException:
+            if made and not report.written and inode(path) == (opened.st_dev, opened.st_ino):
+                path.unlink()
+            raise
+    finally:
+        os.close(descriptor)
+
+
+def recorded_outputs(path: Path) -> set[str]:
+    """The outputs that records of the report at `path` say were written ("ok")."""
+    try:
+        lines = path.read_bytes().splitlines()
+    except OSError:
+        return set()
+    found = set()
+    for line in lines:
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(record, dict) and record.get("status") == "ok":
+            found.add(str(record.get("output")))
+    return found
+
+
+def landed_record(source: Path, target: Path) -> dict:
+    """The record of an output that landed without one (its run killed between the two):
+    status "ok", its faces read from the output itself, no seconds and no worker."""
+    record = {"input": str(source), "output": str(target), "status": "ok", "error": None,
+              "seconds": None, "faces": None, "worker": None, "from_output": True}
+    try:
+        meshset = load_meshset(target)   # kept alive while its mesh is read
+        record["faces"] = meshset.current_mesh().face_number()
+    except ValueError as error:
+        record.update(status="failed", error=str(error))
+    return record
 
 
 def convert_task(options: dict, force: bool, source: str, target: str) -> dict:
@@ -154,37 +278,61 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers sizes a local cluster; an existing one (--scheduler) "
                          "keeps its own workers")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and args.workers > cores:
+        raise ValueError(f"--workers {args.workers}: more than this machine's {cores} cores "
+                         "(each worker takes a share of them)")
+    check_ao_options(args)
     plan = planned(args, folder, report_path)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
-    work = functools.partial(convert_task, filter_options(args), args.force)
-    with opened_report(report_path, args) as report:
+    work = functools.partial(convert_task, absolute_paths(filter_options(args)), args.force)
+    inputs = [source for source, _ in plan.pending + plan.skipped]
+    with opened_report(report_path, args, inputs) as report:
+        recorded = recorded_outputs(report_path) if plan.skipped else set()
         for source, target in plan.skipped:
-            records.append({"input": str(source), "output": str(target), "status": "skipped",
-                            "error": None, "seconds": None, "faces": None, "worker": None})
-            append_record(report, records[-1])
+            records.append(
+                {"input": str(source), "output": str(target), "status": "skipped",
+                 "error": None, "seconds": None, "faces": None, "worker": None}
+                if str(target) in recorded else landed_record(source, target))
+            report.append(records[-1])
         if plan.pending:
             convert_pending(args, work, plan.pending, report, records)
     failed = [record for record in records if record["status"] == "failed"]
+    skipped = sum(record["status"] == "skipped" for record in records)
+    landed = sum(bool(record.get("from_output")) for record in records)
     if args.json:
         print(json.dumps(records, indent=2))
     elif not args.quiet:
-        print(f"{len(records) - len(failed) - len(plan.skipped)} written, {len(failed)} failed, "
-              f"{len(plan.skipped)} skipped; report {report_path}")
+        print(f"{len(records) - len(failed) - skipped - landed} written, {len(failed)} failed, "
+              f"{skipped} skipped, {landed} recorded from their outputs; report {report_path}")
+    if report.failed:
+        raise ValueError(report.failed)
     return EXIT_INPUT if failed else EXIT_OK
 
 
+def absolute_paths(options: dict) -> dict:
+    """meshlab.apply's `options` with the files they name (an importance weight file, a colour
+    image) made absolute: a worker may run in another folder."""
+    return {**options, **{key: str(Path(options[key]).absolute()) for key in ("importance",
+                                                                            "colour")
+                          if isinstance(options[key], str) and Path(options[key]).exists()}}
+
+
 def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
-                    pairs: list[tuple[Path, Path]], report: IO[str], records: list[dict]
+                    pairs: list[tuple[Path, Path]], report: Report, records: list[dict]
                     ) -> None:
     """Run work(input, output) of `pairs` on the cluster, appending each record to `report`
     and `records` as it comes, failures on stderr, and a bar of files done with faces per
-    second."""
+    second. An output that was absent here before and is found complete by a task that
+    failed for it (a retry after its worker died having placed it, a scheduler lost) is the
+    task's own: recorded from the output, "ok"."""
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
-    from ..cluster.client import cluster_client
+    from ..cluster.client import cluster_client, contact_seconds
+    absent = {target for _, target in pairs if not os.path.lexists(target)}
     with staging_cleared(Path(args.output_dir), args.scheduler is None), \
             cluster_client(args.scheduler, args.workers) as client, \
             tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
@@ -193,14 +341,19 @@ def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
 
         def finished(record: dict) -> None:
             nonlocal faces
-            append_record(report, record)
+            target = Path(record["output"])
+            if record["status"] == "failed" and target in absent and target.is_file() and \
+                    not target.is_symlink():
+                record = {**landed_record(Path(record["input"]), target),
+                          "worker": record.get("worker")}
+            report.append(record)
             records.append(record)
             if record["status"] == "failed":
                 named = Path(record["input"]).name in record["error"]
-                tqdm.write(f"vbao: error: {'' if named else record['input'] + ': '}"
-                           f"{record['error']}", file=sys.stderr)
+                tqdm.write(one_line(f"vbao: error: {'' if named else record['input'] + ': '}"
+                                    f"{record['error']}"), file=sys.stderr)
             faces += record["faces"] or 0
             bar.set_postfix_str(f"{faces / (time.perf_counter() - start):,.0f} faces/s",
                                 refresh=False)
             bar.update()
-        convert_all(client, pairs, work, finished)
+        convert_all(client, pairs, work, finished, contact_seconds())

@@ -1,24 +1,28 @@
 """The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
-error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C)."""
+error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C), 143 and 129 stopped by SIGTERM and SIGHUP (which
+stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import traceback
 import warnings
 
 from .. import __version__
 from . import ao, batch, bench, clean, demo, pictures, script, views
-from .options import EXIT_INPUT, EXIT_INTERNAL
+from ..meshlab.output import terminations_as_interrupts
+from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
+TERMINATIONS = ("SIGTERM", "SIGHUP")  # stop like Ctrl-C, with 128 + their number
 
 
 class Parser(argparse.ArgumentParser):
     """argparse with errors as one line on stderr and exit code 2."""
 
     def error(self, message: str):
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        print(f"{self.prog}: error: {one_line(message)}", file=sys.stderr)
         sys.exit(EXIT_INPUT)
 
 
@@ -47,17 +51,20 @@ def main(argv: list[str] | None = None) -> int:
     if not args.debug:
         warnings.simplefilter("ignore")  # library warnings are no errors of the user's
     try:
-        return args.run(args)
+        with terminations_as_interrupts():   # SIGTERM and SIGHUP stop it as Ctrl-C does
+            return args.run(args)
     except ValueError as error:
         if args.debug:
             traceback.print_exc()
-        print(f"vbao: error: {error}", file=sys.stderr)
+        print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("vbao: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
+            else EXIT_INTERRUPTED
     except Exception as error:  # noqa: BLE001 - one line for the user, traceback with --debug
         if args.debug:
             traceback.print_exc()
-        print(f"vbao: internal error: {type(error).__name__}: {error}", file=sys.stderr)
+        print(f"vbao: internal error: {type(error).__name__}: {one_line(str(error))}",
+              file=sys.stderr)
         return EXIT_INTERNAL

@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from .. import meshlab
+from ..engine.api import checked_distance
 from ..engine.occlusion import DEFAULT_CLIP, checked_clip
 from ..engine.sphere import COUNTS
 from ..meshlab import DEFAULT_SMOOTHING
@@ -14,6 +17,13 @@ from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX
                                       VERTEX_COLOURS, check_smoothing)
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+
+def one_line(text: str) -> str:
+    """`text` with its line breaks and other unprintable characters escaped (\\n, \\x1b,
+    \\udcff for a byte of a name that is no UTF-8): no name in an error adds a line to it."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape", "backslashreplace")
+                   .decode("ascii") for c in text)
 
 
 def named(source: str | Path, message: str) -> str:
@@ -134,6 +144,15 @@ def smoothing_passes(text: str) -> int:
                          f"got {text!r}") from None
 
 
+def plain_extension(text: str) -> str:
+    """An output extension, letters and digits with an optional leading dot, as 'ext': never a
+    path, so that DIR/<name>.<ext> stays in DIR."""
+    if not re.fullmatch(r"\.?[A-Za-z0-9]+", text):
+        raise argparse.ArgumentTypeError(f"expected a plain extension such as ply (letters and "
+                                         f"digits), got {text!r}")
+    return text.lstrip(".")
+
+
 def at_least_one(text: str) -> int:
     """A whole number >= 1."""
     if not text.isdigit() or int(text) < 1:
@@ -229,6 +248,13 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
                         help="replace existing output files (an input is never replaced)")
     parser.add_argument("--json", action="store_true",
                         help="print a machine-readable summary on stdout")
+
+
+def check_ao_options(args: argparse.Namespace) -> None:
+    """What `vbao ao` and `vbao batch` check before any mesh is read or cluster started: the
+    distance, the smoothing, the importance and the colour image (meshlab.check_options)."""
+    checked_distance(args.distance)
+    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
 
 
 def compute_options(args: argparse.Namespace) -> dict[str, Any]:

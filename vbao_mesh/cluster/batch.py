@@ -3,16 +3,19 @@ writes the files itself (only paths and small records pass through the scheduler
 back as tasks finish, to the coordinator alone."""
 from __future__ import annotations
 
+import asyncio
 import collections
 import functools
 import time
 from collections.abc import Callable
+from concurrent.futures import CancelledError
 from pathlib import Path
 
-from distributed import Client, as_completed, get_worker
+from distributed import Client, Future, get_worker, wait
 
 Work = Callable[[str, str], dict]  # (input, output) paths -> what the run found
 TASKS_PER_WORKER = 4  # tasks submitted ahead per worker
+POLL_SECONDS = 1.0  # how often a batch that waits asks whether any worker is left
 RECORD = ("input", "output", "status", "error", "seconds", "faces", "worker")  # first keys
 
 
@@ -35,17 +38,18 @@ def record_of(work: Work, source: str, target: str) -> dict:
 
 
 def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
-                finished: Callable[[dict], None]) -> None:
+                finished: Callable[[dict], None], patience: float) -> None:
     """Run `work` on every (input, output) pair as one task each on the workers of `client`
     and call finished(record) with each pair's record (input, output, status, error, seconds,
     faces, worker, then what `work` found) as it comes back; paths go to the workers
     absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
-    scheduler holds a window of the inputs, not all. Interrupted, every task not yet done is
-    cancelled."""
+    scheduler holds a window of the inputs, not all. ValueError once the cluster has had no
+    worker for `patience` seconds, or its scheduler does not answer in that time. Stopped,
+    every task not yet done is cancelled."""
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
     pair_of: dict[str, tuple[Path, Path]] = {}
-    running = as_completed()
+    running: set[Future] = set()
 
     def submit(count: int) -> None:
         for _ in range(min(count, len(waiting))):
@@ -55,17 +59,46 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             pair_of[future.key] = pair
             running.add(future)
 
-    submit(TASKS_PER_WORKER * max(1, len(client.scheduler_info()["workers"])))
+    submit(TASKS_PER_WORKER * max(1, workers(client, patience)))
+    last_worker = time.monotonic()
     try:
-        for future in running:
-            submit(1)
-            source, target = pair_of.pop(future.key)
-            shown = {"input": str(source), "output": str(target)}
-            if future.status == "finished":
-                finished({**shown, **future.result()})
-            else:  # the worker died or the task could not run there
-                failure = future.exception()
-                finished({**shown, "status": "failed", "error": f"{type(failure).__name__}: "
-                          f"{failure}", "seconds": None, "faces": None, "worker": None})
+        while running:
+            try:
+                done = wait(list(running), timeout=min(patience, POLL_SECONDS),
+                            return_when="FIRST_COMPLETED").done
+            except TimeoutError:
+                if workers(client, patience):
+                    last_worker = time.monotonic()
+                elif time.monotonic() - last_worker > patience:
+                    raise ValueError(f"the Dask scheduler {client.scheduler.address} has had "
+                                     f"no worker for {patience:g} s") from None
+                continue
+            for future in done:
+                running.discard(future)
+                submit(1)
+                finished(outcome(future, *pair_of.pop(future.key)))
     finally:
-        client.cancel(list(running.futures))
+        client.cancel(list(running))
+
+
+def outcome(future: Future, source: Path, target: Path) -> dict:
+    """The record of a task that ended: what it returned, or why it did not."""
+    shown = {"input": str(source), "output": str(target)}
+    if future.status == "finished":
+        return {**shown, **future.result()}
+    failure = future.exception() if future.status == "error" else None
+    error = (f"{type(failure).__name__}: {failure}" if failure is not None else
+             f"the task was {future.status}: its worker or the scheduler was lost")
+    return {**shown, "status": "failed", "error": error, "seconds": None, "faces": None,
+            "worker": None}
+
+
+def workers(client: Client, patience: float) -> int:
+    """How many workers the scheduler has, asked with a bound of `patience` seconds."""
+    try:
+        identity = client.sync(asyncio.wait_for, client.scheduler.identity(n_workers=-1),
+                               patience)
+    except (OSError, asyncio.TimeoutError, CancelledError) as error:
+        raise ValueError(f"the Dask scheduler {client.scheduler.address} did not answer in "
+                         f"{patience:g} s ({str(error) or type(error).__name__})") from None
+    return len(identity.get("workers", {}))

@@ -7,18 +7,94 @@ method: no worker inherits this process's OpenCL runtime.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import json
 import logging
+import math
 import os
 import signal
+import tempfile
 import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import dask.config
 from distributed import Client, LocalCluster
+from distributed.comm import connect
 
-CONNECT_SECONDS = 10  # how long to wait for an existing scheduler
+CONNECT_SECONDS = 10.0  # default bound of each contact with an existing scheduler
+TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
+MAX_SCHEDULER_FILE_BYTES = 1 << 16
+
+
+def contact_seconds() -> float:
+    """How long any contact with an existing scheduler may take, in seconds: connecting,
+    its handshake, waiting for a first worker, and a batch's wait with no worker left;
+    $VBAO_SCHEDULER_TIMEOUT, default CONNECT_SECONDS."""
+    text = os.environ.get(TIMEOUT_VARIABLE, "")
+    if not text:
+        return CONNECT_SECONDS
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = math.nan
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"{TIMEOUT_VARIABLE}={text!r}: expected a positive number of seconds")
+    return seconds
+
+
+def scheduler_address(scheduler: str) -> str:
+    """The address `scheduler` names: itself, or the "address" of the JSON file `dask
+    scheduler --scheduler-file` writes (a name ending .json), read at once: a missing file is
+    an error, not a wait for it to appear."""
+    if Path(scheduler).suffix.lower() != ".json":
+        return scheduler
+    try:
+        with open(scheduler, "rb") as file:
+            data = file.read(MAX_SCHEDULER_FILE_BYTES + 1)
+    except OSError as error:
+        raise ValueError(f"{scheduler}: cannot read the scheduler file ({error.strerror})") from None
+    try:
+        address = json.loads(data)["address"] if len(data) <= MAX_SCHEDULER_FILE_BYTES else None
+    except (ValueError, TypeError, KeyError, IndexError):
+        address = None
+    if not isinstance(address, str) or not address:
+        raise ValueError(f"{scheduler}: not a Dask scheduler file (a JSON object with an "
+                         "\"address\")")
+    return address
+
+
+def answered(address: str, seconds: float) -> None:
+    """ValueError unless a Dask scheduler at `address` completes a handshake in `seconds`:
+    Dask bounds the TCP connect but not the handshake after it, and a listener that never
+    speaks would hold the client for ever."""
+    async def handshake() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=seconds), seconds)
+        await comm.close()
+    loop = asyncio.new_event_loop()
+    # the handshake's end is said by the ValueError, or by the interrupt that stopped it
+    loop.set_exception_handler(lambda loop, context: None)
+    task = loop.create_task(handshake())
+    try:
+        loop.run_until_complete(task)
+    except CONTACT_ERRORS as error:
+        raise unanswered(address, seconds, error) from None
+    finally:   # interrupted (Ctrl-C, SIGTERM): the task ends here
+        if not task.done():
+            task.cancel()
+            with contextlib.suppress(BaseException):
+                loop.run_until_complete(task)
+        loop.close()
+
+
+CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)
+
+
+def unanswered(address: str, seconds: float, error: Exception) -> ValueError:
+    """The one line for a scheduler that did not answer: its address, the bound, why."""
+    return ValueError(f"the Dask scheduler {address} did not answer in {seconds:g} s "
+                      f"({str(error) or type(error).__name__})")
 
 
 def default_workers() -> int:
@@ -69,14 +145,19 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
     if scheduler is None:
         workers = workers or default_workers()
         with contextlib.ExitStack() as stack:
+            # the workers' temporary files (private read folders, Dask's scratch space) go
+            # in a folder of this run's, removed after they are stopped, even killed
+            private = stack.enter_context(tempfile.TemporaryDirectory(prefix="vbao-batch-"))
             # spawned, whatever the user's Dask configuration says: PoCL's threads do not
             # survive a fork, and a worker must build its own OpenCL runtime
             with sigint_ignored(), dask.config.set(
-                    {"distributed.worker.multiprocessing-method": "spawn"}):
+                    {"distributed.worker.multiprocessing-method": "spawn",
+                     "temporary-directory": private}):
                 cluster = stack.enter_context(LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None, silence_logs=logging.ERROR,
-                    env=pocl_environment(workers)))
+                    local_directory=private,
+                    env={**pocl_environment(workers), "TMPDIR": private}))
             client = stack.enter_context(Client(cluster))
             try:
                 yield client
@@ -84,11 +165,17 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
                 stop_at_once(cluster)
                 raise
         return
-    where = ({"scheduler_file": scheduler} if Path(scheduler).suffix == ".json"
-             else {"address": scheduler})
+    address = scheduler_address(scheduler)
+    seconds = contact_seconds()
+    answered(address, seconds)
     try:
-        client = Client(**where, timeout=CONNECT_SECONDS)
-    except (OSError, ValueError, TypeError) as error:
-        raise ValueError(f"cannot reach the Dask scheduler {scheduler} ({error})") from None
+        client = Client(address, timeout=seconds)
+    except CONTACT_ERRORS as error:
+        raise unanswered(address, seconds, error) from None
     with client:
+        try:
+            client.wait_for_workers(1, timeout=seconds)
+        except CONTACT_ERRORS:
+            raise ValueError(f"the Dask scheduler {address} has no workers (none joined in "
+                             f"{seconds:g} s)") from None
         yield client

@@ -9,6 +9,7 @@ import collections
 import threading
 import uuid
 from collections.abc import Iterator
+from concurrent.futures import CancelledError
 
 import numpy as np
 import scipy.sparse
@@ -80,7 +81,12 @@ class SplitViews:
                         self.subpixel, span,
                         key=f"vbao-views-{span.start}-{uuid.uuid4().hex}")))
                 span, future = futures.popleft()
-                result, self.device_name = future.result()
+                try:
+                    result, self.device_name = future.result()
+                except (CancelledError, OSError) as error:  # the scheduler or worker died
+                    raise ValueError(f"the Dask cluster lost the views {span.start}-"
+                                     f"{span.stop - 1} ({type(error).__name__}: "
+                                     f"{error or 'its worker or the scheduler died'})") from None
                 done += span.stop - span.start
                 if progress is not None:
                     progress(done, views)

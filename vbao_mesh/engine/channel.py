@@ -52,15 +52,22 @@ RUN_VIEWS = 256  # views whose sums add up from zero before the run's sums join 
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
-    """The user's weights for p(V) as (V,) float64, finite and non-negative, or None."""
+    """The user's weights for p(V) as (V,) float64, finite and non-negative with a finite
+    sum, or None. Complex weights are refused, not cut to their real part."""
     if importance is None:
         return None
+    if np.iscomplexobj(importance):
+        raise ValueError("importance values must be real numbers, not complex")
     weights = np.asarray(importance, dtype=np.float64)
     if weights.shape != (n_views,):
         raise ValueError(f"importance must have one value per viewpoint ({n_views}), "
                          f"got shape {weights.shape}")
     if not np.isfinite(weights).all() or (weights < 0).any():
         raise ValueError("importance values must be finite and non-negative")
+    with np.errstate(over="ignore"):
+        total = weights.sum()
+    if not np.isfinite(total):
+        raise ValueError("importance values must have a finite sum (scale them down)")
     return weights
 
 

@@ -87,6 +87,9 @@ def load_meshset(path: str | Path) -> pymeshlab.MeshSet:
     meshset = pymeshlab.MeshSet()
     with opened_file(path) as file:
         if path.suffix.lower() not in CHECKED_SUFFIXES:   # nothing checked, nothing to race
+            if not is_utf8(str(path)):
+                raise ValueError(f"{path}: the name is not UTF-8, which pymeshlab cannot "
+                                 "read; rename it")
             declared = None
             _load(meshset, path, str(path))
         else:
@@ -126,14 +129,25 @@ def _checked_file_name(path: Path, descriptor: int, references: list[str]) -> It
     if not Path(f"/proc/self/fd/{descriptor}").exists():
         yield str(path)
         return
+    # a name that is no UTF-8 (pymeshlab takes none) is read under a plain one
+    name = path.name if is_utf8(path.name) else f"mesh{path.suffix.lower()}"
     with tempfile.TemporaryDirectory(prefix="vbao-read-") as private:
-        os.symlink(f"/proc/self/fd/{descriptor}", os.path.join(private, path.name))
+        os.symlink(f"/proc/self/fd/{descriptor}", os.path.join(private, name))
         for parts in (PurePath(name).parts for name in references):
             if parts and is_plain(parts[0]):   # not "..", nor "/" of an absolute name
                 # a name linked already (the mesh's own) or that no folder can hold is skipped
                 with contextlib.suppress(OSError, ValueError):
                     os.symlink(path.parent.absolute() / parts[0], os.path.join(private, parts[0]))
-        yield os.path.join(private, path.name)
+        yield os.path.join(private, name)
+
+
+def is_utf8(name: str) -> bool:
+    """Whether `name` (as os.fsdecode gives it) holds only UTF-8: no undecodable byte."""
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def mesh_arrays(mesh: pymeshlab.Mesh) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,7 @@ from pathlib import Path
 import pymeshlab
 
 from . import textures
+from .meshfile import is_utf8
 
 # The mesh formats that keep the result, and what each keeps of it (README "The converter").
 MESH_FORMATS = {
@@ -37,6 +38,7 @@ WRITABLE_FORMATS = (*MESH_FORMATS, ".stl", ".wrl", ".x3d", ".dae", ".dxf", ".3ds
 STAGING_PREFIX = ".vbao-"
 HOST_CHARACTERS = 63  # a DNS label's length: the staging name stays short
 _RENAME_NOREPLACE = 1
+TERMINATIONS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def refuse_standard_output(output: Path) -> None:
@@ -64,15 +66,40 @@ def check_writable_format(output: Path) -> None:
                          f"write one of {' '.join(WRITABLE_FORMATS)}")
 
 
+def resolved(path: Path) -> Path:
+    """`path` made absolute with every symbolic link followed (a missing tail kept), or
+    ValueError for a loop of links or a name longer than the system takes."""
+    try:
+        return Path(path).resolve()
+    except RuntimeError:   # Python 3.11's word for a loop
+        raise ValueError(f"{path}: a loop of symbolic links") from None
+    except OSError as error:
+        raise ValueError(f"{path}: cannot be followed ({error.strerror})") from None
+
+
+def check_utf8_name(path: Path) -> None:
+    """ValueError for a path holding bytes that are no UTF-8: pymeshlab cannot name it."""
+    if not is_utf8(str(path)):
+        raise ValueError(f"{path}: the name is not UTF-8, which pymeshlab cannot write; "
+                         "choose another name")
+
+
 def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
     """The output path (its folder resolved, its own name not followed), or ValueError when
     it may not be written."""
     refuse_standard_output(output)
     output = Path(output)
-    folder = output.parent.resolve()
-    target = folder / output.name
     if output.name in ("", ".", ".."):
         raise ValueError(f"{output}: not a file name")
+    check_utf8_name(output)
+    folder = resolved(output.parent)
+    target = folder / output.name
+    try:
+        os.lstat(target)
+    except FileNotFoundError:
+        pass
+    except OSError as error:   # a name too long, a loop in the folder's links
+        raise ValueError(f"{output}: cannot be written ({error.strerror})") from None
     if not folder.is_dir():
         raise ValueError(f"{output}: folder {folder} does not exist")
     if target.is_symlink():
@@ -85,7 +112,7 @@ def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
         raise ValueError(f"{output}: exists; use --force to replace it")
     for source in inputs:
         source = Path(source)
-        if target == source.resolve() or (target.exists() and not target.is_symlink()
+        if target == resolved(source) or (target.exists() and not target.is_symlink()
                                           and source.exists() and target.samefile(source)):
             raise ValueError(f"{output}: is an input; refusing to write over it")
     return target
@@ -225,8 +252,7 @@ def terminations_as_interrupts() -> Iterator[None]:
     def interrupt(number: int, frame) -> None:
         raise KeyboardInterrupt(signal.Signals(number).name)
 
-    saved = {number: signal.signal(number, interrupt) for number in (signal.SIGTERM,
-                                                                     signal.SIGHUP)}
+    saved = {number: signal.signal(number, interrupt) for number in TERMINATIONS}
     try:
         yield
     finally:
