@@ -562,3 +562,24 @@ def test_option_files_go_to_the_workers_absolute(tmp_path, monkeypatch):
                        "colour": str(tmp_path / "light.png"), "clip": 1}
     assert absolute_paths({"importance": "best:3", "colour": None}) == {
         "importance": "best:3", "colour": None}
+
+
+def test_a_report_that_cannot_be_written_is_said_once_and_the_batch_goes_on(
+        tmp_path, scheduler_file):
+    import resource
+
+    def no_file_may_grow() -> None:   # the coordinator's disk is full; the workers' is not
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
+    sources = [write_mesh(tmp_path / f"cube{n}.ply", *shapes.tiled_cube(4)) for n in range(2)]
+    out = tmp_path / "out"
+    options = ["batch", *map(str, sources), "-o", str(out), *FAST, "--quiet", "--scheduler",
+               str(scheduler_file)]
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", *options], capture_output=True,
+                         text=True, timeout=120, preexec_fn=no_file_may_grow)
+    assert "cannot write the report (File too large)" in one_error_line(run)
+    assert "vbao-batch.jsonl" in run.stderr
+    assert sorted(path.name for path in out.glob("*.ply")) == ["cube0.ply", "cube1.ply"]
+    assert cli.main(options + ["--resume"]) == 0
+    assert [(r["status"], r["from_output"]) for r in records(out / "vbao-batch.jsonl")] == [
+        ("ok", True), ("ok", True)]

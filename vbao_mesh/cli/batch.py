@@ -128,34 +128,40 @@ def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
 
 
 def check_report(report: Path, inputs: list[Path], outputs: list[Path]) -> None:
-    """ValueError unless `report` may be written: no link, no special file, no input (by name
-    or by inode, so a hard link counts), no output's name."""
+    """ValueError unless `report` may be written: no output's name, and what it names now no
+    link, no special file, no input (by inode, so a hard link counts); and no output is an
+    input."""
     resolved_inputs = {resolved(source) for source in inputs}  # sets: 10^5 inputs in O(n)
-    real = resolved(report)
+    resolved_outputs = {resolved(target) for target in outputs}
     for target in outputs:
         if resolved(target) in resolved_inputs:
             raise ValueError(f"{target}: is an input; refusing to write over it")
-    if real in {resolved(target) for target in outputs}:
+    if resolved(report) in resolved_outputs:
         raise ValueError(f"{report}: is an output of the batch; name another report")
     try:
-        mode = report.lstat().st_mode
+        found = report.lstat()
     except FileNotFoundError:
         return
     except OSError as error:
         raise ValueError(f"{report}: cannot write the report ({error.strerror})") from None
-    if stat.S_ISLNK(mode):
+    refuse_report_file(report, found, inputs)
+
+
+def refuse_report_file(report: Path, found: os.stat_result, inputs: list[Path]) -> None:
+    """ValueError if `found`, what the report names (not followed), is a link, a special
+    file or an input's inode."""
+    if stat.S_ISLNK(found.st_mode):
         raise ValueError(f"{report}: is a symbolic link; refusing to write the report through it")
-    if not stat.S_ISREG(mode):
+    if not stat.S_ISREG(found.st_mode):
         raise ValueError(f"{report}: not a regular file (a folder, device, pipe or socket); "
                          "name a file for the report")
-    if real in resolved_inputs or inode(report) in {inode(source) for source in inputs}:
+    if (found.st_dev, found.st_ino) in {inode(source) for source in inputs}:
         raise ValueError(f"{report}: is an input; refusing to write the report over it")
 
 
 class Report:
-    """The JSON-lines report, one record a line, each written whole and flushed at once. A
-    write that fails (a full disk) is said once on stderr; the batch goes on, and `failed`
-    holds the line for its end."""
+    """The JSON-lines report, one record a line, each written at once. A write that fails (a
+    full disk) is said once on stderr; the batch goes on (its exit code says so: `failed`)."""
 
     def __init__(self, path: Path, descriptor: int):
         self.path, self.descriptor, self.failed = path, descriptor, ""
@@ -194,11 +200,7 @@ def opened_report(path: Path, args: argparse.Namespace,
         raise ValueError(f"{path}: {reason}") from None
     try:
         opened = os.fstat(descriptor)
-        if not stat.S_ISREG(opened.st_mode):
-            raise ValueError(f"{path}: not a regular file (a folder, device, pipe or "
-                             "socket); name a file for the report")
-        if (opened.st_dev, opened.st_ino) in {inode(source) for source in inputs}:
-            raise ValueError(f"{path}: is an input; refusing to write the report over it")
+        refuse_report_file(path, opened, inputs)
         try:
             fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -309,9 +311,7 @@ def run(args: argparse.Namespace) -> int:
     elif not args.quiet:
         print(f"{len(records) - len(failed) - skipped - landed} written, {len(failed)} failed, "
               f"{skipped} skipped, {landed} recorded from their outputs; report {report_path}")
-    if report.failed:
-        raise ValueError(report.failed)
-    return EXIT_INPUT if failed else EXIT_OK
+    return EXIT_INPUT if failed or report.failed else EXIT_OK
 
 
 def absolute_paths(options: dict) -> dict:
