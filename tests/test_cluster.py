@@ -583,3 +583,35 @@ def test_a_report_that_cannot_be_written_is_said_once_and_the_batch_goes_on(
     assert cli.main(options + ["--resume"]) == 0
     assert [(r["status"], r["from_output"]) for r in records(out / "vbao-batch.jsonl")] == [
         ("ok", True), ("ok", True)]
+
+
+def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
+    """Its own scheduler and worker, the scheduler killed after the first record."""
+    path = tmp_path / "scheduler.json"
+    scheduler = started("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                        "--scheduler-file", str(path), log=tmp_path / "scheduler.log")
+    processes = [scheduler, started("worker", "--scheduler-file", str(path), "--nworkers", "1",
+                                    "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1",
+                                    log=tmp_path / "worker.log")]
+    try:
+        with distributed.Client(scheduler_file=str(path), timeout=START_SECONDS) as client:
+            client.wait_for_workers(1, timeout=START_SECONDS)
+        folder, out = tmp_path / "in", tmp_path / "out"
+        folder.mkdir()
+        for number in range(6):
+            (folder / f"dragon{number}.ply").write_bytes(default_mesh_path().read_bytes())
+        run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
+                                str(out), "--viewpoints", "162", "--resolution", "320x240",
+                                "--quiet", "--scheduler", str(path)], stderr=subprocess.PIPE,
+                               text=True, env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "3"})
+        report = out / "vbao-batch.jsonl"
+        waited_for_records(run, report, 1)
+        killed([scheduler])
+        _, err = run.communicate(timeout=START_SECONDS)
+    finally:
+        killed(processes)
+    assert run.returncode == 2 and "lost the Dask scheduler" in err.splitlines()[-1], err
+    assert all(line.startswith("vbao: error: ") for line in err.splitlines()), err
+    found = records(report)
+    assert len(found) > 1 and "NoneType" not in report.read_text()
+    assert all(r["error"] is None or "was lost" in r["error"] for r in found)

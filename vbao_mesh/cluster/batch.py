@@ -44,7 +44,8 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     faces, worker, then what `work` found) as it comes back; paths go to the workers
     absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
     scheduler holds a window of the inputs, not all. ValueError once the cluster has had no
-    worker for `patience` seconds, or its scheduler does not answer in that time. Stopped,
+    worker for `patience` seconds, or its scheduler does not answer in that time or is lost
+    (the tasks it held recorded first). Stopped,
     every task not yet done is cancelled."""
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
@@ -73,6 +74,13 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
                     raise ValueError(f"the Dask scheduler {client.scheduler.address} has had "
                                      f"no worker for {patience:g} s") from None
                 continue
+            except CancelledError:   # every future cancelled: the scheduler was lost
+                for future in list(running):
+                    running.discard(future)
+                    finished(outcome(future, *pair_of.pop(future.key)))
+                raise ValueError(f"lost the Dask scheduler {client.scheduler.address}; "
+                                 f"{len(waiting)} inputs not started (--resume runs "
+                                 "them)") from None
             for future in done:
                 running.discard(future)
                 submit(1)

@@ -165,6 +165,9 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
                 stop_at_once(cluster)
                 raise
         return
+    # what went wrong is said in one line by the caller, not logged by Dask as it happens
+    for name in ("distributed", "distributed.client"):   # Dask's own logging levels
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     address = scheduler_address(scheduler)
     seconds = contact_seconds()
     answered(address, seconds)
