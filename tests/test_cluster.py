@@ -2,6 +2,8 @@
 what `vbao ao` writes; a bad input is reported, not fatal; an interrupted run leaves no partial
 output and `--resume` finishes only what is missing; a view-split `compute` equals the local
 one bit for bit."""
+import contextlib
+import functools
 import json
 import os
 import signal
@@ -363,11 +365,22 @@ def test_a_fifo_as_the_report_is_refused_up_front_without_waiting_for_a_reader(t
     assert "not a regular file" in one_error_line(run)
 
 
-@pytest.mark.parametrize("command", ["ao", "batch"])
-def test_a_missing_scheduler_file_is_one_line_at_once_not_a_wait_for_it(tmp_path, command):
-    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
-               tmp_path / "missing.json", timeout=30)
+def in_process_error(capsys, *argv: str) -> str:
+    """The one line `vbao ARGV` says on stderr, run here, with exit 2 (for the cases whose
+    bound a run in a process of its own has shown)."""
+    assert exit_code(*argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("vbao: error: "), err
+    return err
+
+
+def test_a_missing_scheduler_file_is_one_line_at_once_not_a_wait_for_it(tmp_path, capsys):
+    missing = tmp_path / "missing.json"
+    run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+               missing, timeout=30)
     assert "missing.json" in one_error_line(run)
+    assert "missing.json" in in_process_error(capsys, "ao", default_mesh_path(), "-o",
+                                              tmp_path / "out", *FAST, "--scheduler", missing)
 
 
 @pytest.mark.parametrize("command", ["ao", "batch"])
@@ -393,15 +406,18 @@ def silent_listener():
     server.close()
 
 
-@pytest.mark.parametrize("command", ["ao", "batch"])
 def test_a_scheduler_that_never_answers_is_one_line_within_the_timeout(
-        tmp_path, silent_listener, command):
+        tmp_path, silent_listener, capsys, monkeypatch):
     start = time.monotonic()
-    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+    run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
                silent_listener, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=30)
     assert silent_listener in one_error_line(run) and "did not answer" in run.stderr
     assert time.monotonic() - start < 20, "the bound of 1 s applies to the whole contact"
     assert not (tmp_path / "out" / "vbao-batch.jsonl").exists(), "no empty report is left"
+    monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
+    assert "did not answer in 1 s" in in_process_error(
+        capsys, "ao", default_mesh_path(), tmp_path / "ao.ply", *FAST, "--scheduler",
+        silent_listener)
 
 
 def held_report(tmp_path: Path) -> tuple[Path, list[str]]:
@@ -463,12 +479,15 @@ def lonely_scheduler(tmp_path_factory):
         killed([process])
 
 
-@pytest.mark.parametrize("command", ["ao", "batch"])
 def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path, lonely_scheduler,
-                                                                    command):
-    run = vbao(command, default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
+                                                                    capsys, monkeypatch):
+    run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
                lonely_scheduler, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=40)
     assert "has no workers" in one_error_line(run)
+    monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
+    assert "has no workers" in in_process_error(capsys, "ao", default_mesh_path(),
+                                                tmp_path / "ao.ply", *FAST, "--scheduler",
+                                                lonely_scheduler)
 
 
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGHUP])
@@ -606,12 +625,45 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
                                text=True, env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "3"})
         report = out / "vbao-batch.jsonl"
         waited_for_records(run, report, 1)
-        killed([scheduler])
+        os.killpg(scheduler.pid, signal.SIGKILL)
         _, err = run.communicate(timeout=START_SECONDS)
     finally:
-        killed(processes)
+        for process in processes:   # a worker whose scheduler is gone is slow to stop
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
     assert run.returncode == 2 and "lost the Dask scheduler" in err.splitlines()[-1], err
     assert all(line.startswith("vbao: error: ") for line in err.splitlines()), err
     found = records(report)
     assert len(found) > 1 and "NoneType" not in report.read_text()
     assert all(r["error"] is None or "was lost" in r["error"] for r in found)
+
+
+def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
+                                                                         scheduler_file):
+    from vbao_mesh.cli import batch
+    from vbao_mesh.cli.main import build_parser
+    from vbao_mesh.cli.options import filter_options
+
+    def landed_then_died(marker: str, options: dict, source: str, target: str) -> dict:
+        """On a worker (sent by value: a local function): the first time, write the output
+        and kill this worker before it can say so, and Dask retries the task; afterwards,
+        the batch's own task."""
+        if not os.path.exists(marker):
+            Path(marker).touch()
+            batch.convert_task(options, False, source, target)
+            os._exit(1)
+        return batch.convert_task(options, False, source, target)
+    out = tmp_path / "out"
+    out.mkdir()
+    args = build_parser().parse_args(["batch", str(default_mesh_path()), "-o", str(out), *FAST,
+                                      "--quiet", "--scheduler", str(scheduler_file)])
+    work = functools.partial(landed_then_died, str(tmp_path / "marker"), filter_options(args))
+    found: list[dict] = []
+    with batch.opened_report(out / "report.jsonl", args, []) as report:
+        batch.convert_pending(args, work, [(default_mesh_path(), out / "dragon.ply")], report,
+                              found)
+    assert (tmp_path / "marker").exists(), "the first try landed the output and died"
+    (record,) = found
+    assert record["status"] == "ok" and record["from_output"] and record["faces"] == 10000
+    assert records(out / "report.jsonl") == found
