@@ -667,3 +667,31 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
     (record,) = found
     assert record["status"] == "ok" and record["from_output"] and record["faces"] == 10000
     assert records(out / "report.jsonl") == found
+
+
+def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
+        tmp_path, lonely_scheduler):
+    worker = started("worker", "--scheduler-file", str(lonely_scheduler), "--nworkers", "1",
+                     "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1",
+                     log=tmp_path / "worker.log")
+    try:
+        with distributed.Client(scheduler_file=str(lonely_scheduler),
+                                timeout=START_SECONDS) as client:
+            client.wait_for_workers(1, timeout=START_SECONDS)
+            run = subprocess.Popen(
+                [sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()),
+                 str(tmp_path / "out.ply"), "--viewpoints", "2562", "--resolution", "640x480",
+                 "--quiet", "--scheduler", str(lonely_scheduler)], stderr=subprocess.PIPE,
+                text=True, env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "2"})
+            deadline = time.monotonic() + START_SECONDS
+            while not any(client.processing().values()):   # a span is being rasterised
+                assert run.poll() is None and time.monotonic() < deadline, "no span started"
+                time.sleep(0.05)
+        os.killpg(worker.pid, signal.SIGKILL)   # the worker with its nanny: none comes back
+        _, err = run.communicate(timeout=START_SECONDS)
+    finally:
+        killed([worker, run])
+    assert run.returncode == 2 and err.startswith("vbao: error: "), err
+    assert len(err.splitlines()) == 1, err
+    assert "has had no worker for 2 s" in err or "lost the views" in err, err
+    assert not (tmp_path / "out.ply").exists()

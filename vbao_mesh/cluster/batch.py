@@ -3,7 +3,6 @@ writes the files itself (only paths and small records pass through the scheduler
 back as tasks finish, to the coordinator alone."""
 from __future__ import annotations
 
-import asyncio
 import collections
 import functools
 import time
@@ -11,11 +10,12 @@ from collections.abc import Callable
 from concurrent.futures import CancelledError
 from pathlib import Path
 
-from distributed import Client, Future, get_worker, wait
+from distributed import Client, Future, get_worker
+
+from .client import first_done, workers
 
 Work = Callable[[str, str], dict]  # (input, output) paths -> what the run found
 TASKS_PER_WORKER = 4  # tasks submitted ahead per worker
-POLL_SECONDS = 1.0  # how often a batch that waits asks whether any worker is left
 RECORD = ("input", "output", "status", "error", "seconds", "faces", "worker")  # first keys
 
 
@@ -61,19 +61,10 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             running.add(future)
 
     submit(TASKS_PER_WORKER * max(1, workers(client, patience)))
-    last_worker = time.monotonic()
     try:
         while running:
             try:
-                done = wait(list(running), timeout=min(patience, POLL_SECONDS),
-                            return_when="FIRST_COMPLETED").done
-            except TimeoutError:
-                if workers(client, patience):
-                    last_worker = time.monotonic()
-                elif time.monotonic() - last_worker > patience:
-                    raise ValueError(f"the Dask scheduler {client.scheduler.address} has had "
-                                     f"no worker for {patience:g} s") from None
-                continue
+                done = first_done(client, running, patience)
             except CancelledError:   # every future cancelled: the scheduler was lost
                 for future in list(running):
                     running.discard(future)
@@ -99,14 +90,3 @@ def outcome(future: Future, source: Path, target: Path) -> dict:
              f"the task was {future.status}: its worker or the scheduler was lost")
     return {**shown, "status": "failed", "error": error, "seconds": None, "faces": None,
             "worker": None}
-
-
-def workers(client: Client, patience: float) -> int:
-    """How many workers the scheduler has, asked with a bound of `patience` seconds."""
-    try:
-        identity = client.sync(asyncio.wait_for, client.scheduler.identity(n_workers=-1),
-                               patience)
-    except (OSError, asyncio.TimeoutError, CancelledError) as error:
-        raise ValueError(f"the Dask scheduler {client.scheduler.address} did not answer in "
-                         f"{patience:g} s ({str(error) or type(error).__name__})") from None
-    return len(identity.get("workers", {}))

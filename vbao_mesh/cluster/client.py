@@ -16,16 +16,19 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Iterable, Iterator
+from concurrent.futures import CancelledError
 from pathlib import Path
 
 import dask.config
-from distributed import Client, LocalCluster
+from distributed import Client, Future, LocalCluster, wait
 from distributed.comm import connect
 
 CONNECT_SECONDS = 10.0  # default bound of each contact with an existing scheduler
 TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
+POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
 
 
 def contact_seconds() -> float:
@@ -95,6 +98,33 @@ def unanswered(address: str, seconds: float, error: Exception) -> ValueError:
     """The one line for a scheduler that did not answer: its address, the bound, why."""
     return ValueError(f"the Dask scheduler {address} did not answer in {seconds:g} s "
                       f"({str(error) or type(error).__name__})")
+
+
+def workers(client: Client, patience: float) -> int:
+    """How many workers the scheduler has, asked with a bound of `patience` seconds."""
+    try:
+        identity = client.sync(asyncio.wait_for, client.scheduler.identity(n_workers=-1),
+                               patience)
+    except (OSError, asyncio.TimeoutError, CancelledError) as error:
+        raise unanswered(client.scheduler.address, patience, error) from None
+    return len(identity.get("workers", {}))
+
+
+def first_done(client: Client, futures: Iterable[Future], patience: float) -> set[Future]:
+    """The futures of `futures` done once one is. ValueError once the cluster has had no
+    worker for `patience` seconds, or its scheduler does not answer in that time; Dask's
+    CancelledError when the scheduler is lost (every future cancelled)."""
+    futures, last_worker = list(futures), time.monotonic()
+    while True:
+        try:
+            return wait(futures, timeout=min(patience, POLL_SECONDS),
+                        return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            if workers(client, patience):
+                last_worker = time.monotonic()
+            elif time.monotonic() - last_worker > patience:
+                raise ValueError(f"the Dask scheduler {client.scheduler.address} has had no "
+                                 f"worker for {patience:g} s") from None
 
 
 def default_workers() -> int:

@@ -18,6 +18,7 @@ from distributed import Client
 from ..engine.cameras import Cameras
 from ..engine.channel import stacked_view_sums
 from ..engine.raster import Progress, Rasteriser
+from .client import contact_seconds, first_done
 
 SPANS_PER_WORKER = 4  # spans each worker gets on average: late spans balance uneven workers
 IN_FLIGHT = 2  # spans per worker submitted ahead of the one being read
@@ -33,7 +34,9 @@ class SplitViews:
     """The rasteriser's `count_batches` on the workers of `client`; a context that, closed,
     drops what the workers keep of the mesh.
 
-    vertices (N, 3) float64 and faces (F, 3) uint32 as `checked_mesh` returns them.
+    vertices (N, 3) float64 and faces (F, 3) uint32 as `checked_mesh` returns them. Counting
+    raises ValueError when a span is lost with its worker or the scheduler, or the cluster has
+    had no worker for $VBAO_SCHEDULER_TIMEOUT seconds (`client.contact_seconds`).
     """
 
     def __init__(self, client: Client, vertices: np.ndarray, faces: np.ndarray,
@@ -41,6 +44,7 @@ class SplitViews:
         self.client, self.cameras, self.device = client, cameras, device
         self.subpixel = subpixel
         self.job = uuid.uuid4().hex
+        self.patience = contact_seconds()  # seconds without any worker before giving up
         self.mesh = client.scatter([vertices, faces], broadcast=True, hash=False)
         self.device_name = ""
 
@@ -82,11 +86,13 @@ class SplitViews:
                         key=f"vbao-views-{span.start}-{uuid.uuid4().hex}")))
                 span, future = futures.popleft()
                 try:
+                    first_done(self.client, [future], self.patience)
                     result, self.device_name = future.result()
                 except (CancelledError, OSError) as error:  # the scheduler or worker died
                     raise ValueError(f"the Dask cluster lost the views {span.start}-"
-                                     f"{span.stop - 1} ({type(error).__name__}: "
-                                     f"{error or 'its worker or the scheduler died'})") from None
+                                     f"{span.stop - 1}: a worker that held them or the mesh, "
+                                     f"or the scheduler, died ({type(error).__name__})"
+                                     ) from None
                 done += span.stop - span.start
                 if progress is not None:
                     progress(done, views)
