@@ -38,7 +38,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         description="vbao ao -o DIR for many meshes: each INPUT is one task that a worker "
                     "reads, computes and writes through a staging folder; one failure never "
                     "stops the rest. A JSON-lines report gets one record per input as it "
-                    "finishes. Exit 0 when every input succeeds, 2 when any failed.")
+                    "finishes. Exit 0 when every input succeeds, 2 when any failed. Each "
+                    "contact with an existing scheduler waits at most $VBAO_SCHEDULER_TIMEOUT "
+                    "seconds (default 10).")
     batch.add_argument("inputs", nargs="+", metavar="INPUT",
                        help="mesh files, folders (the mesh files directly inside) or quoted "
                             "glob patterns (** for subfolders)")
@@ -49,12 +51,15 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_ao_options(batch, "run the inputs; default a local cluster")
     batch.add_argument("--workers", type=at_least_one, metavar="N",
                        help="processes of the local cluster, one thread each, the cores "
-                            "shared out among them; default one per core")
+                            "shared out among them; at most the cores, default one per core")
     batch.add_argument("--report", metavar="FILE",
-                       help=f"JSON-lines report, one record per input; default DIR/{REPORT_NAME}")
+                       help="JSON-lines report, one record per input, locked while the batch "
+                            "runs (never an input nor an output); default "
+                            f"DIR/{REPORT_NAME}")
     batch.add_argument("--resume", action="store_true",
                        help="skip inputs whose outputs exist (only finished outputs ever "
-                            "exist) and append to the report")
+                            "exist) and append to the report; an output without a record "
+                            "gets one from the output itself")
     batch.set_defaults(run=run)
 
 

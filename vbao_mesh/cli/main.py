@@ -1,6 +1,6 @@
 """The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
-error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C), 143 and 129 stopped by SIGTERM and SIGHUP (which
-stop it as Ctrl-C does, cleaning up)."""
+error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C),
+143 and 129 stopped by SIGTERM and SIGHUP (which stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse

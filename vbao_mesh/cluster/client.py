@@ -3,7 +3,12 @@
 Local workers are processes with one thread each (the GIL-bound parts of a file, reading,
 pymeshlab's filters, writing, run side by side), and each worker's PoCL gets an equal share of
 the cores, so the workers together use every core once. They are started with the `spawn`
-method: no worker inherits this process's OpenCL runtime.
+method: no worker inherits this process's OpenCL runtime, and keep their temporary files in a
+folder of the run's, removed once they are stopped.
+
+Every contact with an existing scheduler is bounded by $VBAO_SCHEDULER_TIMEOUT seconds
+(`contact_seconds`): the connect and its handshake, the wait for a first worker, and any wait
+for tasks while the cluster has no worker.
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ CONNECT_SECONDS = 10.0  # default bound of each contact with an existing schedul
 TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
 POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
+CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a contact failed
 
 
 def contact_seconds() -> float:
@@ -57,7 +63,8 @@ def scheduler_address(scheduler: str) -> str:
         with open(scheduler, "rb") as file:
             data = file.read(MAX_SCHEDULER_FILE_BYTES + 1)
     except OSError as error:
-        raise ValueError(f"{scheduler}: cannot read the scheduler file ({error.strerror})") from None
+        raise ValueError(f"{scheduler}: cannot read the scheduler file "
+                         f"({error.strerror})") from None
     try:
         address = json.loads(data)["address"] if len(data) <= MAX_SCHEDULER_FILE_BYTES else None
     except (ValueError, TypeError, KeyError, IndexError):
@@ -89,9 +96,6 @@ def answered(address: str, seconds: float) -> None:
             with contextlib.suppress(BaseException):
                 loop.run_until_complete(task)
         loop.close()
-
-
-CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)
 
 
 def unanswered(address: str, seconds: float, error: Exception) -> ValueError:
