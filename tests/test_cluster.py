@@ -413,7 +413,7 @@ def test_a_scheduler_that_never_answers_is_one_line_within_the_timeout(
                silent_listener, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=30)
     assert silent_listener in one_error_line(run) and "did not answer" in run.stderr
     assert time.monotonic() - start < 20, "the bound of 1 s applies to the whole contact"
-    assert not (tmp_path / "out" / "vbao-batch.jsonl").exists(), "no empty report is left"
+    assert not (tmp_path / "out").exists(), "no empty report, nor the folder made for it"
     monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
     assert "did not answer in 1 s" in in_process_error(
         capsys, "ao", default_mesh_path(), tmp_path / "ao.ply", *FAST, "--scheduler",
@@ -510,7 +510,7 @@ def test_sigterm_and_sighup_interrupt_like_ctrl_c(tmp_path, number):
         finally:
             killed([run])
     assert run.returncode == 128 + number and err == "vbao: interrupted\n", err
-    assert not (tmp_path / "out" / "vbao-batch.jsonl").exists()
+    assert not (tmp_path / "out").exists(), "no empty report, nor the folder made for it"
 
 
 def test_a_name_holding_a_line_break_cannot_add_a_line_to_an_error(tmp_path, capsys):

@@ -279,6 +279,25 @@ def staging_cleared(folder: Path, local: bool) -> Iterator[None]:
             remove_stale_staging(folder)
 
 
+@contextlib.contextmanager
+def output_folder(folder: Path) -> Iterator[None]:
+    """`folder` made (with its parents) for the block; a folder this made is removed again
+    when the block fails and leaves it empty (a scheduler that did not answer leaves nothing
+    behind)."""
+    made = not os.path.lexists(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
+    try:
+        yield
+    except BaseException:
+        if made:
+            with contextlib.suppress(OSError):   # not empty: it holds what the batch wrote
+                folder.rmdir()
+        raise
+
+
 def run(args: argparse.Namespace) -> int:
     folder = Path(args.output_dir)
     report_path = Path(args.report) if args.report else folder / REPORT_NAME
@@ -291,14 +310,10 @@ def run(args: argparse.Namespace) -> int:
                          "(each worker takes a share of them)")
     check_ao_options(args)
     plan = planned(args, folder, report_path)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
     work = functools.partial(convert_task, absolute_paths(filter_options(args)), args.force)
     inputs = [source for source, _ in plan.pending + plan.skipped]
-    with opened_report(report_path, args, inputs) as report:
+    with output_folder(folder), opened_report(report_path, args, inputs) as report:
         recorded = recorded_outputs(report_path) if plan.skipped else set()
         for source, target in plan.skipped:
             records.append(
