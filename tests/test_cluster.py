@@ -642,6 +642,7 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
 def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
                                                                          scheduler_file):
     from vbao_mesh.cli import batch
+    from vbao_mesh.cli.batch_report import opened_report
     from vbao_mesh.cli.main import build_parser
     from vbao_mesh.cli.options import filter_options
 
@@ -660,7 +661,7 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
                                       "--quiet", "--scheduler", str(scheduler_file)])
     work = functools.partial(landed_then_died, str(tmp_path / "marker"), filter_options(args))
     found: list[dict] = []
-    with batch.opened_report(out / "report.jsonl", args, []) as report:
+    with opened_report(out / "report.jsonl", args, []) as report:
         batch.convert_pending(args, work, [(default_mesh_path(), out / "dragon.ply")], report,
                               found)
     assert (tmp_path / "marker").exists(), "the first try landed the output and died"

@@ -45,8 +45,7 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
     scheduler holds a window of the inputs, not all. ValueError once the cluster has had no
     worker for `patience` seconds, or its scheduler does not answer in that time or is lost
-    (the tasks it held recorded first). Stopped,
-    every task not yet done is cancelled."""
+    (the tasks it held recorded first). Stopped, every task not yet done is cancelled."""
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
     pair_of: dict[str, tuple[Path, Path]] = {}
