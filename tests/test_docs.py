@@ -157,8 +157,12 @@ def test_every_example_runs(example, workspace):
             run_shell_line(line)
     elif starts_a_cluster(example.code):
         assert 'if __name__ == "__main__":' in example.code, "spawned workers import the script"
-        (workspace / "example.py").write_text(example.code)
-        done = subprocess.run([sys.executable, "example.py"], capture_output=True, text=True,
+        # the script's folder leads sys.path: not the workspace, whose vbao_mesh/data folder
+        # would be taken for the package where it is installed editable
+        script = workspace / "examples" / "example.py"
+        script.parent.mkdir()
+        script.write_text(example.code)
+        done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 0, done.stderr
     else:

@@ -12,13 +12,15 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO
 
 from tqdm import tqdm
 
-from ..meshlab.output import check_target, remove_stale_staging
+from ..meshlab.output import (check_mesh_format, check_target, check_utf8_name,
+                              remove_stale_staging, resolved)
+from .batch_report import Report, check_report, landed_record, opened_report, recorded_outputs
 from .ao import convert_one
-from .options import EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, filter_options
+from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, check_ao_options,
+                      filter_options, one_line, plain_extension)
 from .progress import wants_bar
 
 REPORT_NAME = "vbao-batch.jsonl"
@@ -33,44 +35,56 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         description="vbao ao -o DIR for many meshes: each INPUT is one task that a worker "
                     "reads, computes and writes through a staging folder; one failure never "
                     "stops the rest. A JSON-lines report gets one record per input as it "
-                    "finishes. Exit 0 when every input succeeds, 2 when any failed.")
+                    "finishes. Exit 0 when every input succeeds, 2 when any failed. Each "
+                    "contact with an existing scheduler waits at most $VBAO_SCHEDULER_TIMEOUT "
+                    "seconds (default 10).")
     batch.add_argument("inputs", nargs="+", metavar="INPUT",
                        help="mesh files, folders (the mesh files directly inside) or quoted "
                             "glob patterns (** for subfolders)")
     batch.add_argument("-o", "--output-dir", required=True, metavar="DIR",
                        help="write each INPUT to DIR/<input name>.<format> (DIR is created)")
-    batch.add_argument("--format", default="ply", metavar="EXT",
+    batch.add_argument("--format", default="ply", metavar="EXT", type=plain_extension,
                        help="output extension; default ply")
     add_ao_options(batch, "run the inputs; default a local cluster")
     batch.add_argument("--workers", type=at_least_one, metavar="N",
                        help="processes of the local cluster, one thread each, the cores "
-                            "shared out among them; default one per core")
+                            "shared out among them; at most the cores, default one per core")
     batch.add_argument("--report", metavar="FILE",
-                       help=f"JSON-lines report, one record per input; default DIR/{REPORT_NAME}")
+                       help="JSON-lines report, one record per input, locked while the batch "
+                            "runs (never an input nor an output); default "
+                            f"DIR/{REPORT_NAME}")
     batch.add_argument("--resume", action="store_true",
                        help="skip inputs whose outputs exist (only finished outputs ever "
-                            "exist) and append to the report")
+                            "exist) and append to the report; an output without a record "
+                            "gets one from the output itself")
     batch.set_defaults(run=run)
 
 
-def expanded_inputs(patterns: list[str]) -> list[Path]:
-    """The files named by `patterns`, in order and once each: a file, the mesh files directly
-    inside a folder (not hidden, sorted), or the files a glob pattern matches (sorted)."""
+def expanded_inputs(patterns: list[str], leave_out: tuple[Path, ...] = ()) -> list[Path]:
+    """The files named by `patterns`, in order and each real file once (links followed, so a
+    loop of them adds nothing): a file, the mesh files directly inside a folder (not hidden,
+    sorted), or the files a glob pattern matches (sorted). What a folder or a pattern finds
+    inside a `leave_out` folder, or a `leave_out` file itself, is left out: a batch never takes
+    its own outputs or report as inputs."""
     found: dict[Path, Path] = {}
+    left_out = [resolved(path) for path in leave_out]
     for pattern in patterns:
         path = Path(pattern)
+        if path.is_file():
+            found.setdefault(resolved(path), path)
+            continue
         if path.is_dir():
             matches = sorted(p for p in path.iterdir() if p.suffix.lower() in MESH_SUFFIXES
                              and not p.name.startswith(".") and p.is_file())
-        elif path.is_file():
-            matches = [path]
         else:
             matches = sorted(Path(p) for p in glob.glob(pattern, recursive=True)
                              if Path(p).is_file())
             if not matches:
                 raise ValueError(f"{pattern}: no such file or folder, and no file matches it")
         for match in matches:
-            found.setdefault(match.absolute(), match)
+            real = resolved(match)
+            if not any(real == other or other in real.parents for other in left_out):
+                found.setdefault(real, match)
     return list(found.values())
 
 
@@ -84,16 +98,17 @@ class Plan:
 
 def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
     """Every input's output in `folder`, checked up front like `vbao ao` (a folder not made
-    yet holds nothing to check); with --resume, the inputs whose outputs exist are skipped."""
-    inputs = expanded_inputs(args.inputs)
-    pairs = [(source, folder / f"{source.stem}.{args.format.lstrip('.')}") for source in inputs]
+    yet holds nothing to check), and the report against them all; with --resume, the inputs
+    whose outputs exist are skipped."""
+    check_mesh_format(folder / f"*.{args.format}")
+    inputs = expanded_inputs(args.inputs, leave_out=(folder, report))
+    pairs = [(source, folder / f"{source.stem}.{args.format}") for source in inputs]
     names = [target.name for _, target in pairs]
     if len(set(names)) != len(names):
-        raise ValueError(f"two inputs would write the same output name in {folder}")
-    resolved = {source.resolve() for source in inputs}  # a set: 10^5 inputs check in O(n)
-    for path in (report, *(target for _, target in pairs)):
-        if path.resolve() in resolved:
-            raise ValueError(f"{path}: is an input; refusing to write over it")
+        raise ValueError(f"{folder}: two inputs would write the same output name there")
+    for _, target in pairs:
+        check_utf8_name(target)
+    check_report(report, inputs, [target for _, target in pairs])
     plan = Plan([], [])
     for source, target in pairs:
         if args.resume and target.exists():
@@ -103,30 +118,6 @@ def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
                 check_target(target, (), args.force)
             plan.pending.append((source, target))
     return plan
-
-
-def append_record(report: IO[str], record: dict) -> None:
-    """One JSON line in `report`, flushed at once: a run killed later keeps every line."""
-    report.write(json.dumps(record) + "\n")
-    report.flush()
-
-
-@contextlib.contextmanager
-def opened_report(path: Path, args: argparse.Namespace) -> Iterator[IO[str]]:
-    """The report, appended to with --resume, else new (or replaced with --force); never
-    through a symbolic link."""
-    if path.is_symlink():
-        raise ValueError(f"{path}: is a symbolic link; refusing to write the report through it")
-    if path.exists() and not (args.resume or args.force):
-        raise ValueError(f"{path}: exists; use --resume to add to it or --force to replace it")
-    mode = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | (os.O_APPEND if args.resume
-                                                         else os.O_TRUNC)
-    try:
-        descriptor = os.open(path, mode, 0o644)
-    except OSError as error:
-        raise ValueError(f"{path}: cannot write the report ({error.strerror})") from None
-    with os.fdopen(descriptor, "w", encoding="utf-8") as report:
-        yield report
 
 
 def convert_task(options: dict, force: bool, source: str, target: str) -> dict:
@@ -148,43 +139,80 @@ def staging_cleared(folder: Path, local: bool) -> Iterator[None]:
             remove_stale_staging(folder)
 
 
+@contextlib.contextmanager
+def output_folder(folder: Path) -> Iterator[None]:
+    """`folder` made (with its parents) for the block; a folder this made is removed again
+    when the block fails and leaves it empty (a scheduler that did not answer leaves nothing
+    behind)."""
+    made = not os.path.lexists(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
+    try:
+        yield
+    except BaseException:
+        if made:
+            with contextlib.suppress(OSError):   # not empty: it holds what the batch wrote
+                folder.rmdir()
+        raise
+
+
 def run(args: argparse.Namespace) -> int:
     folder = Path(args.output_dir)
     report_path = Path(args.report) if args.report else folder / REPORT_NAME
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers sizes a local cluster; an existing one (--scheduler) "
                          "keeps its own workers")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and args.workers > cores:
+        raise ValueError(f"--workers {args.workers}: more than this machine's {cores} cores "
+                         "(each worker takes a share of them)")
+    check_ao_options(args)
     plan = planned(args, folder, report_path)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ValueError(f"{folder}: cannot make the folder ({error.strerror})") from None
     records: list[dict] = []
-    work = functools.partial(convert_task, filter_options(args), args.force)
-    with opened_report(report_path, args) as report:
+    work = functools.partial(convert_task, absolute_paths(filter_options(args)), args.force)
+    inputs = [source for source, _ in plan.pending + plan.skipped]
+    with output_folder(folder), opened_report(report_path, args, inputs) as report:
+        recorded = recorded_outputs(report_path) if plan.skipped else set()
         for source, target in plan.skipped:
-            records.append({"input": str(source), "output": str(target), "status": "skipped",
-                            "error": None, "seconds": None, "faces": None, "worker": None})
-            append_record(report, records[-1])
+            records.append(
+                {"input": str(source), "output": str(target), "status": "skipped",
+                 "error": None, "seconds": None, "faces": None, "worker": None}
+                if str(target) in recorded else landed_record(source, target))
+            report.append(records[-1])
         if plan.pending:
             convert_pending(args, work, plan.pending, report, records)
     failed = [record for record in records if record["status"] == "failed"]
+    skipped = sum(record["status"] == "skipped" for record in records)
+    landed = sum(bool(record.get("from_output")) for record in records)
     if args.json:
         print(json.dumps(records, indent=2))
     elif not args.quiet:
-        print(f"{len(records) - len(failed) - len(plan.skipped)} written, {len(failed)} failed, "
-              f"{len(plan.skipped)} skipped; report {report_path}")
-    return EXIT_INPUT if failed else EXIT_OK
+        print(f"{len(records) - len(failed) - skipped - landed} written, {len(failed)} failed, "
+              f"{skipped} skipped, {landed} recorded from their outputs; report {report_path}")
+    return EXIT_INPUT if failed or report.failed else EXIT_OK
+
+
+def absolute_paths(options: dict) -> dict:
+    """meshlab.apply's `options` with the files they name (an importance weight file, a colour
+    image) made absolute: a worker may run in another folder."""
+    return {**options, **{key: str(Path(options[key]).absolute()) for key in ("importance",
+                                                                            "colour")
+                          if isinstance(options[key], str) and Path(options[key]).exists()}}
 
 
 def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
-                    pairs: list[tuple[Path, Path]], report: IO[str], records: list[dict]
+                    pairs: list[tuple[Path, Path]], report: Report, records: list[dict]
                     ) -> None:
     """Run work(input, output) of `pairs` on the cluster, appending each record to `report`
     and `records` as it comes, failures on stderr, and a bar of files done with faces per
-    second."""
+    second. An output that was absent here before and is found complete by a task that
+    failed for it (a retry after its worker died having placed it, a scheduler lost) is the
+    task's own: recorded from the output, "ok"."""
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
-    from ..cluster.client import cluster_client
+    from ..cluster.client import cluster_client, contact_seconds
+    absent = {target for _, target in pairs if not os.path.lexists(target)}
     with staging_cleared(Path(args.output_dir), args.scheduler is None), \
             cluster_client(args.scheduler, args.workers) as client, \
             tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
@@ -193,14 +221,19 @@ def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
 
         def finished(record: dict) -> None:
             nonlocal faces
-            append_record(report, record)
+            target = Path(record["output"])
+            if record["status"] == "failed" and target in absent and target.is_file() and \
+                    not target.is_symlink():
+                record = {**landed_record(Path(record["input"]), target),
+                          "worker": record.get("worker")}
+            report.append(record)
             records.append(record)
             if record["status"] == "failed":
                 named = Path(record["input"]).name in record["error"]
-                tqdm.write(f"vbao: error: {'' if named else record['input'] + ': '}"
-                           f"{record['error']}", file=sys.stderr)
+                tqdm.write(one_line(f"vbao: error: {'' if named else record['input'] + ': '}"
+                                    f"{record['error']}"), file=sys.stderr)
             faces += record["faces"] or 0
             bar.set_postfix_str(f"{faces / (time.perf_counter() - start):,.0f} faces/s",
                                 refresh=False)
             bar.update()
-        convert_all(client, pairs, work, finished)
+        convert_all(client, pairs, work, finished, contact_seconds())
