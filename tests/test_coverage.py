@@ -295,6 +295,26 @@ def test_progress_is_called_as_views_complete(monkeypatch):
     assert calls == [(10, 42), (20, 42), (30, 42), (40, 42), (42, 42)]
 
 
+@pytest.mark.parametrize("axis", [0, 1], ids=["x", "y"])
+@pytest.mark.parametrize("side", [1, -1], ids=["plus", "minus"])
+def test_the_guard_band_ends_just_before_2_to_the_19_pixels(axis, side):
+    """Screen coordinates within (-2^19, 2^19) pixels are rasterised (their fixed-point edge
+    products fit 64 bits); a vertex at 2^19 pixels or more is refused, on each side of each
+    axis. Orthographic, 8 pixels per unit, the image centre at pixel 32."""
+    camera = facing_camera(orthographic=True)
+    faces = np.array([[0, 1, 2]])
+
+    def triangle_reaching(pixels: float) -> np.ndarray:
+        far = np.zeros(3)
+        far[axis] = (pixels - 32) / 8 * (1 if axis == 0 else -1)   # y grows down the image
+        return np.array([[0.0, 0.0, 0.0], [0.5, 0.25, 0.0], far])
+
+    inside = 2.0**19 - 1 / 256 if side > 0 else -(2.0**19 - 1 / 256)
+    assert kernel_counts(triangle_reaching(inside), faces, camera).sum() > 0
+    with pytest.raises(ValueError, match="2\\^19 pixels or more"):
+        kernel_counts(triangle_reaching(side * 2.0**19), faces, camera)
+
+
 def test_a_vertex_behind_the_camera_is_refused():
     vertices, faces = shapes.cube()
     camera = facing_camera()

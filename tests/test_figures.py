@@ -7,21 +7,21 @@ import pytest
 from PIL import Image
 
 import shapes
+import vbao_mesh
 from vbao_mesh import compute
+from vbao_mesh.applications.views import direction_from_angles, picture_camera
+from vbao_mesh.engine.raster import item_buffers
+from vbao_mesh.pictures.render import AMBIENT, rasterise
 from vbao_mesh.pictures.classic_ao import clipped_like_ours, meshlab_ambient_occlusion
 from vbao_mesh.cli import main
 from vbao_mesh.pictures.layout import CAPTION_HEIGHT, GAP
-from vbao_mesh.meshlab.meshfile import default_mesh_path
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 from vbao_mesh.applications.resultfile import load_result, save_result
 
 DRAGON = str(default_mesh_path())
 QUICK = ["--viewpoints", "42", "--resolution", "160x120"]
-# Regenerate after a deliberate change to the pictures (and look at it first):
-#   vbao render vbao_mesh/data/dragon.ply tests/data/render_dragon_96x72.png --size 96x72 \
-#       --view 90,0 --shade ao+lambert --smooth 2 --viewpoints 42 --resolution 160x120 --force
-REFERENCE = Path(__file__).parent / "data" / "render_dragon_96x72.png"
-REFERENCE_ARGS = ["--size", "96x72", "--view", "90,0", "--shade", "ao+lambert", "--smooth", "2",
-                  *QUICK]
+RENDER_ARGS = ["--size", "96x72", "--view", "90,0", "--shade", "ao+lambert", "--smooth", "2",
+               *QUICK]
 
 
 def picture(path: Path) -> np.ndarray:
@@ -30,12 +30,25 @@ def picture(path: Path) -> np.ndarray:
         return np.asarray(image).astype(np.int64)
 
 
-def test_a_small_render_matches_the_stored_reference(tmp_path):
+def test_a_render_is_the_interpolated_ao_times_lambert_exactly_where_the_item_buffer_says(
+        tmp_path):
+    """`vbao render --shade ao+lambert` of the dragon, pixel for pixel: background grey where
+    the item buffer of the picture's camera sees nothing, elsewhere the vertex AO (2 smoothing
+    passes) interpolated at the pixel times the two-sided Lambert term, rounded to 8 bits. The
+    pieces are checked by their own properties (tests/test_render.py); this checks the command
+    puts them together as it says."""
     out = tmp_path / "dragon.png"
-    assert main(["render", DRAGON, str(out), *REFERENCE_ARGS]) == 0
-    # measured: no pixel differs (the item buffer is exact and the shading deterministic)
-    np.testing.assert_array_equal(picture(out), picture(REFERENCE),
-                                  err_msg="the render changed; regenerate it as said above")
+    assert main(["render", DRAGON, str(out), *RENDER_ARGS]) == 0
+    vertices, faces = read_arrays(DRAGON)
+    ao = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(160, 120)).ao_vertex(2)
+    camera = picture_camera(vertices, faces, direction_from_angles(90, 0), (96, 72))
+    fragments = rasterise(vertices, faces, camera)[0]
+    np.testing.assert_array_equal(fragments.face, item_buffers(vertices, faces, camera)[0])
+    expected = np.full((72, 96, 3), 128)
+    shade = fragments.smooth(ao[:, None])[:, 0] * (AMBIENT + (1 - AMBIENT) * fragments.facing())
+    expected[fragments.covered] = np.round(np.clip(shade, 0, 1) * 255)[:, None]
+    np.testing.assert_array_equal(picture(out), expected)
+    assert fragments.covered.mean() > 0.2
 
 
 def test_the_same_input_gives_the_same_bytes(tmp_path):

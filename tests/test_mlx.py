@@ -8,6 +8,7 @@ import pymeshlab
 import pytest
 
 from vbao_mesh.meshlab import mlx
+from vbao_mesh.meshlab.legacy import today_filter_names, today_python_name
 from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset
 from vbao_mesh.shipped import shipped_file
 
@@ -208,3 +209,43 @@ def test_huge_parameter_values_and_scripts_are_refused_before_parsing():
 def test_absurd_smoothing_in_a_script_is_refused_before_anything_runs(passes):
     with pytest.raises(ValueError, match="smoothing"):
         mlx.parse_script(script(OURS.format(param("smoothing", "RichInt", passes))))
+
+
+def file_touching_filters() -> list[tuple[str, list[str]]]:
+    """Every stock filter of today's MeshLab that pymeshlab gives a file-name parameter (named
+    *file*, textName or textureName, as MeshLab names every one), or that uploads the mesh: its
+    display name and those parameters. Read from pymeshlab's own signatures, not from mlx.py's
+    check."""
+    found = []
+    for name in today_filter_names():
+        method = today_python_name(name)
+        if method is None or method == mlx.FILTER_NAME:
+            continue
+        try:
+            signature = mlx.stock_signature(method)
+        except pymeshlab.PyMeshLabException:   # the one filter pymeshlab 2025.7 lacks
+            continue
+        files = [p for p, kind in signature.items()
+                 if kind == "str" and re.search("file|textname|texturename", p, re.I)]
+        if files or method == "export_mesh_to_sketchfab":
+            found.append((name, files))
+    return found
+
+
+FILE_TOUCHING = file_touching_filters()
+
+
+def test_the_file_touching_filters_are_found():
+    names = {name for name, _ in FILE_TOUCHING}
+    assert {"NXS Build", "Set Texture", "Export to Sketchfab"} <= names
+    assert len(names) >= 8
+
+
+@pytest.mark.parametrize("form", ["filter", "xmlfilter"])
+@pytest.mark.parametrize("name, files", FILE_TOUCHING, ids=[n for n, _ in FILE_TOUCHING])
+def test_every_file_touching_stock_step_is_refused_in_both_forms(name, files, form):
+    """A MeshLab 2020 <xmlfilter> step is refused like its <filter> form, with its file
+    parameters left out (each filter then writes or reads a file of its default name)."""
+    step = f'<{form} name="{name}"></{form}>'
+    with pytest.raises(ValueError, match=r"step 2 .*(reads or writes files|may not read or write)"):
+        mlx.parse_script(script(OURS.format(""), step))

@@ -362,7 +362,7 @@ class Rasteriser:
         cl.enqueue_copy(self.rt.queue, flag, launched.status)
         if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
-                             "(more than 2^19 pixels); move the cameras back")
+                             "(2^19 pixels or more from its corner); move the cameras back")
 
     def _counts(self, indptr: np.ndarray, faces: np.ndarray, words: np.ndarray
                 ) -> scipy.sparse.csr_array:
