@@ -75,8 +75,9 @@ def test_the_three_channels_share_one_min_and_max(dragon):
 def test_a_light_whose_r_g_and_b_all_differ_gives_each_channel_its_own_formula(dragon):
     """Light (0.2, 0.5, 0.9) everywhere: I_a = (1 - c_a) PMI per channel a, so R = 0.8 PMI,
     G = 0.5 PMI, B = 0.1 PMI, normalised together over [0.1 min PMI, 0.8 max PMI] with clip
-    (0, 100). Checked channel by channel: swapped or repeated channels fail."""
-    dragon = dragon.reweighted(None, clip=(0, 100))
+    (0, 100) and the linear tone (the lights' mean darkness, which divides every channel,
+    cancels). Checked channel by channel: swapped or repeated channels fail."""
+    dragon = dragon.reweighted(None, clip=(0, 100), tone="linear")
     light = np.array([0.2, 0.5, 0.9])
     colour = colour_ambient_occlusion(dragon, np.tile(light, (42, 1)))
     pmi = dragon.pmi[dragon.seen]

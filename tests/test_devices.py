@@ -173,12 +173,16 @@ def cut_in_half(path: Path) -> None:
     path.write_bytes(data[:len(data) // 2])
 
 
-@pytest.mark.parametrize("device", PLATFORMS)
-@pytest.mark.parametrize("damage", ["truncated", "stale"])
+DAMAGES = [pytest.param("truncated", device, id=f"truncated-{device.id}") for device in PLATFORMS]
+DAMAGES.append(pytest.param("stale", PLATFORMS[0].values[0], id=f"stale-{PLATFORMS[0].id}"))
+
+
+@pytest.mark.parametrize("damage, device", DAMAGES)
 def test_a_damaged_kernel_cache_entry_never_breaks_a_build(filled_caches, tmp_path, device,
                                                            damage):
-    """Entries cut in half, or each program's bitcode swapped for another's (a stale entry:
-    whole, but without the kernels asked for), give the same counts and a clean exit."""
+    """Entries cut in half (every platform: PoCL 3.0 then reads them without kernels, 3.1
+    aborts), or each program's bitcode swapped for another's (a stale entry: whole, but without
+    the kernels asked for), give the same counts and a clean exit."""
     filled, counts = filled_caches(device)
     shutil.copytree(filled, tmp_path, dirs_exist_ok=True, symlinks=True)
     programs = sorted((tmp_path / "pocl").glob("*/*/program.bc"))

@@ -236,8 +236,8 @@ SHARED_HELP = {
     "--resolution": ("WxH", "image size per view in pixels; default 1280x960"),
     "--distance": ("K", "camera distance in bounding-sphere radii, > 1; default 3"),
     "--ortho": (None, "orthographic views instead of perspective"),
-    "--device": ("NAME", "OpenCL device whose 'platform: device' name contains NAME; default "
-                         "PoCL on the CPU"),
+    "--device": ("NAME", "OpenCL device whose name (as `vbao devices` prints it) contains NAME; "
+                         "default the newest PoCL that passes the self-test"),
     "--smooth": ("N", "vertex quality smoothing passes after the face-to-vertex transfer, 0 to "
                       "100; default 2"),
     "--clip": ("LOW,HIGH", "percentiles of PMI over the seen faces where the map saturates "
