@@ -175,7 +175,7 @@ def self_test(device: str, env: dict) -> str:
     """'compile' (did not build), 'caught' (the self-test refused it), 'passed' or 'crashed'."""
     try:
         done = subprocess.run([sys.executable, "-c", SELF_TEST, device], capture_output=True,
-                              text=True, env=env, timeout=600)
+                              text=True, env=env, timeout=180)
     except subprocess.TimeoutExpired:
         return "caught"      # a kernel that never finishes is refused as surely
     words = done.stdout.split()

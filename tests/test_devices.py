@@ -173,7 +173,8 @@ def cut_in_half(path: Path) -> None:
     path.write_bytes(data[:len(data) // 2])
 
 
-DAMAGES = [pytest.param("truncated", device, id=f"truncated-{device.id}") for device in PLATFORMS]
+DAMAGES = [pytest.param("truncated", device.values[0], id=f"truncated-{device.id}")
+           for device in PLATFORMS]
 DAMAGES.append(pytest.param("stale", PLATFORMS[0].values[0], id=f"stale-{PLATFORMS[0].id}"))
 
 
