@@ -186,14 +186,20 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
         assert (out / f"dragon{number:02}.ply").read_bytes() == reference.read_bytes()
 
 
+def six_dragons(tmp_path: Path) -> tuple[Path, Path]:
+    """A folder `in` of six copies of the bundled dragon, and the output folder `out` to be."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for number in range(6):
+        (folder / f"dragon{number}.ply").write_bytes(default_mesh_path().read_bytes())
+    return folder, tmp_path / "out"
+
+
 def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folders(tmp_path):
     """... and their temporary files (private read folders, Dask's scratch space)."""
     temporary = tmp_path / "tmp"
     temporary.mkdir()
-    folder, out = tmp_path / "in", tmp_path / "out"
-    folder.mkdir()
-    for number in range(6):
-        (folder / f"dragon{number}.ply").write_bytes(default_mesh_path().read_bytes())
+    folder, out = six_dragons(tmp_path)
     run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
                             str(out), "--viewpoints", "162", "--resolution", "320x240",
                             "--quiet", "--workers", "1"], start_new_session=True,
@@ -615,10 +621,7 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
     try:
         with distributed.Client(scheduler_file=str(path), timeout=START_SECONDS) as client:
             client.wait_for_workers(1, timeout=START_SECONDS)
-        folder, out = tmp_path / "in", tmp_path / "out"
-        folder.mkdir()
-        for number in range(6):
-            (folder / f"dragon{number}.ply").write_bytes(default_mesh_path().read_bytes())
+        folder, out = six_dragons(tmp_path)
         run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
                                 str(out), "--viewpoints", "162", "--resolution", "320x240",
                                 "--quiet", "--scheduler", str(path)], stderr=subprocess.PIPE,

@@ -300,8 +300,11 @@ def test_progress_is_called_as_views_complete(monkeypatch):
 def test_the_guard_band_ends_just_before_2_to_the_19_pixels(axis, side):
     """Screen coordinates within (-2^19, 2^19) pixels are rasterised (their fixed-point edge
     products fit 64 bits); a vertex at 2^19 pixels or more is refused, on each side of each
-    axis. Orthographic, 8 pixels per unit, the image centre at pixel 32."""
-    camera = facing_camera(orthographic=True)
+    axis. Orthographic at exactly 8 pixels per unit (half-height 4 units: a field of view so
+    near 180 degrees that sin(fovy / 2) is 1.0), the image centre at pixel 32, so that a
+    corner lands exactly on 2^19."""
+    camera = Cameras(np.array([[0.0, 0.0, 4.0]]), np.zeros(3), np.pi - 1e-9, (64, 64), True)
+    assert camera.scales()[0] == 8.0
     faces = np.array([[0, 1, 2]])
 
     def triangle_reaching(pixels: float) -> np.ndarray:
