@@ -1,6 +1,5 @@
 """SPEC §4: the channel's measures equal formulas (4)-(11) of the paper, computed densely."""
 import dataclasses
-import os
 import threading
 import warnings
 import weakref

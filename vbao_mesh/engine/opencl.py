@@ -165,7 +165,10 @@ def checked(device: cl.Device) -> Checked:
         built = built_runtime(device, kernel_sources())
     except DeviceError as error:
         return Checked(device, None, str(error))
-    failures = self_test_failures(built)
+    try:
+        failures = self_test_failures(built)
+    except cl.Error as error:   # a device that cannot even run the scene
+        failures = [f"it failed to run: {str(error).splitlines()[0]}"]
     if failures:
         return Checked(device, None, f"OpenCL device {device_name(device)!r} fails vbao's "
                                      f"known-answer self-test ({'; '.join(failures)}), so it "
