@@ -97,8 +97,10 @@ def test_the_apis_counts_equal_the_reference_with_cameras_built_from_the_rules(n
 
 
 @pytest.mark.parametrize("device", PLATFORMS)
-@pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1)])
+@pytest.mark.parametrize("resolution", [(37, 70), (16, 16), (130, 1), (33, 17)])
 def test_item_buffer_equals_the_reference_at_any_aspect_and_partial_tiles(resolution, device):
+    """Partial tiles of every width: 37 and 130 leave 5 and 2 columns, 33 one (a column of one
+    pixel, which a tile count rounded down would drop)."""
     vertices, faces = shapes.triangle_soup(25, seed=3)
     cameras = around(vertices, faces, 12, resolution)
     expected = np.stack([reference.item_buffer(vertices, faces, cameras, v) for v in range(12)])
