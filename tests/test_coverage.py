@@ -332,3 +332,28 @@ def test_impossible_resolutions_are_refused(resolution):
     vertices, faces = shapes.cube()
     with pytest.raises(ValueError, match="resolution"):
         coverage(vertices, faces, [[0, 0, 5.0]], [0, 0, 0], 0.5, resolution)
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_sub_pixel_faces_behind_a_surface_count_within_one_pixel_footprint_as_the_reference(
+        device):
+    """Sub-pixel faces under a big face facing a perspective camera, each in its own pixel and
+    further behind it, from on it to three pixel footprints (z / scale) behind: those within
+    a footprint are visible and count their area, the others not, exactly as the reference
+    says (its depth constant b included), and both kinds occur."""
+    camera = facing_camera(orthographic=False)           # 8 px per unit at z = 0, eye at z = 8
+    square = np.array([[-3.0, -3.0, 0.0], [3.0, -3.0, 0.0], [3.0, 3.0, 0.0], [-3.0, 3.0, 0.0]])
+    vertices, faces = [square], [np.array([[0, 1, 2], [0, 2, 3]])]
+    footprint = 1 / 8.0                                   # units a pixel spans at distance 8
+    for k in range(40):
+        z = -3 * footprint * k / 40
+        shrink = (8.0 - z) / 8.0                          # where the pixel's cone is at z
+        x, y = (-2.5 + (k % 8) * 0.625) * shrink, (-2.5 + (k // 8) * 0.625) * shrink
+        tiny = np.array([[x, y, z], [x + 0.03 * shrink, y, z], [x, y + 0.03 * shrink, z]])
+        vertices.append(tiny)
+        faces.append(np.array([[0, 1, 2]]) + 4 + 3 * k)
+    vertices, faces = np.vstack(vertices), np.vstack(faces)
+    expected = reference.counts(vertices, faces, camera, subpixel=True)
+    tiny_counts = expected[0, 2:]
+    assert (tiny_counts > 0).sum() >= 5 and (tiny_counts == 0).sum() >= 5
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, camera, True, device), expected)
