@@ -111,7 +111,7 @@ def test_the_newest_pocl_that_passes_is_the_default(monkeypatch):
     runtimes = {id(old): "old runtime", id(new): "new runtime"}
     passing = {id(old), id(new)}
     monkeypatch.setattr(opencl, "checked", lambda d: opencl.Checked(
-        d, runtimes[id(d)] if id(d) in passing else None,
+        runtimes[id(d)] if id(d) in passing else None,
         None if id(d) in passing else f"{d.platform.version} fails"))
     assert opencl.runtime() == "new runtime"
     passing.discard(id(new))

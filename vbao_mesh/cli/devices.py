@@ -19,19 +19,22 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     listing.set_defaults(run=run)
 
 
+def default_device() -> tuple[str | None, str | None]:
+    """The name of the device a run uses and None, or None and why there is none."""
+    try:
+        return runtime().device_name, None
+    except DeviceError as error:
+        return None, str(error)
+
+
 def default_device_line() -> str:
     """'OpenCL device: NAME' of the device a run uses, or why there is none."""
-    try:
-        return f"OpenCL device: {runtime().device_name}"
-    except DeviceError as error:
-        return f"no usable OpenCL device: {error}"
+    default, problem = default_device()
+    return f"OpenCL device: {default}" if default else f"no usable OpenCL device: {problem}"
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        default = runtime().device_name
-    except DeviceError as error:
-        default, problem = None, str(error)
+    default, problem = default_device()
     platform = None
     for device in all_devices():
         if device.platform != platform:

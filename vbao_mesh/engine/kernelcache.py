@@ -103,24 +103,20 @@ def entry_is_whole(entry: Path) -> bool:
                for name in names if not Path(folder, name).is_symlink())
 
 
-def remove_damaged_entries() -> list[Path]:
-    """Remove the entries that are not whole; returns them."""
-    damaged = [entry for entry in entries() if not entry_is_whole(entry)]
-    for entry in damaged:
-        shutil.rmtree(entry, ignore_errors=True)
-    return damaged
+def remove_damaged_entries() -> None:
+    """Remove the entries that are not whole."""
+    for entry in entries():
+        if not entry_is_whole(entry):
+            shutil.rmtree(entry, ignore_errors=True)
 
 
-def remove_entries_used_since(seconds: float) -> list[Path]:
+def remove_entries_used_since(seconds: float) -> None:
     """Remove the entries PoCL used since `seconds` (time.time()): it touches an entry's
-    last_accessed file as it reads the entry. Returns them."""
-    used = []
+    last_accessed file as it reads the entry."""
     for entry in entries():
         try:
-            if (entry / "last_accessed").stat().st_mtime >= seconds - 1:
-                used.append(entry)
+            used = (entry / "last_accessed").stat().st_mtime >= seconds - 1
         except OSError:
             continue
-    for entry in used:
-        shutil.rmtree(entry, ignore_errors=True)
-    return used
+        if used:
+            shutil.rmtree(entry, ignore_errors=True)

@@ -143,9 +143,8 @@ def _kernels(context: cl.Context, source: str, options: list[str]) -> dict[str, 
 
 @dataclass(frozen=True)
 class Checked:
-    """A device and what its check found: its runtime where it passed, else why it failed."""
+    """What a device's check found: its runtime where it passed, else why it failed."""
 
-    device: cl.Device
     runtime: Runtime | None
     failure: str | None
 
@@ -164,16 +163,16 @@ def checked(device: cl.Device) -> Checked:
     try:
         built = built_runtime(device, kernel_sources())
     except DeviceError as error:
-        return Checked(device, None, str(error))
+        return Checked(None, str(error))
     try:
         failures = self_test_failures(built)
     except cl.Error as error:   # a device that cannot even run the scene
         failures = [f"it failed to run: {str(error).splitlines()[0]}"]
     if failures:
-        return Checked(device, None, f"OpenCL device {device_name(device)!r} fails vbao's "
+        return Checked(None, f"OpenCL device {device_name(device)!r} fails vbao's "
                                      f"known-answer self-test ({'; '.join(failures)}), so it "
                                      f"computes wrong counts and is not used; {ADVICE}")
-    return Checked(device, built, None)
+    return Checked(built, None)
 
 
 def default_device_spec() -> str:
@@ -197,9 +196,9 @@ def runtime(device: str | None = None) -> Runtime:
     wanted = device or default_device_spec()
     found = candidates(wanted)
     if not found:
-        listed = "; ".join(device_name(d) for d in all_devices()) or "none"
-        raise DeviceError(f"no OpenCL device matches {wanted!r}; available: {listed}"
-                          + ("" if all_devices() else "; install pyopencl[pocl]"))
+        listed = "; ".join(device_name(d) for d in all_devices())
+        raise DeviceError(f"no OpenCL device matches {wanted!r}; available: "
+                          + (listed or "none; install pyopencl[pocl]"))
     failures = []
     for candidate in found:
         result = checked(candidate)
