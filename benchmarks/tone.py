@@ -113,6 +113,9 @@ def stability(args: argparse.Namespace) -> None:
           "mean |vertex AO 1280x960 - 3840x2880|")
     results = [compute(vertices, faces, viewpoints=42, resolution=resolution, keep_counts=False)
                for resolution in ((1280, 960), (3840, 2880))]
+    if args.save:
+        for result, size in zip(results, ("coarse", "fine")):
+            np.save(Path(args.save) / f"beast-x2-{size}.npy", result.pmi)
     for tone in TONES:
         coarse, fine = (vertex_ao(vertices, faces, r.pmi, tone, args.smooth) for r in results)
         print(f"{tone:<10} {np.abs(coarse - fine).mean():.3f}", flush=True)

@@ -81,10 +81,11 @@ def test_linear_with_clip_0_100_is_the_papers_literal_map_bit_for_bit(dragon_pmi
 
 
 def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pmi):
-    """T(x) = (S(x) - S(bottom)) / M, S(x) = sum_y Phi((x - y) / h), evaluated directly at a few
-    faces (each value counts at the nearest point of a lattice h/16 fine, so within 0.4/32 and
-    rounding); two faces d bits apart never differ by more than 0.4 d / h; and it is continuous
-    (no two faces of distinct PMI share a grey)."""
+    """T(x) = min(R(x), K(x - bottom)): R(x) = (S(x) - S(bottom)) / M, S(x) = sum_y
+    Phi((x - y) / h), evaluated directly at a few faces (each value counts at the nearest point
+    of a lattice h/16 fine, so within 0.4/32 and rounding), and K the bound of
+    test_equalised_darkness_is_earned_in_bits; two faces d bits apart never differ by more than
+    0.4 d / h; and it is continuous (no two faces of distinct PMI share a grey)."""
     from scipy.special import ndtr
     seen = np.isfinite(dragon_pmi)
     x = dragon_pmi[seen]
@@ -94,14 +95,34 @@ def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pm
     picks = np.linspace(0, len(x) - 1, 25).astype(int)
     for i in picks:
         at = np.clip(x[i], bottom, top)
-        direct = (ndtr((at - x) / h).sum() - ndtr((bottom - x) / h).sum()) / len(x)
-        assert abs((1 - ao[i]) - direct) <= 0.4 / 32 + 1e-9
+        ranked = (ndtr((at - x) / h).sum() - ndtr((bottom - x) / h).sum()) / len(x)
+        d = at - bottom
+        bound = (d * d / (2 * h) if d <= h else d - h / 2) / (h * np.sqrt(2 * np.pi))
+        assert abs((1 - ao[i]) - min(ranked, bound)) <= 0.4 / 32 + 1e-9
     order = np.argsort(x)
     gaps = np.diff(np.clip(x[order], bottom, top))
     steps = np.abs(np.diff(ao[order]))
     assert (steps <= 0.4 * gaps / h + 1e-12).all()
     inside = (x > bottom) & (x < top)
     assert np.unique(ao[inside]).size == np.unique(x[inside]).size
+
+
+@pytest.mark.parametrize("name", list(distributions()))
+def test_equalised_darkness_is_earned_in_bits(name):
+    """Whatever the ranks, a face d <= h bits above the low percentile is at most 0.2 (d / h)^2
+    dark (0.05 at a tenth of a bit), and one d > h above it at most 0.4 (d - h / 2) / h: the
+    PMI of a nearly uniform mesh spans too few bits to paint it grey."""
+    pmi = distributions()[name]
+    seen = np.isfinite(pmi)
+    h = occlusion.EQUALISED_WIDTH
+    for spread in (1.0, 0.1, 0.01):  # the same ranks squeezed into fewer bits
+        squeezed = np.where(seen, pmi * spread, np.nan)
+        ao = occlusion_from_pmi(squeezed, (2, 98), "equalised")[seen]
+        x = squeezed[seen]
+        bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
+        d = np.clip(x, bottom, top) - bottom
+        bound = np.where(d <= h, 0.2 * (d / h) ** 2, 0.4 * (d - h / 2) / h)
+        assert (1 - ao <= bound + 1e-12).all()
 
 
 def test_the_default_tone_is_equalised():
@@ -115,13 +136,14 @@ def open_and_calm(vertices, faces) -> tuple[float, float]:
     return (ao >= 0.8).mean(), p75 - p25
 
 
-@pytest.mark.parametrize("shape", ["dented_sphere", "tiled_cube"])
-def test_a_dented_sphere_and_a_cube_stay_open_and_calm(shape):
-    """Their PMI differs from face to face by hundredths of a bit: the default tone keeps at
-    least 95 % of vertices at 0.8 or above with an IQR of at most 0.1 (the linear tone would
-    stretch that noise over the grey range)."""
-    vertices, faces = shapes.dented_sphere() if shape == "dented_sphere" else \
-        shapes.tiled_cube(16)
+@pytest.mark.parametrize("shape", ["dented_sphere", "tiled_cube", "bumped_sheet"])
+def test_a_dented_sphere_a_cube_and_a_gently_bumped_sheet_stay_open_and_calm(shape):
+    """Their PMI differs from face to face by hundredths of a bit (the sheet's by up to 0.2
+    bits between its 2nd and 95th percentiles): the default tone keeps at least 95 % of
+    vertices at 0.8 or above with an IQR of at most 0.1 (the linear tone would stretch those
+    differences over the grey range)."""
+    vertices, faces = {"dented_sphere": shapes.dented_sphere, "tiled_cube": lambda:
+                       shapes.tiled_cube(16), "bumped_sheet": shapes.bumped_sheet}[shape]()
     share, iqr = open_and_calm(vertices, faces)
     assert share >= 0.95 and iqr <= 0.1
 

@@ -110,7 +110,9 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                         help="how the clipped PMI becomes AO: linear (with --clip 0,100 the "
                              "paper's literal map) or equalised (faces ranked, the middle of "
                              "the distribution spread over the grey range, but AO never moves "
-                             f"more than 0.4 per {EQUALISED_WIDTH:g} bits of PMI; docs/tone.md); "
+                             f"more than 0.4 per {EQUALISED_WIDTH:g} bits of PMI, and a face "
+                             f"less than {EQUALISED_WIDTH:g} bits above the open ones is at "
+                             "most 0.2 dark; docs/tone.md); "
                              f"default {DEFAULT_TONE}")
     parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
                         help="count only pixel centres: a visible face smaller than a pixel "

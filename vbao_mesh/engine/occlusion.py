@@ -46,7 +46,8 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     MeshLab's histogram crop counts). tone "linear" normalises the clipped PMI to [0, 1] and
     inverts it (clip=(0, 100): the paper's literal min-max); "equalised" inverts the share of
     the seen faces between the low percentile and the face, each face's PMI spread over
-    EQUALISED_WIDTH bits (`equalised_position`). When the two percentiles coincide every seen
+    EQUALISED_WIDTH bits (`equalised_position`), but no more than the face's PMI above the low
+    percentile has earned (`darkness_bound`). When the two percentiles coincide every seen
     face gets 1.
     """
     low, high = checked_clip(clip)
@@ -61,8 +62,22 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
         elif tone == "linear":
             ao[seen] = 1.0 - (np.clip(values, bottom, top) - bottom) / (top - bottom)
         else:
-            ao[seen] = 1.0 - equalised_position(values, bottom, top)
+            excess = np.clip(values, bottom, top) - bottom
+            ao[seen] = 1.0 - np.minimum(equalised_position(values, bottom, top),
+                                        darkness_bound(excess))
     return ao
+
+
+def darkness_bound(excess: np.ndarray) -> np.ndarray:
+    """The most "equalised" lets a face darken (F,), from its PMI's excess over the low
+    percentile in bits (F,), >= 0: K(d) = s d^2 / (2 h) up to d = h, then s (d - h / 2), with
+    h = EQUALISED_WIDTH and s = 1 / (h sqrt(2 pi)), the steepest the smoothed equalisation ever
+    rises. Darkness is earned in bits: a face within h of the open faces is at most 0.2 dark
+    (a tenth of a bit: 0.05), so a mesh whose PMI spans a few tenths of a bit stays light
+    whatever its ranks, and K never rises faster than the equalisation may."""
+    h = EQUALISED_WIDTH
+    slope = 1.0 / (h * math.sqrt(2.0 * math.pi))
+    return np.where(excess <= h, slope * excess * excess / (2.0 * h), slope * (excess - h / 2.0))
 
 
 def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndarray:
