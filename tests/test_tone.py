@@ -160,9 +160,9 @@ def test_the_floor_of_a_deep_slot_is_darker_than_the_top_of_its_box():
                                   "bunny.obj"])
 def test_the_default_tone_spreads_the_middle_of_every_real_scan(model_path, name):
     """Vertex AO (2 passes) has an IQR of at least 0.3 and a median of at least 0.45 on each of
-    the shared scans. Measured at 162 views of 400 x 300 to stay quick (IQR 0.33 to 0.43 there;
-    1280 x 960 gives 0.33 to 0.43 too, docs/tone.md); at 42 views bunny falls to 0.30 and at
-    320 x 240 nefertiti to 0.27, so those cheaper settings would not state the property."""
+    the shared scans. Measured at 162 views of 400 x 300 to stay quick (IQR 0.36 to 0.43 there;
+    1280 x 960 gives 0.36 to 0.48, docs/tone.md); at 42 views bunny falls to 0.31 and at
+    320 x 240 nefertiti to 0.28, so those cheaper settings would not state the property."""
     vertices, faces = read_arrays(model_path(name))
     ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
     used = np.zeros(len(vertices), bool)
