@@ -10,7 +10,9 @@ median, p5 and p95. Then the synthetic checks of docs/tone.md: a sphere with one
 tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
 IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
 (mean vertex AO of each). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
-subdivided twice (1,033,888 faces), 42 views, per tone (two long runs: several minutes).
+subdivided twice (1,033,888 faces), 42 views, per tone; then the same with the counts of faces
+under AREA_COUNTED pixels replaced by their projected area wherever they are counted at all, the
+SPEC §3 change docs/tone.md proposes (two runs of a million faces: a minute or two).
 `--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy, to try tones on later.
 """
 from __future__ import annotations
@@ -22,11 +24,14 @@ from pathlib import Path
 
 import numpy as np
 import pymeshlab
+import scipy.sparse
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import shapes  # noqa: E402  (the synthetic meshes the tests use)
 
 from vbao_mesh import compute  # noqa: E402
+from vbao_mesh.engine.cameras import Cameras  # noqa: E402
+from vbao_mesh.engine.channel import information_channel  # noqa: E402
 from vbao_mesh.cli.options import parse_resolution  # noqa: E402
 from vbao_mesh.engine.mesh import subdivided, used_vertices  # noqa: E402
 from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, TONES, face_to_vertex,  # noqa: E402
@@ -36,6 +41,7 @@ from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
 SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
 MESH_SUFFIXES = {".ply", ".obj", ".off", ".stl"}
+AREA_COUNTED = 4.0  # pixels: faces smaller than this count their projected area (--stability)
 
 
 def vertex_ao(vertices: np.ndarray, faces: np.ndarray, pmi: np.ndarray, tone: str,
@@ -107,18 +113,46 @@ def synthetic(args: argparse.Namespace) -> None:
                   flush=True)
 
 
+def projected_areas(cameras: Cameras, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each face's projected area in pixels in each perspective view, (V, F) float32."""
+    right, up, forward = cameras.frames()
+    scales = cameras.scales()
+    a, b, c = faces.T
+    areas = np.empty((len(cameras.eyes), len(faces)), np.float32)
+    for view, eye in enumerate(cameras.eyes):
+        offset = vertices - eye
+        depth = offset @ forward[view]
+        x, y = (scales[view] * (offset @ axis[view]) / depth for axis in (right, up))
+        areas[view] = 0.5 * np.abs((x[b] - x[a]) * (y[c] - y[a]) - (x[c] - x[a]) * (y[b] - y[a]))
+    return areas
+
+
+def area_counted_pmi(result, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """PMI (F,) from `result`'s kept counts with every count a(v, o) > 0 of a face under
+    AREA_COUNTED pixels in view v replaced by its projected area there."""
+    counts = result.counts().tocoo()
+    area = projected_areas(result.cameras(), vertices, faces)[counts.row, counts.col]
+    data = np.where(area < AREA_COUNTED, area, counts.data.astype(np.float64))
+    return information_channel(scipy.sparse.csr_array((data, (counts.row, counts.col)),
+                                                      shape=counts.shape)).pmi
+
+
 def stability(args: argparse.Namespace) -> None:
     vertices, faces = subdivided(*read_arrays(MODELS / "beast.ply"), 2)
     print(f"\nresolution stability: beast subdivided twice ({len(faces):,} faces), 42 views, "
           "mean |vertex AO 1280x960 - 3840x2880|")
-    results = [compute(vertices, faces, viewpoints=42, resolution=resolution, keep_counts=False)
+    results = [compute(vertices, faces, viewpoints=42, resolution=resolution, keep_counts=True)
                for resolution in ((1280, 960), (3840, 2880))]
     if args.save:
         for result, size in zip(results, ("coarse", "fine")):
             np.save(Path(args.save) / f"beast-x2-{size}.npy", result.pmi)
-    for tone in TONES:
-        coarse, fine = (vertex_ao(vertices, faces, r.pmi, tone, args.smooth) for r in results)
-        print(f"{tone:<10} {np.abs(coarse - fine).mean():.3f}", flush=True)
+    area_counted = [area_counted_pmi(result, vertices, faces) for result in results]
+    for counts, (coarse_pmi, fine_pmi) in (("SPEC counts", [r.pmi for r in results]),
+                                           (f"area under {AREA_COUNTED:g} px", area_counted)):
+        for tone in TONES:
+            coarse, fine = (vertex_ao(vertices, faces, pmi, tone, args.smooth)
+                            for pmi in (coarse_pmi, fine_pmi))
+            print(f"{counts:<18} {tone:<10} {np.abs(coarse - fine).mean():.3f}", flush=True)
 
 
 def main() -> None:
