@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from mutation_log import decided
+
 KERNELS = ("coverage.cl", "channel.cl")
 TESTS = {  # the fast exactness tests of each kernel file
     "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py",
@@ -229,12 +231,7 @@ def main() -> int:
     select = f"not pocl or {platform_id}"   # the exactness tests on one platform
     digest = hashlib.sha256("".join(sources.values()).encode()).hexdigest()
     log = root / ".kernel-mutants.jsonl"
-    done = {}
-    if log.exists():
-        for line in log.read_text().splitlines():
-            record = json.loads(line)
-            if record["source"] == digest:
-                done[record["id"]] = record
+    done = decided(log, digest)
     (root / "_vbao_no_self_test.py").write_text(NO_SELF_TEST)
     start = time.monotonic()
     for name in KERNELS:

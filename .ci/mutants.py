@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+from mutation_log import decided
+
 from mutmut import Context, list_mutations, mutate
 
 # hypothesis's pytest plugin takes half of a small test run's start (3 s of 6); the modules'
@@ -47,12 +49,7 @@ def main(module: str, pytest_args: list[str]) -> int:
     source = path.read_text()
     digest = hashlib.sha256(source.encode()).hexdigest()
     log = Path(f".mutants-{path.stem}.jsonl")
-    done = {}
-    if log.exists():
-        for line in log.read_text().splitlines():
-            record = json.loads(line)
-            if record["source"] == digest:
-                done[record["id"]] = record
+    done = decided(log, digest)
     start = time.monotonic()
     if run_tests(pytest_args, timeout=1800) != "survived":
         print(f"{module}: the tests fail without any mutation", file=sys.stderr)
