@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from mutation_log import decided
-
 from mutmut import Context, list_mutations, mutate
+
+from mutation_log import decided
 
 # hypothesis's pytest plugin takes half of a small test run's start (3 s of 6); the modules'
 # test files in .ci/mutate do not use hypothesis
