@@ -246,7 +246,8 @@ SHARED_HELP = {
     "--tone": (None, "how the clipped PMI becomes AO: linear (with --clip 0,100 the paper's "
                      "literal map) or equalised (faces ranked, the middle of the distribution "
                      "spread over the grey range, but AO never moves more than 0.4 per 0.2 bits "
-                     "of PMI; docs/tone.md); default equalised"),
+                     "of PMI, and a face less than 0.2 bits above the open ones is at most 0.2 "
+                     "dark; docs/tone.md); default equalised"),
     "--no-subpixel": (None, "count only pixel centres: a visible face smaller than a pixel then "
                             "counts as unseen (the paper's literal counts); default: such a face "
                             "adds its projected area"),
