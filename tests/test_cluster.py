@@ -699,3 +699,64 @@ def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeo
     assert len(err.splitlines()) == 1, err
     assert "has had no worker for 2 s" in err or "lost the views" in err, err
     assert not (tmp_path / "out.ply").exists()
+
+
+def live_group_members(group: int) -> list[int]:
+    """The pids of the processes of process group `group` that are not zombies."""
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if entry.isdigit() and int(fields[2]) == group and fields[0] != "Z":
+            found.append(int(entry))
+    return found
+
+
+def spawning_worker(group: int) -> bool:
+    """Whether a process of `group` is a worker that multiprocessing is spawning."""
+    for pid in live_group_members(group):
+        with contextlib.suppress(OSError), open(f"/proc/{pid}/cmdline", "rb") as cmdline:
+            if b"spawn_main" in cmdline.read():
+                return True
+    return False
+
+
+@pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leaving_nothing(
+        tmp_path, number):
+    """Ctrl-C (to the whole group, as a terminal sends it), SIGTERM or SIGHUP (to vbao alone)
+    as soon as the first local worker process is being spawned: exit 128 + the signal within
+    a few seconds, the one line `vbao: interrupted`, no process of the run left, nothing left
+    in TMPDIR, and no report nor output folder (no record was written)."""
+    temporary, out = tmp_path / "tmp", tmp_path / "out"
+    temporary.mkdir()
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(default_mesh_path()),
+                            "-o", str(out), *FAST, "--quiet", "--workers", "1"],
+                           start_new_session=True, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "TMPDIR": str(temporary)})
+    try:
+        deadline = time.monotonic() + START_SECONDS
+        while not spawning_worker(run.pid):
+            assert run.poll() is None and time.monotonic() < deadline, "no worker spawned"
+            time.sleep(0.01)
+        if number == signal.SIGINT:
+            os.killpg(run.pid, number)
+        else:
+            run.send_signal(number)
+        sent = time.monotonic()
+        _, err = run.communicate(timeout=START_SECONDS)
+        took = time.monotonic() - sent
+        deadline = time.monotonic() + 10   # a killed worker's parent reaps it
+        while live_group_members(run.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = live_group_members(run.pid)
+    finally:
+        killed([run])
+    assert run.returncode == 128 + number and err == "vbao: interrupted\n", (run.returncode, err)
+    assert took < 10, f"the interrupt took {took:.1f} s to end the batch"
+    assert left == [], "no process of the run is left"
+    assert list(temporary.iterdir()) == [], "no temporary file is left"
+    assert not out.exists(), "no report, nor the folder made for it"

@@ -4,7 +4,8 @@ Local workers are processes with one thread each (the GIL-bound parts of a file,
 pymeshlab's filters, writing, run side by side), and each worker's PoCL gets an equal share of
 the cores, so the workers together use every core once. They are started with the `spawn`
 method: no worker inherits this process's OpenCL runtime, and keep their temporary files in a
-folder of the run's, removed once they are stopped.
+folder of the run's, removed once they are stopped. They start with SIGINT blocked, so a
+terminal's Ctrl-C is this process's alone to act on, while they start too (`started_cluster`).
 
 Every contact with an existing scheduler is bounded by $VBAO_SCHEDULER_TIMEOUT seconds
 (`contact_seconds`): the connect and its handshake, the wait for a first worker, and any wait
@@ -13,10 +14,12 @@ for tasks while the cluster has no worker.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import json
 import logging
 import math
+import multiprocessing.resource_tracker
 import os
 import signal
 import tempfile
@@ -34,6 +37,7 @@ CONNECT_SECONDS = 10.0  # default bound of each contact with an existing schedul
 TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
 POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
+STARTER_POLL_SECONDS = 0.02  # how often an interrupted start looks for workers to kill
 CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a contact failed
 
 
@@ -143,19 +147,45 @@ def pocl_environment(workers: int) -> dict[str, str]:
     return {"POCL_MAX_PTHREAD_COUNT": share, "POCL_CPU_MAX_CU_COUNT": share}
 
 
-@contextlib.contextmanager
-def sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored while worker processes start, which keeps them ignoring it: a terminal's
-    Ctrl-C goes to every process of its group, and only this one should act on it (cancel, then
-    stop the workers). A Ctrl-C in those seconds is lost."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+def started_cluster(workers: int, private: str) -> LocalCluster:
+    """A LocalCluster of `workers` spawned processes, one thread each, keeping their
+    temporary files in the folder `private`; an interrupt while it starts (Ctrl-C, or SIGTERM
+    and SIGHUP made KeyboardInterrupt) kills the processes spawned so far and is raised.
+
+    It starts in a thread of its own with SIGINT blocked, a mask that every thread it makes
+    and every worker process inherits: a terminal's Ctrl-C goes to every process of its
+    group, and only this one acts on it (cancel, then stop the workers), while this thread
+    waits and takes it."""
+    # multiprocessing's resource tracker, when it starts, unblocks SIGINT in the thread that
+    # started it: started here first, it leaves the cluster's threads as they are
+    multiprocessing.resource_tracker.ensure_running()
+    made: concurrent.futures.Future = concurrent.futures.Future()
+
+    def start() -> None:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            made.set_result(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, silence_logs=logging.ERROR, local_directory=private,
+                env={**pocl_environment(workers), "TMPDIR": private}))
+        except BaseException as error:  # noqa: BLE001 - raised again in the waiting thread
+            made.set_exception(error)
+    others = set(multiprocessing.active_children())
+    starter = threading.Thread(target=start, name="vbao local cluster start", daemon=True)
+    starter.start()
     try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        return made.result()
+    except KeyboardInterrupt:
+        # the workers killed as they come; the cluster's failed start is no news then
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        while starter.is_alive():
+            for process in set(multiprocessing.active_children()) - others:
+                process.kill()
+            starter.join(STARTER_POLL_SECONDS)
+        if made.exception() is None:   # it had started when the interrupt came
+            stop_at_once(made.result())
+            made.result().close()
+        raise
 
 
 def stop_at_once(cluster: LocalCluster) -> None:
@@ -184,14 +214,9 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
             private = stack.enter_context(tempfile.TemporaryDirectory(prefix="vbao-batch-"))
             # spawned, whatever the user's Dask configuration says: PoCL's threads do not
             # survive a fork, and a worker must build its own OpenCL runtime
-            with sigint_ignored(), dask.config.set(
-                    {"distributed.worker.multiprocessing-method": "spawn",
-                     "temporary-directory": private}):
-                cluster = stack.enter_context(LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR,
-                    local_directory=private,
-                    env={**pocl_environment(workers), "TMPDIR": private}))
+            with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                                  "temporary-directory": private}):
+                cluster = stack.enter_context(started_cluster(workers, private))
             client = stack.enter_context(Client(cluster))
             try:
                 yield client
