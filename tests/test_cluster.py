@@ -673,33 +673,74 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
     assert records(out / "report.jsonl") == found
 
 
-def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
-        tmp_path, lonely_scheduler):
-    worker = started("worker", "--scheduler-file", str(lonely_scheduler), "--nworkers", "1",
-                     "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1",
-                     log=tmp_path / "worker.log")
+def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int = 2
+                     ) -> tuple[subprocess.Popen, str]:
+    """Run `vbao ARGV` (VBAO_SCHEDULER_TIMEOUT=`seconds`) on the scheduler of `scheduler_file`
+    with one worker of its own, joined first; kill that worker with its nanny (SIGKILL to its
+    group: none comes back) once it runs a task; the ended run and its stderr (a run that
+    hangs fails the test)."""
+    worker = started("worker", "--scheduler-file", str(scheduler_file), "--nworkers", "1",
+                     "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1", log=log)
+    run = None
     try:
-        with distributed.Client(scheduler_file=str(lonely_scheduler),
+        with distributed.Client(scheduler_file=str(scheduler_file),
                                 timeout=START_SECONDS) as client:
             client.wait_for_workers(1, timeout=START_SECONDS)
-            run = subprocess.Popen(
-                [sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()),
-                 str(tmp_path / "out.ply"), "--viewpoints", "2562", "--resolution", "640x480",
-                 "--quiet", "--scheduler", str(lonely_scheduler)], stderr=subprocess.PIPE,
-                text=True, env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "2"})
+            run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", *argv, "--scheduler",
+                                    str(scheduler_file)], stderr=subprocess.PIPE, text=True,
+                                   env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": str(seconds)})
             deadline = time.monotonic() + START_SECONDS
-            while not any(client.processing().values()):   # a span is being rasterised
-                assert run.poll() is None and time.monotonic() < deadline, "no span started"
+            while not any(client.processing().values()):
+                assert run.poll() is None and time.monotonic() < deadline, "no task started"
                 time.sleep(0.05)
-        os.killpg(worker.pid, signal.SIGKILL)   # the worker with its nanny: none comes back
+        os.killpg(worker.pid, signal.SIGKILL)
         _, err = run.communicate(timeout=START_SECONDS)
     finally:
-        killed([worker, run])
+        killed([worker] + ([run] if run else []))
+    return run, err
+
+
+def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
+        tmp_path, lonely_scheduler):
+    run, err = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "ao",
+                                str(default_mesh_path()), str(tmp_path / "out.ply"),
+                                "--viewpoints", "2562", "--resolution", "640x480", "--quiet")
     assert run.returncode == 2 and err.startswith("vbao: error: "), err
     assert len(err.splitlines()) == 1, err
     assert "has had no worker for 2 s" in err or "lost the views" in err, err
     assert not (tmp_path / "out.ply").exists()
 
+
+def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_record_per_task(
+        tmp_path, lonely_scheduler):
+    """The worker and its nanny killed while a task runs: the batch ends within the bound
+    (VBAO_SCHEDULER_TIMEOUT=2), exit 2, its last line naming the scheduler that has no
+    worker, every task it had submitted recorded "failed" with the reason (never "NoneType:
+    None"), the inputs never submitted counted in that line, and no staging folder of a dead
+    worker of this host left (one is planted: this worker was killed before it wrote)."""
+    from vbao_mesh.meshlab.output import STAGING_PREFIX, staging_host
+    folder, out = six_dragons(tmp_path)
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    out.mkdir()
+    (out / f"{STAGING_PREFIX}{staging_host()}-{dead.pid}-planted").mkdir()
+    start = time.monotonic()
+    run, err = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "batch", str(folder),
+                                "-o", str(out), "--viewpoints", "162", "--resolution",
+                                "320x240", "--quiet")
+    assert time.monotonic() - start < 40, "the batch ended within its bound"
+    lines = err.splitlines()
+    assert run.returncode == 2 and all(line.startswith("vbao: error: ") for line in lines), err
+    assert "the Dask scheduler tcp://127.0.0.1:" in lines[-1], err
+    assert "has had no worker for 2 s" in lines[-1], err
+    assert (out / "vbao-batch.jsonl").exists(), err
+    found = records(out / "vbao-batch.jsonl")
+    assert found and all(r["status"] == "failed" and r["error"].startswith(
+        "the task was lost: the Dask scheduler") and "no worker for 2 s" in r["error"]
+        for r in found), found
+    assert f"{6 - len(found)} inputs not started" in lines[-1], err
+    assert len(lines) == len(found) + 1, "one line per failed record, then the reason"
+    assert not list(out.glob("*.ply")) and not list(out.glob(".vbao-*")), list(out.iterdir())
 
 def live_group_members(group: int) -> list[int]:
     """The pids of the processes of process group `group` that are not zombies."""

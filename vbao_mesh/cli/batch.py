@@ -127,16 +127,14 @@ def convert_task(options: dict, force: bool, source: str, target: str) -> dict:
 
 
 @contextlib.contextmanager
-def staging_cleared(folder: Path, local: bool) -> Iterator[None]:
-    """Afterwards, remove the staging folders that local workers stopped mid-write (by Ctrl-C,
-    or killed for memory) left in `folder`: the local cluster has closed, so their pids are
-    gone. Workers of an existing cluster finish a running task, interrupted or not, and clear
-    their own."""
+def staging_cleared(folder: Path) -> Iterator[None]:
+    """Afterwards, remove the staging folders that workers of this host stopped mid-write left
+    in `folder` (local ones by Ctrl-C, any killed): those whose pid is gone. A worker that
+    is alive, or of another host, keeps its own."""
     try:
         yield
     finally:
-        if local:
-            remove_stale_staging(folder)
+        remove_stale_staging(folder)
 
 
 @contextlib.contextmanager
@@ -213,7 +211,7 @@ def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
     from ..cluster.client import cluster_client, contact_seconds
     absent = {target for _, target in pairs if not os.path.lexists(target)}
-    with staging_cleared(Path(args.output_dir), args.scheduler is None), \
+    with staging_cleared(Path(args.output_dir)), \
             cluster_client(args.scheduler, args.workers) as client, \
             tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
                  disable=not wants_bar(args)) as bar:

@@ -45,7 +45,8 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
     scheduler holds a window of the inputs, not all. ValueError once the cluster has had no
     worker for `patience` seconds, or its scheduler does not answer in that time or is lost
-    (the tasks it held recorded first). Stopped, every task not yet done is cancelled."""
+    (every task submitted recorded first, as lost). Stopped, every task not yet done is
+    cancelled."""
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
     pair_of: dict[str, tuple[Path, Path]] = {}
@@ -59,18 +60,24 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             pair_of[future.key] = pair
             running.add(future)
 
+    def given_up(reason: str, lost: str) -> ValueError:
+        """Every task submitted recorded as lost (`lost` says how); the line that ends the
+        batch."""
+        for future in list(running):
+            running.discard(future)
+            finished(outcome(future, *pair_of.pop(future.key), lost=lost))
+        return ValueError(f"{reason}; {len(waiting)} inputs not started (--resume runs them)")
+
     submit(TASKS_PER_WORKER * max(1, workers(client, patience)))
     try:
         while running:
             try:
                 done = first_done(client, running, patience)
             except CancelledError:   # every future cancelled: the scheduler was lost
-                for future in list(running):
-                    running.discard(future)
-                    finished(outcome(future, *pair_of.pop(future.key)))
-                raise ValueError(f"lost the Dask scheduler {client.scheduler.address}; "
-                                 f"{len(waiting)} inputs not started (--resume runs "
-                                 "them)") from None
+                raise given_up(f"lost the Dask scheduler {client.scheduler.address}",
+                               " with the scheduler") from None
+            except ValueError as error:   # no worker for `patience` s, or no answer
+                raise given_up(str(error), f": {error}") from None
             for future in done:
                 running.discard(future)
                 submit(1)
@@ -79,13 +86,15 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
         client.cancel(list(running))
 
 
-def outcome(future: Future, source: Path, target: Path) -> dict:
-    """The record of a task that ended: what it returned, or why it did not."""
+def outcome(future: Future, source: Path, target: Path,
+            lost: str = " with its worker or the scheduler") -> dict:
+    """The record of a task that ended, or was given up: what it returned, its error, or that
+    it was lost (`lost` says how)."""
     shown = {"input": str(source), "output": str(target)}
     if future.status == "finished":
         return {**shown, **future.result()}
     failure = future.exception() if future.status == "error" else None
     error = (f"{type(failure).__name__}: {failure}" if failure is not None else
-             f"the task was {future.status}: its worker or the scheduler was lost")
+             f"the task was lost{lost}")
     return {**shown, "status": "failed", "error": error, "seconds": None, "faces": None,
             "worker": None}
