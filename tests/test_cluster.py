@@ -673,19 +673,32 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
     assert records(out / "report.jsonl") == found
 
 
-def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int = 2
-                     ) -> tuple[subprocess.Popen, str]:
-    """Run `vbao ARGV` (VBAO_SCHEDULER_TIMEOUT=`seconds`) on the scheduler of `scheduler_file`
-    with one worker of its own, joined first; kill that worker with its nanny (SIGKILL to its
-    group: none comes back) once it runs a task; the ended run and its stderr (a run that
-    hangs fails the test)."""
+@contextlib.contextmanager
+def one_worker(scheduler_file: Path, log: Path):
+    """A worker with its nanny, one thread, joined to the scheduler of `scheduler_file`
+    (`lonely_scheduler`: then its only one); its process, the group leader, is given, and
+    killed with its group at the end."""
     worker = started("worker", "--scheduler-file", str(scheduler_file), "--nworkers", "1",
                      "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1", log=log)
-    run = None
     try:
         with distributed.Client(scheduler_file=str(scheduler_file),
                                 timeout=START_SECONDS) as client:
             client.wait_for_workers(1, timeout=START_SECONDS)
+        yield worker
+    finally:
+        killed([worker])
+
+
+def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int = 2
+                     ) -> tuple[subprocess.Popen, str]:
+    """Run `vbao ARGV` (VBAO_SCHEDULER_TIMEOUT=`seconds`) on the scheduler of `scheduler_file`
+    with `one_worker` of its own; kill that worker with its nanny (SIGKILL to its group: none
+    comes back) once it runs a task; the ended run and its stderr (a run that hangs fails the
+    test)."""
+    run = None
+    try:
+        with one_worker(scheduler_file, log) as worker, distributed.Client(
+                scheduler_file=str(scheduler_file), timeout=START_SECONDS) as client:
             run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", *argv, "--scheduler",
                                     str(scheduler_file)], stderr=subprocess.PIPE, text=True,
                                    env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": str(seconds)})
@@ -693,10 +706,10 @@ def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int =
             while not any(client.processing().values()):
                 assert run.poll() is None and time.monotonic() < deadline, "no task started"
                 time.sleep(0.05)
-        os.killpg(worker.pid, signal.SIGKILL)
-        _, err = run.communicate(timeout=START_SECONDS)
+            os.killpg(worker.pid, signal.SIGKILL)
+            _, err = run.communicate(timeout=START_SECONDS)
     finally:
-        killed([worker] + ([run] if run else []))
+        killed([run] if run else [])
     return run, err
 
 
@@ -741,6 +754,49 @@ def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_recor
     assert f"{6 - len(found)} inputs not started" in lines[-1], err
     assert len(lines) == len(found) + 1, "one line per failed record, then the reason"
     assert not list(out.glob("*.ply")) and not list(out.glob(".vbao-*")), list(out.iterdir())
+
+def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_never_did(
+        tmp_path, lonely_scheduler, monkeypatch):
+    """--force over two outputs that exist (other files): the dragon's task places its
+    output, then kills its worker with its nanny (the only worker: no retry), so the cube's
+    task never runs. Both tasks are lost; the dragon's output, another inode than at the start,
+    is its task's own ("ok", from the output); the cube's, the same file as at the start, is
+    not ("failed", untouched)."""
+    from vbao_mesh.cli import batch
+    from vbao_mesh.cli.batch_report import opened_report
+    from vbao_mesh.cli.main import build_parser
+    from vbao_mesh.cli.options import filter_options
+
+    def placed_then_gone(options: dict, source: str, target: str) -> dict:
+        """On the worker (sent by value: a local function): the dragon's output placed, then
+        the worker and its nanny killed before either can say so; the cube's never."""
+        if Path(source).stem == "dragon":
+            batch.convert_task(options, True, source, target)
+        os.killpg(os.getpgid(0), signal.SIGKILL)
+    out = tmp_path / "out"
+    out.mkdir()
+    cube = write_mesh(tmp_path / "cube.ply", *shapes.tiled_cube(4))
+    for name in ("dragon.ply", "cube.ply"):
+        (out / name).write_bytes(cube.read_bytes())   # what --force replaces
+    monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "2")
+    args = build_parser().parse_args(["batch", str(default_mesh_path()), str(cube), "-o",
+                                      str(out), *FAST, "--quiet", "--force", "--scheduler",
+                                      str(lonely_scheduler)])
+    found: list[dict] = []
+    with one_worker(lonely_scheduler, tmp_path / "worker.log"), \
+            opened_report(out / "report.jsonl", args, []) as report, \
+            pytest.raises(ValueError, match="has had no worker for 2 s"):
+        batch.convert_pending(args, functools.partial(placed_then_gone, filter_options(args)),
+                              [(default_mesh_path(), out / "dragon.ply"),
+                               (cube, out / "cube.ply")], report, found)
+    dragon, cube_record = found
+    assert dragon["input"] == str(default_mesh_path()) and dragon["status"] == "ok", found
+    assert dragon["from_output"] and dragon["faces"] == 10000
+    assert (out / "dragon.ply").read_bytes() != cube.read_bytes(), "the dragon's was placed"
+    assert cube_record["status"] == "failed" and "the task was lost" in cube_record["error"]
+    assert (out / "cube.ply").read_bytes() == cube.read_bytes(), "the cube's is untouched"
+    assert records(out / "report.jsonl") == found
+
 
 def live_group_members(group: int) -> list[int]:
     """The pids of the processes of process group `group` that are not zombies."""

@@ -17,7 +17,8 @@ from tqdm import tqdm
 
 from ..meshlab.output import (check_mesh_format, check_target, check_utf8_name,
                               remove_stale_staging, resolved)
-from .batch_report import Report, check_report, landed_record, opened_report, recorded_outputs
+from .batch_report import (Report, check_report, inode, landed_record, opened_report, placed_since,
+                           recorded_outputs)
 from .ao import convert_one
 from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, check_ao_options,
                       filter_options, one_line, plain_extension)
@@ -205,12 +206,13 @@ def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
                     ) -> None:
     """Run work(input, output) of `pairs` on the cluster, appending each record to `report`
     and `records` as it comes, failures on stderr, and a bar of files done with faces per
-    second. An output that was absent here before and is found complete by a task that
-    failed for it (a retry after its worker died having placed it, a scheduler lost) is the
-    task's own: recorded from the output, "ok"."""
+    second. An output found placed since this started (`placed_since`: absent then, or
+    another inode) by a task that failed for it (a retry after its worker died having placed
+    it, a task lost with its worker or the scheduler) is the task's own: recorded from the
+    output, "ok". With --force, an output there before and never replaced stays "failed"."""
     from ..cluster.batch import convert_all  # dask loads only where a cluster is used
     from ..cluster.client import cluster_client, contact_seconds
-    absent = {target for _, target in pairs if not os.path.lexists(target)}
+    before = {target: inode(target, follow=False) for _, target in pairs}
     with staging_cleared(Path(args.output_dir)), \
             cluster_client(args.scheduler, args.workers) as client, \
             tqdm(total=len(pairs), unit="file", file=sys.stderr, dynamic_ncols=True,
@@ -220,8 +222,7 @@ def convert_pending(args: argparse.Namespace, work: Callable[[str, str], dict],
         def finished(record: dict) -> None:
             nonlocal faces
             target = Path(record["output"])
-            if record["status"] == "failed" and target in absent and target.is_file() and \
-                    not target.is_symlink():
+            if record["status"] == "failed" and placed_since(target, before[target]):
                 record = {**landed_record(Path(record["input"]), target),
                           "worker": record.get("worker")}
             report.append(record)

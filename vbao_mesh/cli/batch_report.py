@@ -21,13 +21,22 @@ from ..meshlab.output import resolved
 from .options import one_line
 
 
-def inode(path: Path) -> tuple[int, int] | None:
-    """(device, inode) of the file `path` names, None if it names none."""
+def inode(path: Path, follow: bool = True) -> tuple[int, int] | None:
+    """(device, inode) of the file `path` names (through links, unless not `follow`), None if
+    it names none."""
     try:
-        found = path.stat()
+        found = path.stat() if follow else path.lstat()
     except OSError:
         return None
     return found.st_dev, found.st_ino
+
+
+def placed_since(target: Path, before: tuple[int, int] | None) -> bool:
+    """Whether `target` is a regular file (no link) placed there since `before`, the (device,
+    inode) it named then (None: none): every output is placed as a new inode (a hard link or
+    a rename of its staged file), so another inode there was placed since; the same inode,
+    even modified, was not."""
+    return target.is_file() and not target.is_symlink() and inode(target, follow=False) != before
 
 
 def check_report(report: Path, inputs: list[Path], outputs: list[Path]) -> None:
