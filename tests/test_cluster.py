@@ -789,7 +789,7 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
         batch.convert_pending(args, functools.partial(placed_then_gone, filter_options(args)),
                               [(default_mesh_path(), out / "dragon.ply"),
                                (cube, out / "cube.ply")], report, found)
-    dragon, cube_record = found
+    dragon, cube_record = found   # in the order submitted
     assert dragon["input"] == str(default_mesh_path()) and dragon["status"] == "ok", found
     assert dragon["from_output"] and dragon["faces"] == 10000
     assert (out / "dragon.ply").read_bytes() != cube.read_bytes(), "the dragon's was placed"

@@ -50,7 +50,7 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
     pair_of: dict[str, tuple[Path, Path]] = {}
-    running: set[Future] = set()
+    running: dict[Future, None] = {}   # in the order submitted
 
     def submit(count: int) -> None:
         for _ in range(min(count, len(waiting))):
@@ -58,13 +58,13 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             future = client.submit(task, str(source.absolute()), str(target.absolute()),
                                    pure=False)
             pair_of[future.key] = pair
-            running.add(future)
+            running[future] = None
 
     def given_up(reason: str, lost: str) -> ValueError:
-        """Every task submitted recorded as lost (`lost` says how); the line that ends the
-        batch."""
+        """Every task submitted recorded as lost (`lost` says how), in the order submitted;
+        the line that ends the batch."""
         for future in list(running):
-            running.discard(future)
+            del running[future]
             finished(outcome(future, *pair_of.pop(future.key), lost=lost))
         return ValueError(f"{reason}; {len(waiting)} inputs not started (--resume runs them)")
 
@@ -79,7 +79,7 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             except ValueError as error:   # no worker for `patience` s, or no answer
                 raise given_up(str(error), f": {error}") from None
             for future in done:
-                running.discard(future)
+                del running[future]
                 submit(1)
                 finished(outcome(future, *pair_of.pop(future.key)))
     finally:

@@ -38,6 +38,7 @@ TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
 POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
 STARTER_POLL_SECONDS = 0.02  # how often an interrupted start looks for workers to kill
+STARTER_STOP_SECONDS = 10.0  # how long it waits for the start to give up, its workers killed
 CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a contact failed
 
 
@@ -154,8 +155,8 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
 
     It starts in a thread of its own with SIGINT blocked, a mask that every thread it makes
     and every worker process inherits: a terminal's Ctrl-C goes to every process of its
-    group, and only this one acts on it (cancel, then stop the workers), while this thread
-    waits and takes it."""
+    group, and only this process acts on it (cancel, then stop the workers), in the calling
+    thread, which waits for the start meanwhile."""
     # multiprocessing's resource tracker, when it starts, unblocks SIGINT in the thread that
     # started it: started here first, it leaves the cluster's threads as they are
     multiprocessing.resource_tracker.ensure_running()
@@ -178,11 +179,12 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
     except KeyboardInterrupt:
         # the workers killed as they come; the cluster's failed start is no news then
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
-        while starter.is_alive():
+        deadline = time.monotonic() + STARTER_STOP_SECONDS
+        while starter.is_alive() and time.monotonic() < deadline:
             for process in set(multiprocessing.active_children()) - others:
                 process.kill()
             starter.join(STARTER_POLL_SECONDS)
-        if made.exception() is None:   # it had started when the interrupt came
+        if made.done() and made.exception() is None:   # it had started meanwhile
             stop_at_once(made.result())
             made.result().close()
         raise
