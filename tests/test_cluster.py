@@ -487,9 +487,11 @@ def lonely_scheduler(tmp_path_factory):
 
 def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path, lonely_scheduler,
                                                                     capsys, monkeypatch):
+    start = time.monotonic()
     run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
                lonely_scheduler, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=40)
     assert "has no workers" in one_error_line(run)
+    assert time.monotonic() - start < 20, "the bound of 1 s applies to the wait for a worker"
     monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
     assert "has no workers" in in_process_error(capsys, "ao", default_mesh_path(),
                                                 tmp_path / "ao.ply", *FAST, "--scheduler",
@@ -690,11 +692,11 @@ def one_worker(scheduler_file: Path, log: Path):
 
 
 def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int = 2
-                     ) -> tuple[subprocess.Popen, str]:
+                     ) -> tuple[subprocess.Popen, str, float]:
     """Run `vbao ARGV` (VBAO_SCHEDULER_TIMEOUT=`seconds`) on the scheduler of `scheduler_file`
     with `one_worker` of its own; kill that worker with its nanny (SIGKILL to its group: none
-    comes back) once it runs a task; the ended run and its stderr (a run that hangs fails the
-    test)."""
+    comes back) once it runs a task; the ended run, its stderr and the seconds it took to end
+    after the kill (a run that hangs fails the test)."""
     run = None
     try:
         with one_worker(scheduler_file, log) as worker, distributed.Client(
@@ -707,17 +709,18 @@ def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int =
                 assert run.poll() is None and time.monotonic() < deadline, "no task started"
                 time.sleep(0.05)
             os.killpg(worker.pid, signal.SIGKILL)
+            kill = time.monotonic()
             _, err = run.communicate(timeout=START_SECONDS)
     finally:
         killed([run] if run else [])
-    return run, err
+    return run, err, time.monotonic() - kill
 
 
 def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
         tmp_path, lonely_scheduler):
-    run, err = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "ao",
-                                str(default_mesh_path()), str(tmp_path / "out.ply"),
-                                "--viewpoints", "2562", "--resolution", "640x480", "--quiet")
+    run, err, _ = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "ao",
+                                   str(default_mesh_path()), str(tmp_path / "out.ply"),
+                                   "--viewpoints", "2562", "--resolution", "640x480", "--quiet")
     assert run.returncode == 2 and err.startswith("vbao: error: "), err
     assert len(err.splitlines()) == 1, err
     assert "has had no worker for 2 s" in err or "lost the views" in err, err
@@ -737,11 +740,10 @@ def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_recor
     dead.wait()
     out.mkdir()
     (out / f"{STAGING_PREFIX}{staging_host()}-{dead.pid}-planted").mkdir()
-    start = time.monotonic()
-    run, err = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "batch", str(folder),
-                                "-o", str(out), "--viewpoints", "162", "--resolution",
-                                "320x240", "--quiet")
-    assert time.monotonic() - start < 40, "the batch ended within its bound"
+    run, err, took = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "batch",
+                                      str(folder), "-o", str(out), "--viewpoints", "162",
+                                      "--resolution", "320x240", "--quiet")
+    assert took < 15, f"the batch took {took:.1f} s to end after its bound of 2 s"
     lines = err.splitlines()
     assert run.returncode == 2 and all(line.startswith("vbao: error: ") for line in lines), err
     assert "the Dask scheduler tcp://127.0.0.1:" in lines[-1], err
