@@ -644,12 +644,24 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
     assert all(r["error"] is None or "was lost" in r["error"] for r in found)
 
 
-def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
-                                                                         scheduler_file):
+def converted_here(argv: list[str], work, pairs: list[tuple[Path, Path]], report: Path,
+                   found: list[dict]) -> None:
+    """The batch's convert_pending of `pairs`, run in this process with the options of `vbao
+    batch ARGV` and work(options, input, output) on the workers (a function of the test's
+    own, sent by value), its records appended to `found` and to `report`."""
     from vbao_mesh.cli import batch
     from vbao_mesh.cli.batch_report import opened_report
     from vbao_mesh.cli.main import build_parser
     from vbao_mesh.cli.options import filter_options
+    args = build_parser().parse_args(["batch", *argv])
+    with opened_report(report, args, []) as opened:
+        batch.convert_pending(args, functools.partial(work, filter_options(args)), pairs,
+                              opened, found)
+
+
+def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
+                                                                         scheduler_file):
+    from vbao_mesh.cli import batch
 
     def landed_then_died(marker: str, options: dict, source: str, target: str) -> dict:
         """On a worker (sent by value: a local function): the first time, write the output
@@ -662,13 +674,11 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
         return batch.convert_task(options, False, source, target)
     out = tmp_path / "out"
     out.mkdir()
-    args = build_parser().parse_args(["batch", str(default_mesh_path()), "-o", str(out), *FAST,
-                                      "--quiet", "--scheduler", str(scheduler_file)])
-    work = functools.partial(landed_then_died, str(tmp_path / "marker"), filter_options(args))
     found: list[dict] = []
-    with opened_report(out / "report.jsonl", args, []) as report:
-        batch.convert_pending(args, work, [(default_mesh_path(), out / "dragon.ply")], report,
-                              found)
+    converted_here([str(default_mesh_path()), "-o", str(out), *FAST, "--quiet", "--scheduler",
+                    str(scheduler_file)],
+                   functools.partial(landed_then_died, str(tmp_path / "marker")),
+                   [(default_mesh_path(), out / "dragon.ply")], out / "report.jsonl", found)
     assert (tmp_path / "marker").exists(), "the first try landed the output and died"
     (record,) = found
     assert record["status"] == "ok" and record["from_output"] and record["faces"] == 10000
@@ -765,9 +775,6 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
     is its task's own ("ok", from the output); the cube's, the same file as at the start, is
     not ("failed", untouched)."""
     from vbao_mesh.cli import batch
-    from vbao_mesh.cli.batch_report import opened_report
-    from vbao_mesh.cli.main import build_parser
-    from vbao_mesh.cli.options import filter_options
 
     def placed_then_gone(options: dict, source: str, target: str) -> dict:
         """On the worker (sent by value: a local function): the dragon's output placed, then
@@ -781,16 +788,13 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
     for name in ("dragon.ply", "cube.ply"):
         (out / name).write_bytes(cube.read_bytes())   # what --force replaces
     monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "2")
-    args = build_parser().parse_args(["batch", str(default_mesh_path()), str(cube), "-o",
-                                      str(out), *FAST, "--quiet", "--force", "--scheduler",
-                                      str(lonely_scheduler)])
     found: list[dict] = []
     with one_worker(lonely_scheduler, tmp_path / "worker.log"), \
-            opened_report(out / "report.jsonl", args, []) as report, \
             pytest.raises(ValueError, match="has had no worker for 2 s"):
-        batch.convert_pending(args, functools.partial(placed_then_gone, filter_options(args)),
-                              [(default_mesh_path(), out / "dragon.ply"),
-                               (cube, out / "cube.ply")], report, found)
+        converted_here([str(default_mesh_path()), str(cube), "-o", str(out), *FAST, "--quiet",
+                        "--force", "--scheduler", str(lonely_scheduler)], placed_then_gone,
+                       [(default_mesh_path(), out / "dragon.ply"), (cube, out / "cube.ply")],
+                       out / "report.jsonl", found)
     dragon, cube_record = found   # in the order submitted
     assert dragon["input"] == str(default_mesh_path()) and dragon["status"] == "ok", found
     assert dragon["from_output"] and dragon["faces"] == 10000
