@@ -827,13 +827,16 @@ def spawning_worker(group: int) -> bool:
     return False
 
 
-@pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("number, moment", [
+    (signal.SIGINT, "spawn"), (signal.SIGTERM, "spawn"), (signal.SIGHUP, "spawn"),
+    (signal.SIGINT, "folder"), (signal.SIGTERM, "folder")])
 def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leaving_nothing(
-        tmp_path, number):
+        tmp_path, number, moment):
     """Ctrl-C (to the whole group, as a terminal sends it), SIGTERM or SIGHUP (to vbao alone)
-    as soon as the first local worker process is being spawned: exit 128 + the signal within
-    a few seconds, the one line `vbao: interrupted`, no process of the run left, nothing left
-    in TMPDIR, and no report nor output folder (no record was written)."""
+    as soon as the first local worker process is being spawned, or as soon as the run's
+    private temporary folder appears (the cluster's start about to begin): exit 128 + the
+    signal within a few seconds, the one line `vbao: interrupted`, no process of the run
+    left, nothing left in TMPDIR, and no report nor output folder (no record was written)."""
     temporary, out = tmp_path / "tmp", tmp_path / "out"
     temporary.mkdir()
     run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(default_mesh_path()),
@@ -842,9 +845,10 @@ def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leav
                            env={**os.environ, "TMPDIR": str(temporary)})
     try:
         deadline = time.monotonic() + START_SECONDS
-        while not spawning_worker(run.pid):
-            assert run.poll() is None and time.monotonic() < deadline, "no worker spawned"
-            time.sleep(0.01)
+        while not (spawning_worker(run.pid) if moment == "spawn" else any(
+                temporary.glob("vbao-batch-*"))):
+            assert run.poll() is None and time.monotonic() < deadline, f"no {moment} seen"
+            time.sleep(0.01 if moment == "spawn" else 0.001)
         if number == signal.SIGINT:
             os.killpg(run.pid, number)
         else:

@@ -173,21 +173,29 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
             made.set_exception(error)
     others = set(multiprocessing.active_children())
     starter = threading.Thread(target=start, name="vbao local cluster start", daemon=True)
-    starter.start()
     try:
+        starter.start()
         return made.result()
     except KeyboardInterrupt:
-        # the workers killed as they come; the cluster's failed start is no news then
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
-        deadline = time.monotonic() + STARTER_STOP_SECONDS
-        while starter.is_alive() and time.monotonic() < deadline:
+        abandoned(made, others)
+        raise
+
+
+def abandoned(made: concurrent.futures.Future, others: set) -> None:
+    """After an interrupt of a local cluster's start, whose end `made` will hold: kill the
+    worker processes it spawns (every child process not in `others`) until it gives up, for
+    at most STARTER_STOP_SECONDS, and stop the cluster if it had started meanwhile. A second
+    interrupt meanwhile is the same one."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its failed start is no news
+    deadline = time.monotonic() + STARTER_STOP_SECONDS
+    while not made.done() and time.monotonic() < deadline:
+        with contextlib.suppress(KeyboardInterrupt):
             for process in set(multiprocessing.active_children()) - others:
                 process.kill()
-            starter.join(STARTER_POLL_SECONDS)
-        if made.done() and made.exception() is None:   # it had started meanwhile
-            stop_at_once(made.result())
-            made.result().close()
-        raise
+            concurrent.futures.wait([made], timeout=STARTER_POLL_SECONDS)
+    if made.done() and made.exception() is None:
+        stop_at_once(made.result())
+        made.result().close()
 
 
 def stop_at_once(cluster: LocalCluster) -> None:
