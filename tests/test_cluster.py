@@ -770,17 +770,18 @@ def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_recor
 def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_never_did(
         tmp_path, lonely_scheduler, monkeypatch):
     """--force over two outputs that exist (other files): the dragon's task places its
-    output, then kills its worker with its nanny (the only worker: no retry), so the cube's
-    task never runs. Both tasks are lost; the dragon's output, another inode than at the start,
-    is its task's own ("ok", from the output); the cube's, the same file as at the start, is
-    not ("failed", untouched)."""
+    output, then kills its worker with its nanny (the only worker: no retry); the cube's
+    fails without placing anything (if it runs first; else it is lost with the worker). The
+    dragon's output, another inode than at the start, is its lost task's own ("ok", from the
+    output); the cube's, the same file as at the start, is not ("failed", untouched)."""
     from vbao_mesh.cli import batch
 
     def placed_then_gone(options: dict, source: str, target: str) -> dict:
         """On the worker (sent by value: a local function): the dragon's output placed, then
-        the worker and its nanny killed before either can say so; the cube's never."""
-        if Path(source).stem == "dragon":
-            batch.convert_task(options, True, source, target)
+        the worker and its nanny killed before either can say so; the cube's a failure."""
+        if Path(source).stem != "dragon":
+            raise ValueError("the cube's planted failure")
+        batch.convert_task(options, True, source, target)
         os.killpg(os.getpgid(0), signal.SIGKILL)
     out = tmp_path / "out"
     out.mkdir()
@@ -795,11 +796,12 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
                         "--force", "--scheduler", str(lonely_scheduler)], placed_then_gone,
                        [(default_mesh_path(), out / "dragon.ply"), (cube, out / "cube.ply")],
                        out / "report.jsonl", found)
-    dragon, cube_record = found   # in the order submitted
-    assert dragon["input"] == str(default_mesh_path()) and dragon["status"] == "ok", found
-    assert dragon["from_output"] and dragon["faces"] == 10000
+    dragon, cube_record = (next(r for r in found if r["input"] == str(path))
+                           for path in (default_mesh_path(), cube))
+    assert dragon["status"] == "ok" and dragon["from_output"] and dragon["faces"] == 10000
     assert (out / "dragon.ply").read_bytes() != cube.read_bytes(), "the dragon's was placed"
-    assert cube_record["status"] == "failed" and "the task was lost" in cube_record["error"]
+    assert cube_record["status"] == "failed" and ("the task was lost" in cube_record["error"]
+                                                  or "planted" in cube_record["error"]), found
     assert (out / "cube.ply").read_bytes() == cube.read_bytes(), "the cube's is untouched"
     assert records(out / "report.jsonl") == found
 
