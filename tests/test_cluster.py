@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -804,6 +805,32 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
                                                   or "planted" in cube_record["error"]), found
     assert (out / "cube.ply").read_bytes() == cube.read_bytes(), "the cube's is untouched"
     assert records(out / "report.jsonl") == found
+
+
+def test_an_interrupt_before_the_start_thread_runs_is_raised_at_once_and_starts_nothing(
+        tmp_path, monkeypatch):
+    """An interrupt in the instant the local cluster's start thread is being started, before
+    it runs (Thread.start interrupted here): raised at once, not waited on for the start to
+    give up, and the thread, when it runs after all, starts no cluster."""
+    from vbao_mesh.cluster import client
+    interrupted: list[threading.Thread] = []
+
+    def interrupted_start(thread: threading.Thread) -> None:
+        interrupted.append(thread)
+        raise KeyboardInterrupt
+    clusters: list[dict] = []
+    monkeypatch.setattr(client, "LocalCluster", lambda **options: clusters.append(options))
+    with monkeypatch.context() as patch:
+        patch.setattr(threading.Thread, "start", interrupted_start)
+        start = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            client.started_cluster(1, str(tmp_path))
+        took = time.monotonic() - start
+    assert took < 1, f"the interrupt was raised after {took:.1f} s"
+    (late,) = interrupted
+    late.start()
+    late.join()
+    assert clusters == [], "the thread that ran after all started a cluster"
 
 
 def live_group_members(group: int) -> list[int]:

@@ -157,13 +157,15 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
     and every worker process inherits: a terminal's Ctrl-C goes to every process of its
     group, and only this process acts on it (cancel, then stop the workers), in the calling
     thread, which waits for the start meanwhile."""
-    # multiprocessing's resource tracker, when it starts, unblocks SIGINT in the thread that
-    # started it: started here first, it leaves the cluster's threads as they are
-    multiprocessing.resource_tracker.ensure_running()
     made: concurrent.futures.Future = concurrent.futures.Future()
+    gate, began, given_up = threading.Lock(), threading.Event(), threading.Event()
 
     def start() -> None:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        with gate:   # an interrupt before this thread began: it starts nothing
+            if given_up.is_set():
+                return
+            began.set()
         try:
             made.set_result(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True,
@@ -171,13 +173,22 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
                 env={**pocl_environment(workers), "TMPDIR": private}))
         except BaseException as error:  # noqa: BLE001 - raised again in the waiting thread
             made.set_exception(error)
+    # multiprocessing's resource tracker, when it starts, unblocks SIGINT in the thread that
+    # started it: started here first, it leaves the cluster's threads as they are
+    multiprocessing.resource_tracker.ensure_running()
     others = set(multiprocessing.active_children())
-    starter = threading.Thread(target=start, name="vbao local cluster start", daemon=True)
     try:
-        starter.start()
+        threading.Thread(target=start, name="vbao local cluster start", daemon=True).start()
         return made.result()
     except KeyboardInterrupt:
-        abandoned(made, others)
+        while True:   # the thread has begun (and is waited for), or never will
+            with contextlib.suppress(KeyboardInterrupt):
+                with gate:
+                    if not began.is_set():
+                        given_up.set()
+                break
+        if began.is_set():
+            abandoned(made, others)
         raise
 
 
