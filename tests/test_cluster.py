@@ -768,6 +768,7 @@ def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_recor
     assert len(lines) == len(found) + 1, "one line per failed record, then the reason"
     assert not list(out.glob("*.ply")) and not list(out.glob(".vbao-*")), list(out.iterdir())
 
+
 def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_never_did(
         tmp_path, lonely_scheduler, monkeypatch):
     """--force over two outputs that exist (other files): the dragon's task places its
