@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -487,9 +488,11 @@ def lonely_scheduler(tmp_path_factory):
 
 def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path, lonely_scheduler,
                                                                     capsys, monkeypatch):
+    start = time.monotonic()
     run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
                lonely_scheduler, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=40)
     assert "has no workers" in one_error_line(run)
+    assert time.monotonic() - start < 20, "the bound of 1 s applies to the wait for a worker"
     monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
     assert "has no workers" in in_process_error(capsys, "ao", default_mesh_path(),
                                                 tmp_path / "ao.ply", *FAST, "--scheduler",
@@ -642,12 +645,24 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
     assert all(r["error"] is None or "was lost" in r["error"] for r in found)
 
 
-def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
-                                                                         scheduler_file):
+def converted_here(argv: list[str], work, pairs: list[tuple[Path, Path]], report: Path,
+                   found: list[dict]) -> None:
+    """The batch's convert_pending of `pairs`, run in this process with the options of `vbao
+    batch ARGV` and work(options, input, output) on the workers (a function of the test's
+    own, sent by value), its records appended to `found` and to `report`."""
     from vbao_mesh.cli import batch
     from vbao_mesh.cli.batch_report import opened_report
     from vbao_mesh.cli.main import build_parser
     from vbao_mesh.cli.options import filter_options
+    args = build_parser().parse_args(["batch", *argv])
+    with opened_report(report, args, []) as opened:
+        batch.convert_pending(args, functools.partial(work, filter_options(args)), pairs,
+                              opened, found)
+
+
+def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_path,
+                                                                         scheduler_file):
+    from vbao_mesh.cli import batch
 
     def landed_then_died(marker: str, options: dict, source: str, target: str) -> dict:
         """On a worker (sent by value: a local function): the first time, write the output
@@ -660,42 +675,225 @@ def test_a_retry_that_finds_the_output_its_own_task_landed_records_it_ok(tmp_pat
         return batch.convert_task(options, False, source, target)
     out = tmp_path / "out"
     out.mkdir()
-    args = build_parser().parse_args(["batch", str(default_mesh_path()), "-o", str(out), *FAST,
-                                      "--quiet", "--scheduler", str(scheduler_file)])
-    work = functools.partial(landed_then_died, str(tmp_path / "marker"), filter_options(args))
     found: list[dict] = []
-    with opened_report(out / "report.jsonl", args, []) as report:
-        batch.convert_pending(args, work, [(default_mesh_path(), out / "dragon.ply")], report,
-                              found)
+    converted_here([str(default_mesh_path()), "-o", str(out), *FAST, "--quiet", "--scheduler",
+                    str(scheduler_file)],
+                   functools.partial(landed_then_died, str(tmp_path / "marker")),
+                   [(default_mesh_path(), out / "dragon.ply")], out / "report.jsonl", found)
     assert (tmp_path / "marker").exists(), "the first try landed the output and died"
     (record,) = found
     assert record["status"] == "ok" and record["from_output"] and record["faces"] == 10000
     assert records(out / "report.jsonl") == found
 
 
-def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
-        tmp_path, lonely_scheduler):
-    worker = started("worker", "--scheduler-file", str(lonely_scheduler), "--nworkers", "1",
-                     "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1",
-                     log=tmp_path / "worker.log")
+@contextlib.contextmanager
+def one_worker(scheduler_file: Path, log: Path):
+    """A worker with its nanny, one thread, joined to the scheduler of `scheduler_file`
+    (`lonely_scheduler`: then its only one); its process, the group leader, is given, and
+    killed with its group at the end."""
+    worker = started("worker", "--scheduler-file", str(scheduler_file), "--nworkers", "1",
+                     "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1", log=log)
     try:
-        with distributed.Client(scheduler_file=str(lonely_scheduler),
+        with distributed.Client(scheduler_file=str(scheduler_file),
                                 timeout=START_SECONDS) as client:
             client.wait_for_workers(1, timeout=START_SECONDS)
-            run = subprocess.Popen(
-                [sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()),
-                 str(tmp_path / "out.ply"), "--viewpoints", "2562", "--resolution", "640x480",
-                 "--quiet", "--scheduler", str(lonely_scheduler)], stderr=subprocess.PIPE,
-                text=True, env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": "2"})
-            deadline = time.monotonic() + START_SECONDS
-            while not any(client.processing().values()):   # a span is being rasterised
-                assert run.poll() is None and time.monotonic() < deadline, "no span started"
-                time.sleep(0.05)
-        os.killpg(worker.pid, signal.SIGKILL)   # the worker with its nanny: none comes back
-        _, err = run.communicate(timeout=START_SECONDS)
+        yield worker
     finally:
-        killed([worker, run])
+        killed([worker])
+
+
+def killed_when_busy(scheduler_file: Path, log: Path, *argv: str, seconds: int = 2
+                     ) -> tuple[subprocess.Popen, str, float]:
+    """Run `vbao ARGV` (VBAO_SCHEDULER_TIMEOUT=`seconds`) on the scheduler of `scheduler_file`
+    with `one_worker` of its own; kill that worker with its nanny (SIGKILL to its group: none
+    comes back) once it runs a task; the ended run, its stderr and the seconds it took to end
+    after the kill (a run that hangs fails the test)."""
+    run = None
+    try:
+        with one_worker(scheduler_file, log) as worker, distributed.Client(
+                scheduler_file=str(scheduler_file), timeout=START_SECONDS) as client:
+            run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", *argv, "--scheduler",
+                                    str(scheduler_file)], stderr=subprocess.PIPE, text=True,
+                                   env={**os.environ, "VBAO_SCHEDULER_TIMEOUT": str(seconds)})
+            deadline = time.monotonic() + START_SECONDS
+            while not any(client.processing().values()):
+                assert run.poll() is None and time.monotonic() < deadline, "no task started"
+                time.sleep(0.05)
+            os.killpg(worker.pid, signal.SIGKILL)
+            kill = time.monotonic()
+            _, err = run.communicate(timeout=START_SECONDS)
+    finally:
+        killed([run] if run else [])
+    return run, err, time.monotonic() - kill
+
+
+def test_vbao_ao_whose_only_worker_dies_mid_compute_is_one_line_within_the_timeout(
+        tmp_path, lonely_scheduler):
+    run, err, _ = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "ao",
+                                   str(default_mesh_path()), str(tmp_path / "out.ply"),
+                                   "--viewpoints", "2562", "--resolution", "640x480", "--quiet")
     assert run.returncode == 2 and err.startswith("vbao: error: "), err
     assert len(err.splitlines()) == 1, err
     assert "has had no worker for 2 s" in err or "lost the views" in err, err
     assert not (tmp_path / "out.ply").exists()
+
+
+def test_a_batch_whose_only_worker_dies_with_its_nanny_ends_in_time_with_a_record_per_task(
+        tmp_path, lonely_scheduler):
+    """The worker and its nanny killed while a task runs: the batch ends within the bound
+    (VBAO_SCHEDULER_TIMEOUT=2), exit 2, its last line naming the scheduler that has no
+    worker, every task it had submitted recorded "failed" with the reason (never "NoneType:
+    None"), the inputs never submitted counted in that line, and no staging folder of a dead
+    worker of this host left (one is planted: this worker was killed before it wrote)."""
+    from vbao_mesh.meshlab.output import STAGING_PREFIX, staging_host
+    folder, out = six_dragons(tmp_path)
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    out.mkdir()
+    (out / f"{STAGING_PREFIX}{staging_host()}-{dead.pid}-planted").mkdir()
+    run, err, took = killed_when_busy(lonely_scheduler, tmp_path / "worker.log", "batch",
+                                      str(folder), "-o", str(out), "--viewpoints", "162",
+                                      "--resolution", "320x240", "--quiet")
+    assert took < 15, f"the batch took {took:.1f} s to end after its bound of 2 s"
+    lines = err.splitlines()
+    assert run.returncode == 2 and all(line.startswith("vbao: error: ") for line in lines), err
+    assert "the Dask scheduler tcp://127.0.0.1:" in lines[-1], err
+    assert "has had no worker for 2 s" in lines[-1], err
+    assert (out / "vbao-batch.jsonl").exists(), err
+    found = records(out / "vbao-batch.jsonl")
+    assert found and all(r["status"] == "failed" and r["error"].startswith(
+        "the task was lost: the Dask scheduler") and "no worker for 2 s" in r["error"]
+        for r in found), found
+    assert f"{6 - len(found)} inputs not started" in lines[-1], err
+    assert len(lines) == len(found) + 1, "one line per failed record, then the reason"
+    assert not list(out.glob("*.ply")) and not list(out.glob(".vbao-*")), list(out.iterdir())
+
+
+def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_never_did(
+        tmp_path, lonely_scheduler, monkeypatch):
+    """--force over two outputs that exist (other files): the dragon's task places its
+    output, then kills its worker with its nanny (the only worker: no retry); the cube's
+    fails without placing anything (if it runs first; else it is lost with the worker). The
+    dragon's output, another inode than at the start, is its lost task's own ("ok", from the
+    output); the cube's, the same file as at the start, is not ("failed", untouched)."""
+    from vbao_mesh.cli import batch
+
+    def placed_then_gone(options: dict, source: str, target: str) -> dict:
+        """On the worker (sent by value: a local function): the dragon's output placed, then
+        the worker and its nanny killed before either can say so; the cube's a failure."""
+        if Path(source).stem != "dragon":
+            raise ValueError("the cube's planted failure")
+        batch.convert_task(options, True, source, target)
+        os.killpg(os.getpgid(0), signal.SIGKILL)
+    out = tmp_path / "out"
+    out.mkdir()
+    cube = write_mesh(tmp_path / "cube.ply", *shapes.tiled_cube(4))
+    for name in ("dragon.ply", "cube.ply"):
+        (out / name).write_bytes(cube.read_bytes())   # what --force replaces
+    monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "2")
+    found: list[dict] = []
+    with one_worker(lonely_scheduler, tmp_path / "worker.log"), \
+            pytest.raises(ValueError, match="has had no worker for 2 s"):
+        converted_here([str(default_mesh_path()), str(cube), "-o", str(out), *FAST, "--quiet",
+                        "--force", "--scheduler", str(lonely_scheduler)], placed_then_gone,
+                       [(default_mesh_path(), out / "dragon.ply"), (cube, out / "cube.ply")],
+                       out / "report.jsonl", found)
+    dragon, cube_record = (next(r for r in found if r["input"] == str(path))
+                           for path in (default_mesh_path(), cube))
+    assert dragon["status"] == "ok" and dragon["from_output"] and dragon["faces"] == 10000
+    assert (out / "dragon.ply").read_bytes() != cube.read_bytes(), "the dragon's was placed"
+    assert cube_record["status"] == "failed" and ("the task was lost" in cube_record["error"]
+                                                  or "planted" in cube_record["error"]), found
+    assert (out / "cube.ply").read_bytes() == cube.read_bytes(), "the cube's is untouched"
+    assert records(out / "report.jsonl") == found
+
+
+def test_an_interrupt_before_the_start_thread_runs_is_raised_at_once_and_starts_nothing(
+        tmp_path, monkeypatch):
+    """An interrupt in the instant the local cluster's start thread is being started, before
+    it runs (Thread.start interrupted here): raised at once, not waited on for the start to
+    give up, and the thread, when it runs after all, starts no cluster."""
+    from vbao_mesh.cluster import client
+    interrupted: list[threading.Thread] = []
+
+    def interrupted_start(thread: threading.Thread) -> None:
+        interrupted.append(thread)
+        raise KeyboardInterrupt
+    clusters: list[dict] = []
+    monkeypatch.setattr(client, "LocalCluster", lambda **options: clusters.append(options))
+    with monkeypatch.context() as patch:
+        patch.setattr(threading.Thread, "start", interrupted_start)
+        start = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            client.started_cluster(1, str(tmp_path))
+        took = time.monotonic() - start
+    assert took < 1, f"the interrupt was raised after {took:.1f} s"
+    (late,) = interrupted
+    late.start()
+    late.join()
+    assert clusters == [], "the thread that ran after all started a cluster"
+
+
+def live_group_members(group: int) -> list[int]:
+    """The pids of the processes of process group `group` that are not zombies."""
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if entry.isdigit() and int(fields[2]) == group and fields[0] != "Z":
+            found.append(int(entry))
+    return found
+
+
+def spawning_worker(group: int) -> bool:
+    """Whether a process of `group` is a worker that multiprocessing is spawning."""
+    for pid in live_group_members(group):
+        with contextlib.suppress(OSError), open(f"/proc/{pid}/cmdline", "rb") as cmdline:
+            if b"spawn_main" in cmdline.read():
+                return True
+    return False
+
+
+@pytest.mark.parametrize("number, moment", [
+    (signal.SIGINT, "spawn"), (signal.SIGTERM, "spawn"), (signal.SIGHUP, "spawn"),
+    (signal.SIGINT, "folder"), (signal.SIGTERM, "folder")])
+def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leaving_nothing(
+        tmp_path, number, moment):
+    """Ctrl-C (to the whole group, as a terminal sends it), SIGTERM or SIGHUP (to vbao alone)
+    as soon as the first local worker process is being spawned, or as soon as the run's
+    private temporary folder appears (the cluster's start about to begin): exit 128 + the
+    signal within a few seconds, the one line `vbao: interrupted`, no process of the run
+    left, nothing left in TMPDIR, and no report nor output folder (no record was written)."""
+    temporary, out = tmp_path / "tmp", tmp_path / "out"
+    temporary.mkdir()
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(default_mesh_path()),
+                            "-o", str(out), *FAST, "--quiet", "--workers", "1"],
+                           start_new_session=True, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "TMPDIR": str(temporary)})
+    try:
+        deadline = time.monotonic() + START_SECONDS
+        while not (spawning_worker(run.pid) if moment == "spawn" else any(
+                temporary.glob("vbao-batch-*"))):
+            assert run.poll() is None and time.monotonic() < deadline, f"no {moment} seen"
+            time.sleep(0.01 if moment == "spawn" else 0.001)
+        if number == signal.SIGINT:
+            os.killpg(run.pid, number)
+        else:
+            run.send_signal(number)
+        sent = time.monotonic()
+        _, err = run.communicate(timeout=START_SECONDS)
+        took = time.monotonic() - sent
+        deadline = time.monotonic() + 10   # a killed worker's parent reaps it
+        while live_group_members(run.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = live_group_members(run.pid)
+    finally:
+        killed([run])
+    assert run.returncode == 128 + number and err == "vbao: interrupted\n", (run.returncode, err)
+    assert took < 10, f"the interrupt took {took:.1f} s to end the batch"
+    assert left == [], "no process of the run is left"
+    assert list(temporary.iterdir()) == [], "no temporary file is left"
+    assert not out.exists(), "no report, nor the folder made for it"

@@ -45,11 +45,12 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
     absolute. Tasks are submitted as others finish, TASKS_PER_WORKER per worker ahead, so the
     scheduler holds a window of the inputs, not all. ValueError once the cluster has had no
     worker for `patience` seconds, or its scheduler does not answer in that time or is lost
-    (the tasks it held recorded first). Stopped, every task not yet done is cancelled."""
+    (every task submitted recorded first, as lost). Stopped, every task not yet done is
+    cancelled."""
     task = functools.partial(record_of, work)
     waiting = collections.deque(pairs)
     pair_of: dict[str, tuple[Path, Path]] = {}
-    running: set[Future] = set()
+    running: dict[Future, None] = {}   # in the order submitted
 
     def submit(count: int) -> None:
         for _ in range(min(count, len(waiting))):
@@ -57,7 +58,15 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             future = client.submit(task, str(source.absolute()), str(target.absolute()),
                                    pure=False)
             pair_of[future.key] = pair
-            running.add(future)
+            running[future] = None
+
+    def given_up(reason: str, lost: str) -> ValueError:
+        """Every task submitted recorded as lost (`lost` says how), in the order submitted;
+        the line that ends the batch."""
+        for future in list(running):
+            del running[future]
+            finished(outcome(future, *pair_of.pop(future.key), lost=lost))
+        return ValueError(f"{reason}; {len(waiting)} inputs not started (--resume runs them)")
 
     submit(TASKS_PER_WORKER * max(1, workers(client, patience)))
     try:
@@ -65,27 +74,27 @@ def convert_all(client: Client, pairs: list[tuple[Path, Path]], work: Work,
             try:
                 done = first_done(client, running, patience)
             except CancelledError:   # every future cancelled: the scheduler was lost
-                for future in list(running):
-                    running.discard(future)
-                    finished(outcome(future, *pair_of.pop(future.key)))
-                raise ValueError(f"lost the Dask scheduler {client.scheduler.address}; "
-                                 f"{len(waiting)} inputs not started (--resume runs "
-                                 "them)") from None
+                raise given_up(f"lost the Dask scheduler {client.scheduler.address}",
+                               " with the scheduler") from None
+            except ValueError as error:   # no worker for `patience` s, or no answer
+                raise given_up(str(error), f": {error}") from None
             for future in done:
-                running.discard(future)
+                del running[future]
                 submit(1)
                 finished(outcome(future, *pair_of.pop(future.key)))
     finally:
         client.cancel(list(running))
 
 
-def outcome(future: Future, source: Path, target: Path) -> dict:
-    """The record of a task that ended: what it returned, or why it did not."""
+def outcome(future: Future, source: Path, target: Path,
+            lost: str = " with its worker or the scheduler") -> dict:
+    """The record of a task that ended, or was given up: what it returned, its error, or that
+    it was lost (`lost` says how)."""
     shown = {"input": str(source), "output": str(target)}
     if future.status == "finished":
         return {**shown, **future.result()}
     failure = future.exception() if future.status == "error" else None
     error = (f"{type(failure).__name__}: {failure}" if failure is not None else
-             f"the task was {future.status}: its worker or the scheduler was lost")
+             f"the task was lost{lost}")
     return {**shown, "status": "failed", "error": error, "seconds": None, "faces": None,
             "worker": None}
