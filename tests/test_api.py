@@ -73,7 +73,7 @@ def test_the_result_remembers_its_clip_and_tone_and_reweighting_keeps_or_replace
                                   occlusion_from_pmi(r.pmi, (10, 90), "equalised"))
     default = vbao_mesh.compute(vertices, faces, **SMALL)
     assert default.clip == DEFAULT_CLIP and default.tone == DEFAULT_TONE
-    with pytest.raises(ValueError, match="tone must be one of 'linear', 'equalised', got 'rank'"):
+    with pytest.raises(ValueError, match="^tone must be one of 'linear', 'equalised', got 'rank'$"):
         r.reweighted(None, tone="rank")
     with pytest.raises(ValueError, match="tone must be one of"):
         vbao_mesh.compute(vertices, faces, **SMALL, tone=None)

@@ -254,6 +254,16 @@ def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(
     assert split.mi == local.mi
 
 
+def test_errors_in_dasks_event_loop_callbacks_are_not_logged_to_the_user(scheduler_file):
+    """distributed's sync() schedules a cancel that fails with a NameError when Ctrl-C comes
+    before its future exists; tornado logs that with a traceback on stderr. While vbao holds a
+    cluster such logs stay quiet (the one line is the caller's)."""
+    import logging
+    from vbao_mesh.cluster.client import cluster_client
+    with cluster_client(str(scheduler_file)):
+        assert not logging.getLogger("tornado.application").isEnabledFor(logging.ERROR)
+
+
 def test_vbao_ao_with_a_scheduler_writes_the_same_bytes(tmp_path, scheduler_file):
     source = str(default_mesh_path())
     assert cli.main(["ao", source, str(tmp_path / "local.ply"), *FAST, "--quiet"]) == 0

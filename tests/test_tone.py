@@ -7,7 +7,6 @@ import pytest
 import shapes
 import vbao_mesh
 from vbao_mesh import cli
-from vbao_mesh.engine import occlusion
 from vbao_mesh.engine.occlusion import DEFAULT_TONE, TONES, occlusion_from_pmi
 from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset, read_arrays
@@ -17,6 +16,7 @@ SMALL = dict(viewpoints=42, resolution=(320, 240))
 # stays far below the tone's width; at 42 views it does not), at a lower resolution to stay quick.
 VIEWS = dict(viewpoints=162, resolution=(400, 300))
 CLIPS = [(0, 100), (2, 98), (10, 60)]
+H = 0.2  # bits: the equalised tone's width h (docs/conventions.md §5), stated, not read back
 
 
 def distributions() -> dict[str, np.ndarray]:
@@ -91,14 +91,12 @@ def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pm
     x = dragon_pmi[seen]
     bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
     ao = occlusion_from_pmi(dragon_pmi, (2, 98), "equalised")[seen]
-    h = occlusion.EQUALISED_WIDTH
+    h = H
     picks = np.linspace(0, len(x) - 1, 25).astype(int)
     for i in picks:
         at = np.clip(x[i], bottom, top)
         ranked = (ndtr((at - x) / h).sum() - ndtr((bottom - x) / h).sum()) / len(x)
-        d = at - bottom
-        bound = (d * d / (2 * h) if d <= h else d - h / 2) / (h * np.sqrt(2 * np.pi))
-        assert abs((1 - ao[i]) - min(ranked, bound)) <= 0.4 / 32 + 1e-9
+        assert abs((1 - ao[i]) - min(ranked, earned(at - bottom))) <= 0.4 / 32 + 1e-9
     order = np.argsort(x)
     gaps = np.diff(np.clip(x[order], bottom, top))
     steps = np.abs(np.diff(ao[order]))
@@ -107,22 +105,37 @@ def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pm
     assert np.unique(ao[inside]).size == np.unique(x[inside]).size
 
 
+def earned(d: np.ndarray) -> np.ndarray:
+    """K(d): the most a face d bits above the low percentile may darken (conventions §5)."""
+    return np.where(d <= H, d * d / (2 * H), d - H / 2) / (H * np.sqrt(2 * np.pi))
+
+
 @pytest.mark.parametrize("name", list(distributions()))
 def test_equalised_darkness_is_earned_in_bits(name):
     """Whatever the ranks, a face d <= h bits above the low percentile is at most 0.2 (d / h)^2
     dark (0.05 at a tenth of a bit), and one d > h above it at most 0.4 (d - h / 2) / h: the
-    PMI of a nearly uniform mesh spans too few bits to paint it grey."""
+    PMI of a nearly uniform mesh spans too few bits to paint it grey. Squeezed into a hundredth
+    of their bits, where the ranks alone would climb faster, the darkness is K itself."""
     pmi = distributions()[name]
     seen = np.isfinite(pmi)
-    h = occlusion.EQUALISED_WIDTH
     for spread in (1.0, 0.1, 0.01):  # the same ranks squeezed into fewer bits
         squeezed = np.where(seen, pmi * spread, np.nan)
         ao = occlusion_from_pmi(squeezed, (2, 98), "equalised")[seen]
         x = squeezed[seen]
         bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
         d = np.clip(x, bottom, top) - bottom
-        bound = np.where(d <= h, 0.2 * (d / h) ** 2, 0.4 * (d - h / 2) / h)
+        bound = np.where(d <= H, 0.2 * (d / H) ** 2, 0.4 * (d - H / 2) / H)
         assert (1 - ao <= bound + 1e-12).all()
+        if spread == 0.01:
+            np.testing.assert_allclose(1 - ao, earned(d), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("tone", TONES)
+@pytest.mark.parametrize("shift", [-3.0, 5.0])
+def test_the_map_depends_only_on_differences_of_pmi(tone, shift, dragon_pmi):
+    """Adding the same number of bits to every face leaves the map as it was (to rounding)."""
+    np.testing.assert_allclose(occlusion_from_pmi(dragon_pmi + shift, tone=tone),
+                               occlusion_from_pmi(dragon_pmi, tone=tone), atol=1e-9)
 
 
 def test_the_default_tone_is_equalised():

@@ -227,6 +227,9 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
     JSON file `dask scheduler --scheduler-file` wrote), else of a LocalCluster of `workers`
     processes (default one per core) that closes with the context; an existing cluster keeps
     its own workers."""
+    # a callback that fails in Dask's event loop (its own, on an interrupt: distributed's
+    # sync() cancels a future it may not have made yet) is not the user's news either
+    logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
     if scheduler is None:
         workers = workers or default_workers()
         with contextlib.ExitStack() as stack:
