@@ -252,3 +252,45 @@ def test_pips_pocl_alone_is_found_and_used(tmp_path):
                          text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert "OpenCL device: Portable Computing Language (PoCL 3.0" in run.stdout
+
+
+HUNG = '''
+import sys
+from vbao_mesh import cli
+from vbao_mesh.engine import opencl
+sources = opencl.kernel_sources()
+genuine = "sums[1] += log_weight * a;"
+assert genuine in sources["channel.cl"]
+sources["channel.cl"] = sources["channel.cl"].replace(genuine, "while (1) { } " + genuine, 1)
+opencl.kernel_sources = lambda: sources
+sys.exit(cli.main(sys.argv[1:]))
+'''
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time(device, tmp_path):
+    """A kernel that never returns (a broken compiler) fails the self-test after
+    $VBAO_SELF_TEST_SECONDS instead of hanging: `vbao ao` says so in one line, exits 2, writes
+    nothing, and the process ends although the kernel still spins."""
+    out = tmp_path / "out.ply"
+    env = dict(os.environ, VBAO_DEVICE=device, VBAO_SELF_TEST_SECONDS="3",
+               POCL_CACHE_DIR=str(tmp_path / "cache"))
+    run = subprocess.run([sys.executable, "-c", HUNG, "ao", str(default_mesh_path()), str(out),
+                          "--viewpoints", "12", "--resolution", "64x48", "--quiet"],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert run.returncode == 2, run.stderr
+    assert len(run.stderr.splitlines()) == 1 and "did not finish in 3 s" in run.stderr
+    assert not out.exists()
+
+
+def test_a_bound_in_seconds_from_the_environment_is_positive_and_finite_or_named(monkeypatch):
+    from vbao_mesh.settings import seconds_from_environment
+    for bad in ("abc", "0", "-1", "nan", "inf"):
+        monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", bad)
+        with pytest.raises(ValueError, match=f"^VBAO_SELF_TEST_SECONDS='{bad}': expected a "
+                                             "positive number of seconds$"):
+            seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0)
+    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "2.5")
+    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 2.5
+    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "")
+    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 30.0

@@ -18,7 +18,6 @@ import concurrent.futures
 import contextlib
 import json
 import logging
-import math
 import multiprocessing.resource_tracker
 import os
 import signal
@@ -33,6 +32,8 @@ import dask.config
 from distributed import Client, Future, LocalCluster, wait
 from distributed.comm import connect
 
+from ..settings import seconds_from_environment
+
 CONNECT_SECONDS = 10.0  # default bound of each contact with an existing scheduler
 TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
@@ -46,16 +47,7 @@ def contact_seconds() -> float:
     """How long any contact with an existing scheduler may take, in seconds: connecting,
     its handshake, waiting for a first worker, and a batch's wait with no worker left;
     $VBAO_SCHEDULER_TIMEOUT, default CONNECT_SECONDS."""
-    text = os.environ.get(TIMEOUT_VARIABLE, "")
-    if not text:
-        return CONNECT_SECONDS
-    try:
-        seconds = float(text)
-    except ValueError:
-        seconds = math.nan
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"{TIMEOUT_VARIABLE}={text!r}: expected a positive number of seconds")
-    return seconds
+    return seconds_from_environment(TIMEOUT_VARIABLE, CONNECT_SECONDS)
 
 
 def scheduler_address(scheduler: str) -> str:

@@ -2,14 +2,17 @@
 PoCL that passes the known-answer self-test, unless another device is named), and its kernels."""
 from __future__ import annotations
 
+import concurrent.futures
 import os
 import re
+import threading
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import pyopencl as cl
 
+from ..settings import seconds_from_environment
 from ..shipped import shipped_file
 from .kernelcache import remove_damaged_entries, remove_entries_used_since
 
@@ -17,6 +20,8 @@ KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 KERNEL_FILES = ("coverage.cl", "channel.cl")
+SELF_TEST_SECONDS = 30.0  # default bound of the self-test's run (it takes about 10 ms)
+SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
 ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "
           "or name another device with --device or VBAO_DEVICE (`vbao devices` lists them)")
 
@@ -165,14 +170,33 @@ def checked(device: cl.Device) -> Checked:
     except DeviceError as error:
         return Checked(None, str(error))
     try:
-        failures = self_test_failures(built)
+        failures = bounded(self_test_failures, built)
     except cl.Error as error:   # a device that cannot even run the scene
         failures = [f"it failed to run: {str(error).splitlines()[0]}"]
     if failures:
         return Checked(None, f"OpenCL device {device_name(device)!r} fails vbao's "
-                                     f"known-answer self-test ({'; '.join(failures)}), so it "
-                                     f"computes wrong counts and is not used; {ADVICE}")
+                                     f"known-answer self-test ({'; '.join(failures)}), so its "
+                                     f"counts cannot be trusted and it is not used; {ADVICE}")
     return Checked(built, None)
+
+
+def bounded(self_test, built: Runtime) -> list[str]:
+    """self_test(built), run in a thread of its own for at most $VBAO_SELF_TEST_SECONDS
+    (default SELF_TEST_SECONDS): a kernel that never ends (a broken compiler) is a failure,
+    not a hang. Such a kernel spins on in its device's threads; the process still exits."""
+    seconds = seconds_from_environment(SELF_TEST_VARIABLE, SELF_TEST_SECONDS)
+    outcome: concurrent.futures.Future = concurrent.futures.Future()
+
+    def run() -> None:
+        try:
+            outcome.set_result(self_test(built))
+        except BaseException as error:  # noqa: BLE001 - raised again in the waiting thread
+            outcome.set_exception(error)
+    threading.Thread(target=run, name="vbao self-test", daemon=True).start()
+    try:
+        return outcome.result(timeout=seconds)
+    except concurrent.futures.TimeoutError:
+        return [f"its kernels did not finish in {seconds:g} s"]
 
 
 def default_device_spec() -> str:
