@@ -57,6 +57,13 @@ def test_a_uniform_colour_gives_the_grey_map_in_every_channel(dragon, grey):
                                np.repeat(dragon.ao_vertex()[:, None], 3, axis=1), atol=1e-10)
 
 
+def test_white_light_from_every_view_leaves_every_seen_face_open(dragon):
+    """Lights of colour 1 darken nothing: every channel of a seen face is 1, unseen faces 0
+    (no division by the lights' zero darkness)."""
+    colour = colour_ambient_occlusion(dragon, np.ones((42, 3)))
+    assert (colour[dragon.seen] == 1).all() and (colour[~dragon.seen] == 0).all()
+
+
 def test_the_three_channels_share_one_min_and_max(dragon):
     """Lights (0.5, 0, 0) everywhere: I_R = PMI / 2 and I_G = I_B = PMI, normalised together over
     [min PMI / 2, max PMI] with clip (0, 100), so red is brighter than the grey map and green
