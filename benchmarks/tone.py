@@ -30,9 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import shapes  # noqa: E402  (the synthetic meshes the tests use)
 
 from vbao_mesh import compute  # noqa: E402
+from vbao_mesh.cli.options import parse_resolution  # noqa: E402
 from vbao_mesh.engine.cameras import Cameras  # noqa: E402
 from vbao_mesh.engine.channel import information_channel  # noqa: E402
-from vbao_mesh.cli.options import parse_resolution  # noqa: E402
 from vbao_mesh.engine.mesh import subdivided, used_vertices  # noqa: E402
 from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, TONES, face_to_vertex,  # noqa: E402
                                         occlusion_from_pmi, smooth_vertex_values)

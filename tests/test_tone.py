@@ -82,7 +82,7 @@ def test_linear_with_clip_0_100_is_the_papers_literal_map_bit_for_bit(dragon_pmi
 
 def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pmi):
     """T(x) = min(R(x), K(x - bottom)): R(x) = (S(x) - S(bottom)) / M, S(x) = sum_y
-    Phi((x - y) / h), evaluated directly at a few faces (each value counts at the nearest point
+    Phi((x - y) / H), evaluated directly at a few faces (each value counts at the nearest point
     of a lattice h/16 fine, so within 0.4/32 and rounding), and K the bound of
     test_equalised_darkness_is_earned_in_bits; two faces d bits apart never differ by more than
     0.4 d / h; and it is continuous (no two faces of distinct PMI share a grey)."""
@@ -91,16 +91,15 @@ def test_equalised_follows_its_formula_and_moves_at_most_0_4_per_width(dragon_pm
     x = dragon_pmi[seen]
     bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
     ao = occlusion_from_pmi(dragon_pmi, (2, 98), "equalised")[seen]
-    h = H
     picks = np.linspace(0, len(x) - 1, 25).astype(int)
     for i in picks:
         at = np.clip(x[i], bottom, top)
-        ranked = (ndtr((at - x) / h).sum() - ndtr((bottom - x) / h).sum()) / len(x)
+        ranked = (ndtr((at - x) / H).sum() - ndtr((bottom - x) / H).sum()) / len(x)
         assert abs((1 - ao[i]) - min(ranked, earned(at - bottom))) <= 0.4 / 32 + 1e-9
     order = np.argsort(x)
     gaps = np.diff(np.clip(x[order], bottom, top))
     steps = np.abs(np.diff(ao[order]))
-    assert (steps <= 0.4 * gaps / h + 1e-12).all()
+    assert (steps <= 0.4 * gaps / H + 1e-12).all()
     inside = (x > bottom) & (x < top)
     assert np.unique(ao[inside]).size == np.unique(x[inside]).size
 

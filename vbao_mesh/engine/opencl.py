@@ -7,6 +7,7 @@ import os
 import re
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -180,10 +181,11 @@ def checked(device: cl.Device) -> Checked:
     return Checked(built, None)
 
 
-def bounded(self_test, built: Runtime) -> list[str]:
+def bounded(self_test: Callable[[Runtime], list[str]], built: Runtime) -> list[str]:
     """self_test(built), run in a thread of its own for at most $VBAO_SELF_TEST_SECONDS
     (default SELF_TEST_SECONDS): a kernel that never ends (a broken compiler) is a failure,
-    not a hang. Such a kernel spins on in its device's threads; the process still exits."""
+    not a hang. Such a kernel spins on in its device's threads; the process still exits, as
+    the thread is a daemon (an executor's thread would be joined at exit, and hang it)."""
     seconds = seconds_from_environment(SELF_TEST_VARIABLE, SELF_TEST_SECONDS)
     outcome: concurrent.futures.Future = concurrent.futures.Future()
 
