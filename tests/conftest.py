@@ -32,16 +32,45 @@ def model_path():
     return path
 
 
+TRIVIAL_KERNEL = "__kernel void one(__global int *a) { a[0] = 1; }"
+
+
+def compiler_refusal(device) -> str | None:
+    """Why `device`'s OpenCL compiler builds no kernel at all on this machine (pip's PoCL 3.0,
+    LLVM 14, on a CPU LLVM 14 does not know, AMD Zen 5: "unknown target CPU 'generic'"), or
+    None where it builds a one-line kernel. Such a platform cannot run any test of vbao's
+    kernels; vbao refuses it, naming the cause (tests/test_devices.py)."""
+    import pyopencl as cl
+
+    from vbao_mesh.engine.opencl import build_error
+    program = cl.Program(cl.Context([device]), TRIVIAL_KERNEL)
+    try:
+        program.build()
+    except cl.Error as error:
+        return build_error(program, device) or str(error).splitlines()[0]
+    return None
+
+
 def opencl_platforms() -> list:
     """One pytest param per OpenCL device with double precision, its device name as value and
-    its platform ("pocl-3.1+debian", say) in the test's id: the exactness tests run on each."""
+    its platform ("pocl-3.1+debian", say) in the test's id: the exactness tests run on each.
+    A device whose compiler builds no kernel at all here is skipped, with the compiler's
+    words as the reason."""
     from pyopencl import device_type
 
     from vbao_mesh.engine.opencl import all_devices, device_name, platform_version
-    return [pytest.param(device_name(device), id=platform_version(device.platform).lower()
-                         .replace(" ", "-")
-                         + ("" if device.type & device_type.CPU else "-" + device.name))
-            for device in all_devices() if "cl_khr_fp64" in device.extensions]
+    params = []
+    for device in all_devices():
+        if "cl_khr_fp64" not in device.extensions:
+            continue
+        refusal = compiler_refusal(device)
+        marks = [] if refusal is None else [pytest.mark.skip(
+            reason=f"{device_name(device)} builds no OpenCL kernel on this CPU: {refusal}")]
+        params.append(pytest.param(device_name(device), marks=marks,
+                                   id=platform_version(device.platform).lower().replace(" ", "-")
+                                   + ("" if device.type & device_type.CPU else "-" + device.name)))
+    return params
 
 
 PLATFORMS = opencl_platforms()
+USABLE = [param for param in PLATFORMS if not param.marks]  # those whose compiler works here

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from conftest import PLATFORMS, on_ci
+from conftest import PLATFORMS, USABLE, compiler_refusal, on_ci
 from vbao_mesh import cli
 from vbao_mesh.engine import kernelcache, opencl, selftest
 from vbao_mesh.meshlab.meshfile import default_mesh_path
@@ -76,7 +76,7 @@ def planted(monkeypatch, request):
     assert genuine in sources[name]
     sources[name] = sources[name].replace(genuine, faulty)
     monkeypatch.setattr(opencl, "kernel_sources", lambda: sources)
-    monkeypatch.setenv("VBAO_DEVICE", PLATFORMS[0].values[0])
+    monkeypatch.setenv("VBAO_DEVICE", USABLE[0].values[0])
     opencl.checked.cache_clear()
     yield request.param
     opencl.checked.cache_clear()
@@ -173,9 +173,9 @@ def cut_in_half(path: Path) -> None:
     path.write_bytes(data[:len(data) // 2])
 
 
-DAMAGES = [pytest.param("truncated", device.values[0], id=f"truncated-{device.id}")
-           for device in PLATFORMS]
-DAMAGES.append(pytest.param("stale", PLATFORMS[0].values[0], id=f"stale-{PLATFORMS[0].id}"))
+DAMAGES = [pytest.param("truncated", device.values[0], marks=device.marks,
+                        id=f"truncated-{device.id}") for device in PLATFORMS]
+DAMAGES.append(pytest.param("stale", USABLE[0].values[0], id=f"stale-{USABLE[0].id}"))
 
 
 @pytest.mark.parametrize("damage, device", DAMAGES)
@@ -200,7 +200,7 @@ def test_a_damaged_kernel_cache_entry_never_breaks_a_build(filled_caches, tmp_pa
 
 
 def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches):
-    caches, _ = filled_caches(PLATFORMS[0].values[0])
+    caches, _ = filled_caches(USABLE[0].values[0])
     codes = list((caches / "pocl").glob("*/*/program.bc"))
     objects = list((caches / "pocl").glob("*/*/*/*/*.so"))
     assert codes and objects
@@ -223,7 +223,13 @@ def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
     assert out.count("[default]") == 1 and out.splitlines()[-1] == f"default: {default}"
     for device in opencl.all_devices():
         line = next(line for line in out.splitlines() if f"device {device.name}:" in line)
-        assert "double precision yes" in line and "self-test passed" in line
+        assert "double precision yes" in line
+        refusal = compiler_refusal(device)
+        if refusal is None:
+            assert "self-test passed" in line
+        else:   # its compiler's own words, not the OpenCL error code
+            assert f"self-test failed: OpenCL device {opencl.device_name(device)!r} cannot " \
+                   f"build vbao's kernels ({refusal}); install Debian's" in line
     assert out.count("\nplatform ") + out.startswith("platform ") == len(
         {d.platform.int_ptr for d in opencl.all_devices()})
 
@@ -245,13 +251,22 @@ def test_the_kernels_and_the_host_agree_on_the_lanes():
 
 def test_pips_pocl_alone_is_found_and_used(tmp_path):
     """A plain `pip install` has pip's PoCL 3.0 alone (no system ICD): it is the default, and
-    it passes the self-test."""
+    it passes the self-test; on a CPU its LLVM 14 does not know, where its compiler builds no
+    kernel at all, `vbao --version` says so in one line with the compiler's words."""
     env = dict(os.environ, OCL_ICD_VENDORS=str(tmp_path))
     env.pop("VBAO_DEVICE", None)
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "--version"], capture_output=True,
                          text=True, env=env)
     assert run.returncode == 0, run.stderr
-    assert "OpenCL device: Portable Computing Language (PoCL 3.0" in run.stdout
+    pips = next(device for device in opencl.all_devices()
+                if opencl.platform_version(device.platform) == "PoCL 3.0-rc2")
+    refusal = compiler_refusal(pips)
+    if refusal is None:
+        assert "OpenCL device: Portable Computing Language (PoCL 3.0" in run.stdout
+    else:   # a CPU its LLVM 14 does not know (AMD Zen 5): refused, with the compiler's words
+        assert run.stdout.startswith("vbao ") and len(run.stdout.splitlines()) == 1
+        assert (f"no usable OpenCL device: OpenCL device {opencl.device_name(pips)!r} cannot "
+                f"build vbao's kernels ({refusal}); install Debian's") in run.stdout
 
 
 HUNG = '''

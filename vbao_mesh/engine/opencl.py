@@ -138,13 +138,25 @@ def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
 
 
 def _kernels(context: cl.Context, source: str, options: list[str]) -> dict[str, cl.Kernel]:
+    device = context.devices[0]
+    program = cl.Program(context, source)
     try:
-        program = cl.Program(context, source).build(options=options)
+        program.build(options=options)
     except cl.Error as error:
-        device = context.devices[0]
         raise DeviceError(f"OpenCL device {device_name(device)!r} cannot build vbao's kernels "
-                          f"({str(error).splitlines()[0]}); {ADVICE}") from None
+                          f"({build_error(program, device) or str(error).splitlines()[0]}); "
+                          f"{ADVICE}") from None
     return {kernel.function_name: kernel for kernel in program.all_kernels()}
+
+
+def build_error(program: cl.Program, device: cl.Device) -> str | None:
+    """The first error line of the program's build log on `device` ("error: unknown target
+    CPU 'generic'": a PoCL whose LLVM does not know this CPU), or None where it has none."""
+    try:
+        log = program.get_build_info(device, cl.program_build_info.LOG)
+    except cl.Error:
+        return None
+    return next((line.strip() for line in log.splitlines() if "error" in line.lower()), None)
 
 
 @dataclass(frozen=True)
