@@ -254,6 +254,22 @@ def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(
     assert split.mi == local.mi
 
 
+@pytest.mark.parametrize("keep_counts", [True, False])
+def test_a_view_split_quality_run_is_the_level_it_reached_computed_locally_bit_for_bit(
+        client, keep_counts):
+    """Up the levels to 642 views (past a run of the channel's sums), each level's new views
+    split over the workers; kept, and streamed (the second pass over the workers again)."""
+    vertices, faces = shapes.torus(n=24)
+    options = dict(viewpoints=642, resolution=(64, 48))
+    split = vbao_mesh.compute(vertices, faces, **options, quality=1e-9, client=client,
+                              keep_counts=keep_counts)
+    local = vbao_mesh.compute(vertices, faces, **options, keep_counts=True)
+    assert split.level == 3
+    for name in CHANNEL:
+        assert getattr(split, name).tobytes() == getattr(local, name).tobytes(), name
+    assert split.mi == local.mi
+
+
 def test_errors_in_dasks_event_loop_callbacks_are_not_logged_to_the_user(scheduler_file):
     """distributed's sync() schedules a cancel that fails with a NameError when Ctrl-C comes
     before its future exists; tornado logs that with a traceback on stderr. While vbao holds a

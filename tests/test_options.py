@@ -26,9 +26,9 @@ def parsed(*words: str) -> argparse.Namespace:
 
 def test_the_defaults_are_the_documented_ones():
     assert DEFAULT_SMOOTHING == 2
-    assert filter_options(parsed()) == dict(
-        viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
-        smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), tone="equalised", subpixel=True,
+    assert filter_options(parsed()) == dict(  # viewpoints None: 162 (the filter's default)
+        viewpoints=None, quality=None, resolution=(1280, 960), distance=3.0, orthographic=False,
+        device=None, smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), tone="equalised", subpixel=True,
         face_quality="pmi", vertex_colour="grey", mark_unseen=False,
         unseen_colour=(255, 0, 255, 255))
     args = parsed()
@@ -42,7 +42,8 @@ def test_every_option_reaches_the_filter_under_its_own_name():
                   "--face-quality", "ao", "--vertex-colour", "multiply", "--mark-unseen",
                   "--unseen-colour", "1,2,3", "--no-subpixel", "--tone", "linear")
     assert filter_options(args) == dict(
-        viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
+        viewpoints=42, quality=None, resolution=(320, 240), distance=2.5, orthographic=True,
+        device="pocl",
         smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), tone="linear",
         subpixel=False,
         face_quality="ao", vertex_colour="multiply", mark_unseen=True,
@@ -50,6 +51,36 @@ def test_every_option_reaches_the_filter_under_its_own_name():
     assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
                                          orthographic=True, device="pocl")
     assert args.force and args.json and args.quiet
+
+
+def test_a_quality_target_reaches_the_filter_with_the_views_left_open_or_capped():
+    assert filter_options(parsed("--quality", "0.02"))["quality"] == 0.02
+    assert filter_options(parsed("--quality", "0.02"))["viewpoints"] is None
+    capped = filter_options(parsed("--quality", "1e-2", "--viewpoints", "642"))
+    assert (capped["quality"], capped["viewpoints"]) == (0.01, 642)
+
+
+@pytest.mark.parametrize("value", ["0", "1", "-0.5", "nan", "two", "inf"])
+def test_a_quality_target_outside_0_to_1_is_one_line_and_exit_2(value, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(["ao", "in.ply", "out.ply", "--quality", value])
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and len(err.splitlines()) == 1
+    assert f"--quality must be a number strictly between 0 and 1 (a mean |dAO|), got {value!r}" \
+        in err, err
+
+
+@pytest.mark.parametrize("words, message", [
+    (["--importance", "all"], "importance needs a fixed number of views"),
+    (["--viewpoints", "100"], "viewpoints must be a level 0-5 or one of the counts"),
+])
+def test_options_that_need_fixed_views_are_refused_with_quality_before_any_mesh_is_read(
+        words, message, tmp_path, capsys):
+    out = tmp_path / "out.ply"
+    assert main(["ao", str(tmp_path / "missing.ply"), str(out), "--quality", "0.05",
+                 *words]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and message in err and not out.exists(), err
 
 
 @pytest.mark.parametrize("text, size", [("64x48", (64, 48)), ("1X1", (1, 1)),
@@ -232,7 +263,13 @@ def test_commands_without_a_map_refuse_clip_and_tone_and_say_so_in_their_help(co
 # these lines is a change of the documented interface and should be made here on purpose.
 SHARED_HELP = {
     "--viewpoints": ("N", "viewpoint sphere: a level 0-5 or a count (12, 42, 162, 642, 2562, "
-                          "10242); default 162"),
+                          "10242); default 162, or with --quality the most views it may go up "
+                          "to, 2562"),
+    "--quality": ("Q", "target mean |dAO|: go up the viewpoint sphere's levels from 12 views, "
+                       "rendering only each level's new views, and stop at the first whose "
+                       "vertex map moved from the level below's by at most Q on average and 4Q "
+                       "at the 99th percentile (or at --viewpoints); default: the views are "
+                       "fixed"),
     "--resolution": ("WxH", "image size per view in pixels; default 1280x960"),
     "--distance": ("K", "camera distance in bounding-sphere radii, > 1; default 3"),
     "--ortho": (None, "orthographic views instead of perspective"),

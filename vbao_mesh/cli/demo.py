@@ -13,7 +13,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     demo = commands.add_parser("demo", help="run on the bundled dragon and print a summary",
                                description="Compute the occlusion map of the bundled mesh "
                                            "(the Stanford dragon, 10,000 faces).")
-    add_channel_options(demo)
+    add_channel_options(demo, viewpoints=None)
     add_map_options(demo)
     demo.set_defaults(run=run)
 

@@ -10,6 +10,7 @@ from typing import Any
 
 from .. import meshlab
 from ..engine.api import checked_distance
+from ..engine.levels import DEFAULT_VIEWPOINTS, P99_FACTOR, QUALITY_VIEWPOINTS, checked_quality
 from ..engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, EQUALISED_WIDTH, TONES,
                                 checked_clip)
 from ..engine.sphere import COUNTS
@@ -171,12 +172,25 @@ def at_least_one(text: str) -> int:
     return int(text)
 
 
-def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int = 162,
+def parse_quality(text: str) -> float:
+    """A target mean |dAO| strictly between 0 and 1."""
+    try:
+        return checked_quality(float(text))
+    except ValueError:
+        raise ValueError(f"--quality must be a number strictly between 0 and 1 (a mean |dAO|), "
+                         f"got {text!r}") from None
+
+
+def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int | None = 162,
                         resolution: tuple[int, int] = (1280, 960)) -> None:
-    """Options every computing subcommand shares, with units and defaults."""
+    """Options every computing subcommand shares, with units and defaults; viewpoints None
+    for the subcommands with --quality (add_map_options)."""
+    default = (f"{viewpoints}" if viewpoints is not None else
+               f"{DEFAULT_VIEWPOINTS}, or with --quality the most views it may go up to, "
+               f"{QUALITY_VIEWPOINTS}")
     parser.add_argument("--viewpoints", type=int, default=viewpoints, metavar="N",
                         help="viewpoint sphere: a level 0-5 or a count "
-                             f"({', '.join(map(str, COUNTS))}); default {viewpoints}")
+                             f"({', '.join(map(str, COUNTS))}); default {default}")
     parser.add_argument("--resolution", type=parse_resolution, default=resolution,
                         metavar="WxH", help="image size per view in pixels; default "
                                             f"{resolution[0]}x{resolution[1]}")
@@ -202,7 +216,14 @@ def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:
-    """Options of the subcommands that write the occlusion map into a mesh."""
+    """Options of the subcommands that write the occlusion map into a mesh (their
+    add_channel_options with viewpoints None)."""
+    parser.add_argument("--quality", type=argument(parse_quality), metavar="Q",
+                        help="target mean |dAO|: go up the viewpoint sphere's levels from 12 "
+                             "views, rendering only each level's new views, and stop at the "
+                             "first whose vertex map moved from the level below's by at most Q "
+                             f"on average and {P99_FACTOR:g}Q at the 99th percentile (or at "
+                             "--viewpoints); default: the views are fixed")
     add_smoothing_option(parser)
     add_clip_option(parser)
     parser.add_argument("--face-quality", choices=FACE_QUALITIES, default="pmi",
@@ -232,7 +253,7 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
 def add_ao_options(parser: argparse.ArgumentParser, scheduler_purpose: str) -> None:
     """The options of `vbao ao` that `vbao batch` shares: channel, map and output options and
     --scheduler, whose workers do `scheduler_purpose`."""
-    add_channel_options(parser)
+    add_channel_options(parser, viewpoints=None)
     add_map_options(parser)
     add_output_options(parser)
     add_scheduler_option(parser, scheduler_purpose)
@@ -265,7 +286,8 @@ def check_ao_options(args: argparse.Namespace) -> None:
     """What `vbao ao` and `vbao batch` check before any mesh is read or cluster started: the
     distance, the smoothing, the importance and the colour image (meshlab.check_options)."""
     checked_distance(args.distance)
-    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
+    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour,
+                          args.quality)
 
 
 def compute_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -282,7 +304,7 @@ def map_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def filter_options(args: argparse.Namespace) -> dict:
     """Keyword arguments of meshlab.apply from the shared command-line options."""
-    return dict(map_options(args), smoothing=args.smooth, importance=args.importance,
-                colour=args.colour, face_quality=args.face_quality,
+    return dict(map_options(args), quality=args.quality, smoothing=args.smooth,
+                importance=args.importance, colour=args.colour, face_quality=args.face_quality,
                 vertex_colour=args.vertex_colour, mark_unseen=args.mark_unseen,
                 unseen_colour=args.unseen_colour)

@@ -10,6 +10,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..engine.api import Result, compute
+from ..engine.levels import settled
 from .options import compute_options, map_options
 
 
@@ -23,7 +24,21 @@ def describe(report: dict) -> str:
             f"{report['best_viewpoint']} (direction {direction}); "
             f"unseen faces {report['unseen_faces']}"
             + (f"; views that see nothing {len(report['blind_views'])}"
-               if report["blind_views"] else ""))
+               if report["blind_views"] else "")
+            + (f"\n{levels_reached(report)}" if report.get("quality") is not None else ""))
+
+
+def levels_reached(report: dict) -> str:
+    """The line of a run with a quality target: the level it reached and how far its map
+    moved from the level below's."""
+    moved = report["estimated_error"]
+    estimate = ("no level below to compare" if moved is None else
+                f"map moved {moved[0]:.4f} on average, {moved[1]:.4f} at the 99th percentile, "
+                "from the level below")
+    short = "" if moved is not None and settled(moved, report["quality"]) else (
+        "; the target is not reached within the views allowed (--viewpoints)")
+    return (f"quality {report['quality']:g}: level {report['level']} "
+            f"({report['viewpoints']} views), {estimate}{short}")
 
 
 @contextlib.contextmanager

@@ -55,16 +55,20 @@ class SplitViews:
         self.client.cancel(self.mesh)
         self.client.run(_forget, self.job)
 
-    def count_batches(self, progress: Progress | None = None) -> Iterator[scipy.sparse.csr_array]:
-        """Per span of views, in view order, its pixel counts, a sparse (B, F) uint32 array;
-        progress(views_done, views_total) as they come."""
-        spans = view_spans(len(self.cameras.eyes), self._workers())
+    def count_batches(self, progress: Progress | None = None, views: slice = slice(None)
+                      ) -> Iterator[scipy.sparse.csr_array]:
+        """Per span of the cameras' `views` (default all), in view order, its pixel counts, a
+        sparse (B, F) array; progress(views_done, views_total) as they come."""
+        first, last, _ = views.indices(len(self.cameras.eyes))
+        spans = [slice(first + span.start, first + span.stop)
+                 for span in view_spans(max(0, last - first), self._workers())]
         return self._in_order(spans, progress)
 
-    def view_sums(self, per_face: np.ndarray, progress: Progress | None = None) -> np.ndarray:
-        """(V, 2): per view, sum_o a(v, o) per_face[o], from the counts of every span (the
-        local rasteriser's `view_sums`, bit for bit)."""
-        return stacked_view_sums(self.count_batches(progress), per_face)
+    def view_sums(self, per_face: np.ndarray, progress: Progress | None = None,
+                  views: slice = slice(None)) -> np.ndarray:
+        """(V, 2): per view of `views` (default all), sum_o a(v, o) per_face[o], from the counts
+        of every span (the local rasteriser's `view_sums`, bit for bit)."""
+        return stacked_view_sums(self.count_batches(progress, views), per_face)
 
     def _workers(self) -> int:
         return max(1, len(self.client.scheduler_info()["workers"]))
@@ -75,7 +79,7 @@ class SplitViews:
         spans per worker submitted and not yet read, so that the workers' memory holds a few
         spans' counts."""
         waiting, futures = collections.deque(spans), collections.deque()
-        views, done = len(self.cameras.eyes), 0
+        views, done = sum(span.stop - span.start for span in spans), 0
         try:
             while waiting or futures:
                 while waiting and len(futures) < IN_FLIGHT * self._workers():

@@ -13,13 +13,14 @@ import numpy as np
 import scipy.sparse
 
 from .cameras import Cameras, bounding_sphere
-from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
-                      ordered_sum, stacked_view_sums)
-from .mesh import checked_mesh
+from .channel import (Channel, FaceMeasures, OrderedSums, checked_importance,
+                      information_channel, stacked_view_sums)
+from .levels import checked_quality, levels, map_change, settled
+from .mesh import checked_mesh, used_vertices
 from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, face_to_vertex,
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
-from .sphere import viewpoint_directions
+from .sphere import COUNTS, viewpoint_directions
 
 if TYPE_CHECKING:
     import distributed
@@ -36,6 +37,9 @@ class Result:
     seen, a_v) are also properties here. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or
     unseen) is PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
     "equalised", `occlusion_from_pmi`).
+    quality: the target mean |dAO| asked for, or None; level: the sphere level of the views
+    (reached, with quality); estimated_error: with quality, how far the vertex map (unsmoothed)
+    moved from the level below, (mean, p99) of |dAO| (None at the first level or without).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
     vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
     behind `counts()` (None when they were streamed).
@@ -53,6 +57,9 @@ class Result:
     ao_face: np.ndarray
     clip: tuple[float, float]
     tone: str
+    quality: float | None
+    level: int
+    estimated_error: tuple[float, float] | None
     seconds: float
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
@@ -147,27 +154,33 @@ def checked_distance(distance: float) -> float:
     return float(distance)
 
 
-def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
+def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None = None,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-            subpixel: bool = True, device: str | None = None,
+            subpixel: bool = True, quality: float | None = None, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
-    162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; orthographic: parallel rays, the image half-height the bounding radius;
+    162, 642, 2562, 10242), default 162; resolution (W, H) in pixels; distance factor k > 1 in
+    bounding-sphere radii; orthographic: parallel rays, the image half-height the bounding radius;
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
     middle of the distribution spread, docs/tone.md); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
-    (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
-    as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
-    run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for
-    `Result.counts()`; False streams them into the
+    (False: pixel-centre counts alone, as uint32); quality: a target mean |dAO| in (0, 1): the
+    run goes up the sphere's levels from 12 views, rendering only each level's new views (a
+    level's views are the first of the next), and stops at the first level whose vertex map
+    moved from the level below's by at most that on average (and by at most 4x that at the 99th
+    percentile), or at `viewpoints` (default 2562); the result is then, bit for bit, that of
+    compute(viewpoints=<the level reached>) (no importance with quality); device a part of an
+    OpenCL device's name as `vbao devices` prints it (default the newest PoCL that passes the
+    self-test); progress(views_done, views_total) after each batch (a streamed run goes over
+    the views twice, and counts 2V in all; with quality the total is the level's views).
+    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while all the views' counts,
     extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is
@@ -179,11 +192,16 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     clip = checked_clip(clip)
     tone = checked_tone(tone)
     vertices, faces = checked_mesh(vertices, faces)
-    directions = viewpoint_directions(viewpoints).copy()
+    quality = checked_quality(quality)
+    span = levels(viewpoints, quality)
+    directions = viewpoint_directions(span[-1]).copy()
     resolution = checked_resolution(resolution)
     distance = checked_distance(distance)
     orthographic = checked_flag("orthographic", orthographic)
     subpixel = checked_flag("subpixel", subpixel)
+    if quality is not None and importance is not None:
+        raise ValueError("importance needs a fixed number of views: give viewpoints without "
+                         "quality")
     weights = checked_importance(importance, len(directions))
     if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
         raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
@@ -198,35 +216,94 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         raise ValueError("compute(client=...) needs the cluster layer: import vbao_mesh")
     else:
         views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
+    used = used_vertices(faces, len(vertices))
+    previous = change = None
     with views as rasteriser:
-        kept = _Kept(keep_counts, len(directions))
-        visible = _visibility_masks(rasteriser, keep_counts, len(directions))
-        passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        measures = FaceMeasures.of(ordered_sum(kept.passing(
-            rasteriser.count_batches(progress, **passes)), weights), weights)
+        run = _LevelRun(rasteriser, keep_counts, weights, progress)
+        for level in span:
+            measures = run.up_to(COUNTS[level], last=level == span[-1])
+            if quality is None:
+                continue
+            ao = face_to_vertex(vertices, faces, occlusion_from_pmi(measures.pmi, clip, tone))
+            change = None if previous is None else map_change(previous, ao[used])
+            if change is not None and settled(change, quality):
+                break
+            previous = ao[used]
+        channel = run.channel(measures)
+    counts = None if run.kept.batches is None else KeptCounts(run.kept.batches)
+    reached = slice(0, run.views)
+    return Result(directions[reached], cameras.eyes[reached], cameras.target, radius, distance,
+                  cameras.fovy, resolution, orthographic, channel,
+                  occlusion_from_pmi(channel.pmi, clip, tone), clip, tone, quality, level,
+                  change, time.perf_counter() - start, rasteriser.device_name, vertices, faces,
+                  counts)
+
+
+class _LevelRun:
+    """The views of a run rendered a stretch at a time (the new views of each level), their
+    counts summed in view order (`OrderedSums`) and kept or streamed as keep_counts says
+    (`_Kept`); `channel` makes the channel of every view so far, bit for bit the one of a run
+    that rendered them at once."""
+
+    def __init__(self, rasteriser, keep_counts: bool | None, weights: np.ndarray | None,
+                 progress: Progress | None):
+        self.rasteriser, self.keep, self.weights, self.progress = (rasteriser, keep_counts,
+                                                                   weights, progress)
+        self.sums = OrderedSums(weights)
+        self.kept = _Kept(keep_counts, 0)
+        self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
+        self.views = 0
+
+    def up_to(self, views: int, last: bool) -> FaceMeasures:
+        """Render views self.views..views-1 and return p(v), p(o) and PMI of views 0..views-1;
+        `last`: no view follows (the sums are then spent)."""
+        span = slice(self.views, views)
+        self.kept.views = views
+        marks = self._marks(span)
+        passes = {} if marks is None else {"visible": marks}
+        progress = self.progress and (lambda done, total: self.progress(span.start + done,
+                                                                        views))
+        self.sums.add(self.kept.passing(self.rasteriser.count_batches(progress, views=span,
+                                                                      **passes)))
+        self.views = views
+        weights = None if self.weights is None else self.weights[:views]
+        return FaceMeasures.of(self.sums.total() if last else self.sums.current(), weights)
+
+    def _marks(self, span: slice) -> np.ndarray | None:
+        """Zeroed marks for the views of `span` while the marks of every view so far may be
+        kept (`_visibility_masks`), else None from then on."""
+        if self.marks is not None:
+            marks = _visibility_masks(self.rasteriser, self.keep, span.stop - span.start,
+                                      span.stop)
+            self.marks = None if marks is None else [*self.marks, marks]
+        return None if self.marks is None else self.marks[-1]
+
+    def channel(self, measures: FaceMeasures) -> Channel:
+        """The channel of views 0..self.views-1 from their `measures`: the kept counts' view
+        sums, or those of a second pass over the views (only the faces each saw, when marked)."""
         per_face = measures.per_face
-        if kept.batches is not None:
-            sums = stacked_view_sums(kept.batches, per_face)
-        else:
-            sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
-        channel = measures.channel(sums)
-    counts = None if kept.batches is None else KeptCounts(kept.batches)
-    return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip, tone),
-                  clip, tone,
-                  time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+        if self.kept.batches is not None:
+            return measures.channel(stacked_view_sums(self.kept.batches, per_face))
+        passes = {}
+        if self.marks is not None:  # a cluster keeps no marks
+            passes["visible"] = (self.marks[0] if len(self.marks) == 1
+                                 else np.concatenate(self.marks))
+        return measures.channel(self.rasteriser.view_sums(
+            per_face, _second_pass(self.progress), views=slice(0, self.views), **passes))
 
 
 VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run
 # that may stream keeps for its second pass, which then rasterises only those faces
 
 
-def _visibility_masks(rasteriser, keep_counts: bool | None, views: int) -> np.ndarray | None:
-    """Zeroed marks for the local rasteriser's first pass where the counts may be streamed and
-    the marks fit VISIBLE_BYTES; else None (the second pass rasterises every face)."""
+def _visibility_masks(rasteriser, keep_counts: bool | None, views: int,
+                      kept_views: int) -> np.ndarray | None:
+    """Zeroed marks of `views` views for the local rasteriser's first pass where the counts may
+    be streamed and the marks of `kept_views` views fit VISIBLE_BYTES; else None (the second
+    pass rasterises every face)."""
     if keep_counts is True or not isinstance(rasteriser, Rasteriser):
         return None
-    if views * rasteriser.mark_words * 4 > VISIBLE_BYTES:
+    if kept_views * rasteriser.mark_words * 4 > VISIBLE_BYTES:
         return None
     return rasteriser.visibility_masks(views)
 

@@ -227,22 +227,45 @@ def ordered_sum(batches: Iterable[scipy.sparse.csr_array],
     background thread while the caller makes the next batch (the rasteriser's next views), so
     memory stays at two batches, two (3, F) sums (the run's and the total) and (F,)
     temporaries."""
-    pending: collections.deque = collections.deque()
-    first = 0
-    runs = _RunSums()
-    for batch in batches:
-        views = batch.shape[0]
-        cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
-        for start, stop in zip(cuts[:-1], cuts[1:]):
-            while pending:
-                pending.popleft().result()
-            pending.append(_summing_thread().submit(
-                runs.add, _rows(batch, start, stop), first + start,
-                None if weights is None else weights[first + start:first + stop]))
-        first += views
-    while pending:
-        pending.popleft().result()
-    return runs.total()
+    sums = OrderedSums(weights)
+    sums.add(batches)
+    return sums.total()
+
+
+class OrderedSums:
+    """`ordered_sum` fed a stretch of consecutive views at a time (the new views of each level
+    of the sphere), and read between stretches: after views 0..N-1, `current()` is what
+    `ordered_sum` gives for those N views, bit for bit, whatever stretches and batches they came
+    in. weights: the views' importances (at least as many as will be added), or None."""
+
+    def __init__(self, weights: np.ndarray | None):
+        self.weights, self.views = weights, 0
+        self._runs = _RunSums()
+
+    def add(self, batches: Iterable[scipy.sparse.csr_array]) -> None:
+        """Add batches of the next consecutive views, in view order."""
+        pending: collections.deque = collections.deque()
+        for batch in batches:
+            views, first = batch.shape[0], self.views
+            cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
+            for start, stop in zip(cuts[:-1], cuts[1:]):
+                while pending:
+                    pending.popleft().result()
+                pending.append(_summing_thread().submit(
+                    self._runs.add, _rows(batch, start, stop), first + start,
+                    None if self.weights is None else self.weights[first + start:first + stop]))
+            self.views += views
+        while pending:
+            pending.popleft().result()
+
+    def current(self) -> BlockSums:
+        """The sums of the views added so far, in arrays of their own: more views may follow."""
+        return self._runs.current()
+
+    def total(self) -> BlockSums:
+        """The sums of the views added so far, in the arrays that hold them: no view may
+        follow."""
+        return self._runs.total()
 
 
 class _RunSums:
@@ -259,7 +282,15 @@ class _RunSums:
             self.done, self.run = _added(self.done, self.run), None
         self.run = BlockSums.of(counts, weights, after=self.run)
 
+    def current(self) -> BlockSums:
+        """done + run in new arrays: both go on as they are."""
+        if self.done is not None and self.run is not None:
+            return self.done + self.run
+        sums = self.run if self.done is None else self.done
+        return BlockSums(sums.a_v.copy(), sums.sum_a_log_a.copy(), sums.faces.copy(order="K"))
+
     def total(self) -> BlockSums:
+        """done + run, the run added into done's arrays."""
         return self.done if self.run is None else _added(self.done, self.run)
 
 

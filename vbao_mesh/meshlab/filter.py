@@ -22,9 +22,9 @@ from ..applications.importance import check_importance, importance_preset
 from ..applications.saliency import polygonal_saliency
 from ..engine.api import Result, compute
 from ..engine.cameras import bounding_sphere
+from ..engine.levels import view_count
 from ..engine.mesh import checked_mesh
 from ..engine.raster import Progress
-from ..engine.sphere import viewpoint_directions
 from .filter_options import (DEFAULT_SMOOTHING, MAX_SMOOTHING, check_smoothing, checked_options,
                              distance_factor, parameter_listing)
 from .meshfile import mesh_arrays
@@ -117,15 +117,23 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     meshset.compute_scalar_by_function_per_face(q=face_quality)
 
 
-def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
-                  colour: str | Path | np.ndarray | None) -> None:
+def check_options(viewpoints: int | None, smoothing: int, importance: str | np.ndarray | None,
+                  colour: str | Path | np.ndarray | None, quality: float | None = None) -> None:
     """The checks that need no mesh, run before any is read or computed, as the filter takes
-    them: viewpoints (level or count), smoothing passes (int, 0 to 100), the importance preset
-    or weight file (or (V,) weights), the colour image's header (or (V, 3) colours in [0, 1]).
-    Returns None; ValueError saying what is wrong."""
+    them: viewpoints (level or count, or None), smoothing passes (int, 0 to 100), the importance
+    preset or weight file (or (V,) weights), the colour image's header (or (V, 3) colours in
+    [0, 1]); with a quality target, which leaves the view count open, no importance and no
+    colours per view. Returns None; ValueError saying what is wrong."""
     check_smoothing(smoothing)
+    views = view_count(viewpoints, quality)
+    if quality is not None and importance is not None:
+        raise ValueError("importance needs a fixed number of views: give viewpoints without "
+                         "quality")
+    if quality is not None and isinstance(colour, np.ndarray):
+        raise ValueError("colours per view need a fixed number of views: give viewpoints "
+                         "without quality, or a colour image")
     if isinstance(importance, str):
-        check_importance(importance, len(viewpoint_directions(viewpoints)))
+        check_importance(importance, views)
     if isinstance(colour, (str, Path)):
         open_colour_image(colour)
 
@@ -142,6 +150,10 @@ def summary(result: Result) -> dict:
         "faces": len(result.faces),
         "viewpoints": len(result.viewpoints),
         "resolution": list(result.resolution),
+        "level": result.level,
+        "quality": result.quality,
+        "estimated_error": (None if result.estimated_error is None
+                            else list(result.estimated_error)),
         "seconds": result.seconds,
     }
 
@@ -150,7 +162,8 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     """Viewpoint-based ambient occlusion of the current mesh of `meshset`, in place.
 
     Options (`print_parameter_list()` lists them with types and defaults): viewpoints, sphere
-    level 0-5 or count 12..10242; resolution (W, H) pixels; distance, a float in bounding-sphere
+    level 0-5 or count 12..10242 (None: 162, or with quality the most it may go up to, 2562);
+    quality, a target mean |dAO| that chooses the view count (`compute`); resolution (W, H) pixels; distance, a float in bounding-sphere
     radii (> 1), pymeshlab.PureValue in mesh units or PercentageValue of the bounding-box
     diagonal; orthographic; smoothing, vertex-quality passes; clip, the (low, high) PMI
     percentiles where the map saturates; tone, 'linear' or 'equalised' (the default; how clipped
@@ -163,14 +176,15 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     select_unseen, select the faces no view sees; device; progress(views_done, views_total);
     client, a Dask client whose workers rasterise spans of the views (`compute`). Wrong types or
     values raise ValueError before anything changes. Returns I(V, O), best viewpoint, unseen
-    faces, seconds and the like.
+    faces, the sphere level reached and its estimated error, seconds and the like.
     """
     progress: Progress | None = options.pop("progress", None)
     client: distributed.Client | None = options.pop("client", None)
     value = checked_options(options)
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    check_options(value["viewpoints"], value["smoothing"], value["importance"], value["colour"])
+    check_options(value["viewpoints"], value["smoothing"], value["importance"], value["colour"],
+                  value["quality"])
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
     importance = value["importance"]
@@ -182,7 +196,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      distance=_distance_in_radii(value["distance"], mesh, vertices, faces),
                      orthographic=value["orthographic"], importance=weights, clip=value["clip"],
                      tone=value["tone"], subpixel=value["subpixel"],
-                     device=value["device"], progress=progress,
+                     quality=value["quality"], device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))

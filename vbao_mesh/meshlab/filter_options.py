@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pymeshlab
 
+from ..engine.levels import DEFAULT_VIEWPOINTS, QUALITY_VIEWPOINTS, checked_quality
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES, checked_clip, checked_tone
 from ..engine.raster import checked_flag
 
@@ -39,8 +40,10 @@ class Option:
 
 
 OPTIONS = (
-    Option("viewpoints", "int", 162, "viewpoint sphere: level 0-5 or count 12, 42, 162, 642, "
-                                     "2562, 10242"),
+    Option("viewpoints", "int | None", None, "viewpoint sphere: level 0-5 or count 12, 42, 162, "
+                                             f"642, 2562, 10242; None: {DEFAULT_VIEWPOINTS}, "
+                                             "or with quality the most views it may go up to, "
+                                             f"{QUALITY_VIEWPOINTS}"),
     Option("resolution", "(int, int)", (1280, 960), "image size per view (width, height), pixels"),
     Option("distance", "float | PureValue | PercentageValue", 3.0,
            "camera distance from the bounding-sphere centre: a float is a factor of its radius "
@@ -57,6 +60,10 @@ OPTIONS = (
            "(0, 100): the paper's map)"),
     Option("subpixel", "bool", True, "a visible face smaller than a pixel adds its projected "
                                      "area (False: pixel centres only, the paper's counts)"),
+    Option("quality", "float | None", None,
+           "target mean |dAO| in (0, 1): go up the sphere's levels from 12 views until the "
+           "vertex map moves less than this from one level to the next (viewpoints: the most "
+           "views); None: the views are fixed"),
     Option("importance", "str | numpy.ndarray", None,
            "p(V): None (projected areas), 'all', 'best:N', 'saliency:N', a weight file, or "
            "weights (V,)"),
@@ -173,7 +180,9 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"device must be None or a name, got {device!r}")
     smoothing = check_smoothing(value["smoothing"])
     return dict(
-        value, viewpoints=_whole("viewpoints", value["viewpoints"]),
+        value, viewpoints=(None if value["viewpoints"] is None
+                           else _whole("viewpoints", value["viewpoints"])),
+        quality=checked_quality(value["quality"]),
         resolution=checked_resolution_pair(value["resolution"]),
         orthographic=checked_flag("orthographic", value["orthographic"]), smoothing=smoothing,
         clip=checked_clip(value["clip"]), tone=checked_tone(value["tone"]),

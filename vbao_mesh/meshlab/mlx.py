@@ -50,7 +50,9 @@ _STRUCTURED = {"RichColor": tuple("rgba"), "RichPoint3f": _POINT, "RichDirection
 # gathered from the r, g, b, a attributes MeshLab writes (_STRUCTURED).
 ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS, "tone": TONES}
 PARAMETERS = {
-    "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
+    "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ...; "
+                                     "with quality the most (absent: 2562)"),
+    "quality": ("RichFloat", "0", "Target mean |dAO| that chooses the views (0: fixed views)"),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
     "height": ("RichInt", "960", "Image height per view, pixels"),
     "distance": ("RichFloat", "3", "Camera distance, bounding-sphere radii (> 1)"),
@@ -373,7 +375,7 @@ def _check_ours(step: Step) -> None:
     try:
         options = checked_options(_our_options(step))
         meshlab.check_options(options["viewpoints"], options["smoothing"],
-                              options["importance"], options["colour"])
+                              options["importance"], options["colour"], options["quality"])
     except ValueError as error:
         raise ValueError(f"{step.where()}: {error}") from None
 
@@ -494,7 +496,9 @@ def _our_options(step: Step) -> dict:
                              f"{len(choices) - 1} ({', '.join(choices)}), got {value[name]}")
         return choices[int(value[name])]
 
-    options = dict(viewpoints=int(value["viewpoints"]),
+    quality = float(value["quality"]) or None   # 0: the views are fixed
+    options = dict(viewpoints=(int(value["viewpoints"]) if quality is None
+                               or "viewpoints" in step.params else None), quality=quality,
                    resolution=(int(value["width"]), int(value["height"])),
                    distance=float(value["distance"]), orthographic=flag("orthographic"),
                    smoothing=int(value["smoothing"]),
