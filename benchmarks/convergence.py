@@ -1,7 +1,7 @@
 """Time to a converged map, ours against MeshLab's Embree AO (run from the repository root):
 
     .venv/bin/python benchmarks/convergence.py [--grid full|quick] [--meshes beast lucy ...]
-        [--subdivide 2 3] [--repeats 1] [--json FILE]
+        [--subdivide 2 3] [--repeats 1] [--quality 0.04 0.02 0.01] [--json FILE]
 
 For each mesh (beast, lucy, nefertiti and the bunny of ../shared/models, then beast subdivided
 `--subdivide` times: 2 gives 1,033,888 faces, 3 gives 4,135,552), moved to its bounding sphere's
@@ -11,6 +11,9 @@ not move), in one process, warm (the kernels built and Embree loaded before any 
 - ours: `compute` for a grid of views x resolutions, the vertex map `Result.ao_vertex` with the
   filter's DEFAULT_SMOOTHING passes (what `vbao ao` writes), against the converged map of
   REFERENCE_VIEWS views at REFERENCE_RESOLUTION;
+- ours with `quality=` each of `--quality` at each resolution of the grid from 640x480 up:
+  the nested levels, which stop where the map moved less than the target (the level reached and
+  the move it estimated are in the setting);
 - MeshLab's `compute_scalar_ambient_occlusion` at a grid of ray counts, its vertex quality
   through its own percentile clip (DEFAULT_CLIP, as `vbao compare` shows it), against the same
   at REFERENCE_RAYS rays.
@@ -30,7 +33,7 @@ import json
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -64,12 +67,13 @@ class Cell:
     mesh: str
     faces: int
     method: str     # "vbao" or "meshlab"
-    setting: str    # "162 views 1280x960" or "64 rays"
+    setting: str    # "162 views 1280x960", "quality 0.02 1280x960" or "64 rays"
     seconds: float
     cpu_seconds: float
     mean: float
     p99: float
     load: float
+    reached: str = field(default="")  # with quality: the views reached and the move estimated
 
     def reaches(self, mean: float, p99: float) -> bool:
         return self.mean <= mean and self.p99 <= p99
@@ -96,11 +100,19 @@ def errors(values: np.ndarray, converged: np.ndarray) -> tuple[float, float]:
     return float(difference.mean()), float(np.percentile(difference, 99))
 
 
-def ours(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray, views: int,
-         resolution: tuple[int, int]) -> Callable[[], np.ndarray]:
-    """Our vertex map as `vbao ao` writes it, over the used vertices."""
-    return lambda: compute(vertices, faces, viewpoints=views, resolution=resolution
-                           ).ao_vertex(DEFAULT_SMOOTHING)[used]
+def ours(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray, views: int | None,
+         resolution: tuple[int, int], quality: float | None = None,
+         reached: list[str] | None = None) -> Callable[[], np.ndarray]:
+    """Our vertex map as `vbao ao` writes it, over the used vertices; with quality, what the
+    run reached is appended to `reached`."""
+    def run() -> np.ndarray:
+        result = compute(vertices, faces, viewpoints=views, resolution=resolution,
+                         quality=quality)
+        if reached is not None:
+            reached.append(f"{len(result.viewpoints)} views, moved "
+                           f"{result.estimated_error[0]:.4f}/{result.estimated_error[1]:.3f}")
+        return result.ao_vertex(DEFAULT_SMOOTHING)[used]
+    return run
 
 
 def meshlab(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray,
@@ -111,7 +123,7 @@ def meshlab(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray,
 
 
 def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
-                 repeats: int) -> list[Cell]:
+                 repeats: int, qualities: list[float]) -> list[Cell]:
     """Every cell of `grid` for one (centred) mesh, printed as it is measured."""
     views, resolutions, rays = GRIDS[grid]
     used = used_vertices(faces, len(vertices))
@@ -127,23 +139,28 @@ def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
     settings = [("vbao", f"{count} views {width}x{height}",
                  ours(vertices, faces, used, count, (width, height)))
                 for count in views for width, height in resolutions]
+    reached: list[str] = []
+    settings += [("vbao", f"quality {quality:g} {width}x{height}",
+                  ours(vertices, faces, used, None, (width, height), quality, reached))
+                 for quality in qualities for width, height in resolutions if width >= 640]
     settings += [("meshlab", f"{count} rays", meshlab(vertices, faces, used, count))
                  for count in rays]
     cells = []
     for method, setting, run in settings:
         values, wall, cpu = timed(run, repeats)
         cell = Cell(name, len(faces), method, setting, wall, cpu,
-                    *errors(values, converged[method]), load())
+                    *errors(values, converged[method]), load(),
+                    reached[-1] if setting.startswith("quality") else "")
         cells.append(cell)
         mark = " *" if cell.reaches(TARGET_MEAN, TARGET_P99) else ""
         print(f"  {method:<8} {setting:<22} {wall:8.2f} {cpu:8.2f} {cell.mean:7.4f} "
-              f"{cell.p99:7.4f} {cell.load:5.1f}{mark}", flush=True)
+              f"{cell.p99:7.4f} {cell.load:5.1f}{mark:<2} {cell.reached}", flush=True)
     summarise(cells)
     return cells
 
 
 def cheapest(cells: list[Cell], method: str, mean: float, p99: float) -> Cell | None:
-    """The quickest cell of `method` that reaches both errors, or None."""
+    """The quickest cell (wall seconds) of `method` that reaches both errors, or None."""
     reaching = [c for c in cells if c.method == method and c.reaches(mean, p99)]
     return min(reaching, key=lambda c: c.seconds, default=None)
 
@@ -154,10 +171,12 @@ def summarise(cells: list[Cell]) -> None:
     found = {method: cheapest(cells, method, *target) for method in ("vbao", "meshlab")}
     for method, cell in found.items():
         print(f"  cheapest {method} with mean <= {TARGET_MEAN} and p99 <= {TARGET_P99}: "
-              + (f"{cell.setting}, {cell.seconds:.2f} s" if cell else "none in the grid"))
+              + (f"{cell.setting}, {cell.seconds:.2f} s ({cell.cpu_seconds:.2f} s CPU)" if cell
+                 else "none in the grid"))
     if all(found.values()):
         print(f"  ours / MeshLab's time at that error: "
-              f"{found['vbao'].seconds / found['meshlab'].seconds:.2f}")
+              f"{found['vbao'].seconds / found['meshlab'].seconds:.2f} wall, "
+              f"{found['vbao'].cpu_seconds / found['meshlab'].cpu_seconds:.2f} CPU")
     default = next((c for c in cells if c.setting == f"{DEFAULT_RAYS} rays"), None)
     if default is None:
         return
@@ -165,7 +184,8 @@ def summarise(cells: list[Cell]) -> None:
     print(f"  MeshLab's default ({default.setting}): mean {default.mean:.4f}, p99 "
           f"{default.p99:.4f}, {default.seconds:.2f} s; cheapest vbao as good: "
           + (f"{match.setting}, {match.seconds:.2f} s, {match.seconds / default.seconds:.2f} "
-             "of MeshLab's time (goal <= 0.33)" if match else "none in the grid"))
+             f"of MeshLab's time ({match.cpu_seconds / default.cpu_seconds:.2f} CPU; goal "
+             "<= 0.33)" if match else "none in the grid"))
 
 
 def centred(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -180,6 +200,8 @@ def main() -> None:
     parser.add_argument("--subdivide", nargs="*", type=int, default=[2, 3], metavar="LEVEL",
                         help="beast subdivided LEVEL times (2: 1 M faces, 3: 4 M)")
     parser.add_argument("--repeats", type=int, default=1, help="best of this many runs a cell")
+    parser.add_argument("--quality", nargs="*", type=float, default=[0.04, 0.02, 0.01],
+                        help="targets of the nested-levels rows")
     parser.add_argument("--json", metavar="FILE", help="write every cell here")
     args = parser.parse_args()
     print(f"load {' '.join(f'{x:.1f}' for x in os.getloadavg())} (1, 5, 15 min), "
@@ -193,7 +215,8 @@ def main() -> None:
     cells = []
     for name, path, level in meshes:
         vertices, faces = subdivided(*read_arrays(path), level)
-        cells += measure_mesh(name, centred(vertices, faces), faces, args.grid, args.repeats)
+        cells += measure_mesh(name, centred(vertices, faces), faces, args.grid, args.repeats,
+                              args.quality)
     print(f"\nload at the end {load():.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps([asdict(cell) for cell in cells], indent=1))
