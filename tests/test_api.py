@@ -5,7 +5,8 @@ import pytest
 from formulas import dense_channel
 import shapes
 import vbao_mesh
-from vbao_mesh.engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, occlusion_from_pmi
+from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, occlusion_from_pmi,
+                                        tied_within_tolerance)
 
 SMALL = dict(viewpoints=42, resolution=(160, 120))
 
@@ -54,7 +55,7 @@ def test_occlusion_is_pmi_normalised_and_inverted_with_unseen_faces_black():
                           clip=(0, 100), tone="linear")
     assert r.seen[:12].all() and not r.seen[12:].any() and r.unseen_faces == 12
     assert np.isnan(r.pmi[12:]).all() and (r.ao_face[12:] == 0).all()
-    pmi = r.pmi[:12]
+    pmi = tied_within_tolerance(r.pmi[:12])  # opposite faces: the same PMI but for rounding
     np.testing.assert_array_equal(r.ao_face[:12], 1 - (pmi - pmi.min()) / (pmi.max() - pmi.min()))
 
 

@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 
 import shapes
+from conftest import PLATFORMS
 import vbao_mesh
 from vbao_mesh import cli
-from vbao_mesh.engine.occlusion import DEFAULT_TONE, TONES, occlusion_from_pmi
+from vbao_mesh.engine.occlusion import (DEFAULT_TONE, TONES, occlusion_from_pmi,
+                                        tied_within_tolerance)
 from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset, read_arrays
 
@@ -73,9 +75,13 @@ def test_the_map_ignores_the_scale_and_place_of_the_mesh(tone):
 
 
 def test_linear_with_clip_0_100_is_the_papers_literal_map_bit_for_bit(dragon_pmi):
+    """Of PMI with its rounding made equality: 9 of the dragon's faces are seen by one view
+    each, so their PMI is -log p(v) whatever their count, and rounding alone (1.8e-15 bits)
+    tells it from that of the other faces seen by that view alone."""
     ao = occlusion_from_pmi(dragon_pmi, (0, 100), "linear")
     seen = np.isfinite(dragon_pmi)
-    x = dragon_pmi[seen]
+    x = tied_within_tolerance(dragon_pmi[seen])
+    assert np.abs(x - dragon_pmi[seen]).max() < 1e-14 and (x != dragon_pmi[seen]).any()
     np.testing.assert_array_equal(ao[seen], 1 - (x - x.min()) / (x.max() - x.min()))
     assert (ao[~seen] == 0).all() and (~seen).any()
 
@@ -120,7 +126,7 @@ def test_equalised_darkness_is_earned_in_bits(name):
     for spread in (1.0, 0.1, 0.01):  # the same ranks squeezed into fewer bits
         squeezed = np.where(seen, pmi * spread, np.nan)
         ao = occlusion_from_pmi(squeezed, (2, 98), "equalised")[seen]
-        x = squeezed[seen]
+        x = tied_within_tolerance(squeezed[seen])  # squeezed, some are closer than 2^-30 bits
         bottom, top = np.percentile(x, [2, 98], method="inverted_cdf")
         d = np.clip(x, bottom, top) - bottom
         bound = np.where(d <= H, 0.2 * (d / H) ** 2, 0.4 * (d - H / 2) / H)
@@ -229,3 +235,130 @@ def test_stock_meshlab_shows_the_default_tone_from_the_vertex_quality_vbao_ao_wr
     difference = np.abs(meshset.current_mesh().vertex_color_matrix()
                         - grey.current_mesh().vertex_color_matrix())
     assert difference.max() <= 1.01 / 255
+
+
+# Rounding is equality (conventions §5): PMI values within TOLERANCE bits of each other are one
+# value for every tone. The tests state the tolerance, 2^-30 bits, rather than read it back.
+TOLERANCE = 2.0 ** -30
+SIGN_CHANGES = [np.diag(signs) for signs in np.array(np.meshgrid(*[[1.0, -1.0]] * 3)).T
+                .reshape(-1, 3)]
+
+
+def image_of(points: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """Index (K,) of each of `moved` (K, 3) among `points` (N, 3), bit for bit; -1 where none."""
+    where = {point.tobytes(): i for i, point in enumerate(points)}
+    return np.array([where.get(point.tobytes(), -1) for point in moved])
+
+
+def face_image(vertices: np.ndarray, faces: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The face (F,) each face becomes under the linear map g (3, 3); -1 where it is none."""
+    vertex = image_of(vertices, vertices @ g.T)
+    where = {frozenset(face): i for i, face in enumerate(faces)}
+    return np.array([-1 if (vertex[face] < 0).any() else where.get(frozenset(vertex[face]), -1)
+                     for face in faces])
+
+
+def square() -> tuple[np.ndarray, np.ndarray]:
+    """A flat square of two triangles, centred at the origin in z = 0."""
+    return (np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]),
+            np.array([[0, 1, 2], [0, 2, 3]]))
+
+
+@pytest.mark.parametrize("tone", TONES)
+@pytest.mark.parametrize("device", PLATFORMS)
+@pytest.mark.parametrize("shape, views", [("cube", 12), ("square", 42)])
+def test_a_cube_and_a_flat_square_read_open_under_every_tone(shape, views, device, tone):
+    """Their faces see the sphere alike: the inversion x -> -x maps the viewpoint sphere to
+    itself bit for bit, and the square's two triangles, or the cube's opposite ones, to each
+    other; at 12 views the cube's other symmetries hold too (its 12 faces' counts are the same
+    up to the views' order). So their PMI differs by rounding alone (about 1e-15 bits, from the
+    views' order in each face's sums), and every face is open. Today's linear tone stretched
+    that rounding to AO 0 and 1. (At 42 views and more the cube's two triangles of a side get
+    counts a few pixels apart, through the up-vector rule and the diagonal: a real difference
+    of 1e-4 bits, which the linear tone shows.)"""
+    vertices, faces = shapes.cube() if shape == "cube" else square()
+    result = vbao_mesh.compute(vertices, faces, viewpoints=views, resolution=(64, 48),
+                               tone=tone, device=device, keep_counts=True)
+    counts = result.counts().toarray()
+    np.testing.assert_array_equal(np.sort(counts, axis=0), np.sort(counts[:, [0]], axis=0)
+                                  .repeat(len(faces), axis=1))
+    np.testing.assert_array_equal(result.ao_face, 1.0)
+
+
+@pytest.mark.parametrize("tone", TONES)
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_an_icosphere_s_symmetric_faces_get_the_same_ao(device, tone):
+    """Of the icosahedral group's 120 symmetries, the 8 changes of the coordinates' signs map
+    the viewpoint sphere and the level-2 icosphere (aligned with it) to themselves bit for bit:
+    negation is exact, where a rotation that permutes the coordinates moves points by an ulp.
+    Under each of them the counts are the same, view for view (asserted here: the cameras' up
+    vector, +Y or +Z near the poles, turns or mirrors some images, and no pixel moves), so each
+    face and its image have the same channel and, their PMI equal but for rounding, the same
+    AO, bit for bit. (The 3-fold rotations do not hold: their images turn against the pixel
+    grid, and the counts differ by pixels, PMI by up to 0.04 bits at 42 views of 160 x 120.)"""
+    vertices, faces = shapes.icosphere(2)
+    views = vbao_mesh.engine.sphere.viewpoint_directions(42)
+    result = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(160, 120),
+                               tone=tone, device=device, keep_counts=True)
+    counts = result.counts().toarray()
+    rounding = 0.0
+    for g in SIGN_CHANGES:
+        view, face = image_of(views, views @ g.T), face_image(vertices, faces, g)
+        assert (view >= 0).all() and (face >= 0).all()
+        np.testing.assert_array_equal(counts[view][:, face], counts)
+        rounding = max(rounding, np.abs(result.pmi[face] - result.pmi).max())
+        np.testing.assert_array_equal(result.ao_face[face], result.ao_face)
+    assert rounding < TOLERANCE
+
+
+@pytest.mark.parametrize("tone", TONES)
+def test_a_cube_s_faces_permuted_give_the_permuted_ao(tone):
+    """At 42 views the cube's PMI holds real differences (1e-4 bits) and values equal but for
+    rounding (the opposite faces): whichever order the faces come in, each face gets the same
+    AO, bit for bit, so the values taken as equal do not depend on the order."""
+    vertices, faces = shapes.cube()
+    base = vbao_mesh.compute(vertices, faces, viewpoints=42, resolution=(64, 48), tone=tone)
+    for seed in (1, 2, 3):
+        order = np.random.default_rng(seed).permutation(len(faces))
+        permuted = vbao_mesh.compute(vertices, faces[order], viewpoints=42, resolution=(64, 48),
+                                     tone=tone)
+        np.testing.assert_array_equal(permuted.ao_face, base.ao_face[order])
+
+
+def jittered(values: np.ndarray, width: float, seed: int = 5) -> np.ndarray:
+    """Each of `values` moved by a random amount in (-width, width) bits."""
+    return values + np.random.default_rng(seed).uniform(-width, width, len(values))
+
+
+@pytest.mark.parametrize("tone", TONES)
+@pytest.mark.parametrize("clip", CLIPS)
+@pytest.mark.parametrize("name", list(distributions()))
+def test_values_closer_than_the_tolerance_get_the_same_ao(name, clip, tone):
+    """Each value twice, the copy moved by less than half the tolerance: both get the same AO,
+    bit for bit, and the map is that of the values alone to within rounding."""
+    pmi = distributions()[name]
+    twice = np.concatenate([pmi, jittered(pmi, TOLERANCE / 2)])
+    ao = occlusion_from_pmi(twice, clip, tone)
+    np.testing.assert_array_equal(ao[len(pmi):], ao[:len(pmi)])
+    np.testing.assert_allclose(ao[:len(pmi)], occlusion_from_pmi(pmi, clip, tone), atol=1e-6)
+
+
+@pytest.mark.parametrize("tone", TONES)
+def test_equality_within_the_tolerance_is_transitive_and_goes_no_further(tone):
+    """Values each within the tolerance of the next are one value (a, b within it and b, c
+    within it make a = c), however far the chain reaches; values 2 tolerances apart, with no
+    value between, stay two."""
+    chain = np.array([1.0, 1.0 + 0.9 * TOLERANCE, 1.0 + 1.8 * TOLERANCE, 2.0, np.nan])
+    np.testing.assert_array_equal(occlusion_from_pmi(chain, (0, 100), tone)[:3], 1.0)
+    apart = occlusion_from_pmi(np.array([1.0, 1.0 + 2 * TOLERANCE]), (0, 100), "linear")
+    np.testing.assert_array_equal(apart, [1.0, 0.0])
+
+
+@pytest.mark.parametrize("tone", TONES)
+def test_a_clip_whose_percentiles_are_within_the_tolerance_leaves_every_seen_face_open(tone):
+    """Nine faces in ten at 1 bit but for rounding, the rest well above: the 2nd and 90th
+    percentiles are equal to rounding, and every seen face gets 1, unseen ones 0."""
+    pmi = np.concatenate([jittered(np.ones(900), 1e-13), np.linspace(2.0, 3.0, 100),
+                          [np.nan]])
+    ao = occlusion_from_pmi(pmi, (2, 90), tone)
+    np.testing.assert_array_equal(ao, np.r_[np.ones(1000), 0.0])

@@ -15,6 +15,14 @@ TONES = ("linear", "equalised")
 DEFAULT_TONE = "equalised"  # chosen by measurement on the real scans (docs/tone.md)
 EQUALISED_WIDTH = 0.2  # bits: the standard deviation h of the Gaussian each PMI is spread into
 LATTICE_STEPS = 16  # lattice points per h on which "equalised" counts the PMI
+# PMI values closer than this (bits) are one value for every tone (conventions §5). PMI is
+# differences of running sums over the views divided by p(o), minus log p(o) (channel.py): its
+# rounding is at most 2^-53 per operation, times the terms in one running sum (runs of 256
+# views, at most 41 runs at 10,242 views: under 2^9), times the bits of the terms (|log a| and
+# log a_v at most 28 in images of at most 2^28 pixels with sub-pixel areas down to 2^-17,
+# |log p(o)| at most 59: under 2^7 bits together), 2^-37 bits. The tolerance is 2^7 times
+# that, and 2^23 times less than the hundredths of a bit by which real faces differ.
+PMI_TOLERANCE = 2.0 ** -30
 
 
 def checked_tone(tone: object) -> str:
@@ -49,13 +57,19 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     EQUALISED_WIDTH bits (`equalised_position`), but no more than the face's PMI above the low
     percentile has earned (`darkness_bound`). When the two percentiles coincide every seen
     face gets 1.
+
+    Rounding is equality: PMI values closer than PMI_TOLERANCE (2^-30 bits, far above PMI's
+    rounding, which grows with the views and the bits of its terms, and far below any real
+    difference) are one value before the percentiles are taken, under every tone
+    (`tied_within_tolerance`): they get the same AO, bit for bit, and a clip whose percentiles
+    lie within it gives every seen face 1.
     """
     low, high = checked_clip(clip)
     tone = checked_tone(tone)
     seen = np.isfinite(pmi)
     ao = np.zeros(len(pmi))
     if seen.any():
-        values = pmi[seen]
+        values = tied_within_tolerance(pmi[seen])
         bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
         if top == bottom:
             ao[seen] = 1.0
@@ -66,6 +80,20 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
             ao[seen] = 1.0 - np.minimum(equalised_position(values, bottom, top),
                                         darkness_bound(excess))
     return ao
+
+
+def tied_within_tolerance(values: np.ndarray) -> np.ndarray:
+    """`values` (M,), finite bits, with rounding made equality: sorted, values each within
+    PMI_TOLERANCE of the next form one group (equality is transitive, so a chain of them is one
+    group), and every value of a group becomes the group's smallest. Monotone (a larger value
+    never becomes smaller than a smaller one), and the same values in any order give the same
+    values, bit for bit. PMI_TOLERANCE says why 2^-30 bits."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
+    tied = np.empty_like(ordered)
+    tied[order] = ordered[starts][np.cumsum(starts) - 1]
+    return tied
 
 
 def darkness_bound(excess: np.ndarray) -> np.ndarray:
