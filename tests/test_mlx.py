@@ -249,3 +249,143 @@ def test_every_file_touching_stock_step_is_refused_in_both_forms(name, files, fo
     step = f'<{form} name="{name}"></{form}>'
     with pytest.raises(ValueError, match=r"step 2 .*(reads or writes files|may not read or write)"):
         mlx.parse_script(script(OURS.format(""), step))
+
+
+@pytest.mark.parametrize("step, name", [
+    (stock("Laplacian Smooth", param("stepSmoothNum", "RichInt", "3"),
+           param("stepSmoothNum", "RichInt", "30")), "stepSmoothNum"),
+    (OURS.format(param("viewpoints", "RichInt", "12") + param("viewpoints", "RichInt", "42")),
+     "viewpoints"),
+    ('<xmlfilter name="Per Face Quality Function"><xmlparam name="q" value="1"/>'
+     '<xmlparam name="q" value="2"/></xmlfilter>', "q"),
+])
+def test_a_parameter_given_twice_in_a_step_is_an_error_naming_it(step, name):
+    """The last value would win silently; which one the author meant no one can tell."""
+    with pytest.raises(ValueError, match=rf"step 1 \(.*\): parameter '{name}' is given twice"):
+        mlx.parse_script(script(step))
+
+
+@pytest.mark.parametrize("step, first, second", [
+    (stock("Transform: Rotate", param("ToAll", "RichBool", "false"),
+           param("allLayers", "RichBool", "true")), "ToAll", "allLayers"),
+    (stock("Laplacian Smooth", param("stepSmoothNum", "RichInt", "3"),
+           param("StepSmoothNum", "RichInt", "30")), "stepSmoothNum", "StepSmoothNum"),
+])
+def test_an_old_and_a_new_name_or_two_cases_of_one_parameter_are_it_given_twice(step, first,
+                                                                                second):
+    """MeshLab's old name and today's (ToAll, allLayers since 2016.12), or two spellings that
+    pymeshlab reads as one keyword, set the same parameter."""
+    with pytest.raises(ValueError) as error:
+        mlx.parse_script(script(step))
+    assert str(error.value).endswith(f"): parameters {first!r} and {second!r} are the same "
+                                     "parameter given twice")
+
+
+def test_a_step_that_leaves_no_mesh_is_refused_before_any_step_runs(tmp_path, monkeypatch,
+                                                                     capsys):
+    """pymeshlab itself said only "MeshSet has no current Mesh" (vbao: internal error, exit 1),
+    or failed at the next step."""
+    from vbao_mesh.cli.main import main
+    monkeypatch.chdir(tmp_path)
+    for steps in ([stock("Delete Current Mesh")],
+                  [stock("Laplacian Smooth"), stock("Delete Current Mesh"),
+                   stock("Laplacian Smooth")]):
+        (tmp_path / "gone.mlx").write_text(script(*steps))
+        assert main(["script", "gone.mlx", str(default_mesh_path()), "out.ply", "--quiet"]) == 2
+        position = len(steps) // 2 + 1
+        assert capsys.readouterr().err == (
+            f"vbao: error: gone.mlx: step {position} ('Delete Current Mesh'): leaves no mesh "
+            "(it deletes mesh 0, the last one); a script must keep a mesh to write\n")
+        assert list(tmp_path.iterdir()) == [tmp_path / "gone.mlx"]
+    meshset = load_meshset(default_mesh_path())
+    with pytest.raises(ValueError, match=r"step 2 .*leaves no mesh"):
+        mlx.run_script(meshset, mlx.parse_script(script(stock("Laplacian Smooth"),
+                                                        stock("Delete Current Mesh"))))
+    assert meshset.mesh_number() == 1 and meshset.current_mesh().face_number() == 10000
+
+
+def test_a_step_that_leaves_no_mesh_where_no_one_could_foresee_it_is_one_line_naming_it():
+    """After a split into connected components no one knows how many meshes there are: the
+    dragon has one component, so the split leaves two meshes, and the second deletion leaves
+    none. It stops there, naming the step."""
+    steps = mlx.parse_script(script(stock("Split in Connected Components"),
+                                    stock("Delete Current Mesh"), stock("Delete Current Mesh"),
+                                    stock("Laplacian Smooth")))
+    with pytest.raises(ValueError) as error:
+        mlx.run_script(load_meshset(default_mesh_path()), steps)
+    assert str(error.value) == ("step 3 ('Delete Current Mesh'): left no mesh; a script must "
+                                "keep a mesh to write")
+
+
+def points_without_normals(path):
+    """An ASCII PLY of 200 points on the unit sphere, with no normals."""
+    k = np.arange(200) + 0.5
+    z, phi = 1 - k / 100, np.pi * (1 + 5 ** 0.5) * k
+    r = np.sqrt(1 - z * z)
+    points = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 200\nproperty float x\n"
+                    "property float y\nproperty float z\nend_header\n"
+                    + "".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in points))
+    return path
+
+
+def test_a_failed_stock_step_carries_meshlabs_own_reason(tmp_path):
+    """pymeshlab's exception says "Failed to apply filter: <name>" and then, after "Details:",
+    MeshLab's reason in HTML: its first sentence, the tags stripped, is the line. In a process
+    of its own: a Screened Poisson that fails so leaves pymeshlab's memory corrupt (a later
+    load_new_mesh in the same process dies of SIGSEGV), so nothing may run after it."""
+    points_without_normals(tmp_path / "points.ply")
+    (tmp_path / "poisson.mlx").write_text(script(stock(
+        "Surface Reconstruction: Screened Poisson", param("depth", "RichInt", "5"))))
+    run = subprocess.run([sys.executable, "-m", "vbao_mesh", "script", "poisson.mlx",
+                          "points.ply", "out.ply"], capture_output=True, text=True, cwd=tmp_path)
+    assert (run.returncode, run.stderr) == (2, (
+        "vbao: error: poisson.mlx: step 1 ('Surface Reconstruction: Screened Poisson') failed: "
+        "Filter requires correct per vertex normals.\n"))
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["points.ply", "poisson.mlx"]
+
+
+@pytest.mark.parametrize("details, reason", [
+    ("Failed to apply filter: x\nDetails: A <b>bold</b> claim.<br>More here.", "A bold claim."),
+    ("Failed to apply filter: x\nDetails: no stop at all &amp; an entity", "no stop at all & an "
+     "entity"),
+    ("Failed to apply filter: x", "Failed to apply filter: x"),
+    ("x requires at least one mesh loaded in the MeshSet.", "x requires at least one mesh "
+     "loaded in the MeshSet."),
+])
+def test_meshlabs_reason_is_its_first_sentence_without_html(details, reason):
+    assert mlx.meshlab_reason(details) == reason
+
+
+def old_names_of_file_touching_filters() -> list[tuple[str, str]]:
+    """Every old name in the MeshLab history table whose filter of today (or any of the filters
+    its old parameter chooses among) is one of FILE_TOUCHING, with today's name: read from the
+    table and pymeshlab's signatures, not from mlx.py's check."""
+    from vbao_mesh.meshlab.legacy import _table
+    touching = {name for name, _ in FILE_TOUCHING}
+    found = []
+    for old, entry in _table()["filters"].items():
+        for today in [entry["name"], *entry.get("choices", {}).values()]:
+            if today in touching:
+                found.append((old, today))
+    return found
+
+
+OLD_FILE_TOUCHING = old_names_of_file_touching_filters()
+
+
+def test_the_old_names_of_file_touching_filters_are_found():
+    assert ("Vertex Color to Texture", "Transfer: Vertex Color to Texture") in OLD_FILE_TOUCHING
+    assert ("Transfer Vertex Attributes to Texture (between 2 meshes)",
+            "Transfer: Vertex Attributes to Texture (1 or 2 meshes)") in OLD_FILE_TOUCHING
+    assert len(OLD_FILE_TOUCHING) >= 5
+
+
+@pytest.mark.parametrize("form", ["filter", "xmlfilter"])
+@pytest.mark.parametrize("old, today", OLD_FILE_TOUCHING, ids=[o for o, _ in OLD_FILE_TOUCHING])
+def test_every_old_name_of_a_file_touching_filter_is_refused_in_both_forms(old, today, form):
+    """An old name is mapped to today's filter, and the file rule holds for it as for today's
+    name: a check that skipped steps under an old name would fail here."""
+    with pytest.raises(ValueError, match=rf"step 2 \('{re.escape(old)}'.*"
+                                         r"(reads or writes files|may not read or write)"):
+        mlx.parse_script(script(OURS.format(""), f'<{form} name="{old}"></{form}>'))

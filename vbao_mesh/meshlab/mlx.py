@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import difflib
 import functools
+import html
 import os
 import re
 import sys
@@ -190,11 +191,17 @@ def _step(position: int, element: ElementTree.Element, strict: bool) -> Step:
     if element.tag != "filter" or not element.get("name"):
         raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
     params = {}
+    where = step_label(position, element.get("name"))
+    ours = element.get("name") == FILTER_NAME
+    given: dict[str, str] = {}
     for param in element:
         name = param.get("name")
         if param.tag != "Param" or not name:
-            raise ValueError(f"{step_label(position, element.get('name'))}: expected "
-                             f"<Param name=...>, got <{param.tag}>")
+            raise ValueError(f"{where}: expected <Param name=...>, got <{param.tag}>")
+        key = name if ours else python_parameter_name(name)  # pymeshlab's keyword: case aside
+        if key in given:
+            raise ValueError(f"{where}: parameter {name!r} is given twice")
+        given[key] = name
         kind = param.get("type", "")
         parts = _STRUCTURED.get(kind)
         value = (",".join(param.get(part, "") for part in parts) if parts
@@ -217,6 +224,7 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
         where = step_label(position, legacy.old, today if today != legacy.old else None)
         element.set("name", today)
     known = today_parameters(element.get("name"))
+    spelled: dict[str, str] = {}  # today's name (pymeshlab's keyword) -> as the script wrote it
     for param in list(element):
         name = param.get("name") or ""
         if legacy is not None and name in legacy.dropped:
@@ -228,6 +236,7 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
             param.set("name", legacy.renamed[name])
         elif known and name not in known and labelled(element.get("name"), name):
             param.set("name", labelled(element.get("name"), name))
+        _count_once(where, spelled, name, param)
         if param.get("type") == "RichEnum" and param.get(f"enum_val{param.get('value', '')}"):
             _choose_by_name(where, element.get("name"), param)
         elif legacy is not None and name in legacy.enums:
@@ -236,6 +245,19 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
         if all(param.get("name") != name for param in element):
             ElementTree.SubElement(element, "Param", type="RichEnum", name=name, value=value)
     return element, notes
+
+
+def _count_once(where: str, spelled: dict[str, str], name: str,
+                param: ElementTree.Element) -> None:
+    """Note in `spelled` (today's name as pymeshlab's keyword -> the script's spelling) the
+    parameter the script wrote as `name`, now `param` under today's name; ValueError where
+    another spelling already stands for it (an old and a new name, or two cases, of one
+    parameter). The same spelling twice is `_step`'s to refuse."""
+    key = python_parameter_name(param.get("name") or "")
+    if key in spelled and spelled[key] != name:
+        raise ValueError(f"{where}: parameters {spelled[key]!r} and {name!r} are the same "
+                         "parameter given twice")
+    spelled.setdefault(key, name)
 
 
 def _move_choice(where: str, param: ElementTree.Element, moves: dict) -> None:
@@ -526,8 +548,21 @@ def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
     try:
         _native_output(lambda: meshset.apply_filter(method, **arguments))
     except pymeshlab.PyMeshLabException as error:
-        reason = str(error).strip().splitlines()[0]
-        raise ValueError(f"{step.where()} failed: {reason}") from None
+        if "std::bad_alloc" in str(error):
+            raise ValueError(f"{step.where()} ran out of memory (MeshLab: std::bad_alloc)") \
+                from None
+        raise ValueError(f"{step.where()} failed: {meshlab_reason(str(error))}") from None
+
+
+def meshlab_reason(message: str) -> str:
+    """The line to show for a pymeshlab exception's text: "Failed to apply filter: NAME" is
+    followed, after "Details: ", by MeshLab's own reason in HTML; its first sentence, the tags
+    and entities stripped. Without details, the text's first line."""
+    details = message.partition("Details:")[2]
+    if not details.strip():
+        return message.strip().splitlines()[0]
+    text = " ".join(html.unescape(re.sub(r"<[^>]*>", " ", details)).split())
+    return re.match(r".*?[.!?](?=\s|$)|.*", text).group()
 
 
 def _python_value(kind: str, value: str, expected: str):
@@ -566,8 +601,12 @@ def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
         if not step.ours and step.action != "noop":
             flags = {python_parameter_name(name): value.strip().lower() == "true"
                      for name, (kind, value) in step.params.items() if kind == "RichBool"}
+            current = layers.current
             layers.after(step.action if step.action != "filter"
                          else python_filter_name(step.name), step.mesh_indices(), flags)
+            if layers.exact and not layers.faces:
+                raise ValueError(f"{step.where()}: leaves no mesh (it deletes mesh {current}, "
+                                 "the last one); a script must keep a mesh to write")
 
 
 def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
@@ -590,15 +629,20 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
     for step in steps:
         if announce is not None:
             announce(f"step {step.position}/{len(steps)}: {step.name}")
-        if step.ours:
-            try:
+        try:
+            if step.ours:
                 reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
-            except ValueError as error:
-                raise ValueError(f"{step.where()}: {error}") from None
-        else:
-            _check_meshes_exist(meshset, step)
-            if step.action == "set_current_mesh":
-                meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
-            elif step.action == "filter":
-                _run_stock(meshset, step)
+            else:
+                _check_meshes_exist(meshset, step)
+                if step.action == "set_current_mesh":
+                    meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
+                elif step.action == "filter":
+                    _run_stock(meshset, step)
+        except MemoryError:
+            raise ValueError(f"{step.where()} ran out of memory") from None
+        except ValueError as error:
+            raise ValueError(error if str(error).startswith(step.where())
+                             else f"{step.where()}: {error}") from None
+        if meshset.mesh_number() == 0:
+            raise ValueError(f"{step.where()}: left no mesh; a script must keep a mesh to write")
     return reports
