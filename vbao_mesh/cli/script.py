@@ -32,6 +32,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     script.add_argument("--strict", action="store_true",
                         help="refuse parameters that MeshLab dropped without successor and "
                              "filters that do nothing today, instead of a warning each")
+    script.add_argument("--no-limits", action="store_true",
+                        help="lift the bounds on the work a stock step may ask for (1,000 "
+                             "passes, 10,000 per element, 1,024 threads, 100,000,000 faces, "
+                             "samples or grid cells); without it such a step is refused "
+                             "before it runs")
     add_mesh_in_and_out(script)
     script.set_defaults(run=run)
 
@@ -39,7 +44,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     script = Path(args.script)
     with errors_named(script):
-        steps = mlx.read_script(script, args.strict)
+        steps = mlx.read_script(script, args.strict, limits=not args.no_limits)
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)
@@ -54,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
             for note in (note for step in steps for note in step.notes):
                 print(f"vbao: warning: {script}: {note}", file=sys.stderr)
             reports = mlx.run_script(meshset, steps, progress=shown and shown.views,
-                                     announce=shown and shown.step)
+                                     announce=shown and shown.step, limits=not args.no_limits)
         announce(f"writing {target.name}")
         save_mesh(meshset, target, inputs=[source, script], force=args.force,
                   face_colour=face_colour, textures_from=source)

@@ -30,6 +30,7 @@ import numpy as np
 import pymeshlab
 
 from . import filter as meshlab
+from . import workload
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES
 from ..engine.raster import Progress
 from .layers import Layers
@@ -140,10 +141,12 @@ def step_label(position: int, name: str, today: str | None = None) -> str:
     return f"step {position} ({name!r}" + (f", today {today!r})" if today else ")")
 
 
-def parse_script(text: str, strict: bool = False) -> list[Step]:
+def parse_script(text: str, strict: bool = False, limits: bool = True) -> list[Step]:
     """The checked steps of a filter script, or ValueError naming what is wrong. Old MeshLab
     names are mapped to today's; a parameter MeshLab dropped without successor is left out
-    with a note on its step, or refused where `strict` or where its value mattered."""
+    with a note on its step, or refused where `strict` or where its value mattered. With
+    `limits`, a stock step whose parameters ask for more work than workload.py allows is
+    refused (`work_beyond_bounds`)."""
     if len(text) > MAX_SCRIPT_CHARS:
         raise ValueError(f"the script is {len(text):,} characters, too large for a MeshLab "
                          f"filter script (at most {MAX_SCRIPT_CHARS:,})")
@@ -163,6 +166,7 @@ def parse_script(text: str, strict: bool = False) -> list[Step]:
             _check_ours(step)
         elif step.action == "filter":
             _check_stock(step)
+            _check_work(None, step, limits)
         else:
             for name, (kind, value) in step.params.items():
                 _check_value(step, name, kind, value)
@@ -356,11 +360,12 @@ def _translated(position: int, element: ElementTree.Element,
     return modern
 
 
-def read_script(path: Path, strict: bool = False) -> list[Step]:
-    """The checked steps of the script file at `path`; a file too large is refused unread."""
+def read_script(path: Path, strict: bool = False, limits: bool = True) -> list[Step]:
+    """The checked steps of the script file at `path` (`parse_script`); a file too large is
+    refused unread."""
     data = read_at_most(path, MAX_SCRIPT_CHARS, "a MeshLab filter script")
     try:
-        return parse_script(data.decode(), strict)
+        return parse_script(data.decode(), strict, limits)
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a text file") from None
 
@@ -422,11 +427,74 @@ def _stock_filters() -> frozenset[str]:
 
 
 @functools.lru_cache(maxsize=None)
+def _parameter_listing(method: str) -> tuple[tuple[str, str, str], ...]:
+    """(name, pymeshlab type, default as printed, or "") of each parameter of a stock filter."""
+    listing = _native_output(lambda: pymeshlab.print_filter_parameter_list(method))
+    return tuple((m.group(1), m.group(2).strip(), (m.group(3) or "").strip())
+                 for m in re.finditer(r"^\t(\w+) : (.+?)(?: = (.*))?$", listing, re.MULTILINE))
+
+
 def stock_signature(method: str) -> dict[str, str]:
     """Parameter names (lower case) -> pymeshlab type names of a stock filter method."""
-    listing = _native_output(lambda: pymeshlab.print_filter_parameter_list(method))
-    return {m.group(1): m.group(2).strip()
-            for m in re.finditer(r"^\t(\w+) : (.+?)(?: = .*)?$", listing, re.MULTILINE)}
+    return {name: kind for name, kind, _ in _parameter_listing(method)}
+
+
+def stock_defaults(method: str) -> dict[str, float]:
+    """Parameter names (lower case) -> pymeshlab's default of each numeric parameter of a stock
+    filter whose default is a plain number (a default in % of the mesh's size is left out)."""
+    defaults = {}
+    for name, kind, default in _parameter_listing(method):
+        if kind.startswith(("int", "float")) and re.fullmatch(_VALUE_SYNTAX["RichFloat"],
+                                                               default):
+            defaults[name] = float(default)
+    return defaults
+
+
+LIFTED = "vbao script --no-limits lifts the bounds"
+_NUMERIC = frozenset({"RichInt", "RichFloat", "RichAbsPerc", "RichDynamicFloat",
+                      "RichPercentage"})
+
+
+def work_beyond_bounds(meshset: pymeshlab.MeshSet | None, step: Step) -> str | None:
+    """Why a stock step asks for more work than workload's bounds allow ("parameter
+    'Iterations' = 7 asks for ..., beyond the bound of ..."), or None. `meshset` holds the
+    current mesh the step will run on, None before any step runs (then what only the current
+    mesh tells is not checked)."""
+    method = python_filter_name(step.name)
+    if method not in workload.BOUNDS:
+        return None
+    given = {python_parameter_name(name): (name, value.strip())
+             for name, (kind, value) in step.params.items() if kind in _NUMERIC}
+    values = {**stock_defaults(method), **{key: float(value) for key, (_, value) in given.items()}}
+    mesh = (_mesh_size(meshset, workload.needs_area(method))
+            if meshset is not None and workload.needs_mesh(method) else None)
+    found = workload.excess(method, values, mesh)
+    if found is None:
+        return None
+    key, asked = found
+    if key in given:
+        name, value = given[key]
+        return f"parameter {name!r} = {value} {asked}"
+    return f"parameter {key!r} (its default) = {values[key]:g} {asked}"
+
+
+def _check_work(meshset: pymeshlab.MeshSet | None, step: Step, limits: bool) -> None:
+    why = work_beyond_bounds(meshset, step) if limits else None
+    if why:
+        raise ValueError(f"{step.where()}: {why}; {LIFTED}")
+
+
+def _mesh_size(meshset: pymeshlab.MeshSet, area: bool) -> workload.MeshSize:
+    """The current mesh's faces, extent and, where `area`, surface area."""
+    mesh = meshset.current_mesh()
+    box = mesh.bounding_box()
+    surface = 0.0
+    if area:
+        corners = mesh.vertex_matrix()[mesh.face_matrix()]
+        surface = 0.5 * float(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                                      corners[:, 2] - corners[:, 0]),
+                                             axis=1).sum())
+    return workload.MeshSize(mesh.face_number(), surface, (box.dim_x(), box.dim_y(), box.dim_z()))
 
 
 def _check_stock(step: Step) -> None:
@@ -620,10 +688,12 @@ def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
 
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                progress: Progress | None = None,
-               announce: Callable[[str], None] | None = None) -> list[dict]:
+               announce: Callable[[str], None] | None = None,
+               limits: bool = True) -> list[dict]:
     """Apply the steps to `meshset` in order, once check_layers finds them fit; returns our
     filter's report for each of its runs. announce(text) is told each step as it begins;
-    progress follows our filter's views."""
+    progress follows our filter's views. With `limits`, a stock step is checked against the
+    bounds on work once more as it begins, on the mesh it will run on."""
     check_layers(meshset, steps)
     reports = []
     for step in steps:
@@ -637,6 +707,7 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                 if step.action == "set_current_mesh":
                     meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
                 elif step.action == "filter":
+                    _check_work(meshset, step, limits)
                     _run_stock(meshset, step)
         except MemoryError:
             raise ValueError(f"{step.where()} ran out of memory") from None
