@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/convergence.py [--grid full|quick] [--meshes beast lucy ...]
         [--subdivide 2 3] [--repeats 1] [--quality 0.04 0.02 0.01] [--json FILE]
+    .venv/bin/python benchmarks/convergence.py --summarise FILE [FILE ...]
 
 For each mesh (beast, lucy, nefertiti and the bunny of ../shared/models, then beast subdivided
 `--subdivide` times: 2 gives 1,033,888 faces, 3 gives 4,135,552), moved to its bounding sphere's
@@ -19,10 +20,11 @@ not move), in one process, warm (the kernels built and Embree loaded before any 
   at REFERENCE_RAYS rays.
 
 Per cell: wall and CPU seconds (best of `--repeats`), mean and 99th percentile of |dAO| over the
-vertices faces use. Then per mesh the cheapest cell of each method that reaches mean <= TARGET_MEAN
+vertices faces use. Then per mesh the cheapest cell (in CPU seconds) of each method that reaches mean <= TARGET_MEAN
 and p99 <= TARGET_P99 and the ratio of their seconds, and the cheapest of ours that reaches
 MeshLab's own default (DEFAULT_RAYS rays) error on that mesh, with its share of MeshLab's time
-(issue 34's goal: at most a third). The machine's load (1-minute average) is printed at the start
+(issue 34's goal: at most a third); `--summarise` prints those again from the cells `--json`
+wrote. The machine's load (1-minute average) is printed at the start
 and with every cell: only ratios within one run compare. `--grid quick` is a small grid for a
 first look; the full grid with `--subdivide 3` takes about an hour on two cores.
 """
@@ -160,9 +162,11 @@ def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
 
 
 def cheapest(cells: list[Cell], method: str, mean: float, p99: float) -> Cell | None:
-    """The quickest cell (wall seconds) of `method` that reaches both errors, or None."""
+    """The cell of `method` of fewest CPU seconds that reaches both errors, or None. CPU
+    seconds, not wall: on a shared machine the wall clock of a cell swings with the other jobs
+    by several times, its CPU seconds by a few tens of percent (both methods use every core)."""
     reaching = [c for c in cells if c.method == method and c.reaches(mean, p99)]
-    return min(reaching, key=lambda c: c.seconds, default=None)
+    return min(reaching, key=lambda c: c.cpu_seconds, default=None)
 
 
 def summarise(cells: list[Cell]) -> None:
@@ -203,7 +207,16 @@ def main() -> None:
     parser.add_argument("--quality", nargs="*", type=float, default=[0.04, 0.02, 0.01],
                         help="targets of the nested-levels rows")
     parser.add_argument("--json", metavar="FILE", help="write every cell here")
+    parser.add_argument("--summarise", nargs="+", metavar="FILE",
+                        help="only summarise the cells of these --json files, mesh by mesh")
     args = parser.parse_args()
+    if args.summarise:
+        saved = [Cell(**cell) for path in args.summarise for cell in json.loads(
+            Path(path).read_text())]
+        for name in dict.fromkeys(cell.mesh for cell in saved):
+            print(f"{name}:")
+            summarise([cell for cell in saved if cell.mesh == name])
+        return
     print(f"load {' '.join(f'{x:.1f}' for x in os.getloadavg())} (1, 5, 15 min), "
           f"{os.cpu_count()} CPUs; grid {args.grid}; {DEFAULT_SMOOTHING} smoothing passes "
           f"(ours), * = mean <= {TARGET_MEAN} and p99 <= {TARGET_P99}")
