@@ -46,9 +46,11 @@ AREA_COUNTED = 4.0  # pixels: faces smaller than this count their projected area
 
 def vertex_ao(vertices: np.ndarray, faces: np.ndarray, pmi: np.ndarray, tone: str,
               smooth: int) -> np.ndarray:
-    """Vertex AO (N,) of the PMI per face through `tone`, transferred and smoothed."""
-    face_ao = occlusion_from_pmi(pmi, DEFAULT_CLIP, tone)
-    return smooth_vertex_values(faces, face_to_vertex(vertices, faces, face_ao), smooth)
+    """Vertex AO (N,) of the PMI per face through `tone`, transferred and smoothed over the
+    seen faces (SPEC §5, as `Result.ao_vertex`)."""
+    face_ao, seen = occlusion_from_pmi(pmi, DEFAULT_CLIP, tone), np.isfinite(pmi)
+    return smooth_vertex_values(faces, face_to_vertex(vertices, faces, face_ao, seen), smooth,
+                                seen)
 
 
 def spread(values: np.ndarray) -> dict[str, float]:

@@ -166,3 +166,23 @@ def bumped_sheet(n: int = 48, amplitude: float = 0.02) -> tuple[np.ndarray, np.n
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                             np.stack([a, c, d], -1).reshape(-1, 3)])
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1), faces
+
+
+def cube_with_inner_wall(n: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """`tiled_cube(n)` (n even) with a wall inside it: an n x n grid in the plane x = 0 whose
+    rim is the cube's own ring of vertices at x = 0 (shared, not copied). The wall's faces come
+    after the cube's and no view can see them; its inner vertices belong to it alone."""
+    vertices, faces = tiled_cube(n)
+    u = np.linspace(-0.5, 0.5, n + 1)
+    y, z = (g.ravel() for g in np.meshgrid(u, u, indexing="ij"))
+    wall = np.stack([np.zeros(len(y)), y, z], axis=1)
+    rim = (np.abs(y) == 0.5) | (np.abs(z) == 0.5)
+    index = np.empty(len(wall), np.int64)
+    for i in np.flatnonzero(rim):  # the cube's vertex at the same place
+        index[i] = np.flatnonzero((np.abs(vertices - wall[i]) < 1e-12).all(axis=1))[0]
+    index[~rim] = len(vertices) + np.arange((~rim).sum())
+    grid = index.reshape(n + 1, n + 1)
+    a, b, c, d = grid[:-1, :-1], grid[1:, :-1], grid[1:, 1:], grid[:-1, 1:]
+    wall_faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                                 np.stack([a, c, d], -1).reshape(-1, 3)])
+    return np.vstack([vertices, wall[~rim]]), np.vstack([faces, wall_faces])

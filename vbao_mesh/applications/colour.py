@@ -107,8 +107,10 @@ def colour_ambient_occlusion(result: "Result", colours: np.ndarray) -> np.ndarra
 
 def vertex_colours(result: "Result", face_colours: np.ndarray, smooth: int = 0) -> np.ndarray:
     """Face colours (F, 3) moved to the vertices (N, 3) like the grey map: area-weighted
-    face-to-vertex transfer per channel, then `smooth` vertex smoothing passes."""
-    return np.stack([smooth_vertex_values(result.faces,
-                                          face_to_vertex(result.vertices, result.faces, channel),
-                                          smooth)
-                     for channel in np.asarray(face_colours, dtype=np.float64).T], axis=1)
+    face-to-vertex transfer per channel over the seen faces, then `smooth` vertex smoothing
+    passes on the seen faces' mesh (`Result.ao_vertex`)."""
+    seen = result.seen
+    transferred = (face_to_vertex(result.vertices, result.faces, channel, seen)
+                   for channel in np.asarray(face_colours, dtype=np.float64).T)
+    return np.stack([smooth_vertex_values(result.faces, values, smooth, seen)
+                     for values in transferred], axis=1)

@@ -103,9 +103,10 @@ class Result:
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
         """AO per vertex, (N,) float64 in [0, 1]: the area-weighted face-to-vertex transfer of
-        ao_face, then `smooth` (an int >= 0) passes of vertex smoothing."""
-        values = face_to_vertex(self.vertices, self.faces, self.ao_face)
-        return smooth_vertex_values(self.faces, values, smooth)
+        ao_face over the seen faces, then `smooth` (an int >= 0) passes of vertex smoothing on
+        the seen faces' mesh; a vertex no seen face uses gets 0 (SPEC §5)."""
+        values = face_to_vertex(self.vertices, self.faces, self.ao_face, self.seen)
+        return smooth_vertex_values(self.faces, values, smooth, self.seen)
 
     def reweighted(self, importance: np.ndarray | None,
                    clip: tuple[float, float] | None = None,

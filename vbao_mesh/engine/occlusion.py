@@ -110,11 +110,17 @@ def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndar
     return np.minimum(share[k] + (place - k) * (share[k + 1] - share[k]), share[k + 1])
 
 
-def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per-vertex average of the adjacent faces' values weighted by face area, shape (N,).
+def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
+                   seen: np.ndarray | None = None) -> np.ndarray:
+    """Per-vertex average of the adjacent seen faces' values weighted by face area, shape (N,).
 
-    vertices (N, 3), faces (F, 3), values (F,). Vertices with no face of positive area get 0.
+    vertices (N, 3), faces (F, 3), values (F,); seen (F,) bool marks the faces some view sees
+    (None: every face, MeshLab's own transfer). An unseen face (a duplicate, a wall inside)
+    takes no part, so it never darkens a vertex that is seen; a vertex with no seen face of
+    positive area gets 0.
     """
+    if seen is not None:
+        faces, values = faces[seen], values[seen]
     corners = vertices[faces]
     area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
                           axis=1)
@@ -124,13 +130,21 @@ def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) 
     return np.divide(total, weight, out=np.zeros(len(vertices)), where=weight > 0)
 
 
-def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int) -> np.ndarray:
+def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
+                         seen: np.ndarray | None = None) -> np.ndarray:
     """`iterations` passes of vcglib's VertexQualityLaplacian, as MeshLab's vertex-quality
     smoothing runs it: an inner vertex takes the mean of its neighbours over face edges, a border
-    vertex the mean of its neighbours along the border. values (N,), returns (N,)."""
+    vertex the mean of its neighbours along the border. values (N,), returns (N,).
+
+    With seen (F,) bool, the passes run on the mesh of the seen faces alone, as if the unseen
+    ones were not there: neighbours along the seen faces' edges, borders the edges of one seen
+    face. A vertex no seen face uses neither takes nor gives a value (it keeps its own).
+    """
     if iterations < 0:
         raise ValueError(f"smoothing iterations must be >= 0, got {iterations}")
     faces = np.asarray(faces, dtype=np.int64)
+    if seen is not None:
+        faces = faces[seen]
     n = len(values)
     edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     undirected, uses = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)

@@ -2,9 +2,11 @@
 
 After `import vbao_mesh`, every MeshSet has `compute_scalar_by_viewpoint_ambient_occlusion`.
 What lands in the mesh follows SPEC §6; everything else of the mesh and of the other meshes in
-the MeshSet stays as it was. Values move through MeshLab's own filters (custom attributes, then
-per-face quality function, face-to-vertex transfer, vertex quality smoothing, vertex colour
-function), so this filter and a `.mlx` script of the same steps give the same mesh.
+the MeshSet stays as it was. Values move into the mesh through MeshLab's own filters (custom
+attributes, then its per-face and per-vertex quality functions and vertex colour function), so
+a `.mlx` script that runs this filter and then stock steps gives the same mesh as the filter.
+The face-to-vertex transfer and the smoothing are `Result.ao_vertex`'s: over the faces some view
+sees (SPEC §5), which MeshLab's own transfer and smoothing cannot restrict themselves to.
 """
 from __future__ import annotations
 
@@ -86,7 +88,8 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
 
     Face attributes `pmi` (bits; unseen faces at the largest seen PMI), `ao` (0 where unseen)
     and `unseen` (1 for faces no view sees); face quality = `pmi` or `ao` (`face_quality`);
-    vertex quality = AO after the area-weighted transfer and `smoothing` passes; vertex colour
+    vertex quality = AO after the area-weighted transfer and `smoothing` passes over the seen
+    faces (`Result.ao_vertex`, through the vertex attribute `ao`); vertex colour
     by `vertex_colour`: "grey" floor(AO x 255) or the colour AO (F, 3) given (through vertex
     attributes `ao_red`, `ao_green`, `ao_blue`), "multiply" the mesh's colours times that,
     "keep" untouched. `face_saliency` (F,) lands in the face attribute `saliency`;
@@ -99,10 +102,8 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     set_attribute(meshset, "face", "unseen", (~result.seen).astype(np.float64))
     if face_saliency is not None:
         set_attribute(meshset, "face", "saliency", face_saliency)
-    meshset.compute_scalar_by_function_per_face(q="ao")
-    meshset.compute_scalar_transfer_face_to_vertex(areaweight=True)
-    for _ in range(smoothing):
-        meshset.apply_scalar_smoothing_per_vertex()
+    set_attribute(meshset, "vertex", "ao", result.ao_vertex(smoothing))
+    meshset.compute_scalar_by_function_per_vertex(q="ao")
     if colour_ao is not None and vertex_colour != "keep":
         rgb = vertex_colours(result, colour_ao, smooth=smoothing)
         for channel, values in zip(COLOUR_ATTRIBUTES, rgb.T):
