@@ -165,3 +165,31 @@ def test_classic_ao_goes_through_the_same_percentile_clip_as_our_map():
     np.testing.assert_allclose(plain, (classic - 0.2) / 0.7)
     clipped = clipped_like_ours(classic, faces, (10, 90))
     assert 0.08 < (clipped == 0).mean() < 0.12 and 0.08 < (clipped == 1).mean() < 0.12
+
+
+def test_classic_ao_of_a_mesh_far_from_the_origin_equals_the_centred_meshs():
+    """MeshLab's Embree AO traces float32 rays from each face: 1e3 units from the origin they
+    hit their own faces and the open surface comes out black. It runs on the mesh moved to its
+    bounding sphere's centre, so the classic panel of `vbao compare` does not depend on where
+    the mesh sits."""
+    vertices, faces = read_arrays(DRAGON)
+    centred = vertices - vbao_mesh.bounding_sphere(vertices, faces)[0]
+    far = centred + [1e3, 0.0, 0.0]
+    here = meshlab_ambient_occlusion(centred, faces)
+    assert (here == 0).mean() < 0.01  # the centred mesh's open faces are open
+    np.testing.assert_allclose(meshlab_ambient_occlusion(far, faces), here, atol=1e-6)
+
+
+def test_the_classic_panel_of_vbao_compare_does_not_move_with_the_mesh(tmp_path):
+    vertices, faces = read_arrays(DRAGON)
+    centred = vertices - vbao_mesh.bounding_sphere(vertices, faces)[0]
+    panels = []
+    for name, offset in (("centred", 0.0), ("far", 1e3)):
+        meshset = pymeshlab.MeshSet()
+        meshset.add_mesh(pymeshlab.Mesh(centred + [offset, 0.0, 0.0], faces))
+        meshset.save_current_mesh(str(tmp_path / f"{name}.ply"))
+        assert main(["compare", str(tmp_path / f"{name}.ply"), str(tmp_path / f"{name}.png"),
+                     "--size", "96x72", "--view", "90,0", "--quiet", *QUICK]) == 0
+        image = picture(tmp_path / f"{name}.png")
+        panels.append(image[:, image.shape[1] // 2:])
+    assert np.abs(panels[0] - panels[1]).max() <= 1

@@ -3,12 +3,19 @@
 `compute_scalar_ambient_occlusion` shoots `rays` Fibonacci directions from each face's
 barycentre into the hemisphere of its normal and sums n . d over the rays that escape; MeshLab
 moves that face value to the vertices. Higher means more open.
+
+Embree's rays are float32, offset from their face by a tolerance that does not grow with the
+coordinates: far from the origin they hit their own face. The shared dragon sits some 750 units
+from it, and there MeshLab paints 3,166 of its 22,866 faces black (14 %), open ones; moved to
+its bounding sphere's centre, 3. So the filter runs on the mesh moved there (a translation,
+which changes no occlusion).
 """
 from __future__ import annotations
 
 import numpy as np
 import pymeshlab
 
+from ..engine.cameras import bounding_sphere
 from ..engine.mesh import used_vertices
 from ..engine.occlusion import occlusion_from_pmi
 
@@ -17,11 +24,14 @@ DEFAULT_RAYS = 64
 
 def meshlab_ambient_occlusion(vertices: np.ndarray, faces: np.ndarray,
                               rays: int = DEFAULT_RAYS) -> np.ndarray:
-    """MeshLab's vertex quality (N,) after its Embree ambient occlusion filter."""
+    """MeshLab's vertex quality (N,) after its Embree ambient occlusion filter, run on the mesh
+    vertices (N, 3) and faces (F, 3) moved to its bounding sphere's centre, where float32 rays
+    keep their precision; `rays` per face."""
     if rays < 1:
         raise ValueError(f"rays must be at least 1, got {rays}")
+    centre, _ = bounding_sphere(vertices, faces)
     meshset = pymeshlab.MeshSet()
-    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    meshset.add_mesh(pymeshlab.Mesh(vertices - centre, faces))
     meshset.compute_scalar_ambient_occlusion(rays=int(rays))
     return meshset.current_mesh().vertex_scalar_array().copy()
 
