@@ -31,11 +31,12 @@ from pathlib import Path
 
 from mutation_log import decided
 
-KERNELS = ("coverage.cl", "channel.cl")
+KERNELS = ("coverage.cl", "channel.cl", "visibility.cl")
 TESTS = {  # the fast exactness tests of each kernel file
     "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py",
                     "tests/test_properties.py::test_kernel_counts_equal_the_slow_reference_on_random_small_meshes"],
     "channel.cl": ["tests/test_channel.py", "tests/test_streaming.py"],
+    "visibility.cl": ["tests/test_visibility.py", "tests/test_streaming.py"],
 }
 TOKEN = re.compile(r"""
     (?P<comment>//[^\n]*|/\*.*?\*/)

@@ -186,3 +186,22 @@ def cube_with_inner_wall(n: int = 4) -> tuple[np.ndarray, np.ndarray]:
     wall_faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                                  np.stack([a, c, d], -1).reshape(-1, 3)])
     return np.vstack([vertices, wall[~rim]]), np.vstack([faces, wall_faces])
+
+
+def box_with_opening(opening: float = 0.5, plate: float = 0.2,
+                     height: float = -0.95) -> tuple[np.ndarray, np.ndarray]:
+    """A closed cube of edge 2 ([-1, 1]^3) whose top (y = 1) has a square opening of half-side
+    `opening` in its middle, and a square plate of half-side `plate` / 2 at y = `height`,
+    centred, facing up (faces -2 and -1): the plate sees the sky through the opening alone,
+    and its underside, just above the floor, no view sees."""
+    vertices, faces = cube(2.0)
+    sides = faces[np.r_[0:6, 8:12]]          # every side but the top (+y, faces 6 and 7)
+    h, p = opening, plate / 2.0
+    ring = np.array([[-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1],
+                     [-h, 1, -h], [h, 1, -h], [h, 1, h], [-h, 1, h]], float)
+    top = np.array([[o, (o + 1) % 4, 4 + (o + 1) % 4] for o in range(4)]
+                   + [[o, 4 + (o + 1) % 4, 4 + o] for o in range(4)]) + len(vertices)
+    square = np.array([[-p, height, -p], [p, height, -p], [p, height, p], [-p, height, p]])
+    first = len(vertices) + len(ring)
+    plate_faces = np.array([[0, 2, 1], [0, 3, 2]]) + first   # normal +y
+    return (np.vstack([vertices, ring, square]), np.vstack([sides, top, plate_faces]))

@@ -221,7 +221,7 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     assert list(temporary.iterdir()) == [], "no temporary file is left"
 
 
-CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
+CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face", "visibility")
 
 
 @pytest.mark.parametrize("orthographic", [False, True])

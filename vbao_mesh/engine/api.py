@@ -20,6 +20,7 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
+from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure
 
 if TYPE_CHECKING:
     import distributed
@@ -33,9 +34,11 @@ class Result:
     units; radius R of the bounding sphere in mesh units; distance the factor k (eyes at k R from
     the target); fovy the vertical field of view in radians; resolution (W, H) in pixels;
     orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
-    seen, a_v) are also properties here. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or
-    unseen) is PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
-    "equalised", `occlusion_from_pmi`).
+    seen, a_v) are also properties here. visibility (F,) float64 in [0, 1]: formula (8)'s
+    cosine-weighted visible fraction of each face over the views (`engine.visibility`), 0 where
+    unseen. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
+    "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
+    "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
     vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
     behind `counts()` (None when they were streamed).
@@ -50,7 +53,9 @@ class Result:
     resolution: tuple[int, int]
     orthographic: bool
     channel: Channel
+    visibility: np.ndarray
     ao_face: np.ndarray
+    measure: str
     clip: tuple[float, float]
     tone: str
     seconds: float
@@ -109,17 +114,19 @@ class Result:
         return smooth_vertex_values(self.faces, values, smooth, self.seen)
 
     def reweighted(self, importance: np.ndarray | None,
-                   clip: tuple[float, float] | None = None,
-                   tone: str | None = None) -> "Result":
+                   clip: tuple[float, float] | None = None, tone: str | None = None,
+                   measure: str | None = None) -> "Result":
         """A new Result from the same views and counts with another input distribution p(V):
         importance (V,) non-negative weights, or None for the projected areas; another clip
-        (low, high) in percent and another tone (None: this result's). Needs the counts
-        (ValueError if streamed)."""
+        (low, high) in percent, another tone and another measure (None: this result's). The
+        visibility does not depend on p(V). Needs the counts (ValueError if streamed)."""
         clip = self.clip if clip is None else checked_clip(clip)
         tone = self.tone if tone is None else checked_tone(tone)
+        measure = self.measure if measure is None else checked_measure(measure)
         channel = information_channel(self.counts(), importance)
-        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone,
-                                   ao_face=occlusion_from_pmi(channel.pmi, clip, tone))
+        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone, measure=measure,
+                                   ao_face=_occlusion(channel, self.visibility, measure, clip,
+                                                      tone))
 
 
 ViewSplitter = Callable[[Any, np.ndarray, np.ndarray, Cameras, "str | None", bool],
@@ -152,7 +159,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-            subpixel: bool = True, device: str | None = None,
+            measure: str = DEFAULT_MEASURE, subpixel: bool = True, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
@@ -163,7 +170,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
-    middle of the distribution spread, docs/tone.md); subpixel:
+    middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
+    paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
+    `engine.visibility`; clip and tone do not apply); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
     (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
     as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
@@ -179,6 +188,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     start = time.perf_counter()
     clip = checked_clip(clip)
     tone = checked_tone(tone)
+    measure = checked_measure(measure)
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
@@ -203,8 +213,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        measures = FaceMeasures.of(ordered_sum(kept.passing(
-            rasteriser.count_batches(progress, **passes)), weights), weights)
+        visibility = VisibilitySums(vertices, faces, cameras)
+        measures = FaceMeasures.of(ordered_sum(kept.passing(visibility.passing(
+            rasteriser.count_batches(progress, **passes))), weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = stacked_view_sums(kept.batches, per_face)
@@ -212,10 +223,17 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
     counts = None if kept.batches is None else KeptCounts(kept.batches)
+    face_visibility = visibility.ao()
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip, tone),
-                  clip, tone,
+                  resolution, orthographic, channel, face_visibility,
+                  _occlusion(channel, face_visibility, measure, clip, tone), measure, clip, tone,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+
+
+def _occlusion(channel: Channel, visibility: np.ndarray, measure: str,
+               clip: tuple[float, float], tone: str) -> np.ndarray:
+    """ao_face (F,): PMI through clip and tone, or the visibility as it is."""
+    return visibility if measure == "visibility" else occlusion_from_pmi(channel.pmi, clip, tone)
 
 
 VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run
