@@ -221,7 +221,7 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     assert list(temporary.iterdir()) == [], "no temporary file is left"
 
 
-CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face", "visibility")
+CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
 
 
 @pytest.mark.parametrize("orthographic", [False, True])
@@ -242,14 +242,16 @@ def test_a_view_split_compute_equals_the_local_one_bit_for_bit(client, orthograp
 def test_a_streamed_view_split_compute_equals_the_kept_local_one_bit_for_bit(
         client, keep_counts, monkeypatch):
     """162 views make several blocks of the channel's 32 views over several spans, streamed
-    (False, or None past a budget of 0 bytes): the views go over the workers twice."""
+    (False, or None past a budget of 0 bytes): the views go over the workers twice. The
+    visibility's sums take the spans as they come."""
     monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)
     vertices, faces = shapes.tiled_cube(8)
-    options = dict(viewpoints=162, resolution=(64, 48), importance=np.linspace(1, 2, 162))
+    options = dict(viewpoints=162, resolution=(64, 48), importance=np.linspace(1, 2, 162),
+                   measure="visibility")
     split = vbao_mesh.compute(vertices, faces, **options, client=client, keep_counts=keep_counts)
     local = vbao_mesh.compute(vertices, faces, **options, keep_counts=True)
     assert split.pixel_counts is None
-    for name in CHANNEL:
+    for name in (*CHANNEL, "visibility"):
         assert getattr(split, name).tobytes() == getattr(local, name).tobytes(), name
     assert split.mi == local.mi
 

@@ -12,7 +12,7 @@ from vbao_mesh.engine import api, channel, raster
 from vbao_mesh.engine.mesh import spatial_order
 
 OPTIONS = dict(viewpoints=162, resolution=(96, 72))  # 162 views: several blocks of views
-FIELDS = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "visibility")
+FIELDS = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen")
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import reference
 import shapes
 import vbao_mesh
 from conftest import PLATFORMS
+from vbao_mesh.engine import raster
 from vbao_mesh.engine.cameras import Cameras
 from vbao_mesh.engine.mesh import checked_mesh
 from vbao_mesh.engine.occlusion import occlusion_from_pmi
@@ -96,7 +97,7 @@ def test_the_areas_come_at_the_counts_non_zeros_in_any_batches_and_the_sums_in_t
     """Batches of 1, 4 and 7 views give the one batch's areas and sums, bit for bit (each face
     takes the views in order); views edge-on or faces of no area add nothing."""
     vertices, faces = checked_mesh(*shapes.triangle_soup(30, seed=3))
-    result = vbao_mesh.compute(vertices, faces, **SMALL, keep_counts=True)
+    result = vbao_mesh.compute(vertices, faces, **SMALL, keep_counts=True, measure="visibility")
     counts, cameras = result.counts(), result.cameras()
     whole = VisibilitySums(vertices, faces, cameras)
     areas = whole.add(counts).tocsr()
@@ -196,20 +197,35 @@ def test_the_map_is_the_same_for_the_mesh_moved_or_scaled(torus_map, scale, offs
     np.testing.assert_allclose(moved.ao_face, result.ao_face, rtol=0, atol=1e-6)
 
 
-def test_pmi_stays_the_default_and_the_visibility_is_always_there(torus_map):
+def test_pmi_stays_the_default_and_reweighted_switches_the_measure(torus_map):
+    """Under "pmi" the visibility is not computed (it costs a tenth to a third of a run);
+    reweighted computes it from the kept counts, the same bits as a run that measured it."""
     vertices, faces, visible = torus_map
     default = vbao_mesh.compute(vertices, faces, **SMALL)
     assert default.measure == "pmi" and visible.measure == "visibility"
+    assert default.visibility is None
     np.testing.assert_array_equal(default.ao_face,
                                   occlusion_from_pmi(default.pmi, default.clip, default.tone))
-    np.testing.assert_array_equal(default.visibility, visible.visibility)
+    np.testing.assert_array_equal(default.pmi, visible.pmi)
     np.testing.assert_array_equal(visible.ao_face, visible.visibility)
     switched = default.reweighted(None, measure="visibility")
-    np.testing.assert_array_equal(switched.ao_face, visible.visibility)
     assert switched.measure == "visibility"
+    assert switched.ao_face.tobytes() == switched.visibility.tobytes() == \
+        visible.visibility.tobytes()
     back = switched.reweighted(np.linspace(1, 2, 42), measure="pmi")
-    np.testing.assert_array_equal(back.visibility, visible.visibility)  # no p(V) in it
+    assert back.visibility.tobytes() == visible.visibility.tobytes()  # no p(V) in it
     assert back.measure == "pmi" and not np.array_equal(back.ao_face, default.ao_face)
+
+
+def test_streamed_counts_give_the_kept_visibility_bit_for_bit(torus_map, monkeypatch):
+    """Batches of 5 views (raster.MAX_BATCH), streamed: each face's sums take the views in
+    order, so the cut does not show."""
+    vertices, faces, visible = torus_map
+    monkeypatch.setattr(raster, "MAX_BATCH", 5)
+    streamed = vbao_mesh.compute(vertices, faces, **SMALL, measure="visibility",
+                                 keep_counts=False)
+    assert streamed.pixel_counts is None
+    assert streamed.visibility.tobytes() == visible.visibility.tobytes()
 
 
 def test_a_hidden_face_reads_zero_and_a_bad_measure_is_refused():

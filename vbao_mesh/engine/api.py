@@ -20,7 +20,7 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
-from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure
+from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
 
 if TYPE_CHECKING:
     import distributed
@@ -36,7 +36,9 @@ class Result:
     orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
     seen, a_v) are also properties here. visibility (F,) float64 in [0, 1]: formula (8)'s
     cosine-weighted visible fraction of each face over the views (`engine.visibility`), 0 where
-    unseen. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
+    unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
+    the run; `reweighted(..., measure="visibility")` computes it from kept counts). ao_face
+    (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
     "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
     "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
@@ -53,7 +55,7 @@ class Result:
     resolution: tuple[int, int]
     orthographic: bool
     channel: Channel
-    visibility: np.ndarray
+    visibility: np.ndarray | None
     ao_face: np.ndarray
     measure: str
     clip: tuple[float, float]
@@ -119,14 +121,19 @@ class Result:
         """A new Result from the same views and counts with another input distribution p(V):
         importance (V,) non-negative weights, or None for the projected areas; another clip
         (low, high) in percent, another tone and another measure (None: this result's). The
-        visibility does not depend on p(V). Needs the counts (ValueError if streamed)."""
+        visibility does not depend on p(V); it is computed from the counts where this result
+        has none. Needs the counts (ValueError if streamed)."""
         clip = self.clip if clip is None else checked_clip(clip)
         tone = self.tone if tone is None else checked_tone(tone)
         measure = self.measure if measure is None else checked_measure(measure)
-        channel = information_channel(self.counts(), importance)
+        counts = self.counts()
+        channel = information_channel(counts, importance)
+        visibility = self.visibility
+        if visibility is None and measure == "visibility":
+            visibility = face_visibility(self.vertices, self.faces, self.cameras(), counts)
         return dataclasses.replace(self, channel=channel, clip=clip, tone=tone, measure=measure,
-                                   ao_face=_occlusion(channel, self.visibility, measure, clip,
-                                                      tone))
+                                   visibility=visibility,
+                                   ao_face=_occlusion(channel, visibility, measure, clip, tone))
 
 
 ViewSplitter = Callable[[Any, np.ndarray, np.ndarray, Cameras, "str | None", bool],
@@ -172,7 +179,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
     middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
     paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
-    `engine.visibility`; clip and tone do not apply); subpixel:
+    `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
     (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
     as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
@@ -213,9 +220,12 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        visibility = VisibilitySums(vertices, faces, cameras)
-        measures = FaceMeasures.of(ordered_sum(kept.passing(visibility.passing(
-            rasteriser.count_batches(progress, **passes))), weights), weights)
+        batches = kept.passing(rasteriser.count_batches(progress, **passes))
+        visibility = None
+        if measure == "visibility":
+            visibility = VisibilitySums(vertices, faces, cameras)
+            batches = visibility.passing(batches)
+        measures = FaceMeasures.of(ordered_sum(batches, weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = stacked_view_sums(kept.batches, per_face)
@@ -223,17 +233,19 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
     counts = None if kept.batches is None else KeptCounts(kept.batches)
-    face_visibility = visibility.ao()
+    visible = None if visibility is None else visibility.ao()
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, face_visibility,
-                  _occlusion(channel, face_visibility, measure, clip, tone), measure, clip, tone,
+                  resolution, orthographic, channel, visible,
+                  _occlusion(channel, visible, measure, clip, tone), measure, clip, tone,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
 
 
-def _occlusion(channel: Channel, visibility: np.ndarray, measure: str,
+def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
                clip: tuple[float, float], tone: str) -> np.ndarray:
     """ao_face (F,): PMI through clip and tone, or the visibility as it is."""
-    return visibility if measure == "visibility" else occlusion_from_pmi(channel.pmi, clip, tone)
+    if measure == "visibility":
+        return visibility
+    return occlusion_from_pmi(channel.pmi, clip, tone)
 
 
 VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run

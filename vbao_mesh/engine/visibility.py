@@ -29,6 +29,7 @@ from .sums import sums_runtime
 MEASURES = ("pmi", "visibility")
 DEFAULT_MEASURE = "pmi"  # the paper's PMI map
 GROUP = 64  # work-items per work-group: faces
+BATCH_VIEWS = 32  # views of kept counts that `face_visibility` adds at a time
 _launching = threading.Lock()  # the kernel's arguments are set, then it is enqueued
 
 
@@ -115,6 +116,16 @@ class VisibilitySums:
                              normal_side)
         _, weighted, weights = open_side.T
         return np.divide(weighted, weights, out=np.zeros(self.n_faces), where=weights > 0)
+
+
+def face_visibility(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
+                    counts: scipy.sparse.csr_array) -> np.ndarray:
+    """AO_vis per face (F,) float64 from the counts a (V, F) of every view of `cameras`, added
+    BATCH_VIEWS views at a time (the same bits as any other batches)."""
+    sums = VisibilitySums(vertices, faces, cameras)
+    for first in range(0, counts.shape[0], BATCH_VIEWS):
+        sums.add(counts[first:first + BATCH_VIEWS])
+    return sums.ao()
 
 
 def projected_areas(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
