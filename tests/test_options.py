@@ -29,7 +29,7 @@ def test_the_defaults_are_the_documented_ones():
     assert filter_options(parsed()) == dict(
         viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
         smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), tone="equalised", subpixel=True,
-        face_quality="pmi", vertex_colour="grey", mark_unseen=False,
+        measure="pmi", face_quality="pmi", vertex_colour="grey", mark_unseen=False,
         unseen_colour=(255, 0, 255, 255))
     args = parsed()
     assert not (args.force or args.json or args.quiet)
@@ -40,11 +40,12 @@ def test_every_option_reaches_the_filter_under_its_own_name():
                   "--ortho", "--device", "pocl", "--smooth", "3", "--importance", "best:2",
                   "--colour", "sky.png", "--force", "--json", "--quiet", "--clip", "5,95",
                   "--face-quality", "ao", "--vertex-colour", "multiply", "--mark-unseen",
-                  "--unseen-colour", "1,2,3", "--no-subpixel", "--tone", "linear")
+                  "--unseen-colour", "1,2,3", "--no-subpixel", "--tone", "linear",
+                  "--measure", "visibility")
     assert filter_options(args) == dict(
         viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
         smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), tone="linear",
-        subpixel=False,
+        subpixel=False, measure="visibility",
         face_quality="ao", vertex_colour="multiply", mark_unseen=True,
         unseen_colour=(1, 2, 3, 255))
     assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
@@ -218,8 +219,9 @@ def test_commands_without_a_map_refuse_clip_and_tone_and_say_so_in_their_help(co
                                                                               why, capsys):
     subcommand = build_parser()._subparsers._group_actions[0].choices[command]
     assert subcommand.description.startswith(opening)
-    assert subcommand.description.endswith(f". No --clip, no --tone: {why}, never the map.")
-    for option, value in (("--clip", "1,99"), ("--tone", "linear")):
+    assert subcommand.description.endswith(f". No --clip, no --tone, no --measure: {why}, "
+                                           "never the map.")
+    for option, value in (("--clip", "1,99"), ("--tone", "linear"), ("--measure", "pmi")):
         with pytest.raises(SystemExit) as leaving:
             main([command, "in.ply", "out.ply", option, value])
         assert leaving.value.code == 2
@@ -248,6 +250,11 @@ SHARED_HELP = {
                      "spread over the grey range, but AO never moves more than 0.4 per 0.2 bits "
                      "of PMI, and a face less than 0.2 bits above the open ones is at most 0.2 "
                      "dark; docs/tone.md); default equalised"),
+    "--measure": (None, "what AO is: pmi (the paper's PMI map, through --clip and --tone) or "
+                        "visibility (the paper's classic AO, formula 8, estimated from the same "
+                        "pixel counts: each face's visible fraction, cosine-weighted over the "
+                        "views, on its open side; already in [0, 1], no clip, no tone); "
+                        "default pmi"),
     "--no-subpixel": (None, "count only pixel centres: a visible face smaller than a pixel then "
                             "counts as unseen (the paper's literal counts); default: such a face "
                             "adds its projected area"),

@@ -13,6 +13,7 @@ from ..engine.api import checked_distance
 from ..engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, EQUALISED_WIDTH, TONES,
                                 checked_clip)
 from ..engine.sphere import COUNTS
+from ..engine.visibility import DEFAULT_MEASURE, MEASURES
 from ..meshlab import DEFAULT_SMOOTHING
 from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX_SMOOTHING,
                                       VERTEX_COLOURS, check_smoothing)
@@ -114,6 +115,12 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                              f"less than {EQUALISED_WIDTH:g} bits above the open ones is at "
                              "most 0.2 dark; docs/tone.md); "
                              f"default {DEFAULT_TONE}")
+    parser.add_argument("--measure", choices=MEASURES, default=DEFAULT_MEASURE,
+                        help="what AO is: pmi (the paper's PMI map, through --clip and --tone) "
+                             "or visibility (the paper's classic AO, formula 8, estimated from "
+                             "the same pixel counts: each face's visible fraction, "
+                             "cosine-weighted over the views, on its open side; already in "
+                             f"[0, 1], no clip, no tone); default {DEFAULT_MEASURE}")
     parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
                         help="count only pixel centres: a visible face smaller than a pixel "
                              "then counts as unseen (the paper's literal counts); default: "
@@ -121,16 +128,17 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
 
 
 def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
-    """Say in the help, and in the error for a --clip or --tone given anyway, that `why` needs
-    no map."""
-    parser.description = f"{parser.description} No --clip, no --tone: {why}, never the map."
+    """Say in the help, and in the error for a --clip, --tone or --measure given anyway, that
+    `why` needs no map."""
+    parser.description = (f"{parser.description} No --clip, no --tone, no --measure: {why}, "
+                          "never the map.")
 
     class Refused(argparse.Action):
         def __call__(self, parser, namespace, values, option_string=None):
             parser.error(f"{option_string} does not apply to {parser.prog.split()[-1]}: {why}, "
                          "never the occlusion map")
 
-    for option in ("--clip", "--tone"):  # no args.clip, args.tone: computing keeps its defaults
+    for option in ("--clip", "--tone", "--measure"):  # no args.clip: computing's defaults
         parser.add_argument(option, action=Refused, default=argparse.SUPPRESS,
                             help=argparse.SUPPRESS)
 
@@ -263,9 +271,11 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
 
 def check_ao_options(args: argparse.Namespace) -> None:
     """What `vbao ao` and `vbao batch` check before any mesh is read or cluster started: the
-    distance, the smoothing, the importance and the colour image (meshlab.check_options)."""
+    distance, the smoothing, the importance, the colour image and the measure
+    (meshlab.check_options)."""
     checked_distance(args.distance)
-    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour)
+    meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour,
+                          args.measure)
 
 
 def compute_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -275,9 +285,10 @@ def compute_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def map_options(args: argparse.Namespace) -> dict[str, Any]:
-    """`compute_options`, --clip, --tone and --no-subpixel, for the subcommands that compute
-    the map."""
-    return dict(compute_options(args), clip=args.clip, tone=args.tone, subpixel=args.subpixel)
+    """`compute_options`, --clip, --tone, --measure and --no-subpixel, for the subcommands that
+    compute the map."""
+    return dict(compute_options(args), clip=args.clip, tone=args.tone, measure=args.measure,
+                subpixel=args.subpixel)
 
 
 def filter_options(args: argparse.Namespace) -> dict:

@@ -116,10 +116,13 @@ def run_compare(args: argparse.Namespace) -> int:
     with errors_named(args.mesh):
         vertices, faces = read_arrays(args.mesh)
         result = computed(vertices, faces, args)
+    # the classic panel goes through our map's clip: none under the visibility measure
+    clip = args.clip if result.measure == "pmi" else (0.0, 100.0)
     classic = clipped_like_ours(meshlab_ambient_occlusion(vertices, faces, args.rays), faces,
-                                args.clip)
+                                clip)
     direction = view_direction(args.view, result.viewpoints, result)
-    captions = (f"viewpoint-based, {result.tone}, {len(result.viewpoints)} views",
+    ours = result.tone if result.measure == "pmi" else "visibility"
+    captions = (f"viewpoint-based, {ours}, {len(result.viewpoints)} views",
                 f"MeshLab classic, {args.rays} rays")
     image = compare_picture(vertices, faces, (result.ao_vertex(args.smooth), classic), captions,
                             direction, args.size)
@@ -135,7 +138,7 @@ def run_grid(args: argparse.Namespace) -> int:
         image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
                              smooth=args.smooth, distance=args.distance,
                              orthographic=args.ortho, clip=args.clip, tone=args.tone,
-                             subpixel=args.subpixel,
+                             measure=args.measure, subpixel=args.subpixel,
                              device=args.device)
     return save_png(image, output, args)
 
@@ -177,10 +180,12 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     compare = add_mesh_picture_parser(
         commands, "compare", "viewpoint-based AO beside MeshLab's classic AO",
         "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
-        "(compute_scalar_ambient_occlusion, Embree), from the same camera, as in the paper's "
-        "Figure 3: MeshLab's vertex AO goes through the same --clip percentiles over the "
-        "vertices as our map over the faces, mapped linearly; our panel takes --tone (linear "
-        "or equalised, the default); then each panel is stretched to the grey range.",
+        "(compute_scalar_ambient_occlusion, Embree, run on the mesh moved to its bounding "
+        "sphere's centre, where its float32 rays keep their precision), from the same camera, "
+        "as in the paper's Figure 3: MeshLab's vertex AO goes through the same --clip "
+        "percentiles over the vertices as our map over the faces, mapped linearly (with "
+        "--measure visibility, neither is clipped); our panel takes --tone (linear or "
+        "equalised, the default); then each panel is stretched to the grey range.",
         (320, 240), "each of the two panels")
     compare.add_argument("--rays", type=at_least_one, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")

@@ -27,6 +27,7 @@ from ..engine.cameras import bounding_sphere
 from ..engine.mesh import checked_mesh
 from ..engine.raster import Progress
 from ..engine.sphere import viewpoint_directions
+from ..engine.visibility import checked_measure
 from .filter_options import (DEFAULT_SMOOTHING, MAX_SMOOTHING, check_smoothing, checked_options,
                              distance_factor, parameter_listing)
 from .meshfile import mesh_arrays
@@ -86,8 +87,9 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
                  unseen_colour: tuple[int, int, int, int] | None = None) -> None:
     """Write SPEC §6 into the current mesh.
 
-    Face attributes `pmi` (bits; unseen faces at the largest seen PMI), `ao` (0 where unseen)
-    and `unseen` (1 for faces no view sees); face quality = `pmi` or `ao` (`face_quality`);
+    Face attributes `pmi` (bits; unseen faces at the largest seen PMI), `ao` (the result's
+    measure, 0 where unseen), `visibility` (where the result has it) and `unseen` (1 for faces
+    no view sees); face quality = `pmi` or `ao` (`face_quality`);
     vertex quality = AO after the area-weighted transfer and `smoothing` passes over the seen
     faces (`Result.ao_vertex`, through the vertex attribute `ao`); vertex colour
     by `vertex_colour`: "grey" floor(AO x 255) or the colour AO (F, 3) given (through vertex
@@ -99,6 +101,8 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
     mesh = meshset.current_mesh()
     set_attribute(meshset, "face", "pmi", most_occluded_pmi(result))
     set_attribute(meshset, "face", "ao", result.ao_face)
+    if result.visibility is not None:
+        set_attribute(meshset, "face", "visibility", result.visibility)
     set_attribute(meshset, "face", "unseen", (~result.seen).astype(np.float64))
     if face_saliency is not None:
         set_attribute(meshset, "face", "saliency", face_saliency)
@@ -119,12 +123,16 @@ def store_result(meshset: pymeshlab.MeshSet, result: Result, *, smoothing: int,
 
 
 def check_options(viewpoints: int, smoothing: int, importance: str | np.ndarray | None,
-                  colour: str | Path | np.ndarray | None) -> None:
+                  colour: str | Path | np.ndarray | None, measure: str = "pmi") -> None:
     """The checks that need no mesh, run before any is read or computed, as the filter takes
     them: viewpoints (level or count), smoothing passes (int, 0 to 100), the importance preset
-    or weight file (or (V,) weights), the colour image's header (or (V, 3) colours in [0, 1]).
-    Returns None; ValueError saying what is wrong."""
+    or weight file (or (V,) weights), the colour image's header (or (V, 3) colours in [0, 1]),
+    and that colour AO comes with the "pmi" measure. Returns None; ValueError saying what is
+    wrong."""
     check_smoothing(smoothing)
+    if colour is not None and checked_measure(measure) != "pmi":
+        raise ValueError(f"colour AO is the paper's formula (12), coloured PMI: it has no "
+                         f"measure={measure!r}; leave the measure at 'pmi' for colour")
     if isinstance(importance, str):
         check_importance(importance, len(viewpoint_directions(viewpoints)))
     if isinstance(colour, (str, Path)):
@@ -155,7 +163,8 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     radii (> 1), pymeshlab.PureValue in mesh units or PercentageValue of the bounding-box
     diagonal; orthographic; smoothing, vertex-quality passes; clip, the (low, high) PMI
     percentiles where the map saturates; tone, 'linear' or 'equalised' (the default; how clipped
-    PMI becomes AO, docs/tone.md); subpixel, whether a visible face smaller than a pixel adds its
+    PMI becomes AO, docs/tone.md); measure, 'pmi' (the default, the PMI map) or 'visibility'
+    (formula (8) from the same counts, also in the face attribute `visibility`); subpixel, whether a visible face smaller than a pixel adds its
     projected area (False: pixel centres only); importance, weights (V,) for p(V) or a
     preset 'all', 'best:N', 'saliency:N' or a weight file; face_quality 'pmi' or 'ao';
     vertex_colour 'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an
@@ -171,7 +180,8 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     value = checked_options(options)
     if meshset.mesh_number() == 0:
         raise ValueError("the MeshSet has no mesh")
-    check_options(value["viewpoints"], value["smoothing"], value["importance"], value["colour"])
+    check_options(value["viewpoints"], value["smoothing"], value["importance"], value["colour"],
+                  value["measure"])
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
     importance = value["importance"]
@@ -182,7 +192,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      resolution=value["resolution"],
                      distance=_distance_in_radii(value["distance"], mesh, vertices, faces),
                      orthographic=value["orthographic"], importance=weights, clip=value["clip"],
-                     tone=value["tone"], subpixel=value["subpixel"],
+                     tone=value["tone"], measure=value["measure"], subpixel=value["subpixel"],
                      device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
     if isinstance(importance, str):

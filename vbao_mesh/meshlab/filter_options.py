@@ -20,6 +20,7 @@ import pymeshlab
 
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES, checked_clip, checked_tone
 from ..engine.raster import checked_flag
+from ..engine.visibility import DEFAULT_MEASURE, MEASURES, checked_measure
 
 DEFAULT_SMOOTHING = 2  # vertex quality smoothing passes after the face-to-vertex transfer
 MAX_SMOOTHING = 100  # more passes flatten any map (and take 5 s on 50k vertices)
@@ -55,6 +56,9 @@ OPTIONS = (
     Option("tone", "str", DEFAULT_TONE,
            f"how clipped PMI becomes AO: {' or '.join(map(repr, TONES))} (linear with clip "
            "(0, 100): the paper's map)"),
+    Option("measure", "str", DEFAULT_MEASURE,
+           f"what AO is: {' or '.join(map(repr, MEASURES))} (formula (8), each face's "
+           "cosine-weighted visible fraction from the same counts; no clip, no tone)"),
     Option("subpixel", "bool", True, "a visible face smaller than a pixel adds its projected "
                                      "area (False: pixel centres only, the paper's counts)"),
     Option("importance", "str | numpy.ndarray", None,
@@ -177,6 +181,7 @@ def checked_options(options: dict[str, Any]) -> dict[str, Any]:
         resolution=checked_resolution_pair(value["resolution"]),
         orthographic=checked_flag("orthographic", value["orthographic"]), smoothing=smoothing,
         clip=checked_clip(value["clip"]), tone=checked_tone(value["tone"]),
+        measure=checked_measure(value["measure"]),
         subpixel=checked_flag("subpixel", value["subpixel"]),
         face_quality=_choice("face_quality", value["face_quality"], FACE_QUALITIES),
         vertex_colour=_choice("vertex_colour", value["vertex_colour"], VERTEX_COLOURS),

@@ -31,6 +31,7 @@ import pymeshlab
 from . import filter as meshlab
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES
 from ..engine.raster import Progress
+from ..engine.visibility import DEFAULT_MEASURE, MEASURES
 from .layers import Layers
 from .legacy import (Legacy, labelled, legacy_filter, python_parameter_name, today_choices,
                      today_filter_names, today_parameters, today_python_name)
@@ -48,7 +49,8 @@ _STRUCTURED = {"RichColor": tuple("rgba"), "RichPoint3f": _POINT, "RichDirection
 # Our filter's <Param>s: name -> (MeshLab type, default as MeshLab writes it, description).
 # A RichEnum's value is an index into ENUMS[name]; a RichColor's value is "r,g,b,a" (0-255)
 # gathered from the r, g, b, a attributes MeshLab writes (_STRUCTURED).
-ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS, "tone": TONES}
+ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS, "tone": TONES,
+         "measure": MEASURES}
 PARAMETERS = {
     "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ..."),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
@@ -60,6 +62,8 @@ PARAMETERS = {
     "clip_high": ("RichFloat", f"{DEFAULT_CLIP[1]:g}", "High PMI percentile of the map, %"),
     "tone": ("RichEnum", str(TONES.index(DEFAULT_TONE)),
              "Tone: " + ", ".join(f"{i} {name}" for i, name in enumerate(TONES))),
+    "measure": ("RichEnum", str(MEASURES.index(DEFAULT_MEASURE)),
+                "Measure: 0 pmi (the PMI map), 1 visibility (formula 8, no clip or tone)"),
     "subpixel": ("RichBool", "true", "Faces smaller than a pixel add their projected area"),
     "face_quality": ("RichEnum", "0", "Face quality: 0 PMI (high = occluded), 1 AO (high = open)"),
     "vertex_colour": ("RichEnum", "0", "Vertex colour: 0 grey AO, 1 keep, 2 multiply by AO"),
@@ -373,7 +377,7 @@ def _check_ours(step: Step) -> None:
     try:
         options = checked_options(_our_options(step))
         meshlab.check_options(options["viewpoints"], options["smoothing"],
-                              options["importance"], options["colour"])
+                              options["importance"], options["colour"], options["measure"])
     except ValueError as error:
         raise ValueError(f"{step.where()}: {error}") from None
 
@@ -499,7 +503,7 @@ def _our_options(step: Step) -> dict:
                    distance=float(value["distance"]), orthographic=flag("orthographic"),
                    smoothing=int(value["smoothing"]),
                    clip=(float(value["clip_low"]), float(value["clip_high"])),
-                   tone=enum("tone"),
+                   tone=enum("tone"), measure=enum("measure"),
                    subpixel=flag("subpixel"),
                    face_quality=enum("face_quality"), vertex_colour=enum("vertex_colour"),
                    importance=value["importance"] or None, colour=value["colour"] or None,

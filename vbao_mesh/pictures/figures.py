@@ -15,6 +15,7 @@ from ..engine.mesh import used_vertices
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE
 from .npr import npr_image, palette_edges
 from ..engine.opencl import runtime
+from ..engine.visibility import DEFAULT_MEASURE
 from .render import Fragments, grey, rasterise
 from ..engine.sphere import icosphere, level_of
 from ..applications.views import (PICTURE_DISTANCE, View, direction_from_angles, picture_camera,
@@ -88,16 +89,18 @@ def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[
                  viewpoint_counts: Sequence[int], view: View, size: tuple[int, int], *,
                  smooth: int = 0, distance: float = 3.0, orthographic: bool = False,
                  clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-                 subpixel: bool = True, device: str | None = None) -> Image.Image:
+                 measure: str = DEFAULT_MEASURE, subpixel: bool = True,
+                 device: str | None = None) -> Image.Image:
     """Figure 5: a row per resolution (W, H), a column per viewpoint count, each tile the vertex
-    AO (mapped with `clip` and `tone`) after `smooth` passes, labelled with the seconds `compute`
+    AO (the `measure`, PMI mapped with `clip` and `tone`) after `smooth` passes, labelled with
+    the seconds `compute`
     took. The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
     measured, so unlike every other picture the labels differ from run to run."""
     runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
         [compute(vertices, faces, viewpoints=count, resolution=resolution, distance=distance,
-                 orthographic=orthographic, clip=clip, tone=tone, subpixel=subpixel,
-                 device=device)
+                 orthographic=orthographic, clip=clip, tone=tone, measure=measure,
+                 subpixel=subpixel, device=device)
          for count in viewpoint_counts]
         for resolution in resolutions]
     finest = results[-1][-1]
