@@ -221,10 +221,10 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
         batches = kept.passing(rasteriser.count_batches(progress, **passes))
-        visibility = None
+        visibility_sums = None
         if measure == "visibility":
-            visibility = VisibilitySums(vertices, faces, cameras)
-            batches = visibility.passing(batches)
+            visibility_sums = VisibilitySums(vertices, faces, cameras)
+            batches = visibility_sums.passing(batches)
         measures = FaceMeasures.of(ordered_sum(batches, weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
@@ -233,10 +233,10 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
     counts = None if kept.batches is None else KeptCounts(kept.batches)
-    visible = None if visibility is None else visibility.ao()
+    visibility = None if visibility_sums is None else visibility_sums.ao()
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, visible,
-                  _occlusion(channel, visible, measure, clip, tone), measure, clip, tone,
+                  resolution, orthographic, channel, visibility,
+                  _occlusion(channel, visibility, measure, clip, tone), measure, clip, tone,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
 
 
