@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import difflib
 import functools
+import html
 import os
 import re
 import sys
@@ -29,6 +30,7 @@ import numpy as np
 import pymeshlab
 
 from . import filter as meshlab
+from . import workload
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES
 from ..engine.raster import Progress
 from ..engine.visibility import DEFAULT_MEASURE, MEASURES
@@ -143,10 +145,12 @@ def step_label(position: int, name: str, today: str | None = None) -> str:
     return f"step {position} ({name!r}" + (f", today {today!r})" if today else ")")
 
 
-def parse_script(text: str, strict: bool = False) -> list[Step]:
+def parse_script(text: str, strict: bool = False, limits: bool = True) -> list[Step]:
     """The checked steps of a filter script, or ValueError naming what is wrong. Old MeshLab
     names are mapped to today's; a parameter MeshLab dropped without successor is left out
-    with a note on its step, or refused where `strict` or where its value mattered."""
+    with a note on its step, or refused where `strict` or where its value mattered. With
+    `limits`, a stock step whose parameters ask for more work than workload.py allows is
+    refused (`work_beyond_bounds`)."""
     if len(text) > MAX_SCRIPT_CHARS:
         raise ValueError(f"the script is {len(text):,} characters, too large for a MeshLab "
                          f"filter script (at most {MAX_SCRIPT_CHARS:,})")
@@ -166,6 +170,7 @@ def parse_script(text: str, strict: bool = False) -> list[Step]:
             _check_ours(step)
         elif step.action == "filter":
             _check_stock(step)
+            _check_work(None, step, limits)
         else:
             for name, (kind, value) in step.params.items():
                 _check_value(step, name, kind, value)
@@ -194,11 +199,17 @@ def _step(position: int, element: ElementTree.Element, strict: bool) -> Step:
     if element.tag != "filter" or not element.get("name"):
         raise ValueError(f"step {position}: expected <filter name=...>, got <{element.tag}>")
     params = {}
+    where = step_label(position, element.get("name"))
+    ours = element.get("name") == FILTER_NAME
+    given: dict[str, str] = {}
     for param in element:
         name = param.get("name")
         if param.tag != "Param" or not name:
-            raise ValueError(f"{step_label(position, element.get('name'))}: expected "
-                             f"<Param name=...>, got <{param.tag}>")
+            raise ValueError(f"{where}: expected <Param name=...>, got <{param.tag}>")
+        key = name if ours else python_parameter_name(name)  # pymeshlab's keyword: case aside
+        if key in given:
+            raise ValueError(f"{where}: parameter {name!r} is given twice")
+        given[key] = name
         kind = param.get("type", "")
         parts = _STRUCTURED.get(kind)
         value = (",".join(param.get(part, "") for part in parts) if parts
@@ -221,6 +232,7 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
         where = step_label(position, legacy.old, today if today != legacy.old else None)
         element.set("name", today)
     known = today_parameters(element.get("name"))
+    spelled: dict[str, str] = {}  # today's name (pymeshlab's keyword) -> as the script wrote it
     for param in list(element):
         name = param.get("name") or ""
         if legacy is not None and name in legacy.dropped:
@@ -232,6 +244,7 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
             param.set("name", legacy.renamed[name])
         elif known and name not in known and labelled(element.get("name"), name):
             param.set("name", labelled(element.get("name"), name))
+        _count_once(where, spelled, name, param)
         if param.get("type") == "RichEnum" and param.get(f"enum_val{param.get('value', '')}"):
             _choose_by_name(where, element.get("name"), param)
         elif legacy is not None and name in legacy.enums:
@@ -240,6 +253,19 @@ def _modernised(position: int, element: ElementTree.Element, legacy: Legacy | No
         if all(param.get("name") != name for param in element):
             ElementTree.SubElement(element, "Param", type="RichEnum", name=name, value=value)
     return element, notes
+
+
+def _count_once(where: str, spelled: dict[str, str], name: str,
+                param: ElementTree.Element) -> None:
+    """Note in `spelled` (today's name as pymeshlab's keyword -> the script's spelling) the
+    parameter the script wrote as `name`, now `param` under today's name; ValueError where
+    another spelling already stands for it (an old and a new name, or two cases, of one
+    parameter). The same spelling twice is `_step`'s to refuse."""
+    key = python_parameter_name(param.get("name") or "")
+    if key in spelled and spelled[key] != name:
+        raise ValueError(f"{where}: parameters {spelled[key]!r} and {name!r} are the same "
+                         "parameter given twice")
+    spelled.setdefault(key, name)
 
 
 def _move_choice(where: str, param: ElementTree.Element, moves: dict) -> None:
@@ -338,11 +364,12 @@ def _translated(position: int, element: ElementTree.Element,
     return modern
 
 
-def read_script(path: Path, strict: bool = False) -> list[Step]:
-    """The checked steps of the script file at `path`; a file too large is refused unread."""
+def read_script(path: Path, strict: bool = False, limits: bool = True) -> list[Step]:
+    """The checked steps of the script file at `path` (`parse_script`); a file too large is
+    refused unread."""
     data = read_at_most(path, MAX_SCRIPT_CHARS, "a MeshLab filter script")
     try:
-        return parse_script(data.decode(), strict)
+        return parse_script(data.decode(), strict, limits)
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a text file") from None
 
@@ -404,11 +431,74 @@ def _stock_filters() -> frozenset[str]:
 
 
 @functools.lru_cache(maxsize=None)
+def _parameter_listing(method: str) -> tuple[tuple[str, str, str], ...]:
+    """(name, pymeshlab type, default as printed, or "") of each parameter of a stock filter."""
+    listing = _native_output(lambda: pymeshlab.print_filter_parameter_list(method))
+    return tuple((m.group(1), m.group(2).strip(), (m.group(3) or "").strip())
+                 for m in re.finditer(r"^\t(\w+) : (.+?)(?: = (.*))?$", listing, re.MULTILINE))
+
+
 def stock_signature(method: str) -> dict[str, str]:
     """Parameter names (lower case) -> pymeshlab type names of a stock filter method."""
-    listing = _native_output(lambda: pymeshlab.print_filter_parameter_list(method))
-    return {m.group(1): m.group(2).strip()
-            for m in re.finditer(r"^\t(\w+) : (.+?)(?: = .*)?$", listing, re.MULTILINE)}
+    return {name: kind for name, kind, _ in _parameter_listing(method)}
+
+
+def stock_defaults(method: str) -> dict[str, float]:
+    """Parameter names (lower case) -> pymeshlab's default of each numeric parameter of a stock
+    filter whose default is a plain number (a default in % of the mesh's size is left out)."""
+    defaults = {}
+    for name, kind, default in _parameter_listing(method):
+        if kind.startswith(("int", "float")) and re.fullmatch(_VALUE_SYNTAX["RichFloat"],
+                                                               default):
+            defaults[name] = float(default)
+    return defaults
+
+
+LIFTED = "vbao script --no-limits lifts the bounds"
+_NUMERIC = frozenset({"RichInt", "RichFloat", "RichAbsPerc", "RichDynamicFloat",
+                      "RichPercentage"})
+
+
+def work_beyond_bounds(meshset: pymeshlab.MeshSet | None, step: Step) -> str | None:
+    """Why a stock step asks for more work than workload's bounds allow ("parameter
+    'Iterations' = 7 asks for ..., beyond the bound of ..."), or None. `meshset` holds the
+    current mesh the step will run on, None before any step runs (then what only the current
+    mesh tells is not checked)."""
+    method = python_filter_name(step.name)
+    if method not in workload.BOUNDS:
+        return None
+    given = {python_parameter_name(name): (name, value.strip())
+             for name, (kind, value) in step.params.items() if kind in _NUMERIC}
+    values = {**stock_defaults(method), **{key: float(value) for key, (_, value) in given.items()}}
+    mesh = (_mesh_size(meshset, workload.needs_area(method))
+            if meshset is not None and workload.needs_mesh(method) else None)
+    found = workload.excess(method, values, mesh)
+    if found is None:
+        return None
+    key, asked = found
+    if key in given:
+        name, value = given[key]
+        return f"parameter {name!r} = {value} {asked}"
+    return f"parameter {key!r} (its default) = {values[key]:g} {asked}"
+
+
+def _check_work(meshset: pymeshlab.MeshSet | None, step: Step, limits: bool) -> None:
+    why = work_beyond_bounds(meshset, step) if limits else None
+    if why:
+        raise ValueError(f"{step.where()}: {why}; {LIFTED}")
+
+
+def _mesh_size(meshset: pymeshlab.MeshSet, area: bool) -> workload.MeshSize:
+    """The current mesh's faces, extent and, where `area`, surface area."""
+    mesh = meshset.current_mesh()
+    box = mesh.bounding_box()
+    surface = 0.0
+    if area:
+        corners = mesh.vertex_matrix()[mesh.face_matrix()]
+        surface = 0.5 * float(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                                      corners[:, 2] - corners[:, 0]),
+                                             axis=1).sum())
+    return workload.MeshSize(mesh.face_number(), surface, (box.dim_x(), box.dim_y(), box.dim_z()))
 
 
 def _check_stock(step: Step) -> None:
@@ -530,8 +620,21 @@ def _run_stock(meshset: pymeshlab.MeshSet, step: Step) -> None:
     try:
         _native_output(lambda: meshset.apply_filter(method, **arguments))
     except pymeshlab.PyMeshLabException as error:
-        reason = str(error).strip().splitlines()[0]
-        raise ValueError(f"{step.where()} failed: {reason}") from None
+        if "std::bad_alloc" in str(error):
+            raise ValueError(f"{step.where()} ran out of memory (MeshLab: std::bad_alloc)") \
+                from None
+        raise ValueError(f"{step.where()} failed: {meshlab_reason(str(error))}") from None
+
+
+def meshlab_reason(message: str) -> str:
+    """The line to show for a pymeshlab exception's text: "Failed to apply filter: NAME" is
+    followed, after "Details: ", by MeshLab's own reason in HTML; its first sentence, the tags
+    and entities stripped. Without details, the text's first line."""
+    details = message.partition("Details:")[2]
+    if not details.strip():
+        return message.strip().splitlines()[0]
+    text = " ".join(html.unescape(re.sub(r"<[^>]*>", " ", details)).split())
+    return re.match(r".*?[.!?](?=\s|$)|.*", text).group()
 
 
 def _python_value(kind: str, value: str, expected: str):
@@ -570,8 +673,12 @@ def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
         if not step.ours and step.action != "noop":
             flags = {python_parameter_name(name): value.strip().lower() == "true"
                      for name, (kind, value) in step.params.items() if kind == "RichBool"}
+            current = layers.current
             layers.after(step.action if step.action != "filter"
                          else python_filter_name(step.name), step.mesh_indices(), flags)
+            if layers.exact and not layers.faces:
+                raise ValueError(f"{step.where()}: leaves no mesh (it deletes mesh {current}, "
+                                 "the last one); a script must keep a mesh to write")
 
 
 def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
@@ -585,24 +692,32 @@ def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
 
 def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
                progress: Progress | None = None,
-               announce: Callable[[str], None] | None = None) -> list[dict]:
+               announce: Callable[[str], None] | None = None,
+               limits: bool = True) -> list[dict]:
     """Apply the steps to `meshset` in order, once check_layers finds them fit; returns our
     filter's report for each of its runs. announce(text) is told each step as it begins;
-    progress follows our filter's views."""
+    progress follows our filter's views. With `limits`, a stock step is checked against the
+    bounds on work once more as it begins, on the mesh it will run on."""
     check_layers(meshset, steps)
     reports = []
     for step in steps:
         if announce is not None:
             announce(f"step {step.position}/{len(steps)}: {step.name}")
-        if step.ours:
-            try:
+        try:
+            if step.ours:
                 reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
-            except ValueError as error:
-                raise ValueError(f"{step.where()}: {error}") from None
-        else:
-            _check_meshes_exist(meshset, step)
-            if step.action == "set_current_mesh":
-                meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
-            elif step.action == "filter":
-                _run_stock(meshset, step)
+            else:
+                _check_meshes_exist(meshset, step)
+                if step.action == "set_current_mesh":
+                    meshset.set_current_mesh(next(iter(step.mesh_indices().values())))
+                elif step.action == "filter":
+                    _check_work(meshset, step, limits)
+                    _run_stock(meshset, step)
+        except MemoryError:
+            raise ValueError(f"{step.where()} ran out of memory") from None
+        except ValueError as error:
+            raise ValueError(error if str(error).startswith(step.where())
+                             else f"{step.where()}: {error}") from None
+        if meshset.mesh_number() == 0:
+            raise ValueError(f"{step.where()}: left no mesh; a script must keep a mesh to write")
     return reports
