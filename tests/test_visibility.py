@@ -69,19 +69,25 @@ def reference_area(triangle: np.ndarray, width: int, height: int) -> float:
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 def test_projected_areas_are_the_triangles_exact_areas_clipped_to_the_image(device,
                                                                             orthographic):
-    """40 random triangles from 12 views that look past the mesh's centre, so that many
+    """40 random triangles from 14 views that look past the mesh's centre, so that many
     triangles lie partly off the image and some wholly: every P(v, o) against the slow
-    reference, one face and one view at a time, in mesh units (no unit frame)."""
+    reference, one face and one view at a time, in mesh units (no unit frame). Two views look
+    nearly straight down and up (|d . Y| > 0.99, the +Z up hint), the only ones whose right
+    vector has a y component."""
     vertices, faces = checked_mesh(*shapes.triangle_soup(40))
     centre, radius = reference.bounding_sphere(vertices, faces)
     target = centre + radius * np.array([1.0, 0.5, 0.0])
-    directions = vbao_mesh.viewpoint_directions(12)
+    near_poles = np.array([[0.1, 0.994, 0.05], [-0.08, -0.995, 0.06]])
+    directions = np.vstack([vbao_mesh.viewpoint_directions(12),
+                            near_poles / np.linalg.norm(near_poles, axis=1)[:, None]])
+    views = len(directions)
     cameras = Cameras(target + 3.0 * radius * directions, target, 2 * np.arcsin(1 / 3),
                       (64, 48), orthographic)
-    where = scipy.sparse.csr_array(np.ones((12, len(faces))))
+    assert (np.abs(cameras.frames()[0][:, 1]) > 0.05).sum() == 2
+    where = scipy.sparse.csr_array(np.ones((views, len(faces))))
     areas = projected_areas(vertices, faces, cameras, where, device=device).toarray()
     expected, whole = np.zeros_like(areas), np.zeros_like(areas)
-    for view in range(12):
+    for view in range(views):
         x, y, _ = reference.screen(vertices, cameras, view)
         for face, corners in enumerate(faces):
             triangle = np.stack([x[corners], y[corners]], axis=1)
