@@ -15,6 +15,7 @@
 
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define MOST_CORNERS 8          // a triangle clipped by a rectangle keeps at most 7 corners
+#define SIDE_SUMS 3             // per side of a face: sum a, sum w f, sum w
 
 // Twice the signed area of the triangle p, q, r.
 static inline double cross2(const double2 p, const double2 q, const double2 r)
@@ -97,7 +98,7 @@ __kernel void visibility_sums(__global const double *vertices,   // [n_vertices]
                               __global const uint *rows,         // [non-zeros]
                               __global const double *counts,     // [non-zeros]
                               __global double *areas,            // [non-zeros]
-                              __global double *sums)             // [n_faces][6], added into
+                              __global double *sums)             // [n_faces][2][SIDE_SUMS], +=
 {
     const uint o = get_global_id(0);
     if (o >= n_faces) return;
@@ -109,9 +110,9 @@ __kernel void visibility_sums(__global const double *vertices,   // [n_vertices]
     const double length = sqrt(n.x * n.x + n.y * n.y + n.z * n.z);
     n = length > 0.0 ? n / length : (double3)(0.0);   // no area: faces no side, adds nothing
     const double3 centroid = (a + b + c) / 3.0;
-    __global double *face = sums + 6 * (size_t)o;
-    double sum[6];
-    for (int i = 0; i < 6; ++i) sum[i] = face[i];
+    __global double *face = sums + 2 * SIDE_SUMS * (size_t)o;
+    double sum[2 * SIDE_SUMS];
+    for (int i = 0; i < 2 * SIDE_SUMS; ++i) sum[i] = face[i];
     ulong k = starts[o];
     const ulong end = starts[o + 1];
     for (uint view = 0; view < views; ++view) {
@@ -131,12 +132,12 @@ __kernel void visibility_sums(__global const double *vertices,   // [n_vertices]
             fraction = area > 0.0 ? fmin(1.0, seen / area) : 0.0;
         }
         if (facing != 0.0) {
-            const int side = facing > 0.0 ? 0 : 3;
+            const int side = facing > 0.0 ? 0 : SIDE_SUMS;
             const double weight = fabs(facing);
             sum[side] += seen;
             sum[side + 1] += weight * fraction;
             sum[side + 2] += weight;
         }
     }
-    for (int i = 0; i < 6; ++i) face[i] = sum[i];
+    for (int i = 0; i < 2 * SIDE_SUMS; ++i) face[i] = sum[i];
 }
