@@ -118,6 +118,25 @@ def test_the_areas_come_at_the_counts_non_zeros_in_any_batches_and_the_sums_in_t
         cut.add(counts[:1])
 
 
+def test_one_view_gives_each_face_its_visible_fraction_and_0_where_its_area_is_0():
+    """With one view, AO_vis = f = min(1, a / P): counts of 1 pixel everywhere give 1 / P for
+    faces of more than a pixel, 1 for smaller ones, and 0 for faces wholly off the image
+    (P = 0), never 1 / 0."""
+    vertices, faces = checked_mesh(*shapes.triangle_soup(40))
+    centre, radius = reference.bounding_sphere(vertices, faces)
+    target = centre + radius * np.array([1.0, 0.5, 0.0])
+    cameras = Cameras(target[None, :] + [[0.0, 0.0, 3.0 * radius]], target, 2 * np.arcsin(1 / 3),
+                      (64, 48), True)
+    ones = scipy.sparse.csr_array(np.ones((1, len(faces))))
+    areas = projected_areas(vertices, faces, cameras, ones).toarray()[0]
+    sums = VisibilitySums(vertices, faces, cameras)
+    sums.add(ones)
+    off, small = areas == 0, (areas > 0) & (areas < 1)
+    assert off.sum() >= 2 and small.sum() >= 1 and (areas > 1).sum() >= 20
+    expected = np.where(off, 0.0, np.minimum(1.0, 1.0 / np.where(off, 1.0, areas)))
+    np.testing.assert_allclose(sums.ao(), expected, rtol=1e-12)
+
+
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 def test_an_open_plane_reads_one_everywhere(orthographic):
     """Nothing occludes a plane: every face is whole wherever it is seen. The counts are pixel
