@@ -5,15 +5,18 @@ map is made; PMI stays the default everywhere."""
 import numpy as np
 import pymeshlab
 import pytest
+from PIL import Image
 
 import shapes
 import vbao_mesh
 from vbao_mesh import cli, meshlab
+from vbao_mesh.applications.views import direction_from_angles, picture_camera
 from vbao_mesh.cli.main import build_parser
 from vbao_mesh.cli.options import filter_options, map_options
 from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.meshfile import default_mesh_path, load_meshset, read_arrays
-from vbao_mesh.pictures.render import grey
+from vbao_mesh.pictures.figures import mesh_picture
+from vbao_mesh.pictures.render import grey, rasterise
 
 FAST = dict(viewpoints=42, resolution=(160, 120))
 FAST_ARGS = ["--viewpoints", "42", "--resolution", "160x120"]
@@ -95,7 +98,6 @@ def test_vbao_ao_measure_visibility_writes_its_vertex_map(dragon, tmp_path, caps
     np.testing.assert_allclose(written.current_mesh().vertex_scalar_array(), result.ao_vertex(2),
                                atol=1e-12)
     colour = tmp_path / "light.png"
-    from PIL import Image
     Image.fromarray(np.full((4, 8, 3), 200, np.uint8)).save(colour)
     assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "c.ply"), "--measure",
                      "visibility", "--colour", str(colour)]) == 2
@@ -140,13 +142,9 @@ def test_render_and_compare_draw_the_visibility_map(dragon, tmp_path):
             out = tmp_path / f"{name}-{measure}.png"
             assert cli.main([name, str(default_mesh_path()), str(out), *FAST_ARGS, "--view",
                              "90,0", "--size", "96x72", "--measure", measure, "--quiet"]) == 0
-            from PIL import Image
             with Image.open(out) as image:
                 pictures[name, measure] = np.asarray(image).astype(int)
     assert np.abs(pictures["render", "pmi"] - pictures["render", "visibility"]).mean() > 1
-    from vbao_mesh.applications.views import direction_from_angles, picture_camera
-    from vbao_mesh.pictures.figures import mesh_picture
-    from vbao_mesh.pictures.render import rasterise
     view = rasterise(vertices, faces, picture_camera(vertices, faces,
                                                      direction_from_angles(90, 0), (96, 72)))[0]
     expected = np.asarray(mesh_picture(view, faces, grey(result.ao_vertex(2)))).astype(int)
@@ -157,7 +155,6 @@ def test_render_and_compare_draw_the_visibility_map(dragon, tmp_path):
 
 
 def test_a_grid_of_the_visibility_measure_is_drawn_from_it(tmp_path):
-    from PIL import Image
     grids = {}
     for measure in ("pmi", "visibility"):
         out = tmp_path / f"{measure}.png"
@@ -169,7 +166,7 @@ def test_a_grid_of_the_visibility_measure_is_drawn_from_it(tmp_path):
     assert np.abs(grids["pmi"] - grids["visibility"]).mean() > 1
 
 
-def test_a_cube_reads_open_under_both_measures_through_the_filter():
+def test_a_convex_shape_reads_open_in_the_filters_visibility_attribute():
     """A convex shape: every face sees a half-space; the visibility is near 1 everywhere."""
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(*shapes.tiled_cube(4)))
