@@ -88,9 +88,20 @@ def test_a_quality_run_is_the_level_it_reached_rendered_at_once_bit_for_bit(
         assert nested.pixel_counts is None
 
 
+@pytest.mark.parametrize("keep_counts", [True, False], ids=["kept", "streamed"])
+def test_a_quality_run_of_the_visibility_measure_is_its_level_rendered_at_once(torus, keep_counts):
+    """The visibility's running sums continue from level to level like the channel's."""
+    nested = vbao_mesh.compute(*torus, viewpoints=642, resolution=SIZE, quality=1e-9,
+                               measure="visibility", keep_counts=keep_counts)
+    direct = vbao_mesh.compute(*torus, viewpoints=642, resolution=SIZE, measure="visibility")
+    assert nested.level == 3
+    assert_same_bits(nested, direct)
+    assert nested.visibility.tobytes() == direct.visibility.tobytes()
+
+
 def vertex_map(result) -> np.ndarray:
     used = used_vertices(result.faces, len(result.vertices))
-    return face_to_vertex(result.vertices, result.faces, result.ao_face)[used]
+    return face_to_vertex(result.vertices, result.faces, result.ao_face, result.seen)[used]
 
 
 def test_a_quality_run_stops_at_the_first_level_whose_map_moved_less_than_the_target(torus):

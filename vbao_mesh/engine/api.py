@@ -21,6 +21,7 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import COUNTS, viewpoint_directions
+from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
 
 if TYPE_CHECKING:
     import distributed
@@ -34,9 +35,13 @@ class Result:
     units; radius R of the bounding sphere in mesh units; distance the factor k (eyes at k R from
     the target); fovy the vertical field of view in radians; resolution (W, H) in pixels;
     orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
-    seen, a_v) are also properties here. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or
-    unseen) is PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
-    "equalised", `occlusion_from_pmi`).
+    seen, a_v) are also properties here. visibility (F,) float64 in [0, 1]: formula (8)'s
+    cosine-weighted visible fraction of each face over the views (`engine.visibility`), 0 where
+    unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
+    the run; `reweighted(..., measure="visibility")` computes it from kept counts). ao_face
+    (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
+    "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
+    "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     quality: the target mean |dAO| asked for, or None; level: the sphere level of the views
     (reached, with quality); estimated_error: with quality, how far the vertex map (unsmoothed)
     moved from the level below, (mean, p99) of |dAO| (None at the first level or without).
@@ -54,7 +59,9 @@ class Result:
     resolution: tuple[int, int]
     orthographic: bool
     channel: Channel
+    visibility: np.ndarray | None
     ao_face: np.ndarray
+    measure: str
     clip: tuple[float, float]
     tone: str
     quality: float | None
@@ -110,22 +117,30 @@ class Result:
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
         """AO per vertex, (N,) float64 in [0, 1]: the area-weighted face-to-vertex transfer of
-        ao_face, then `smooth` (an int >= 0) passes of vertex smoothing."""
-        values = face_to_vertex(self.vertices, self.faces, self.ao_face)
-        return smooth_vertex_values(self.faces, values, smooth)
+        ao_face over the seen faces, then `smooth` (an int >= 0) passes of vertex smoothing on
+        the seen faces' mesh; a vertex no seen face uses gets 0 (SPEC §5)."""
+        values = face_to_vertex(self.vertices, self.faces, self.ao_face, self.seen)
+        return smooth_vertex_values(self.faces, values, smooth, self.seen)
 
     def reweighted(self, importance: np.ndarray | None,
-                   clip: tuple[float, float] | None = None,
-                   tone: str | None = None) -> "Result":
+                   clip: tuple[float, float] | None = None, tone: str | None = None,
+                   measure: str | None = None) -> "Result":
         """A new Result from the same views and counts with another input distribution p(V):
         importance (V,) non-negative weights, or None for the projected areas; another clip
-        (low, high) in percent and another tone (None: this result's). Needs the counts
-        (ValueError if streamed)."""
+        (low, high) in percent, another tone and another measure (None: this result's). The
+        visibility does not depend on p(V); it is computed from the counts where this result
+        has none. Needs the counts (ValueError if streamed)."""
         clip = self.clip if clip is None else checked_clip(clip)
         tone = self.tone if tone is None else checked_tone(tone)
-        channel = information_channel(self.counts(), importance)
-        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone,
-                                   ao_face=occlusion_from_pmi(channel.pmi, clip, tone))
+        measure = self.measure if measure is None else checked_measure(measure)
+        counts = self.counts()
+        channel = information_channel(counts, importance)
+        visibility = self.visibility
+        if visibility is None and measure == "visibility":
+            visibility = face_visibility(self.vertices, self.faces, self.cameras(), counts)
+        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone, measure=measure,
+                                   visibility=visibility,
+                                   ao_face=_occlusion(channel, visibility, measure, clip, tone))
 
 
 ViewSplitter = Callable[[Any, np.ndarray, np.ndarray, Cameras, "str | None", bool],
@@ -158,7 +173,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-            subpixel: bool = True, quality: float | None = None, device: str | None = None,
+            measure: str = DEFAULT_MEASURE, subpixel: bool = True,
+            quality: float | None = None, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
@@ -169,7 +185,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
-    middle of the distribution spread, docs/tone.md); subpixel:
+    middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
+    paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
+    `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
     a visible face that wins no pixel centre in a view counts its projected area in pixels there
     (False: pixel-centre counts alone, as uint32); quality: a target mean |dAO| in (0, 1): the
     run goes up the sphere's levels from 12 views, rendering only each level's new views (a
@@ -191,6 +209,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     start = time.perf_counter()
     clip = checked_clip(clip)
     tone = checked_tone(tone)
+    measure = checked_measure(measure)
     vertices, faces = checked_mesh(vertices, faces)
     quality = checked_quality(quality)
     span = levels(viewpoints, quality)
@@ -220,36 +239,41 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     previous = change = None
     with views as rasteriser:
         run = _LevelRun(rasteriser, keep_counts, weights, progress)
+        if measure == "visibility":
+            run.visibility = VisibilitySums(vertices, faces, cameras)
         for level in span:
             measures = run.up_to(COUNTS[level], last=level == span[-1])
             if quality is None:
                 continue
-            ao = face_to_vertex(vertices, faces, occlusion_from_pmi(measures.pmi, clip, tone))
-            change = None if previous is None else map_change(previous, ao[used])
+            ao = face_to_vertex(vertices, faces, run.occlusion(measures, measure, clip, tone),
+                                measures.p_o > 0)[used]
+            change = None if previous is None else map_change(previous, ao)
             if change is not None and settled(change, quality):
                 break
-            previous = ao[used]
+            previous = ao
         channel = run.channel(measures)
     counts = None if run.kept.batches is None else KeptCounts(run.kept.batches)
+    visibility = None if run.visibility is None else run.visibility.ao(run.views)
     reached = slice(0, run.views)
     return Result(directions[reached], cameras.eyes[reached], cameras.target, radius, distance,
-                  cameras.fovy, resolution, orthographic, channel,
-                  occlusion_from_pmi(channel.pmi, clip, tone), clip, tone, quality, level,
-                  change, time.perf_counter() - start, rasteriser.device_name, vertices, faces,
-                  counts)
+                  cameras.fovy, resolution, orthographic, channel, visibility,
+                  _occlusion(channel, visibility, measure, clip, tone), measure, clip, tone,
+                  quality, level, change, time.perf_counter() - start, rasteriser.device_name,
+                  vertices, faces, counts)
 
 
 class _LevelRun:
     """The views of a run rendered a stretch at a time (the new views of each level), their
-    counts summed in view order (`OrderedSums`) and kept or streamed as keep_counts says
-    (`_Kept`); `channel` makes the channel of every view so far, bit for bit the one of a run
-    that rendered them at once."""
+    counts summed in view order (`OrderedSums`, and `visibility`'s sums where it is set) and
+    kept or streamed as keep_counts says (`_Kept`); `channel` makes the channel of every view
+    so far, bit for bit the one of a run that rendered them at once."""
 
     def __init__(self, rasteriser, keep_counts: bool | None, weights: np.ndarray | None,
                  progress: Progress | None):
         self.rasteriser, self.keep, self.weights, self.progress = (rasteriser, keep_counts,
                                                                    weights, progress)
         self.sums = OrderedSums(weights)
+        self.visibility: VisibilitySums | None = None
         self.kept = _Kept(keep_counts, 0)
         self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
         self.views = 0
@@ -263,11 +287,21 @@ class _LevelRun:
         passes = {} if marks is None else {"visible": marks}
         progress = self.progress and (lambda done, total: self.progress(span.start + done,
                                                                         views))
-        self.sums.add(self.kept.passing(self.rasteriser.count_batches(progress, views=span,
-                                                                      **passes)))
+        batches = self.kept.passing(self.rasteriser.count_batches(progress, views=span,
+                                                                  **passes))
+        if self.visibility is not None:
+            batches = self.visibility.passing(batches)
+        self.sums.add(batches)
         self.views = views
         weights = None if self.weights is None else self.weights[:views]
         return FaceMeasures.of(self.sums.total() if last else self.sums.current(), weights)
+
+    def occlusion(self, measures: FaceMeasures, measure: str, clip: tuple[float, float],
+                  tone: str) -> np.ndarray:
+        """ao_face (F,) of the views so far, from their `measures` (`_occlusion`)."""
+        if measure == "visibility":
+            return self.visibility.ao(self.views)
+        return occlusion_from_pmi(measures.pmi, clip, tone)
 
     def _marks(self, span: slice) -> np.ndarray | None:
         """Zeroed marks for the views of `span` while the marks of every view so far may be
@@ -290,6 +324,14 @@ class _LevelRun:
                                  else np.concatenate(self.marks))
         return measures.channel(self.rasteriser.view_sums(
             per_face, _second_pass(self.progress), views=slice(0, self.views), **passes))
+
+
+def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
+               clip: tuple[float, float], tone: str) -> np.ndarray:
+    """ao_face (F,): PMI through clip and tone, or the visibility as it is."""
+    if measure == "visibility":
+        return visibility
+    return occlusion_from_pmi(channel.pmi, clip, tone)
 
 
 VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run
