@@ -6,8 +6,8 @@ import pymeshlab
 import pytest
 
 import shapes
-from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, face_to_vertex, occlusion_from_pmi,
-                                        smooth_vertex_values)
+from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, face_to_vertex, fitted_tone,
+                                        occlusion_from_pmi, smooth_vertex_values)
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 
@@ -132,3 +132,25 @@ def test_a_border_vertex_on_one_border_edge_takes_its_one_border_neighbour():
     faces = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 2, 3]])
     smoothed = smooth_vertex_values(faces, np.arange(5, dtype=np.float64), 1)
     assert smoothed[0] == 4.0
+
+
+@pytest.mark.parametrize("tone", ["linear", "equalised"])
+def test_a_tone_fitted_on_the_faces_maps_other_pmi_values_on_the_faces_scale(tone):
+    """fitted_tone + occlusion is occlusion_from_pmi bit for bit on the faces it was fitted on;
+    other values (texels) get the same monotone map: a value equal to a face's PMI gets that
+    face's AO, values between two faces' PMI lie between their AOs, NaN gets 0, and a fit on no
+    seen face maps everything to 0."""
+    rng = np.random.default_rng(3)
+    pmi = np.concatenate([rng.gamma(2.0, 0.3, 500), [np.nan] * 5])
+    fit = fitted_tone(pmi, DEFAULT_CLIP, tone)
+    np.testing.assert_array_equal(fit.occlusion(pmi), occlusion_from_pmi(pmi, DEFAULT_CLIP, tone))
+    faces_ao = occlusion_from_pmi(pmi, DEFAULT_CLIP, tone)
+    some = rng.choice(500, 50, replace=False)
+    np.testing.assert_array_equal(fit.occlusion(pmi[some]), faces_ao[some])
+    grid = np.linspace(np.nanmin(pmi) - 1, np.nanmax(pmi) + 1, 2001)
+    ao = fit.occlusion(grid)
+    assert (np.diff(ao) <= 0).all() and ao[0] == 1.0 and 0.0 <= ao[-1] < 1.0
+    np.testing.assert_array_equal(fit.occlusion(np.array([np.nan, 1.0])),   # value by value
+                                  [0.0, fit.occlusion(np.array([1.0]))[0]])
+    np.testing.assert_array_equal(fitted_tone(np.full(3, np.nan), DEFAULT_CLIP, tone)
+                                  .occlusion(np.array([0.5, np.nan])), [0.0, 0.0])

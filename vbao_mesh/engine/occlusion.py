@@ -5,6 +5,7 @@ the results agree."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.special
@@ -48,24 +49,55 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     the seen faces between the low percentile and the face, each face's PMI spread over
     EQUALISED_WIDTH bits (`equalised_position`), but no more than the face's PMI above the low
     percentile has earned (`darkness_bound`). When the two percentiles coincide every seen
-    face gets 1.
+    face gets 1. The same as `fitted_tone(pmi, clip, tone).occlusion(pmi)`.
     """
-    low, high = checked_clip(clip)
-    tone = checked_tone(tone)
-    seen = np.isfinite(pmi)
-    ao = np.zeros(len(pmi))
-    if seen.any():
-        values = pmi[seen]
-        bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
+    return fitted_tone(pmi, clip, tone).occlusion(pmi)
+
+
+@dataclass(frozen=True)
+class FittedTone:
+    """The occlusion map fitted on the faces' PMI, to apply to any PMI values (the faces', or
+    texels' that share the faces' scale): the tone's name, the clip's percentiles bottom and
+    top in bits (NaN where no face is seen) and, for "equalised", its lattice of shares
+    (`equalised_lattice`) over the M seen faces."""
+
+    tone: str
+    bottom: float
+    top: float
+    lattice: np.ndarray | None
+
+    def occlusion(self, pmi: np.ndarray) -> np.ndarray:
+        """AO in [0, 1], shape (n,), of PMI values in bits (n,) under this fit; NaN (unseen)
+        gets 0, and so does every value of a fit on no seen face."""
+        seen = np.isfinite(pmi)
+        ao = np.zeros(len(pmi))
+        if not seen.any() or not np.isfinite(self.bottom):
+            return ao
+        values, bottom, top = pmi[seen], self.bottom, self.top
         if top == bottom:
             ao[seen] = 1.0
-        elif tone == "linear":
+        elif self.tone == "linear":
             ao[seen] = 1.0 - (np.clip(values, bottom, top) - bottom) / (top - bottom)
         else:
             excess = np.clip(values, bottom, top) - bottom
-            ao[seen] = 1.0 - np.minimum(equalised_position(values, bottom, top),
+            ao[seen] = 1.0 - np.minimum(equalised_at(self.lattice, values, bottom, top),
                                         darkness_bound(excess))
-    return ao
+        return ao
+
+
+def fitted_tone(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP,
+                tone: str = DEFAULT_TONE) -> FittedTone:
+    """The clip's percentiles and the tone's parameters over the seen (finite) values of PMI
+    (F,) in bits, as `occlusion_from_pmi` computes them; ValueError for a bad clip or tone."""
+    low, high = checked_clip(clip)
+    tone = checked_tone(tone)
+    values = pmi[np.isfinite(pmi)]
+    if not len(values):
+        return FittedTone(tone, math.nan, math.nan, None)
+    bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
+    lattice = (equalised_lattice(values, bottom, top)
+               if tone == "equalised" and top != bottom else None)
+    return FittedTone(tone, float(bottom), float(top), lattice)
 
 
 def darkness_bound(excess: np.ndarray) -> np.ndarray:
@@ -95,6 +127,12 @@ def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndar
     non-decreasing where rounding might not, and capping each interpolated T at its interval's
     upper end keeps T non-decreasing across lattice points.
     """
+    return equalised_at(equalised_lattice(values, bottom, top), values, bottom, top)
+
+
+def equalised_lattice(values: np.ndarray, bottom: float, top: float) -> np.ndarray:
+    """T of `equalised_position` on its lattice bottom + k * h / LATTICE_STEPS, k = 0 ..
+    ceil((top - bottom) / step), from the values (M,) it counts."""
     step = EQUALISED_WIDTH / LATTICE_STEPS
     margin = 8 * LATTICE_STEPS
     steps = math.ceil((top - bottom) / step)
@@ -104,8 +142,15 @@ def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndar
     near = np.convolve(counts, taps)[2 * margin:2 * margin + steps + 1]
     far_below = np.concatenate([[0.0], np.cumsum(counts)])[:steps + 1]
     below = np.maximum.accumulate(near + far_below)
-    share = (below - below[0]) / len(values)
-    place = (np.clip(values, bottom, top) - bottom) / step
+    return (below - below[0]) / len(values)
+
+
+def equalised_at(share: np.ndarray, x: np.ndarray, bottom: float, top: float) -> np.ndarray:
+    """T at x (bits, shape (n,)), interpolated on the lattice `share` of `equalised_lattice`
+    over [bottom, top], x clipped to it."""
+    step = EQUALISED_WIDTH / LATTICE_STEPS
+    steps = len(share) - 1
+    place = (np.clip(x, bottom, top) - bottom) / step
     k = np.minimum(np.floor(place).astype(np.int64), steps - 1)
     return np.minimum(share[k] + (place - k) * (share[k + 1] - share[k]), share[k + 1])
 
