@@ -498,9 +498,12 @@ INLINE void test_candidates(__global const Candidate *kept, const uint n,
     }
 }
 
-// Per-face pixel counts of the marked tiles; their keys and marks are cleared. With items,
-// every pixel's face (or NO_FACE) is written. A background pixel adds 0 to face 0's count
-// rather than branching: the face seen changes too often for a branch to be predicted.
+// Per-face pixel counts of the marked tiles; their keys and marks are cleared. With
+// ITEM_FACES every pixel's face (or NO_FACE) is written to items, with ITEM_KEYS its resolved
+// (depth, face) key (EMPTY_KEY for background), as ulongs. A background pixel adds 0 to face
+// 0's count rather than branching: the face seen changes too often for a branch to be predicted.
+#define ITEM_FACES 1
+#define ITEM_KEYS 2
 INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar *marks,
                           const int width, const int height, __global uint *counts,
                           const int write_items, __global uint *items)
@@ -515,8 +518,10 @@ INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
                 __global ulong *key = keys + y * stride + x;
-                const uint o = marked ? (uint)*key : NO_FACE;   // an empty key reads NO_FACE
-                if (write_items) items[y * width + x] = o;
+                const ulong resolved = marked ? *key : EMPTY_KEY;
+                const uint o = (uint)resolved;   // an empty key reads NO_FACE
+                if (write_items == ITEM_FACES) items[y * width + x] = o;
+                if (write_items == ITEM_KEYS) ((__global ulong *)items)[y * width + x] = resolved;
                 if (!marked) continue;
                 *key = EMPTY_KEY;
                 const bool seen = o != NO_FACE;
@@ -583,7 +588,8 @@ INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const in
 // which it leaves as it found them, and the kept sub-pixel faces. Outputs per view: its
 // non-zero count words (nonzeros[view] of them, in face order, at [view][0..]: a pixel count,
 // or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre; float32
-// counts with float_counts) and, with write_items, its item buffer; or, given per_face, only
+// counts with float_counts) and, with write_items, its item buffer (ITEM_FACES: uint faces,
+// ITEM_KEYS: ulong (depth, face) keys, two words a pixel); or, given per_face, only
 // its weighted_sums.
 // Visibility: RECORD_VISIBLE writes each view's bits of the faces with a non-zero count, by walk
 // position, into visible[view]; ONLY_VISIBLE rasterises only the faces whose bits are set there.
@@ -609,7 +615,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               __global uint *nonzero_counts,        // [n_views][n_faces]
                               __global uint *nonzeros,              // [n_views]
                               const int write_items,
-                              __global uint *items,                 // [n_views][height][width]
+                              __global uint *items,                 // [n_views][H][W][1 or 2]
                               const int subpixel,
                               __global Candidate *candidates,       // [workers][walked faces]
                               const int float_counts,
@@ -648,7 +654,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
         }
         test_candidates(own_candidates, n_candidates, own_keys, camera, orthographic, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
-                      items + view * width * height);
+                      items + view * width * height * (write_items == ITEM_KEYS ? 2 : 1));
         if (sum_views)
             view_sums[view] = weighted_sums(own_counts, n_faces, float_counts, per_face);
         else

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 import numbers
 import time
 from collections.abc import Callable, Iterator
@@ -20,6 +21,7 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
+from .texels import TexelChannel, TexelPass
 
 if TYPE_CHECKING:
     import distributed
@@ -175,6 +177,30 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
+    return _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance,
+                     clip, tone, subpixel, device, progress, keep_counts, client, None)
+
+
+def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPass,
+                        **options: Any) -> tuple[Result, TexelChannel]:
+    """`compute(vertices, faces, **options)` (any of its keywords but keep_counts and client),
+    and the PMI of the `texels` from the same views, rendered once for both: each batch's
+    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7)."""
+    for local in ("keep_counts", "client"):
+        if local in options:
+            raise ValueError(f"compute_with_texels takes no {local}")
+    bound = inspect.signature(compute).bind(vertices, faces, **options)
+    bound.apply_defaults()
+    result = _computed(*bound.arguments.values(), texels)
+    return result, texels.channel(result.channel, checked_importance(
+        bound.arguments["importance"], len(result.viewpoints)))
+
+
+def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance, clip,
+              tone, subpixel, device, progress, keep_counts, client,
+              texels: TexelPass | None) -> Result:
+    """`compute`, whose arguments these are, positionally; with `texels`, their sums made from
+    the first pass's keys."""
     start = time.perf_counter()
     clip = checked_clip(clip)
     tone = checked_tone(tone)
@@ -202,8 +228,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        measures = FaceMeasures.of(ordered_sum(kept.passing(
-            rasteriser.count_batches(progress, **passes)), weights), weights)
+        batches = (rasteriser.count_batches(progress, **passes) if texels is None
+                   else texels.tapped(rasteriser, weights, progress, **passes))
+        measures = FaceMeasures.of(ordered_sum(kept.passing(batches), weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = stacked_view_sums(kept.batches, per_face)

@@ -113,8 +113,7 @@ class BlockSums:
         a = counts.data.astype(np.float64)
         a_log_a = _log2(a)
         a_log_a *= a
-        a_v = _row_sums(scipy.sparse.csr_array((a, counts.indices, counts.indptr),
-                                               shape=counts.shape))
+        a_v = _row_sums(counts, a)
         seeing = a_v > 0
         with np.errstate(divide="ignore", invalid="ignore"):
             t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
@@ -325,11 +324,16 @@ def _face_sums(n_faces: int) -> np.ndarray:
     return np.zeros((n_faces, 3)).T
 
 
-def _row_sums(matrix: scipy.sparse.csr_array) -> np.ndarray:
-    """Sum of each row's non-zeros (0 for an empty row)."""
+def pixels_per_view(counts: scipy.sparse.csr_array) -> np.ndarray:
+    """a_v (B,) float64 of a block of counts (B, F), as the channel sums them."""
+    return _row_sums(counts, counts.data.astype(np.float64))
+
+
+def _row_sums(matrix: scipy.sparse.csr_array, data: np.ndarray) -> np.ndarray:
+    """Sum of each row's non-zeros, given as `data` (0 for an empty row)."""
     sums = np.zeros(matrix.shape[0])
     nonempty = np.diff(matrix.indptr) > 0
-    sums[nonempty] = np.add.reduceat(matrix.data, matrix.indptr[:-1][nonempty])
+    sums[nonempty] = np.add.reduceat(data, matrix.indptr[:-1][nonempty])
     return sums
 
 

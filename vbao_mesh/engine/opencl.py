@@ -20,7 +20,7 @@ from .kernelcache import remove_damaged_entries, remove_entries_used_since
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
-KERNEL_FILES = ("coverage.cl", "channel.cl")
+KERNEL_FILES = ("coverage.cl", "channel.cl", "texels.cl")
 SELF_TEST_SECONDS = 30.0  # default bound of the self-test's run (about 4 ms warm)
 SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
 ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "

@@ -29,6 +29,8 @@ AREA2_BITS = 17             # kernels: its low bits are its area in pixels times
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 LANES = 4                 # faces the kernels set up at once, as in the kernels
 RECORD_VISIBLE, ONLY_VISIBLE = 1, 2  # rasterise_views' visibility modes, as in the kernels
+ITEM_FACES, ITEM_KEYS = 1, 2  # what rasterise_views' item buffers hold, as in the kernels
+ITEM_BYTES = {0: 0, ITEM_FACES: 4, ITEM_KEYS: 8}  # bytes a pixel
 
 
 def checked_resolution(resolution: tuple[int, int]) -> tuple[int, int]:
@@ -141,7 +143,7 @@ class Rasteriser:
         # they see only the vertices faces use, in the order the walked faces first use them,
         # in the bounding sphere's frame (within the unit ball, whatever the mesh's units), and
         # the cameras in that frame
-        frame = UnitFrame.of(vertices, faces)
+        frame = self.frame = UnitFrame.of(vertices, faces)
         used, walked = numbered_by_first_use(vertices, faces[order])
         unit_vertices = frame.points(used)
         # whole lanes of vertices: the padding repeats the first, which a face uses
@@ -173,10 +175,10 @@ class Rasteriser:
         """'platform (version): device' name of the OpenCL device it runs on."""
         return self.rt.device_name
 
-    def batch_size(self, with_items: bool) -> int:
+    def batch_size(self, items: int) -> int:
         """Views per launch that keep a batch's outputs within BATCH_BYTES (two words per face,
-        and the item buffer when asked)."""
-        per_view = self.n_faces * 8 + (self.width * self.height * 4 if with_items else 0)
+        and the item buffers of `items`, 0, ITEM_FACES or ITEM_KEYS)."""
+        per_view = self.n_faces * 8 + self.width * self.height * ITEM_BYTES[items]
         return int(max(1, min(MAX_BATCH, BATCH_BYTES // per_view, len(self.camera_table))))
 
     def workers(self, views: int) -> int:
@@ -188,17 +190,22 @@ class Rasteriser:
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
     def batches(self, with_items: bool = False, progress: Progress | None = None,
-                views: slice = slice(None), visible: np.ndarray | None = None
+                views: slice = slice(None), visible: np.ndarray | None = None,
+                with_keys: bool = False
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
         """Per batch of the cameras' `views` (default all), yield its counts, a sparse (B, F)
-        array of `counts_dtype`, and its item buffers (B, H, W) uint32 or None; with `visible`
-        (`visibility_masks`), each view's faces of non-zero count are marked there.
+        array of `counts_dtype`, and its item buffers (B, H, W) uint32, or with `with_keys` its
+        resolved keys (B, H, W) uint64, or None; with `visible` (`visibility_masks`), each
+        view's faces of non-zero count are marked there.
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
+        A key holds the pixel's depth interpolant (float32 bits, inverted in perspective: a
+        smaller key is nearer) above the face index, or all ones for background.
         """
-        launch = functools.partial(self._launch, with_items=with_items, visible=visible,
+        items = ITEM_KEYS if with_keys else ITEM_FACES if with_items else 0
+        launch = functools.partial(self._launch, items=items, visible=visible,
                                    visibility=RECORD_VISIBLE if visible is not None else 0)
-        return self._pipelined(launch, self._read_back, self.batch_size(with_items), progress,
+        return self._pipelined(launch, self._read_back, self.batch_size(items), progress,
                                views)
 
     def visibility_masks(self, views: int) -> np.ndarray:
@@ -216,7 +223,7 @@ class Rasteriser:
         give every pixel the same nearest face, so the same counts."""
         weights = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                             hostbuf=np.ascontiguousarray(per_face, np.float64))
-        launch = functools.partial(self._launch, with_items=False, per_face=weights,
+        launch = functools.partial(self._launch, items=0, per_face=weights,
                                    visible=visible,
                                    visibility=ONLY_VISIBLE if visible is not None else 0)
         sums = self._pipelined(launch, self._read_sums, MAX_BATCH, progress, views)
@@ -275,10 +282,11 @@ class Rasteriser:
         return buffer
 
     def _launch(self, buffers: dict[str, cl.Buffer], table: np.ndarray, rows: slice,
-                with_items: bool, per_face: cl.Buffer | None = None,
+                items: int, per_face: cl.Buffer | None = None,
                 visible: np.ndarray | None = None, visibility: int = 0) -> _Launched:
         """Enqueue the rasterisation of one batch, `table`, the `rows` of the views asked for,
-        on `buffers`: its counts or, given `per_face` (F, 2) float64, only their view sums;
+        on `buffers`: its counts (and the item buffers of `items`: 0, ITEM_FACES or
+        ITEM_KEYS) or, given `per_face` (F, 2) float64, only their view sums;
         with `visible` marks, RECORD_VISIBLE writes them and ONLY_VISIBLE reads them."""
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
@@ -298,8 +306,8 @@ class Rasteriser:
         launched = _Launched(views, status, scratch("nonzeros", 4 * views),
                              scratch("nonzero_faces", per_view_face),
                              scratch("nonzero_counts", per_view_face),
-                             scratch("items", 4 * views * self.width * self.height
-                                     if with_items else 4), with_items,
+                             scratch("items", max(4, ITEM_BYTES[items] * views * self.width
+                                                  * self.height)), items,
                              scratch("view_sums", 16 * views) if summing else None,
                              visible[rows] if visibility == RECORD_VISIBLE else None,
                              visible_marks)
@@ -313,7 +321,7 @@ class Rasteriser:
                scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
                np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
                scratch("counts", per_worker_face, 0), launched.nonzero_faces,
-               launched.nonzero_counts, launched.nonzeros, np.int32(with_items), launched.items,
+               launched.nonzero_counts, launched.nonzeros, np.int32(items), launched.items,
                np.int32(self.subpixel), candidates, np.int32(self.float_counts),
                np.int32(summing), per_face if summing else cameras,
                launched.view_sums if summing else cameras, self.walk_positions,
@@ -342,8 +350,9 @@ class Rasteriser:
             copies.append(cl.enqueue_copy(queue, launched.visible, launched.visible_marks,
                                           is_blocking=False))
         items = None
-        if launched.with_items:
-            items = np.empty((launched.views, self.height, self.width), np.uint32)
+        if launched.items_kind:
+            items = np.empty((launched.views, self.height, self.width),
+                             np.uint64 if launched.items_kind == ITEM_KEYS else np.uint32)
             copies.append(cl.enqueue_copy(queue, items, launched.items, is_blocking=False))
         queue.flush()
         return _ReadBack(self._counts, copies, indptr, faces, words, items).result
@@ -390,7 +399,7 @@ class _Launched:
     nonzero_faces: cl.Buffer
     nonzero_counts: cl.Buffer
     items: cl.Buffer
-    with_items: bool
+    items_kind: int              # 0, ITEM_FACES or ITEM_KEYS
     view_sums: cl.Buffer | None
     visible: np.ndarray | None   # host marks that RECORD_VISIBLE fills
     visible_marks: cl.Buffer     # the batch's marks on the device

@@ -1,0 +1,139 @@
+"""The texel channel (SPEC §7): surface points tested against the face channel's views in the
+pass that counts them (kernels/texels.cl), and their PMI from the face channel's p(V).
+
+Each batch of views the rasteriser draws exports its resolved (depth, face) keys beside its
+counts; `TexelPass.tapped` hands the counts on to the face channel and enqueues the texel
+kernel on the keys, on a queue of its own, while the next batch is rasterised. Per texel the
+kernel adds, view by view in view order, U = sum_v t(v) a(v, t) and
+W = sum_v t(v) a(v, t) (log2 a(v, t) - log2 a_v), a(v, t) = vis_v(t) g_v(t), t(v) = 1 (p(v) by
+area) or w_v / a_v (importances). With q(v, t) = p(v) a(v, t) / a_v = t(v) a(v, t) / total
+(total = sum_v a_v, or the importances' sum over the views that see something):
+PMI(t) = sum_v p(v|t) log2(p(v|t) / p(v)) = W / U - log2(U / total).
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pyopencl as cl
+import scipy.sparse
+
+from .channel import Channel, pixels_per_view
+from .raster import Progress, Rasteriser
+
+GROUP = 64  # texels per work-group
+
+
+@dataclass(frozen=True)
+class TexelChannel:
+    """What the views say of T texels: pmi (T,) float64 PMI(t) in bits, NaN where no view sees
+    the texel; seen (T,) bool."""
+
+    pmi: np.ndarray
+    seen: np.ndarray
+
+    @property
+    def unseen(self) -> int:
+        """How many texels no view sees, an int."""
+        return int((~self.seen).sum())
+
+
+class TexelPass:
+    """T surface points of a mesh (vertices (N, 3) float64, faces (F, 3), as `compute` is
+    given them), `points` (T, 3) float64 in mesh units on the faces `on` (T,) (indices
+    into `faces`), to be tested against the views of one run.
+
+    Give `tapped` the run's rasteriser and the counts' batches pass through it; `channel` then
+    gives the texels' PMI from the run's face channel. `sums` (T, 2) float64 holds U and W
+    (module docstring) once the batches are through.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
+                 on: np.ndarray):
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.mesh_faces = np.asarray(faces)
+        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        self.faces = np.ascontiguousarray(on, dtype=np.uint32).reshape(-1)
+        if len(self.points) != len(self.faces):
+            raise ValueError(f"{len(self.points)} texel points but {len(self.faces)} faces")
+        self.sums = np.zeros((len(self.points), 2))
+
+    def tapped(self, rasteriser: Rasteriser, weights: np.ndarray | None,
+               progress: Progress | None = None, visible: np.ndarray | None = None
+               ) -> Iterator[scipy.sparse.csr_array]:
+        """The rasteriser's batches of counts (as `Rasteriser.count_batches` yields them, with
+        `visible` marks where given), each batch's keys tested by the texel kernel on the way;
+        weights (V,) the run's importances or None. The texels' sums are complete once the
+        batches are exhausted."""
+        rt = rasteriser.rt
+        queue = cl.CommandQueue(rt.context)
+        flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+        points = cl.Buffer(rt.context, flags, hostbuf=np.ascontiguousarray(
+            rasteriser.frame.points(self.points).T if len(self.points) else np.zeros((3, 1))))
+        faces = cl.Buffer(rt.context, flags, hostbuf=self.faces if len(self.faces)
+                          else np.zeros(1, np.uint32))
+        planes = cl.Buffer(rt.context, flags, hostbuf=face_planes(
+            rasteriser.frame.points(self.vertices), self.mesh_faces))
+        sums = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=self.sums if len(self.sums) else np.zeros((1, 2)))
+        kernel = rt.kernels["add_texel_views"]
+        first, pending = 0, None
+        for counts, keys in rasteriser.batches(progress=progress, visible=visible,
+                                               with_keys=True):
+            views = counts.shape[0]
+            terms = view_terms(counts, None if weights is None else weights[first:first + views])
+            table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
+            if pending is not None:
+                pending.wait()
+            if len(self.points):
+                inputs = [cl.Buffer(rt.context, flags, hostbuf=array)
+                          for array in (table, terms, keys)]
+                pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,), (GROUP,),
+                                 points, faces, planes, np.uint32(len(self.points)),
+                                 inputs[0], inputs[1], np.uint32(views), inputs[2],
+                                 np.int32(rasteriser.width), np.int32(rasteriser.height),
+                                 np.int32(rasteriser.cameras.orthographic), sums)
+            first += views
+            yield counts
+        if len(self.points):
+            cl.enqueue_copy(queue, self.sums, sums)
+
+    def channel(self, face_channel: Channel, weights: np.ndarray | None) -> TexelChannel:
+        """PMI(t) from the sums `tapped` made and the run's face channel (its a_v), with the
+        run's importances (V,) or None."""
+        a_v = face_channel.a_v
+        total = a_v.sum() if weights is None else weights[a_v > 0].sum()
+        u, w = self.sums.T
+        seen = u > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pmi = np.where(seen, w / u - np.log2(u / total), np.nan)
+        return TexelChannel(pmi, seen)
+
+
+def face_planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 4) float64 per face of vertices (N, 3): its unit normal n (`unit_normals`) and
+    n . a, a its first corner: the plane n . x = n . a."""
+    normals = unit_normals(vertices, faces)
+    offsets = (normals * vertices[faces[:, 0]]).sum(axis=1)
+    return np.ascontiguousarray(np.concatenate([normals, offsets[:, None]], axis=1))
+
+
+def unit_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Geometric unit normals (F, 3) float64 of the faces (F, 3) of vertices (N, 3), (b - a) x
+    (c - a) normalised; 0 for a face of zero area (which no texel lies on)."""
+    corners = vertices[faces]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.ascontiguousarray(np.divide(normals, length, out=np.zeros_like(normals),
+                                          where=length > 0))
+
+
+def view_terms(counts: scipy.sparse.csr_array, weights: np.ndarray | None) -> np.ndarray:
+    """(B, 2) per view of a batch of counts (B, F): t(v) (1, or w_v / a_v with importances; 0
+    for a view that sees nothing) and log2 a_v (0 there)."""
+    a_v = pixels_per_view(counts)
+    seeing = a_v > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = seeing * 1.0 if weights is None else np.where(seeing, weights / a_v, 0.0)
+        return np.ascontiguousarray(np.stack([t, np.where(seeing, np.log2(a_v), 0.0)], axis=1))
