@@ -1,0 +1,114 @@
+"""`bake`: the occlusion map evaluated at every texel of a UV texture (SPEC §7), from the
+same views as the face map and on its scale; UVs kept or made by xatlas, gutters filled."""
+from __future__ import annotations
+
+import inspect
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...engine.api import Result, compute, compute_with_texels
+from ...engine.mesh import checked_mesh
+from ...engine.occlusion import fitted_tone
+from ...engine.raster import checked_flag
+from ...engine.texels import TexelPass
+from .gutters import filled
+from .unwrap import StepProgress, new_uvs
+from .uv import TexelMap, checked_padding, checked_size, checked_uvs
+
+UV_MODES = ("keep", "new")
+MIN_CHART_GAP = 2  # texels between the charts xatlas packs, at least
+_COMPUTE = inspect.signature(compute).parameters  # the view and tone defaults are compute's
+
+
+@dataclass(frozen=True)
+class Baked:
+    """A bake of an H x W texture over F faces.
+
+    texture (H, W) float64 AO in [0, 1] (1 open), row 0 the image's top row (v near 1), as a
+    PNG stores it, gutters filled; uvs (F, 3, 2) float64 wedge UVs used (u right, v up, OBJ's
+    convention); covered (H, W) bool, the texels whose centre lies in some UV triangle (the
+    rest is gutter); pmi (H, W) float64 PMI(t) in bits of the covered texels, NaN for gutter
+    and unseen texels; result, the face `Result` of the same run (its ao_face and
+    ao_vertex(smooth) share the texture's scale); unseen_texels, the covered texels no view
+    sees (AO 0), an int; overlap_share, the share of covered texels that two or more UV
+    triangles hold (the lowest face index wins them), a float.
+    """
+
+    texture: np.ndarray
+    uvs: np.ndarray
+    covered: np.ndarray
+    pmi: np.ndarray
+    result: Result
+    unseen_texels: int
+    overlap_share: float
+
+
+def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = None,
+         size: int | tuple[int, int] = 1024, padding: int = 8, uv: str = "keep",
+         strict: bool = False, viewpoints: int = _COMPUTE["viewpoints"].default,
+         resolution: tuple[int, int] = _COMPUTE["resolution"].default,
+         distance: float = _COMPUTE["distance"].default,
+         orthographic: bool = _COMPUTE["orthographic"].default,
+         importance: np.ndarray | None = None, clip: tuple[float, float] = _COMPUTE["clip"].default,
+         tone: str = _COMPUTE["tone"].default, subpixel: bool = _COMPUTE["subpixel"].default,
+         device: str | None = None, progress: StepProgress | None = None) -> Baked:
+    """Bake the viewpoint-based AO of a triangle mesh into a W x H texture.
+
+    vertices (N, 3), faces (F, 3) as for `compute`; uvs: wedge UVs (F, 3, 2) or vertex UVs
+    (N, 2), u right and v up in [0, 1] ((0, 0) the image's lower-left corner, as in OBJ), or
+    None. uv: "keep" bakes over `uvs` exactly (a mesh without UVs is unwrapped as with "new");
+    "new" unwraps the mesh with xatlas (in a child process, bounded by $VBAO_UNWRAP_SECONDS,
+    default 600 s), charts at least max(2, padding) texels apart. size: texels a side, an int
+    (W = H) or (W, H), 1..16384; padding: gutter texels (0..max(W, H)) that take their
+    nearest covered texel's value (the rest are filled pull-push). Overlapping or mirrored
+    UVs (a texel centre in two UV triangles) warn with their share of the covered texels, or
+    with strict=True raise ValueError; the lowest face index wins such a texel.
+    viewpoints, resolution, distance, orthographic, importance, clip, tone, subpixel, device:
+    as for `compute`, whose views are rendered once for the faces and the texels; the texels
+    go through the faces' clip and tone. progress(step, done, total): ("unwrapping", seconds,
+    the bound in seconds) while xatlas runs, ("views", views done, views) while they are
+    rasterised. Bad input raises ValueError with one line.
+    """
+    vertices, faces = checked_mesh(vertices, faces)
+    size = checked_size(size)
+    padding = checked_padding(padding, size)
+    strict = checked_flag("strict", strict)
+    if not isinstance(uv, str) or uv not in UV_MODES:
+        raise ValueError(f"uv must be one of {', '.join(map(repr, UV_MODES))}, got {uv!r}")
+    if uv == "keep" and uvs is not None:
+        wedges = checked_uvs(uvs, faces, len(vertices))
+    else:
+        wedges = new_uvs(vertices, faces, size, max(MIN_CHART_GAP, padding), progress)
+    texels = TexelMap.of(wedges, size)
+    if not texels.covered.any():
+        raise ValueError(f"the UVs hold no texel centre of a {size[0]}x{size[1]} texture: "
+                         f"nothing to bake (a larger size, or UVs of some area)")
+    overlap = texels.overlap_share
+    if overlap > 0:
+        message = (f"{100 * overlap:.2f} % of the covered texels lie in two or more UV "
+                   f"triangles (overlapping or mirrored UVs): each bakes the lowest face's point")
+        if strict:
+            raise ValueError(message + "; strict refuses them")
+        warnings.warn(message, stacklevel=2)
+    points, on = texels.surface_points(vertices, faces, wedges)
+    result, channel = compute_with_texels(
+        vertices, faces, TexelPass(vertices, faces, points, on), viewpoints=viewpoints,
+        resolution=resolution, distance=distance, orthographic=orthographic,
+        importance=importance, clip=clip, tone=tone, subpixel=subpixel, device=device,
+        progress=None if progress is None else _views(progress))
+    covered = texels.covered
+    ao = np.zeros(covered.shape)
+    ao[covered] = fitted_tone(result.pmi, result.clip, result.tone).occlusion(channel.pmi)
+    pmi = np.full(covered.shape, np.nan)
+    pmi[covered] = channel.pmi
+    texture = filled(ao, covered, padding)
+    return Baked(texture[::-1].copy(), wedges, covered[::-1].copy(), pmi[::-1].copy(), result,
+                 channel.unseen, overlap)
+
+
+def _views(progress: StepProgress) -> Callable[[int, int], None]:
+    return lambda done, total: progress("views", done, total)
+
