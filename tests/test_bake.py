@@ -144,7 +144,7 @@ def test_overlapping_uvs_warn_with_their_share_and_strict_refuses_them():
     strict=True refuses the UVs in one line."""
     vertices, faces, uvs = ground_and_box()
     uvs[4:6] = uvs[2:4]                       # side 1 onto side 0's square
-    with pytest.warns(UserWarning, match=r"\d+\.\d+ % of the covered texels"):
+    with pytest.warns(UserWarning, match=r"\d+ texels, [\d.]+ % of the covered ones"):
         baked = vbao_mesh.bake(vertices, faces, uvs=uvs, size=64, **FAST)
     texels = uv.TexelMap.of(uvs, (64, 64))
     assert baked.overlap_share == pytest.approx((texels.claims > 1).sum() / texels.covered.sum())
@@ -432,3 +432,24 @@ def test_warnings_name_no_overlap_for_clean_uvs():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         vbao_mesh.bake(vertices, faces, uvs=square_uvs(vertices, faces), size=16, **FAST)
+
+
+def test_the_bake_and_baked_tables_are_the_signature_and_the_fields():
+    """docs/api.md lists bake's parameters with their defaults (compute's, for the view and
+    tone options) and Baked's fields, each named in the docstrings."""
+    import dataclasses
+    import inspect
+
+    from test_docs import table, words_of
+    parameters = inspect.signature(vbao_mesh.bake).parameters
+    assert [(row[0].strip("`"), row[1]) for row in table("api.md", "## bake")] == [
+        (name, "" if p.default is inspect.Parameter.empty else f"`{p.default!r}`")
+        for name, p in parameters.items()]
+    assert set(parameters) <= words_of(vbao_mesh.bake.__doc__)
+    compute = inspect.signature(vbao_mesh.compute).parameters
+    for name in ("viewpoints", "resolution", "distance", "orthographic", "clip", "tone",
+                 "subpixel"):
+        assert parameters[name].default == compute[name].default
+    fields = [field.name for field in dataclasses.fields(vbao_mesh.Baked)]
+    assert [row[0].strip("`") for row in table("api.md", "## Baked")] == fields
+    assert set(fields) <= words_of(vbao_mesh.Baked.__doc__)

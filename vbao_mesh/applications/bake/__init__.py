@@ -19,7 +19,8 @@ from .unwrap import StepProgress, new_uvs
 from .uv import TexelMap, checked_padding, checked_size, checked_uvs
 
 UV_MODES = ("keep", "new")
-MIN_CHART_GAP = 2  # texels between the charts xatlas packs, at least
+CHART_GAP = 2  # texels of gutter at least between the charts xatlas packs, at the bake's size
+# (wider gaps cost much of a small texture: dragon's 365 charts cover 34 % of 256 x 256 with 2)
 _COMPUTE = inspect.signature(compute).parameters  # the view and tone defaults are compute's
 
 
@@ -61,7 +62,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     (N, 2), u right and v up in [0, 1] ((0, 0) the image's lower-left corner, as in OBJ), or
     None. uv: "keep" bakes over `uvs` exactly (a mesh without UVs is unwrapped as with "new");
     "new" unwraps the mesh with xatlas (in a child process, bounded by $VBAO_UNWRAP_SECONDS,
-    default 600 s), charts at least max(2, padding) texels apart. size: texels a side, an int
+    default 600 s), charts at least 2 texels apart. size: texels a side, an int
     (W = H) or (W, H), 1..16384; padding: gutter texels (0..max(W, H)) that take their
     nearest covered texel's value (the rest are filled pull-push). Overlapping or mirrored
     UVs (a texel centre in two UV triangles) warn with their share of the covered texels, or
@@ -81,15 +82,17 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     if uv == "keep" and uvs is not None:
         wedges = checked_uvs(uvs, faces, len(vertices))
     else:
-        wedges = new_uvs(vertices, faces, size, max(MIN_CHART_GAP, padding), progress)
+        wedges = new_uvs(vertices, faces, size, CHART_GAP, progress)
     texels = TexelMap.of(wedges, size)
     if not texels.covered.any():
         raise ValueError(f"the UVs hold no texel centre of a {size[0]}x{size[1]} texture: "
                          f"nothing to bake (a larger size, or UVs of some area)")
     overlap = texels.overlap_share
     if overlap > 0:
-        message = (f"{100 * overlap:.2f} % of the covered texels lie in two or more UV "
-                   f"triangles (overlapping or mirrored UVs): each bakes the lowest face's point")
+        held = int((texels.claims > 1).sum())
+        message = (f"{held} texels, {100 * overlap:.3g} % of the covered ones, lie in two or "
+                   f"more UV triangles (overlapping or mirrored UVs): each bakes the lowest "
+                   f"face's point")
         if strict:
             raise ValueError(message + "; strict refuses them")
         warnings.warn(message, stacklevel=2)

@@ -1,0 +1,61 @@
+"""The texel pass's cost, in one run: `compute` alone beside `bake` at each size, on the same
+mesh, UVs and options, rounds interleaved so that the machine's swings touch them alike.
+
+    .venv/bin/python benchmarks/texel_speed.py MESH [--sizes 1024 2048] [--rounds 2]
+                                               [--viewpoints 162] [--resolution WxH]
+
+The mesh is unwrapped once with xatlas first (its time is printed, apart), and every bake
+keeps those UVs, so the numbers are the bake's own work: the views with their keys, the texel
+kernel, the texel map and the gutters. Prints per round the seconds of each, then the best of
+each and its ratio to `compute`'s best.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import vbao_mesh
+from vbao_mesh.applications.bake import CHART_GAP
+from vbao_mesh.applications.bake.unwrap import new_uvs
+from vbao_mesh.meshlab.meshfile import read_arrays
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mesh")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 2048])
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--viewpoints", type=int, default=162)
+    parser.add_argument("--resolution", default="1280x960")
+    args = parser.parse_args()
+    resolution = tuple(int(side) for side in args.resolution.split("x"))
+    vertices, faces = read_arrays(args.mesh)
+    options = dict(viewpoints=args.viewpoints, resolution=resolution)
+    start = time.perf_counter()
+    uvs = new_uvs(vertices, faces, (max(args.sizes),) * 2, CHART_GAP)
+    print(f"{args.mesh}: {len(faces)} faces, {args.viewpoints} views at {args.resolution}; "
+          f"xatlas {time.perf_counter() - start:.1f} s (once, apart)")
+    vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(64, 48))  # kernels built
+    best: dict[str, float] = {}
+    for round_ in range(args.rounds):
+        timings = {}
+        start = time.perf_counter()
+        vbao_mesh.compute(vertices, faces, **options)
+        timings["compute"] = time.perf_counter() - start
+        for size in args.sizes:
+            start = time.perf_counter()
+            baked = vbao_mesh.bake(vertices, faces, uvs=uvs, size=size, **options)
+            timings[f"bake {size}^2"] = time.perf_counter() - start
+            timings[f"  texels {size}^2"] = float(baked.covered.sum())
+        print(f"round {round_ + 1}: " + ", ".join(
+            f"{name.strip()} {value:.2f} s" if not name.startswith(" ")
+            else f"{name.strip()} {value:.0f}" for name, value in timings.items()))
+        for name, value in timings.items():
+            if not name.startswith(" "):
+                best[name] = min(best.get(name, value), value)
+    for name, value in best.items():
+        print(f"best {name}: {value:.2f} s ({value / best['compute']:.2f} x compute)")
+
+
+if __name__ == "__main__":
+    main()
