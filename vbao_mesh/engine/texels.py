@@ -53,11 +53,23 @@ class TexelPass:
                  on: np.ndarray):
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.mesh_faces = np.asarray(faces)
-        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        self.faces = np.ascontiguousarray(on, dtype=np.uint32).reshape(-1)
-        if len(self.points) != len(self.faces):
-            raise ValueError(f"{len(self.points)} texel points but {len(self.faces)} faces")
-        self.sums = np.zeros((len(self.points), 2))
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        on = np.asarray(on).reshape(-1)
+        if len(points) != len(on):
+            raise ValueError(f"{len(points)} texel points but {len(on)} faces")
+        # the kernel takes the texels in space-filling-curve order: neighbouring work-items
+        # then read neighbouring pixels of every view's keys, which stay in cache
+        self.order = spatial_order(points)
+        self.points = np.ascontiguousarray(points[self.order])
+        self.faces = np.ascontiguousarray(on[self.order], dtype=np.uint32)
+        self.walked_sums = np.zeros((len(points), 2))
+
+    @property
+    def sums(self) -> np.ndarray:
+        """(T, 2) float64: U and W of each texel, in the order it was given."""
+        sums = np.empty_like(self.walked_sums)
+        sums[self.order] = self.walked_sums
+        return sums
 
     def tapped(self, rasteriser: Rasteriser, weights: np.ndarray | None,
                progress: Progress | None = None, visible: np.ndarray | None = None
@@ -76,7 +88,7 @@ class TexelPass:
         planes = cl.Buffer(rt.context, flags, hostbuf=face_planes(
             rasteriser.frame.points(self.vertices), self.mesh_faces))
         sums = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
-                         hostbuf=self.sums if len(self.sums) else np.zeros((1, 2)))
+                         hostbuf=self.walked_sums if len(self.points) else np.zeros((1, 2)))
         kernel = rt.kernels["add_texel_views"]
         first, pending = 0, None
         for counts, keys in rasteriser.batches(progress=progress, visible=visible,
@@ -85,10 +97,11 @@ class TexelPass:
             terms = view_terms(counts, None if weights is None else weights[first:first + views])
             table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
             if pending is not None:
-                pending.wait()
+                pending.wait()       # the batch before is done with its keys
             if len(self.points):
-                inputs = [cl.Buffer(rt.context, flags, hostbuf=array)
-                          for array in (table, terms, keys)]
+                inputs = [cl.Buffer(rt.context, cl.mem_flags.READ_ONLY
+                                    | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
+                          for array in (table, terms, keys)]   # kept until it is done
                 pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,), (GROUP,),
                                  points, faces, planes, np.uint32(len(self.points)),
                                  inputs[0], inputs[1], np.uint32(views), inputs[2],
@@ -97,7 +110,7 @@ class TexelPass:
             first += views
             yield counts
         if len(self.points):
-            cl.enqueue_copy(queue, self.sums, sums)
+            cl.enqueue_copy(queue, self.walked_sums, sums)
 
     def channel(self, face_channel: Channel, weights: np.ndarray | None) -> TexelChannel:
         """PMI(t) from the sums `tapped` made and the run's face channel (its a_v), with the
@@ -109,6 +122,25 @@ class TexelPass:
         with np.errstate(divide="ignore", invalid="ignore"):
             pmi = np.where(seen, w / u - np.log2(u / total), np.nan)
         return TexelChannel(pmi, seen)
+
+
+MORTON_BITS = 10  # per axis of the texels' order: a 30-bit code
+
+
+def spatial_order(points: np.ndarray) -> np.ndarray:
+    """Indices (T,) sorting points (T, 3) by the Morton (Z-order) code of their cell in a
+    1024^3 grid over their box, the given order kept within a cell."""
+    if not len(points):
+        return np.zeros(0, np.int64)
+    low, high = points.min(axis=0), points.max(axis=0)
+    extent = float((high - low).max())
+    scale = (2**MORTON_BITS - 1) / extent if extent > 0 else 0.0
+    cells = np.minimum((points - low) * scale, 2**MORTON_BITS - 1).astype(np.uint64)
+    code = np.zeros(len(points), np.uint64)
+    for bit in range(MORTON_BITS):
+        for axis in range(3):
+            code |= ((cells[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + axis)
+    return np.argsort(code, kind="stable")
 
 
 def face_planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
