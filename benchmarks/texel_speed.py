@@ -6,8 +6,9 @@ mesh, UVs and options, rounds interleaved so that the machine's swings touch the
 
 The mesh is unwrapped once with xatlas first (its time is printed, apart), and every bake
 keeps those UVs, so the numbers are the bake's own work: the views with their keys, the texel
-kernel, the texel map and the gutters. Prints per round the seconds of each, then the best of
-each and its ratio to `compute`'s best.
+kernel, the texel map and the gutters. Prints per round the wall seconds of each and, in
+brackets, the process's CPU seconds (its OpenCL threads included: on a shared machine they
+swing less than wall time), then the best of each and its ratio to `compute`'s best.
 """
 from __future__ import annotations
 
@@ -36,25 +37,28 @@ def main() -> None:
     print(f"{args.mesh}: {len(faces)} faces, {args.viewpoints} views at {args.resolution}; "
           f"xatlas {time.perf_counter() - start:.1f} s (once, apart)")
     vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(64, 48))  # kernels built
-    best: dict[str, float] = {}
+    best: dict[str, tuple[float, float]] = {}
     for round_ in range(args.rounds):
-        timings = {}
-        start = time.perf_counter()
-        vbao_mesh.compute(vertices, faces, **options)
-        timings["compute"] = time.perf_counter() - start
+        timings = {"compute": timed(lambda: vbao_mesh.compute(vertices, faces, **options))}
         for size in args.sizes:
-            start = time.perf_counter()
-            baked = vbao_mesh.bake(vertices, faces, uvs=uvs, size=size, **options)
-            timings[f"bake {size}^2"] = time.perf_counter() - start
-            timings[f"  texels {size}^2"] = float(baked.covered.sum())
+            timings[f"bake {size}^2"] = timed(lambda: vbao_mesh.bake(
+                vertices, faces, uvs=uvs, size=size, **options))
         print(f"round {round_ + 1}: " + ", ".join(
-            f"{name.strip()} {value:.2f} s" if not name.startswith(" ")
-            else f"{name.strip()} {value:.0f}" for name, value in timings.items()))
-        for name, value in timings.items():
-            if not name.startswith(" "):
-                best[name] = min(best.get(name, value), value)
-    for name, value in best.items():
-        print(f"best {name}: {value:.2f} s ({value / best['compute']:.2f} x compute)")
+            f"{name} {wall:.2f} s ({cpu:.2f} CPU s)" for name, (wall, cpu) in timings.items()))
+        for name, (wall, cpu) in timings.items():
+            kept = best.get(name, (wall, cpu))
+            best[name] = (min(kept[0], wall), min(kept[1], cpu))
+    wall_0, cpu_0 = best["compute"]
+    for name, (wall, cpu) in best.items():
+        print(f"best {name}: {wall:.2f} s ({wall / wall_0:.2f} x compute), "
+              f"{cpu:.2f} CPU s ({cpu / cpu_0:.2f} x compute)")
+
+
+def timed(run) -> tuple[float, float]:
+    """Wall and process CPU seconds of run()."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    run()
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
 if __name__ == "__main__":
