@@ -15,6 +15,7 @@ import scipy.ndimage
 
 import shapes
 import vbao_mesh
+import vbao_mesh.applications.bake as bake_module
 from vbao_mesh.applications.bake import gutters, unwrap, uv
 from vbao_mesh.engine.occlusion import fitted_tone
 
@@ -57,9 +58,13 @@ def ground_and_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (dict(strict="yes"), "strict"),
     (dict(uvs=np.full((2, 3, 2), np.nan)), "NaN"), (dict(uvs=np.full((2, 3, 2), 1.5)), "[0, 1]"),
     (dict(uvs=np.zeros((2, 3))), "shape"), (dict(uvs=np.full((2, 3, 2), "a")), "real"),
-    (dict(viewpoints=13), "viewpoints"),
+    (dict(viewpoints=13), "viewpoints"), (dict(viewpoints=13, uvs=None), "viewpoints"),
+    (dict(tone="loud", uv="new"), "tone"), (dict(resolution=(0, 5), uv="new"), "resolution"),
 ])
-def test_bad_input_is_one_clear_value_error(options, words):
+def test_bad_input_is_one_clear_value_error(options, words, monkeypatch):
+    """Each bad option is one ValueError line naming it; the view and tone options are
+    checked before xatlas would run (a stand-in that fails the test if it is called)."""
+    monkeypatch.setattr(bake_module, "new_uvs", lambda *args: pytest.fail("unwrapped first"))
     vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     faces = np.array([[0, 1, 2], [0, 2, 3]])
     options = {"uvs": vertices[faces][..., :2], **options}

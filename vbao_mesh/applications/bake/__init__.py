@@ -9,10 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...engine.api import Result, compute, compute_with_texels
+from ...engine.api import Result, checked_distance, compute, compute_with_texels
+from ...engine.channel import checked_importance
 from ...engine.mesh import checked_mesh
-from ...engine.occlusion import fitted_tone
-from ...engine.raster import checked_flag
+from ...engine.occlusion import checked_clip, checked_tone, fitted_tone
+from ...engine.raster import checked_flag, checked_resolution
+from ...engine.sphere import viewpoint_directions
 from ...engine.texels import TexelPass
 from .gutters import filled
 from .unwrap import StepProgress, new_uvs
@@ -79,6 +81,14 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     strict = checked_flag("strict", strict)
     if not isinstance(uv, str) or uv not in UV_MODES:
         raise ValueError(f"uv must be one of {', '.join(map(repr, UV_MODES))}, got {uv!r}")
+    # compute checks these again; here they fail before a long unwrap
+    checked_importance(importance, len(viewpoint_directions(viewpoints)))
+    checked_resolution(resolution)
+    checked_distance(distance)
+    checked_clip(clip)
+    checked_tone(tone)
+    for name, flag in (("orthographic", orthographic), ("subpixel", subpixel)):
+        checked_flag(name, flag)
     if uv == "keep" and uvs is not None:
         wedges = checked_uvs(uvs, faces, len(vertices))
     else:
