@@ -30,10 +30,38 @@
 
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
+#define INLINE static inline __attribute__((always_inline))
+
+// log2 x for a positive, finite, normal x, inline (PoCL calls its log2 out of line, which was
+// half of this kernel's time): x = m 2^e with m in [sqrt(1/2), sqrt(2)), and
+// ln m = 2 atanh(t) = 2 (t + t^3 / 3 + ... + t^21 / 21), t = (m - 1) / (m + 1), |t| < 0.1716,
+// whose first term left out is below 2^-55 of the sum: within a few units in the last place.
+INLINE double log2_positive(const double x)
+{
+    const long bits = as_long(x);
+    const int e = (int)((bits >> 52) & 0x7ff) - 1023;
+    const double m = as_double((bits & 0x000fffffffffffffL) | 0x3ff0000000000000L);
+    const bool high = m > 1.4142135623730951;
+    const double mantissa = high ? 0.5 * m : m;
+    const double t = (mantissa - 1.0) / (mantissa + 1.0);
+    const double z = t * t;
+    double series = 1.0 / 21.0;
+    series = series * z + 1.0 / 19.0;
+    series = series * z + 1.0 / 17.0;
+    series = series * z + 1.0 / 15.0;
+    series = series * z + 1.0 / 13.0;
+    series = series * z + 1.0 / 11.0;
+    series = series * z + 1.0 / 9.0;
+    series = series * z + 1.0 / 7.0;
+    series = series * z + 1.0 / 5.0;
+    series = series * z + 1.0 / 3.0;
+    series = series * z + 1.0;
+    return (e + (high ? 1 : 0)) + 2.0 * t * series * 1.4426950408889634;   // log2(e)
+}
 
 // The view depth at which the plane n . q = c meets the ray from `origin` along `direction`
 // (whose component along the view axis is 1): infinite or NaN where the ray runs along it.
-static inline double plane_depth(const double3 n, const double c, const double3 origin,
+INLINE double plane_depth(const double3 n, const double c, const double3 origin,
                                  const double3 direction)
 {
     return (c - dot(n, origin)) / dot(n, direction);
@@ -100,7 +128,7 @@ __kernel void add_texel_views(__global const double *points,      // [3][n_texel
         const double g = orthographic ? fabs(dot(n, forward)) * scale * scale
                                       : fabs(dot(n, p)) * scale * scale / (Z * Z * Z);
         if (!(g > 0.0)) continue;
-        sum += weight * g * (double2)(1.0, log2(g) - view_terms[v].y);
+        sum += weight * g * (double2)(1.0, log2_positive(g) - view_terms[v].y);
     }
     sums[t] = sum;
 }
