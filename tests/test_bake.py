@@ -8,6 +8,7 @@ import sys
 import textwrap
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -421,12 +422,13 @@ def test_xatlas_process_ends_at_once_when_its_parent_is_killed(tmp_path):
     killed = time.monotonic()
     parent.send_signal(signal.SIGKILL)
     parent.wait()
+    parent.stdout.close()
     while time.monotonic() - killed < 5:
         try:
             os.kill(pid, 0)                  # (an orphan is reaped by init, or lingers as a
         except ProcessLookupError:           # zombie of the subreaper: read its state)
             break
-        if open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] == "Z":
+        if Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] == "Z":
             break
         time.sleep(0.05)
     assert time.monotonic() - killed < 1.5

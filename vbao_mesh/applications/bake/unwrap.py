@@ -67,12 +67,13 @@ def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap:
         if child.poll() is None:
             child.kill()
         child.wait()
-        try:
-            child.stdin.close()
-        except OSError:    # the writer's pipe broke when the child ended
-            pass
-    for thread in threads[1:]:
-        thread.join()
+        for thread in threads[1:]:
+            thread.join()          # the pipes reach their end once the child is gone
+        for stream in (child.stdin, child.stdout, child.stderr):
+            try:
+                stream.close()
+            except OSError:        # the writer's pipe broke when the child ended
+                pass
     if child.returncode != 0:
         lines = outputs.get("err", b"").decode(errors="replace").strip().splitlines()
         raise ValueError(f"xatlas could not unwrap the mesh (exit {child.returncode}"
