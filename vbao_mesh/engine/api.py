@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 import numbers
 import time
 from collections.abc import Callable, Iterator
@@ -21,6 +22,7 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import COUNTS, viewpoint_directions
+from .texels import TexelChannel, TexelPass
 from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
 
 if TYPE_CHECKING:
@@ -206,6 +208,31 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
+    return _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance,
+                     clip, tone, measure, subpixel, quality, device, progress, keep_counts, client,
+                     None)
+
+
+def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPass,
+                        **options: Any) -> tuple[Result, TexelChannel]:
+    """`compute(vertices, faces, **options)` (any of its keywords but keep_counts and client),
+    and the PMI of the `texels` from the same views, rendered once for both: each batch's
+    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7)."""
+    for local in ("keep_counts", "client", "quality"):
+        if local in options:
+            raise ValueError(f"compute_with_texels takes no {local}")
+    bound = inspect.signature(compute).bind(vertices, faces, **options)
+    bound.apply_defaults()
+    result = _computed(*bound.arguments.values(), texels)
+    return result, texels.channel(result.channel, checked_importance(
+        bound.arguments["importance"], len(result.viewpoints)))
+
+
+def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance, clip,
+              tone, measure, subpixel, quality, device, progress, keep_counts, client,
+              texels: TexelPass | None) -> Result:
+    """`compute`, whose arguments these are, positionally; with `texels`, their sums made from
+    the first pass's keys."""
     start = time.perf_counter()
     clip = checked_clip(clip)
     tone = checked_tone(tone)
@@ -238,7 +265,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     used = used_vertices(faces, len(vertices))
     previous = change = None
     with views as rasteriser:
-        run = _LevelRun(rasteriser, keep_counts, weights, progress)
+        run = _LevelRun(rasteriser, keep_counts, weights, progress, texels)
         if measure == "visibility":
             run.visibility = VisibilitySums(vertices, faces, cameras)
         for level in span:
@@ -269,9 +296,10 @@ class _LevelRun:
     so far, bit for bit the one of a run that rendered them at once."""
 
     def __init__(self, rasteriser, keep_counts: bool | None, weights: np.ndarray | None,
-                 progress: Progress | None):
+                 progress: Progress | None, texels: TexelPass | None = None):
         self.rasteriser, self.keep, self.weights, self.progress = (rasteriser, keep_counts,
                                                                    weights, progress)
+        self.texels = texels   # whose sums the first pass's keys feed (one level only)
         self.sums = OrderedSums(weights)
         self.visibility: VisibilitySums | None = None
         self.kept = _Kept(keep_counts, 0)
@@ -287,8 +315,9 @@ class _LevelRun:
         passes = {} if marks is None else {"visible": marks}
         progress = self.progress and (lambda done, total: self.progress(span.start + done,
                                                                         views))
-        batches = self.kept.passing(self.rasteriser.count_batches(progress, views=span,
-                                                                  **passes))
+        batches = self.kept.passing(
+            self.rasteriser.count_batches(progress, views=span, **passes) if self.texels is None
+            else self.texels.tapped(self.rasteriser, self.weights, progress, **passes))
         if self.visibility is not None:
             batches = self.visibility.passing(batches)
         self.sums.add(batches)
