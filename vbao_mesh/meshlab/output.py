@@ -121,13 +121,14 @@ def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
 
 def write_atomically(output: Path, write: Callable[[Path], None], *,
                      inputs: Iterable[Path] = (), force: bool = False,
-                     companions: Iterable[Path] = ()) -> list[Path]:
+                     companions: Iterable[Path] = (), own: Iterable[str] = ()) -> list[Path]:
     """Call write(staged_path) and place what it wrote beside `output`; returns the files placed.
 
     `write` may add companion files (an OBJ's .mtl); `companions` are files to copy beside the
     output byte for byte (textures). A companion that exists with the same bytes is left
-    alone; one with other content is refused, except the output's own material file with
-    `force`. The output itself is placed last: if that fails, the companions placed go too.
+    alone; one with other content is refused, except with `force` the output's own files: its
+    material file (named from it, x.obj.mtl) and those `own` names (a baked texture), never an
+    input. The output itself is placed last: if that fails, the companions placed go too.
     """
     inputs = [Path(source) for source in inputs]
     target = check_target(output, inputs, force)
@@ -145,7 +146,7 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
                 raise ValueError(f"{output}: the writer wrote no {target.suffix} file")
             for companion in companions:
                 shutil.copyfile(companion, staging / companion.name)
-            return _place_all(staging, staged, target, inputs, force)
+            return _place_all(staging, staged, target, inputs, force, set(own))
     except OSError as error:
         raise ValueError(f"{output}: cannot write ({error.strerror or error})") from None
     finally:
@@ -153,12 +154,12 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
 
 
 def _place_all(staging: Path, staged: Path, target: Path, inputs: list[Path],
-               force: bool) -> list[Path]:
+               force: bool, own_names: set[str]) -> list[Path]:
     resolved_inputs = {source.resolve() for source in inputs}
     moves = []
     for written in sorted(path for path in staging.iterdir() if path != staged):
         destination = target.parent / written.name
-        own = written.name.startswith(target.name) and force  # x.obj.mtl beside x.obj
+        own = (written.name.startswith(target.name) or written.name in own_names) and force
         if destination.is_symlink() or destination.exists():
             if destination.is_file() and filecmp.cmp(written, destination, shallow=False):
                 continue
