@@ -1,0 +1,35 @@
+"""Textures seen in a picture: each covered pixel's UV from its face's wedge UVs, and the
+texture sampled there bilinearly, as a viewer's GL_LINEAR sampler does (no mipmaps)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .render import Fragments
+
+
+def pixel_uvs(fragments: Fragments, uvs: np.ndarray) -> np.ndarray:
+    """UVs (P, 2) of the covered pixels: the wedge UVs (F, 3, 2) of each pixel's face weighted
+    by its barycentric weights."""
+    return np.einsum("pk,pkc->pc", fragments.weights, uvs[fragments.face[fragments.covered]])
+
+
+def sample_bilinear(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """texture (H, W) or (H, W, C), row 0 the image's top, at UVs (P, 2) in the OBJ convention
+    (u right, v up, texel centres at (i + 1/2) / W): (P,) or (P, C), clamped to the edge."""
+    texture = np.asarray(texture, dtype=np.float64)
+    height, width = texture.shape[:2]
+    x = np.clip(uv[:, 0] * width - 0.5, 0.0, width - 1.0)
+    y = np.clip((1.0 - uv[:, 1]) * height - 0.5, 0.0, height - 1.0)
+    left, top = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    right, bottom = np.minimum(left + 1, width - 1), np.minimum(top + 1, height - 1)
+    fx, fy = x - left, y - top
+    if texture.ndim == 3:
+        fx, fy = fx[:, None], fy[:, None]
+    upper = texture[top, left] * (1.0 - fx) + texture[top, right] * fx
+    lower = texture[bottom, left] * (1.0 - fx) + texture[bottom, right] * fx
+    return upper * (1.0 - fy) + lower * fy
+
+
+def textured(fragments: Fragments, uvs: np.ndarray, texture: np.ndarray) -> np.ndarray:
+    """The texture (H, W[, C]) seen at the covered pixels through wedge UVs (F, 3, 2)."""
+    return sample_bilinear(texture, pixel_uvs(fragments, uvs))
