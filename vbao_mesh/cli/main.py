@@ -10,7 +10,7 @@ import traceback
 import warnings
 
 from .. import __version__
-from . import ao, batch, bench, clean, demo, devices, pictures, script, views
+from . import ao, bake, batch, bench, clean, demo, devices, pictures, script, views
 from ..meshlab.output import terminations_as_interrupts
 from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
 
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action=VersionAction,
                         help="show the version and the OpenCL device a run uses, and exit")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, ao, batch, script, views, clean, bench, devices):
+    for module in (demo, ao, bake, batch, script, views, clean, bench, devices):
         module.add_parser(commands)
     pictures.add_parsers(commands)
     return parser

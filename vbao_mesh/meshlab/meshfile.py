@@ -114,3 +114,14 @@ def read_arrays(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 def vertex_colours(mesh: pymeshlab.Mesh) -> np.ndarray | None:
     """The mesh's vertex colours (N, 3) as RGB in [0, 1], or None when its file had none."""
     return mesh.vertex_color_matrix()[:, :3].copy() if mesh.has_vertex_color() else None
+
+
+def wedge_uvs(mesh: pymeshlab.Mesh) -> np.ndarray | None:
+    """The mesh's UVs as wedge UVs (F, 3, 2) float64 in the OBJ convention (v up), from its
+    wedge texture coordinates, else its vertex ones; None when it has neither."""
+    faces = mesh.face_matrix()
+    if mesh.has_wedge_tex_coord():
+        return mesh.wedge_tex_coord_matrix().reshape(len(faces), 3, 2).astype(np.float64)
+    if mesh.has_vertex_tex_coord():
+        return mesh.vertex_tex_coord_matrix()[faces].astype(np.float64)
+    return None

@@ -1,0 +1,176 @@
+"""`vbao bake`'s refusals: each bad input or option is one line on stderr and exit 2, with
+nothing written (the folder the same, file for file and byte for byte) and no input touched."""
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.test_bake_files import charted_cube
+from vbao_mesh.cli import main
+
+TETRA_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under `folder` with its bytes (links as what they point to)."""
+    return {str(path.relative_to(folder)): (path.read_bytes() if not path.is_symlink()
+                                            else str(path.readlink()).encode())
+            for path in sorted(folder.rglob("*")) if path.is_file() or path.is_symlink()}
+
+
+def refused(capsys, folder: Path, *argv) -> str:
+    """Run `vbao bake ARGV` in-process; assert exit 2, one line on stderr and `folder`
+    untouched; return the line."""
+    before = snapshot(folder)
+    try:
+        code = main(["bake", *map(str, argv)])
+    except SystemExit as stop:   # argparse's own refusals
+        code = stop.code
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert code == 2, captured.err
+    assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in captured.err, \
+        captured.err
+    assert snapshot(folder) == before
+    return lines[0]
+
+
+def textured_obj(folder: Path, texture_name: str, name: str = "cube") -> Path:
+    """charted_cube as an OBJ whose material names `texture_name` (the name as written)."""
+    vertices, faces, uvs = charted_cube()
+    lines = [f"mtllib {name}.mtl", *(f"v {x} {y} {z}" for x, y, z in vertices),
+             *(f"vt {u} {v}" for u, v in uvs.reshape(-1, 2)), "usemtl m",
+             *(f"f {a + 1}/{3 * i + 1} {b + 1}/{3 * i + 2} {c + 1}/{3 * i + 3}"
+               for i, (a, b, c) in enumerate(faces))]
+    (folder / f"{name}.obj").write_text("\n".join(lines) + "\n")
+    (folder / f"{name}.mtl").write_text(f"newmtl m\nKd 1 1 1\nmap_Kd {texture_name}\n")
+    return folder / f"{name}.obj"
+
+
+@pytest.fixture
+def plain_obj(tmp_path) -> Path:
+    (tmp_path / "tetra.obj").write_text(TETRA_OBJ)
+    return tmp_path / "tetra.obj"
+
+
+@pytest.mark.parametrize("size", ["0", "100000", "12x0", "0x12", "abc", "-4", "16385"])
+def test_a_texture_size_out_of_range_is_refused(capsys, tmp_path, plain_obj, size):
+    line = refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb", "--size", size)
+    assert "--size" in line
+
+
+@pytest.mark.parametrize("option, value", [("--bits", "12"), ("--padding", "-1"),
+                                           ("--padding", "100000"), ("--uv", "old"),
+                                           ("--into", "emissive"), ("--clip", "98,2")])
+def test_an_option_out_of_range_is_refused(capsys, tmp_path, plain_obj, option, value):
+    assert option in refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb", option, value)
+
+
+@pytest.mark.parametrize("name", ["out.ply", "out", "out.jpg", "-"])
+def test_a_bake_writes_only_glb_obj_or_png(capsys, tmp_path, plain_obj, name):
+    line = refused(capsys, tmp_path, plain_obj, tmp_path / name if name != "-" else name)
+    assert ("a bake writes .glb" if name != "-" else "standard output") in line
+
+
+@pytest.mark.parametrize("name", ["out.obj", "out.png"])
+def test_into_is_for_a_glb_only(capsys, tmp_path, plain_obj, name):
+    assert "--into" in refused(capsys, tmp_path, plain_obj, tmp_path / name, "--into", "both")
+
+
+def test_a_mesh_without_uvs_cannot_be_baked_to_a_png(capsys, tmp_path, plain_obj):
+    line = refused(capsys, tmp_path, plain_obj, tmp_path / "out.png")
+    assert "a .png holds the texture alone" in line and "none" in line
+
+
+def test_new_uvs_cannot_be_baked_to_a_png(capsys, tmp_path):
+    source = textured_obj(tmp_path, "colour.png")
+    line = refused(capsys, tmp_path, source, tmp_path / "out.png", "--uv", "new")
+    assert "--uv new" in line
+
+
+def test_keeping_the_uvs_of_a_mesh_that_has_none_is_refused(capsys, tmp_path, plain_obj):
+    assert "no UVs to keep" in refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb",
+                                       "--uv", "keep")
+
+
+def test_a_point_cloud_is_refused(capsys, tmp_path):
+    (tmp_path / "points.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\n"
+                                         "property float x\nproperty float y\nproperty float z\n"
+                                         "end_header\n0 0 0\n1 0 0\n0 1 0\n")
+    assert "point cloud" in refused(capsys, tmp_path, tmp_path / "points.ply",
+                                    tmp_path / "out.glb")
+
+
+def test_a_missing_mesh_is_refused(capsys, tmp_path):
+    assert "no such file" in refused(capsys, tmp_path, tmp_path / "none.obj",
+                                     tmp_path / "out.glb")
+
+
+@pytest.mark.parametrize("texture", ["../outside.png", "/etc/passwd", "sub/../../x.png",
+                                     "..\\outside.png"])
+def test_an_obj_texture_named_outside_its_folder_is_refused(capsys, tmp_path, texture):
+    inside = tmp_path / "in"
+    inside.mkdir()
+    (tmp_path / "outside.png").write_bytes(b"\x89PNG\r\n\x1a\nsecret")
+    source = textured_obj(inside, texture)
+    line = refused(capsys, tmp_path, source, inside / "out.glb")
+    assert "not a plain file name" in line
+
+
+def test_a_ply_texture_named_outside_its_folder_is_refused(capsys, tmp_path):
+    (tmp_path / "tetra.ply").write_text(
+        "ply\nformat ascii 1.0\ncomment TextureFile /etc/passwd\nelement vertex 3\n"
+        "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+        "property list uchar int vertex_indices\nproperty list uchar float texcoord\n"
+        "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 6 0 0 1 0 0 1\n")
+    assert "not a plain file name" in refused(capsys, tmp_path, tmp_path / "tetra.ply",
+                                              tmp_path / "out.glb")
+
+
+def test_a_gltf_texture_named_outside_its_folder_is_refused(capsys, tmp_path):
+    inside = tmp_path / "in"
+    inside.mkdir()
+    (tmp_path / "outside.png").write_bytes(b"\x89PNG\r\n\x1a\nsecret")
+    positions = base64.b64encode(bytes(36)).decode()
+    document = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+        "textures": [{"source": 0}], "images": [{"uri": "../outside.png"}],
+        "buffers": [{"byteLength": 36,
+                     "uri": f"data:application/octet-stream;base64,{positions}"}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [0, 0, 0]}]}
+    (inside / "tri.gltf").write_text(json.dumps(document))
+    assert "not a plain file name" in refused(capsys, tmp_path, inside / "tri.gltf",
+                                              inside / "out.glb")
+
+
+@pytest.mark.parametrize("force", [[], ["--force"]])
+def test_an_output_whose_companion_png_would_replace_an_input_texture_is_refused(
+        capsys, tmp_path, force):
+    source = textured_obj(tmp_path, "out-ao.png")    # the companion name of out.obj
+    (tmp_path / "out-ao.png").write_bytes(b"\x89PNG\r\n\x1a\nthe input's own texture")
+    line = refused(capsys, tmp_path, source, tmp_path / "out.obj", *force)
+    assert "would replace an input" in line
+
+
+def test_an_existing_output_is_refused_without_force(capsys, tmp_path, plain_obj):
+    (tmp_path / "out.glb").write_bytes(b"theirs")
+    assert "exists; use --force" in refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb")
+
+
+def test_an_existing_companion_is_refused_without_force(capsys, tmp_path, plain_obj):
+    (tmp_path / "out.obj.mtl").write_text("newmtl theirs\n")
+    assert "exists; use --force" in refused(capsys, tmp_path, plain_obj, tmp_path / "out.obj")
+
+
+def test_the_input_is_never_the_output(capsys, tmp_path):
+    source = textured_obj(tmp_path, "colour.png")
+    assert "exists" in refused(capsys, tmp_path, source, source)
+    assert "is an input" in refused(capsys, tmp_path, source, source, "--force")
