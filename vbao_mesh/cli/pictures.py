@@ -12,12 +12,14 @@ from ..applications.resultfile import load_result
 from ..applications.views import needs_channel, parse_view, picture_camera, view_direction
 from ..engine import bench
 from ..engine.sphere import viewpoint_directions
+from ..meshlab.assettextures import drawn_texture
 from ..meshlab.meshfile import load_meshset, mesh_arrays, read_arrays, vertex_colours
 from ..meshlab.output import check_target, write_atomically
 from ..pictures.classic_ao import DEFAULT_RAYS, clipped_like_ours, meshlab_ambient_occlusion
 from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_picture, sphere_picture
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
+from ..pictures.textured import textured_picture
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
                       add_smoothing_option, argument, at_least_one, errors_named,
                       parse_resolution, picture_size, refuse_clip)
@@ -85,19 +87,24 @@ def run_render(args: argparse.Namespace) -> int:
     meshset = load_meshset(args.mesh)  # the mesh lives only as long as its MeshSet
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)
+    with errors_named(args.mesh):
+        texture = drawn_texture(Path(args.mesh), mesh)
     colours = vertex_colours(mesh)
     result = None
-    if colours is None or needs_channel(args.view):
+    if (colours is None and texture is None) or needs_channel(args.view):
         with errors_named(args.mesh):
             result = computed(vertices, faces, args)
     face_colours = None
-    if colours is None:
+    if colours is None and texture is None:
         colours, face_colours = grey(result.ao_vertex(args.smooth)), grey(result.ao_face)
     viewpoints = viewpoint_directions(args.viewpoints) if result is None else result.viewpoints
     direction = view_direction(args.view, viewpoints, result)
     fragments = rasterise(vertices, faces, picture_camera(vertices, faces, direction, args.size),
                           device=args.device)[0]
-    image = mesh_picture(fragments, faces, colours, args.shade, args.npr, face_colours)
+    if texture is not None:
+        image = textured_picture(fragments, faces, *texture, args.shade, args.npr)
+    else:
+        image = mesh_picture(fragments, faces, colours, args.shade, args.npr, face_colours)
     return save_png(image, output, args)
 
 
@@ -145,7 +152,9 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     render = add_mesh_picture_parser(
         commands, "render", "draw one view of a mesh's AO as a PNG",
         "Draw the mesh's vertex colours, interpolated across faces, on a neutral grey "
-        "background, headless. A mesh file without vertex colours gets viewpoint-based AO "
+        "background, headless. A mesh with UVs and one texture (a baked asset: vbao bake) is "
+        "drawn through its texture instead, a .glb's occlusion texture first, sampled "
+        "bilinearly. A mesh file without either gets viewpoint-based AO "
         "computed on the fly, by default with 162 views at 640x480 (compute's 1280x960 scaled "
         "down to keep one picture quick); --view best or worst also computes it, to rank the "
         "views.", (480, 360), "the picture")

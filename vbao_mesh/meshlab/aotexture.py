@@ -37,9 +37,15 @@ def png_bytes(texture: np.ndarray, bits: int = 8) -> bytes:
 
 
 def png_levels(data: bytes, what: str) -> np.ndarray:
-    """The first channel of the PNG or JPEG image `data` as float64 (H, W) in [0, 1] (the
-    channel glTF's occlusion reads), or ValueError naming `what` for an image that is not one,
-    is truncated or holds more than MAX_TEXELS texels (refused before decoding)."""
+    """The first channel of the PNG or JPEG image `data` as float64 (H, W) in [0, 1]: the
+    channel glTF's occlusion reads (image_colours says what is refused)."""
+    return image_colours(data, what)[..., 0]
+
+
+def image_colours(data: bytes, what: str) -> np.ndarray:
+    """The PNG or JPEG image `data` as RGB float64 (H, W, 3) in [0, 1], row 0 the top (grey
+    repeated, alpha dropped, 16 bits kept), or ValueError naming `what` for an image that is
+    not one, is truncated or holds more than MAX_TEXELS texels (refused before decoding)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
@@ -54,10 +60,6 @@ def png_levels(data: bytes, what: str) -> np.ndarray:
             Image.DecompressionBombError) as error:
         raise ValueError(f"{what}: not a readable image ({error})") from None
     if image.mode in ("I;16", "I;16B", "I"):
-        return np.asarray(image).astype(np.float64) / 65535.0
-    if image.mode not in ("L", "LA", "RGB", "RGBA"):   # a palette, CMYK, 1-bit
-        image = image.convert("RGB")
-    levels = np.asarray(image)
-    if levels.ndim == 3:
-        levels = levels[..., 0]
-    return levels.astype(np.float64) / 255.0
+        levels = np.asarray(image).astype(np.float64) / 65535.0
+        return np.repeat(levels[..., None], 3, axis=2)
+    return np.asarray(image.convert("RGB")).astype(np.float64) / 255.0

@@ -13,7 +13,7 @@ import pymeshlab
 from ..engine.raster import Progress
 from . import textures
 from .baked import BakedMesh, check_bake_format, check_bake_output, write_baked
-from .basecolour import GLTF_SUFFIXES, input_base_colour
+from .assettextures import GLTF_SUFFIXES, input_base_colour
 from .gltf import BaseColour
 from .meshfile import load_meshset, mesh_arrays, wedge_uvs
 

@@ -1,9 +1,13 @@
-"""Textures seen in a picture: each covered pixel's UV from its face's wedge UVs, and the
-texture sampled there bilinearly, as a viewer's GL_LINEAR sampler does (no mipmaps)."""
+"""Textures seen in a picture: each covered pixel's UV from its face's wedge UVs, the texture
+sampled there bilinearly, as a viewer's GL_LINEAR sampler does (no mipmaps), and pictures of
+a mesh drawn through its texture (a baked asset)."""
 from __future__ import annotations
 
 import numpy as np
+from PIL import Image
 
+from .figures import LUMINANCE, Shade
+from .npr import npr_image, palette_edges
 from .render import Fragments
 
 
@@ -33,3 +37,24 @@ def sample_bilinear(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
 def textured(fragments: Fragments, uvs: np.ndarray, texture: np.ndarray) -> np.ndarray:
     """The texture (H, W[, C]) seen at the covered pixels through wedge UVs (F, 3, 2)."""
     return sample_bilinear(texture, pixel_uvs(fragments, uvs))
+
+
+def textured_picture(fragments: Fragments, faces: np.ndarray, uvs: np.ndarray,
+                     texture: np.ndarray, shade: Shade = "ao",
+                     palette: np.ndarray | None = None) -> Image.Image:
+    """One view of a mesh drawn through its texture (H, W, 3) and wedge UVs (F, 3, 2): the
+    texture as it is ('ao'), times the Lambert term ('ao+lambert'), each face flat in the mean
+    of its pixels ('faces'), or with a palette (K, 3) the NPR relighting of its luminance."""
+    colours = textured(fragments, uvs, texture)
+    if palette is not None:
+        levels = colours @ LUMINANCE
+        return npr_image(fragments, levels, palette, palette_edges(levels, len(palette)))
+    if shade == "faces":
+        seen = fragments.face[fragments.covered]
+        count = np.bincount(seen, minlength=len(faces))
+        means = np.stack([np.bincount(seen, colours[:, c], len(faces)) for c in range(3)],
+                         axis=1) / np.maximum(count, 1)[:, None]
+        return fragments.image(means[seen])
+    if shade == "ao+lambert":
+        colours = colours * fragments.lambert()[:, None]
+    return fragments.image(colours)

@@ -1,6 +1,8 @@
-"""The input's base colour, kept in a .glb bake: a glTF input's material (its factors and base
-colour texture), or the one texture an OBJ or PLY names. Inputs are hostile until read: only
-files beside the mesh under plain names (textures.is_plain), each read bounded."""
+"""The textures of an input asset: the base colour a .glb bake keeps (a glTF material's factors
+and base colour texture, or the one texture an OBJ or PLY names), and the texture a picture
+draws (a glTF's occlusion, else its base colour; an OBJ's or PLY's one texture). Inputs are
+hostile until read: only files beside the mesh under plain names (textures.is_plain), each
+read bounded."""
 from __future__ import annotations
 
 import base64
@@ -11,9 +13,13 @@ from pathlib import Path
 import pygltflib
 import pymeshlab
 
+import numpy as np
+
 from ..files import read_at_most
 from . import textures
+from .aotexture import image_colours
 from .gltf import BaseColour
+from .meshfile import wedge_uvs
 
 MAX_FILE_BYTES = 1 << 30   # a glTF file, a buffer or an image read for its base colour
 GLTF_SUFFIXES = (".glb", ".gltf")
@@ -37,13 +43,46 @@ def input_base_colour(source: Path, mesh: pymeshlab.Mesh | None) -> BaseColour |
                                                                      "a texture"))
 
 
-def _gltf_base_colour(source: Path) -> BaseColour | None:
+def drawn_texture(source: Path, mesh: pymeshlab.Mesh) -> tuple[np.ndarray, np.ndarray] | None:
+    """(wedge UVs (F, 3, 2), RGB texture (H, W, 3) in [0, 1], row 0 the top) that a picture of
+    the mesh file `source` (read into `mesh`) draws: a glTF's occlusion texture (its red
+    channel, grey), else, for a mesh without vertex colours (which `vbao ao` writes, and which
+    win over a colour texture), its base colour texture or an OBJ's or PLY's one texture. None
+    for a mesh without UVs or such a texture, or with several textures (pymeshlab does not say
+    which face takes which)."""
+    uvs = wedge_uvs(mesh)
+    if uvs is None:
+        return None
+    source = Path(source)
+    if source.suffix.lower() in GLTF_SUFFIXES:
+        gltf = _read_gltf(source)
+        material = _used_material(gltf, source)
+        occlusion = None if material is None else material.occlusionTexture
+        if occlusion is not None:
+            red = image_colours(_texture_image(gltf, occlusion.index, source), str(source))
+            return uvs, np.repeat(red[..., :1], 3, axis=2)
+        base = None if mesh.has_vertex_color() else _gltf_base_colour(source)
+        data = None if base is None else base.image
+    elif mesh.has_vertex_color():
+        return None
+    else:
+        names, files = textures.carried_textures(mesh, source)
+        data = read_at_most(files[0], MAX_FILE_BYTES, "a texture") if len(files) == 1 == \
+            len(names) else None
+    return None if data is None else (uvs, image_colours(data, str(source)))
+
+
+def _read_gltf(source: Path) -> pygltflib.GLTF2:
     data = read_at_most(source, MAX_FILE_BYTES, "a glTF file")
     try:
-        gltf = (pygltflib.GLTF2.load_from_bytes(data) if source.suffix.lower() == ".glb"
+        return (pygltflib.GLTF2.load_from_bytes(data) if source.suffix.lower() == ".glb"
                 else pygltflib.GLTF2.from_json(data.decode("utf-8")))
     except Exception as error:  # noqa: BLE001 - pygltflib raises whatever its parser meets
         raise ValueError(f"{source}: cannot read its glTF ({type(error).__name__})") from None
+
+
+def _used_material(gltf: pygltflib.GLTF2, source: Path) -> pygltflib.Material | None:
+    """The one material the primitives use, None for none; ValueError for several."""
     used = {primitive.material for mesh in gltf.meshes or [] for primitive in mesh.primitives}
     if len(used) > 1:
         raise ValueError(f"{source}: {len(used)} materials; a bake keeps one")
@@ -51,9 +90,16 @@ def _gltf_base_colour(source: Path) -> BaseColour | None:
     if index is None:
         return None
     try:
-        material = gltf.materials[index]
+        return gltf.materials[index]
     except (IndexError, TypeError):
         raise ValueError(f"{source}: names material {index}, which it lacks") from None
+
+
+def _gltf_base_colour(source: Path) -> BaseColour | None:
+    gltf = _read_gltf(source)
+    material = _used_material(gltf, source)
+    if material is None:
+        return None
     pbr = material.pbrMetallicRoughness or pygltflib.PbrMetallicRoughness()
     texture = pbr.baseColorTexture
     if texture is not None and (texture.texCoord or 0) != 0:
