@@ -174,3 +174,32 @@ def test_the_input_is_never_the_output(capsys, tmp_path):
     source = textured_obj(tmp_path, "colour.png")
     assert "exists" in refused(capsys, tmp_path, source, source)
     assert "is an input" in refused(capsys, tmp_path, source, source, "--force")
+
+
+def batch_refused(capsys, folder: Path, *argv) -> str:
+    """Run `vbao batch ARGV` in-process; assert exit 2, one line and `folder` untouched."""
+    before = snapshot(folder)
+    try:
+        code = main(["batch", *map(str, argv)])
+    except SystemExit as stop:
+        code = stop.code
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert code == 2 and len(lines) == 1 and "Traceback" not in captured.err, captured.err
+    assert snapshot(folder) == before
+    return lines[0]
+
+
+@pytest.mark.parametrize("options, said", [
+    (["--bake", "--format", "ply"], "a bake writes"),
+    (["--bake", "--format", "obj", "--into", "occlusion"], "--into"),
+    (["--bake", "--importance", "all"], "--importance"),
+    (["--bake", "--vertex-colour", "keep"], "--vertex-colour"),
+    (["--size", "64"], "add --bake"),
+    (["--bake", "--size", "0"], "--size"),
+])
+def test_a_batch_bake_refuses_what_does_not_fit_before_any_work(capsys, tmp_path, plain_obj,
+                                                                options, said):
+    line = batch_refused(capsys, tmp_path, plain_obj, "-o", tmp_path / "out", *options)
+    assert said in line
+    assert not (tmp_path / "out").exists()

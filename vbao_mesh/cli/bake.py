@@ -25,6 +25,8 @@ MAX_SIZE = 16384        # texels a side: a 16-bit 16384^2 texture is 512 MiB
 DEFAULT_PADDING = 8
 MAX_PADDING = 1024
 UV_CHOICES = ("keep", "new")
+BAKE_DEFAULTS = dict(size=(DEFAULT_SIZE, DEFAULT_SIZE), padding=DEFAULT_PADDING, uv=None,
+                     into=None, bits=8, strict=False)   # the defaults of add_bake_options
 
 
 def texture_size(text: str) -> tuple[int, int]:
@@ -47,6 +49,31 @@ def padding_texels(text: str) -> int:
     return int(text)
 
 
+def add_bake_options(parser: argparse.ArgumentParser) -> None:
+    """The options of a bake that `vbao ao` has not: the texture, its UVs, where AO goes."""
+    parser.add_argument("--size", type=texture_size, default=BAKE_DEFAULTS["size"],
+                        metavar="N", help=f"texels a side (or WxH), 1 to {MAX_SIZE}; default "
+                                          f"{DEFAULT_SIZE}")
+    parser.add_argument("--padding", type=padding_texels, default=BAKE_DEFAULTS["padding"],
+                        metavar="N",
+                        help="gutter texels around each chart that take its nearest value "
+                             f"(and, with --uv new, at least 2 between charts); default "
+                             f"{DEFAULT_PADDING}")
+    parser.add_argument("--uv", choices=UV_CHOICES, default=None,
+                        help="keep: the input's UVs exactly; new: unwrap with xatlas; default "
+                             "keep where the mesh has UVs, new where it has none")
+    parser.add_argument("--into", choices=INTO, default=None,
+                        help="where AO goes in a .glb: occlusion (the material's "
+                             "occlusionTexture, which darkens only ambient and image-based "
+                             "light), base-colour (the vertex AO in COLOR_0, which viewers "
+                             f"multiply into the base colour) or both; default {DEFAULT_INTO}")
+    parser.add_argument("--bits", type=int, choices=BITS, default=BAKE_DEFAULTS["bits"],
+                        help="bits per texel of the PNG: 8 or 16; default 8")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse overlapping or mirrored UVs (two surface points on one "
+                             "texel) instead of warning with their share")
+
+
 def add_parser(commands: argparse._SubParsersAction) -> None:
     bake = commands.add_parser(
         "bake", help="bake the occlusion map into a texture: .glb, .obj or .png",
@@ -57,26 +84,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                     + ". The texture is grey, linear (byte = round(255 AO)). docs/bake.md.")
     bake.add_argument("mesh", metavar="MESH", help="mesh to read (any format pymeshlab reads)")
     bake.add_argument("output", metavar="OUTPUT", help="file to write: .glb, .obj or .png")
-    bake.add_argument("--size", type=texture_size, default=(DEFAULT_SIZE, DEFAULT_SIZE),
-                      metavar="N", help=f"texels a side (or WxH), 1 to {MAX_SIZE}; default "
-                                        f"{DEFAULT_SIZE}")
-    bake.add_argument("--padding", type=padding_texels, default=DEFAULT_PADDING, metavar="N",
-                      help="gutter texels around each chart that take its nearest value "
-                           f"(and, with --uv new, at least 2 between charts); default "
-                           f"{DEFAULT_PADDING}")
-    bake.add_argument("--uv", choices=UV_CHOICES, default=None,
-                      help="keep: the input's UVs exactly; new: unwrap with xatlas; default "
-                           "keep where the mesh has UVs, new where it has none")
-    bake.add_argument("--into", choices=INTO, default=None,
-                      help="where AO goes in a .glb: occlusion (the material's "
-                           "occlusionTexture, which darkens only ambient and image-based "
-                           "light), base-colour (the vertex AO in COLOR_0, which viewers "
-                           f"multiply into the base colour) or both; default {DEFAULT_INTO}")
-    bake.add_argument("--bits", type=int, choices=BITS, default=8,
-                      help="bits per texel of the PNG: 8 or 16; default 8")
-    bake.add_argument("--strict", action="store_true",
-                      help="refuse overlapping or mirrored UVs (two surface points on one "
-                           "texel) instead of warning with their share")
+    add_bake_options(bake)
     add_channel_options(bake)
     add_smoothing_option(bake)
     add_clip_option(bake)
@@ -86,13 +94,13 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     bake.set_defaults(run=run)
 
 
-def check_bake_options(args: argparse.Namespace) -> None:
-    """What `vbao bake` checks before any mesh is read: the distance, the output's format and
-    that --into is for a .glb."""
+def check_bake_options(args: argparse.Namespace, output: Path) -> None:
+    """What `vbao bake` and `vbao batch --bake` check before any mesh is read: the distance,
+    the output's format (`output`, a name of that format) and that --into is for a .glb."""
     checked_distance(args.distance)
-    suffix = check_bake_format(Path(args.output))
+    suffix = check_bake_format(output)
     if args.into is not None and suffix != ".glb":
-        raise ValueError(f"{args.output}: --into chooses where AO goes in a .glb; a {suffix} "
+        raise ValueError(f"{output}: --into chooses where AO goes in a .glb; a {suffix} "
                          "has one place for it")
 
 
@@ -127,7 +135,7 @@ def bake_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path
 
 
 def run(args: argparse.Namespace) -> int:
-    check_bake_options(args)
+    check_bake_options(args, Path(args.output))
     source, target = Path(args.mesh), Path(args.output)
     check_target(target, [source], args.force)
     with steps_bar(wants_bar(args)) as shown:

@@ -20,6 +20,8 @@ from ..meshlab.output import (check_mesh_format, check_target, check_utf8_name,
 from .batch_report import (Report, check_report, inode, landed_record, opened_report, placed_since,
                            recorded_outputs)
 from .ao import convert_one
+from .bake import (BAKE_DEFAULTS, add_bake_options, bake_one, bake_options,
+                   check_bake_options)
 from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, at_least_one, check_ao_options,
                       filter_options, one_line, plain_extension)
 from .progress import wants_bar
@@ -44,9 +46,13 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                             "glob patterns (** for subfolders)")
     batch.add_argument("-o", "--output-dir", required=True, metavar="DIR",
                        help="write each INPUT to DIR/<input name>.<format> (DIR is created)")
-    batch.add_argument("--format", default="ply", metavar="EXT", type=plain_extension,
-                       help="output extension; default ply")
+    batch.add_argument("--format", default=None, metavar="EXT", type=plain_extension,
+                       help="output extension; default ply, or glb with --bake")
     add_ao_options(batch, "run the inputs; default a local cluster")
+    batch.add_argument("--bake", action="store_true",
+                       help="bake each INPUT's map into a texture instead, as `vbao bake` "
+                            "does (--format glb, obj or png), with the options below")
+    add_bake_options(batch)
     batch.add_argument("--workers", type=at_least_one, metavar="N",
                        help="processes of the local cluster, one thread each, the cores "
                             "shared out among them; at most the cores, default one per core")
@@ -101,7 +107,10 @@ def planned(args: argparse.Namespace, folder: Path, report: Path) -> Plan:
     """Every input's output in `folder`, checked up front like `vbao ao` (a folder not made
     yet holds nothing to check), and the report against them all; with --resume, the inputs
     whose outputs exist are skipped."""
-    check_mesh_format(folder / f"*.{args.format}")
+    if args.bake:
+        check_bake_options(args, folder / f"*.{args.format}")
+    else:
+        check_mesh_format(folder / f"*.{args.format}")
     inputs = expanded_inputs(args.inputs, leave_out=(folder, report))
     pairs = [(source, folder / f"{source.stem}.{args.format}") for source in inputs]
     names = [target.name for _, target in pairs]
@@ -125,6 +134,27 @@ def convert_task(options: dict, force: bool, source: str, target: str) -> dict:
     """On a worker: `vbao ao` of one input with meshlab.apply's `options` (never over the input
     itself; the coordinator has checked every output against every input)."""
     return convert_one(Path(source), Path(target), options, inputs=[Path(source)], force=force)
+
+
+def bake_task(options: dict, force: bool, source: str, target: str) -> dict:
+    """On a worker: `vbao bake` of one input with bake_options' `options`."""
+    return bake_one(Path(source), Path(target), options, inputs=[Path(source)], force=force)
+
+
+AO_ONLY = (("importance", None), ("colour", None), ("mark_unseen", False),
+           ("face_quality", "pmi"), ("vertex_colour", "grey"))  # options no bake takes
+
+
+def batch_work(args: argparse.Namespace) -> Callable[[str, str], dict]:
+    """work(input, output) of the batch: a `vbao ao` or, with --bake, a `vbao bake` of one
+    input; ValueError for an option of the one given to the other."""
+    if not args.bake:
+        return functools.partial(convert_task, absolute_paths(filter_options(args)), args.force)
+    for name, default in AO_ONLY:
+        if getattr(args, name) != default:
+            raise ValueError(f"--{name.replace('_', '-')} writes the map into a mesh; --bake "
+                             "writes a texture")
+    return functools.partial(bake_task, bake_options(args), args.force)
 
 
 @contextlib.contextmanager
@@ -167,10 +197,16 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers > cores:
         raise ValueError(f"--workers {args.workers}: more than this machine's {cores} cores "
                          "(each worker takes a share of them)")
+    if args.format is None:
+        args.format = "glb" if args.bake else "ply"
+    if not args.bake:
+        for name in ("size", "padding", "uv", "into", "bits", "strict"):
+            if getattr(args, name) != BAKE_DEFAULTS[name]:
+                raise ValueError(f"--{name} is an option of a bake; add --bake")
     check_ao_options(args)
+    work = batch_work(args)
     plan = planned(args, folder, report_path)
     records: list[dict] = []
-    work = functools.partial(convert_task, absolute_paths(filter_options(args)), args.force)
     inputs = [source for source, _ in plan.pending + plan.skipped]
     with output_folder(folder), opened_report(report_path, args, inputs) as report:
         recorded = recorded_outputs(report_path) if plan.skipped else set()
