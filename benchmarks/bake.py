@@ -44,14 +44,17 @@ import scipy.ndimage
 import scipy.stats
 import xatlas
 
-from vbao_mesh import bake, compute
-from vbao_mesh.cli.options import parse_resolution
-from vbao_mesh.engine.cameras import Cameras, bounding_sphere
-from vbao_mesh.meshlab import DEFAULT_SMOOTHING
-from vbao_mesh.meshlab.aotexture import png_levels
-from vbao_mesh.meshlab.meshfile import read_arrays
-from vbao_mesh.pictures.render import rasterise
-from vbao_mesh.pictures.textured import sample_bilinear
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import shapes  # noqa: E402  (the synthetic meshes the tests use)
+
+from vbao_mesh import bake, compute  # noqa: E402
+from vbao_mesh.cli.options import parse_resolution  # noqa: E402
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere  # noqa: E402
+from vbao_mesh.meshlab import DEFAULT_SMOOTHING  # noqa: E402
+from vbao_mesh.meshlab.aotexture import png_levels  # noqa: E402
+from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
+from vbao_mesh.pictures.render import rasterise  # noqa: E402
+from vbao_mesh.pictures.textured import sample_bilinear  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
 SCANS = ("bunny.obj", "dragon.ply", "beast.ply", "nefertiti.ply", "lucy.ply")
@@ -230,20 +233,9 @@ def fidelity(name: str, vertices: np.ndarray, faces: np.ndarray, args, options: 
               flush=True)
 
 
-def box_on_ground(ground: float = 3.0) -> tuple[np.ndarray, np.ndarray, int]:
-    """A ground square of side 2 `ground` at y = 0 (two triangles, faces 0 and 1) and a unit
-    box standing on its middle without a bottom (10 triangles); and the ground's face count."""
-    g = ground
-    vertices = np.array([[-g, 0, -g], [g, 0, -g], [g, 0, g], [-g, 0, g],
-                         [-.5, 0, -.5], [.5, 0, -.5], [.5, 0, .5], [-.5, 0, .5],
-                         [-.5, 1, -.5], [.5, 1, -.5], [.5, 1, .5], [-.5, 1, .5]], dtype=float)
-    quads = [(4, 5, 9, 8), (5, 6, 10, 9), (6, 7, 11, 10), (7, 4, 8, 11), (8, 9, 10, 11)]
-    faces = [(0, 2, 1), (0, 3, 2)] + [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
-    return vertices, np.array(faces), 2
-
-
 def detail(args, options: dict) -> None:
-    vertices, faces, ground = box_on_ground()
+    vertices, faces = shapes.box_on_ground()
+    ground = 2   # its first two faces
     baked = bake(vertices, faces, size=args.size, **options)
     covered, face, weights = texel_surface(vertices, faces, baked.uvs, (args.size, args.size))
     on_ground = face < ground

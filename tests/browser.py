@@ -69,7 +69,10 @@ try {{
   renderer.setSize(setup.width, setup.height);
   renderer.setClearColor(new THREE.Color(0.5, 0.5, 0.5));
   document.body.appendChild(renderer.domElement);
-  var camera = new THREE.PerspectiveCamera(setup.fovy, setup.width / setup.height, 0.01, 100);
+  var reach = new THREE.Vector3().fromArray(setup.eye).distanceTo(
+    new THREE.Vector3().fromArray(setup.target));
+  var camera = new THREE.PerspectiveCamera(setup.fovy, setup.width / setup.height,
+                                           0.01 * reach, 10 * reach);
   camera.position.fromArray(setup.eye);
   camera.up.fromArray(setup.up);
   camera.lookAt(new THREE.Vector3().fromArray(setup.target));

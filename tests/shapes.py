@@ -166,3 +166,16 @@ def bumped_sheet(n: int = 48, amplitude: float = 0.02) -> tuple[np.ndarray, np.n
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                             np.stack([a, c, d], -1).reshape(-1, 3)])
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1), faces
+
+
+def box_on_ground(ground: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """A ground square of side 2 `ground` at y = 0, two triangles (faces 0 and 1), and a unit
+    box standing on its middle (x, z in [-1/2, 1/2], y in [0, 1]) without a bottom, ten
+    triangles: the low-poly scene where a contact shadow falls inside two large faces."""
+    g = ground
+    vertices = np.array([[-g, 0, -g], [g, 0, -g], [g, 0, g], [-g, 0, g],
+                         [-.5, 0, -.5], [.5, 0, -.5], [.5, 0, .5], [-.5, 0, .5],
+                         [-.5, 1, -.5], [.5, 1, -.5], [.5, 1, .5], [-.5, 1, .5]])
+    quads = [(4, 5, 9, 8), (5, 6, 10, 9), (6, 7, 11, 10), (7, 4, 8, 11), (8, 9, 10, 11)]
+    faces = [(0, 2, 1), (0, 3, 2)] + [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    return vertices, np.array(faces)

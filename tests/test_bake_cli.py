@@ -6,10 +6,15 @@ import base64
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+from PIL import Image
 
-from tests.test_bake_files import charted_cube
+import vbao_mesh
+from tests.test_bake_files import charted_cube, glb_image, glb_json
 from vbao_mesh.cli import main
+from vbao_mesh.meshlab.aotexture import png_levels
+from vbao_mesh.meshlab.meshfile import load_meshset, mesh_arrays, wedge_uvs
 
 TETRA_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
 
@@ -203,3 +208,79 @@ def test_a_batch_bake_refuses_what_does_not_fit_before_any_work(capsys, tmp_path
     line = batch_refused(capsys, tmp_path, plain_obj, "-o", tmp_path / "out", *options)
     assert said in line
     assert not (tmp_path / "out").exists()
+
+
+# --- real bakes, small: 12 views of 64 x 48 pixels, 32 x 32 texels ---------------------------------
+
+QUICK = ("--viewpoints", "12", "--resolution", "64x48", "--size", "32", "--quiet")
+
+
+def expected_texture(source: Path, **options) -> np.ndarray:
+    """vbao_mesh.bake of the mesh file with QUICK's options: the texture the CLI must write."""
+    meshset = load_meshset(source)
+    vertices, faces = mesh_arrays(meshset.current_mesh())
+    return vbao_mesh.bake(vertices, faces, uvs=wedge_uvs(meshset.current_mesh()), size=32,
+                          viewpoints=12, resolution=(64, 48), **options).texture
+
+
+@pytest.fixture
+def colour_cube(tmp_path) -> Path:
+    """charted_cube as an OBJ with a colour texture beside it (a JPEG)."""
+    Image.new("RGB", (16, 16), (200, 40, 40)).save(tmp_path / "colour.jpg", format="JPEG")
+    return textured_obj(tmp_path, "colour.jpg")
+
+
+def test_a_glb_bake_holds_the_bake_its_vertex_ao_and_the_input_colour_texture(tmp_path,
+                                                                              colour_cube):
+    assert main(["bake", str(colour_cube), str(tmp_path / "out.glb"), *QUICK]) == 0
+    assert {p.name for p in tmp_path.iterdir()} == {"cube.obj", "cube.mtl", "colour.jpg",
+                                                    "out.glb"}
+    data = (tmp_path / "out.glb").read_bytes()
+    document = glb_json(data)
+    material = document["materials"][0]
+    occlusion = glb_image(data, document, material["occlusionTexture"]["index"])
+    assert np.array_equal(png_levels(occlusion, "t"),
+                          np.round(255 * expected_texture(colour_cube)) / 255)
+    colour = material["pbrMetallicRoughness"]["baseColorTexture"]["index"]
+    assert glb_image(data, document, colour) == (tmp_path / "colour.jpg").read_bytes()
+    assert "COLOR_0" in document["meshes"][0]["primitives"][0]["attributes"]
+
+
+def test_an_obj_bake_opens_in_pymeshlab_with_its_16_bit_texture(tmp_path, colour_cube):
+    assert main(["bake", str(colour_cube), str(tmp_path / "out.obj"), "--bits", "16",
+                 *QUICK]) == 0
+    meshset = load_meshset(tmp_path / "out.obj")
+    assert list(meshset.current_mesh().textures()) == ["out-ao.png"]
+    stored = png_levels((tmp_path / "out-ao.png").read_bytes(), "t")
+    assert np.array_equal(stored, np.round(65535 * expected_texture(colour_cube)) / 65535)
+
+
+def test_a_png_bake_is_the_texture_on_the_input_uvs(tmp_path, colour_cube):
+    assert main(["bake", str(colour_cube), str(tmp_path / "ao.png"), *QUICK]) == 0
+    assert np.array_equal(png_levels((tmp_path / "ao.png").read_bytes(), "t"),
+                          np.round(255 * expected_texture(colour_cube)) / 255)
+
+
+def test_new_uvs_would_drop_the_base_colour_texture_and_are_refused_for_a_glb(capsys, tmp_path,
+                                                                               colour_cube):
+    line = refused(capsys, tmp_path, colour_cube, tmp_path / "out.glb", "--uv", "new", *QUICK)
+    assert "--uv new" in line
+
+
+@pytest.mark.parametrize("bad, said", [("nan", "NaN"), ("1.5", "[0, 1]")])
+def test_uvs_that_are_nan_or_outside_the_unit_square_are_refused(capsys, tmp_path, bad, said):
+    text = textured_obj(tmp_path, "colour.jpg").read_text()
+    (tmp_path / "cube.obj").write_text(text.replace("vt 0.", f"vt {bad} 0.", 1))
+    line = refused(capsys, tmp_path, tmp_path / "cube.obj", tmp_path / "out.glb", *QUICK)
+    assert said in line
+
+
+def test_a_batch_bakes_every_input(tmp_path, colour_cube):
+    second = textured_obj(tmp_path, "colour.jpg", name="other")
+    out = tmp_path / "out"
+    assert main(["batch", str(colour_cube), str(second), "-o", str(out), "--bake",
+                 "--workers", "1", *QUICK]) == 0
+    assert {p.name for p in out.iterdir()} >= {"cube.glb", "other.glb"}
+    for name in ("cube.glb", "other.glb"):
+        occlusion = glb_json((out / name).read_bytes())["materials"][0]["occlusionTexture"]
+        assert occlusion["texCoord"] == 0

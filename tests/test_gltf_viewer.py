@@ -13,7 +13,8 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from tests import browser
+import vbao_mesh
+from tests import browser, shapes
 from tests.conftest import on_ci
 from vbao_mesh.applications.views import picture_camera
 from vbao_mesh.meshlab import baked
@@ -126,3 +127,38 @@ def test_with_into_base_colour_the_vertex_ao_darkens_the_crease_under_a_direct_l
     lit = shot[..., 0]
     near, far = floor & (v > 0.45), floor & (v < 0.05)   # v = 0.5 on the crease
     assert lit[near].mean() < lit[far].mean() - 0.1
+
+
+def test_a_real_bake_shows_its_contact_shadow_in_three_js_where_our_render_puts_it(tmp_path):
+    """vbao_mesh.bake of a box on a ground of two triangles (new UVs from xatlas), written as
+    a .glb: three.js's picture follows our render of the same texture; the box's sides, in
+    the crease with the ground, are darker than the open ground, and the ground beside the box
+    darker than the ground far from it, in both (the equalised tone keeps that shadow light:
+    a few hundredths)."""
+    vertices, faces = shapes.box_on_ground()
+    result = vbao_mesh.bake(vertices, faces, size=128, viewpoints=42, resolution=(160, 120))
+    mesh = baked.BakedMesh(vertices, faces, result.uvs, result.texture)
+    glb = baked.write_baked(tmp_path / "box.glb", mesh, into="occlusion")[0].read_bytes()
+    direction = np.array([0.5, 0.6, 1.0]) / np.linalg.norm([0.5, 0.6, 1.0])
+    camera = picture_camera(vertices, faces, direction, SIZE)
+    up = camera.frames()[1][0]
+    shot, found = browser.screenshot(browser.page(glb, eye=camera.eyes[0], target=camera.target,
+                                                  up=up, fovy=camera.fovy, size=SIZE,
+                                                  ambient=1.0), SIZE)
+    Image.fromarray(shot).save(tmp_path / "box.png")
+    fragments = rasterise(vertices, faces, camera)[0]
+    ours = fragments.on_grid(textured(fragments, result.uvs, result.texture), np.nan)
+    inner = ndimage.binary_erosion(fragments.covered, iterations=3)
+    theirs = shot[..., 0].astype(np.float64) / 255
+    assert np.corrcoef(theirs[inner], ours[inner])[0, 1] > 0.95
+    # the ground's pixels by their distance to the box
+    ground = ndimage.binary_erosion(np.isin(fragments.face, (0, 1)), iterations=3)
+    points = fragments.on_grid(np.einsum("pk,pkc->pc", fragments.weights,
+                                         vertices[fragments.corners]), np.nan)
+    gap = np.max(np.abs(np.nan_to_num(points[..., [0, 2]])) - 0.5, axis=-1)
+    near, far = ground & (gap < 0.15), ground & (gap > 1.5)
+    sides = ndimage.binary_erosion(np.isin(fragments.face, range(2, 10)), iterations=3)
+    assert near.sum() > 50 and far.sum() > 50 and sides.sum() > 50
+    for picture in (ours, theirs):   # our render says where; three.js shows it there
+        assert picture[sides].mean() < picture[far].mean() - 0.2
+        assert picture[near].mean() < picture[far].mean() - 0.02

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.api import checked_distance
-from ..engine.raster import Progress
+from ..applications.bake.unwrap import StepProgress
 from ..meshlab.aotexture import BITS
 from ..meshlab.baked import BAKE_FORMATS, check_bake_format
 from ..meshlab.output import check_target
@@ -111,7 +111,7 @@ def bake_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def bake_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],
-             force: bool = False, progress: Progress | None = None,
+             force: bool = False, progress: StepProgress | None = None,
              step: Callable[[str], None] | None = None) -> dict:
     """Read `source`, bake its map with `options` (bake_options) and write `target`, never
     over any of `inputs` (nor the source's materials and textures) and over an existing file
@@ -140,10 +140,14 @@ def run(args: argparse.Namespace) -> int:
     check_target(target, [source], args.force)
     with steps_bar(wants_bar(args)) as shown:
         record = bake_one(source, target, bake_options(args), inputs=[source], force=args.force,
-                          progress=shown and shown.views, step=shown and shown.step)
+                          progress=shown and shown.baking, step=shown and shown.step)
     if record["status"] != "ok":
         print(f"vbao: error: {one_line(record['error'])}", file=sys.stderr)
         return EXIT_INPUT
+    if record["overlap_share"] > 0:   # the bake's warning, which main() silences
+        print(f"vbao: warning: {record['overlap_share']:.2%} of the covered texels lie on "
+              "overlapping or mirrored UVs, each baked at its lowest face (--strict refuses "
+              "them)", file=sys.stderr)
     if args.json:
         print(json.dumps(record, indent=2))
     elif not args.quiet:

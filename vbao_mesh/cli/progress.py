@@ -58,6 +58,14 @@ class Steps:
         if done == total:
             self.step("writing the map into the mesh")
 
+    def baking(self, step: str, done: float, total: float) -> None:
+        """A bake's progress(step, done, total): the unwrap's seconds against its bound, then
+        the views."""
+        if step == "views":
+            self.views(int(done), int(total))
+        else:
+            self.step(f"{step} {done:.0f} s of at most {total:.0f} s")
+
 
 @contextlib.contextmanager
 def steps_bar(enabled: bool) -> Iterator[Steps | None]:

@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 import pymeshlab
 
-from ..engine.raster import Progress
+from ..applications.bake import bake
+from ..applications.bake.unwrap import StepProgress
 from . import textures
 from .baked import BakedMesh, check_bake_format, check_bake_output, write_baked
 from .assettextures import GLTF_SUFFIXES, input_base_colour
@@ -47,11 +48,12 @@ def kept_base_colour(source: Path, target: Path, base: BaseColour | None,
 
 def bake_file(source: Path, target: Path, options: dict[str, Any], *,
               inputs: Iterable[Path] = (), force: bool = False,
-              progress: Progress | None = None,
+              progress: StepProgress | None = None,
               step: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Bake the mesh file `source` into `target` with `options` (those of vbao_mesh.bake, and
     smoothing, bits, into) and return what the run found: files (written), faces, texels,
-    unseen_texels, overlap_share, uv ('keep' or 'new'). step(text) is told each step begun."""
+    unseen_texels, overlap_share, uv ('keep' or 'new'). progress(step, done, total) follows
+    the unwrap and the views (vbao_mesh.bake); step(text) is told each step begun."""
     announce = step or (lambda text: None)
     options = dict(options)
     smoothing, bits, into = (options.pop(key) for key in ("smoothing", "bits", "into"))
@@ -69,7 +71,6 @@ def bake_file(source: Path, target: Path, options: dict[str, Any], *,
     uv = planned_uvs(source, target, uvs, options.pop("uv"))
     base = kept_base_colour(source, target, base, uv)
     announce("rasterising the views")
-    from ..applications.bake import bake   # until bake-texels lands: see its branch
     baked = bake(vertices, faces, uvs=uvs if uv == "keep" else None, uv=uv, **options,
                  progress=progress)
     announce(f"writing {target.name}")
