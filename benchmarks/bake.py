@@ -5,7 +5,7 @@ repository root, in the bench environment that `bash .ci/bench-setup` makes):
         [--viewpoints 162] [--resolution 1280x960] [--only NAME ...] [--no-speed]
 
 Fidelity, per shared mesh of ../shared/models (none has UVs: each is unwrapped by the bake's
-xatlas): `--points` random points on the surface (faces drawn by area, barycentric coordinates
+xatlas, once, and those UVs serve every texture below): `--points` random points on the surface (faces drawn by area, barycentric coordinates
 uniform), and at each the reference, ray-traced AO with Embree through Open3D: `--rays`
 cosine-weighted rays (a Fibonacci spiral on the unit disk lifted to the hemisphere, turned by a
 seeded random angle per point) from the point, offset by 1e-5 bounding radii along the face's
@@ -22,18 +22,21 @@ our map is). Against it, Spearman's rank correlation of
 
 Detail: a box on a ground plane of two triangles (the box without a bottom, 10 triangles): the
 ground's texels within 0.25 box sides of the box, and those farther than 1, by their mean AO;
-and the same for our vertex AO interpolated there (the ground's four vertices lie at its
-corners).
+the same for our vertex AO interpolated there (the ground's four vertices lie at its corners)
+and for Embree's AO at those texels on the ground's upper side.
 
-Speed (one mesh, the first of --only or bunny): `compute` as `vbao ao` runs it, the bake at
-1024^2 and 2048^2 texels, and Embree texel bakes of 64 and 256 rays at 1024^2 (texel mapping
-included), in one run, with their ratios.
+Speed (one mesh, the first of --only, else dragon): `compute` as `vbao ao` runs it, the bake at
+1024^2 and 2048^2 texels over the same xatlas UVs (the unwrap timed apart, once), and Embree
+texel bakes of 64 and 256 rays at 1024^2 (the texel mapping and the scene included), in one
+run, with their ratios. xatlas may run past $VBAO_UNWRAP_SECONDS (600 s) on a busy machine:
+raise it.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,22 +45,23 @@ import open3d
 import pymeshlab
 import scipy.ndimage
 import scipy.stats
-import xatlas
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import shapes  # noqa: E402  (the synthetic meshes the tests use)
 
 from vbao_mesh import bake, compute  # noqa: E402
+from vbao_mesh.applications.bake.unwrap import new_uvs  # noqa: E402
 from vbao_mesh.cli.options import parse_resolution  # noqa: E402
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere  # noqa: E402
 from vbao_mesh.meshlab import DEFAULT_SMOOTHING  # noqa: E402
 from vbao_mesh.meshlab.aotexture import png_levels  # noqa: E402
 from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
+from vbao_mesh.meshlab.wedges import split_by_uv  # noqa: E402
 from vbao_mesh.pictures.render import rasterise  # noqa: E402
 from vbao_mesh.pictures.textured import sample_bilinear  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-SCANS = ("bunny.obj", "dragon.ply", "beast.ply", "nefertiti.ply", "lucy.ply")
+SCANS = ("dragon.ply", "beast.ply", "bunny.obj", "nefertiti.ply", "lucy.ply")
 OFFSET = 1e-5          # bounding radii: how far along the normal rays start
 CHUNK_RAYS = 1 << 22   # rays cast at a time (100 MiB of float32 rays)
 TEXEL_RAYS = (64, 256)
@@ -85,9 +89,10 @@ class RayTracer:
     def unit(self, points: np.ndarray) -> np.ndarray:
         return (points - self.centre) / self.radius
 
-    def ao(self, points: np.ndarray, normals: np.ndarray, rays: int, seed: int = 0) -> np.ndarray:
+    def ao(self, points: np.ndarray, normals: np.ndarray, rays: int, seed: int = 0,
+           both_sides: bool = True) -> np.ndarray:
         """AO (P,) in [0, 1] at points (P, 3) with unit normals (P, 3): the share of `rays`
-        cosine-weighted rays that escape, on the more open side."""
+        cosine-weighted rays that escape, on the more open side (or the normal's side)."""
         origin = self.unit(points)
         helper = np.where((np.abs(normals[:, 0]) > 0.9)[:, None], [0.0, 1.0, 0.0],
                           [1.0, 0.0, 0.0])
@@ -102,7 +107,7 @@ class RayTracer:
         per_chunk = max(1, CHUNK_RAYS // rays)
         for first in range(0, len(points), per_chunk):
             part = slice(first, first + per_chunk)
-            for side, sign in enumerate((1.0, -1.0)):
+            for side, sign in enumerate((1.0, -1.0) if both_sides else (1.0,)):
                 n = sign * normals[part]
                 directions = (local[None, :, 0:1] * tangent[part, None, :]
                               + local[None, :, 1:2] * bitangent[part, None, :]
@@ -164,30 +169,24 @@ def embree_texel_bake(tracer: RayTracer, vertices: np.ndarray, faces: np.ndarray
     return texture[tuple(nearest)]
 
 
-def meshlab_route(vertices: np.ndarray, faces: np.ndarray, vertex_ao: np.ndarray,
-                  size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """MeshLab's way to an AO texture: xatlas UVs, then `compute_texmap_from_color` from the
-    vertex colours (our vertex AO as grey). (wedge UVs (F, 3, 2) in xatlas's face order, which
-    is the input's, and the texture (H, W))."""
-    mapping, indices, atlas_uvs = xatlas.parametrize(vertices.astype(np.float32),
-                                                     faces.astype(np.uint32))
-    grey = np.repeat(vertex_ao[mapping][:, None], 3, axis=1)
+def meshlab_route(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
+                  vertex_ao: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """MeshLab's way to an AO texture (H, W) over xatlas's UVs (F, 3, 2): our vertex AO as
+    grey vertex colours, then `compute_texmap_from_color` (vertices split where the UVs
+    differ, as its per-vertex texture coordinates need)."""
+    source, split_faces, vertex_uvs = split_by_uv(faces, uvs)
+    grey = np.repeat(vertex_ao[source][:, None], 3, axis=1)
     meshset = pymeshlab.MeshSet()
-    meshset.add_mesh(pymeshlab.Mesh(vertices[mapping].astype(np.float64),
-                                    indices.astype(np.int32),
+    meshset.add_mesh(pymeshlab.Mesh(vertices[source], split_faces.astype(np.int32),
                                     v_color_matrix=np.column_stack([grey, np.ones(len(grey))]),
-                                    v_tex_coords_matrix=atlas_uvs.astype(np.float64)))
+                                    v_tex_coords_matrix=vertex_uvs))
     meshset.compute_texcoord_transfer_vertex_to_wedge()
     meshset.compute_texmap_from_color(textname="meshlab-route.png", textw=size[0],
                                       texth=size[1])
-    folder = Path(sys.argv[0]).resolve().parent
-    saved = folder / ".meshlab-route.png"
-    meshset.current_mesh().texture("meshlab-route.png").save(str(saved))
-    try:
-        texture = png_levels(saved.read_bytes(), "MeshLab's texture")
-    finally:
-        saved.unlink(missing_ok=True)
-    return atlas_uvs[indices].astype(np.float64), texture
+    with tempfile.TemporaryDirectory(prefix="vbao-bench-") as private:
+        saved = Path(private) / "meshlab-route.png"
+        meshset.current_mesh().texture("meshlab-route.png").save(str(saved))
+        return png_levels(saved.read_bytes(), "MeshLab's texture")
 
 
 def point_uvs(uvs: np.ndarray, face: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -204,31 +203,37 @@ def timed(function, *args, **kwargs):
     return value, time.perf_counter() - start
 
 
+def unwrapped(vertices: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, float]:
+    """xatlas's UVs as the bake makes them (charts 8 texels apart at `size`), and seconds."""
+    return timed(new_uvs, vertices, faces, (size, size), 8)
+
+
 def fidelity(name: str, vertices: np.ndarray, faces: np.ndarray, args, options: dict) -> None:
     size = (args.size, args.size)
+    uvs, unwrap_seconds = unwrapped(vertices, faces, args.size)
     tracer = RayTracer(vertices, faces)
     face, weights = surface_points(vertices, faces, args.points)
     points = np.einsum("pk,pkc->pc", weights, vertices[faces[face]])
     reference, ray_seconds = timed(tracer.ao, points, face_normals(vertices, faces)[face],
                                    args.rays, seed=2)
-    baked, bake_seconds = timed(bake, vertices, faces, size=args.size, **options)
+    baked, bake_seconds = timed(bake, vertices, faces, uvs=uvs, size=args.size, **options)
+    at_uvs = point_uvs(uvs, face, weights)
     vertex_ao = baked.result.ao_vertex(DEFAULT_SMOOTHING)
-    ours = sample_bilinear(baked.texture, point_uvs(baked.uvs, face, weights))
+    ours = sample_bilinear(baked.texture, at_uvs)
     interpolated = np.einsum("pk,pk->p", weights, vertex_ao[faces[face]])
-    (meshlab_uvs, meshlab_texture), meshlab_seconds = timed(meshlab_route, vertices, faces,
-                                                            vertex_ao, size)
-    meshlab = sample_bilinear(meshlab_texture, point_uvs(meshlab_uvs, face, weights))
-    embree, embree_seconds = timed(embree_texel_bake, tracer, vertices, faces, baked.uvs, size,
+    meshlab, meshlab_seconds = timed(meshlab_route, vertices, faces, uvs, vertex_ao, size)
+    embree, embree_seconds = timed(embree_texel_bake, tracer, vertices, faces, uvs, size,
                                    TEXEL_RAYS[0])
-    embree64 = sample_bilinear(embree, point_uvs(baked.uvs, face, weights))
-    print(f"\n{name}: {len(faces):,} faces, {args.points:,} points, reference "
-          f"{ray_seconds:.1f} s, unseen texels {baked.unseen_texels}, overlap "
-          f"{baked.overlap_share:.2%}")
+    print(f"\n{name}: {len(faces):,} faces, {args.points:,} points, xatlas {unwrap_seconds:.1f} "
+          f"s (once, for all), reference {ray_seconds:.1f} s, unseen texels "
+          f"{baked.unseen_texels}, overlap {baked.overlap_share:.2%}")
     for label, values, seconds in (
             (f"our texels ({size[0]}^2)", ours, bake_seconds),
             ("our vertex AO, interpolated", interpolated, baked.result.seconds),
-            ("MeshLab route (xatlas + texmap)", meshlab, meshlab_seconds),
-            (f"Embree {TEXEL_RAYS[0]}-ray texel bake", embree64, embree_seconds)):
+            ("MeshLab route (xatlas + texmap)", sample_bilinear(meshlab, at_uvs),
+             meshlab_seconds + baked.result.seconds),
+            (f"Embree {TEXEL_RAYS[0]}-ray texel bake", sample_bilinear(embree, at_uvs),
+             embree_seconds)):
         print(f"  {label:<34} {spearman(values, reference):6.3f}  ({seconds:.2f} s)",
               flush=True)
 
@@ -246,7 +251,9 @@ def detail(args, options: dict) -> None:
     interpolated = np.einsum("tk,tk->t", weights[on_ground],
                              vertex_ao[faces[face[on_ground]]])
     tracer = RayTracer(vertices, faces)
-    traced = tracer.ao(points, face_normals(vertices, faces)[face[on_ground]], args.rays)
+    # the ground's normal is +y; its underside, open to everything, is no AO of interest
+    traced = tracer.ao(points, face_normals(vertices, faces)[face[on_ground]], args.rays,
+                       both_sides=False)
     near, far = gap < 0.25, gap > 1.0
     print(f"\ndetail: a unit box on a ground of 2 triangles ({args.size}^2 texels; ground "
           f"texels within 0.25 of the box: {near.sum():,}, beyond 1: {far.sum():,})")
@@ -257,20 +264,19 @@ def detail(args, options: dict) -> None:
 
 
 def speed(name: str, vertices: np.ndarray, faces: np.ndarray, options: dict) -> None:
-    compute_options = {key: value for key, value in options.items() if key != "uv"}
-    _, ao_seconds = timed(compute, vertices, faces, **compute_options)
+    uvs, unwrap_seconds = unwrapped(vertices, faces, 1024)
+    _, ao_seconds = timed(compute, vertices, faces, **options)
     rows = [("vbao ao (compute)", ao_seconds)]
-    baked = None
     for side in (1024, 2048):
-        baked, seconds = timed(bake, vertices, faces, size=side, **options)
+        _, seconds = timed(bake, vertices, faces, uvs=uvs, size=side, **options)
         rows.append((f"bake {side}^2", seconds))
     tracer, build = timed(RayTracer, vertices, faces)
     for rays in TEXEL_RAYS:
-        _, seconds = timed(embree_texel_bake, tracer, vertices, faces, baked.uvs, (1024, 1024),
-                           rays)
+        _, seconds = timed(embree_texel_bake, tracer, vertices, faces, uvs, (1024, 1024), rays)
         rows.append((f"Embree {rays}-ray texel bake 1024^2", seconds + build))
     base = dict(rows)["bake 1024^2"]
-    print(f"\nspeed: {name}, {len(faces):,} faces (wall seconds; ratio to the bake at 1024^2)")
+    print(f"\nspeed: {name}, {len(faces):,} faces, wall seconds and the ratio to the bake at "
+          f"1024^2 (the same xatlas UVs for all; unwrapping them took {unwrap_seconds:.1f} s)")
     for label, seconds in rows:
         print(f"  {label:<36} {seconds:8.2f} s  {seconds / base:6.2f}x")
 

@@ -18,4 +18,5 @@ __all__ = ["Baked", "Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bake", 
 __version__ = "0.1.0"
 
 meshlab.register()  # MeshSet.compute_scalar_by_viewpoint_ambient_occlusion
+meshlab.register_bake()  # MeshSet.compute_texmap_by_viewpoint_ambient_occlusion
 use_view_splitter(split_views)  # compute(client=...): the engine imports nothing above it

@@ -1,7 +1,8 @@
-"""MeshLab and pymeshlab: the filter on a MeshSet, `.mlx` filter scripts, reading meshes and
-writing them through a staging folder."""
+"""MeshLab and pymeshlab: the filter and the bake on a MeshSet, `.mlx` filter scripts, reading
+meshes and writing them through a staging folder."""
+from .bakefilter import BAKE_METHOD, bake_meshset, register_bake
 from .filter import (DEFAULT_SMOOTHING, FILTER_METHOD, apply, check_options, print_parameter_list,
                      register, summary)
 
-__all__ = ["DEFAULT_SMOOTHING", "FILTER_METHOD", "apply", "check_options", "print_parameter_list",
-           "register", "summary"]
+__all__ = ["BAKE_METHOD", "DEFAULT_SMOOTHING", "FILTER_METHOD", "apply", "bake_meshset",
+           "check_options", "print_parameter_list", "register", "register_bake", "summary"]

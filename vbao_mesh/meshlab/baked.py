@@ -94,20 +94,23 @@ def _same_file(path: Path, source: Path) -> bool:
 
 
 def add_textured_mesh(meshset: pymeshlab.MeshSet, vertices: np.ndarray, faces: np.ndarray,
-                      uvs: np.ndarray, png: bytes, name: str) -> pymeshlab.Mesh:
-    """Add to `meshset` the mesh of vertices (N, 3) and faces (F, 3) with wedge UVs (F, 3, 2)
-    and the texture `png` named `name`, held in memory, so that saving it writes the texture's
-    name (an OBJ's map_Kd, a PLY's TextureFile) and, unless told not to, the image. It passes
-    through a PLY in a private folder: pymeshlab gives the wedges of a mesh built from arrays
-    no texture index, and only a mesh it reads has them."""
+                      uvs: np.ndarray, png: bytes, name: str, *,
+                      colours: np.ndarray | None = None) -> pymeshlab.Mesh:
+    """Add to `meshset` the mesh of vertices (N, 3) and faces (F, 3) with wedge UVs (F, 3, 2),
+    vertex colours (N, 4) RGBA in [0, 1] where given, and the texture `png` named `name`, held
+    in memory, so that saving it writes the texture's name (an OBJ's map_Kd, a PLY's
+    TextureFile) and, unless told not to, the image. It passes through a PLY in a private
+    folder: pymeshlab gives the wedges of a mesh built from arrays no texture index, and only
+    a mesh it reads has them."""
     with tempfile.TemporaryDirectory(prefix="vbao-texture-") as private:
         folder = Path(private)
         (folder / name).write_bytes(png)
         built = pymeshlab.MeshSet()
+        extra = {} if colours is None else dict(v_color_matrix=np.asarray(colours, np.float64))
         built.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64),
                                       np.asarray(faces, np.int32),
                                       w_tex_coords_matrix=np.asarray(uvs, np.float64)
-                                      .reshape(-1, 2)))
+                                      .reshape(-1, 2), **extra))
         built.set_texture_per_mesh(textname=str(folder / name))
         built.save_current_mesh(str(folder / "mesh.ply"), save_textures=False)
         meshset.load_new_mesh(str(folder / "mesh.ply"))

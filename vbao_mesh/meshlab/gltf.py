@@ -5,9 +5,11 @@ One mesh, one primitive of triangles, one material. The AO texture is the materi
 vertex AO is `COLOR_0`, which every viewer multiplies into the base colour. glTF's occlusion
 darkens only the indirect (ambient, image-based) light, so a viewer lit by direct lights alone
 shows the texture not at all: `into` chooses occlusion, base colour (COLOR_0) or both. three.js up
-to r151 reads an aoMap through its second UV set; its GLTFLoader copies TEXCOORD_0 there when
-the file has no TEXCOORD_1 (r111's source, "Duplicating UVs to support aoMap"), so none is
-written. glTF's UVs have v down from the image's top-left corner: v is flipped on writing.
+to r150 reads an aoMap through its second UV set whatever texCoord says; its GLTFLoader copies
+TEXCOORD_0 there when the file has no TEXCOORD_1 (r111's source, "Duplicating UVs to support
+aoMap"), and from r151 a map reads its texCoord's set, so none is written (one unlike
+TEXCOORD_0 would misplace the AO in the older ones). glTF's UVs have v down from the image's
+top-left corner: v is flipped on writing.
 """
 from __future__ import annotations
 
