@@ -13,7 +13,7 @@ normal, on both sides, with no distance limit; the side with more rays escaping 
 one, its share of escaping rays the point's AO (as Blender and aobaker bake, two-sided here as
 our map is). Against it, Spearman's rank correlation of
 - our texels: the baked texture sampled bilinearly at the point's UV;
-- our vertex AO (`ao_vertex`, the default smoothing) interpolated barycentrically;
+- our vertex AO (`compute`'s `ao_vertex`, the default smoothing) interpolated barycentrically;
 - MeshLab's route: xatlas UVs, then `compute_texmap_from_color` from our vertex colours, the
   texture sampled at the point's UV;
 - a 64-ray per-texel bake: Embree at every texel centre of our UVs (the texel's surface point
@@ -217,8 +217,9 @@ def fidelity(name: str, vertices: np.ndarray, faces: np.ndarray, args, options: 
     reference, ray_seconds = timed(tracer.ao, points, face_normals(vertices, faces)[face],
                                    args.rays, seed=2)
     baked, bake_seconds = timed(bake, vertices, faces, uvs=uvs, size=args.size, **options)
+    result, compute_seconds = timed(compute, vertices, faces, **options)   # as vbao ao runs
     at_uvs = point_uvs(uvs, face, weights)
-    vertex_ao = baked.result.ao_vertex(DEFAULT_SMOOTHING)
+    vertex_ao = result.ao_vertex(DEFAULT_SMOOTHING)
     ours = sample_bilinear(baked.texture, at_uvs)
     interpolated = np.einsum("pk,pk->p", weights, vertex_ao[faces[face]])
     meshlab, meshlab_seconds = timed(meshlab_route, vertices, faces, uvs, vertex_ao, size)
@@ -229,9 +230,9 @@ def fidelity(name: str, vertices: np.ndarray, faces: np.ndarray, args, options: 
           f"{baked.unseen_texels}, overlap {baked.overlap_share:.2%}")
     for label, values, seconds in (
             (f"our texels ({size[0]}^2)", ours, bake_seconds),
-            ("our vertex AO, interpolated", interpolated, baked.result.seconds),
+            ("our vertex AO, interpolated", interpolated, compute_seconds),
             ("MeshLab route (xatlas + texmap)", sample_bilinear(meshlab, at_uvs),
-             meshlab_seconds + baked.result.seconds),
+             meshlab_seconds + compute_seconds),
             (f"Embree {TEXEL_RAYS[0]}-ray texel bake", sample_bilinear(embree, at_uvs),
              embree_seconds)):
         print(f"  {label:<34} {spearman(values, reference):6.3f}  ({seconds:.2f} s)",
@@ -294,7 +295,8 @@ def main() -> None:
     options = dict(viewpoints=args.viewpoints, resolution=args.resolution)
     print(f"Spearman rho at random surface points against ray-traced AO ({args.rays} "
           f"cosine-weighted rays a side, both sides, no distance limit); {args.viewpoints} views "
-          f"at {args.resolution[0]}x{args.resolution[1]}; seconds in brackets")
+          f"at {args.resolution[0]}x{args.resolution[1]}; seconds in brackets (the vertex AO's "
+          "a compute, the MeshLab route's a compute and its texmap; xatlas apart)")
     meshes = [(name.split(".")[0], *read_arrays(MODELS / name)) for name in SCANS
               if (MODELS / name).exists() and (not args.only or name.split(".")[0] in args.only)]
     for name, vertices, faces in meshes:

@@ -29,9 +29,15 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 def refused(capsys, folder: Path, *argv) -> str:
     """Run `vbao bake ARGV` in-process; assert exit 2, one line on stderr and `folder`
     untouched; return the line."""
+    return refused_command(capsys, folder, "bake", *argv)
+
+
+def refused_command(capsys, folder: Path, command: str, *argv) -> str:
+    """Run `vbao COMMAND ARGV` in-process; assert exit 2, one line on stderr and `folder`
+    untouched; return the line."""
     before = snapshot(folder)
     try:
-        code = main(["bake", *map(str, argv)])
+        code = main([command, *map(str, argv)])
     except SystemExit as stop:   # argparse's own refusals
         code = stop.code
     captured = capsys.readouterr()
@@ -181,20 +187,6 @@ def test_the_input_is_never_the_output(capsys, tmp_path):
     assert "is an input" in refused(capsys, tmp_path, source, source, "--force")
 
 
-def batch_refused(capsys, folder: Path, *argv) -> str:
-    """Run `vbao batch ARGV` in-process; assert exit 2, one line and `folder` untouched."""
-    before = snapshot(folder)
-    try:
-        code = main(["batch", *map(str, argv)])
-    except SystemExit as stop:
-        code = stop.code
-    captured = capsys.readouterr()
-    lines = captured.err.splitlines()
-    assert code == 2 and len(lines) == 1 and "Traceback" not in captured.err, captured.err
-    assert snapshot(folder) == before
-    return lines[0]
-
-
 @pytest.mark.parametrize("options, said", [
     (["--bake", "--format", "ply"], "a bake writes"),
     (["--bake", "--format", "obj", "--into", "occlusion"], "--into"),
@@ -205,7 +197,8 @@ def batch_refused(capsys, folder: Path, *argv) -> str:
 ])
 def test_a_batch_bake_refuses_what_does_not_fit_before_any_work(capsys, tmp_path, plain_obj,
                                                                 options, said):
-    line = batch_refused(capsys, tmp_path, plain_obj, "-o", tmp_path / "out", *options)
+    line = refused_command(capsys, tmp_path, "batch", plain_obj, "-o", tmp_path / "out",
+                           *options)
     assert said in line
     assert not (tmp_path / "out").exists()
 

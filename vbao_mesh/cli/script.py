@@ -13,6 +13,9 @@ from .options import EXIT_OK, add_mesh_in_and_out, errors_named
 from .progress import describe, steps_bar, wants_bar
 
 
+TEXTURED_FORMATS = (".ply", ".obj")   # the formats pymeshlab writes with UVs and a texture name
+
+
 def shown_default(kind: str, default: str) -> str:
     """A parameter's default as the help shows it: an unset string is empty, anything else unset."""
     return default or ("empty" if kind == "RichString" else "unset")
@@ -22,7 +25,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     script = commands.add_parser(
         "script", help="run a MeshLab .mlx filter script that may use our filter",
         description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
-                    f"{mlx.FILTER_NAME!r} run our filter; every other step is a stock MeshLab "
+                    f"{mlx.FILTER_NAME!r} run our filter, steps named "
+                    f"{mlx.BAKE_FILTER_NAME!r} our bake (its texture written beside OUTPUT, "
+                    "which is then a .ply or .obj; parameters "
+                    + ", ".join(mlx.BAKE_PARAMETERS) + "); every other step is a stock MeshLab "
                     f"filter run by pymeshlab, old MeshLab names (1.3.3 to 2023.12) mapped to "
                     f"today's. INPUT may be a point cloud if a step before our filter makes "
                     f"faces. Our filter's parameters: "
@@ -43,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
     source, target = Path(args.input), Path(args.output)
     if any(step.ours for step in steps):
         check_mesh_format(target)
+    if mlx.bakes(steps) and target.suffix.lower() not in TEXTURED_FORMATS:
+        raise ValueError(f"{target}: a script that bakes a texture writes "
+                         f"{' or '.join(TEXTURED_FORMATS)}, which keep UVs and the texture's "
+                         "name")
     check_target(target, [source, script], args.force)
     with steps_bar(wants_bar(args)) as shown:
         announce = shown.step if shown else (lambda text: None)
@@ -57,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
                                      announce=shown and shown.step)
         announce(f"writing {target.name}")
         save_mesh(meshset, target, inputs=[source, script], force=args.force,
-                  face_colour=face_colour, textures_from=source)
+                  face_colour=face_colour, textures_from=source,
+                  held_textures=mlx.bakes(steps))
     if args.json:
         print(json.dumps({"input": str(source), "output": str(target), "steps": len(steps),
                           "warnings": [note for step in steps for note in step.notes],

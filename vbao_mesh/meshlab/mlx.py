@@ -36,9 +36,12 @@ from .legacy import (Legacy, labelled, legacy_filter, python_parameter_name, tod
                      today_filter_names, today_parameters, today_python_name)
 from .filter_options import (DEFAULT_SMOOTHING, DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES,
                              VERTEX_COLOURS, checked_options)
+from ..applications.bake.uv import checked_padding, checked_size
 from ..files import read_at_most
+from .bakefilter import DEFAULT_TEXTURE, bake_meshset, checked_texture_name
 
 FILTER_NAME = "Viewpoint-Based Ambient Occlusion"
+BAKE_FILTER_NAME = "Viewpoint-Based Ambient Occlusion Texture"  # the bake (bakefilter.py)
 
 # Parameter types MeshLab writes as several attributes, gathered as "a,b,c" in this order
 _POINT = ("x", "y", "z")
@@ -73,6 +76,18 @@ PARAMETERS = {
     "select_unseen": ("RichBool", "false", "Select the faces no viewpoint sees"),
     "device": ("RichString", "", "OpenCL device name part; empty for PoCL"),
 }
+
+# The bake's <Param>s: its own, then those of our filter that concern the views and the tone.
+UV_CHOICES = (None, "keep", "new")
+_VIEW_PARAMETERS = ("viewpoints", "width", "height", "distance", "orthographic", "clip_low",
+                    "clip_high", "tone", "subpixel", "device")
+BAKE_PARAMETERS = {
+    "textname": ("RichString", DEFAULT_TEXTURE, "Texture file name: plain, .png, beside the mesh"),
+    "size": ("RichInt", "1024", "Texels a side"),
+    "padding": ("RichInt", "8", "Gutter texels that take their chart's nearest value"),
+    "uv": ("RichEnum", "0", "UVs: 0 the mesh's where it has them, else new; 1 keep; 2 new"),
+    "strict": ("RichBool", "false", "Refuse overlapping UVs instead of a warning"),
+    **{name: PARAMETERS[name] for name in _VIEW_PARAMETERS}}
 
 # How MeshLab writes each parameter type, and the pymeshlab types each may feed.
 _VALUE_SYNTAX = {
@@ -124,6 +139,11 @@ class Step:
     def ours(self) -> bool:
         return self.name == FILTER_NAME
 
+    @property
+    def bakes(self) -> bool:
+        """Whether the step is our bake (BAKE_FILTER_NAME)."""
+        return self.name == BAKE_FILTER_NAME
+
     def where(self) -> str:
         return step_label(self.position, self.old_name or self.name,
                           self.name if self.old_name else None)
@@ -160,6 +180,8 @@ def parse_script(text: str, strict: bool = False) -> list[Step]:
     for step in steps:
         if step.ours:
             _check_ours(step)
+        elif step.bakes:
+            _check_bake(step)
         elif step.action == "filter":
             _check_stock(step)
         else:
@@ -183,7 +205,7 @@ def _step(position: int, element: ElementTree.Element, strict: bool) -> Step:
                 raise ValueError(f"{where}: refused (--strict): MeshLab no longer has this "
                                  f"filter and it does nothing today ({legacy.noop})")
             notes.append(f"{where}: skipped, it does nothing today ({legacy.noop})")
-    elif element.get("name") and element.get("name") != FILTER_NAME:
+    elif element.get("name") and element.get("name") not in (FILTER_NAME, BAKE_FILTER_NAME):
         element, notes = _modernised(position, element, legacy, strict)
     if element.tag == "xmlfilter" and element.get("name"):
         element = _translated(position, element, legacy)
@@ -361,15 +383,49 @@ def _check_value(step: Step, name: str, kind: str, value: str) -> None:
         raise ValueError(f"{step.where()}: parameter {name!r} = {value} does not fit a RichInt")
 
 
-def _check_ours(step: Step) -> None:
+def _check_parameters(step: Step, table: dict) -> None:
     for name, (kind, value) in step.params.items():
-        if name not in PARAMETERS:
+        if name not in table:
             raise ValueError(f"{step.where()}: unknown parameter {name!r}; known: "
-                             f"{', '.join(PARAMETERS)}")
-        if kind != PARAMETERS[name][0]:
+                             f"{', '.join(table)}")
+        if kind != table[name][0]:
             raise ValueError(f"{step.where()}: parameter {name!r} must be "
-                             f"{PARAMETERS[name][0]}, not {kind or 'untyped'}")
+                             f"{table[name][0]}, not {kind or 'untyped'}")
         _check_value(step, name, kind, value)
+
+
+def _check_bake(step: Step) -> None:
+    _check_parameters(step, BAKE_PARAMETERS)
+    try:
+        options = _bake_options(step)
+        checked_texture_name(options["textname"])
+        checked_padding(options["padding"], checked_size(options["size"]))
+    except ValueError as error:
+        raise ValueError(f"{step.where()}: {error}") from None
+
+
+def _bake_options(step: Step) -> dict:
+    """The bake's keywords (bakefilter.bake_meshset) from a checked step."""
+    value = {name: step.params.get(name, (kind, default))[1]
+             for name, (kind, default, _) in BAKE_PARAMETERS.items()}
+    if int(value["uv"]) >= len(UV_CHOICES):
+        raise ValueError(f"{step.where()}: parameter 'uv' is an index 0-2, got {value['uv']}")
+    views = checked_options(_our_options(step))
+    return dict({name: views[name] for name in ("viewpoints", "resolution", "distance",
+                                                "orthographic", "clip", "tone", "subpixel",
+                                                "device")},
+                textname=value["textname"], size=int(value["size"]),
+                padding=int(value["padding"]), uv=UV_CHOICES[int(value["uv"])],
+                strict=value["strict"].lower() == "true")
+
+
+def bakes(steps: list[Step]) -> bool:
+    """Whether any step bakes a texture (then the output must hold one)."""
+    return any(step.bakes for step in steps)
+
+
+def _check_ours(step: Step) -> None:
+    _check_parameters(step, PARAMETERS)
     try:
         options = checked_options(_our_options(step))
         meshlab.check_options(options["viewpoints"], options["smoothing"],
@@ -559,15 +615,25 @@ def check_layers(meshset: pymeshlab.MeshSet, steps: list[Step]) -> None:
             missing = layers.check_mesh_index(index)
             if missing:
                 raise ValueError(f"{step.where()}: parameter {name!r} = {index}: {missing}")
-        if step.ours and layers.current_has_faces() is False:
+        if (step.ours or step.bakes) and layers.current_has_faces() is False:
             raise ValueError(f"{step.where()}: mesh {layers.current} has no faces at this step "
                              "(a point cloud has nothing to occlude); reconstruct a surface "
                              "first, e.g. with 'Surface Reconstruction: Screened Poisson'")
-        if not step.ours and step.action != "noop":
+        if step.bakes:   # a copy of the current mesh, with its texture, becomes current
+            layers.after("generate_copy_of_current_mesh", {}, {})
+        elif not step.ours and step.action != "noop":
             flags = {python_parameter_name(name): value.strip().lower() == "true"
                      for name, (kind, value) in step.params.items() if kind == "RichBool"}
             layers.after(step.action if step.action != "filter"
                          else python_filter_name(step.name), step.mesh_indices(), flags)
+
+
+def _views_only(progress: Progress) -> Callable[[str, float, float], None]:
+    """A bake's progress(step, done, total) fed to a views' progress(done, total)."""
+    def views(step: str, done: float, total: float) -> None:
+        if step == "views":
+            progress(int(done), int(total))
+    return views
 
 
 def _check_meshes_exist(meshset: pymeshlab.MeshSet, step: Step) -> None:
@@ -590,9 +656,12 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
     for step in steps:
         if announce is not None:
             announce(f"step {step.position}/{len(steps)}: {step.name}")
-        if step.ours:
+        if step.ours or step.bakes:
             try:
-                reports.append(meshlab.apply(meshset, **_our_options(step), progress=progress))
+                reports.append(
+                    meshlab.apply(meshset, **_our_options(step), progress=progress) if step.ours
+                    else bake_meshset(meshset, **_bake_options(step),
+                                      progress=progress and _views_only(progress)))
             except ValueError as error:
                 raise ValueError(f"{step.where()}: {error}") from None
         else:

@@ -274,15 +274,20 @@ def carried_textures(meshset: pymeshlab.MeshSet,
 
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
               force: bool = False, face_colour: bool = True,
-              textures_from: Path | None = None) -> list[Path]:
+              textures_from: Path | None = None, held_textures: bool = False) -> list[Path]:
     """Save the current mesh by the output's extension (`MESH_FORMATS` says which keep the
     occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
     the mesh file `textures_from` are copied beside the output byte for byte under their own
-    names (`textures`); pymeshlab never writes images. Returns the files written."""
-    names, images = carried_textures(meshset, textures_from)
+    names (`textures`); pymeshlab writes no image, except with `held_textures` the images the
+    mesh holds in memory under plain names (a bake's texture), which it writes beside the
+    output instead. Returns the files written."""
+    held = list(meshset.current_mesh().textures()) if held_textures else []
+    if any(not textures.is_plain(name) for name in held):
+        raise ValueError(f"{output}: a texture the mesh holds is not a plain file name")
+    names, images = ([], []) if held_textures else carried_textures(meshset, textures_from)
 
     def write(path: Path) -> None:
-        options = dict(save_textures=False)
+        options = dict(save_textures=held_textures)
         try:
             try:
                 meshset.save_current_mesh(str(path), save_face_color=face_colour, **options)
@@ -300,4 +305,5 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
                 raise ValueError(f"{output}: {error}") from None
     if textures_from is not None:  # its .mtl and textures are inputs too
         inputs = [*inputs, *textures.input_files(Path(textures_from))]
-    return write_atomically(output, write, inputs=inputs, force=force, companions=images)
+    return write_atomically(output, write, inputs=inputs, force=force, companions=images,
+                            own=held)
