@@ -277,3 +277,12 @@ def test_a_batch_bakes_every_input(tmp_path, colour_cube):
     for name in ("cube.glb", "other.glb"):
         occlusion = glb_json((out / name).read_bytes())["materials"][0]["occlusionTexture"]
         assert occlusion["texCoord"] == 0
+
+
+def test_a_resumed_batch_of_png_textures_records_the_landed_ones(tmp_path, colour_cube):
+    out = tmp_path / "out"
+    argv = ["batch", str(colour_cube), "-o", str(out), "--bake", "--format", "png",
+            "--workers", "1", *QUICK]
+    assert main(argv) == 0
+    (out / "vbao-batch.jsonl").unlink()     # the run killed between the texture and its record
+    assert main([*argv, "--resume", "--json"]) == 0

@@ -159,6 +159,8 @@ def landed_record(source: Path, target: Path) -> dict:
     status "ok", its faces read from the output itself, no seconds and no worker."""
     record = {"input": str(source), "output": str(target), "status": "ok", "error": None,
               "seconds": None, "faces": None, "worker": None, "from_output": True}
+    if target.suffix.lower() == ".png":   # a baked texture alone holds no faces to count
+        return record
     try:
         meshset = load_meshset(target)   # kept alive while its mesh is read
         record["faces"] = meshset.current_mesh().face_number()
