@@ -29,9 +29,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                     f"{mlx.BAKE_FILTER_NAME!r} our bake (its texture written beside OUTPUT, "
                     "which is then a .ply or .obj; parameters "
                     + ", ".join(mlx.BAKE_PARAMETERS) + "); every other step is a stock MeshLab "
-                    f"filter run by pymeshlab, old MeshLab names (1.3.3 to 2023.12) mapped to "
-                    f"today's. INPUT may be a point cloud if a step before our filter makes "
-                    f"faces. Our filter's parameters: "
+                    "filter run by pymeshlab, old MeshLab names (1.3.3 to 2023.12) mapped to "
+                    "today's. INPUT may be a point cloud if a step before our filter makes "
+                    "faces. Our filter's parameters: "
                     + "; ".join(f"{name} ({kind}, default {shown_default(kind, default)}): {text}"
                                 for name, (kind, default, text) in mlx.PARAMETERS.items()))
     script.add_argument("script", metavar="SCRIPT.mlx", help="MeshLab filter script")
