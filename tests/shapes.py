@@ -168,6 +168,45 @@ def bumped_sheet(n: int = 48, amplitude: float = 0.02) -> tuple[np.ndarray, np.n
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1), faces
 
 
+def cube_with_inner_wall(n: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """`tiled_cube(n)` (n even) with a wall inside it: an n x n grid in the plane x = 0 whose
+    rim is the cube's own ring of vertices at x = 0 (shared, not copied). The wall's faces come
+    after the cube's and no view can see them; its inner vertices belong to it alone."""
+    vertices, faces = tiled_cube(n)
+    u = np.linspace(-0.5, 0.5, n + 1)
+    y, z = (g.ravel() for g in np.meshgrid(u, u, indexing="ij"))
+    wall = np.stack([np.zeros(len(y)), y, z], axis=1)
+    rim = (np.abs(y) == 0.5) | (np.abs(z) == 0.5)
+    index = np.empty(len(wall), np.int64)
+    for i in np.flatnonzero(rim):  # the cube's vertex at the same place
+        index[i] = np.flatnonzero((np.abs(vertices - wall[i]) < 1e-12).all(axis=1))[0]
+    index[~rim] = len(vertices) + np.arange((~rim).sum())
+    grid = index.reshape(n + 1, n + 1)
+    a, b, c, d = grid[:-1, :-1], grid[1:, :-1], grid[1:, 1:], grid[:-1, 1:]
+    wall_faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                                 np.stack([a, c, d], -1).reshape(-1, 3)])
+    return np.vstack([vertices, wall[~rim]]), np.vstack([faces, wall_faces])
+
+
+def box_with_opening(opening: float = 0.5, plate: float = 0.2,
+                     height: float = -0.95) -> tuple[np.ndarray, np.ndarray]:
+    """A closed cube of edge 2 ([-1, 1]^3) whose top (y = 1) has a square opening of half-side
+    `opening` in its middle, and a square plate of half-side `plate` / 2 at y = `height`,
+    centred, facing up (faces -2 and -1): the plate sees the sky through the opening alone,
+    and its underside, just above the floor, no view sees."""
+    vertices, faces = cube(2.0)
+    sides = faces[np.r_[0:6, 8:12]]          # every side but the top (+y, faces 6 and 7)
+    h, p = opening, plate / 2.0
+    ring = np.array([[-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1],
+                     [-h, 1, -h], [h, 1, -h], [h, 1, h], [-h, 1, h]], float)
+    top = np.array([[o, (o + 1) % 4, 4 + (o + 1) % 4] for o in range(4)]
+                   + [[o, 4 + (o + 1) % 4, 4 + o] for o in range(4)]) + len(vertices)
+    square = np.array([[-p, height, -p], [p, height, -p], [p, height, p], [-p, height, p]])
+    first = len(vertices) + len(ring)
+    plate_faces = np.array([[0, 2, 1], [0, 3, 2]]) + first   # normal +y
+    return (np.vstack([vertices, ring, square]), np.vstack([sides, top, plate_faces]))
+
+
 def box_on_ground(ground: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
     """A ground square of side 2 `ground` at y = 0, two triangles (faces 0 and 1), and a unit
     box standing on its middle (x, z in [-1/2, 1/2], y in [0, 1]) without a bottom, ten

@@ -8,6 +8,7 @@ import sys
 import textwrap
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ import scipy.ndimage
 
 import shapes
 import vbao_mesh
+import vbao_mesh.applications.bake as bake_module
 from vbao_mesh.applications.bake import gutters, unwrap, uv
 from vbao_mesh.engine.occlusion import fitted_tone
 
@@ -57,9 +59,13 @@ def ground_and_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (dict(strict="yes"), "strict"),
     (dict(uvs=np.full((2, 3, 2), np.nan)), "NaN"), (dict(uvs=np.full((2, 3, 2), 1.5)), "[0, 1]"),
     (dict(uvs=np.zeros((2, 3))), "shape"), (dict(uvs=np.full((2, 3, 2), "a")), "real"),
-    (dict(viewpoints=13), "viewpoints"),
+    (dict(viewpoints=13), "viewpoints"), (dict(viewpoints=13, uvs=None), "viewpoints"),
+    (dict(tone="loud", uv="new"), "tone"), (dict(resolution=(0, 5), uv="new"), "resolution"),
 ])
-def test_bad_input_is_one_clear_value_error(options, words):
+def test_bad_input_is_one_clear_value_error(options, words, monkeypatch):
+    """Each bad option is one ValueError line naming it; the view and tone options are
+    checked before xatlas would run (a stand-in that fails the test if it is called)."""
+    monkeypatch.setattr(bake_module, "new_uvs", lambda *args: pytest.fail("unwrapped first"))
     vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     faces = np.array([[0, 1, 2], [0, 2, 3]])
     options = {"uvs": vertices[faces][..., :2], **options}
@@ -144,7 +150,7 @@ def test_overlapping_uvs_warn_with_their_share_and_strict_refuses_them():
     strict=True refuses the UVs in one line."""
     vertices, faces, uvs = ground_and_box()
     uvs[4:6] = uvs[2:4]                       # side 1 onto side 0's square
-    with pytest.warns(UserWarning, match=r"\d+\.\d+ % of the covered texels"):
+    with pytest.warns(UserWarning, match=r"\d+ texels, [\d.]+ % of the covered ones"):
         baked = vbao_mesh.bake(vertices, faces, uvs=uvs, size=64, **FAST)
     texels = uv.TexelMap.of(uvs, (64, 64))
     assert baked.overlap_share == pytest.approx((texels.claims > 1).sum() / texels.covered.sum())
@@ -416,12 +422,13 @@ def test_xatlas_process_ends_at_once_when_its_parent_is_killed(tmp_path):
     killed = time.monotonic()
     parent.send_signal(signal.SIGKILL)
     parent.wait()
+    parent.stdout.close()
     while time.monotonic() - killed < 5:
         try:
             os.kill(pid, 0)                  # (an orphan is reaped by init, or lingers as a
         except ProcessLookupError:           # zombie of the subreaper: read its state)
             break
-        if open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] == "Z":
+        if Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] == "Z":
             break
         time.sleep(0.05)
     assert time.monotonic() - killed < 1.5
@@ -432,3 +439,24 @@ def test_warnings_name_no_overlap_for_clean_uvs():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         vbao_mesh.bake(vertices, faces, uvs=square_uvs(vertices, faces), size=16, **FAST)
+
+
+def test_the_bake_and_baked_tables_are_the_signature_and_the_fields():
+    """docs/api.md lists bake's parameters with their defaults (compute's, for the view and
+    tone options) and Baked's fields, each named in the docstrings."""
+    import dataclasses
+    import inspect
+
+    from test_docs import table, words_of
+    parameters = inspect.signature(vbao_mesh.bake).parameters
+    assert [(row[0].strip("`"), row[1]) for row in table("api.md", "## bake")] == [
+        (name, "" if p.default is inspect.Parameter.empty else f"`{p.default!r}`")
+        for name, p in parameters.items()]
+    assert set(parameters) <= words_of(vbao_mesh.bake.__doc__)
+    compute = inspect.signature(vbao_mesh.compute).parameters
+    for name in ("viewpoints", "resolution", "distance", "orthographic", "clip", "tone",
+                 "subpixel"):
+        assert parameters[name].default == compute[name].default
+    fields = [field.name for field in dataclasses.fields(vbao_mesh.Baked)]
+    assert [row[0].strip("`") for row in table("api.md", "## Baked")] == fields
+    assert set(fields) <= words_of(vbao_mesh.Baked.__doc__)
