@@ -75,7 +75,8 @@ def test_a_texture_size_out_of_range_is_refused(capsys, tmp_path, plain_obj, siz
 
 @pytest.mark.parametrize("option, value", [("--bits", "12"), ("--padding", "-1"),
                                            ("--padding", "100000"), ("--uv", "old"),
-                                           ("--into", "emissive"), ("--clip", "98,2")])
+                                           ("--into", "emissive"), ("--clip", "98,2"),
+                                           ("--measure", "visibility")])
 def test_an_option_out_of_range_is_refused(capsys, tmp_path, plain_obj, option, value):
     assert option in refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb", option, value)
 

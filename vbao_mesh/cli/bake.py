@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.api import checked_distance
+from ..engine.visibility import DEFAULT_MEASURE
 from ..applications.bake.unwrap import StepProgress
 from ..meshlab.aotexture import BITS
 from ..meshlab.baked import BAKE_FORMATS, check_bake_format
@@ -105,8 +106,13 @@ def check_bake_options(args: argparse.Namespace, output: Path) -> None:
 
 
 def bake_options(args: argparse.Namespace) -> dict[str, Any]:
-    """What `bake_one` takes from the command line."""
-    return dict(map_options(args), size=args.size, padding=args.padding, uv=args.uv,
+    """What `bake_one` takes from the command line; ValueError for --measure visibility,
+    which texels do not have yet."""
+    options = map_options(args)
+    if options.pop("measure") != DEFAULT_MEASURE:
+        raise ValueError(f"--measure {args.measure}: a bake's texels have the PMI map only "
+                         f"(--measure {DEFAULT_MEASURE})")
+    return dict(options, size=args.size, padding=args.padding, uv=args.uv,
                 strict=args.strict, smoothing=args.smooth, bits=args.bits, into=args.into)
 
 
@@ -138,8 +144,9 @@ def run(args: argparse.Namespace) -> int:
     check_bake_options(args, Path(args.output))
     source, target = Path(args.mesh), Path(args.output)
     check_target(target, [source], args.force)
+    options = bake_options(args)
     with steps_bar(wants_bar(args)) as shown:
-        record = bake_one(source, target, bake_options(args), inputs=[source], force=args.force,
+        record = bake_one(source, target, options, inputs=[source], force=args.force,
                           progress=shown and shown.baking, step=shown and shown.step)
     if record["status"] != "ok":
         print(f"vbao: error: {one_line(record['error'])}", file=sys.stderr)
