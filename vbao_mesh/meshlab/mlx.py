@@ -787,4 +787,6 @@ def run_script(meshset: pymeshlab.MeshSet, steps: list[Step],
         except ValueError as error:
             raise ValueError(error if str(error).startswith(step.where())
                              else f"{step.where()}: {error}") from None
+        if meshset.mesh_number() == 0:
+            raise ValueError(f"{step.where()}: left no mesh; a script must keep a mesh to write")
     return reports
