@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 import vbao_mesh
-from tests.test_bake_files import charted_cube, glb_image, glb_json
+from test_bake_files import charted_cube, glb_image, glb_json
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab.aotexture import png_levels
 from vbao_mesh.meshlab.meshfile import load_meshset, mesh_arrays, wedge_uvs

@@ -15,7 +15,7 @@ import pytest
 import trimesh
 from PIL import Image
 
-from tests import shapes
+import shapes
 from vbao_mesh.meshlab import aotexture, baked, gltf
 from vbao_mesh.meshlab.wedges import split_by_uv
 

@@ -8,7 +8,7 @@ import pymeshlab
 import pytest
 
 import vbao_mesh
-from tests.test_bake_cli import textured_obj
+from test_bake_cli import textured_obj
 from vbao_mesh.meshlab.aotexture import png_levels
 
 QUICK = dict(size=32, viewpoints=12, resolution=(64, 48))

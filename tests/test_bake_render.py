@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 import vbao_mesh.cli.pictures
-from tests.test_bake_files import charted_cube
+from test_bake_files import charted_cube
 from vbao_mesh.applications.views import parse_view, picture_camera, view_direction
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab import baked

@@ -14,8 +14,8 @@ from PIL import Image
 from scipy import ndimage
 
 import vbao_mesh
-from tests import browser, shapes
-from tests.conftest import on_ci
+import browser, shapes
+from conftest import on_ci
 from vbao_mesh.applications.views import picture_camera
 from vbao_mesh.meshlab import baked
 from vbao_mesh.pictures.render import rasterise

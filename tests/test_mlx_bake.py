@@ -10,8 +10,8 @@ import pymeshlab
 import pytest
 
 import vbao_mesh
-from tests.test_bake_cli import refused_command, textured_obj
-from tests.test_bake_files import charted_cube
+from test_bake_cli import refused_command, textured_obj
+from test_bake_files import charted_cube
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.aotexture import png_levels
