@@ -6,6 +6,14 @@
 // g_v(t), is added into the texel's two running sums:
 //   sums[t] += (t(v) g, t(v) g (log2 g - log2 a_v))   where vis_v(t) = 1 and g > 0,
 // with t(v) = 1 (p(v) by area) or w_v / a_v (importances), 0 for a view that sees nothing.
+// Under measure="visibility" (section 5's last bullet) add_texel_visibility_views also adds,
+// for every view with d = n_t . e_v != 0 (e_v the unit vector from x_t to the eye, u_v =
+// -forward orthographic), into four more running sums per texel:
+//   visibility[t] += (|d| vis, |d|, 0, 0) where d > 0 (the normal's side), (0, 0, |d| vis, |d|)
+// where d < 0, vis = vis_v(t) in {0, 1} (0 off the image and in a view that sees nothing);
+// engine/texels.py takes the side of the texel's face's open side. Both kernels are one body
+// inlined with the choice a constant: the PMI kernel is the PMI loop alone, and both add U
+// and W alike, bit for bit.
 // Each texel adds its views in view order, batch after batch: the same bits however the views
 // are batched and whatever the number of cores.
 //
@@ -67,17 +75,31 @@ INLINE double plane_depth(const double3 n, const double c, const double3 origin,
     return (c - dot(n, origin)) / dot(n, direction);
 }
 
-// Work-item t: texel t's sums over the batch's `views` views.
-__kernel void add_texel_views(__global const double *points,      // [3][n_texels] x_t, rows
-                              __global const uint *texel_faces,   // [n_texels] o_t
-                              __global const double4 *planes,     // [n_faces] unit n_o, n_o . x
-                              const uint n_texels,
-                              __global const double *cameras,     // [views][CAMERA_STRIDE]
-                              __global const double2 *view_terms, // [views] (t(v), log2 a_v)
-                              const uint views,
-                              __global const ulong *keys,         // [views][height][width]
-                              const int width, const int height, const int orthographic,
-                              __global double2 *sums)             // [n_texels], added into
+// d = n . e_v for the point x (relative to the eye: p = x - eye), e_v the unit vector from x
+// to the eye, or -forward orthographic.
+INLINE double facing(const double3 n, const double3 p, const double3 forward,
+                     const int orthographic)
+{
+    return dot(n, orthographic ? -forward : -p / sqrt(dot(p, p)));
+}
+
+// |d| on the side of the normal it is on: (d, 0) for d > 0, (0, -d) for d < 0, (0, 0) edge-on.
+INLINE double2 on_its_side(const double d)
+{
+    return (double2)(d > 0.0 ? d : 0.0, d < 0.0 ? -d : 0.0);
+}
+
+// Texel t's sums over the batch's `views` views (the kernels below; `visibility` NULL and
+// unread where `with_visibility` is false). The loop is the PMI map's alone; with the
+// visibility, the views where x_t is visible add |d| into `seen` (per side: normal's, other)
+// where they add g, and a second loop, which reads no keys, adds every view's |d| into
+// `weights`; visibility[t] holds (seen.x, weights.x, seen.y, weights.y).
+INLINE void texel_views(__global const double *points, __global const uint *texel_faces,
+                        __global const double4 *planes, const uint n_texels,
+                        __global const double *cameras, __global const double2 *view_terms,
+                        const uint views, __global const ulong *keys, const int width,
+                        const int height, const int orthographic, __global double2 *sums,
+                        __global double4 *visibility, const bool with_visibility)
 {
     const size_t t = get_global_id(0);
     if (t >= n_texels) return;
@@ -85,6 +107,8 @@ __kernel void add_texel_views(__global const double *points,      // [3][n_texel
     const double4 own = planes[texel_faces[t]];
     const double3 n = own.xyz;
     double2 sum = sums[t];
+    const double4 before = with_visibility ? visibility[t] : (double4)(0.0);
+    double2 seen = before.xz, weights = before.yw;
     for (uint v = 0; v < views; ++v) {
         const double weight = view_terms[v].x;
         if (weight == 0.0) continue;                 // a view that sees nothing
@@ -124,6 +148,7 @@ __kernel void add_texel_views(__global const double *points,      // [3][n_texel
             }
         }
         if (!visible) continue;
+        if (with_visibility) seen += on_its_side(facing(n, p, forward, orthographic));
         // g: |n . e| f^2 r / d^3 = |n . p| f^2 / Z^3 in perspective, |n . u_v| / p^2 = |n . d| s^2
         const double g = orthographic ? fabs(dot(n, forward)) * scale * scale
                                       : fabs(dot(n, p)) * scale * scale / (Z * Z * Z);
@@ -131,4 +156,42 @@ __kernel void add_texel_views(__global const double *points,      // [3][n_texel
         sum += weight * g * (double2)(1.0, log2_positive(g) - view_terms[v].y);
     }
     sums[t] = sum;
+    if (!with_visibility) return;
+    for (uint v = 0; v < views; ++v) {               // every view's weight, seen or not
+        __global const double *cam = cameras + v * CAMERA_STRIDE;
+        const double3 p = x - (double3)(cam[0], cam[1], cam[2]);
+        weights += on_its_side(facing(n, p, (double3)(cam[9], cam[10], cam[11]), orthographic));
+    }
+    visibility[t] = (double4)(seen.x, weights.x, seen.y, weights.y);
+}
+
+// Work-item t: texel t's two sums over the batch's views (the PMI map).
+__kernel void add_texel_views(__global const double *points,      // [3][n_texels] x_t, rows
+                              __global const uint *texel_faces,   // [n_texels] o_t
+                              __global const double4 *planes,     // [n_faces] unit n_o, n_o . x
+                              const uint n_texels,
+                              __global const double *cameras,     // [views][CAMERA_STRIDE]
+                              __global const double2 *view_terms, // [views] (t(v), log2 a_v)
+                              const uint views,
+                              __global const ulong *keys,         // [views][height][width]
+                              const int width, const int height, const int orthographic,
+                              __global double2 *sums)             // [n_texels], added into
+{
+    texel_views(points, texel_faces, planes, n_texels, cameras, view_terms, views, keys, width,
+                height, orthographic, sums, 0, false);
+}
+
+// Work-item t: texel t's two sums and its four formula (8) sums over the batch's views.
+__kernel void add_texel_visibility_views(__global const double *points,
+                                         __global const uint *texel_faces,
+                                         __global const double4 *planes, const uint n_texels,
+                                         __global const double *cameras,
+                                         __global const double2 *view_terms, const uint views,
+                                         __global const ulong *keys, const int width,
+                                         const int height, const int orthographic,
+                                         __global double2 *sums,       // [n_texels], added into
+                                         __global double4 *visibility) // [n_texels], added into
+{
+    texel_views(points, texel_faces, planes, n_texels, cameras, view_terms, views, keys, width,
+                height, orthographic, sums, visibility, true);
 }

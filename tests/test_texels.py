@@ -9,7 +9,7 @@ import reference
 import shapes
 import texel_reference
 from conftest import PLATFORMS
-from vbao_mesh.engine import raster
+from vbao_mesh.engine import api, raster
 from vbao_mesh.engine.api import compute, compute_with_texels
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.sphere import viewpoint_directions
@@ -58,19 +58,22 @@ def texel_run(vertices, faces, texel_faces, barycentrics, **options):
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 def test_texel_sums_equal_the_slow_reference_texel_by_texel(device, orthographic):
     """Every texel's two sums (sum_v t(v) g and sum_v t(v) g (log2 g - log2 a_v) over the views
-    that see it) equal the reference's, which casts its own ray through each texel's pixel
-    centre against the plane of the texel's face and reads the exact depth the reference
-    rasteriser resolved there; only texels with a decision within 1e-9 of the tolerance's edge
-    (none expected) are left out."""
+    that see it) and, under measure="visibility", its four formula (8) sums (sum_v |d| vis_v(t)
+    and sum_v |d| on either side of its normal, d = n_t . e_v, e_v towards the eye from x_t)
+    equal the reference's, which casts its own ray through each texel's pixel centre against
+    the plane of the texel's face and reads the exact depth the reference rasteriser resolved
+    there; only texels with a decision within 1e-9 of the tolerance's edge (none expected) are
+    left out. The texels' visibility takes the side its face's open side is on."""
     vertices, faces = box_on_ground()
     texel_faces, barycentrics = random_texels(faces, 240)
     result, channel, texels = texel_run(vertices, faces, texel_faces, barycentrics,
                                         viewpoints=12, resolution=(48, 40),
-                                        orthographic=orthographic, device=device)
+                                        orthographic=orthographic, device=device,
+                                        measure="visibility")
     a_v = result.a_v
     terms = np.stack([(a_v > 0) * 1.0, np.log2(np.where(a_v > 0, a_v, 1.0))], axis=1)
-    u, w, margin = texel_reference.texel_terms(vertices, faces, texel_faces, barycentrics,
-                                               result.cameras(), terms)
+    u, w, margin, sides = texel_reference.texel_terms(vertices, faces, texel_faces, barycentrics,
+                                                      result.cameras(), terms)
     decided = margin > 1e-9
     assert decided.mean() > 0.99
     seen = u > 0
@@ -78,6 +81,45 @@ def test_texel_sums_equal_the_slow_reference_texel_by_texel(device, orthographic
     np.testing.assert_allclose(texels.sums[decided, 0], u[decided], rtol=1e-9, atol=0)
     np.testing.assert_allclose(texels.sums[decided, 1], w[decided], rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(channel.seen[decided], seen[decided])
+    np.testing.assert_allclose(texels.visibility_sums[decided], sides[decided], rtol=1e-9,
+                               atol=1e-12)
+    assert (sides[:, 1] > 0).all() and (sides[:, 3] > 0).all()   # views on both sides
+    # the open side is the face's: the ground's and the card's upper side, the box's outside
+    normal_side = face_open_sides(vertices, faces, result)[texel_faces]
+    chosen = np.where(normal_side[:, None], sides[:, :2], sides[:, 2:])
+    expected = np.divide(chosen[:, 0], chosen[:, 1], out=np.zeros(len(u)),
+                         where=chosen[:, 1] > 0)
+    np.testing.assert_allclose(channel.visibility[decided], expected[decided], rtol=1e-9,
+                               atol=1e-12)
+    assert (channel.visibility[texel_faces == INSIDE] == 0).all()
+
+
+def face_open_sides(vertices, faces, result) -> np.ndarray:
+    """(F,) bool, True where the normal's side of the face is open (its sum of counts over
+    the views on that side is at least the other side's), from the result's kept counts."""
+    centroids = vertices[faces].mean(axis=1)
+    toward = result.eyes[:, None, :] - centroids[None]
+    if result.orthographic:
+        toward = np.broadcast_to(result.viewpoints[:, None, :], toward.shape)
+    facing = np.einsum("vfc,fc->vf", toward, unit_normals(vertices, faces))
+    counts = result.counts().toarray()
+    return (counts * (facing > 0)).sum(axis=0) >= (counts * (facing < 0)).sum(axis=0)
+
+
+def test_the_pmi_sums_are_the_same_bits_whichever_measure_and_pmi_adds_no_visibility():
+    """The kernel that adds formula (8)'s sums too leaves U and W as the PMI kernel makes
+    them, bit for bit (so the reference test above covers both), and the PMI map's run
+    computes no texel visibility."""
+    vertices, faces = box_on_ground()
+    texel_faces, barycentrics = random_texels(faces, 100)
+    options = dict(viewpoints=42, resolution=(40, 32))
+    _, pmi, plain = texel_run(vertices, faces, texel_faces, barycentrics, **options)
+    _, visible, both = texel_run(vertices, faces, texel_faces, barycentrics, **options,
+                                 measure="visibility")
+    assert both.sums.tobytes() == plain.sums.tobytes()
+    assert pmi.pmi.tobytes() == visible.pmi.tobytes()
+    assert pmi.visibility is None and plain.visibility_sums is None
+    assert visible.visibility.shape == (100,)
 
 
 def test_the_exported_keys_equal_the_reference_keys_pixel_for_pixel():
@@ -118,14 +160,26 @@ def test_the_face_result_is_computes_bit_for_bit_and_the_views_are_drawn_once(mo
     assert channel.seen.all()
 
 
-def test_texel_sums_are_the_same_bits_however_the_views_are_batched(monkeypatch):
+def test_texel_sums_are_the_same_bits_however_the_views_are_batched_kept_or_streamed(
+        monkeypatch):
+    """Each texel adds its views in view order, batch after batch, under either measure; the
+    texels read the first pass's keys, so streaming the counts changes nothing."""
     vertices, faces = box_on_ground()
     texel_faces, barycentrics = random_texels(faces, 100)
-    options = dict(viewpoints=42, resolution=(40, 32))
-    _, _, whole = texel_run(vertices, faces, texel_faces, barycentrics, **options)
+    options = dict(viewpoints=42, resolution=(40, 32), measure="visibility")
+    _, whole_channel, whole = texel_run(vertices, faces, texel_faces, barycentrics, **options)
     monkeypatch.setattr(raster, "MAX_BATCH", 3)
-    _, _, batched = texel_run(vertices, faces, texel_faces, barycentrics, **options)
-    np.testing.assert_array_equal(batched.sums, whole.sums)
+    _, batched_channel, batched = texel_run(vertices, faces, texel_faces, barycentrics,
+                                            **options)
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)   # streams after the first batch
+    result, streamed_channel, streamed = texel_run(vertices, faces, texel_faces, barycentrics,
+                                                   **options)
+    assert result.pixel_counts is None
+    for texels in (batched, streamed):
+        np.testing.assert_array_equal(texels.sums, whole.sums)
+        assert texels.visibility_sums.tobytes() == whole.visibility_sums.tobytes()
+    for channel in (batched_channel, streamed_channel):
+        assert channel.visibility.tobytes() == whole_channel.visibility.tobytes()
 
 
 def test_texels_of_an_unoccluded_face_share_its_pmi_where_g_is_constant_over_it():

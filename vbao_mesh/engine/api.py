@@ -202,7 +202,8 @@ def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPa
                         **options: Any) -> tuple[Result, TexelChannel]:
     """`compute(vertices, faces, **options)` (any of its keywords but keep_counts and client),
     and the PMI of the `texels` from the same views, rendered once for both: each batch's
-    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7)."""
+    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7); under
+    measure="visibility" their formula (8) visibility too (SPEC §5)."""
     for local in ("keep_counts", "client"):
         if local in options:
             raise ValueError(f"compute_with_texels takes no {local}")
@@ -246,11 +247,13 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        batches = kept.passing(rasteriser.count_batches(progress, **passes) if texels is None
-                               else texels.tapped(rasteriser, weights, progress, **passes))
         visibility_sums = None
         if measure == "visibility":
             visibility_sums = VisibilitySums(vertices, faces, cameras)
+        batches = kept.passing(rasteriser.count_batches(progress, **passes) if texels is None
+                               else texels.tapped(rasteriser, weights, progress, **passes,
+                                                  face_sums=visibility_sums))
+        if visibility_sums is not None:
             batches = visibility_sums.passing(batches)
         measures = FaceMeasures.of(ordered_sum(batches, weights), weights)
         per_face = measures.per_face

@@ -9,6 +9,12 @@ W = sum_v t(v) a(v, t) (log2 a(v, t) - log2 a_v), a(v, t) = vis_v(t) g_v(t), t(v
 area) or w_v / a_v (importances). With q(v, t) = p(v) a(v, t) / a_v = t(v) a(v, t) / total
 (total = sum_v a_v, or the importances' sum over the views that see something):
 PMI(t) = sum_v p(v|t) log2(p(v|t) / p(v)) = W / U - log2(U / total).
+
+Under measure="visibility" (SPEC §5's last bullet) the kernel's other entry also adds formula
+(8)'s sums, sum_v |d| vis_v(t) and sum_v |d| on either side of the texel's normal (d = n_t . e_v,
+e_v the unit vector from x_t to the eye, u_v orthographic), and AO_vis(t) is their ratio on the
+side its face's open side is on (`VisibilitySums.normal_side_open`, the face sums of the same
+run): no clip, no tone.
 """
 from __future__ import annotations
 
@@ -21,6 +27,7 @@ import scipy.sparse
 
 from .channel import Channel, pixels_per_view
 from .raster import Progress, Rasteriser
+from .visibility import VisibilitySums
 
 GROUP = 64  # texels per work-group
 
@@ -28,10 +35,12 @@ GROUP = 64  # texels per work-group
 @dataclass(frozen=True)
 class TexelChannel:
     """What the views say of T texels: pmi (T,) float64 PMI(t) in bits, NaN where no view sees
-    the texel; seen (T,) bool."""
+    the texel; seen (T,) bool; visibility (T,) float64 AO_vis(t) in [0, 1] (1 open, 0 where
+    unseen or no view faces the open side) under measure "visibility", else None."""
 
     pmi: np.ndarray
     seen: np.ndarray
+    visibility: np.ndarray | None
 
     @property
     def unseen(self) -> int:
@@ -44,9 +53,11 @@ class TexelPass:
     given them), `points` (T, 3) float64 in mesh units on the faces `on` (T,) (indices
     into `faces`), to be tested against the views of one run.
 
-    Give `tapped` the run's rasteriser and the counts' batches pass through it; `channel` then
-    gives the texels' PMI from the run's face channel. `sums` (T, 2) float64 holds U and W
-    (module docstring) once the batches are through.
+    Give `tapped` the run's rasteriser (and, under measure "visibility", the run's face
+    `VisibilitySums`) and the counts' batches pass through it; `channel` then gives the texels'
+    PMI (and visibility) from the run's face channel. `sums` (T, 2) float64 holds U and W
+    (module docstring) once the batches are through, `visibility_sums` (T, 4) float64 the
+    formula (8) sums (or None where they were not asked for).
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
@@ -63,21 +74,38 @@ class TexelPass:
         self.points = np.ascontiguousarray(points[self.order])
         self.faces = np.ascontiguousarray(on[self.order], dtype=np.uint32)
         self.walked_sums = np.zeros((len(points), 2))
+        self.walked_visibility: np.ndarray | None = None
+        self.face_sums: VisibilitySums | None = None
 
     @property
     def sums(self) -> np.ndarray:
         """(T, 2) float64: U and W of each texel, in the order it was given."""
-        sums = np.empty_like(self.walked_sums)
-        sums[self.order] = self.walked_sums
-        return sums
+        return self._given_order(self.walked_sums)
+
+    @property
+    def visibility_sums(self) -> np.ndarray | None:
+        """(T, 4) float64, in the order the texels were given: sum_v |d| vis_v(t) and sum_v |d|
+        over the views on the normal's side (d > 0), then over those on the other (d < 0);
+        None unless `tapped` was given the face sums."""
+        if self.walked_visibility is None:
+            return None
+        return self._given_order(self.walked_visibility)
+
+    def _given_order(self, walked: np.ndarray) -> np.ndarray:
+        given = np.empty_like(walked)
+        given[self.order] = walked
+        return given
 
     def tapped(self, rasteriser: Rasteriser, weights: np.ndarray | None,
-               progress: Progress | None = None, visible: np.ndarray | None = None
-               ) -> Iterator[scipy.sparse.csr_array]:
+               progress: Progress | None = None, visible: np.ndarray | None = None,
+               face_sums: VisibilitySums | None = None) -> Iterator[scipy.sparse.csr_array]:
         """The rasteriser's batches of counts (as `Rasteriser.count_batches` yields them, with
         `visible` marks where given), each batch's keys tested by the texel kernel on the way;
-        weights (V,) the run's importances or None. The texels' sums are complete once the
+        weights (V,) the run's importances or None; face_sums, the run's face sums of measure
+        "visibility" (the batches must pass through them too) or None: with them the kernel
+        adds the texels' formula (8) sums as well. The texels' sums are complete once the
         batches are exhausted."""
+        self.face_sums = face_sums
         rt = rasteriser.rt
         queue = cl.CommandQueue(rt.context)
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
@@ -87,9 +115,15 @@ class TexelPass:
                           else np.zeros(1, np.uint32))
         planes = cl.Buffer(rt.context, flags, hostbuf=face_planes(
             rasteriser.frame.points(self.vertices), self.mesh_faces))
-        sums = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
-                         hostbuf=self.walked_sums if len(self.points) else np.zeros((1, 2)))
-        kernel = rt.kernels["add_texel_views"]
+        added = [self.walked_sums]
+        if face_sums is not None:
+            self.walked_visibility = np.zeros((len(self.points), 4))
+            added.append(self.walked_visibility)
+        buffers = [cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                             hostbuf=array if len(array) else np.zeros((1, array.shape[1])))
+                   for array in added]
+        kernel = rt.kernels["add_texel_views" if face_sums is None
+                            else "add_texel_visibility_views"]
         first, pending = 0, None
         for counts, keys in rasteriser.batches(progress=progress, visible=visible,
                                                with_keys=True):
@@ -106,22 +140,32 @@ class TexelPass:
                                  points, faces, planes, np.uint32(len(self.points)),
                                  inputs[0], inputs[1], np.uint32(views), inputs[2],
                                  np.int32(rasteriser.width), np.int32(rasteriser.height),
-                                 np.int32(rasteriser.cameras.orthographic), sums)
+                                 np.int32(rasteriser.cameras.orthographic), *buffers)
             first += views
             yield counts
         if len(self.points):
-            cl.enqueue_copy(queue, self.walked_sums, sums)
+            for array, buffer in zip(added, buffers):
+                cl.enqueue_copy(queue, array, buffer)
 
     def channel(self, face_channel: Channel, weights: np.ndarray | None) -> TexelChannel:
         """PMI(t) from the sums `tapped` made and the run's face channel (its a_v), with the
-        run's importances (V,) or None."""
+        run's importances (V,) or None; and AO_vis(t) where `tapped` had the face sums, on the
+        side of each texel's normal its face's open side is on."""
         a_v = face_channel.a_v
         total = a_v.sum() if weights is None else weights[a_v > 0].sum()
         u, w = self.sums.T
         seen = u > 0
         with np.errstate(divide="ignore", invalid="ignore"):
             pmi = np.where(seen, w / u - np.log2(u / total), np.nan)
-        return TexelChannel(pmi, seen)
+        visibility = None
+        if self.walked_visibility is not None:
+            normal_open = self.face_sums.normal_side_open()[self.faces]
+            walked = self.walked_visibility
+            weighted, weights_sum = np.where(normal_open[:, None], walked[:, :2],
+                                             walked[:, 2:]).T
+            visibility = self._given_order(np.divide(
+                weighted, weights_sum, out=np.zeros(len(walked)), where=weights_sum > 0))
+        return TexelChannel(pmi, seen, visibility)
 
 
 MORTON_BITS = 10  # per axis of the texels' order: a 30-bit code

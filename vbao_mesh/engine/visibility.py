@@ -108,14 +108,19 @@ class VisibilitySums:
     def ao(self) -> np.ndarray:
         """AO_vis per face (F,) float64 in [0, 1], 1 open; 0 where no view faces the open side
         (a face of no area, or one no view sees). Needs every view added."""
+        normal_open = self.normal_side_open()
+        open_side = np.where(normal_open[:, None], self.sums[:, :3], self.sums[:, 3:])
+        _, weighted, weights = open_side.T
+        return np.divide(weighted, weights, out=np.zeros(self.n_faces), where=weights > 0)
+
+    def normal_side_open(self) -> np.ndarray:
+        """(F,) bool: True where a face's open side is its normal's (sum_v a(v, o) over the
+        views on that side at least the other side's: a tie, and a face no view sees, too),
+        False where it is the other side. Needs every view added."""
         if self.views_added != len(self.table):
             raise ValueError(f"{self.views_added} of {len(self.table)} views were added")
         cl.enqueue_copy(self.rt.sums_queue, self.sums, self.sums_buffer)
-        normal_side, other_side = self.sums[:, :3], self.sums[:, 3:]
-        open_side = np.where((other_side[:, 0] > normal_side[:, 0])[:, None], other_side,
-                             normal_side)
-        _, weighted, weights = open_side.T
-        return np.divide(weighted, weights, out=np.zeros(self.n_faces), where=weights > 0)
+        return ~(self.sums[:, 3] > self.sums[:, 0])
 
 
 def face_visibility(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
