@@ -61,6 +61,7 @@ def ground_and_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (dict(uvs=np.zeros((2, 3))), "shape"), (dict(uvs=np.full((2, 3, 2), "a")), "real"),
     (dict(viewpoints=13), "viewpoints"), (dict(viewpoints=13, uvs=None), "viewpoints"),
     (dict(tone="loud", uv="new"), "tone"), (dict(resolution=(0, 5), uv="new"), "resolution"),
+    (dict(measure="vis", uv="new"), "measure"),
 ])
 def test_bad_input_is_one_clear_value_error(options, words, monkeypatch):
     """Each bad option is one ValueError line naming it; the view and tone options are

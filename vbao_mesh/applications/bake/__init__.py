@@ -1,5 +1,6 @@
 """`bake`: the occlusion map evaluated at every texel of a UV texture (SPEC §7), from the
-same views as the face map and on its scale; UVs kept or made by xatlas, gutters filled."""
+same views as the face map and on its scale (or, under measure="visibility", formula (8) at
+each texel, SPEC §5); UVs kept or made by xatlas, gutters filled."""
 from __future__ import annotations
 
 import inspect
@@ -16,6 +17,7 @@ from ...engine.occlusion import checked_clip, checked_tone, fitted_tone
 from ...engine.raster import checked_flag, checked_resolution
 from ...engine.sphere import viewpoint_directions
 from ...engine.texels import TexelPass
+from ...engine.visibility import checked_measure
 from .gutters import filled
 from .unwrap import StepProgress, new_uvs
 from .uv import TexelMap, checked_padding, checked_size, checked_uvs
@@ -31,13 +33,15 @@ class Baked:
     """A bake of an H x W texture over F faces.
 
     texture (H, W) float64 AO in [0, 1] (1 open), row 0 the image's top row (v near 1), as a
-    PNG stores it, gutters filled; uvs (F, 3, 2) float64 wedge UVs used (u right, v up, OBJ's
-    convention); covered (H, W) bool, the texels whose centre lies in some UV triangle (the
-    rest is gutter); pmi (H, W) float64 PMI(t) in bits of the covered texels, NaN for gutter
-    and unseen texels; result, the face `Result` of the same run (its ao_face and
-    ao_vertex(smooth) share the texture's scale); unseen_texels, the covered texels no view
-    sees (AO 0), an int; overlap_share, the share of covered texels that two or more UV
-    triangles hold (the lowest face index wins them), a float.
+    PNG stores it, gutters filled: PMI(t) through the faces' clip and tone, or under measure
+    "visibility" (result.measure) AO_vis(t) itself; uvs (F, 3, 2) float64 wedge UVs used (u
+    right, v up, OBJ's convention); covered (H, W) bool, the texels whose centre lies in some
+    UV triangle (the rest is gutter); pmi (H, W) float64 PMI(t) in bits of the covered texels,
+    NaN for gutter and unseen texels, whichever the measure; result, the face `Result` of the
+    same run (its ao_face and ao_vertex(smooth) share the texture's scale and measure);
+    unseen_texels, the covered texels no view sees (AO 0), an int; overlap_share, the share of
+    covered texels that two or more UV triangles hold (the lowest face index wins them), a
+    float.
     """
 
     texture: np.ndarray
@@ -56,8 +60,9 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
          distance: float = _COMPUTE["distance"].default,
          orthographic: bool = _COMPUTE["orthographic"].default,
          importance: np.ndarray | None = None, clip: tuple[float, float] = _COMPUTE["clip"].default,
-         tone: str = _COMPUTE["tone"].default, subpixel: bool = _COMPUTE["subpixel"].default,
-         device: str | None = None, progress: StepProgress | None = None) -> Baked:
+         tone: str = _COMPUTE["tone"].default, measure: str = _COMPUTE["measure"].default,
+         subpixel: bool = _COMPUTE["subpixel"].default, device: str | None = None,
+         progress: StepProgress | None = None) -> Baked:
     """Bake the viewpoint-based AO of a triangle mesh into a W x H texture.
 
     vertices (N, 3), faces (F, 3) as for `compute`; uvs: wedge UVs (F, 3, 2) or vertex UVs
@@ -69,9 +74,12 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     nearest covered texel's value (the rest are filled pull-push). Overlapping or mirrored
     UVs (a texel centre in two UV triangles) warn with their share of the covered texels, or
     with strict=True raise ValueError; the lowest face index wins such a texel.
-    viewpoints, resolution, distance, orthographic, importance, clip, tone, subpixel, device:
-    as for `compute`, whose views are rendered once for the faces and the texels; the texels
-    go through the faces' clip and tone. progress(step, done, total): ("unwrapping", seconds,
+    viewpoints, resolution, distance, orthographic, importance, clip, tone, measure, subpixel,
+    device: as for `compute`, whose views are rendered once for the faces and the texels;
+    under measure "pmi" the texels go through the faces' clip and tone, under "visibility" each
+    texel's AO is formula (8) at its point, AO_vis(t) = sum_v w vis_v(t) / sum_v w with
+    w = max(0, n_t . e_v), n_t turned to its face's open side (no clip, no tone).
+    progress(step, done, total): ("unwrapping", seconds,
     the bound in seconds) while xatlas runs, ("views", views done, views) while they are
     rasterised. Bad input raises ValueError with one line.
     """
@@ -87,6 +95,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     checked_distance(distance)
     checked_clip(clip)
     checked_tone(tone)
+    checked_measure(measure)
     for name, flag in (("orthographic", orthographic), ("subpixel", subpixel)):
         checked_flag(name, flag)
     if uv == "keep" and uvs is not None:
@@ -110,11 +119,14 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     result, channel = compute_with_texels(
         vertices, faces, TexelPass(vertices, faces, points, on), viewpoints=viewpoints,
         resolution=resolution, distance=distance, orthographic=orthographic,
-        importance=importance, clip=clip, tone=tone, subpixel=subpixel, device=device,
-        progress=None if progress is None else _views(progress))
+        importance=importance, clip=clip, tone=tone, measure=measure, subpixel=subpixel,
+        device=device, progress=None if progress is None else _views(progress))
     covered = texels.covered
     ao = np.zeros(covered.shape)
-    ao[covered] = fitted_tone(result.pmi, result.clip, result.tone).occlusion(channel.pmi)
+    if channel.visibility is not None:
+        ao[covered] = channel.visibility
+    else:
+        ao[covered] = fitted_tone(result.pmi, result.clip, result.tone).occlusion(channel.pmi)
     pmi = np.full(covered.shape, np.nan)
     pmi[covered] = channel.pmi
     texture = filled(ao, covered, padding)
