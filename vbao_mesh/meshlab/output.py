@@ -121,13 +121,14 @@ def check_target(output: Path, inputs: Iterable[Path], force: bool) -> Path:
 
 def write_atomically(output: Path, write: Callable[[Path], None], *,
                      inputs: Iterable[Path] = (), force: bool = False,
-                     companions: Iterable[Path] = ()) -> list[Path]:
+                     companions: Iterable[Path] = (), own: Iterable[str] = ()) -> list[Path]:
     """Call write(staged_path) and place what it wrote beside `output`; returns the files placed.
 
     `write` may add companion files (an OBJ's .mtl); `companions` are files to copy beside the
     output byte for byte (textures). A companion that exists with the same bytes is left
-    alone; one with other content is refused, except the output's own material file with
-    `force`. The output itself is placed last: if that fails, the companions placed go too.
+    alone; one with other content is refused, except with `force` the output's own files: its
+    material file (named from it, x.obj.mtl) and those `own` names (a baked texture), never an
+    input. The output itself is placed last: if that fails, the companions placed go too.
     """
     inputs = [Path(source) for source in inputs]
     target = check_target(output, inputs, force)
@@ -145,7 +146,7 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
                 raise ValueError(f"{output}: the writer wrote no {target.suffix} file")
             for companion in companions:
                 shutil.copyfile(companion, staging / companion.name)
-            return _place_all(staging, staged, target, inputs, force)
+            return _place_all(staging, staged, target, inputs, force, set(own))
     except OSError as error:
         raise ValueError(f"{output}: cannot write ({error.strerror or error})") from None
     finally:
@@ -153,12 +154,12 @@ def write_atomically(output: Path, write: Callable[[Path], None], *,
 
 
 def _place_all(staging: Path, staged: Path, target: Path, inputs: list[Path],
-               force: bool) -> list[Path]:
+               force: bool, own_names: set[str]) -> list[Path]:
     resolved_inputs = {source.resolve() for source in inputs}
     moves = []
     for written in sorted(path for path in staging.iterdir() if path != staged):
         destination = target.parent / written.name
-        own = written.name.startswith(target.name) and force  # x.obj.mtl beside x.obj
+        own = (written.name.startswith(target.name) or written.name in own_names) and force
         if destination.is_symlink() or destination.exists():
             if destination.is_file() and filecmp.cmp(written, destination, shallow=False):
                 continue
@@ -273,15 +274,20 @@ def carried_textures(meshset: pymeshlab.MeshSet,
 
 def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path] = (),
               force: bool = False, face_colour: bool = True,
-              textures_from: Path | None = None) -> list[Path]:
+              textures_from: Path | None = None, held_textures: bool = False) -> list[Path]:
     """Save the current mesh by the output's extension (`MESH_FORMATS` says which keep the
     occlusion map: `check_mesh_format`); face colour only when `face_colour`. The textures of
     the mesh file `textures_from` are copied beside the output byte for byte under their own
-    names (`textures`); pymeshlab never writes images. Returns the files written."""
-    names, images = carried_textures(meshset, textures_from)
+    names (`textures`); pymeshlab writes no image, except with `held_textures` the images the
+    mesh holds in memory under plain names (a bake's texture), which it writes beside the
+    output instead. Returns the files written."""
+    held = list(meshset.current_mesh().textures()) if held_textures else []
+    if any(not textures.is_plain(name) for name in held):
+        raise ValueError(f"{output}: a texture the mesh holds is not a plain file name")
+    names, images = ([], []) if held_textures else carried_textures(meshset, textures_from)
 
     def write(path: Path) -> None:
-        options = dict(save_textures=False)
+        options = dict(save_textures=held_textures)
         try:
             try:
                 meshset.save_current_mesh(str(path), save_face_color=face_colour, **options)
@@ -299,4 +305,5 @@ def save_mesh(meshset: pymeshlab.MeshSet, output: Path, *, inputs: Iterable[Path
                 raise ValueError(f"{output}: {error}") from None
     if textures_from is not None:  # its .mtl and textures are inputs too
         inputs = [*inputs, *textures.input_files(Path(textures_from))]
-    return write_atomically(output, write, inputs=inputs, force=force, companions=images)
+    return write_atomically(output, write, inputs=inputs, force=force, companions=images,
+                            own=held)
