@@ -12,6 +12,7 @@ from PIL import Image
 
 import vbao_mesh
 from tests.test_bake_files import charted_cube, glb_image, glb_json
+from tests.test_texel_visibility import slab_and_box
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab.aotexture import png_levels
 from vbao_mesh.meshlab.meshfile import load_meshset, mesh_arrays, wedge_uvs
@@ -76,7 +77,7 @@ def test_a_texture_size_out_of_range_is_refused(capsys, tmp_path, plain_obj, siz
 @pytest.mark.parametrize("option, value", [("--bits", "12"), ("--padding", "-1"),
                                            ("--padding", "100000"), ("--uv", "old"),
                                            ("--into", "emissive"), ("--clip", "98,2"),
-                                           ("--measure", "visibility")])
+                                           ("--measure", "vis")])
 def test_an_option_out_of_range_is_refused(capsys, tmp_path, plain_obj, option, value):
     assert option in refused(capsys, tmp_path, plain_obj, tmp_path / "out.glb", option, value)
 
@@ -255,6 +256,30 @@ def test_a_png_bake_is_the_texture_on_the_input_uvs(tmp_path, colour_cube):
                           np.round(255 * expected_texture(colour_cube)) / 255)
 
 
+@pytest.fixture
+def slab_obj(tmp_path) -> Path:
+    """test_texel_visibility's box on a closed slab, with its UVs, as an OBJ: a mesh whose
+    visibility and PMI maps differ (a convex cube's both read 1 everywhere)."""
+    vertices, faces, uvs = slab_and_box()
+    lines = [*(f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in vertices),
+             *(f"vt {u:.17g} {v:.17g}" for u, v in uvs.reshape(-1, 2)),
+             *(f"f {a + 1}/{3 * i + 1} {b + 1}/{3 * i + 2} {c + 1}/{3 * i + 3}"
+               for i, (a, b, c) in enumerate(faces))]
+    (tmp_path / "slab.obj").write_text("\n".join(lines) + "\n")
+    return tmp_path / "slab.obj"
+
+
+def test_measure_visibility_bakes_formula_8_at_every_texel(tmp_path, slab_obj):
+    """`--measure visibility` writes the texels' visibility (vbao_mesh.bake's texture under
+    that measure), which is not the PMI map's."""
+    assert main(["bake", str(slab_obj), str(tmp_path / "ao.png"), "--measure", "visibility",
+                 *QUICK]) == 0
+    stored = png_levels((tmp_path / "ao.png").read_bytes(), "t")
+    visibility = expected_texture(slab_obj, measure="visibility")
+    assert np.array_equal(stored, np.round(255 * visibility) / 255)
+    assert not np.array_equal(stored, np.round(255 * expected_texture(slab_obj)) / 255)
+
+
 def test_new_uvs_would_drop_the_base_colour_texture_and_are_refused_for_a_glb(capsys, tmp_path,
                                                                                colour_cube):
     line = refused(capsys, tmp_path, colour_cube, tmp_path / "out.glb", "--uv", "new", *QUICK)
@@ -278,6 +303,15 @@ def test_a_batch_bakes_every_input(tmp_path, colour_cube):
     for name in ("cube.glb", "other.glb"):
         occlusion = glb_json((out / name).read_bytes())["materials"][0]["occlusionTexture"]
         assert occlusion["texCoord"] == 0
+
+
+def test_a_batch_bake_takes_the_measure(tmp_path, slab_obj):
+    out = tmp_path / "out"
+    assert main(["batch", str(slab_obj), "-o", str(out), "--bake", "--format", "png",
+                 "--measure", "visibility", "--workers", "1", *QUICK]) == 0
+    assert np.array_equal(png_levels((out / "slab.png").read_bytes(), "t"),
+                          np.round(255 * expected_texture(slab_obj, measure="visibility"))
+                          / 255)
 
 
 def test_a_resumed_batch_of_png_textures_records_the_landed_ones(tmp_path, colour_cube):

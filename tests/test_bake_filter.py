@@ -40,6 +40,18 @@ def test_save_current_mesh_writes_the_baked_texture_beside_the_mesh(tmp_path, me
     assert report["texels"] == 32 * 32 and report["overlap_share"] == 0.0
 
 
+def test_the_filter_takes_the_measure(tmp_path, meshset):
+    """measure="visibility" bakes the texels' formula (8), as vbao_mesh.bake does."""
+    uvs = meshset.current_mesh().wedge_tex_coord_matrix().reshape(-1, 3, 2).copy()
+    meshset.compute_texmap_by_viewpoint_ambient_occlusion(measure="visibility", **QUICK)
+    meshset.save_current_mesh(str(tmp_path / "baked.obj"))
+    first = meshset.mesh(0)
+    expected = vbao_mesh.bake(first.vertex_matrix(), first.face_matrix(), uvs=uvs, **QUICK,
+                              measure="visibility")
+    assert np.array_equal(png_levels((tmp_path / "ao.png").read_bytes(), "t"),
+                          np.round(255 * expected.texture) / 255)
+
+
 def test_the_mesh_baked_stays_as_it_was(meshset):
     first = meshset.current_mesh()
     vertices, faces = first.vertex_matrix().copy(), first.face_matrix().copy()
@@ -64,7 +76,7 @@ def test_a_mesh_without_uvs_is_unwrapped_and_saved_as_a_ply_with_its_texture(tmp
 
 @pytest.mark.parametrize("options, said", [
     (dict(textname="../ao.png"), "plain file name"), (dict(textname="ao.jpg"), ".png"),
-    (dict(size=0), "size"), (dict(uv="old"), "uv")])
+    (dict(size=0), "size"), (dict(uv="old"), "uv"), (dict(measure="vis"), "measure")])
 def test_a_bad_option_changes_nothing(meshset, options, said):
     with pytest.raises(ValueError, match=said):
         meshset.compute_texmap_by_viewpoint_ambient_occlusion(**{**QUICK, **options})

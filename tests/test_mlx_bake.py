@@ -25,12 +25,20 @@ BAKE_STEP = """<filter name="Viewpoint-Based Ambient Occlusion Texture">
  </filter>"""
 
 
-def script(folder: Path, textname: str = "baked.png", size: int = 32) -> Path:
-    """A script: a stock filter (vertex normals), then the bake."""
+MEASURE = '  <Param name="measure" type="RichEnum" value="{}"/>\n </filter>'
+
+
+def script(folder: Path, textname: str = "baked.png", size: int = 32,
+           measure: int | None = None) -> Path:
+    """A script: a stock filter (vertex normals), then the bake (with a measure parameter
+    where given)."""
     text = ('<!DOCTYPE FilterScript>\n<FilterScript>\n'
             ' <filter name="Re-Compute Vertex Normals">\n'
             '  <Param name="weightmode" type="RichEnum" value="0"/>\n </filter>\n ')
-    text += BAKE_STEP.format(textname=textname, size=size) + "\n</FilterScript>\n"
+    step = BAKE_STEP.format(textname=textname, size=size)
+    if measure is not None:
+        step = step.replace(" </filter>", MEASURE.format(measure))
+    text += step + "\n</FilterScript>\n"
     (folder / "bake.mlx").write_text(text)
     return folder / "bake.mlx"
 
@@ -52,6 +60,23 @@ def test_a_script_bakes_between_stock_filters_and_writes_the_texture_beside_the_
                               resolution=(64, 48)).texture
     assert np.array_equal(png_levels((out / "baked.png").read_bytes(), "t"),
                           np.round(255 * expected) / 255)
+
+
+def test_the_bake_step_takes_the_measure(tmp_path):
+    """measure = 1 (visibility) bakes the texels' formula (8), as vbao_mesh.bake does; an
+    index past the measures is refused before any step runs."""
+    source = textured_obj(tmp_path, "colour.png")
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["script", str(script(tmp_path, measure=1)), str(source), str(out / "cube.obj"),
+                 "--quiet"]) == 0
+    vertices, faces, uvs = charted_cube()
+    expected = vbao_mesh.bake(vertices, faces, uvs=uvs, size=32, viewpoints=12,
+                              resolution=(64, 48), measure="visibility").texture
+    assert np.array_equal(png_levels((out / "baked.png").read_bytes(), "t"),
+                          np.round(255 * expected) / 255)
+    with pytest.raises(ValueError, match="measure"):
+        mlx.parse_script(script(tmp_path, measure=2).read_text())
 
 
 def test_the_bake_step_is_parsed_with_its_own_parameters():

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.api import checked_distance
-from ..engine.visibility import DEFAULT_MEASURE
 from ..applications.bake.unwrap import StepProgress
 from ..meshlab.aotexture import BITS
 from ..meshlab.baked import BAKE_FORMATS, check_bake_format
@@ -106,13 +105,8 @@ def check_bake_options(args: argparse.Namespace, output: Path) -> None:
 
 
 def bake_options(args: argparse.Namespace) -> dict[str, Any]:
-    """What `bake_one` takes from the command line; ValueError for --measure visibility,
-    which texels do not have yet."""
-    options = map_options(args)
-    if options.pop("measure") != DEFAULT_MEASURE:
-        raise ValueError(f"--measure {args.measure}: a bake's texels have the PMI map only "
-                         f"(--measure {DEFAULT_MEASURE})")
-    return dict(options, size=args.size, padding=args.padding, uv=args.uv,
+    """What `bake_one` takes from the command line."""
+    return dict(map_options(args), size=args.size, padding=args.padding, uv=args.uv,
                 strict=args.strict, smoothing=args.smooth, bits=args.bits, into=args.into)
 
 

@@ -38,7 +38,7 @@ def bake_meshset(meshset: pymeshlab.MeshSet, *, textname: str = DEFAULT_TEXTURE,
     module). textname: the texture's plain .png name; uv: 'keep' (the mesh's own UVs), 'new'
     (xatlas) or None (keep where the mesh has UVs); the other options are vbao_mesh.bake's
     (size, padding, strict, viewpoints, resolution, distance, orthographic, importance, clip,
-    tone, subpixel, device, progress). Returns faces, texels, unseen_texels, overlap_share,
+    tone, measure, subpixel, device, progress). Returns faces, texels, unseen_texels, overlap_share,
     seconds (the views), textname and mesh_id (the new layer's). ValueError before anything
     changes for a bad option or mesh."""
     checked_texture_name(textname)

@@ -86,7 +86,7 @@ PARAMETERS = {
 # The bake's <Param>s: its own, then those of our filter that concern the views and the tone.
 UV_CHOICES = (None, "keep", "new")
 _VIEW_PARAMETERS = ("viewpoints", "width", "height", "distance", "orthographic", "clip_low",
-                    "clip_high", "tone", "subpixel", "device")
+                    "clip_high", "tone", "measure", "subpixel", "device")
 BAKE_PARAMETERS = {
     "textname": ("RichString", DEFAULT_TEXTURE, "Texture file name: plain, .png, beside the mesh"),
     "size": ("RichInt", "1024", "Texels a side"),
@@ -443,8 +443,8 @@ def _bake_options(step: Step) -> dict:
         raise ValueError(f"{step.where()}: parameter 'uv' is an index 0-2, got {value['uv']}")
     views = checked_options(_our_options(step))
     return dict({name: views[name] for name in ("viewpoints", "resolution", "distance",
-                                                "orthographic", "clip", "tone", "subpixel",
-                                                "device")},
+                                                "orthographic", "clip", "tone", "measure",
+                                                "subpixel", "device")},
                 textname=value["textname"], size=int(value["size"]),
                 padding=int(value["padding"]), uv=UV_CHOICES[int(value["uv"])],
                 strict=value["strict"].lower() == "true")
