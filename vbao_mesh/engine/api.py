@@ -217,7 +217,8 @@ def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPa
                         **options: Any) -> tuple[Result, TexelChannel]:
     """`compute(vertices, faces, **options)` (any of its keywords but keep_counts and client),
     and the PMI of the `texels` from the same views, rendered once for both: each batch's
-    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7)."""
+    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7); under
+    measure="visibility" their formula (8) visibility too (SPEC §5)."""
     for local in ("keep_counts", "client", "quality"):
         if local in options:
             raise ValueError(f"compute_with_texels takes no {local}")
@@ -317,7 +318,8 @@ class _LevelRun:
                                                                         views))
         batches = self.kept.passing(
             self.rasteriser.count_batches(progress, views=span, **passes) if self.texels is None
-            else self.texels.tapped(self.rasteriser, self.weights, progress, **passes))
+            else self.texels.tapped(self.rasteriser, self.weights, progress, **passes,
+                                    face_sums=self.visibility))
         if self.visibility is not None:
             batches = self.visibility.passing(batches)
         self.sums.add(batches)

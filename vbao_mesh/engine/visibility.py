@@ -109,15 +109,21 @@ class VisibilitySums:
         """AO_vis per face (F,) float64 in [0, 1], 1 open, of the first `views` views (default
         all): 0 where no view faces the open side (a face of no area, or one no view sees).
         Needs exactly those views added; more may be added later (a sphere's next level)."""
+        normal_open = self.normal_side_open(views)
+        open_side = np.where(normal_open[:, None], self.sums[:, :3], self.sums[:, 3:])
+        _, weighted, weights = open_side.T
+        return np.divide(weighted, weights, out=np.zeros(self.n_faces), where=weights > 0)
+
+    def normal_side_open(self, views: int | None = None) -> np.ndarray:
+        """(F,) bool: True where a face's open side is its normal's (sum_v a(v, o) over the
+        views on that side at least the other side's: a tie, and a face no view sees, too),
+        False where it is the other side, over the first `views` views (default all). Needs
+        exactly those views added."""
         views = len(self.table) if views is None else views
         if self.views_added != views:
             raise ValueError(f"{self.views_added} of {views} views were added")
         cl.enqueue_copy(self.rt.sums_queue, self.sums, self.sums_buffer)
-        normal_side, other_side = self.sums[:, :3], self.sums[:, 3:]
-        open_side = np.where((other_side[:, 0] > normal_side[:, 0])[:, None], other_side,
-                             normal_side)
-        _, weighted, weights = open_side.T
-        return np.divide(weighted, weights, out=np.zeros(self.n_faces), where=weights > 0)
+        return ~(self.sums[:, 3] > self.sums[:, 0])
 
 
 def face_visibility(vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
