@@ -6,22 +6,25 @@
 //   then it walks the view's faces in order, LANES at a time, one per vector lane:
 //     setup_faces      -> oriented corners, pixel bounding boxes and depth planes, and which
 //                         faces can cover nothing (degenerate faces; off-screen ones too
-//                         unless sub-pixel faces are asked for): a patch of such faces ends
-//                         here; the samples of small faces (at most 2 x 2 pixel centres, most
-//                         faces of big meshes) are tested here too, with 32-bit edge functions
+//                         unless sub-pixel faces are asked for and they are under 4 pixels): a
+//                         patch of such faces ends here; the samples of small faces (at most
+//                         2 x 2 pixel centres, most faces of big meshes) are tested here too,
+//                         with 32-bit edge functions
 //     rasterise_lanes  -> lane by lane: small faces keep their samples' keys, larger ones go
 //                         through coarse and fine rasterisation, and with sub-pixel faces a face
-//                         that covered no pixel centre is kept with its centroid's pixel, its
-//                         depth there and its projected area
+//                         under 4 pixels is kept with its projected area and the pixel centres
+//                         it holds or, holding none, its centroid's pixel and its depth there
 //     mark_tiles       -> coarse rasterisation: the TILE x TILE screen tiles the box touches
 //     fine_rasterise   -> 4 x 4 pixel blocks in vector lanes, fixed-point edge functions with a
 //                         top-left rule, a depth test on (depth, face) keys in the view's buffer
 //   then, per view,
-//     test_candidates  -> a kept face whose depth at its centroid's pixel centre is not behind
-//                         the depth that pixel resolved (by more than a pixel's footprint) is
-//                         visible: its count word holds its projected area (SUBPIXEL_FLAG set)
+//     test_candidates  -> a kept face that holds no centre and whose depth at its centroid's
+//                         pixel centre is not behind the depth that pixel resolved (by more than
+//                         a pixel's footprint) is visible: its count word holds its projected
+//                         area (SUBPIXEL_FLAG set)
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
+//     share_areas      -> a kept face that holds centres counts its area x the share it won
 //     compact_counts   -> the view's non-zero counts in face order, counts left cleared
 //                         (or weighted_sums -> the channel's sums of them, for a second pass).
 // There is no binning pass: on a CPU a view's key buffer stays in cache while its faces stream
@@ -38,8 +41,9 @@
 #define GUARD_BAND 524288.0     // |screen coordinate| limit in pixels: edge products fit 64 bits
 #define CAMERA_STRIDE 16        // doubles per camera: eye, right, up, forward (xyz), scale, a, b
 #define NO_FACE 0xFFFFFFFFu
-#define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a sub-pixel face's area
-#define AREA2_CAP 0x7FFFFFFF       // in 1/65536 pixel^2, below the flag
+#define SUBPIXEL_FLAG 0x80000000u  // a count word that holds twice a small face's visible area
+#define SMALL_AREA2 (4 << 17)      // twice 4 pixels of area, in 1/65536 pixel^2: faces under it
+                                   // count their visible area with sub-pixel faces
 #define AREA_SCALE 0x1p-17         // 2^-AREA2_BITS: pixels of area per unit of a flagged word
 #define EMPTY_KEY 0xFFFFFFFFFFFFFFFFul
 
@@ -229,11 +233,13 @@ typedef struct {
     uintf sample_tile[SAMPLES];    // s / 2), and its tile
     uintf centroid_pixel;          // key index (y * stride + x) of the pixel holding the centroid
     floatf centroid_depth;         // the plane's depth interpolant at that pixel's centre
-    uintf area2;                   // twice the area on the grid, 1/65536 pixel^2, <= AREA2_CAP
+    uintf area2;                   // twice the area on the grid, 1/65536 pixel^2 (of by_area lanes)
+    uintf held;                    // pixel centres of the image the triangle holds (small faces;
+                                   // for large ones fine rasterisation counts them)
     uint covers_sample[SAMPLES];   // lanes of small faces that cover sample s
     uint large;                    // lanes of faces that are not small but hold a pixel centre
-    uint kept_if_uncovered;        // with sub-pixel faces: lanes whose centroid is on the image
-    uint uncovered;                // of those, the lanes that cover no pixel centre for sure
+    uint by_area;                  // with sub-pixel faces: lanes under 4 pixels (SMALL_AREA2)
+    uint centroid_on_image;        // lanes whose centroid lies on the image
 } FaceLanes;
 
 // The plane's depth interpolant at fixed-point (X, Y), per lane, as fine rasterisation
@@ -253,8 +259,9 @@ INLINE ulongf depth_keys(const floatf w, const uintf o, const int orthographic)
 // Triangle setup of faces k .. k + LANES - 1 (in walk order) from their projected corners:
 // which lanes can cover something, their oriented corners, pixel boxes and depth planes, and
 // the samples of small faces.
-// A face covers nothing when it has zero area in space or on the grid or, unless `subpixel`,
-// when its box holds no pixel centre of the image; only the lanes set in `wanted` are set up.
+// A face covers nothing when it has zero area in space or on the grid or, unless `subpixel`
+// and it is under 4 pixels, when its box holds no pixel centre of the image; only the lanes
+// set in `wanted` are set up.
 // False when no lane can cover anything.
 INLINE bool setup_faces(__global const uint *faces, __global const uint *face_ids,
                         __global const uchar *flat, __global const Projected *p, const uint k,
@@ -283,18 +290,18 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     f->x1 = SMALLER((intf)(width - 1), last_pixels(right));
     f->y1 = SMALLER((intf)(height - 1), last_pixels(bottom));
     const intf has_centre = (f->x0 <= f->x1) & (f->y0 <= f->y1);
+    const longf flip = signed_area2 < 0;
+    const longf area2 = flip ? -signed_area2 : signed_area2;
+    const intf by_area = CONVERT_LANES(int, area2 < SMALL_AREA2) & (intf)-(subpixel != 0);
     const intf alive = CONVERT_LANES(int, signed_area2 != 0) & (flats == 0)
-                       & (has_centre | (intf)-(subpixel != 0))
-                       & -(((intf)wanted >> LANE_INDICES) & 1);
+                       & (has_centre | by_area) & -(((intf)wanted >> LANE_INDICES) & 1);
     if (lane_bits(alive) == 0) return false;    // common: faces come in patches
     // two-sided: reorder so the interior is on the positive side
-    const longf flip = signed_area2 < 0;
     const intf flip32 = CONVERT_LANES(int, flip);
     f->ax = ax; f->ay = ay;
     f->bx = flip32 ? cx0 : bx0; f->by = flip32 ? cy0 : by0;
     f->cx = flip32 ? bx0 : cx0; f->cy = flip32 ? by0 : cy0;
     const doublef db = flip ? dc0 : db0, dc = flip ? db0 : dc0;
-    const longf area2 = flip ? -signed_area2 : signed_area2;
     // the depth interpolant as a plane over the screen, solved in double, evaluated in float
     const doublef area = CONVERT_LANES(double, area2 == 0 ? (longf)1 : area2);
     f->w_a = CONVERT_LANES(float, da);
@@ -315,7 +322,7 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     const intf bias_bc = edge_biases(f->cx - f->bx, f->cy - f->by);
     const intf bias_ca = edge_biases(ax - f->cx, ay - f->cy);
     const intf bias_ab = edge_biases(f->bx - ax, f->by - ay);
-    intf covered = 0;
+    intf held = 0;
 #pragma unroll
     for (int s = 0; s < SAMPLES; ++s) {
         f->covers_sample[s] = 0;
@@ -330,19 +337,19 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
         f->sample_pixel[s] = AS_LANES(uint, y) * stride + AS_LANES(uint, x);
         f->sample_tile[s] = AS_LANES(uint, (y / TILE) * tiles_x + x / TILE);
         f->covers_sample[s] = lane_bits(inside);
-        covered |= inside;
+        held -= inside;
     }
+    f->held = AS_LANES(uint, held);
     f->large = lane_bits(alive & has_centre & ~small);
-    // with sub-pixel faces, one that covers no pixel centre is kept with its centroid's pixel
+    // with sub-pixel faces, one under 4 pixels is kept with its area, and its centroid's pixel
     const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
     const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
     const intf on_image = (sum_x >= 0) & (sum_y >= 0) & (x < width) & (y < height);
     f->centroid_pixel = AS_LANES(uint, y) * stride + AS_LANES(uint, x);   // wraps off the image: unused
     f->centroid_depth = plane_depths(f, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
-    f->area2 = CONVERT_LANES(uint, area2 < AREA2_CAP ? area2 : (longf)AREA2_CAP);
-    const intf kept = alive & on_image & (intf)-(subpixel != 0);
-    f->kept_if_uncovered = lane_bits(kept);
-    f->uncovered = lane_bits(kept & (~has_centre | (small & ~covered)));
+    f->area2 = CONVERT_LANES(uint, area2);   // wraps for large faces: unused
+    f->by_area = lane_bits(alive & by_area);
+    f->centroid_on_image = lane_bits(on_image);
     return true;
 }
 
@@ -394,9 +401,9 @@ INLINE long edge_value(const int2 p, const int2 q, const long X, const long Y)
 }
 
 // Fine rasterisation of face o: keep its key in every covered pixel where it is nearer, and
-// say whether it covered any. keys has `stride` keys per row and BLOCK - 1 spare rows and
-// columns for blocks that reach past the box.
-INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
+// return how many pixel centres it covers. keys has `stride` keys per row and BLOCK - 1 spare
+// rows and columns for blocks that reach past the box.
+INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
                            __global ulong *keys, const int stride)
 {
     const int2 a = t->a, b = t->b, c = t->c;
@@ -407,7 +414,7 @@ INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int 
     const long4 along0 = ROW_X * ((long)(b.y - c.y) * SUBPIXEL);
     const long4 along1 = ROW_X * ((long)(c.y - a.y) * SUBPIXEL);
     const long4 along2 = ROW_X * ((long)(a.y - b.y) * SUBPIXEL);
-    long4 covered = 0;
+    long4 held = 0;
     for (int by = t->y0; by <= t->y1; by += BLOCK) {
         for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
             const int X = bx * SUBPIXEL + HALF_PIXEL;
@@ -425,27 +432,38 @@ INLINE bool fine_rasterise(const __private Triangle *t, const uint o, const int 
                 const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);  // as depth_keys
                 const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
                 update_block_row(keys + (by + row) * stride + bx, candidate, inside);
-                covered |= inside;
+                held -= inside;
             }
         }
     }
-    return (covered.x | covered.y | covered.z | covered.w) != 0;
+    return (uint)(held.x + held.y + held.z + held.w);
 }
 
-// A face that covered no pixel centre, kept until the view's keys are final.
+// A face under 4 pixels, kept until the view's keys are final.
 typedef struct {
     uint face;                   // mesh index
-    uint pixel;                  // key index (y * stride + x) of the pixel holding its centroid
-    float depth;                 // its plane's depth interpolant at that pixel's centre
-    uint area2;                  // twice its area on the grid, 1/65536 pixel^2, at most AREA2_CAP
+    uint area2;                  // twice its area on the grid, 1/65536 pixel^2, below SMALL_AREA2
+    uint pixel_or_held;          // holding no pixel centre: the key index (y * stride + x) of the
+                                 // pixel holding its centroid; else how many centres it holds
+    float depth;                 // holding none: its plane's depth interpolant at that pixel's
+                                 // centre
 } Candidate;
 
+// Where a view's kept faces go: those that hold no pixel centre from the start of `kept` up,
+// those that hold centres from slot `capacity` (the walked faces) down.
+typedef struct {
+    __global Candidate *kept;
+    uint capacity;
+    uint tested;                 // faces holding none, at kept[0 .. tested)
+    uint shared;                 // faces holding centres, at kept[capacity - shared .. capacity)
+} KeptFaces;
+
 // The lanes' keys: small faces keep theirs where nearer, large ones are rasterised, and with
-// sub-pixel faces those that covered no pixel centre are appended to *kept, in lane order.
-// Returns how many were kept.
-INLINE uint rasterise_lanes(const __private FaceLanes *f, const int orthographic,
+// sub-pixel faces those under 4 pixels that hold a pixel centre, or whose centroid lies on the
+// image, are appended to their list of *kept, in lane order.
+INLINE void rasterise_lanes(const __private FaceLanes *f, const int orthographic,
                             __global ulong *keys, const int stride, __global uchar *marks,
-                            const int tiles_x, __global Candidate *kept)
+                            const int tiles_x, __private KeptFaces *kept)
 {
     for (int s = 0; s < SAMPLES; ++s)
         for (uint lanes = f->covers_sample[s]; lanes != 0; lanes &= lanes - 1) {
@@ -454,47 +472,72 @@ INLINE uint rasterise_lanes(const __private FaceLanes *f, const int orthographic
             *key = f->sample_key[s][i] < *key ? f->sample_key[s][i] : *key;
             marks[f->sample_tile[s][i]] = 1;
         }
-    uint uncovered = f->uncovered;
+    uintf held = f->held;
     for (uint lanes = f->large; lanes != 0; lanes &= lanes - 1) {
         const int i = __builtin_ctz(lanes);
         const Triangle t = lane_triangle(f, i);
         mark_tiles(&t, marks, tiles_x);
-        if (!fine_rasterise(&t, f->face[i], orthographic, keys, stride))
-            uncovered |= f->kept_if_uncovered & (1u << i);
+        held[i] = fine_rasterise(&t, f->face[i], orthographic, keys, stride);
     }
-    if (f->kept_if_uncovered == 0) return 0;     // always so without sub-pixel faces
-    // every lane's candidate is written, in order, over the slot after the last one kept:
-    // unrolled, each lane's fields are read from registers, and no branch is mispredicted
-    uint n = 0;
+    if (f->by_area == 0) return;                 // always so without sub-pixel faces
+    const intf holds = held != 0;
+    const uint shared_lanes = f->by_area & lane_bits(holds);
+    const uint tested_lanes = f->by_area & ~lane_bits(holds) & f->centroid_on_image;
+    const uintf pixel_or_held = holds ? held : f->centroid_pixel;
+    // every lane's candidate is written, in order, over the free slot of its list: unrolled,
+    // each lane's fields are read from registers, and no branch is mispredicted. The lists
+    // never meet: before face k, at most k faces are kept.
+    __global Candidate *const top = kept->kept + kept->capacity - 1;
+    uint tested = kept->tested, shared = kept->shared;
 #pragma unroll
     for (int i = 0; i < LANES; ++i) {
-        *(__global uint4 *)(kept + n) = (uint4)(f->face[i], f->centroid_pixel[i],
-                                                as_uint(f->centroid_depth[i]), f->area2[i]);
-        n += (uncovered >> i) & 1;
+        __global Candidate *slot = holds[i] ? top - shared : kept->kept + tested;
+        *(__global uint4 *)slot = (uint4)(f->face[i], f->area2[i], pixel_or_held[i],
+                                          as_uint(f->centroid_depth[i]));
+        tested += (tested_lanes >> i) & 1;
+        shared += (shared_lanes >> i) & 1;
     }
-    return n;
+    kept->tested = tested;
+    kept->shared = shared;
 }
 
-// The kept faces that are visible get their area in their count word. Visible: its pixel saw
-// nothing, or the face's z there is at most one pixel's footprint behind the resolved
-// surface's z_s: z <= z_s (1 + 1 / scale) in perspective (a pixel spans z / scale there), or
-// z <= z_s + 1 / scale orthographic, scale in pixels per unit of x / z or of x. In the depth
-// interpolants d of project_vertices (camera constant b): d_s + b <= (d + b)(1 + 1 / scale) in
-// perspective, where z = a b / (d + b); d <= d_s + b / scale orthographic, where z = d / b + a.
-INLINE void test_candidates(__global const Candidate *kept, const uint n,
-                            __global const ulong *keys, __global const double *camera,
-                            const int orthographic, __global uint *counts)
+// The kept faces that hold no pixel centre and are visible get their area in their count word
+// (the others 0, as it was). Visible: its centroid's pixel saw nothing, or the face's z there
+// is at most one pixel's footprint behind the resolved surface's z_s: z <= z_s (1 + 1 / scale)
+// in perspective (a pixel spans z / scale there), or z <= z_s + 1 / scale orthographic, scale
+// in pixels per unit of x / z or of x. In the depth interpolants d of project_vertices (camera
+// constant b): d_s + b <= (d + b)(1 + 1 / scale) in perspective, where z = a b / (d + b);
+// d <= d_s + b / scale orthographic, where z = d / b + a.
+INLINE void test_candidates(const __private KeptFaces *kept, __global const ulong *keys,
+                            __global const double *camera, const int orthographic,
+                            __global uint *counts)
 {
     const double scale = camera[12], b = camera[14];
-    for (uint i = 0; i < n; ++i) {
-        const ulong key = keys[kept[i].pixel];
+    for (uint i = 0; i < kept->tested; ++i) {
+        const Candidate c = kept->kept[i];
+        const ulong key = keys[c.pixel_or_held];
         const uint nearness = (uint)(key >> 32);
-        const double d = kept[i].depth;
+        const double d = c.depth;
         const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
         const bool visible = key == EMPTY_KEY
                              || (orthographic ? d <= resolved + b / scale
                                               : (d + b) * (1.0 + 1.0 / scale) >= resolved + b);
-        if (visible) counts[kept[i].face] = SUBPIXEL_FLAG | kept[i].area2;
+        counts[c.face] = visible ? SUBPIXEL_FLAG | c.area2 : 0;
+    }
+}
+
+// Once the view's centres are counted, the kept faces that hold pixel centres count their area
+// times the share of those centres they won, area2 x won / held in whole units of the count
+// word, rounded up: a face that won a centre never reads 0 (ONLY_VISIBLE's marks keep it).
+INLINE void share_areas(const __private KeptFaces *kept, __global uint *counts)
+{
+    for (uint i = kept->capacity - kept->shared; i < kept->capacity; ++i) {
+        const Candidate c = kept->kept[i];
+        const uint won = counts[c.face], held = c.pixel_or_held;
+        uint word = won == held ? SUBPIXEL_FLAG | c.area2 : 0;   // all won, or none (0)
+        if (won != 0 && won != held)                           // partly hidden: rare
+            word = SUBPIXEL_FLAG | (uint)(((ulong)c.area2 * won + held - 1) / held);
+        counts[c.face] = word;
     }
 }
 
@@ -582,13 +625,14 @@ INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const in
 // per vertex, keys per pixel (all EMPTY_KEY), marks per tile and counts per face (all zero),
 // which it leaves as it found them, and the kept sub-pixel faces. Outputs per view: its
 // non-zero count words (nonzeros[view] of them, in face order, at [view][0..]: a pixel count,
-// or SUBPIXEL_FLAG | twice the area of a visible face that covered no pixel centre; float32
-// counts with float_counts) and, with write_items, its item buffer; or, given per_face, only
-// its weighted_sums.
+// or SUBPIXEL_FLAG | twice the visible area of a face under 4 pixels; float32 counts with
+// float_counts) and, with write_items, its item buffer; or, given per_face, only its
+// weighted_sums.
 // Visibility: RECORD_VISIBLE writes each view's bits of the faces with a non-zero count, by walk
 // position, into visible[view]; ONLY_VISIBLE rasterises only the faces whose bits are set there.
 // Those faces alone give the same keys, so the same counts: a face whose count is zero holds
-// the nearest key of no pixel, and a kept face's test reads only the final keys.
+// the nearest key of no pixel, a kept face's test reads only the final keys, and the centres a
+// kept face holds are its own geometry.
 __kernel void rasterise_views(__global const double *vertices,      // [3][n_vertices]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
@@ -633,7 +677,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
         __global uint *own_visible = visible + view * ((walked_faces + 31) / 32);
         project_vertices(vertices, camera, n_vertices, width, height, orthographic,
                          own_projected, status);
-        uint n_candidates = 0;
+        KeptFaces kept = {own_candidates, walked_faces, 0, 0};
         for (uint k = 0; k < n_faces; k += LANES) {      // faces are padded to whole lanes
             const uint wanted = visibility == ONLY_VISIBLE
                                 ? (own_visible[k / 32] >> (k % 32)) & ((1u << LANES) - 1)
@@ -643,12 +687,12 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                 || !setup_faces(faces, face_ids, flat, own_projected, k, wanted, width, height,
                                 stride, tiles_x, orthographic, subpixel, &f))
                 continue;
-            n_candidates += rasterise_lanes(&f, orthographic, own_keys, stride, own_marks,
-                                            tiles_x, own_candidates + n_candidates);
+            rasterise_lanes(&f, orthographic, own_keys, stride, own_marks, tiles_x, &kept);
         }
-        test_candidates(own_candidates, n_candidates, own_keys, camera, orthographic, own_counts);
+        test_candidates(&kept, own_keys, camera, orthographic, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height);
+        share_areas(&kept, own_counts);
         if (sum_views)
             view_sums[view] = weighted_sums(own_counts, n_faces, float_counts, per_face);
         else

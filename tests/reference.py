@@ -9,8 +9,10 @@ Coverage (§3) follows the documented arithmetic, so its counts must equal the k
 pixel: mesh and cameras moved into the bounding sphere's frame (x -> (x - c) 2^-e), float64
 projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a plane of the
 documented depth interpolant (affine in z, or in 1/z in perspective) solved in float64 and
-evaluated in float32, then the lower face index on equal depth. With sub-pixel faces it applies
-§3's visibility test to every face that covered no pixel centre, in the same arithmetic.
+evaluated in float32, then the lower face index on equal depth. With sub-pixel faces, a face under
+4 pixels on the grid counts its area times the share of the pixel centres it holds that it won,
+or, holding none, its area where §3's visibility test at its centroid's pixel passes, in the
+same arithmetic.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ import numpy as np
 
 SUBPIXEL = 256
 EMPTY = np.iinfo(np.uint64).max
-AREA2_CAP = 2**31 - 1
+AREA2_UNITS = 2 * SUBPIXEL**2  # twice the area on the grid, per pixel of area
+AREA_COUNTED = 4 * AREA2_UNITS  # faces under 4 pixels count their visible area
 POLE_COSINE = 0.99  # |d . Y| above which the up hint is +Z
 
 
@@ -170,9 +173,10 @@ def plane_depth(da, dw_dx, dw_dy, a, X, Y):
 
 
 def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
-    """The view's (depth, face) keys (H, W) uint64; its sub-pixel candidates, the faces that
-    covered no pixel centre with their centroid's pixel on the image, as (face, x, y, depth at
-    that pixel's centre, twice the area on the grid); its pixels per unit and depth constant b."""
+    """The view's (depth, face) keys (H, W) uint64; its small faces, those under 4 pixels on the
+    grid, as (face, pixel centres of the image the triangle holds, twice its area on the grid,
+    and for one that holds none the centroid's pixel x, y, on the image or None, and the depth
+    at that pixel's centre); its pixels per unit and depth constant b."""
     views = as_views(cameras)
     width, height = views.resolution
     vertices, views, radius = unit_frame(vertices, faces, views)  # all float work in the frame
@@ -181,7 +185,7 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     X, Y = np.meshgrid(px, py)
-    candidates = []
+    small = []
     for o, (ia, ib, ic) in enumerate(faces):
         if not np.cross(vertices[ib] - vertices[ia], vertices[ic] - vertices[ia]).any():
             continue  # zero area in space: covers nothing
@@ -207,12 +211,16 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
             / float(area2)
         dw_dy = (float(c[0] - b[0]) * da + float(a[0] - c[0]) * db + float(b[0] - a[0]) * dc) \
             / float(area2)
-        if not inside.any():
+        held = int(inside.sum())
+        if area2 < AREA_COUNTED:
+            centroid, w = None, None
             cx, cy = (a + b + c) // (3 * SUBPIXEL)  # the pixel holding the centroid
-            if 0 <= cx < width and 0 <= cy < height:
-                w = plane_depth(da, dw_dx, dw_dy, a, cx * SUBPIXEL + SUBPIXEL // 2,
-                                cy * SUBPIXEL + SUBPIXEL // 2)
-                candidates.append((o, cx, cy, float(w), min(int(area2), AREA2_CAP)))
+            if held == 0 and 0 <= cx < width and 0 <= cy < height:
+                centroid = (cx, cy)
+                w = float(plane_depth(da, dw_dx, dw_dy, a, cx * SUBPIXEL + SUBPIXEL // 2,
+                                      cy * SUBPIXEL + SUBPIXEL // 2))
+            small.append((o, held, int(area2), centroid, w))
+        if held == 0:
             continue
         w = plane_depth(da, dw_dx, dw_dy, a, Xw[inside], Yw[inside])
         bits = w.view(np.uint32)
@@ -220,7 +228,7 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
-    return keys, candidates, pixels_per_unit(views, view), depth_b
+    return keys, small, pixels_per_unit(views, view), depth_b
 
 
 def visible(key: np.uint64, depth: float, scale: float, b: float, orthographic: bool) -> bool:
@@ -239,15 +247,22 @@ def visible(key: np.uint64, depth: float, scale: float, b: float, orthographic: 
 
 def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = False
            ) -> np.ndarray:
-    """Counts a(v, o), dense (V, F): pixel counts (int64), plus with `subpixel` the projected
-    area in pixels of each visible face that covered no pixel centre (float64)."""
+    """Counts a(v, o), dense (V, F): pixel counts (int64) or, with `subpixel`, float64 where
+    each face under 4 pixels on the grid counts its visible area instead: area x won / held
+    (pixel centres of the image it wins and holds), rounded up to a multiple of 2^-17 pixel;
+    holding none, its area where it is `visible` at its centroid's pixel, else 0."""
     views = as_views(cameras)
     result = np.zeros((len(views.eyes), len(faces)), np.float64 if subpixel else np.int64)
     for view in range(len(views.eyes)):
-        keys, candidates, scale, b = rasterise(vertices, faces, views, view)
+        keys, small, scale, b = rasterise(vertices, faces, views, view)
         seen = faces_seen(keys)
         result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
-        for o, x, y, depth, area2 in candidates if subpixel else ():
-            if visible(keys[y, x], depth, scale, b, views.orthographic):
-                result[view, o] = area2 / (2.0 * SUBPIXEL**2)
+        for o, held, area2, centroid, depth in small if subpixel else ():
+            if held > 0:
+                won = int(result[view, o])
+                share = -(-area2 * won // held)     # area2 x won / held, rounded up
+            else:
+                share = area2 if centroid is not None and visible(
+                    keys[centroid[1], centroid[0]], depth, scale, b, views.orthographic) else 0
+            result[view, o] = share / AREA2_UNITS
     return result

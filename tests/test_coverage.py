@@ -69,16 +69,35 @@ def test_subpixel_counts_equal_the_reference_on_a_mesh_of_mostly_subpixel_faces(
     np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True, device), expected)
 
 
-def test_subpixel_faces_leave_every_pixel_count_as_it_was_and_only_add_areas_below_a_pixel():
-    """Faces that win pixel centres keep their exact counts (so every watertightness property
-    of the pixel counts holds); entries that were 0 gain a face's projected area, or stay 0."""
+def projected_areas(vertices, faces, cameras: Cameras) -> np.ndarray:
+    """(V, F) each face's projected area in pixels, from the reference's projection (not
+    snapped to the grid)."""
+    a, b, c = faces.T
+    areas = []
+    for view in range(len(cameras.eyes)):
+        x, y, _ = reference.screen(vertices, cameras, view)
+        areas.append(np.abs((x[b] - x[a]) * (y[c] - y[a]) - (y[b] - y[a]) * (x[c] - x[a])) / 2)
+    return np.array(areas)
+
+
+def test_subpixel_faces_keep_the_centres_of_faces_of_4_pixels_and_each_views_area():
+    """A sphere of faces of about half a pixel to a few pixels. Faces of 4 pixels or more keep
+    their exact pixel-centre counts (every watertightness property of those holds); a face
+    under 4 pixels counts at most its area (up to the 1/256-pixel grid), and never 0 where it
+    wins a centre. The counts then estimate area: each view's total stays its pixel count to
+    within 2 % (0.3 % on average), where whole pixels for the small faces that win centres
+    overshot it by 4 % on average."""
     vertices, faces = shapes.icosphere(3)
     cameras = around(vertices, faces, 42, (48, 36))
     centres, subpixel = (kernel_counts(vertices, faces, cameras, flag) for flag in (False, True))
-    won = centres > 0
-    np.testing.assert_array_equal(subpixel[won], centres[won])
-    added = subpixel[~won]
-    assert (added > 0).sum() > 1000 and added.max() < 2.0
+    areas = projected_areas(vertices, faces, cameras)
+    large, small = areas >= 4.05, areas < 3.95
+    assert large.sum() > 1000 and small.sum() > 10000
+    np.testing.assert_array_equal(subpixel[large], centres[large])
+    assert (subpixel[small] <= areas[small] + 0.02).all()
+    assert (subpixel[centres > 0] > 0).all()
+    share = subpixel.sum(axis=1) / centres.sum(axis=1) - 1
+    assert np.abs(share).max() < 0.02 and abs(share.mean()) < 0.003, share
     assert subpixel.dtype == np.float32 and centres.dtype == np.uint32
 
 
@@ -136,7 +155,8 @@ def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(cell, on, orth
     centres, 2 px on corners) or more: every path of the kernels. The upper halves alone and the
     lower halves alone share no edge; together they must cover the grid's centres exactly once:
     a centre on a shared edge lost or won twice changes their sum, and orthographic the grid
-    holds (5 cell)^2 centres. With sub-pixel faces, faces that win none add their area alike."""
+    holds (5 cell)^2 centres. With sub-pixel faces the halves of 1 and 2 px cells, under 4 px,
+    count their areas instead, which tile the grid alike."""
     n, pixels_per_unit = 5, 8.0
     offset = 0.5 if on == "centres" else 0.0
     u = (np.arange(n + 1) * cell + offset - 32) / pixels_per_unit  # units, 8 px per unit
@@ -153,8 +173,9 @@ def test_pixel_centres_on_shared_edges_belong_to_exactly_one_face(cell, on, orth
     union = counts(np.concatenate([upper, lower]))
     assert counts(upper).sum() + counts(lower).sum() == union.sum()
     if orthographic:
-        assert union[union >= 1].sum() == (n * cell) ** 2
-        assert (union[(union > 0) & (union < 1)] == 0.5 * cell ** 2).all()
+        assert union.sum() == (n * cell) ** 2
+        if subpixel and cell <= 2:
+            assert (union == 0.5 * cell ** 2).all()
 
 
 def test_jittered_grid_covers_as_many_pixels_as_its_outline():

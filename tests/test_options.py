@@ -249,8 +249,8 @@ SHARED_HELP = {
                      "of PMI, and a face less than 0.2 bits above the open ones is at most 0.2 "
                      "dark; docs/tone.md); default equalised"),
     "--no-subpixel": (None, "count only pixel centres: a visible face smaller than a pixel then "
-                            "counts as unseen (the paper's literal counts); default: such a face "
-                            "adds its projected area"),
+                            "counts as unseen (the paper's literal counts); default: a face "
+                            "under 4 pixels counts its visible projected area"),
     "--face-quality": (None, "face quality: pmi (bits, high = occluded) or ao (0-1, high = "
                              "open, as MeshLab's own AO filter writes it); default pmi"),
     "--vertex-colour": (None, "grey: AO as grey (or colour AO with --colour); keep: the "

@@ -26,7 +26,7 @@ def test_counts_do_not_depend_on_the_units_or_the_origin(soup, scale, offset):
     scaled and moved mesh gives the original's counts, all but a few pixels of rounding."""
     vertices, faces, expected = soup
     counts = vbao_mesh.compute(vertices * scale + offset, faces, **SMALL).counts().toarray()
-    moved = np.abs(counts.astype(np.int64) - expected).sum()
+    moved = np.abs(counts.astype(np.float64) - expected).sum()
     assert moved <= 1e-4 * expected.sum(), f"{moved} of {expected.sum()} pixels moved"
 
 
@@ -42,7 +42,7 @@ def test_far_perspective_cameras_give_the_orthographic_counts(soup):
     vertices, faces, _ = soup
     far = vbao_mesh.compute(vertices, faces, distance=1e8, **SMALL).counts().toarray()
     ortho = vbao_mesh.compute(vertices, faces, orthographic=True, **SMALL).counts().toarray()
-    moved = np.abs(far.astype(np.int64) - ortho).sum()
+    moved = np.abs(far.astype(np.float64) - ortho).sum()
     assert moved <= 1e-3 * ortho.sum(), f"{moved} of {ortho.sum()} pixels differ"
     np.testing.assert_array_equal(far.any(axis=0), ortho.any(axis=0))
 
@@ -52,7 +52,7 @@ def test_far_orthographic_cameras_give_the_near_orthographic_counts(soup):
     near = vbao_mesh.compute(vertices, faces, orthographic=True, **SMALL).counts().toarray()
     far = vbao_mesh.compute(vertices, faces, orthographic=True, distance=1e8,
                             **SMALL).counts().toarray()
-    assert np.abs(far.astype(np.int64) - near).sum() <= 1e-4 * near.sum()
+    assert np.abs(far.astype(np.float64) - near).sum() <= 1e-4 * near.sum()
 
 
 @pytest.mark.parametrize("stray", [[50.0, 0.0, 0.0], [0.0, 1e30, 0.0], [np.nan, 0.0, 0.0]])

@@ -1,10 +1,16 @@
-"""SPEC §3, faces smaller than a pixel: a visible face that wins no pixel centre counts its
-projected area; a hidden one stays unseen (docs/conventions.md states the visibility test)."""
+"""SPEC §3, small faces: a face under 4 pixels counts its visible projected area, whether or not
+it wins a pixel centre (area x centres won / centres held; holding none, its area where the
+visibility test at its centroid's pixel passes, docs/conventions.md §3); faces of 4 pixels or
+more count their pixel centres; hidden ones stay unseen."""
 import numpy as np
 import pytest
 
+import reference
 import shapes
 import vbao_mesh
+from conftest import PLATFORMS
+from test_coverage import facing_camera, kernel_counts
+from vbao_mesh.engine import selftest
 from vbao_mesh.engine.mesh import subdivided
 
 SMALL = dict(viewpoints=42, resolution=(64, 48))
@@ -56,3 +62,122 @@ def test_subpixel_false_gives_uint32_pixel_centre_counts():
     with_areas = vbao_mesh.compute(vertices, faces, **SMALL).counts()
     assert centres.dtype == np.uint32 and with_areas.dtype == np.float32
     assert with_areas.nnz > centres.nnz
+
+
+def area(corners) -> float:
+    """Area in pixels of a triangle given by its corners (x, y) in pixels (the shoelace)."""
+    (ax, ay), (bx, by), (cx, cy) = corners
+    return abs((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)) / 2
+
+
+def square(x0: float, y0: float, x1: float, y1: float) -> tuple:
+    """The two halves of the rectangle [x0, x1] x [y0, y1], its corners in pixels."""
+    return ((x0, y0), (x1, y0), (x1, y1)), ((x0, y0), (x1, y1), (x0, y1))
+
+
+# Faces on the 1/32-pixel grid (exact on the 1/256 one), in cells of a 64 x 32 image, centres
+# at (i + 1/2, j + 1/2). Relative to their cell:
+# - 3.9 and 4.1 px faces whose boxes hold 2 x 2 centres (the kernels' small faces), of which
+#   the triangle holds 3: (3.5, 3.5), (4.5, 3.5), (3.5, 4.5);
+SMALL_39 = ((2.53125, 2.53125), (5.46875, 3.40625), (3.40625, 5.46875))   # 3.93 px
+SMALL_41 = ((2.53125, 2.53125), (5.46875, 3.21875), (3.21875, 5.46875))   # 4.08 px
+# - 3.9 and 4.1 px right triangles whose boxes hold 3 x 3 (fine rasterisation), holding 4:
+#   (2.5, 2.5), (3.5, 2.5), (2.5, 3.5), (2.5, 4.5);
+LARGE_39 = ((2.125, 2.0), (4.625, 2.0), (2.125, 5.125))                  # 3.91 px
+LARGE_41 = ((2.125, 2.0), (4.625, 2.0), (2.125, 5.28125))                # 4.10 px
+# - 3.9 and 4.1 px slivers between the centre rows y = 2.5 and 3.5, holding none, their
+#   centroids in pixel (3, 2);
+SLIVER_39 = ((1.0, 2.53125), (9.34375, 2.53125), (1.0, 3.46875))         # 3.91 px
+SLIVER_41 = ((1.0, 2.53125), (9.75, 2.53125), (1.0, 3.46875))            # 4.10 px
+# - squares in front (4.5 px halves, 4 pixel footprints nearer the camera) over the centre
+#   (4.5, 3.5), over (2.5, 4.5), over the slivers' centroid pixel centre (3.5, 2.5), and over
+#   the slivers' far end only.
+OVER_SMALL, OVER_LARGE = square(4, 1, 7, 4), square(1, 4, 4, 7)
+OVER_CENTROID, OVER_END = square(2, 1, 5, 4), square(7, 1, 10, 4)
+FRONT = 4.0
+
+# what, its cell of 16 x 8 pixels ((column, row) of the 64 x 32 image's 4 x 4), its corners, a
+# square in front or None, centres won (the counts with subpixel=False), and the count with
+# sub-pixel faces: under 4 px area x won / held or, holding no centre, the area where the
+# centroid's pixel shows the face's surface; from 4 px up the centres won
+SMALL_FACES = [
+    ("3.9 px, wins its 3 centres", (0, 0), SMALL_39, None, 3, area(SMALL_39)),
+    ("3.9 px, loses 1 of 3 to a face in front", (1, 0), SMALL_39, OVER_SMALL, 2,
+     area(SMALL_39) * 2 / 3),
+    ("4.1 px, wins its 3 centres", (2, 0), SMALL_41, None, 3, 3),
+    ("4.1 px, loses 1 of 3", (3, 0), SMALL_41, OVER_SMALL, 2, 2),
+    ("3.9 px, a box of 3 x 3 centres, wins its 4", (0, 1), LARGE_39, None, 4, area(LARGE_39)),
+    ("3.9 px, a box of 3 x 3 centres, loses 1 of 4", (1, 1), LARGE_39, OVER_LARGE, 3,
+     area(LARGE_39) * 3 / 4),
+    ("4.1 px, wins its 4", (2, 1), LARGE_41, None, 4, 4),
+    ("4.1 px, loses 1 of 4", (3, 1), LARGE_41, OVER_LARGE, 3, 3),
+    ("3.9 px, no centre, alone", (0, 2), SLIVER_39, None, 0, area(SLIVER_39)),
+    ("3.9 px, no centre, its far end hidden", (1, 2), SLIVER_39, OVER_END, 0, area(SLIVER_39)),
+    ("3.9 px, no centre, hidden at its centroid", (2, 2), SLIVER_39, OVER_CENTROID, 0, 0),
+    ("4.1 px, no centre, alone", (3, 2), SLIVER_41, None, 0, 0),
+    ("4.1 px, no centre, its far end hidden", (0, 3), SLIVER_41, OVER_END, 0, 0),
+    ("3.9 px, a copy of the first, losing its depth ties", (0, 0), SMALL_39, None, 0, 0),
+]
+
+
+def small_faces_scene(orthographic: bool):
+    """SMALL_FACES and their squares in front (after them) on a 64 x 32 image at one pixel
+    per unit: (vertices, faces, camera). In perspective a corner at height z is moved towards
+    the axis by (eye - z) / eye, so that it projects where it is drawn."""
+    camera = facing_camera((64, 32), 1.0, orthographic)
+    eye = camera.eyes[0, 2]
+    triangles = [(cell, corners, 0.0) for _, cell, corners, *_ in SMALL_FACES]
+    triangles += [(cell, half, FRONT) for _, cell, _, front, *_ in SMALL_FACES
+                  if front is not None for half in front]
+    points = np.array([[x + 16 * cell[0], y + 8 * cell[1], z]
+                       for cell, corners, z in triangles for x, y in corners])
+    shrink = 1.0 if orthographic else (eye - points[:, 2]) / eye
+    vertices = np.column_stack([(points[:, 0] - 32) * shrink, (16 - points[:, 1]) * shrink,
+                                points[:, 2]])
+    return vertices, np.arange(len(vertices)).reshape(-1, 3), camera
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+def test_faces_under_4_pixels_count_their_visible_area_and_larger_ones_their_centres(
+        orthographic, device):
+    """Each face of SMALL_FACES counts as the table says, on the kernels and on the slow
+    reference alike, and the squares in front count their centres: 3.9 px faces their area,
+    shared by the centres they win, 4.1 px faces their centres, none if they hold none."""
+    vertices, faces, camera = small_faces_scene(orthographic)
+    squares = len(faces) - len(SMALL_FACES)
+    expected = np.array([count for *_, count in SMALL_FACES] + [6, 3] * (squares // 2))
+    got = kernel_counts(vertices, faces, camera, True, device)[0]
+    wrong = {row[0]: (count, want) for row, count, want in zip(SMALL_FACES, got, expected)
+             if count != want}
+    assert wrong == {}, wrong
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(reference.counts(vertices, faces, camera, True)[0], expected)
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+def test_without_subpixel_faces_the_small_faces_count_the_centres_they_win(orthographic,
+                                                                           device):
+    vertices, faces, camera = small_faces_scene(orthographic)
+    squares = len(faces) - len(SMALL_FACES)
+    expected = np.array([won for *_, won, _ in SMALL_FACES] + [6, 3] * (squares // 2))
+    got = kernel_counts(vertices, faces, camera, False, device)[0]
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(reference.counts(vertices, faces, camera, False)[0], expected)
+
+
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+def test_the_self_test_scene_expects_what_the_reference_counts(orthographic):
+    """The self-test's expected counts (selftest.SCENE, written from the rules) are the slow
+    reference's counts of its scene, with sub-pixel faces and without, in either projection;
+    and its small faces do count their areas, shared by the centres they win."""
+    vertices, faces, cameras = selftest.scene_mesh(orthographic)
+    for subpixel in (False, True):
+        np.testing.assert_array_equal(reference.counts(vertices, faces, cameras, subpixel)[0],
+                                      selftest.expected_counts(subpixel))
+    by_what = dict(zip((face.what for face in selftest.SCENE), selftest.expected_counts(True)))
+    assert by_what["2 x 2 samples"] == 0.5 * 1.625 ** 2
+    assert by_what["small face, partly hidden"] == area(
+        ((2.53125, 27.53125), (5.46875, 28.40625), (3.40625, 30.46875))) * 2 / 3
+    assert by_what["small depth tie, higher index"] == 0

@@ -116,8 +116,8 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                              f"default {DEFAULT_TONE}")
     parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
                         help="count only pixel centres: a visible face smaller than a pixel "
-                             "then counts as unseen (the paper's literal counts); default: "
-                             "such a face adds its projected area")
+                             "then counts as unseen (the paper's literal counts); default: a "
+                             "face under 4 pixels counts its visible projected area")
 
 
 def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:

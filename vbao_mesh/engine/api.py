@@ -163,8 +163,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
     middle of the distribution spread, docs/tone.md); subpixel:
-    a visible face that wins no pixel centre in a view counts its projected area in pixels there
-    (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
+    a face under 4 pixels in a view counts its visible projected area in pixels there, whether
+    or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
     as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
     run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for
     `Result.counts()`; False streams them into the

@@ -24,8 +24,8 @@ CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
-SUBPIXEL_FLAG = 0x80000000  # count word of a visible face that won no pixel centre, as in the
-AREA2_BITS = 17             # kernels: its low bits are its area in pixels times 2^AREA2_BITS
+SUBPIXEL_FLAG = 0x80000000  # count word of a face under 4 pixels, as in the kernels: its low
+AREA2_BITS = 17             # bits are its visible area in pixels times 2^AREA2_BITS
 CANDIDATE_BYTES = 16      # a kept sub-pixel face, as in the kernels
 LANES = 4                 # faces the kernels set up at once, as in the kernels
 RECORD_VISIBLE, ONLY_VISIBLE = 1, 2  # rasterise_views' visibility modes, as in the kernels
@@ -119,9 +119,9 @@ class Rasteriser:
     """The mesh on one OpenCL device, rasterised view batch by view batch.
 
     vertices (N, 3) float64, faces (F, 3) uint32, both already checked; `device` names the
-    OpenCL device (`opencl.runtime`) or is its runtime. With `subpixel`, a
-    visible face that wins no pixel centre in a view counts its projected area there
-    (docs/conventions.md §3); without, counts are pure pixel-centre counts.
+    OpenCL device (`opencl.runtime`) or is its runtime. With `subpixel`, a face under
+    4 pixels in a view counts its visible projected area there (docs/conventions.md §3);
+    without, counts are pure pixel-centre counts.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, cameras: Cameras,
@@ -428,8 +428,8 @@ def coverage(vertices: np.ndarray, faces: np.ndarray, eyes: np.ndarray, target: 
              subpixel: bool = True, device: str | None = None,
              progress: Progress | None = None) -> scipy.sparse.csr_array:
     """Counts a(v, o) of every face o in every view v, a sparse (V, F) array: pixels, and the
-    projected area in pixels of visible faces that win no pixel centre when `subpixel`
-    (float32, or float64 above 2^24 pixels per image); uint32 pixel counts without.
+    visible projected area in pixels of faces under 4 pixels when `subpixel` (float32, or
+    float64 above 2^24 pixels per image); uint32 pixel counts without.
 
     eyes (V, 3) and target (3,) in mesh units, fovy in radians, resolution (W, H) in pixels.
     """

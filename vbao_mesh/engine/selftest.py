@@ -3,12 +3,13 @@ follow from the coverage rules alone (docs/conventions.md §3), rasterised ortho
 perspective, and a block of the channel's sums whose values are exact in binary.
 
 The scene lies in the plane facing its camera, on a SIDE x SIDE image at one pixel per unit, its
-corners on the 1/8-pixel grid, so that snapping to the 1/256-pixel grid moves none (rounding in
+corners on the 1/32-pixel grid, so that snapping to the 1/256-pixel grid moves none (rounding in
 the turned frame moves a corner by some 1e-13 pixels, far from a rounding boundary).
 It takes every path a real mesh takes: faces of many pixels (fine rasterisation), faces whose
-box holds one pixel centre or 2 x 2, a face that holds no pixel centre (its area, with sub-pixel
-faces), a shared edge through pixel centres (the top-left rule), two coincident faces (the lower
-index wins) and a face in front of another (the depth test).
+box holds one pixel centre or 2 x 2, a face that holds no pixel centre, a shared edge through
+pixel centres (the top-left rule), coincident faces (the lower index wins) and faces in front of
+others (the depth test). With sub-pixel faces, every face under 4 pixels counts its area, shared
+by the centres it wins (all of its area where it holds none).
 """
 from __future__ import annotations
 
@@ -27,49 +28,74 @@ ORTHOGRAPHIC_EYE = 32.0   # orthographic: fovy 60 degrees, half-height 32 sin 30
 PERSPECTIVE_EYE = 16.0    # perspective: fovy 90 degrees, 16 units at z = 0 span 16 pixels
 
 
+SMALL_AREA = 4.0          # pixels: faces under it count their area with sub-pixel faces
+
+
 @dataclass(frozen=True)
 class KnownFace:
     """A triangle by its corners on the image, (x, y) in pixels, y down, at height z (towards
-    the camera, in pixels), with the pixel centres it wins or, holding none, its area."""
+    the camera, in pixels), with the pixel centres it wins and those it holds (the same unless
+    given)."""
 
     what: str
     corners: tuple[tuple[float, float], ...]
     z: float
     centres: int
-    area: float = 0.0
+    held: int | None = None
+
+    @property
+    def area(self) -> float:
+        """Its area in pixels (exact: the corners are on the 1/32-pixel grid)."""
+        (ax, ay), (bx, by), (cx, cy) = self.corners
+        return abs((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)) / 2
+
+    def count(self, subpixel: bool) -> float:
+        """a(v, o) by conventions §3: the centres it wins or, with sub-pixel faces, under
+        SMALL_AREA its area x centres won / held, or all of it where it holds none (every such
+        face of the scene is visible)."""
+        held = self.centres if self.held is None else self.held
+        if not subpixel or self.area >= SMALL_AREA:
+            return float(self.centres)
+        return self.area * self.centres / held if held else self.area
 
 
 def _halves(what: str, x0: float, y0: float, x1: float, y1: float, z: float, upper: int,
-            lower: int, lower_area: float = 0.0) -> tuple[KnownFace, KnownFace]:
+            lower: int, lower_held: int | None = None) -> tuple[KnownFace, KnownFace]:
     """The rectangle [x0, x1] x [y0, y1] cut along its diagonal from (x0, y0) to (x1, y1): the
-    upper right half, then the lower left, winning `upper` and `lower` pixel centres (and the
-    lower one, if it wins none, counting `lower_area` with sub-pixel faces)."""
+    upper right half, then the lower left, winning `upper` and `lower` pixel centres (the
+    lower one holding `lower_held`, if given)."""
     return (KnownFace(f"{what}, upper half", ((x0, y0), (x1, y0), (x1, y1)), z, upper),
             KnownFace(f"{what}, lower half", ((x0, y0), (x1, y1), (x0, y1)), z, lower,
-                      lower_area))
+                      lower_held))
 
 
 # By central symmetry each half of a rectangle wins half its centres where no centre lies on
 # the diagonal (12 x 8: (i + 1/2) / 12 = (j + 1/2) / 8 has no integer solution). A square's
 # diagonal holds one centre per row, which the top-left rule gives to the upper right half
-# (its diagonal edge runs up and left, a left edge): 8 x 8 is 28 + 8 and 28, and so for the
-# small faces of squares whose boxes hold 2 x 2 and 1 centres, 1 + 2 and 1, and 1 and 0 (the
-# lower half then a visible sub-pixel face, which counts its area, 1/8 pixel). A
-# square of 4 x 4 in front of an 8 x 8 one on the same diagonal hides 6 + 4 and 6 of its
-# halves' centres.
+# (its diagonal edge runs up and left, a left edge): 8 x 8 is 28 + 8 and 28, 3 x 3 is 3 + 3
+# and 3, and so for the small faces of squares whose boxes hold 2 x 2 and 1 centres, 1 + 2 and
+# 1, and 1 and 0 (the lower half then holds none). A square of 4 x 4 in front of an 8 x 8 one
+# on the same diagonal hides 6 + 4 and 6 of its halves' centres. The partly hidden small face
+# (3.93 px, its box 2 x 2 centres) holds (3.5, 28.5), (4.5, 28.5) and (3.5, 29.5) (each left of
+# its long edge x + y = 32.875 and inside its short ones), and the 3 x 3 square in front of
+# it covers the centres x, y in {4.5, 5.5, 6.5} x {26.5, 27.5, 28.5}: one of them.
 SCENE = (
     *_halves("large faces", 2, 2, 14, 10, 0.0, 48, 48),
     *_halves("shared edge", 18, 2, 26, 10, 0.0, 36, 28),
     KnownFace("one sample", ((3.25, 14.25), (3.875, 14.375), (3.375, 14.875)), 0.0, 1),
     KnownFace("2 x 2 samples", ((6.25, 14.25), (7.875, 14.25), (6.25, 15.875)), 0.0, 3),
     *_halves("small shared edge", 14.25, 14.25, 15.75, 15.75, 0.0, 3, 1),
-    *_halves("one-sample shared edge", 18.25, 14.25, 18.75, 14.75, 0.0, 1, 0, lower_area=1 / 8),
-    KnownFace("sub-pixel face", ((10.125, 14.125), (10.375, 14.125), (10.125, 14.375)), 0.0,
-              0, area=1 / 32),
+    *_halves("one-sample shared edge", 18.25, 14.25, 18.75, 14.75, 0.0, 1, 0, lower_held=0),
+    KnownFace("sub-pixel face", ((10.125, 14.125), (10.375, 14.125), (10.125, 14.375)), 0.0, 0),
     KnownFace("depth tie, lower index", ((2, 18), (14, 18), (2, 26)), 0.0, 48),
     KnownFace("depth tie, higher index", ((2, 18), (14, 18), (2, 26)), 0.0, 0),
     *_halves("hidden face", 18, 18, 26, 26, 0.0, 36 - 10, 28 - 6),
     *_halves("face in front", 20, 20, 24, 24, 1.0, 10, 6),
+    KnownFace("small face, partly hidden",
+              ((2.53125, 27.53125), (5.46875, 28.40625), (3.40625, 30.46875)), 0.0, 2, held=3),
+    *_halves("square in front of it", 4, 26, 7, 29, 1.0, 6, 3),
+    KnownFace("small depth tie, higher index", ((3.25, 14.25), (3.875, 14.375), (3.375, 14.875)),
+              0.0, 0, held=1),
 )
 
 
@@ -103,8 +129,8 @@ def scene_mesh(orthographic: bool) -> tuple[np.ndarray, np.ndarray, Cameras]:
 
 
 def expected_counts(subpixel: bool) -> np.ndarray:
-    """(F,) the scene's counts: pixel centres, and areas with sub-pixel faces."""
-    return np.array([face.centres or (face.area if subpixel else 0.0) for face in SCENE])
+    """(F,) the scene's counts: pixel centres, and areas of small faces with sub-pixel faces."""
+    return np.array([face.count(subpixel) for face in SCENE])
 
 
 def coverage_failures(rt: Runtime) -> list[str]:
