@@ -159,6 +159,8 @@ def test_faces_under_4_pixels_count_their_visible_area_and_larger_ones_their_cen
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
 def test_without_subpixel_faces_the_small_faces_count_the_centres_they_win(orthographic,
                                                                            device):
+    """subpixel=False: every face of SMALL_FACES counts the pixel centres it wins, whatever its
+    area, on the kernels and on the reference."""
     vertices, faces, camera = small_faces_scene(orthographic)
     squares = len(faces) - len(SMALL_FACES)
     expected = np.array([won for *_, won, _ in SMALL_FACES] + [6, 3] * (squares // 2))
