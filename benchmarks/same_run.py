@@ -3,11 +3,13 @@ run in a fresh process, the trees interleaved, so that the machine's swings touc
 
     .venv/bin/python benchmarks/same_run.py MESH TREE [TREE ...] [--subdivide L] [--rounds N]
                                             [--device NAME] [--viewpoints 162] [--resolution WxH]
+                                            [--counts]
 
 Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
 kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
 seconds (the best of a second and third compute in that process; the first builds the kernels)
-with its CPU seconds.
+with its CPU seconds. `--counts` times the rasteriser alone instead: the kept counts of the
+views (`--viewpoints 32` is one batch of views, one launch of the kernel), no channel.
 """
 from __future__ import annotations
 
@@ -19,20 +21,33 @@ import sys
 RUN_ONE = r"""
 import json, sys, time
 from pathlib import Path
-tree, mesh, level, device, views, width, height = sys.argv[1:8]
+tree, mesh, level, device, views, width, height, counts_only = sys.argv[1:9]
 sys.path.insert(0, tree)
 import vbao_mesh.engine.opencl as opencl
 opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
 from vbao_mesh import compute
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.mesh import subdivided
+from vbao_mesh.engine.raster import Rasteriser
+from vbao_mesh.engine.sphere import viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 vertices, faces = read_arrays(mesh)
 vertices, faces = subdivided(vertices, faces, int(level))
+resolution = (int(width), int(height))
+if counts_only == "1":
+    centre, radius = bounding_sphere(vertices, faces)
+    level = next(n for n in (12, 42, 162, 642, 2562, 10242) if n >= int(views))
+    directions = viewpoint_directions(level)[:int(views)]     # nested: the first views of all
+    cameras = Cameras.around(centre, radius, directions, 3.0, resolution)
+    rasteriser = Rasteriser(vertices, faces, cameras, device or None)
 best = None
 for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
-    compute(vertices, faces, viewpoints=int(views), resolution=(int(width), int(height)),
-            device=device or None)
+    if counts_only == "1":
+        rasteriser.counts()
+    else:
+        compute(vertices, faces, viewpoints=int(views), resolution=resolution,
+                device=device or None)
     took = (time.perf_counter() - wall, time.process_time() - cpu)
     if run and (best is None or took[0] < best[0]):
         best = took
@@ -50,13 +65,16 @@ def main() -> int:
     parser.add_argument("--device", default="")
     parser.add_argument("--viewpoints", type=int, default=162)
     parser.add_argument("--resolution", default="1280x960")
+    parser.add_argument("--counts", action="store_true",
+                        help="time the rasteriser's counts of the views alone, not compute")
     args = parser.parse_args()
     width, height = args.resolution.split("x")
     for round_number in range(args.rounds):
         for tree in args.trees:
             done = subprocess.run([sys.executable, "-c", RUN_ONE, tree, args.mesh,
                                    str(args.subdivide), args.device, str(args.viewpoints),
-                                   width, height], capture_output=True, text=True)
+                                   width, height, str(int(args.counts))],
+                                  capture_output=True, text=True)
             if done.returncode:
                 print(f"round {round_number + 1} {tree}: failed: {done.stderr.strip()}")
                 continue

@@ -1,7 +1,8 @@
 """The tones of the occlusion map measured on every mesh we have (run from the repository root):
 
     .venv/bin/python benchmarks/tone.py [--viewpoints 162] [--resolution 1280x960] [--smooth 2]
-        [--stability] [--save FOLDER]
+        [--save FOLDER]
+    .venv/bin/python benchmarks/tone.py --stability [--ortho] [--meshes NAME ...]
 
 For each mesh of ../shared/models and of pymeshlab's bundled samples (tests/sample_meshes),
 `compute` once (the tone does not change the channel), then for each tone the vertex AO after
@@ -9,39 +10,46 @@ the face-to-vertex transfer and `--smooth` passes, over the vertices faces use: 
 median, p5 and p95. Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
 tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
 IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
-(mean vertex AO of each). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
-subdivided twice (1,033,888 faces), 42 views, per tone; then the same with the counts of faces
-under AREA_COUNTED pixels replaced by their projected area wherever they are counted at all, the
-SPEC §3 change docs/tone.md proposes (two runs of a million faces: a minute or two).
-`--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy, to try tones on later.
+(mean vertex AO of each). `--save FOLDER`: the PMI per face of each mesh as
+FOLDER/NAME.npy, to try tones on later.
+
+`--stability [--ortho] [--meshes NAME ...]` measures only how the map moves with the resolution
+(SPEC §3's small faces count their visible area): for each mesh of ../shared/models as it is and
+subdivided until 90 % of its faces are under a pixel at 1280x960 (beast twice: 1,033,888
+faces), the mean |vertex AO at one resolution - at another| per tone, `--viewpoints` views, for
+1280x960 against 3840x2880 and 640x480 and 320x240 against 1280x960 (goal: 0.05 or less), with
+`--no-subpixel`'s pixel-centre counts beside it at the first pair. An hour or so.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pymeshlab
-import scipy.sparse
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import shapes  # noqa: E402  (the synthetic meshes the tests use)
 
 from vbao_mesh import compute  # noqa: E402
 from vbao_mesh.cli.options import parse_resolution  # noqa: E402
-from vbao_mesh.engine.cameras import Cameras  # noqa: E402
-from vbao_mesh.engine.channel import information_channel  # noqa: E402
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere  # noqa: E402
 from vbao_mesh.engine.mesh import subdivided, used_vertices  # noqa: E402
 from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, TONES, face_to_vertex,  # noqa: E402
                                         occlusion_from_pmi, smooth_vertex_values)
+from vbao_mesh.engine.sphere import viewpoint_directions  # noqa: E402
 from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
 SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
 MESH_SUFFIXES = {".ply", ".obj", ".off", ".stl"}
-AREA_COUNTED = 4.0  # pixels: faces smaller than this count their projected area (--stability)
+STABILITY_PAIRS = (((1280, 960), (3840, 2880)), ((640, 480), (1280, 960)),
+                   ((320, 240), (1280, 960)))   # (coarse, fine) resolutions compared
+STABILITY_GOAL = 0.05                           # mean |delta vertex AO|, issue 33
+MOSTLY_UNDER_A_PIXEL = 0.9                      # share of faces, to subdivide to
 
 
 def vertex_ao(vertices: np.ndarray, faces: np.ndarray, pmi: np.ndarray, tone: str,
@@ -114,45 +122,84 @@ def synthetic(args: argparse.Namespace) -> None:
 
 
 def projected_areas(cameras: Cameras, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Each face's projected area in pixels in each perspective view, (V, F) float32."""
+    """Each face's projected area in pixels in each view, (V, F) float32."""
     right, up, forward = cameras.frames()
     scales = cameras.scales()
     a, b, c = faces.T
     areas = np.empty((len(cameras.eyes), len(faces)), np.float32)
     for view, eye in enumerate(cameras.eyes):
         offset = vertices - eye
-        depth = offset @ forward[view]
+        depth = 1.0 if cameras.orthographic else offset @ forward[view]
         x, y = (scales[view] * (offset @ axis[view]) / depth for axis in (right, up))
         areas[view] = 0.5 * np.abs((x[b] - x[a]) * (y[c] - y[a]) - (x[c] - x[a]) * (y[b] - y[a]))
     return areas
 
 
-def area_counted_pmi(result, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """PMI (F,) from `result`'s kept counts with every count a(v, o) > 0 of a face under
-    AREA_COUNTED pixels in view v replaced by its projected area there."""
-    counts = result.counts().tocoo()
-    area = projected_areas(result.cameras(), vertices, faces)[counts.row, counts.col]
-    data = np.where(area < AREA_COUNTED, area, counts.data.astype(np.float64))
-    return information_channel(scipy.sparse.csr_array((data, (counts.row, counts.col)),
-                                                      shape=counts.shape)).pmi
+def under_a_pixel(vertices: np.ndarray, faces: np.ndarray, orthographic: bool) -> float:
+    """Share of the faces whose projected area at 1280x960 is under a pixel, over 12 views."""
+    centre, radius = bounding_sphere(vertices, faces)
+    cameras = Cameras.around(centre, radius, viewpoint_directions(12), 3.0, (1280, 960),
+                             orthographic)
+    return float((projected_areas(cameras, vertices, faces) < 1.0).mean())
+
+
+def mostly_under_a_pixel(vertices: np.ndarray, faces: np.ndarray, orthographic: bool
+                         ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The mesh subdivided (midpoints) until MOSTLY_UNDER_A_PIXEL of its faces are under a pixel
+    at 1280x960, and how many times."""
+    levels = 0
+    while under_a_pixel(vertices, faces, orthographic) < MOSTLY_UNDER_A_PIXEL:
+        vertices, faces = subdivided(vertices, faces, 1)
+        levels += 1
+    return vertices, faces, levels
+
+
+def stability_rows(name: str, vertices: np.ndarray, faces: np.ndarray,
+                   args: argparse.Namespace) -> None:
+    """Print the mesh's mean |delta vertex AO| per tone for each of STABILITY_PAIRS, and with
+    pixel-centre counts for the first, with the seconds of each compute."""
+    used = used_vertices(faces, len(vertices))
+    runs = [(resolution, True) for resolution in sorted({r for pair in STABILITY_PAIRS
+                                                         for r in pair})]
+    runs += [(resolution, False) for resolution in STABILITY_PAIRS[0]]
+    maps, seconds = {}, {}
+    for resolution, subpixel in runs:
+        start = time.perf_counter()
+        pmi = compute(vertices, faces, viewpoints=args.viewpoints, resolution=resolution,
+                      orthographic=args.ortho, subpixel=subpixel).pmi
+        seconds[resolution, subpixel] = time.perf_counter() - start
+        maps[resolution, subpixel] = {tone: vertex_ao(vertices, faces, pmi, tone,
+                                                      args.smooth)[used] for tone in TONES}
+    share = under_a_pixel(vertices, faces, args.ortho)
+    rows = [(pair, True) for pair in STABILITY_PAIRS] + [(STABILITY_PAIRS[0], False)]
+    for (coarse, fine), subpixel in rows:
+        moved = "  ".join(
+            f"{tone} {np.abs(maps[coarse, subpixel][tone] - maps[fine, subpixel][tone]).mean():.3f}"
+            for tone in TONES)
+        pair = f"{coarse[0]}x{coarse[1]} / {fine[0]}x{fine[1]}"
+        counts = "areas" if subpixel else "centres"
+        print(f"{name:<14} {len(faces):>10,} {share:10.0%}  {pair:<20} {counts:<8} {moved}   "
+              f"({seconds[coarse, subpixel]:.0f} s, {seconds[fine, subpixel]:.0f} s)",
+              flush=True)
 
 
 def stability(args: argparse.Namespace) -> None:
-    vertices, faces = subdivided(*read_arrays(MODELS / "beast.ply"), 2)
-    print(f"\nresolution stability: beast subdivided twice ({len(faces):,} faces), 42 views, "
-          "mean |vertex AO 1280x960 - 3840x2880|")
-    results = [compute(vertices, faces, viewpoints=42, resolution=resolution, keep_counts=True)
-               for resolution in ((1280, 960), (3840, 2880))]
-    if args.save:
-        for result, size in zip(results, ("coarse", "fine")):
-            np.save(Path(args.save) / f"beast-x2-{size}.npy", result.pmi)
-    area_counted = [area_counted_pmi(result, vertices, faces) for result in results]
-    for counts, (coarse_pmi, fine_pmi) in (("SPEC counts", [r.pmi for r in results]),
-                                           (f"area under {AREA_COUNTED:g} px", area_counted)):
-        for tone in TONES:
-            coarse, fine = (vertex_ao(vertices, faces, pmi, tone, args.smooth)
-                            for pmi in (coarse_pmi, fine_pmi))
-            print(f"{counts:<18} {tone:<10} {np.abs(coarse - fine).mean():.3f}", flush=True)
+    print(f"resolution stability: mean |delta vertex AO| over the vertices, {args.viewpoints} "
+          f"views, {'orthographic' if args.ortho else 'perspective'}, {args.smooth} smoothing "
+          f"passes, goal <= {STABILITY_GOAL}; 'under 1 px': share of the faces whose projection "
+          "at 1280x960 is under a pixel (12 views); counts: SPEC §3's (areas) or --no-subpixel's "
+          f"(centres); load {os.getloadavg()[0]:.1f}")
+    print(f"{'mesh':<14} {'faces':>10} {'under 1 px':>10}  {'resolutions':<20} {'counts':<8} "
+          "mean |delta AO| per tone   (seconds of each)")
+    for path in sorted(p for p in MODELS.glob("*") if p.suffix.lower() in MESH_SUFFIXES):
+        if args.meshes and path.stem not in args.meshes:
+            continue
+        vertices, faces = read_arrays(path)
+        stability_rows(path.stem, vertices, faces, args)
+        vertices, faces, levels = mostly_under_a_pixel(vertices, faces, args.ortho)
+        if levels:
+            stability_rows(f"{path.stem} x{levels}", vertices, faces, args)
+    print(f"load {os.getloadavg()[0]:.1f}")
 
 
 def main() -> None:
@@ -161,12 +208,16 @@ def main() -> None:
     parser.add_argument("--resolution", type=parse_resolution, default=(1280, 960))
     parser.add_argument("--smooth", type=int, default=2)
     parser.add_argument("--stability", action="store_true")
+    parser.add_argument("--ortho", action="store_true", help="orthographic views (--stability)")
+    parser.add_argument("--meshes", nargs="+", metavar="NAME",
+                        help="only these meshes of ../shared/models, by stem (--stability)")
     parser.add_argument("--save", metavar="FOLDER")
     args = parser.parse_args()
-    table(args)
-    synthetic(args)
     if args.stability:
         stability(args)
+        return
+    table(args)
+    synthetic(args)
 
 
 if __name__ == "__main__":
