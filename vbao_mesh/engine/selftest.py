@@ -51,8 +51,9 @@ class KnownFace:
 
     def count(self, subpixel: bool) -> float:
         """a(v, o) by conventions §3: the centres it wins or, with sub-pixel faces, under
-        SMALL_AREA its area x centres won / held, or all of it where it holds none (every such
-        face of the scene is visible)."""
+        SMALL_AREA its area x centres won / held (exact in binary for the scene's faces, where
+        the kernels round up to 2^-17 pixel), or all of it where it holds none (every such face
+        of the scene is visible)."""
         held = self.centres if self.held is None else self.held
         if not subpixel or self.area >= SMALL_AREA:
             return float(self.centres)
@@ -76,9 +77,10 @@ def _halves(what: str, x0: float, y0: float, x1: float, y1: float, z: float, upp
 # and 3, and so for the small faces of squares whose boxes hold 2 x 2 and 1 centres, 1 + 2 and
 # 1, and 1 and 0 (the lower half then holds none). A square of 4 x 4 in front of an 8 x 8 one
 # on the same diagonal hides 6 + 4 and 6 of its halves' centres. The partly hidden small face
-# (3.93 px, its box 2 x 2 centres) holds (3.5, 28.5), (4.5, 28.5) and (3.5, 29.5) (each left of
-# its long edge x + y = 32.875 and inside its short ones), and the 3 x 3 square in front of
-# it covers the centres x, y in {4.5, 5.5, 6.5} x {26.5, 27.5, 28.5}: one of them.
+# (3.93 px, its box 2 x 2 centres) holds (3.5, 28.5), (4.5, 28.5) and (3.5, 29.5), where
+# x + y is 32 or 33, inside its long edge x + y = 33.875 (and its short ones), not (4.5, 29.5),
+# and the 3 x 3 square in front of it covers the centres {4.5, 5.5, 6.5} x {26.5, 27.5, 28.5}:
+# one of them.
 SCENE = (
     *_halves("large faces", 2, 2, 14, 10, 0.0, 48, 48),
     *_halves("shared edge", 18, 2, 26, 10, 0.0, 36, 28),
