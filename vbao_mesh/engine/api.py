@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 import numbers
 import time
 from collections.abc import Callable, Iterator
@@ -20,6 +21,8 @@ from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, 
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
 from .sphere import viewpoint_directions
+from .texels import TexelChannel, TexelPass
+from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
 
 if TYPE_CHECKING:
     import distributed
@@ -33,9 +36,13 @@ class Result:
     units; radius R of the bounding sphere in mesh units; distance the factor k (eyes at k R from
     the target); fovy the vertical field of view in radians; resolution (W, H) in pixels;
     orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
-    seen, a_v) are also properties here. ao_face (F,) float64 in [0, 1] (1 open, 0 occluded or
-    unseen) is PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
-    "equalised", `occlusion_from_pmi`).
+    seen, a_v) are also properties here. visibility (F,) float64 in [0, 1]: formula (8)'s
+    cosine-weighted visible fraction of each face over the views (`engine.visibility`), 0 where
+    unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
+    the run; `reweighted(..., measure="visibility")` computes it from kept counts). ao_face
+    (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
+    "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
+    "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
     vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
     behind `counts()` (None when they were streamed).
@@ -50,7 +57,9 @@ class Result:
     resolution: tuple[int, int]
     orthographic: bool
     channel: Channel
+    visibility: np.ndarray | None
     ao_face: np.ndarray
+    measure: str
     clip: tuple[float, float]
     tone: str
     seconds: float
@@ -103,22 +112,30 @@ class Result:
 
     def ao_vertex(self, smooth: int = 0) -> np.ndarray:
         """AO per vertex, (N,) float64 in [0, 1]: the area-weighted face-to-vertex transfer of
-        ao_face, then `smooth` (an int >= 0) passes of vertex smoothing."""
-        values = face_to_vertex(self.vertices, self.faces, self.ao_face)
-        return smooth_vertex_values(self.faces, values, smooth)
+        ao_face over the seen faces, then `smooth` (an int >= 0) passes of vertex smoothing on
+        the seen faces' mesh; a vertex no seen face uses gets 0 (SPEC §5)."""
+        values = face_to_vertex(self.vertices, self.faces, self.ao_face, self.seen)
+        return smooth_vertex_values(self.faces, values, smooth, self.seen)
 
     def reweighted(self, importance: np.ndarray | None,
-                   clip: tuple[float, float] | None = None,
-                   tone: str | None = None) -> "Result":
+                   clip: tuple[float, float] | None = None, tone: str | None = None,
+                   measure: str | None = None) -> "Result":
         """A new Result from the same views and counts with another input distribution p(V):
         importance (V,) non-negative weights, or None for the projected areas; another clip
-        (low, high) in percent and another tone (None: this result's). Needs the counts
-        (ValueError if streamed)."""
+        (low, high) in percent, another tone and another measure (None: this result's). The
+        visibility does not depend on p(V); it is computed from the counts where this result
+        has none. Needs the counts (ValueError if streamed)."""
         clip = self.clip if clip is None else checked_clip(clip)
         tone = self.tone if tone is None else checked_tone(tone)
-        channel = information_channel(self.counts(), importance)
-        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone,
-                                   ao_face=occlusion_from_pmi(channel.pmi, clip, tone))
+        measure = self.measure if measure is None else checked_measure(measure)
+        counts = self.counts()
+        channel = information_channel(counts, importance)
+        visibility = self.visibility
+        if visibility is None and measure == "visibility":
+            visibility = face_visibility(self.vertices, self.faces, self.cameras(), counts)
+        return dataclasses.replace(self, channel=channel, clip=clip, tone=tone, measure=measure,
+                                   visibility=visibility,
+                                   ao_face=_occlusion(channel, visibility, measure, clip, tone))
 
 
 ViewSplitter = Callable[[Any, np.ndarray, np.ndarray, Cameras, "str | None", bool],
@@ -151,7 +168,7 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = False, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-            subpixel: bool = True, device: str | None = None,
+            measure: str = DEFAULT_MEASURE, subpixel: bool = True, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
@@ -162,7 +179,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
-    middle of the distribution spread, docs/tone.md); subpixel:
+    middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
+    paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
+    `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
     a face under 4 pixels in a view counts its visible projected area in pixels there, whether
     or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
     as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
@@ -175,9 +194,34 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
+    return _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance,
+                     clip, tone, measure, subpixel, device, progress, keep_counts, client, None)
+
+
+def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPass,
+                        **options: Any) -> tuple[Result, TexelChannel]:
+    """`compute(vertices, faces, **options)` (any of its keywords but keep_counts and client),
+    and the PMI of the `texels` from the same views, rendered once for both: each batch's
+    resolved keys go to the texel kernel as its counts go to the channel (SPEC §7)."""
+    for local in ("keep_counts", "client"):
+        if local in options:
+            raise ValueError(f"compute_with_texels takes no {local}")
+    bound = inspect.signature(compute).bind(vertices, faces, **options)
+    bound.apply_defaults()
+    result = _computed(*bound.arguments.values(), texels)
+    return result, texels.channel(result.channel, checked_importance(
+        bound.arguments["importance"], len(result.viewpoints)))
+
+
+def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance, clip,
+              tone, measure, subpixel, device, progress, keep_counts, client,
+              texels: TexelPass | None) -> Result:
+    """`compute`, whose arguments these are, positionally; with `texels`, their sums made from
+    the first pass's keys."""
     start = time.perf_counter()
     clip = checked_clip(clip)
     tone = checked_tone(tone)
+    measure = checked_measure(measure)
     vertices, faces = checked_mesh(vertices, faces)
     directions = viewpoint_directions(viewpoints).copy()
     resolution = checked_resolution(resolution)
@@ -202,8 +246,13 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
         kept = _Kept(keep_counts, len(directions))
         visible = _visibility_masks(rasteriser, keep_counts, len(directions))
         passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        measures = FaceMeasures.of(ordered_sum(kept.passing(
-            rasteriser.count_batches(progress, **passes)), weights), weights)
+        batches = kept.passing(rasteriser.count_batches(progress, **passes) if texels is None
+                               else texels.tapped(rasteriser, weights, progress, **passes))
+        visibility_sums = None
+        if measure == "visibility":
+            visibility_sums = VisibilitySums(vertices, faces, cameras)
+            batches = visibility_sums.passing(batches)
+        measures = FaceMeasures.of(ordered_sum(batches, weights), weights)
         per_face = measures.per_face
         if kept.batches is not None:
             sums = stacked_view_sums(kept.batches, per_face)
@@ -211,10 +260,19 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
         channel = measures.channel(sums)
     counts = None if kept.batches is None else KeptCounts(kept.batches)
+    visibility = None if visibility_sums is None else visibility_sums.ao()
     return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, occlusion_from_pmi(channel.pmi, clip, tone),
-                  clip, tone,
+                  resolution, orthographic, channel, visibility,
+                  _occlusion(channel, visibility, measure, clip, tone), measure, clip, tone,
                   time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+
+
+def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
+               clip: tuple[float, float], tone: str) -> np.ndarray:
+    """ao_face (F,): PMI through clip and tone, or the visibility as it is."""
+    if measure == "visibility":
+        return visibility
+    return occlusion_from_pmi(channel.pmi, clip, tone)
 
 
 VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run

@@ -5,6 +5,7 @@ the results agree."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.special
@@ -15,6 +16,14 @@ TONES = ("linear", "equalised")
 DEFAULT_TONE = "equalised"  # chosen by measurement on the real scans (docs/tone.md)
 EQUALISED_WIDTH = 0.2  # bits: the standard deviation h of the Gaussian each PMI is spread into
 LATTICE_STEPS = 16  # lattice points per h on which "equalised" counts the PMI
+# PMI values closer than this (bits) are one value for every tone (conventions §5). PMI is
+# differences of running sums over the views divided by p(o), minus log p(o) (channel.py): its
+# rounding is at most 2^-53 per operation, times the terms in one running sum (runs of 256
+# views, at most 41 runs at 10,242 views: under 2^9), times the bits of the terms (|log a| and
+# log a_v at most 28 in images of at most 2^28 pixels with sub-pixel areas down to 2^-17,
+# |log p(o)| at most 59: under 2^7 bits together), 2^-37 bits. The tolerance is 2^7 times
+# that, and 2^23 times less than the hundredths of a bit by which real faces differ.
+PMI_TOLERANCE = 2.0 ** -30
 
 
 def checked_tone(tone: object) -> str:
@@ -48,24 +57,78 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     the seen faces between the low percentile and the face, each face's PMI spread over
     EQUALISED_WIDTH bits (`equalised_position`), but no more than the face's PMI above the low
     percentile has earned (`darkness_bound`). When the two percentiles coincide every seen
-    face gets 1.
+    face gets 1. The same as `fitted_tone(pmi, clip, tone).occlusion(pmi)`.
+
+    Rounding is equality: PMI values closer than PMI_TOLERANCE (2^-30 bits, far above PMI's
+    rounding, which grows with the views and the bits of its terms, and far below any real
+    difference) are one value before the percentiles are taken, under every tone
+    (`tied_within_tolerance`): they get the same AO, bit for bit, and a clip whose percentiles
+    lie within it gives every seen face 1.
     """
-    low, high = checked_clip(clip)
-    tone = checked_tone(tone)
-    seen = np.isfinite(pmi)
-    ao = np.zeros(len(pmi))
-    if seen.any():
-        values = pmi[seen]
-        bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
+    return fitted_tone(pmi, clip, tone).occlusion(pmi)
+
+
+@dataclass(frozen=True)
+class FittedTone:
+    """The occlusion map fitted on the faces' PMI, to apply to any PMI values (the faces', or
+    texels' that share the faces' scale): the tone's name, the clip's percentiles bottom and
+    top in bits (NaN where no face is seen) and, for "equalised", its lattice of shares
+    (`equalised_lattice`) over the M seen faces."""
+
+    tone: str
+    bottom: float
+    top: float
+    lattice: np.ndarray | None
+
+    def occlusion(self, pmi: np.ndarray) -> np.ndarray:
+        """AO in [0, 1], shape (n,), of PMI values in bits (n,) under this fit, values within
+        PMI_TOLERANCE of each other tied first (`tied_within_tolerance`); NaN (unseen) gets 0,
+        and so does every value of a fit on no seen face."""
+        seen = np.isfinite(pmi)
+        ao = np.zeros(len(pmi))
+        if not seen.any() or not np.isfinite(self.bottom):
+            return ao
+        values, bottom, top = tied_within_tolerance(pmi[seen]), self.bottom, self.top
         if top == bottom:
             ao[seen] = 1.0
-        elif tone == "linear":
+        elif self.tone == "linear":
             ao[seen] = 1.0 - (np.clip(values, bottom, top) - bottom) / (top - bottom)
         else:
             excess = np.clip(values, bottom, top) - bottom
-            ao[seen] = 1.0 - np.minimum(equalised_position(values, bottom, top),
+            ao[seen] = 1.0 - np.minimum(equalised_at(self.lattice, values, bottom, top),
                                         darkness_bound(excess))
-    return ao
+        return ao
+
+
+def fitted_tone(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP,
+                tone: str = DEFAULT_TONE) -> FittedTone:
+    """The clip's percentiles and the tone's parameters over the seen (finite) values of PMI
+    (F,) in bits, tied within PMI_TOLERANCE, as `occlusion_from_pmi` computes them; ValueError
+    for a bad clip or tone."""
+    low, high = checked_clip(clip)
+    tone = checked_tone(tone)
+    values = pmi[np.isfinite(pmi)]
+    if not len(values):
+        return FittedTone(tone, math.nan, math.nan, None)
+    values = tied_within_tolerance(values)
+    bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
+    lattice = (equalised_lattice(values, bottom, top)
+               if tone == "equalised" and top != bottom else None)
+    return FittedTone(tone, float(bottom), float(top), lattice)
+
+
+def tied_within_tolerance(values: np.ndarray) -> np.ndarray:
+    """`values` (M,), finite bits, with rounding made equality: sorted, values each within
+    PMI_TOLERANCE of the next form one group (equality is transitive, so a chain of them is one
+    group), and every value of a group becomes the group's smallest. Monotone (a larger value
+    never becomes smaller than a smaller one), and the same values in any order give the same
+    values, bit for bit. PMI_TOLERANCE says why 2^-30 bits."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
+    tied = np.empty_like(ordered)
+    tied[order] = ordered[starts][np.cumsum(starts) - 1]
+    return tied
 
 
 def darkness_bound(excess: np.ndarray) -> np.ndarray:
@@ -95,6 +158,12 @@ def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndar
     non-decreasing where rounding might not, and capping each interpolated T at its interval's
     upper end keeps T non-decreasing across lattice points.
     """
+    return equalised_at(equalised_lattice(values, bottom, top), values, bottom, top)
+
+
+def equalised_lattice(values: np.ndarray, bottom: float, top: float) -> np.ndarray:
+    """T of `equalised_position` on its lattice bottom + k * h / LATTICE_STEPS, k = 0 ..
+    ceil((top - bottom) / step), from the values (M,) it counts."""
     step = EQUALISED_WIDTH / LATTICE_STEPS
     margin = 8 * LATTICE_STEPS
     steps = math.ceil((top - bottom) / step)
@@ -104,17 +173,30 @@ def equalised_position(values: np.ndarray, bottom: float, top: float) -> np.ndar
     near = np.convolve(counts, taps)[2 * margin:2 * margin + steps + 1]
     far_below = np.concatenate([[0.0], np.cumsum(counts)])[:steps + 1]
     below = np.maximum.accumulate(near + far_below)
-    share = (below - below[0]) / len(values)
-    place = (np.clip(values, bottom, top) - bottom) / step
+    return (below - below[0]) / len(values)
+
+
+def equalised_at(share: np.ndarray, x: np.ndarray, bottom: float, top: float) -> np.ndarray:
+    """T at x (bits, shape (n,)), interpolated on the lattice `share` of `equalised_lattice`
+    over [bottom, top], x clipped to it."""
+    step = EQUALISED_WIDTH / LATTICE_STEPS
+    steps = len(share) - 1
+    place = (np.clip(x, bottom, top) - bottom) / step
     k = np.minimum(np.floor(place).astype(np.int64), steps - 1)
     return np.minimum(share[k] + (place - k) * (share[k + 1] - share[k]), share[k + 1])
 
 
-def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per-vertex average of the adjacent faces' values weighted by face area, shape (N,).
+def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
+                   seen: np.ndarray | None = None) -> np.ndarray:
+    """Per-vertex average of the adjacent seen faces' values weighted by face area, shape (N,).
 
-    vertices (N, 3), faces (F, 3), values (F,). Vertices with no face of positive area get 0.
+    vertices (N, 3), faces (F, 3), values (F,); seen (F,) bool marks the faces some view sees
+    (None: every face, MeshLab's own transfer). An unseen face (a duplicate, a wall inside)
+    takes no part, so it never darkens a vertex that is seen; a vertex with no seen face of
+    positive area gets 0.
     """
+    if seen is not None:
+        faces, values = faces[seen], values[seen]
     corners = vertices[faces]
     area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
                           axis=1)
@@ -124,13 +206,21 @@ def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) 
     return np.divide(total, weight, out=np.zeros(len(vertices)), where=weight > 0)
 
 
-def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int) -> np.ndarray:
+def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
+                         seen: np.ndarray | None = None) -> np.ndarray:
     """`iterations` passes of vcglib's VertexQualityLaplacian, as MeshLab's vertex-quality
     smoothing runs it: an inner vertex takes the mean of its neighbours over face edges, a border
-    vertex the mean of its neighbours along the border. values (N,), returns (N,)."""
+    vertex the mean of its neighbours along the border. values (N,), returns (N,).
+
+    With seen (F,) bool, the passes run on the mesh of the seen faces alone, as if the unseen
+    ones were not there: neighbours along the seen faces' edges, borders the edges of one seen
+    face. A vertex no seen face uses neither takes nor gives a value (it keeps its own).
+    """
     if iterations < 0:
         raise ValueError(f"smoothing iterations must be >= 0, got {iterations}")
     faces = np.asarray(faces, dtype=np.int64)
+    if seen is not None:
+        faces = faces[seen]
     n = len(values)
     edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     undirected, uses = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
