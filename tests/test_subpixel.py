@@ -4,6 +4,7 @@ visibility test at its centroid's pixel passes, docs/conventions.md §3); faces 
 more count their pixel centres; hidden ones stay unseen."""
 import numpy as np
 import pytest
+import scipy.sparse
 
 import reference
 import shapes
@@ -12,6 +13,7 @@ from conftest import PLATFORMS
 from test_coverage import facing_camera, kernel_counts
 from vbao_mesh.engine import selftest
 from vbao_mesh.engine.mesh import subdivided
+from vbao_mesh.engine.visibility import VisibilitySums
 
 SMALL = dict(viewpoints=42, resolution=(64, 48))
 
@@ -167,6 +169,26 @@ def test_without_subpixel_faces_the_small_faces_count_the_centres_they_win(ortho
     got = kernel_counts(vertices, faces, camera, False, device)[0]
     np.testing.assert_array_equal(got, expected)
     np.testing.assert_array_equal(reference.counts(vertices, faces, camera, False)[0], expected)
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+def test_the_visibility_measure_reads_the_share_of_a_small_faces_area_that_it_counts(
+        orthographic, device):
+    """measure="visibility" takes these counts (SPEC §5: f = min(1, a / P), P the face's exact
+    projected area): in one view each face of SMALL_FACES reads its count over its area, so the
+    3.9 px face that loses 1 of its 3 centres reads 2/3 (not 2 pixels over 3.93 px), a 3.9 px
+    face that wins every centre, or holds none and is visible, 1, and a 4.1 px face its
+    centres over its area (0 where it holds none)."""
+    vertices, faces, camera = small_faces_scene(orthographic)
+    counts = scipy.sparse.csr_array(kernel_counts(vertices, faces, camera, True, device))
+    sums = VisibilitySums(vertices, faces, camera)
+    sums.add(counts)
+    got = sums.ao()[:len(SMALL_FACES)]
+    projected = np.array([area(corners) for _, _, corners, *_ in SMALL_FACES])
+    want = np.minimum(1.0, np.array([count for *_, count in SMALL_FACES]) / projected)
+    np.testing.assert_allclose(got, want, rtol=1e-6)   # shares rounded up to 2^-17 pixel
+    assert got[[1, 8, 11]] == pytest.approx([2 / 3, 1.0, 0.0], rel=1e-6)
 
 
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
