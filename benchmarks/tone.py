@@ -17,7 +17,8 @@ FOLDER/NAME.npy, to try tones on later.
 (SPEC §3's small faces count their visible area): for each mesh of ../shared/models as it is and
 subdivided until 90 % of its faces are under a pixel at 1280x960 (beast twice: 1,033,888
 faces), the mean |vertex AO at one resolution - at another| per tone, `--viewpoints` views, for
-1280x960 against 3840x2880 and 640x480 and 320x240 against 1280x960 (goal: 0.05 or less), with
+1280x960 against 3840x2880 and 640x480 and 320x240 against 1280x960 (goal: a mean of 0.05 or
+less), and its 99th percentile, with
 `--no-subpixel`'s pixel-centre counts beside it at the first pair. An hour or so.
 """
 from __future__ import annotations
@@ -175,9 +176,10 @@ def stability_rows(name: str, vertices: np.ndarray, faces: np.ndarray,
     share = under_a_pixel(vertices, faces, args.ortho)
     rows = [(pair, True) for pair in STABILITY_PAIRS] + [(STABILITY_PAIRS[0], False)]
     for (coarse, fine), subpixel in rows:
-        moved = "  ".join(
-            f"{tone} {np.abs(maps[coarse, subpixel][tone] - maps[fine, subpixel][tone]).mean():.3f}"
-            for tone in TONES)
+        deltas = {tone: np.abs(maps[coarse, subpixel][tone] - maps[fine, subpixel][tone])
+                  for tone in TONES}
+        moved = "  ".join(f"{tone} {delta.mean():.3f} / {np.percentile(delta, 99):.3f}"
+                          for tone, delta in deltas.items())
         pair = f"{coarse[0]}x{coarse[1]} / {fine[0]}x{fine[1]}"
         counts = "areas" if subpixel else "centres"
         print(f"{name:<14} {len(faces):>10,} {share:10.0%}  {pair:<20} {counts:<8} {moved}   "
@@ -192,7 +194,7 @@ def stability(args: argparse.Namespace) -> None:
           "at 1280x960 is under a pixel (12 views); counts: SPEC §3's (areas) or --no-subpixel's "
           f"(centres); load {os.getloadavg()[0]:.1f}")
     print(f"{'mesh':<14} {'faces':>10} {'under 1 px':>10}  {'resolutions':<20} {'counts':<8} "
-          "mean |delta AO| per tone   (seconds of each)")
+          "mean / p99 |delta AO| per tone   (seconds of each)")
     for path in sorted(p for p in MODELS.glob("*") if p.suffix.lower() in MESH_SUFFIXES):
         if args.meshes and path.stem not in args.meshes:
             continue
