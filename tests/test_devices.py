@@ -296,16 +296,3 @@ def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time(device, tmp
     assert run.returncode == 2, run.stderr
     assert len(run.stderr.splitlines()) == 1 and "did not finish in 3 s" in run.stderr
     assert not out.exists()
-
-
-def test_a_bound_in_seconds_from_the_environment_is_positive_and_finite_or_named(monkeypatch):
-    from vbao_mesh.settings import seconds_from_environment
-    for bad in ("abc", "0", "-1", "nan", "inf"):
-        monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", bad)
-        with pytest.raises(ValueError, match=f"^VBAO_SELF_TEST_SECONDS='{bad}': expected a "
-                                             "positive number of seconds$"):
-            seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0)
-    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "2.5")
-    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 2.5
-    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "")
-    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 30.0

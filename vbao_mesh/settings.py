@@ -1,20 +1,66 @@
-"""Settings read from the environment, checked the same way wherever they are read."""
+"""Settings read from the environment: every VBAO_* variable vbao reads is one of `SETTINGS`,
+read and checked the same way wherever it is used, and `check_environment` checks them all
+(every command does so first, `vbao --version` included)."""
 from __future__ import annotations
 
 import math
 import os
+import threading
+from dataclasses import dataclass
+
+# The largest bound in seconds, about 11.6 days: below threading.TIMEOUT_MAX, below what
+# poll() takes as whole milliseconds in a C int (24.8 days), and a 32-bit time_t counts past
+# now plus this for years yet.
+MAX_SECONDS = min(1e6, threading.TIMEOUT_MAX)
 
 
-def seconds_from_environment(variable: str, default: float) -> float:
-    """The positive, finite number of seconds $`variable` holds, `default` where it is unset
-    or empty; ValueError naming the variable otherwise."""
+@dataclass(frozen=True)
+class Setting:
+    """A variable of the environment: what it sets, and, for a bound in seconds, its default
+    (unset or empty: the default; a text setting, unset or empty: None)."""
+
+    what: str
+    seconds: bool = False
+    default: float | None = None
+
+
+SETTINGS = {
+    "VBAO_DEVICE": Setting("part of the name of the OpenCL device a run uses, as `vbao devices` "
+                           "prints it"),
+    "VBAO_SELF_TEST_SECONDS": Setting("how long the known-answer self-test may take", True,
+                                      30.0),
+    "VBAO_SCHEDULER_TIMEOUT": Setting("how long each contact with an existing Dask scheduler "
+                                      "may take", True, 10.0),
+}
+
+
+def seconds(variable: str) -> float:
+    """The bound in seconds that $`variable` holds, greater than 0 and at most MAX_SECONDS;
+    its default where it is unset or empty; ValueError naming it and the range otherwise."""
+    setting = SETTINGS[variable]
+    assert setting.seconds and setting.default is not None
     text = os.environ.get(variable, "")
     if not text:
-        return default
+        return setting.default
     try:
-        seconds = float(text)
+        number = float(text)
     except ValueError:
-        seconds = math.nan
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"{variable}={text!r}: expected a positive number of seconds")
-    return seconds
+        number = math.nan
+    if not 0 < number <= MAX_SECONDS:   # NaN fails too
+        raise ValueError(f"{variable}={text!r}: expected a number of seconds greater than 0 "
+                         f"and at most {MAX_SECONDS:g}")
+    return number
+
+
+def text(variable: str) -> str | None:
+    """The text $`variable` holds, None where it is unset or empty."""
+    assert not SETTINGS[variable].seconds
+    return os.environ.get(variable) or None
+
+
+def check_environment() -> None:
+    """ValueError, one line naming the variable and what it accepts, for the first setting
+    whose value cannot be used."""
+    for variable, setting in SETTINGS.items():
+        if setting.seconds:
+            seconds(variable)

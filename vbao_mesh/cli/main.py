@@ -1,6 +1,7 @@
 """The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
-error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C),
-143 and 129 stopped by SIGTERM and SIGHUP (which stop it as Ctrl-C does, cleaning up)."""
+error (bare `vbao` prints the usage and exits 2; a bad VBAO_* setting, every command), 1
+internal error, 130 interrupted (Ctrl-C), 143 and 129 stopped by SIGTERM and SIGHUP (which
+stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse
@@ -12,6 +13,7 @@ import warnings
 from .. import __version__
 from . import ao, batch, bench, clean, demo, devices, pictures, script, views
 from ..meshlab.output import terminations_as_interrupts
+from ..settings import check_environment
 from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
@@ -52,6 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        check_environment()
+    except ValueError as error:
+        print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
+        return EXIT_INPUT
     parser = build_parser()
     if not (sys.argv[1:] if argv is None else argv):
         parser.print_help()

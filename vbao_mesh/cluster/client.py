@@ -32,9 +32,8 @@ import dask.config
 from distributed import Client, Future, LocalCluster, wait
 from distributed.comm import connect
 
-from ..settings import seconds_from_environment
+from .. import settings
 
-CONNECT_SECONDS = 10.0  # default bound of each contact with an existing scheduler
 TIMEOUT_VARIABLE = "VBAO_SCHEDULER_TIMEOUT"  # the environment's bound, seconds
 MAX_SCHEDULER_FILE_BYTES = 1 << 16
 POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
@@ -46,8 +45,8 @@ CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a con
 def contact_seconds() -> float:
     """How long any contact with an existing scheduler may take, in seconds: connecting,
     its handshake, waiting for a first worker, and a batch's wait with no worker left;
-    $VBAO_SCHEDULER_TIMEOUT, default CONNECT_SECONDS."""
-    return seconds_from_environment(TIMEOUT_VARIABLE, CONNECT_SECONDS)
+    $VBAO_SCHEDULER_TIMEOUT (`settings.SETTINGS` holds its default)."""
+    return settings.seconds(TIMEOUT_VARIABLE)
 
 
 def scheduler_address(scheduler: str) -> str:

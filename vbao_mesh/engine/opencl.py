@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import pyopencl as cl
 
-from ..settings import seconds_from_environment
+from .. import settings
 from ..shipped import shipped_file
 from .kernelcache import remove_damaged_entries, remove_entries_used_since
 
@@ -21,7 +21,6 @@ KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 KERNEL_FILES = ("coverage.cl", "channel.cl")
-SELF_TEST_SECONDS = 30.0  # default bound of the self-test's run (about 4 ms warm)
 SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
 ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "
           "or name another device with --device or VBAO_DEVICE (`vbao devices` lists them)")
@@ -195,10 +194,10 @@ def checked(device: cl.Device) -> Checked:
 
 def bounded(self_test: Callable[[Runtime], list[str]], built: Runtime) -> list[str]:
     """self_test(built), run in a thread of its own for at most $VBAO_SELF_TEST_SECONDS
-    (default SELF_TEST_SECONDS): a kernel that never ends (a broken compiler) is a failure,
+    (`settings.SETTINGS` holds its default): a kernel that never ends (a broken compiler) is a failure,
     not a hang. Such a kernel spins on in its device's threads; the process still exits, as
     the thread is a daemon (an executor's thread would be joined at exit, and hang it)."""
-    seconds = seconds_from_environment(SELF_TEST_VARIABLE, SELF_TEST_SECONDS)
+    seconds = settings.seconds(SELF_TEST_VARIABLE)
     outcome: concurrent.futures.Future = concurrent.futures.Future()
 
     def run() -> None:
@@ -215,7 +214,7 @@ def bounded(self_test: Callable[[Runtime], list[str]], built: Runtime) -> list[s
 
 def default_device_spec() -> str:
     """What names the device a run uses by default: $VBAO_DEVICE, else PoCL."""
-    return os.environ.get("VBAO_DEVICE") or POCL_PLATFORM
+    return settings.text("VBAO_DEVICE") or POCL_PLATFORM
 
 
 def runtime(device: str | None = None) -> Runtime:
