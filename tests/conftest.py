@@ -3,6 +3,7 @@
 Where they are missing the tests that need them skip, except under CI=true, where a missing
 model fails the run loudly: CI must not stay green because the test data went away."""
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -74,3 +75,25 @@ def opencl_platforms() -> list:
 
 PLATFORMS = opencl_platforms()
 USABLE = [param for param in PLATFORMS if not param.marks]  # those whose compiler works here
+
+
+@pytest.fixture
+def usable_device() -> str:
+    """The name of the first device whose compiler builds kernels here; the test skips where
+    none does (pip's PoCL alone on AMD Zen 5), with the compilers' words."""
+    if not USABLE:
+        pytest.skip("no OpenCL device builds kernels here: "
+                    + ("; ".join(mark.kwargs["reason"] for param in PLATFORMS
+                                 for mark in param.marks) or "no device"))
+    return USABLE[0].values[0]
+
+
+@pytest.fixture
+def work(tmp_path) -> Path:
+    """A scratch folder holding dragon.ply (the bundled mesh), where a run of `vbao` may write
+    its output, or leave a core file."""
+    from vbao_mesh.meshlab.meshfile import default_mesh_path
+    folder = tmp_path / "work"
+    folder.mkdir()
+    shutil.copyfile(default_mesh_path(), folder / "dragon.ply")
+    return folder

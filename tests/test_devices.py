@@ -1,6 +1,7 @@
 """Right on every CPU: no kernel vector that can cross an ABI boundary, a known-answer self-test
 that a device passes before any count of it is used, the newest PoCL that passes by default,
-a kernel cache that cannot turn a good build into a broken one, and `vbao devices`."""
+a kernel cache that cannot turn a good build into a broken one, and `vbao devices`. (The
+cache's folders: tests/test_kernelcache.py.)"""
 from __future__ import annotations
 
 import os
@@ -68,7 +69,7 @@ PLANTED = {
 
 
 @pytest.fixture
-def planted(monkeypatch, request):
+def planted(monkeypatch, request, usable_device):
     """The kernels with one fault planted, and the first platform the default (one build of
     them); every device checked afresh, and again after."""
     name, genuine, faulty = PLANTED[request.param]
@@ -76,7 +77,7 @@ def planted(monkeypatch, request):
     assert genuine in sources[name]
     sources[name] = sources[name].replace(genuine, faulty)
     monkeypatch.setattr(opencl, "kernel_sources", lambda: sources)
-    monkeypatch.setenv("VBAO_DEVICE", USABLE[0].values[0])
+    monkeypatch.setenv("VBAO_DEVICE", usable_device)
     opencl.checked.cache_clear()
     yield request.param
     opencl.checked.cache_clear()
@@ -145,23 +146,32 @@ print(compute(vertices, faces, viewpoints=12, resolution=(64, 48)).counts().toar
 """
 
 
-def count_cube(caches: Path, device: str) -> subprocess.CompletedProcess:
-    """A fresh process's counts of a cube on `device`, with the PoCL and pyopencl caches in
-    `caches`."""
-    env = dict(os.environ, POCL_CACHE_DIR=str(caches / "pocl"), XDG_CACHE_HOME=str(caches / "xdg"),
-               VBAO_DEVICE=device)
+def count_cube(caches: Path, device: str, owner: str) -> subprocess.CompletedProcess:
+    """A fresh process's counts of a cube on `device`, with vbao's caches in caches/xdg and
+    PoCL's builds there (`owner` "vbao's") or in caches/pocl, named as POCL_CACHE_DIR
+    ("the user's")."""
+    env = {name: value for name, value in os.environ.items() if name != "POCL_CACHE_DIR"}
+    env.update(XDG_CACHE_HOME=str(caches / "xdg"), VBAO_DEVICE=device)
+    if owner == "the user's":
+        env["POCL_CACHE_DIR"] = str(caches / "pocl")
     return subprocess.run([sys.executable, "-c", COUNT_CUBE, str(Path(__file__).parent)],
                           capture_output=True, text=True, env=env)
 
 
+def pocl_folder(caches: Path, owner: str) -> Path:
+    return caches / "xdg" / "vbao-mesh" / "pocl" if owner == "vbao's" else caches / "pocl"
+
+
 @pytest.fixture(scope="module")
 def filled_caches(tmp_path_factory):
-    """Per device, caches that one run filled, and the counts it printed."""
+    """Per device, caches that one run filled (its builds in vbao's folder, and a copy in the
+    folder POCL_CACHE_DIR names), and the counts it printed."""
     def filled(device: str) -> tuple[Path, str]:
         if device not in made:
             caches = tmp_path_factory.mktemp("caches")
-            first = count_cube(caches, device)
+            first = count_cube(caches, device, "vbao's")
             assert first.returncode == 0, first.stderr
+            shutil.copytree(pocl_folder(caches, "vbao's"), pocl_folder(caches, "the user's"))
             made[device] = caches, first.stdout
         return made[device]
     made: dict[str, tuple[Path, str]] = {}
@@ -173,34 +183,51 @@ def cut_in_half(path: Path) -> None:
     path.write_bytes(data[:len(data) // 2])
 
 
-DAMAGES = [pytest.param("truncated", device.values[0], marks=device.marks,
-                        id=f"truncated-{device.id}") for device in PLATFORMS]
-DAMAGES.append(pytest.param("stale", USABLE[0].values[0], id=f"stale-{USABLE[0].id}"))
+DAMAGES = [pytest.param("truncated", device.values[0], owner, marks=device.marks,
+                        id=f"truncated-{device.id}-{owner.split()[-1]}")
+           for device in PLATFORMS for owner in ("vbao's", "the user's")]
+DAMAGES += [pytest.param("stale", device.values[0], owner,
+                         id=f"stale-{device.id}-{owner.split()[-1]}")
+            for device in USABLE[:1] for owner in ("vbao's", "the user's")]
 
 
-@pytest.mark.parametrize("damage, device", DAMAGES)
+@pytest.mark.parametrize("damage, device, owner", DAMAGES)
 def test_a_damaged_kernel_cache_entry_never_breaks_a_build(filled_caches, tmp_path, device,
-                                                           damage):
+                                                           damage, owner):
     """Entries cut in half (every platform: PoCL 3.0 then reads them without kernels, 3.1
     aborts), or each program's bitcode swapped for another's (a stale entry: whole, but without
-    the kernels asked for), give the same counts and a clean exit."""
+    the kernels asked for), give the same counts and a clean exit. In vbao's own folder they
+    are replaced, silently; in the user's they are left byte for byte, and named in one
+    warning line."""
     filled, counts = filled_caches(device)
     shutil.copytree(filled, tmp_path, dirs_exist_ok=True, symlinks=True)
-    programs = sorted((tmp_path / "pocl").glob("*/*/program.bc"))
+    folder = pocl_folder(tmp_path, owner)
+    programs = sorted(folder.glob("*/*/program.bc"))
     assert len(programs) >= 2
     if damage == "truncated":
-        for path in [*programs, *(tmp_path / "pocl").glob("*/*/*/*/*.so")]:
+        damaged = [*programs, *folder.glob("*/*/*/*/*.so")]
+        for path in damaged:
             cut_in_half(path)
     else:
+        damaged = programs
         codes = [path.read_bytes() for path in programs]
         for path, code in zip(programs, codes[1:] + codes[:1]):
             path.write_bytes(code)
-    again = count_cube(tmp_path, device)
+    before = {path: path.read_bytes() for path in damaged}
+    again = count_cube(tmp_path, device, owner)
     assert (again.returncode, again.stdout) == (0, counts), again.stderr
+    if owner == "vbao's":
+        assert again.stderr == ""
+        assert all(not path.exists() or path.read_bytes() != data
+                   for path, data in before.items())
+    else:
+        assert len(again.stderr.splitlines()) == 1, again.stderr
+        assert again.stderr.startswith("vbao: warning: ") and str(folder) in again.stderr
+        assert {path: path.read_bytes() for path in damaged} == before
 
 
-def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches):
-    caches, _ = filled_caches(USABLE[0].values[0])
+def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches, usable_device):
+    caches, _ = filled_caches(usable_device)
     codes = list((caches / "pocl").glob("*/*/program.bc"))
     objects = list((caches / "pocl").glob("*/*/*/*/*.so"))
     assert codes and objects

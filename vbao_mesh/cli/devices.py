@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..engine.opencl import DeviceError, all_devices, checked, device_name, runtime
+from ..engine.opencl import all_devices, checked, device_name, runtime
 from .options import EXIT_INPUT, EXIT_OK
 
 
@@ -20,10 +20,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def default_device() -> tuple[str | None, str | None]:
-    """The name of the device a run uses and None, or None and why there is none."""
+    """The name of the device a run uses and None, or None and why there is none (no device
+    passes, or the kernel cache folder cannot be used)."""
     try:
         return runtime().device_name, None
-    except DeviceError as error:
+    except ValueError as error:
         return None, str(error)
 
 

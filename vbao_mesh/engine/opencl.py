@@ -10,12 +10,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import pyopencl as cl
 
 from .. import settings
 from ..shipped import shipped_file
-from .kernelcache import remove_damaged_entries, remove_entries_used_since
+from . import kernelcache
 
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
@@ -59,7 +60,10 @@ def pocl_version(platform: cl.Platform) -> tuple[int, ...] | None:
 
 
 def all_devices() -> list[cl.Device]:
-    """Every OpenCL device of every platform, in the order the ICD loader lists them."""
+    """Every OpenCL device of every platform, in the order the ICD loader lists them; the
+    kernel cache is settled first (`kernelcache.prepare`: PoCL reads its folder as it starts),
+    CacheFolderError where its folder cannot be used."""
+    kernelcache.prepare()
     try:
         platforms = cl.get_platforms()
     except cl.Error:
@@ -113,26 +117,33 @@ class Runtime:
 
 def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
     """A runtime of `sources`' kernels on `device`; DeviceError where it lacks double precision
-    or the kernels do not build. A program that comes back from a kernel cache without its
-    kernels is built once more past the caches (and its cache entry removed), then refused."""
+    or the kernels do not build. A program that comes back from the kernel cache without its
+    kernels is built once more, past its entry (`kernelcache.past_stale_entries`), then
+    refused."""
     if "cl_khr_fp64" not in device.extensions:
         raise DeviceError(f"OpenCL device {device_name(device)!r} lacks cl_khr_fp64 (double "
                           f"precision); {ADVICE}")
+    cache = kernelcache.prepare()
     context = cl.Context([device])
     kernels: dict[str, cl.Kernel] = {}
-    for name, source in sources.items():
-        expected = set(re.findall(r"__kernel\s+void\s+(\w+)", source))
-        began = time.time()
-        found = _kernels(context, source, [f"-DTILE={TILE}"])
-        if set(found) != expected:
-            remove_entries_used_since(began)   # so that the next run finds no broken entry
-            found = _kernels(context, source, [f"-DTILE={TILE}",
-                                               f"-DVBAO_UNCACHED={os.getpid()}_{time.time_ns()}"])
-        if set(found) != expected:
-            missing = ", ".join(sorted(expected - set(found)))
-            raise DeviceError(f"OpenCL device {device_name(device)!r} built {name} without its "
-                              f"kernels {missing}, even past its kernel cache; {ADVICE}")
-        kernels.update(found)
+    stale: list[Path] = []
+    try:
+        for name, source in sources.items():
+            expected = set(re.findall(r"__kernel\s+void\s+(\w+)", source))
+            began = time.time_ns()
+            found = _kernels(context, source, [f"-DTILE={TILE}", *cache.build_options()])
+            if set(found) != expected:
+                past, used = kernelcache.past_stale_entries(cache, began)
+                stale += used
+                found = _kernels(context, source, [f"-DTILE={TILE}", *past])
+            if set(found) != expected:
+                missing = ", ".join(sorted(expected - set(found)))
+                raise DeviceError(f"OpenCL device {device_name(device)!r} built {name} without "
+                                  f"its kernels {missing}, even past its kernel cache; {ADVICE}")
+            kernels.update(found)
+    finally:
+        if stale:
+            kernelcache.warn(stale, cache.folder, "stale")
     return Runtime(context, cl.CommandQueue(context), cl.CommandQueue(context), kernels)
 
 
@@ -174,8 +185,6 @@ def checked(device: cl.Device) -> Checked:
     """The device's kernels built and its self-test run, once per process and device."""
     from .selftest import self_test_failures   # it rasterises, and the rasteriser imports this
     global _opencl_pid
-    if _opencl_pid is None:
-        remove_damaged_entries()   # before PoCL reads its cache: a damaged entry aborts it
     _opencl_pid = os.getpid()
     try:
         built = built_runtime(device, kernel_sources())
