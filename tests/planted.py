@@ -1,4 +1,6 @@
-"""`vbao` in a process of its own, in an environment of the test's making."""
+"""`vbao` in a process of its own, in an environment of the test's making, and with a statement
+planted into one kernel: an endless loop, a crash. The kernels' source is what vbao hands its
+device probe, so the self-test meets the plant as a run does."""
 from __future__ import annotations
 
 import os
@@ -31,3 +33,51 @@ def vbao(args: list[str], env: dict[str, str], cwd: Path,
                               text=True, env=env, cwd=cwd, timeout=timeout)
     except subprocess.TimeoutExpired:
         pytest.fail(f"vbao {' '.join(args)} hung for {timeout} s", pytrace=False)
+
+
+PLANTED = '''
+import resource
+import sys
+from pathlib import Path
+from vbao_mesh.cli import run
+from vbao_mesh.engine import opencl
+file, genuine, planted, kernel, marker = sys.argv[1:6]
+if planted:
+    sources = opencl.kernel_sources()
+    assert sources[file].count(genuine) == 1, genuine
+    sources[file] = sources[file].replace(genuine, planted + " " + genuine)
+    opencl.kernel_sources = lambda: sources
+
+
+def seen(what, state):
+    if what == kernel and state == "running" and marker:
+        Path(marker).touch()
+
+
+opencl.observe_waits(seen)
+hard = resource.getrlimit(resource.RLIMIT_CORE)[1]
+resource.setrlimit(resource.RLIMIT_CORE, (hard, hard))   # core files as large as may be
+sys.exit(run(sys.argv[6:]))
+'''
+
+# a statement to plant before the first of each kernel: (kernel file, the statement)
+KERNEL_STARTS = {"rasterise_views": ("coverage.cl", "const size_t worker = get_global_id(0);"),
+                 "add_block_sums": ("channel.cl", "const uint r = get_global_id(0);"),
+                 "weighted_view_sums": ("channel.cl", "const uint v = get_global_id(0);")}
+
+
+def start_planted(kernel: str, planted: str, args: list[str], env: dict[str, str], cwd: Path,
+                  marker: Path | None = None, before: str | None = None) -> subprocess.Popen:
+    """`vbao ARGS` with `planted` (if any) put before the first statement of `kernel` (or
+    before the statement `before` of its file); `marker` is touched when a wait first sees `kernel` run.
+    It allows core files as large as the hard limit lets it, into `cwd`."""
+    file, genuine = KERNEL_STARTS[kernel]
+    return subprocess.Popen([sys.executable, "-c", PLANTED, file, before or genuine, planted,
+                             kernel, str(marker or ""), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=cwd)
+
+
+def cores(folder: Path) -> list[str]:
+    """Core files in `folder` (core, core.PID)."""
+    return sorted(name for name in os.listdir(folder) if name.split(".")[0] == "core")

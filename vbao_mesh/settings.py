@@ -29,6 +29,7 @@ SETTINGS = {
                            "prints it"),
     "VBAO_SELF_TEST_SECONDS": Setting("how long the known-answer self-test may take", True,
                                       30.0),
+    "VBAO_KERNEL_SECONDS": Setting("how long one kernel of a run may run", True, 600.0),
     "VBAO_SCHEDULER_TIMEOUT": Setting("how long each contact with an existing Dask scheduler "
                                       "may take", True, 10.0),
 }

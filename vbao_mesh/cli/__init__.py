@@ -1,4 +1,4 @@
-"""The `vbao` command line (`main`), one module per subcommand."""
-from .main import main
+"""The `vbao` command line (`main`; `run`, the program), one module per subcommand."""
+from .main import main, run
 
-__all__ = ["main"]
+__all__ = ["main", "run"]

@@ -5,6 +5,7 @@ stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import traceback
@@ -12,6 +13,7 @@ import warnings
 
 from .. import __version__
 from . import ao, batch, bench, clean, demo, devices, pictures, script, views
+from ..engine.opencl import kernels_left_running, stop_waiting
 from ..meshlab.output import terminations_as_interrupts
 from ..settings import check_environment
 from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
@@ -53,6 +55,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def run(argv: list[str] | None = None) -> int:
+    """`vbao` as a program: `main`'s exit status, and where a kernel was left running on a
+    device (an interrupt, a kernel past its bound), the process ends at once with it
+    (os._exit, output flushed): neither PoCL's threads nor a waiting thread hold its end."""
+    code = main(argv)
+    if kernels_left_running():
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(code)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         check_environment()
@@ -78,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt as interrupt:
+        stop_waiting()   # a thread still waiting on a device gives up
         print("vbao: interrupted", file=sys.stderr)
         return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
             else EXIT_INTERRUPTED

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
+from .opencl import stop_waiting
 from .sums import add_block_sums, weighted_view_sums
 
 
@@ -230,18 +231,22 @@ def ordered_sum(batches: Iterable[scipy.sparse.csr_array],
     pending: collections.deque = collections.deque()
     first = 0
     runs = _RunSums()
-    for batch in batches:
-        views = batch.shape[0]
-        cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
-        for start, stop in zip(cuts[:-1], cuts[1:]):
-            while pending:
-                pending.popleft().result()
-            pending.append(_summing_thread().submit(
-                runs.add, _rows(batch, start, stop), first + start,
-                None if weights is None else weights[first + start:first + stop]))
-        first += views
-    while pending:
-        pending.popleft().result()
+    try:
+        for batch in batches:
+            views = batch.shape[0]
+            cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
+            for start, stop in zip(cuts[:-1], cuts[1:]):
+                while pending:
+                    pending.popleft().result()
+                pending.append(_summing_thread().submit(
+                    runs.add, _rows(batch, start, stop), first + start,
+                    None if weights is None else weights[first + start:first + stop]))
+            first += views
+        while pending:
+            pending.popleft().result()
+    except KeyboardInterrupt:   # the summing thread gives up its wait on a kernel too, so that
+        stop_waiting()          # the process can end: nobody waits for its sums now
+        raise
     return runs.total()
 
 

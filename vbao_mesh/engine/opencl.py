@@ -3,11 +3,13 @@ PoCL that passes the known-answer self-test, unless another device is named), an
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import ctypes
 import os
 import re
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -23,13 +25,26 @@ POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 KERNEL_FILES = ("coverage.cl", "channel.cl")
 SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
+KERNEL_VARIABLE = "VBAO_KERNEL_SECONDS"   # the bound of one kernel's running time, seconds
+FIRST_PAUSE, LONGEST_PAUSE = 50e-6, 5e-3  # seconds between a wait's looks at its kernel
+COMPLETE = cl.command_execution_status.COMPLETE  # an event's status: 0 done, 1 running,
+RUNNING = cl.command_execution_status.RUNNING    # 2 submitted (PoCL compiles then), 3 queued
 ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "
           "or name another device with --device or VBAO_DEVICE (`vbao devices` lists them)")
 
 
 class DeviceError(ValueError):
     """No OpenCL device can be used: none matches, or every match fails to build the kernels
-    or computes wrong counts in the self-test. Its message is one line for the user."""
+    or computes wrong counts in the self-test, or a kernel failed. Its message is one line for
+    the user."""
+
+
+class KernelTimeout(DeviceError):
+    """A kernel ran past $VBAO_KERNEL_SECONDS; it is left running, and never waited on."""
+
+
+class WaitStopped(RuntimeError):
+    """A wait on a device given up because the process is ending (`stop_waiting`)."""
 
 
 def kernel_sources() -> dict[str, str]:
@@ -113,6 +128,41 @@ class Runtime:
     def device_name(self) -> str:
         """'platform (version): device' (`device_name`)."""
         return device_name(self.device)
+
+    def wait(self, event: cl.Event, what: str, holding: object = None) -> None:
+        """Wait for `event`, of the kernel or transfer `what`, to end: its status is polled
+        between short sleeps, so that signal handlers run (Ctrl-C and SIGTERM end the wait at
+        once, where clWaitForEvents held the thread in C). KernelTimeout once it has run
+        $VBAO_KERNEL_SECONDS (PoCL's compile at a kernel's first launch, while it is only
+        submitted, does not count), DeviceError where it failed. A wait given up leaves the
+        kernel running: `holding` (the host arrays and buffers it uses) is then never freed.
+        """
+        bound = settings.seconds(KERNEL_VARIABLE)
+        pause, running_since = FIRST_PAUSE, None
+        with _waiting() as ticket:
+            try:
+                while (status := event.command_execution_status) > COMPLETE:
+                    if ticket < _stop_below:
+                        raise WaitStopped(f"the wait for {what} was given up: the process ends")
+                    now = time.monotonic()
+                    if status == RUNNING and running_since is None:
+                        running_since = now
+                        _notify(what, "running")
+                    if running_since is not None and now - running_since > bound:
+                        raise KernelTimeout(f"OpenCL device {self.device_name!r}: {what} ran "
+                                            f"past {bound:g} s ({KERNEL_VARIABLE}) and is left "
+                                            f"running; set {KERNEL_VARIABLE} higher for work "
+                                            f"this large, or name another device")
+                    time.sleep(pause)
+                    pause = min(2 * pause, LONGEST_PAUSE)
+            except BaseException:
+                _abandoned(holding)
+                raise
+            if running_since is not None:
+                _notify(what, "done")
+        if status < COMPLETE:
+            raise DeviceError(f"OpenCL device {self.device_name!r}: {what} failed (OpenCL "
+                              f"status {status}); {ADVICE}")
 
 
 def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
@@ -253,3 +303,63 @@ def runtime(device: str | None = None) -> Runtime:
         failures.append(result.failure)
     raise DeviceError(failures[0] if len(failures) == 1 else
                       f"no OpenCL device matching {wanted!r} can be used: " + " | ".join(failures))
+
+
+_lock = threading.Lock()
+_in_flight = 0          # waits under way, in any thread
+_left_running = False   # a wait was given up with its kernel still on the device
+_tickets = 0            # waits begun: each has the number of those before it
+_stop_below = 0         # the waits with a smaller number are to give up
+_observer: Callable[[str, str], None] | None = None
+
+
+def observe_waits(observer: Callable[[str, str], None] | None) -> None:
+    """Have observer(what, "running") called when a wait first sees its kernel run, and
+    observer(what, "done") when that wait ends (the device probe's child reports them)."""
+    global _observer
+    _observer = observer
+
+
+def _notify(what: str, state: str) -> None:
+    if _observer is not None:
+        _observer(what, state)
+
+
+@contextlib.contextmanager
+def _waiting() -> Iterator[int]:
+    """A wait under way, and its number."""
+    global _in_flight, _tickets
+    with _lock:
+        _in_flight += 1
+        ticket, _tickets = _tickets, _tickets + 1
+    try:
+        yield ticket
+    finally:
+        with _lock:
+            _in_flight -= 1
+
+
+def _abandoned(holding: object) -> None:
+    """A wait given up: its kernel may still read and write what it holds, so that is never
+    freed (its reference count raised for good: the interpreter's exit frees it neither)."""
+    global _left_running
+    _left_running = True
+    if holding is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(holding))
+
+
+def kernels_left_running() -> bool:
+    """Whether a kernel may still run on a device: a wait was given up, or one is under way
+    in another thread. A process then ends with os._exit (the `vbao` command does), as
+    PoCL's threads and pyopencl's objects cannot be torn down around a running kernel."""
+    with _lock:
+        return _left_running or _in_flight > 0
+
+
+def stop_waiting() -> None:
+    """Give up every wait on a device under way, in every thread (WaitStopped): the process
+    is ending, and a thread that waits on a kernel that never ends would hold its exit.
+    Waits begun later are not affected."""
+    global _stop_below
+    with _lock:
+        _stop_below = _tickets

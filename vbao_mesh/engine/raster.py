@@ -1,4 +1,8 @@
-"""Per-view face coverage: drives the stages of kernels/coverage.cl over batches of views."""
+"""Per-view face coverage: drives the stages of kernels/coverage.cl over batches of views.
+
+Every wait is on a kernel's own event, polled (`Runtime.wait`), so that signals end it; a
+transfer is enqueued only behind kernels that have finished, so that it waits for copies
+alone (a transfer's event, pyopencl's NannyEvent, waits for it when freed, holding the GIL)."""
 from __future__ import annotations
 
 import functools
@@ -162,9 +166,9 @@ class Rasteriser:
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order)
         self.walk_positions = cl.Buffer(self.rt.context, flags, hostbuf=walk_positions)
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, lanes)
-        self.rt.kernels["flag_flat_faces"](self.rt.queue, (_padded(lanes),), None,
-                                           self.faces, self.vertices, np.uint32(self.n_vertices),
-                                           np.uint32(lanes), self.flat)
+        self.rt.wait(self.rt.kernels["flag_flat_faces"](
+            self.rt.queue, (_padded(lanes),), None, self.faces, self.vertices,
+            np.uint32(self.n_vertices), np.uint32(lanes), self.flat), "flag_flat_faces")
         radius = largest_distance(unit_vertices)
         self.camera_table = camera_table(frame.cameras(cameras), radius)
 
@@ -279,7 +283,8 @@ class Rasteriser:
                 visible: np.ndarray | None = None, visibility: int = 0) -> _Launched:
         """Enqueue the rasterisation of one batch, `table`, the `rows` of the views asked for,
         on `buffers`: its counts or, given `per_face` (F, 2) float64, only their view sums;
-        with `visible` marks, RECORD_VISIBLE writes them and ONLY_VISIBLE reads them."""
+        with `visible` marks, RECORD_VISIBLE writes them and ONLY_VISIBLE reads them. The
+        batches before have finished (`_finished`), so its copies wait for no kernel."""
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
         views = len(table)
@@ -305,19 +310,20 @@ class Rasteriser:
                              visible_marks)
         candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
-        kernel(queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
-               np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
-               next_view, np.int32(self.width), np.int32(self.height),
-               np.int32(self.cameras.orthographic),
-               scratch("projected", 16 * workers * self.n_vertices), status,
-               scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
-               np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
-               scratch("counts", per_worker_face, 0), launched.nonzero_faces,
-               launched.nonzero_counts, launched.nonzeros, np.int32(with_items), launched.items,
-               np.int32(self.subpixel), candidates, np.int32(self.float_counts),
-               np.int32(summing), per_face if summing else cameras,
-               launched.view_sums if summing else cameras, self.walk_positions,
-               np.int32(visibility), visible_marks)
+        launched.kernel = kernel(
+            queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
+            np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
+            next_view, np.int32(self.width), np.int32(self.height),
+            np.int32(self.cameras.orthographic),
+            scratch("projected", 16 * workers * self.n_vertices), status,
+            scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
+            np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
+            scratch("counts", per_worker_face, 0), launched.nonzero_faces,
+            launched.nonzero_counts, launched.nonzeros, np.int32(with_items), launched.items,
+            np.int32(self.subpixel), candidates, np.int32(self.float_counts),
+            np.int32(summing), per_face if summing else cameras,
+            launched.view_sums if summing else cameras, self.walk_positions,
+            np.int32(visibility), visible_marks)
         return launched
 
     def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
@@ -326,9 +332,9 @@ class Rasteriser:
         any batch launched after: its buffers are then free for that batch. Returns what
         gives its counts and item buffers (or None) once copied."""
         queue = self.rt.queue
+        self._finished(launched)
         nonzeros = np.empty(launched.views, np.uint32)
-        cl.enqueue_copy(queue, nonzeros, launched.nonzeros, is_blocking=False)
-        self._check_status(launched)
+        cl.enqueue_copy(queue, nonzeros, launched.nonzeros)
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
         faces, words = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
@@ -346,20 +352,20 @@ class Rasteriser:
             items = np.empty((launched.views, self.height, self.width), np.uint32)
             copies.append(cl.enqueue_copy(queue, items, launched.items, is_blocking=False))
         queue.flush()
-        return _ReadBack(self._counts, copies, indptr, faces, words, items).result
+        return _ReadBack(self.rt, self._counts, copies, indptr, faces, words, items).result
 
     def _read_sums(self, launched: _Launched) -> Callable[[], np.ndarray]:
         """Wait for a batch launched with per_face; returns what gives its view sums (B, 2)."""
+        self._finished(launched)
         sums = np.empty((launched.views, 2))
-        cl.enqueue_copy(self.rt.queue, sums, launched.view_sums, is_blocking=False)
-        self._check_status(launched)
+        cl.enqueue_copy(self.rt.queue, sums, launched.view_sums)
         return lambda: sums
 
-    def _check_status(self, launched: _Launched) -> None:
-        """Wait for a launched batch (and the copies enqueued before); ValueError if a vertex
-        was out of range."""
+    def _finished(self, launched: _Launched) -> None:
+        """Wait for a launched batch's kernel; ValueError if a vertex was out of range."""
+        self.rt.wait(launched.kernel, "rasterise_views")
         flag = np.empty(1, np.int32)
-        cl.enqueue_copy(self.rt.queue, flag, launched.status)
+        cl.enqueue_copy(self.rt.queue, flag, launched.status)   # behind a finished kernel
         if flag[0]:
             raise ValueError("a vertex lies behind a camera or projects too far outside the image "
                              "(2^19 pixels or more from its corner); move the cameras back")
@@ -394,6 +400,7 @@ class _Launched:
     view_sums: cl.Buffer | None
     visible: np.ndarray | None   # host marks that RECORD_VISIBLE fills
     visible_marks: cl.Buffer     # the batch's marks on the device
+    kernel: cl.Event | None = None   # its rasterise_views, once launched
 
 
 @dataclass
@@ -401,6 +408,7 @@ class _ReadBack:
     """A batch whose outputs the queue's `copies` are copying to host arrays, and how its
     counts are assembled from them (Rasteriser._counts)."""
 
+    rt: Runtime
     assemble: Callable[[np.ndarray, np.ndarray, np.ndarray], scipy.sparse.csr_array]
     copies: list[cl.Event]
     indptr: np.ndarray
@@ -409,9 +417,10 @@ class _ReadBack:
     items: np.ndarray | None
 
     def result(self) -> tuple[scipy.sparse.csr_array, np.ndarray | None]:
-        """The batch's counts and item buffers (or None), once copied."""
+        """The batch's counts and item buffers (or None), once copied (the last copy done, all
+        are: the queue runs in order)."""
         if self.copies:
-            cl.wait_for_events(self.copies)
+            self.rt.wait(self.copies[-1], "reading counts back")
         return self.assemble(self.indptr, self.faces, self.words), self.items
 
 

@@ -1,6 +1,7 @@
 """The channel's sums over blocks of sparse counts, in one pass over their non-zeros, on the
 CPU's OpenCL device (kernels/channel.cl): the same bits whatever the number of cores, and on
-a queue of their own, so that they run beside the rasteriser's batches."""
+a queue of their own, so that they run beside the rasteriser's batches. Each waits for its
+kernel by polling (`Runtime.wait`), then reads the results back behind it."""
 from __future__ import annotations
 
 import threading
@@ -39,12 +40,14 @@ def add_block_sums(a: np.ndarray, a_log_a: np.ndarray, indices: np.ndarray,
                                           np.ascontiguousarray(t, np.float64),
                                           np.ascontiguousarray(t_log_a_v, np.float64))]
     with _launching:
-        rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), ONE, *inputs[:4],
-                                     np.uint32(views), np.uint32(n_faces),
-                                     np.uint32(FACE_RANGE), *inputs[4:], faces_buffer,
-                                     partials_buffer)
+        ran = rt.kernels["add_block_sums"](rt.sums_queue, (ranges,), ONE, *inputs[:4],
+                                           np.uint32(views), np.uint32(n_faces),
+                                           np.uint32(FACE_RANGE), *inputs[4:], faces_buffer,
+                                           partials_buffer)
+    # the kernel writes into `faces` and reads the inputs where they lie: kept while it runs
+    rt.wait(ran, "add_block_sums", holding=(faces, faces_buffer, inputs))
     mapped, _ = cl.enqueue_map_buffer(rt.sums_queue, faces_buffer, cl.map_flags.READ, 0,
-                                      faces.shape, faces.dtype, is_blocking=True)
+                                      faces.shape, faces.dtype, is_blocking=True)  # done: no wait
     mapped.base.release()
     cl.enqueue_copy(rt.sums_queue, partials, partials_buffer)
     return partials.sum(axis=0)
@@ -61,13 +64,12 @@ def weighted_view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray,
         np.ascontiguousarray(counts.data, np.float64), _faces(counts.indices),
         counts.indptr.astype(np.uint64)))
     sums_buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, sums.nbytes)
+    weights = _read_only(rt, np.ascontiguousarray(per_face, np.float64))
     with _launching:
-        rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), ONE, data, indices, indptr,
-                                         np.uint32(views),
-                                         _read_only(rt, np.ascontiguousarray(per_face,
-                                                                             np.float64)),
-                                         sums_buffer)
-    cl.enqueue_copy(rt.sums_queue, sums, sums_buffer)
+        ran = rt.kernels["weighted_view_sums"](rt.sums_queue, (views,), ONE, data, indices,
+                                               indptr, np.uint32(views), weights, sums_buffer)
+    rt.wait(ran, "weighted_view_sums", holding=(data, indices, indptr, weights))
+    cl.enqueue_copy(rt.sums_queue, sums, sums_buffer)   # behind the finished kernel
     return sums
 
 
