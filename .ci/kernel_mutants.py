@@ -162,9 +162,9 @@ def equivalents(docs: Path) -> dict[str, str]:
 
 SELF_TEST = """
 import sys
-from vbao_mesh.engine import opencl
+from vbao_mesh.engine import opencl, probe
 try:
-    found = opencl.checked(opencl.candidates(sys.argv[1])[0])
+    found = probe.checked(opencl.candidates(sys.argv[1])[0])
 except Exception as error:
     print("crashed", type(error).__name__); sys.exit(0)
 print("compile" if found.failure and "cannot build" in found.failure or
@@ -194,12 +194,13 @@ def run_tests(files: list[str], select: str, env: dict, timeout: float) -> str:
     return "survived" if done.returncode == 0 else "killed"
 
 
-NO_SELF_TEST = '''"""A pytest plugin of the harness: the self-test passes everything, so that tests alone kill."""
+NO_SELF_TEST = '''"""A pytest plugin of the harness: every device passes its probe, which runs no self-test
+(and keeps no outcome), so that tests alone kill."""
 
 
 def pytest_configure(config):
-    from vbao_mesh.engine import selftest
-    selftest.self_test_failures = lambda rt: []
+    from vbao_mesh.engine import probe
+    probe.probed = lambda device, sources: (probe.Outcome(True, None), False)
 '''
 
 

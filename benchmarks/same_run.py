@@ -31,13 +31,12 @@ vertices, faces = subdivided(vertices, faces, int(level))
 best = None
 for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
-    compute(vertices, faces, viewpoints=int(views), resolution=(int(width), int(height)),
-            device=device or None)
+    result = compute(vertices, faces, viewpoints=int(views), resolution=(int(width), int(height)),
+                     device=device or None)
     took = (time.perf_counter() - wall, time.process_time() - cpu)
     if run and (best is None or took[0] < best[0]):
         best = took
-print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1],
-                      device=opencl.runtime(device or None).device_name)))
+print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], device=result.device)))
 """
 
 

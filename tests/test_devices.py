@@ -1,7 +1,7 @@
 """Right on every CPU: no kernel vector that can cross an ABI boundary, a known-answer self-test
 that a device passes before any count of it is used, the newest PoCL that passes by default,
 a kernel cache that cannot turn a good build into a broken one, and `vbao devices`. (The
-cache's folders: tests/test_kernelcache.py.)"""
+probe's child process: tests/test_probe.py; the cache's folders: tests/test_kernelcache.py.)"""
 from __future__ import annotations
 
 import os
@@ -17,7 +17,7 @@ import pytest
 
 from conftest import PLATFORMS, USABLE, compiler_refusal, on_ci
 from vbao_mesh import cli
-from vbao_mesh.engine import kernelcache, opencl, selftest
+from vbao_mesh.engine import kernelcache, opencl, probe, selftest
 from vbao_mesh.meshlab.meshfile import default_mesh_path
 from vbao_mesh.shipped import shipped_file
 
@@ -42,7 +42,7 @@ def test_no_vector_in_the_kernels_is_wider_than_256_bits(kernel):
 
 @pytest.mark.parametrize("device", PLATFORMS)
 def test_every_platform_passes_the_known_answer_self_test(device):
-    found = opencl.checked(opencl.candidates(device)[0])
+    found = probe.checked(opencl.candidates(device)[0])
     assert found.failure is None and found.runtime is not None
 
 
@@ -78,9 +78,9 @@ def planted(monkeypatch, request, usable_device):
     sources[name] = sources[name].replace(genuine, faulty)
     monkeypatch.setattr(opencl, "kernel_sources", lambda: sources)
     monkeypatch.setenv("VBAO_DEVICE", usable_device)
-    opencl.checked.cache_clear()
+    probe.checked.cache_clear()
     yield request.param
-    opencl.checked.cache_clear()
+    probe.checked.cache_clear()
 
 
 @pytest.mark.parametrize("planted", PLANTED, indirect=True)
@@ -88,7 +88,7 @@ def test_a_device_with_a_planted_fault_is_refused_in_one_line_and_writes_nothing
                                                                                   tmp_path,
                                                                                   capsys):
     with pytest.raises(opencl.DeviceError, match="known-answer self-test"):
-        opencl.runtime()
+        probe.runtime()
     out = tmp_path / "out.ply"
     assert cli.main(["ao", str(default_mesh_path()), str(out), "--viewpoints", "12",
                      "--resolution", "64x48", "--quiet"]) == 2
@@ -111,20 +111,20 @@ def test_the_newest_pocl_that_passes_is_the_default(monkeypatch):
     assert opencl.candidates("pocl 3.0") == [old]
     runtimes = {id(old): "old runtime", id(new): "new runtime"}
     passing = {id(old), id(new)}
-    monkeypatch.setattr(opencl, "checked", lambda d: opencl.Checked(
+    monkeypatch.setattr(probe, "checked", lambda d: probe.Checked(
         runtimes[id(d)] if id(d) in passing else None,
         None if id(d) in passing else f"{d.platform.version} fails"))
-    assert opencl.runtime() == "new runtime"
+    assert probe.runtime() == "new runtime"
     passing.discard(id(new))
-    assert opencl.runtime() == "old runtime"
+    assert probe.runtime() == "old runtime"
     passing.clear()
     with pytest.raises(opencl.DeviceError, match="3.1.*fails.*3.0-rc2 .*fails"):
-        opencl.runtime()
+        probe.runtime()
 
 
 def test_a_device_no_name_matches_is_a_clear_error():
     with pytest.raises(opencl.DeviceError, match="no OpenCL device matches 'no such device'"):
-        opencl.runtime("no such device")
+        probe.runtime("no such device")
 
 
 def test_ci_has_both_pocls():
@@ -246,7 +246,7 @@ def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches, usable_d
 def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
     assert cli.main(["devices"]) == 0
     out = capsys.readouterr().out
-    default = opencl.runtime().device_name
+    default = probe.runtime().device_name
     assert out.count("[default]") == 1 and out.splitlines()[-1] == f"default: {default}"
     for device in opencl.all_devices():
         line = next(line for line in out.splitlines() if f"device {device.name}:" in line)
@@ -266,7 +266,7 @@ def test_the_version_names_the_default_device(capsys):
         cli.main(["--version"])
     assert exited.value.code == 0
     assert capsys.readouterr().out.strip().endswith(
-        f"OpenCL device: {opencl.runtime().device_name}")
+        f"OpenCL device: {probe.runtime().device_name}")
 
 
 def test_the_kernels_and_the_host_agree_on_the_lanes():
@@ -294,32 +294,3 @@ def test_pips_pocl_alone_is_found_and_used(tmp_path):
         assert run.stdout.startswith("vbao ") and len(run.stdout.splitlines()) == 1
         assert (f"no usable OpenCL device: OpenCL device {opencl.device_name(pips)!r} cannot "
                 f"build vbao's kernels ({refusal}); install Debian's") in run.stdout
-
-
-HUNG = '''
-import sys
-from vbao_mesh import cli
-from vbao_mesh.engine import opencl
-sources = opencl.kernel_sources()
-genuine = "sums[1] += log_weight * a;"
-assert genuine in sources["channel.cl"]
-sources["channel.cl"] = sources["channel.cl"].replace(genuine, "while (1) { } " + genuine, 1)
-opencl.kernel_sources = lambda: sources
-sys.exit(cli.main(sys.argv[1:]))
-'''
-
-
-@pytest.mark.parametrize("device", PLATFORMS)
-def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time(device, tmp_path):
-    """A kernel that never returns (a broken compiler) fails the self-test after
-    $VBAO_SELF_TEST_SECONDS instead of hanging: `vbao ao` says so in one line, exits 2, writes
-    nothing, and the process ends although the kernel still spins."""
-    out = tmp_path / "out.ply"
-    env = dict(os.environ, VBAO_DEVICE=device, VBAO_SELF_TEST_SECONDS="3",
-               POCL_CACHE_DIR=str(tmp_path / "cache"))
-    run = subprocess.run([sys.executable, "-c", HUNG, "ao", str(default_mesh_path()), str(out),
-                          "--viewpoints", "12", "--resolution", "64x48", "--quiet"],
-                         capture_output=True, text=True, env=env, timeout=120)
-    assert run.returncode == 2, run.stderr
-    assert len(run.stderr.splitlines()) == 1 and "did not finish in 3 s" in run.stderr
-    assert not out.exists()

@@ -92,7 +92,7 @@ def test_a_users_folder_named_as_pocl_cache_dir_loses_nothing(device, tmp_path, 
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory) -> Path:
     """vbao's cache folder (XDG_CACHE_HOME) as one `vbao --version` left it: the kernels built
-    into vbao-mesh/pocl; to copy."""
+    into vbao-mesh/pocl, the device's outcome in vbao-mesh/devices; to copy."""
     if not USABLE:
         pytest.skip("no OpenCL device builds kernels here")
     root = tmp_path_factory.mktemp("warm")
@@ -132,6 +132,7 @@ def test_damaged_entries_in_the_users_folder_are_built_past_and_named_once(warm,
     before = snapshot(folder)
     env = environment(POCL_CACHE_DIR=str(folder), XDG_CACHE_HOME=str(tmp_path / "xdg"),
                       VBAO_DEVICE=usable_device)
+    shutil.copytree(warm / "vbao-mesh" / "devices", tmp_path / "xdg" / "vbao-mesh" / "devices")
     run = vbao(["--version"], env, mesh.parent)
     assert run.returncode == 0 and "OpenCL device: " in run.stdout, run.stderr
     warning = run.stderr.splitlines()

@@ -93,3 +93,44 @@ def test_imports_go_down_the_layers(module):
 ])
 def test_the_check_finds_an_import_that_goes_up_even_inside_a_function(source, module, wrong):
     assert wrong_way(module, imported_modules(source, module, False)) == wrong
+
+
+def circles(imports: dict[str, set[str]]) -> list[list[str]]:
+    """Every loop of modules that import each other, as the modules in it from the least by
+    name round to it again; `imports` maps a module to those it imports."""
+    found = set()
+
+    def walk(path: list[str]) -> None:
+        for name in sorted(imports.get(path[-1], ())):
+            if name == path[0]:
+                found.add(tuple(path))
+            elif name not in path and name > path[0]:
+                walk(path + [name])
+    for module in sorted(imports):
+        walk([module])
+    return [list(loop) + [loop[0]] for loop in sorted(found)]
+
+
+def engine_imports() -> dict[str, set[str]]:
+    """The engine's modules and the engine modules each imports, inside functions too."""
+    engine = {module: path for module, path in SOURCES.items() if part_of(module) == "engine"}
+    return {module: {name for name in imported_modules(path.read_text(), module,
+                                                         path.name == "__init__.py")
+                     if name in engine and name != module}
+            for module, path in engine.items()}
+
+
+def test_the_engine_has_no_circle_of_imports():
+    """No engine module imports, even inside a function, one that imports it back: the device
+    probe sits above the kernels' runtime and runs the self-test in a child process."""
+    assert circles(engine_imports()) == []
+
+
+def test_the_circle_check_finds_a_loop_through_an_import_inside_a_function():
+    planted = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"e"}}
+    assert circles(planted) == [["a", "b", "c", "a"], ["e", "e"]]
+    source = "def f():\n    from .selftest import self_test_failures\n"
+    imports = engine_imports()
+    imports["vbao_mesh.engine.opencl"] = imported_modules(source, "vbao_mesh.engine.opencl",
+                                                          False)
+    assert circles(imports) != []

@@ -27,8 +27,11 @@ class Setting:
 SETTINGS = {
     "VBAO_DEVICE": Setting("part of the name of the OpenCL device a run uses, as `vbao devices` "
                            "prints it"),
-    "VBAO_SELF_TEST_SECONDS": Setting("how long the known-answer self-test may take", True,
-                                      30.0),
+    "VBAO_BUILD_SECONDS": Setting("how long a device's probe may take to build its kernels "
+                                  "(PoCL compiles each at its first launch) and run the "
+                                  "self-test's host side", True, 300.0),
+    "VBAO_SELF_TEST_SECONDS": Setting("how long the self-test's kernels may run in all",
+                                      True, 30.0),
     "VBAO_KERNEL_SECONDS": Setting("how long one kernel of a run may run", True, 600.0),
     "VBAO_SCHEDULER_TIMEOUT": Setting("how long each contact with an existing Dask scheduler "
                                       "may take", True, 10.0),

@@ -1,11 +1,13 @@
 """`vbao devices`: every OpenCL platform and device, its double precision, the self-test's
-outcome and which one a run uses; and the default device that `vbao --version` names."""
+outcome (cached, or measured in this run) and which one a run uses; and the default device
+that `vbao --version` names."""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from ..engine.opencl import all_devices, checked, device_name, runtime
+from ..engine.opencl import all_devices, device_name
+from ..engine.probe import checked, runtime
 from .options import EXIT_INPUT, EXIT_OK
 
 
@@ -13,9 +15,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     listing = commands.add_parser(
         "devices", help="list the OpenCL devices and the one vbao uses",
         description="List every OpenCL platform and device: its version, double precision, "
-                    "the outcome of vbao's known-answer self-test, and the default device (the "
-                    "newest PoCL that passes, or the first match of VBAO_DEVICE). Exit 2 where "
-                    "no device can be used.")
+                    "the outcome of vbao's known-answer self-test (cached, or measured now), "
+                    "and the default device (the newest PoCL that passes, or the first match "
+                    "of VBAO_DEVICE). Exit 2 where no device can be used.")
     listing.set_defaults(run=run)
 
 
@@ -44,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         found = checked(device)
         fp64 = "yes" if "cl_khr_fp64" in device.extensions else "no"
         outcome = "passed" if found.runtime is not None else f"failed: {found.failure}"
+        outcome += " (cached)" if found.cached else " (measured)"
         mark = "  [default]" if device_name(device) == default else ""
         print(f"  device {device.name}: {device.version}, driver {device.driver_version}; "
               f"double precision {fp64}; self-test {outcome}{mark}")

@@ -16,7 +16,7 @@ import numpy as np
 from .api import compute
 from .cameras import Cameras
 from .mesh import subdivided
-from .opencl import runtime
+from .probe import runtime
 
 RESOLUTIONS = ((640, 480), (1280, 960), (2560, 1920))
 VIEWPOINTS = (12, 42, 162, 642)

@@ -1,8 +1,8 @@
-"""OpenCL devices and kernel programs: which devices there are, the one a run uses (the newest
-PoCL that passes the known-answer self-test, unless another device is named), and its kernels."""
+"""OpenCL devices and the kernels' runtime: which devices there are, their names, a device's
+kernels built into a `Runtime`, and every wait on them, polled so that signals end it.
+Which device a run uses, and whether it can be trusted, is the device probe's (`probe`)."""
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import ctypes
 import os
@@ -11,7 +11,6 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import pyopencl as cl
@@ -24,7 +23,6 @@ KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 KERNEL_FILES = ("coverage.cl", "channel.cl")
-SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
 KERNEL_VARIABLE = "VBAO_KERNEL_SECONDS"   # the bound of one kernel's running time, seconds
 FIRST_PAUSE, LONGEST_PAUSE = 50e-6, 5e-3  # seconds between a wait's looks at its kernel
 COMPLETE = cl.command_execution_status.COMPLETE  # an event's status: 0 done, 1 running,
@@ -165,15 +163,20 @@ class Runtime:
                               f"status {status}); {ADVICE}")
 
 
+_opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
+
+
 def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
     """A runtime of `sources`' kernels on `device`; DeviceError where it lacks double precision
     or the kernels do not build. A program that comes back from the kernel cache without its
     kernels is built once more, past its entry (`kernelcache.past_stale_entries`), then
     refused."""
+    global _opencl_pid
     if "cl_khr_fp64" not in device.extensions:
         raise DeviceError(f"OpenCL device {device_name(device)!r} lacks cl_khr_fp64 (double "
                           f"precision); {ADVICE}")
     cache = kernelcache.prepare()
+    _opencl_pid = os.getpid()
     context = cl.Context([device])
     kernels: dict[str, cl.Kernel] = {}
     stale: list[Path] = []
@@ -219,90 +222,11 @@ def build_error(program: cl.Program, device: cl.Device) -> str | None:
     return next((line.strip() for line in log.splitlines() if "error" in line.lower()), None)
 
 
-@dataclass(frozen=True)
-class Checked:
-    """What a device's check found: its runtime where it passed, else why it failed."""
-
-    runtime: Runtime | None
-    failure: str | None
-
-
-_opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
-
-
-@lru_cache(maxsize=None)
-def checked(device: cl.Device) -> Checked:
-    """The device's kernels built and its self-test run, once per process and device."""
-    from .selftest import self_test_failures   # it rasterises, and the rasteriser imports this
-    global _opencl_pid
-    _opencl_pid = os.getpid()
-    try:
-        built = built_runtime(device, kernel_sources())
-    except DeviceError as error:
-        return Checked(None, str(error))
-    try:
-        failures = bounded(self_test_failures, built)
-    except cl.Error as error:   # a device that cannot even run the scene
-        failures = [f"it failed to run: {str(error).splitlines()[0]}"]
-    if failures:
-        return Checked(None, f"OpenCL device {device_name(device)!r} fails vbao's "
-                                     f"known-answer self-test ({'; '.join(failures)}), so its "
-                                     f"counts cannot be trusted and it is not used; {ADVICE}")
-    return Checked(built, None)
-
-
-def bounded(self_test: Callable[[Runtime], list[str]], built: Runtime) -> list[str]:
-    """self_test(built), run in a thread of its own for at most $VBAO_SELF_TEST_SECONDS
-    (`settings.SETTINGS` holds its default): a kernel that never ends (a broken compiler) is a failure,
-    not a hang. Such a kernel spins on in its device's threads; the process still exits, as
-    the thread is a daemon (an executor's thread would be joined at exit, and hang it)."""
-    seconds = settings.seconds(SELF_TEST_VARIABLE)
-    outcome: concurrent.futures.Future = concurrent.futures.Future()
-
-    def run() -> None:
-        try:
-            outcome.set_result(self_test(built))
-        except BaseException as error:  # noqa: BLE001 - raised again in the waiting thread
-            outcome.set_exception(error)
-    threading.Thread(target=run, name="vbao self-test", daemon=True).start()
-    try:
-        return outcome.result(timeout=seconds)
-    except concurrent.futures.TimeoutError:
-        return [f"its kernels did not finish in {seconds:g} s"]
-
-
-def default_device_spec() -> str:
-    """What names the device a run uses by default: $VBAO_DEVICE, else PoCL."""
-    return settings.text("VBAO_DEVICE") or POCL_PLATFORM
-
-
-def runtime(device: str | None = None) -> Runtime:
-    """The runtime of the first device whose name (`device_name`) contains `device` (default
-    `default_device_spec()`) that builds the kernels and passes the self-test, PoCL's newest
-    first: one per device, whatever names it. DeviceError, one line naming the device and
-    what to do, where none does.
-
-    RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
-    survive a fork, and any queue the child makes, even on a new context, would wait forever.
-    """
-    if _opencl_pid is not None and _opencl_pid != os.getpid():
-        raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
-                           "(PoCL's threads stay in the parent); start workers with the "
-                           "'spawn' or 'forkserver' method instead")
-    wanted = device or default_device_spec()
-    found = candidates(wanted)
-    if not found:
-        listed = "; ".join(device_name(d) for d in all_devices())
-        raise DeviceError(f"no OpenCL device matches {wanted!r}; available: "
-                          + (listed or "none; install pyopencl[pocl]"))
-    failures = []
-    for candidate in found:
-        result = checked(candidate)
-        if result.runtime is not None:
-            return result.runtime
-        failures.append(result.failure)
-    raise DeviceError(failures[0] if len(failures) == 1 else
-                      f"no OpenCL device matching {wanted!r} can be used: " + " | ".join(failures))
+def forked_after_use() -> bool:
+    """Whether this process was forked after its parent built a runtime: PoCL's worker threads
+    do not survive a fork, and any queue the child makes, even on a new context, would wait
+    forever."""
+    return _opencl_pid is not None and _opencl_pid != os.getpid()
 
 
 _lock = threading.Lock()

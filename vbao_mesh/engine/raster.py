@@ -16,7 +16,8 @@ import scipy.sparse
 
 from .cameras import Cameras, UnitFrame
 from .mesh import checked_mesh, largest_distance, spatial_order
-from .opencl import TILE, Runtime, runtime
+from .opencl import TILE, Runtime
+from .probe import runtime
 
 Progress = Callable[[int, int], None]
 MAX_SIDE = 16384          # pixels; keeps fixed-point coordinates in range

@@ -9,16 +9,25 @@ It takes every path a real mesh takes: faces of many pixels (fine rasterisation)
 box holds one pixel centre or 2 x 2, a face that holds no pixel centre (its area, with sub-pixel
 faces), a shared edge through pixel centres (the top-left rule), two coincident faces (the lower
 index wins) and a face in front of another (the depth test).
+
+It runs in the device probe's child process (`serve_probe`, started by `probe`), never in the
+process that uses the device.
 """
 from __future__ import annotations
 
+import gc
+import json
+import os
+import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
+import pyopencl as cl
 import scipy.sparse
 
 from .cameras import Cameras
-from .opencl import Runtime
+from .opencl import DeviceError, Runtime, all_devices, built_runtime, device_name, observe_waits
 from .raster import Rasteriser
 from .sums import add_block_sums, weighted_view_sums
 
@@ -156,3 +165,43 @@ def sums_failures(rt: Runtime) -> list[str]:
 def self_test_failures(rt: Runtime) -> list[str]:
     """Everything the self-test finds wrong on `rt`; empty where the device is right."""
     return coverage_failures(rt) + sums_failures(rt)
+
+
+def serve_probe() -> None:
+    """The device probe's child: build the kernels asked for (JSON on stdin: the device's
+    index in `all_devices()`, its name, the kernels' sources) and run the self-test on them,
+    reporting on stdout line by line: "built"; "running T" and "done T" as each wait sees its
+    kernel run and end (T on the monotonic clock); then "result" and JSON: {"refused": why}
+    where the kernels do not build, {"failures": [...]} of the self-test, or {"error": why}
+    where a kernel failed. Anything else written to stdout goes to stderr. The child ends
+    with os._exit: its PoCL's threads are not torn down."""
+    report = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+
+    def say(line: str) -> None:
+        report.write(line + "\n")
+        report.flush()
+    request = json.load(sys.stdin)
+    devices = all_devices()
+    if request["device"] >= len(devices) or device_name(devices[request["device"]]) != \
+            request["name"]:
+        print(f"the device list differs here: {request['name']!r} is not at "
+              f"{request['device']}", file=sys.stderr)
+        os._exit(3)
+    try:
+        rt = built_runtime(devices[request["device"]], request["sources"])
+    except DeviceError as error:
+        result: dict = {"refused": str(error)}
+    else:
+        say("built")
+        observe_waits(lambda what, state: say(f"{state} {time.monotonic()!r}"))
+        try:
+            result = {"failures": self_test_failures(rt)}
+        except cl.Error as error:   # a device that cannot even run the scene
+            result = {"failures": [f"it failed to run: {str(error).splitlines()[0]}"]}
+        except DeviceError as error:   # a kernel that failed or ran past its bound
+            result = {"error": str(error)}
+        del rt   # its programs released: PoCL removes their folders where it does not cache
+        gc.collect()
+    say("result " + json.dumps(result))
+    os._exit(0)

@@ -10,7 +10,8 @@ import numpy as np
 import pyopencl as cl
 import scipy.sparse
 
-from .opencl import POCL_PLATFORM, Runtime, pocl_version, runtime
+from .opencl import POCL_PLATFORM, Runtime, pocl_version
+from .probe import runtime
 
 FACE_RANGE = 1 << 14  # faces per work-item of add_block_sums
 ONE = (1,)  # work-items per work-group: PoCL gives each core a share of the groups, where one

@@ -14,7 +14,7 @@ from .layout import captioned, colour_bar, colour_ramp, column, row
 from ..engine.mesh import used_vertices
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE
 from .npr import npr_image, palette_edges
-from ..engine.opencl import runtime
+from ..engine.probe import runtime
 from .render import Fragments, grey, rasterise
 from ..engine.sphere import icosphere, level_of
 from ..applications.views import (PICTURE_DISTANCE, View, direction_from_angles, picture_camera,
