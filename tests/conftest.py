@@ -97,3 +97,22 @@ def work(tmp_path) -> Path:
     folder.mkdir()
     shutil.copyfile(default_mesh_path(), folder / "dragon.ply")
     return folder
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Where no OpenCL device builds kernels here (pip's PoCL alone on AMD Zen 5), a test that
+    needed one, and got vbao's one-line refusal (DeviceError, raised or behind the error
+    raised), is skipped with that line."""
+    outcome = yield
+    report = outcome.get_result()
+    if USABLE or call.excinfo is None or report.when == "teardown":
+        return
+    from vbao_mesh.engine.opencl import DeviceError
+    error = call.excinfo.value
+    while error is not None and not isinstance(error, DeviceError):
+        error = error.__cause__ or error.__context__
+    if error is not None:
+        report.outcome = "skipped"
+        report.longrepr = (str(item.path), item.location[1] or 0,
+                           f"Skipped: no OpenCL device builds kernels here: {error}")

@@ -243,7 +243,7 @@ def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches, usable_d
         assert not kernelcache.elf_is_whole(data[:8], len(data))
 
 
-def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
+def test_vbao_devices_lists_every_device_and_marks_the_default(capsys, usable_device):
     assert cli.main(["devices"]) == 0
     out = capsys.readouterr().out
     default = probe.runtime().device_name
@@ -261,7 +261,7 @@ def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
         {d.platform.int_ptr for d in opencl.all_devices()})
 
 
-def test_the_version_names_the_default_device(capsys):
+def test_the_version_names_the_default_device(capsys, usable_device):
     with pytest.raises(SystemExit) as exited:
         cli.main(["--version"])
     assert exited.value.code == 0
