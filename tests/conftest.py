@@ -116,3 +116,18 @@ def pytest_runtest_makereport(item, call):
         report.outcome = "skipped"
         report.longrepr = (str(item.path), item.location[1] or 0,
                            f"Skipped: no OpenCL device builds kernels here: {error}")
+
+
+@pytest.fixture(scope="session")
+def warm(tmp_path_factory) -> dict[str, str]:
+    """Per usable device, a kernel cache folder holding its genuine kernels, to name as
+    POCL_CACHE_DIR (this process builds them into its own kernel cache, which is copied): a
+    run whose planted fault leaves one kernel file as it is builds only the other."""
+    from vbao_mesh.engine import kernelcache, probe
+    folders = {}
+    for param in USABLE:
+        probe.runtime(param.values[0])
+        folders[param.values[0]] = str(tmp_path_factory.mktemp("pocl") / "pocl")
+        shutil.copytree(kernelcache.prepare().folder, folders[param.values[0]],
+                        ignore=shutil.ignore_patterns("tempfile_*"))
+    return folders

@@ -69,8 +69,8 @@ KERNEL_STARTS = {"rasterise_views": ("coverage.cl", "const size_t worker = get_g
 def start_planted(kernel: str, planted: str, args: list[str], env: dict[str, str], cwd: Path,
                   marker: Path | None = None, before: str | None = None) -> subprocess.Popen:
     """`vbao ARGS` with `planted` (if any) put before the first statement of `kernel` (or
-    before the statement `before` of its file); `marker` is touched when a wait first sees `kernel` run.
-    It allows core files as large as the hard limit lets it, into `cwd`."""
+    before the statement `before` of its file); `marker` is touched when a wait first sees
+    `kernel` run. It allows core files as large as the hard limit lets, into `cwd`."""
     file, genuine = KERNEL_STARTS[kernel]
     return subprocess.Popen([sys.executable, "-c", PLANTED, file, before or genuine, planted,
                              kernel, str(marker or ""), *args],
@@ -81,3 +81,4 @@ def start_planted(kernel: str, planted: str, args: list[str], env: dict[str, str
 def cores(folder: Path) -> list[str]:
     """Core files in `folder` (core, core.PID)."""
     return sorted(name for name in os.listdir(folder) if name.split(".")[0] == "core")
+

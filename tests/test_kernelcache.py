@@ -148,12 +148,17 @@ def test_damaged_entries_in_vbaos_own_folder_are_removed_and_nothing_else(warm, 
     made = damaged_entries(own)
     user_files(own / "not-pocl")          # not of PoCL's layout: left alone
     (own / "AB" / "too-short").mkdir()
+    old, fresh = own / "tempfile_aB3dE9.cl", own / "tempfile_Zz0Yy1"   # PoCL leaves these
+    for path in (old, fresh, own / "tempfile_mine.txt"):
+        path.write_text("int x;\n")
+    os.utime(old, (1e9, 1e9))
     before = {name: content for name, content in snapshot(own).items()
-              if not any(name.startswith(str(entry.relative_to(own))) for entry in made)}
+              if not any(name.startswith(str(entry.relative_to(own))) for entry in made)
+              and name != old.name}
     env = environment(XDG_CACHE_HOME=str(tmp_path / "xdg"), VBAO_DEVICE=usable_device)
     run = vbao(["--version"], env, mesh.parent)
     assert (run.returncode, run.stderr) == (0, "")
-    assert not any(entry.exists() for entry in made)
+    assert not any(entry.exists() for entry in made) and not old.exists()
     assert survived(before, own) == []
 
 

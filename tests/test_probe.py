@@ -21,6 +21,7 @@ AO = ["--viewpoints", "12", "--resolution", "64x48", "--quiet"]
 
 
 
+
 def finished(process, seconds: float = 180) -> tuple[int, str, str, float]:
     """(exit status, stdout, stderr, seconds taken) of a started process."""
     began = time.monotonic()
@@ -30,12 +31,12 @@ def finished(process, seconds: float = 180) -> tuple[int, str, str, float]:
 
 @pytest.mark.parametrize("device", PLATFORMS)
 def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time_without_a_core(
-        device, work, tmp_path):
+        device, work, tmp_path, warm):
     """A kernel that never returns (a broken compiler) fails the self-test once its kernels
     have run $VBAO_SELF_TEST_SECONDS: `vbao ao` says so in one line, exits 2 and writes
     nothing; the child that ran it is killed, and neither writes a core file."""
     env = environment(VBAO_DEVICE=device, VBAO_SELF_TEST_SECONDS="3",
-                      XDG_CACHE_HOME=str(tmp_path / "cache"))
+                      XDG_CACHE_HOME=str(tmp_path / "cache"), POCL_CACHE_DIR=warm.get(device))
     code, out, err, seconds = finished(start_planted(
         "add_block_sums", "while (1) { }", ["ao", "dragon.ply", "out.ply", *AO], env, work,
         before="sums[1] += log_weight * a;"))
@@ -47,13 +48,13 @@ def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time_without_a_c
 
 @pytest.mark.parametrize("device", PLATFORMS)
 def test_a_self_test_bound_reached_as_its_kernel_ends_is_one_line_and_exit_2(device, work,
-                                                                              tmp_path):
+                                                                              tmp_path, warm):
     """VBAO_SELF_TEST_SECONDS=0.001 printed its line and then aborted ("terminate called
     without an active exception", exit 134, and a core file of 244 MB) in 4 runs of 5: the
     thread still waiting on the self-test's kernel was torn down at exit as the kernel ended.
     Here a kernel of the self-test runs a tenth of a second or so, past a bound of 0.02 s."""
     env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(tmp_path / "cache"),
-                      VBAO_SELF_TEST_SECONDS="0.02")
+                      VBAO_SELF_TEST_SECONDS="0.02", POCL_CACHE_DIR=warm.get(device))
     code, out, err, _ = finished(start_planted(
         "weighted_view_sums", "for (volatile uint spin = 0; spin < 100000000u; ++spin) { }",
         ["ao", "dragon.ply", "out.ply", *AO], env, work))
@@ -64,10 +65,12 @@ def test_a_self_test_bound_reached_as_its_kernel_ends_is_one_line_and_exit_2(dev
 
 @pytest.mark.parametrize("device", PLATFORMS)
 def test_a_device_that_crashes_is_named_with_its_signal_and_leaves_no_core(device, work,
-                                                                           tmp_path):
-    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(tmp_path / "cache"))
+                                                                           tmp_path, warm):
+    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(tmp_path / "cache"),
+                      POCL_CACHE_DIR=warm.get(device))
     code, out, err, _ = finished(start_planted(
-        "weighted_view_sums", "if (get_global_id(0) == 0) *(__global volatile ulong *)(ulong)16 = 1;",
+        "weighted_view_sums",
+        "if (get_global_id(0) == 0) *(__global volatile ulong *)(ulong)16 = 1;",
         ["ao", "dragon.ply", "out.ply", *AO], env, work))
     assert code == 2, err
     assert len(err.splitlines()) == 1, err

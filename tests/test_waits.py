@@ -32,6 +32,7 @@ def caches(tmp_path_factory) -> Path:
 
 
 
+
 def stuck(kernel: str, env: dict[str, str], work: Path):
     """`vbao ao` started with `kernel`'s endless loop planted, once a wait has seen the kernel
     running for half a second."""
@@ -55,10 +56,11 @@ INTERRUPTS = [(kernel, "SIGTERM") for kernel in LOOPS] + [("rasterise_views", "S
 
 @pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("kernel, name", INTERRUPTS)
-def test_a_signal_ends_a_run_whose_kernel_never_ends(kernel, name, device, caches, work):
+def test_a_signal_ends_a_run_whose_kernel_never_ends(kernel, name, device, caches, warm, work):
     """The main thread waited in clWaitForEvents and a blocking read while the kernel spun, so
     SIGTERM was never acted on; only SIGKILL ended it."""
-    process = stuck(kernel, environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches)), work)
+    process = stuck(kernel, environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches),
+                                        POCL_CACHE_DIR=warm.get(device)), work)
     number = signal.Signals[name]
     sent = time.monotonic()
     process.send_signal(number)
@@ -74,10 +76,11 @@ def test_a_signal_ends_a_run_whose_kernel_never_ends(kernel, name, device, cache
 
 @pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("kernel", ["rasterise_views", "add_block_sums"])
-def test_a_kernel_past_its_bound_is_one_line_and_exit_2(kernel, device, caches, work):
+def test_a_kernel_past_its_bound_is_one_line_and_exit_2(kernel, device, caches, warm, work):
     """The bound counts the kernel's running time alone (not PoCL's compile at its first
     launch); the sums' kernel runs on the channel's thread, and its error reaches the run."""
-    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches), VBAO_KERNEL_SECONDS="1")
+    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches), VBAO_KERNEL_SECONDS="1",
+                      POCL_CACHE_DIR=warm.get(device))
     process = stuck(kernel, env, work)
     try:
         out, err = process.communicate(timeout=30)
@@ -107,13 +110,14 @@ except KeyboardInterrupt:
 
 
 @pytest.mark.parametrize("device", PLATFORMS)
-def test_ctrl_c_in_compute_raises_at_once_and_the_process_can_end(device, caches, work):
+def test_ctrl_c_in_compute_raises_at_once_and_the_process_can_end(device, caches, warm, work):
     """In Python, `compute` interrupted raises KeyboardInterrupt at once, and the process ends
     as usual: the channel's thread, waiting on its sums' kernel, gives up its wait too (it
     held the process's end for VBAO_KERNEL_SECONDS)."""
     kernel = "add_block_sums"
     marker = work.parent / "running"
-    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches))
+    env = environment(VBAO_DEVICE=device, XDG_CACHE_HOME=str(caches),
+                      POCL_CACHE_DIR=warm.get(device))
     process = subprocess.Popen([sys.executable, "-c", LIBRARY, *KERNEL_STARTS[kernel],
                                 LOOPS[kernel], kernel, str(marker)], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, env=env, cwd=work)

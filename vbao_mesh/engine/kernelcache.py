@@ -13,8 +13,9 @@ XDG_CACHE_HOME, as the XDG rules ask, else ~/.cache/vbao-mesh/pocl), which it se
 POCL_CACHE_DIR for its own process before PoCL starts (`prepare`), wherever POCL_CACHE_DIR is
 unset or empty. PoCL keys each entry by its version, LLVM, build and device, so one folder
 serves every PoCL a process loads. There, and only there, vbao removes an entry of PoCL's
-layout whose files are not whole, or that gave a build no kernels (it costs a rebuild); it
-leaves anything else alone. In a folder the user names in POCL_CACHE_DIR vbao deletes
+layout whose files are not whole, or that gave a build no kernels (it costs a rebuild), and
+the temporary files PoCL leaves after its builds once they are a day old; it leaves anything
+else alone. In a folder the user names in POCL_CACHE_DIR vbao deletes
 nothing: a damaged entry there is named in one warning line, and every build of the run goes
 past the cache (an option of vbao's own changes the program's hash, so PoCL builds it afresh
 in an entry of its own, which the next run meeting the same damage reuses). With
@@ -34,6 +35,7 @@ import shutil
 import stat
 import struct
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +45,8 @@ ELF_HEADER = 64
 ENTER_SUBBLOCK = 1     # the only abbreviation id at the top level of a bitcode file
 GROUP_NAME = re.compile(r"[A-P]{2}")    # PoCL's entry folders: XX/YYY..., of a SHA-1's
 ENTRY_NAME = re.compile(r"[A-P]{37}")   # 40 nibbles as letters A-P, the third one a '/'
+TEMPFILE_NAME = re.compile(r"tempfile_[A-Za-z0-9]{6}(\.cl|\.so\.o|\.spirv)?")  # mkstemp's
+STALE_TEMPFILE_SECONDS = 86400  # a tempfile PoCL left behind this long ago is no build's now
 BYPASS_MACRO = "UNCACHED_BUILD"   # -D option of a build past the cache: only its hash changes
 SAFE_OPEN = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
 
@@ -177,17 +181,34 @@ def _unusable_because(folder: Path, owned: bool) -> str | None:
 
 
 def repaired(cache: KernelCache) -> KernelCache:
-    """`cache` once its damaged entries are dealt with: removed from vbao's own folder, or,
-    in the user's, named in a warning line and built past for the run."""
+    """`cache` once its damaged entries are dealt with: removed from vbao's own folder (with
+    the temporary files PoCL leaves there, a few a process, once a day old), or, in the
+    user's, named in a warning line and built past for the run."""
     damaged = [entry for entry in entries(cache.folder) if not entry_is_whole(entry)]
-    if not damaged:
-        return cache
     if cache.owned:
         for entry in damaged:
             shutil.rmtree(entry, ignore_errors=True)
+        remove_stale_tempfiles(cache.folder)
+        return cache
+    if not damaged:
         return cache
     warn(damaged, cache.folder, "damaged")
     return KernelCache(cache.folder, False, True, bypass_tag(damaged))
+
+
+def remove_stale_tempfiles(folder: Path) -> None:
+    """Remove the files of PoCL's tempfile_XXXXXX names in `folder` (regular files, not
+    links) last changed STALE_TEMPFILE_SECONDS ago or more: PoCL leaves some after every
+    build, and they would pile up."""
+    old = time.time() - STALE_TEMPFILE_SECONDS
+    try:
+        with os.scandir(folder) as inside:
+            for item in inside:
+                if (TEMPFILE_NAME.fullmatch(item.name) and item.is_file(follow_symlinks=False)
+                        and item.stat(follow_symlinks=False).st_mtime < old):
+                    os.unlink(item.path)
+    except OSError:
+        pass
 
 
 def entries(folder: Path) -> list[Path]:

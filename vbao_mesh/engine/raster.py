@@ -124,7 +124,7 @@ class Rasteriser:
     """The mesh on one OpenCL device, rasterised view batch by view batch.
 
     vertices (N, 3) float64, faces (F, 3) uint32, both already checked; `device` names the
-    OpenCL device (`opencl.runtime`) or is its runtime. With `subpixel`, a
+    OpenCL device (`probe.runtime`) or is its runtime. With `subpixel`, a
     visible face that wins no pixel centre in a view counts its projected area there
     (docs/conventions.md §3); without, counts are pure pixel-centre counts.
     """
