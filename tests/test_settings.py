@@ -50,7 +50,7 @@ def test_a_bad_bound_is_one_line_naming_it_and_its_range_on_every_command(variab
                                                                           tmp_path):
     monkeypatch.setenv(variable, bad)
     expected = (f"vbao: error: {variable}={bad!r}: expected a number of seconds greater than 0 "
-                f"and at most {settings.MAX_SECONDS:g}\n")
+                f"and at most {settings.MAX_SECONDS:.0f}\n")
     out = tmp_path / "out.ply"
     for argv in (["--version"], ["devices"], ["ao", "missing.ply", str(out)]):
         assert cli.main(argv) == 2

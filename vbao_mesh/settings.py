@@ -52,7 +52,7 @@ def seconds(variable: str) -> float:
         number = math.nan
     if not 0 < number <= MAX_SECONDS:   # NaN fails too
         raise ValueError(f"{variable}={text!r}: expected a number of seconds greater than 0 "
-                         f"and at most {MAX_SECONDS:g}")
+                         f"and at most {MAX_SECONDS:.0f}")
     return number
 
 
