@@ -35,6 +35,8 @@ SETTINGS = {
     "VBAO_KERNEL_SECONDS": Setting("how long one kernel of a run may run", True, 600.0),
     "VBAO_SCHEDULER_TIMEOUT": Setting("how long each contact with an existing Dask scheduler "
                                       "may take", True, 10.0),
+    "VBAO_UNWRAP_SECONDS": Setting("how long xatlas may take to unwrap a mesh for a bake "
+                                   "(beast, 64,618 faces: about 35 s)", True, 600.0),
 }
 
 

@@ -22,7 +22,7 @@ from . import kernelcache
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
-KERNEL_FILES = ("coverage.cl", "channel.cl")
+KERNEL_FILES = ("coverage.cl", "channel.cl", "visibility.cl", "texels.cl")
 KERNEL_VARIABLE = "VBAO_KERNEL_SECONDS"   # the bound of one kernel's running time, seconds
 FIRST_PAUSE, LONGEST_PAUSE = 50e-6, 5e-3  # seconds between a wait's looks at its kernel
 COMPLETE = cl.command_execution_status.COMPLETE  # an event's status: 0 done, 1 running,
