@@ -63,7 +63,9 @@ sys.exit(run(sys.argv[6:]))
 # a statement to plant before the first of each kernel: (kernel file, the statement)
 KERNEL_STARTS = {"rasterise_views": ("coverage.cl", "const size_t worker = get_global_id(0);"),
                  "add_block_sums": ("channel.cl", "const uint r = get_global_id(0);"),
-                 "weighted_view_sums": ("channel.cl", "const uint v = get_global_id(0);")}
+                 "weighted_view_sums": ("channel.cl", "const uint v = get_global_id(0);"),
+                 "visibility_sums": ("visibility.cl", "const uint o = get_global_id(0);"),
+                 "add_texel_views": ("texels.cl", "const size_t t = get_global_id(0);")}
 
 
 def start_planted(kernel: str, planted: str, args: list[str], env: dict[str, str], cwd: Path,
