@@ -3,6 +3,7 @@
 for the platform's clocks and timers is one line naming the variable and what it accepts."""
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import subprocess
@@ -14,6 +15,7 @@ import pytest
 
 import vbao_mesh
 from vbao_mesh import cli, settings
+from vbao_mesh.cli.main import build_parser
 
 PACKAGE = Path(vbao_mesh.__file__).parent
 BAD_SECONDS = ["abc", " ", "nan", "-nan", "-1", "0", "-0", "inf", "1e10", "1e400",
@@ -41,6 +43,8 @@ def test_the_accepted_seconds_fit_every_timer_vbao_hands_them_to():
 
 
 SECONDS = [name for name, setting in settings.SETTINGS.items() if setting.seconds]
+COMMANDS = sorted(next(action for action in build_parser()._actions
+                       if isinstance(action, argparse._SubParsersAction)).choices)
 
 
 @pytest.mark.parametrize("variable", SECONDS)
@@ -48,11 +52,13 @@ SECONDS = [name for name, setting in settings.SETTINGS.items() if setting.second
 def test_a_bad_bound_is_one_line_naming_it_and_its_range_on_every_command(variable, bad,
                                                                           monkeypatch, capsys,
                                                                           tmp_path):
+    """Every command, each named bare (before its own arguments are read), and --version."""
     monkeypatch.setenv(variable, bad)
     expected = (f"vbao: error: {variable}={bad!r}: expected a number of seconds greater than 0 "
                 f"and at most {settings.MAX_SECONDS:.0f}\n")
     out = tmp_path / "out.ply"
-    for argv in (["--version"], ["devices"], ["ao", "missing.ply", str(out)]):
+    for argv in (["--version"], ["ao", "missing.ply", str(out)],
+                 *([command] for command in COMMANDS)):
         assert cli.main(argv) == 2
         captured = capsys.readouterr()
         assert (captured.out, captured.err) == ("", expected)
