@@ -104,12 +104,15 @@ def test_a_build_past_its_own_bound_says_which_bound(device, work, tmp_path):
 
 def test_vbao_devices_says_whether_each_outcome_was_measured_or_cached(work, tmp_path):
     """Outcomes first measured, then cached (the kernels built already: this process's
-    builds, in a folder named as POCL_CACHE_DIR)."""
+    builds, in a folder named as POCL_CACHE_DIR). A build the device refuses lasts too: with
+    no device that builds kernels here (pip's PoCL alone on AMD Zen 5) the listing is the
+    same, and exit 2 with the default's one-line refusal."""
     env = environment(XDG_CACHE_HOME=str(tmp_path / "cache"),
                       POCL_CACHE_DIR=str(kernelcache.prepare().folder))
     for when in ("measured", "cached"):
         run = vbao(["devices"], env, work)
-        assert run.returncode == 0, run.stderr
+        assert run.returncode == (0 if USABLE else 2), run.stderr
+        assert USABLE or len(run.stderr.splitlines()) == 1, run.stderr
         lines = [line for line in run.stdout.splitlines() if line.startswith("  device ")]
         assert lines and all(f"({when})" in line for line in lines), run.stdout
 
