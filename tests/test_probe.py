@@ -8,6 +8,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import resource
+import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -77,6 +81,48 @@ def test_a_device_that_crashes_is_named_with_its_signal_and_leaves_no_core(devic
     assert re.search(r"crashed with signal \d+ \(SIG[A-Z]+\) while running the self-test", err)
     assert device in err
     assert sorted(os.listdir(work)) == ["dragon.ply"] and cores(work) == []
+
+
+ABORTING = """
+import sys
+from vbao_mesh.engine import opencl, probe
+probe.PACKAGE = sys.argv[1]
+outcome, lasting = probe.probed(opencl.candidates(sys.argv[2])[0], opencl.kernel_sources())
+print(outcome.passed, lasting)
+print(outcome.failure)
+"""
+
+
+def core_dumps_on() -> None:
+    """In a child before it runs: core files as large as the hard limit lets."""
+    hard = resource.getrlimit(resource.RLIMIT_CORE)[1]
+    resource.setrlimit(resource.RLIMIT_CORE, (hard, hard))
+
+
+@pytest.mark.parametrize("device", USABLE)
+def test_a_probe_that_aborts_is_named_with_its_signal_and_leaves_no_core(device, tmp_path):
+    """A device whose runtime aborts (SIGABRT, as C++'s terminate does) once the kernels are
+    built: one line naming the device and the signal, the outcome not kept, and no core file
+    in the working folder of a process that allows them."""
+    package = tmp_path / "vbao_mesh"
+    shutil.copytree(Path(probe.__file__).parents[1], package,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    selftest_py = package / "engine" / "selftest.py"
+    genuine = '        say("built")\n'
+    assert selftest_py.read_text().count(genuine) == 1
+    selftest_py.write_text(selftest_py.read_text().replace(genuine,
+                                                           genuine + "        os.abort()\n"))
+    work = tmp_path / "work"
+    work.mkdir()
+    run = subprocess.run([sys.executable, "-c", ABORTING, str(package), device],
+                         capture_output=True, text=True, cwd=work, timeout=300,
+                         env=environment(XDG_CACHE_HOME=str(tmp_path / "cache")),
+                         preexec_fn=core_dumps_on)
+    assert run.returncode == 0, run.stderr
+    passed_and_lasting, failure = run.stdout.splitlines()
+    assert passed_and_lasting == "False False"
+    assert "crashed with signal 6 (SIGABRT) while running the self-test" in failure
+    assert device in failure and cores(work) == []
 
 
 @pytest.mark.parametrize("device", USABLE)
