@@ -31,7 +31,8 @@ def read_variables() -> set[str]:
 def test_every_variable_the_package_reads_is_a_checked_setting():
     assert read_variables() == set(settings.SETTINGS)
     assert {"VBAO_SELF_TEST_SECONDS", "VBAO_BUILD_SECONDS", "VBAO_KERNEL_SECONDS",
-            "VBAO_SCHEDULER_TIMEOUT", "VBAO_UNWRAP_SECONDS", "VBAO_DEVICE"} <= set(settings.SETTINGS)
+            "VBAO_SCHEDULER_TIMEOUT", "VBAO_UNWRAP_SECONDS",
+            "VBAO_DEVICE"} <= set(settings.SETTINGS)
 
 
 def test_the_accepted_seconds_fit_every_timer_vbao_hands_them_to():

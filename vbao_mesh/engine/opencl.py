@@ -272,6 +272,14 @@ def _abandoned(holding: object) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(holding))
 
 
+def keep_while_running(event: cl.Event, holding: object) -> None:
+    """A kernel left behind unwaited (its caller stopped: an interrupt, an error): where it has
+    not ended, `holding` (the host arrays and buffers it uses) is never freed, as for a wait
+    given up."""
+    if event.command_execution_status > COMPLETE:
+        _abandoned(holding)
+
+
 def kernels_left_running() -> bool:
     """Whether a kernel may still run on a device: a wait was given up, or one is under way
     in another thread. A process then ends with os._exit (the `vbao` command does), as

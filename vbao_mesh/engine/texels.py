@@ -20,6 +20,7 @@ import pyopencl as cl
 import scipy.sparse
 
 from .channel import Channel, pixels_per_view
+from .opencl import keep_while_running
 from .raster import Progress, Rasteriser
 
 GROUP = 64  # texels per work-group
@@ -91,24 +92,30 @@ class TexelPass:
                          hostbuf=self.walked_sums if len(self.points) else np.zeros((1, 2)))
         kernel = rt.kernels["add_texel_views"]
         first, pending, inputs = 0, None, []
-        for counts, keys in rasteriser.batches(progress=progress, visible=visible,
-                                               with_keys=True):
-            views = counts.shape[0]
-            terms = view_terms(counts, None if weights is None else weights[first:first + views])
-            table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
-            if pending is not None:   # the batch before is done with its keys
-                rt.wait(pending, "add_texel_views", holding=inputs)
-            if len(self.points):
-                inputs = [cl.Buffer(rt.context, cl.mem_flags.READ_ONLY
-                                    | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
-                          for array in (table, terms, keys)]   # kept until it is done
-                pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,), (GROUP,),
-                                 points, faces, planes, np.uint32(len(self.points)),
-                                 inputs[0], inputs[1], np.uint32(views), inputs[2],
-                                 np.int32(rasteriser.width), np.int32(rasteriser.height),
-                                 np.int32(rasteriser.cameras.orthographic), sums)
-            first += views
-            yield counts
+        try:
+            for counts, keys in rasteriser.batches(progress=progress, visible=visible,
+                                                   with_keys=True):
+                views = counts.shape[0]
+                terms = view_terms(counts, None if weights is None
+                                   else weights[first:first + views])
+                table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
+                if pending is not None:   # the batch before is done with its keys
+                    rt.wait(pending, "add_texel_views", holding=inputs)
+                if len(self.points):
+                    inputs = [cl.Buffer(rt.context, cl.mem_flags.READ_ONLY
+                                        | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
+                              for array in (table, terms, keys)]   # kept until it is done
+                    pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,),
+                                     (GROUP,), points, faces, planes, np.uint32(len(self.points)),
+                                     inputs[0], inputs[1], np.uint32(views), inputs[2],
+                                     np.int32(rasteriser.width), np.int32(rasteriser.height),
+                                     np.int32(rasteriser.cameras.orthographic), sums)
+                first += views
+                yield counts
+        except BaseException:   # stopped: the last kernel may still read its batch
+            if pending is not None:
+                keep_while_running(pending, inputs)
+            raise
         if pending is not None:
             rt.wait(pending, "add_texel_views", holding=inputs)
         if len(self.points):
