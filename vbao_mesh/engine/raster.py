@@ -430,7 +430,7 @@ class _ReadBack:
         """The batch's counts and item buffers (or None), once copied (the last copy done, all
         are: the queue runs in order)."""
         if self.copies:
-            self.rt.wait(self.copies[-1], "reading counts back")
+            self.rt.wait(self.copies[-1], "reading counts back", holding=self)
         return self.assemble(self.indptr, self.faces, self.words), self.items
 
 
