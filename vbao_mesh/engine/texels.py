@@ -26,6 +26,7 @@ import pyopencl as cl
 import scipy.sparse
 
 from .channel import Channel, pixels_per_view
+from .opencl import keep_while_running
 from .raster import Progress, Rasteriser
 from .visibility import VisibilitySums
 
@@ -122,29 +123,37 @@ class TexelPass:
         buffers = [cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
                              hostbuf=array if len(array) else np.zeros((1, array.shape[1])))
                    for array in added]
-        kernel = rt.kernels["add_texel_views" if face_sums is None
-                            else "add_texel_visibility_views"]
-        first, pending = 0, None
-        for counts, keys in rasteriser.batches(progress=progress, visible=visible,
-                                               with_keys=True):
-            views = counts.shape[0]
-            terms = view_terms(counts, None if weights is None else weights[first:first + views])
-            table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
+        name = "add_texel_views" if face_sums is None else "add_texel_visibility_views"
+        kernel = rt.kernels[name]
+        first, pending, inputs = 0, None, []
+        try:
+            for counts, keys in rasteriser.batches(progress=progress, visible=visible,
+                                                   with_keys=True):
+                views = counts.shape[0]
+                terms = view_terms(counts, None if weights is None
+                                   else weights[first:first + views])
+                table = np.ascontiguousarray(rasteriser.camera_table[first:first + views])
+                if pending is not None:   # the batch before is done with its keys
+                    rt.wait(pending, name, holding=inputs)
+                if len(self.points):
+                    inputs = [cl.Buffer(rt.context, cl.mem_flags.READ_ONLY
+                                        | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
+                              for array in (table, terms, keys)]   # kept until it is done
+                    pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,),
+                                     (GROUP,), points, faces, planes, np.uint32(len(self.points)),
+                                     inputs[0], inputs[1], np.uint32(views), inputs[2],
+                                     np.int32(rasteriser.width), np.int32(rasteriser.height),
+                                     np.int32(rasteriser.cameras.orthographic), *buffers)
+                first += views
+                yield counts
+        except BaseException:   # stopped: the last kernel may still read its batch
             if pending is not None:
-                pending.wait()       # the batch before is done with its keys
-            if len(self.points):
-                inputs = [cl.Buffer(rt.context, cl.mem_flags.READ_ONLY
-                                    | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
-                          for array in (table, terms, keys)]   # kept until it is done
-                pending = kernel(queue, (-(-len(self.points) // GROUP) * GROUP,), (GROUP,),
-                                 points, faces, planes, np.uint32(len(self.points)),
-                                 inputs[0], inputs[1], np.uint32(views), inputs[2],
-                                 np.int32(rasteriser.width), np.int32(rasteriser.height),
-                                 np.int32(rasteriser.cameras.orthographic), *buffers)
-            first += views
-            yield counts
+                keep_while_running(pending, inputs)
+            raise
+        if pending is not None:
+            rt.wait(pending, name, holding=inputs)
         if len(self.points):
-            for array, buffer in zip(added, buffers):
+            for array, buffer in zip(added, buffers):   # behind the finished kernel
                 cl.enqueue_copy(queue, array, buffer)
 
     def channel(self, face_channel: Channel, weights: np.ndarray | None) -> TexelChannel:
