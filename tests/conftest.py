@@ -3,6 +3,7 @@
 Where they are missing the tests that need them skip, except under CI=true, where a missing
 model fails the run loudly: CI must not stay green because the test data went away."""
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -74,3 +75,59 @@ def opencl_platforms() -> list:
 
 PLATFORMS = opencl_platforms()
 USABLE = [param for param in PLATFORMS if not param.marks]  # those whose compiler works here
+
+
+@pytest.fixture
+def usable_device() -> str:
+    """The name of the first device whose compiler builds kernels here; the test skips where
+    none does (pip's PoCL alone on AMD Zen 5), with the compilers' words."""
+    if not USABLE:
+        pytest.skip("no OpenCL device builds kernels here: "
+                    + ("; ".join(mark.kwargs["reason"] for param in PLATFORMS
+                                 for mark in param.marks) or "no device"))
+    return USABLE[0].values[0]
+
+
+@pytest.fixture
+def work(tmp_path) -> Path:
+    """A scratch folder holding dragon.ply (the bundled mesh), where a run of `vbao` may write
+    its output, or leave a core file."""
+    from vbao_mesh.meshlab.meshfile import default_mesh_path
+    folder = tmp_path / "work"
+    folder.mkdir()
+    shutil.copyfile(default_mesh_path(), folder / "dragon.ply")
+    return folder
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Where no OpenCL device builds kernels here (pip's PoCL alone on AMD Zen 5), a test that
+    needed one, and got vbao's one-line refusal (DeviceError, raised or behind the error
+    raised), is skipped with that line."""
+    outcome = yield
+    report = outcome.get_result()
+    if USABLE or call.excinfo is None or report.when == "teardown":
+        return
+    from vbao_mesh.engine.opencl import DeviceError
+    error = call.excinfo.value
+    while error is not None and not isinstance(error, DeviceError):
+        error = error.__cause__ or error.__context__
+    if error is not None:
+        report.outcome = "skipped"
+        report.longrepr = (str(item.path), item.location[1] or 0,
+                           f"Skipped: no OpenCL device builds kernels here: {error}")
+
+
+@pytest.fixture(scope="session")
+def warm(tmp_path_factory) -> dict[str, str]:
+    """Per usable device, a kernel cache folder holding its genuine kernels, to name as
+    POCL_CACHE_DIR (this process builds them into its own kernel cache, which is copied): a
+    run whose planted fault leaves one kernel file as it is builds only the other."""
+    from vbao_mesh.engine import kernelcache, probe
+    folders = {}
+    for param in USABLE:
+        probe.runtime(param.values[0])
+        folders[param.values[0]] = str(tmp_path_factory.mktemp("pocl") / "pocl")
+        shutil.copytree(kernelcache.prepare().folder, folders[param.values[0]],
+                        ignore=shutil.ignore_patterns("tempfile_*"))
+    return folders

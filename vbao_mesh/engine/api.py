@@ -190,17 +190,18 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
     paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
     `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
-    a visible face that wins no pixel centre in a view counts its projected area in pixels there
-    (False: pixel-centre counts alone, as uint32); quality: a target mean |dAO| in (0, 1): the
-    run goes up the sphere's levels from 12 views, rendering only each level's new views (a
-    level's views are the first of the next), and stops at the first level whose vertex map
-    moved from the level below's by at most that on average (and by at most 4x that at the 99th
-    percentile), or at `viewpoints` (default 2562); the result is then, bit for bit, that of
-    compute(viewpoints=<the level reached>) (no importance with quality); device a part of an
-    OpenCL device's name as `vbao devices` prints it (default the newest PoCL that passes the
-    self-test); progress(views_done, views_total) after each batch (a streamed run goes over
-    the views twice, and counts 2V in all; with quality the total is the level's views).
-    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the
+    a face under 4 pixels in a view counts its visible projected area in pixels there, whether
+    or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); quality: a
+    target mean |dAO| in (0, 1): the run goes up the sphere's levels from 12 views, rendering
+    only each level's new views (a level's views are the first of the next), and stops at the
+    first level whose vertex map moved from the level below's by at most that on average (and
+    by at most 4x that at the 99th percentile), or at `viewpoints` (default 2562); the result is
+    then, bit for bit, that of compute(viewpoints=<the level reached>) (no importance with
+    quality); device a part of an OpenCL device's name as `vbao devices` prints it (default the
+    newest PoCL that passes the self-test); progress(views_done, views_total) after each batch
+    (a streamed run goes over the views twice, and counts 2V in all; with quality the total is
+    the level's views). keep_counts: True keeps the counts for `Result.counts()`; False streams
+    them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while all the views' counts,
     extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
+from .opencl import stop_waiting
 from .sums import add_block_sums, weighted_view_sums
 
 
@@ -244,18 +245,23 @@ class OrderedSums:
     def add(self, batches: Iterable[scipy.sparse.csr_array]) -> None:
         """Add batches of the next consecutive views, in view order."""
         pending: collections.deque = collections.deque()
-        for batch in batches:
-            views, first = batch.shape[0], self.views
-            cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
-            for start, stop in zip(cuts[:-1], cuts[1:]):
-                while pending:
-                    pending.popleft().result()
-                pending.append(_summing_thread().submit(
-                    self._runs.add, _rows(batch, start, stop), first + start,
-                    None if self.weights is None else self.weights[first + start:first + stop]))
-            self.views += views
-        while pending:
-            pending.popleft().result()
+        try:
+            for batch in batches:
+                views, first = batch.shape[0], self.views
+                cuts = [0, *range(-first % RUN_VIEWS or RUN_VIEWS, views, RUN_VIEWS), views]
+                for start, stop in zip(cuts[:-1], cuts[1:]):
+                    while pending:
+                        pending.popleft().result()
+                    pending.append(_summing_thread().submit(
+                        self._runs.add, _rows(batch, start, stop), first + start,
+                        None if self.weights is None
+                        else self.weights[first + start:first + stop]))
+                self.views += views
+            while pending:
+                pending.popleft().result()
+        except KeyboardInterrupt:   # the summing thread gives up its wait on a kernel too, so that
+            stop_waiting()          # the process can end: nobody waits for its sums now
+            raise
 
     def current(self) -> BlockSums:
         """The sums of the views added so far, in arrays of their own: more views may follow."""

@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...settings import seconds_from_environment
+from ... import settings
 
-UNWRAP_SECONDS = 600.0             # default bound of xatlas's run (beast, 64,618 faces: ~35 s)
 UNWRAP_VARIABLE = "VBAO_UNWRAP_SECONDS"  # the environment's bound, seconds
 UNWRAP_TICK = 0.25                 # seconds between progress calls
 CHILD = Path(__file__).with_name("xatlas_child.py")
@@ -35,9 +34,9 @@ def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap:
            progress: StepProgress | None = None) -> np.ndarray:
     """Wedge UVs (F, 3, 2) float64 in [0, 1] (u right, v up) from xatlas for vertices (N, 3)
     and faces (F, 3), packed so that charts lie at least `gap` texels apart in a texture of
-    size (W, H). ValueError where xatlas fails or runs past $VBAO_UNWRAP_SECONDS (default
-    UNWRAP_SECONDS)."""
-    bound = seconds_from_environment(UNWRAP_VARIABLE, UNWRAP_SECONDS)
+    size (W, H). ValueError where xatlas fails or runs past $VBAO_UNWRAP_SECONDS
+    (`settings.SETTINGS` holds its default)."""
+    bound = settings.seconds(UNWRAP_VARIABLE)
     payload = b"".join(np.ascontiguousarray(array, dtype).tobytes() for array, dtype in (
         ([len(vertices), len(faces), *size, gap, os.getpid()], "<i8"), (vertices, "<f4"),
         (faces, "<u4")))
