@@ -1,7 +1,8 @@
 """Time to a converged map, ours against MeshLab's Embree AO (run from the repository root):
 
     .venv/bin/python benchmarks/convergence.py [--grid full|quick] [--meshes beast lucy ...]
-        [--subdivide 2 3] [--repeats 1] [--quality 0.04 0.02 0.01] [--json FILE]
+        [--subdivide 2 3] [--repeats 1] [--quality 0.04 0.02 0.01] [--reference-views 642]
+        [--json FILE]
     .venv/bin/python benchmarks/convergence.py --summarise FILE [FILE ...]
 
 For each mesh (beast, lucy, nefertiti and the bunny of ../shared/models, then beast subdivided
@@ -11,7 +12,10 @@ not move), in one process, warm (the kernels built and Embree loaded before any 
 
 - ours: `compute` for a grid of views x resolutions, the vertex map `Result.ao_vertex` with the
   filter's DEFAULT_SMOOTHING passes (what `vbao ao` writes), against the converged map of
-  REFERENCE_VIEWS views at REFERENCE_RESOLUTION;
+  `--reference-views` (default REFERENCE_VIEWS) views at REFERENCE_RESOLUTION. The sphere's
+  levels are nested, so a setting's views are the reference's first ones, and a setting of as
+  many views as the reference differs from it by the resolution alone: 2562 reference views
+  leave the 642-view settings a quarter of the reference's views, not all;
 - ours with `quality=` each of `--quality` at each resolution of the grid from 640x480 up:
   the nested levels, which stop where the map moved less than the target (the level reached and
   the move it estimated are in the setting);
@@ -125,15 +129,16 @@ def meshlab(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray,
 
 
 def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
-                 repeats: int, qualities: list[float]) -> list[Cell]:
+                 repeats: int, qualities: list[float],
+                 reference_views: int = REFERENCE_VIEWS) -> list[Cell]:
     """Every cell of `grid` for one (centred) mesh, printed as it is measured."""
     views, resolutions, rays = GRIDS[grid]
     used = used_vertices(faces, len(vertices))
     print(f"\n{name}: {len(faces):,} faces; converging "
-          f"({REFERENCE_VIEWS} views at {REFERENCE_RESOLUTION[0]}x{REFERENCE_RESOLUTION[1]}, "
+          f"({reference_views} views at {REFERENCE_RESOLUTION[0]}x{REFERENCE_RESOLUTION[1]}, "
           f"{REFERENCE_RAYS} rays), load {load():.1f}", flush=True)
     began = time.perf_counter()
-    converged = {"vbao": ours(vertices, faces, used, REFERENCE_VIEWS, REFERENCE_RESOLUTION)(),
+    converged = {"vbao": ours(vertices, faces, used, reference_views, REFERENCE_RESOLUTION)(),
                  "meshlab": meshlab(vertices, faces, used, REFERENCE_RAYS)()}
     print(f"  (converged maps: {time.perf_counter() - began:.0f} s)")
     print(f"  {'method':<8} {'setting':<22} {'wall s':>8} {'CPU s':>8} {'mean':>7} "
@@ -206,6 +211,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="best of this many runs a cell")
     parser.add_argument("--quality", nargs="*", type=float, default=[0.04, 0.02, 0.01],
                         help="targets of the nested-levels rows")
+    parser.add_argument("--reference-views", type=int, default=REFERENCE_VIEWS, metavar="N",
+                        help="views of our converged map (at REFERENCE_RESOLUTION)")
     parser.add_argument("--json", metavar="FILE", help="write every cell here")
     parser.add_argument("--summarise", nargs="+", metavar="FILE",
                         help="only summarise the cells of these --json files, mesh by mesh")
@@ -229,7 +236,7 @@ def main() -> None:
     for name, path, level in meshes:
         vertices, faces = subdivided(*read_arrays(path), level)
         cells += measure_mesh(name, centred(vertices, faces), faces, args.grid, args.repeats,
-                              args.quality)
+                              args.quality, args.reference_views)
     print(f"\nload at the end {load():.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps([asdict(cell) for cell in cells], indent=1))
