@@ -155,13 +155,19 @@ def subdivision_level(text: str) -> int:
     return int(text)
 
 
+def _checked_text(text: str, read: Callable[[str], Any], check: Callable[[Any], Any],
+                  expected: str) -> Any:
+    """check(read(text)), or one ValueError that says what was `expected` and what came."""
+    try:
+        return check(read(text))
+    except ValueError:
+        raise ValueError(f"{expected}, got {text!r}") from None
+
+
 def smoothing_passes(text: str) -> int:
     """A whole number of smoothing passes, 0 to MAX_SMOOTHING."""
-    try:
-        return check_smoothing(int(text))
-    except ValueError:
-        raise ValueError(f"--smooth must be a whole number 0 to {MAX_SMOOTHING}, "
-                         f"got {text!r}") from None
+    return _checked_text(text, int, check_smoothing,
+                         f"--smooth must be a whole number 0 to {MAX_SMOOTHING}")
 
 
 def plain_extension(text: str) -> str:
@@ -182,11 +188,8 @@ def at_least_one(text: str) -> int:
 
 def parse_quality(text: str) -> float:
     """A target mean |dAO| strictly between 0 and 1."""
-    try:
-        return checked_quality(float(text))
-    except ValueError:
-        raise ValueError(f"--quality must be a number strictly between 0 and 1 (a mean |dAO|), "
-                         f"got {text!r}") from None
+    return _checked_text(text, float, checked_quality,
+                         "--quality must be a number strictly between 0 and 1 (a mean |dAO|)")
 
 
 def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int | None = 162,
