@@ -1,19 +1,24 @@
 """The tones of the occlusion map measured on every mesh we have (run from the repository root):
 
     .venv/bin/python benchmarks/tone.py [--viewpoints 162] [--resolution 1280x960] [--smooth 2]
-        [--stability] [--save FOLDER]
+        [--rays 512] [--stability] [--save FOLDER]
 
 For each mesh of ../shared/models and of pymeshlab's bundled samples (tests/sample_meshes),
 `compute` once (the tone does not change the channel), then for each tone the vertex AO after
 the face-to-vertex transfer and `--smooth` passes, over the vertices faces use: IQR (p75 - p25),
-median, p5 and p95. Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
+median, p5 and p95. Run in the bench environment (.venv-bench/bin/python, made by
+`bash .ci/bench-setup`), each mesh also gets a line for ray-traced AO (raytraced.py, `--rays`
+a side) through the same clip, linearly, and each tone says whether it meets SPEC §5's
+legibility rule against it (IQR >= the reference's - 0.05, median >= the reference's - 0.25).
+Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
 tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
 IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
 (mean vertex AO of each). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
 subdivided twice (1,033,888 faces), 42 views, per tone; then the same with the counts of faces
 under AREA_COUNTED pixels replaced by their projected area wherever they are counted at all, the
 SPEC §3 change docs/tone.md proposes (two runs of a million faces: a minute or two).
-`--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy, to try tones on later.
+`--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy (and the ray-traced AO as
+NAME-reference.npy), to try tones on later.
 """
 from __future__ import annotations
 
@@ -37,6 +42,11 @@ from vbao_mesh.engine.mesh import subdivided, used_vertices  # noqa: E402
 from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, TONES, face_to_vertex,  # noqa: E402
                                         occlusion_from_pmi, smooth_vertex_values)
 from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
+
+try:
+    from raytraced import meets_legibility_rule, ray_traced_ao
+except ImportError:  # Open3D: in the bench environment only
+    ray_traced_ao = None
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
 SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
@@ -65,7 +75,7 @@ def table(args: argparse.Namespace) -> None:
     print(f"vertex AO, {args.viewpoints} views, {args.resolution[0]}x{args.resolution[1]}, "
           f"clip {DEFAULT_CLIP}, {args.smooth} smoothing passes")
     print(f"{'mesh':<32} {'faces':>8} {'tone':<10} {'IQR':>5} {'median':>6} {'p5':>5} "
-          f"{'p95':>5} {'>=0.8':>6}")
+          f"{'p95':>5} {'>=0.8':>6}" + ("" if ray_traced_ao is None else "  SPEC §5 rule"))
     for path in real_meshes():
         try:
             vertices, faces = read_arrays(path)
@@ -80,10 +90,22 @@ def table(args: argparse.Namespace) -> None:
         if args.save:
             np.save(Path(args.save) / f"{path.parent.name}-{path.stem}.npy", result.pmi)
         used = used_vertices(faces, len(vertices))
-        for tone in TONES:
-            s = spread(vertex_ao(vertices, faces, result.pmi, tone, args.smooth)[used])
+        rows = {tone: spread(vertex_ao(vertices, faces, result.pmi, tone, args.smooth)[used])
+                for tone in TONES}
+        reference = None
+        if ray_traced_ao is not None:
+            ao = ray_traced_ao(vertices, faces, args.rays)
+            if args.save:
+                np.save(Path(args.save) / f"{path.parent.name}-{path.stem}-reference.npy", ao)
+            reference = spread(vertex_ao(vertices, faces, -ao, "linear", args.smooth)[used])
+            rows = {"ray-traced": reference, **rows}
+        for tone, s in rows.items():
+            rule = ""
+            if reference is not None and tone != "ray-traced":
+                rule = ("  meets" if meets_legibility_rule(s["iqr"], s["median"], reference["iqr"],
+                                                           reference["median"]) else "  misses")
             print(f"{name:<32} {len(faces):>8} {tone:<10} {s['iqr']:5.2f} {s['median']:6.2f} "
-                  f"{s['p5']:5.2f} {s['p95']:5.2f} {s['open']:6.1%}   ({seconds:.0f} s)",
+                  f"{s['p5']:5.2f} {s['p95']:5.2f} {s['open']:6.1%}{rule}   ({seconds:.0f} s)",
                   flush=True)
 
 
@@ -160,6 +182,7 @@ def main() -> None:
     parser.add_argument("--viewpoints", type=int, default=162)
     parser.add_argument("--resolution", type=parse_resolution, default=(1280, 960))
     parser.add_argument("--smooth", type=int, default=2)
+    parser.add_argument("--rays", type=int, default=512)
     parser.add_argument("--stability", action="store_true")
     parser.add_argument("--save", metavar="FOLDER")
     args = parser.parse_args()
