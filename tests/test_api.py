@@ -36,6 +36,47 @@ def test_the_result_has_every_public_array_with_its_shape(cube_result):
     np.testing.assert_allclose(np.linalg.norm(r.eyes - r.target, axis=1), 3 * r.radius)
 
 
+def two_balls(radius: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """Two equal small icospheres, centred at (0, 0, 1) and (0, 0, -1): from any direction each
+    shows the same outline, so only the distance to the eye can tell their counts apart."""
+    vertices, faces = shapes.icosphere(2)
+    return (np.vstack([vertices * radius + [0, 0, 1], vertices * radius - [0, 0, 1]]),
+            np.vstack([faces, faces + len(vertices)]))
+
+
+def near_and_far_counts(result) -> tuple[np.ndarray, np.ndarray]:
+    """Per view from above (0.2 < u_z < 0.9, where the upper ball is the nearer one and the two
+    are seen apart), the pixels of the upper ball and of the lower one."""
+    above = (result.viewpoints[:, 2] > 0.2) & (result.viewpoints[:, 2] < 0.9)
+    counts = result.counts().toarray()[above]
+    half = counts.shape[1] // 2
+    return counts[:, :half].sum(axis=1), counts[:, half:].sum(axis=1)
+
+
+@pytest.mark.parametrize("projection", [{}, dict(orthographic=True)])
+def test_the_default_views_count_a_face_the_same_at_any_distance_from_the_eye(projection):
+    """SPEC §2: the AO map's default views are orthographic (conventions §2), so the nearer of
+    two equal balls counts what the farther one does in every view, as the parallel rays of
+    AO's integral see them."""
+    result = vbao_mesh.compute(*two_balls(), viewpoints=162, resolution=(320, 240), **projection)
+    assert result.orthographic
+    near, far = near_and_far_counts(result)
+    assert far.min() > 500
+    np.testing.assert_allclose(near, far, rtol=0.03)
+
+
+def test_the_papers_perspective_views_are_one_option_away_and_favour_near_faces():
+    """orthographic=False: the paper's pinhole eyes at k R (SPEC §2), which see the nearer ball
+    larger by the square of the distances' ratio: from 1.24 at u_z = 0.2 to 2.9 at 0.9."""
+    result = vbao_mesh.compute(*two_balls(), viewpoints=162, resolution=(320, 240),
+                               orthographic=False)
+    assert not result.orthographic
+    np.testing.assert_allclose(np.linalg.norm(result.eyes - result.target, axis=1),
+                               3 * result.radius)
+    near, far = near_and_far_counts(result)
+    assert (near / far).min() > 1.15 and (near / far).max() > 2.5
+
+
 def test_pmi_is_invariant_under_translation_and_uniform_scale():
     vertices, faces = shapes.triangle_soup(30, seed=2)
     base = vbao_mesh.compute(vertices, faces, **SMALL)
@@ -168,7 +209,7 @@ def test_numpy_scalars_of_the_right_kind_are_accepted():
     plain = vbao_mesh.compute(*shapes.cube(), **SMALL)
     numpy = vbao_mesh.compute(*shapes.cube(), viewpoints=np.int64(42),
                               resolution=(np.int32(160), np.uint16(120)),
-                              distance=np.float32(3.0), orthographic=np.bool_(False))
+                              distance=np.float32(3.0), orthographic=np.bool_(True))
     np.testing.assert_array_equal(numpy.counts().toarray(), plain.counts().toarray())
 
 

@@ -94,7 +94,7 @@ def test_min_pixels_removes_faces_seen_too_little():
     vertices, faces = small_and_large_triangles()
     result = vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(61, 47))
     views = reference.views_around(vertices, faces, vbao_mesh.viewpoint_directions(12), 3.0,
-                                   (61, 47))
+                                   (61, 47), orthographic=True)  # the default views
     totals = reference.counts(vertices, faces, views, subpixel=True).sum(axis=0)
     totals = np.where(totals > 0, np.maximum(totals, 1), 0)
     removed = {m: faces_to_remove(result, min_pixels=m)[0] for m in (1, 5, 40)}

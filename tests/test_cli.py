@@ -61,6 +61,27 @@ def test_a_bad_clip_is_one_line_and_exit_2(capsys):
     assert exit.value.code == 2 and error.count("\n") == 1 and "LOW,HIGH" in error
 
 
+def test_bench_times_the_papers_perspective_views_not_the_default_ones(tmp_path, monkeypatch):
+    """Table 1 and the scale series (whose Embree rays leave the eyes) time the paper's
+    setting: perspective views at k = 3, asked for explicitly, whatever compute's default."""
+    import io
+    import numpy as np
+    import shapes
+    from vbao_mesh.engine import bench
+    asked = []
+
+    def recorded(*mesh, **options):
+        asked.append(options)
+        return vbao_mesh.compute(*mesh, **options)
+    monkeypatch.setattr(bench, "compute", recorded)
+    vertices, faces = shapes.cube()
+    bench.run_table(vertices, faces, resolutions=[(32, 24)], viewpoints=[12], repeats=1,
+                    out=io.StringIO())
+    np.savez(tmp_path / "cube.npz", vertices=vertices, faces=faces)
+    bench.measure_level(str(tmp_path / "cube.npz"), 0, 12, [32, 24], 1, None)
+    assert len(asked) == 4 and all(options["orthographic"] is False for options in asked)
+
+
 def test_bench_prints_a_scale_series_of_subdivided_meshes(tmp_path):
     """`vbao bench --subdivide` prints faces, seconds and peak memory per level (Embree's cast
     beside ours only where Open3D is installed)."""

@@ -79,7 +79,7 @@ def test_a_result_file_round_trips_and_draws_the_sphere(tmp_path):
     saved = load_result(saved_path)
     for name in ("viewpoints", "p_v", "pmi_v", "vmi", "pmi", "ao_face"):
         np.testing.assert_array_equal(getattr(saved, name), getattr(result, name))
-    assert saved.resolution == (96, 72) and saved.distance == 3.0 and not saved.orthographic
+    assert saved.resolution == (96, 72) and saved.distance == 3.0 and saved.orthographic
     assert main(["sphere", str(saved_path), str(out), "--size", "64x64"]) == 0
     pixels = picture(out)
     assert pixels.shape[0] == 64 + CAPTION_HEIGHT and pixels.shape[1] > 2 * 64 + 2 * GAP

@@ -75,11 +75,13 @@ def test_an_out_of_range_enum_or_clip_is_refused_before_anything_runs():
 
 def test_our_parameters_are_read_with_their_defaults():
     steps = mlx.parse_script(script(OURS.format(param("viewpoints", "RichInt", "42")
-                                                + param("orthographic", "RichBool", "true"))))
+                                                + param("orthographic", "RichBool", "false"))))
     options = mlx._our_options(steps[0])
-    assert options["viewpoints"] == 42 and options["orthographic"] is True
+    assert options["viewpoints"] == 42 and options["orthographic"] is False
     assert options["resolution"] == (1280, 960) and options["device"] is None
     assert options["subpixel"] is True
+    defaults = mlx._our_options(mlx.parse_script(script(OURS.format("")))[0])
+    assert defaults["orthographic"] is True  # the default views (conventions §2)
     pixel_centres = mlx.parse_script(script(OURS.format(param("subpixel", "RichBool", "false"))))
     assert mlx._our_options(pixel_centres[0])["subpixel"] is False
 

@@ -27,7 +27,7 @@ def parsed(*words: str) -> argparse.Namespace:
 def test_the_defaults_are_the_documented_ones():
     assert DEFAULT_SMOOTHING == 2
     assert filter_options(parsed()) == dict(
-        viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, device=None,
+        viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=True, device=None,
         smoothing=2, importance=None, colour=None, clip=(2.0, 98.0), tone="equalised", subpixel=True,
         face_quality="pmi", vertex_colour="grey", mark_unseen=False,
         unseen_colour=(255, 0, 255, 255))
@@ -37,19 +37,36 @@ def test_the_defaults_are_the_documented_ones():
 
 def test_every_option_reaches_the_filter_under_its_own_name():
     args = parsed("--viewpoints", "42", "--resolution", "320X240", "--distance", "2.5",
-                  "--ortho", "--device", "pocl", "--smooth", "3", "--importance", "best:2",
+                  "--projection", "perspective", "--device", "pocl", "--smooth", "3",
+                  "--importance", "best:2",
                   "--colour", "sky.png", "--force", "--json", "--quiet", "--clip", "5,95",
                   "--face-quality", "ao", "--vertex-colour", "multiply", "--mark-unseen",
                   "--unseen-colour", "1,2,3", "--no-subpixel", "--tone", "linear")
     assert filter_options(args) == dict(
-        viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=True, device="pocl",
+        viewpoints=42, resolution=(320, 240), distance=2.5, orthographic=False, device="pocl",
         smoothing=3, importance="best:2", colour="sky.png", clip=(5.0, 95.0), tone="linear",
         subpixel=False,
         face_quality="ao", vertex_colour="multiply", mark_unseen=True,
         unseen_colour=(1, 2, 3, 255))
     assert compute_options(args) == dict(viewpoints=42, resolution=(320, 240), distance=2.5,
-                                         orthographic=True, device="pocl")
+                                         orthographic=False, device="pocl")
     assert args.force and args.json and args.quiet
+
+
+@pytest.mark.parametrize("words, orthographic", [
+    ([], True), (["--projection", "orthographic"], True), (["--projection", "perspective"], False),
+    (["--ortho"], True)])  # --ortho: the old spelling, still accepted
+def test_the_projection_is_orthographic_unless_perspective_is_asked_for(words, orthographic):
+    assert compute_options(parsed(*words))["orthographic"] is orthographic
+    grid = build_parser().parse_args(["grid", "in.ply", "out.png", *words])
+    assert options.orthographic_views(grid) is orthographic
+
+
+def test_two_projections_at_once_are_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as leaving:
+        parsed("--ortho", "--projection", "perspective")
+    error = capsys.readouterr().err
+    assert leaving.value.code == 2 and error.count("\n") == 1 and "--projection" in error
 
 
 @pytest.mark.parametrize("text, size", [("64x48", (64, 48)), ("1X1", (1, 1)),
@@ -92,7 +109,8 @@ def test_an_argument_type_keeps_the_parsers_name_and_message():
 
 
 @pytest.mark.parametrize("words", [["--resolution", "0x0"], ["--viewpoints", "many"],
-                                   ["--distance", "far"], ["--smooth", "1.5"]])
+                                   ["--distance", "far"], ["--smooth", "1.5"],
+                                   ["--projection", "fisheye"]])
 def test_bad_values_are_one_line_and_exit_2(words, capsys):
     with pytest.raises(SystemExit) as leaving:
         parsed(*words)
@@ -234,8 +252,13 @@ SHARED_HELP = {
     "--viewpoints": ("N", "viewpoint sphere: a level 0-5 or a count (12, 42, 162, 642, 2562, "
                           "10242); default 162"),
     "--resolution": ("WxH", "image size per view in pixels; default 1280x960"),
-    "--distance": ("K", "camera distance in bounding-sphere radii, > 1; default 3"),
-    "--ortho": (None, "orthographic views instead of perspective"),
+    "--distance": ("K", "camera distance in bounding-sphere radii, > 1, of perspective views "
+                        "(orthographic ones count the same from any distance); default 3"),
+    "--projection": (None, "orthographic (parallel rays: the directions ambient occlusion "
+                           "integrates over, so a face counts the same near or far; "
+                           "docs/conventions.md §2) or perspective (the paper's pinhole "
+                           "eyes at --distance); default orthographic"),
+    "--ortho": (None, "the same as --projection orthographic (an old spelling)"),
     "--device": ("NAME", "OpenCL device whose name (as `vbao devices` prints it) contains NAME; "
                          "default the newest PoCL that passes the self-test"),
     "--smooth": ("N", "vertex quality smoothing passes after the face-to-vertex transfer, 0 to "

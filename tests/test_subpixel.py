@@ -23,9 +23,10 @@ def test_subpixel_faces_on_an_open_plane_get_a_pmi_near_their_neighbours(subpixe
     """Every face of an open plane sees the same views, so all should have about the same PMI.
     Faces of half a pixel win a centre in few views; counted by centres alone they read as
     seen from a handful of directions (PMI over a bit above their neighbours'), with their
-    areas added they stay within 0.3 bits."""
+    areas added they stay within 0.3 bits. Under the paper's perspective views, where each child
+    wins a centre in some view (orthographic ones leave 2 of the 16 unseen by centres alone)."""
     vertices, faces, first_child = plane_with_fine_patch(levels=2)
-    result = vbao_mesh.compute(vertices, faces, subpixel=subpixel, **SMALL)
+    result = vbao_mesh.compute(vertices, faces, subpixel=subpixel, orthographic=False, **SMALL)
     neighbours = np.median(result.pmi[:first_child])
     children = np.median(result.pmi[first_child:])
     assert result.seen.all()

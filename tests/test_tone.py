@@ -33,10 +33,10 @@ def distributions() -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def dragon_pmi():
-    """PMI of the bundled dragon (42 views, 160 x 120, pixel centres alone): a real
+    """PMI of the bundled dragon (42 perspective views, 160 x 120, pixel centres alone): a real
     distribution with 66 unseen faces."""
     return vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
-                             resolution=(160, 120), subpixel=False).pmi
+                             resolution=(160, 120), subpixel=False, orthographic=False).pmi
 
 
 @pytest.mark.parametrize("tone", TONES)
@@ -168,19 +168,39 @@ def test_the_floor_of_a_deep_slot_is_darker_than_the_top_of_its_box():
     assert ao[floor].mean() < ao[top].mean() - 0.25
 
 
-@pytest.mark.parametrize("name", ["beast.ply", "lucy.ply", "nefertiti.ply", "dragon.ply",
-                                  "bunny.obj"])
-def test_the_default_tone_spreads_the_middle_of_every_real_scan(model_path, name):
-    """Vertex AO (2 passes) has an IQR of at least 0.3 and a median of at least 0.45 on each of
-    the shared scans. Measured at 162 views of 400 x 300 to stay quick (IQR 0.36 to 0.43 there;
-    1280 x 960 gives 0.36 to 0.48, docs/tone.md); at 42 views bunny falls to 0.31 and at
-    320 x 240 nefertiti to 0.28, so those cheaper settings would not state the property."""
+def test_the_inner_ring_of_a_torus_is_darker_than_its_outer_ring_under_the_default_views():
+    """Minor/major 0.45: the inner ring faces the hole. Under the default orthographic views
+    its mean vertex AO is 0.40 against the outer ring's 0.76; perspective views read it the
+    other way (0.78 against 0.37): their PMI also measures nearness to the eyes
+    (conventions §2)."""
+    vertices, faces = shapes.torus()
+    ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
+    axis_distance = np.hypot(vertices[:, 0], vertices[:, 1])
+    assert ao[axis_distance < 0.8].mean() < ao[axis_distance > 1.2].mean() - 0.25
+
+
+# Ray-traced formula-(8) AO of each shared scan (benchmarks/raytraced.py: 512 cosine-weighted
+# rays a side from each barycentre, both sides, the open one taken), through the clip (2, 98)
+# linearly, then the vertex transfer and 2 passes: (IQR, median) over the vertices faces use, as
+# `benchmarks/tone.py` prints them in the bench environment (Open3D is no test dependency).
+RAY_TRACED = {"beast.ply": (0.306, 0.846), "lucy.ply": (0.445, 0.650),
+              "nefertiti.ply": (0.139, 0.953), "dragon.ply": (0.414, 0.617),
+              "bunny.obj": (0.319, 0.868)}
+
+
+@pytest.mark.parametrize("name", list(RAY_TRACED))
+def test_the_default_map_is_as_legible_as_ray_traced_ao_on_every_real_scan(model_path, name):
+    """SPEC §5: the default map's vertex AO (2 passes) has an IQR of at least the ray-traced
+    AO's minus 0.05 and a median of at least its median minus 0.25 on each shared scan.
+    Measured at 162 views of 400 x 300 to stay quick; the margins there are at least 0.03
+    (beast's median: 0.625 against 0.596; 1280 x 960 gives 0.651, docs/tone.md)."""
     vertices, faces = read_arrays(model_path(name))
     ao = vbao_mesh.compute(vertices, faces, **VIEWS).ao_vertex(2)
     used = np.zeros(len(vertices), bool)
     used[faces.ravel()] = True
     p25, median, p75 = np.percentile(ao[used], [25, 50, 75])
-    assert p75 - p25 >= 0.3 and median >= 0.45
+    iqr, reference_median = RAY_TRACED[name]
+    assert p75 - p25 >= iqr - 0.05 and median >= reference_median - 0.25
 
 
 def test_the_filter_and_its_script_take_the_tone():

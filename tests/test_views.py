@@ -106,18 +106,21 @@ def test_greedy_set_skips_views_without_weight(flat_grid):
     assert len(views) == 34 and not set(views) & set(flat_grid.blind_views)
 
 
-def test_a_views_camera_renders_exactly_what_the_channel_counted(dragon):
-    r = dragon
+@pytest.mark.parametrize("orthographic", [True, False], ids=["default", "perspective"])
+def test_a_views_camera_renders_exactly_what_the_channel_counted(dragon, orthographic):
+    r = dragon if orthographic else vbao_mesh.compute(
+        *read_arrays(default_mesh_path()), subpixel=False, orthographic=False, **SMALL)
     view = int(best_views(r, 1)[0])
     camera = view_camera(r, view)
     eye, target, up, forward = (np.array(camera[k]) for k in ("eye", "target", "up", "forward"))
     np.testing.assert_allclose(forward, (target - eye) / np.linalg.norm(target - eye))
     assert np.linalg.norm(up) == pytest.approx(1) and up @ forward == pytest.approx(0, abs=1e-12)
     assert camera["fovy_deg"] == pytest.approx(np.degrees(camera["fovy_rad"]))
-    assert (camera["width"], camera["height"], camera["orthographic"]) == (160, 120, False)
-    assert camera["half_height"] is None
+    assert (camera["width"], camera["height"], camera["orthographic"]) == (160, 120, orthographic)
+    assert camera["half_height"] == (r.radius if orthographic else None)
     counts = vbao_mesh.coverage(r.vertices, r.faces, eye[None], target, camera["fovy_rad"],
-                                (camera["width"], camera["height"]), subpixel=False)
+                                (camera["width"], camera["height"]), orthographic=orthographic,
+                                subpixel=False)
     np.testing.assert_array_equal(counts.toarray()[0], r.counts().toarray()[view])
     json.dumps(camera)  # plain Python types only
 
@@ -182,8 +185,12 @@ def test_vbao_views_json_lists_the_ranked_views_with_cameras(capsys):
 def test_vbao_views_prints_a_table_and_refuses_a_bad_count(capsys):
     assert main(["views", str(default_mesh_path()), *SMALL_ARGS]) == 0
     out = capsys.readouterr().out
-    assert "views ranked by pmi (most PMI seen first)" in out and "vertical fov 38.9424 deg" in out
+    assert "views ranked by pmi (most PMI seen first)" in out
+    assert ", orthographic, half-height 89.0859, image 160x120 px" in out
     assert len([line for line in out.splitlines() if line[:4].strip().isdigit()]) == 4
+    assert main(["views", str(default_mesh_path()), "--projection", "perspective",
+                 *SMALL_ARGS]) == 0
+    assert "vertical fov 38.9424 deg" in capsys.readouterr().out
     assert main(["views", str(default_mesh_path()), "--n", "0", *SMALL_ARGS]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "1..42" in err

@@ -52,6 +52,7 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return width, height
 
 
+PROJECTIONS = ("orthographic", "perspective")  # --projection's choices, the default first
 MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
 
 
@@ -186,9 +187,18 @@ def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int = 162,
 def add_camera_options(parser: argparse.ArgumentParser) -> None:
     """The shared computing options other than the viewpoint count and the resolution."""
     parser.add_argument("--distance", type=float, default=3.0, metavar="K",
-                        help="camera distance in bounding-sphere radii, > 1; default 3")
-    parser.add_argument("--ortho", action="store_true",
-                        help="orthographic views instead of perspective")
+                        help="camera distance in bounding-sphere radii, > 1, of perspective "
+                             "views (orthographic ones count the same from any distance); "
+                             "default 3")
+    projection = parser.add_mutually_exclusive_group()
+    projection.add_argument("--projection", choices=PROJECTIONS, default=PROJECTIONS[0],
+                            help="orthographic (parallel rays: the directions ambient occlusion "
+                                 "integrates over, so a face counts the same near or far; "
+                                 "docs/conventions.md §2) or perspective (the paper's pinhole "
+                                 "eyes at --distance); default orthographic")
+    projection.add_argument("--ortho", action="store_const", const="orthographic",
+                            dest="projection",
+                            help="the same as --projection orthographic (an old spelling)")
     parser.add_argument("--device", default=None, metavar="NAME",
                         help="OpenCL device whose name (as `vbao devices` prints it) contains "
                              "NAME; default the newest PoCL that passes the self-test")
@@ -271,7 +281,12 @@ def check_ao_options(args: argparse.Namespace) -> None:
 def compute_options(args: argparse.Namespace) -> dict[str, Any]:
     """Keyword arguments of `compute` from the options of `add_channel_options`."""
     return dict(viewpoints=args.viewpoints, resolution=args.resolution, distance=args.distance,
-                orthographic=args.ortho, device=args.device)
+                orthographic=orthographic_views(args), device=args.device)
+
+
+def orthographic_views(args: argparse.Namespace) -> bool:
+    """Whether --projection (or --ortho) asks for orthographic views."""
+    return args.projection == "orthographic"
 
 
 def map_options(args: argparse.Namespace) -> dict[str, Any]:

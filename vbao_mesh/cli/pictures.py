@@ -20,7 +20,7 @@ from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
                       add_smoothing_option, argument, at_least_one, errors_named,
-                      parse_resolution, picture_size, refuse_clip)
+                      orthographic_views, parse_resolution, picture_size, refuse_clip)
 from .progress import computed
 
 
@@ -134,7 +134,8 @@ def run_grid(args: argparse.Namespace) -> int:
         vertices, faces = read_arrays(args.mesh)
         image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
                              smooth=args.smooth, distance=args.distance,
-                             orthographic=args.ortho, clip=args.clip, tone=args.tone,
+                             orthographic=orthographic_views(args), clip=args.clip,
+                             tone=args.tone,
                              subpixel=args.subpixel,
                              device=args.device)
     return save_png(image, output, args)

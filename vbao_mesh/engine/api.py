@@ -149,7 +149,7 @@ def checked_distance(distance: float) -> float:
 
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
-            orthographic: bool = False, importance: np.ndarray | None = None,
+            orthographic: bool = True, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
             subpixel: bool = True, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
@@ -158,7 +158,9 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; orthographic: parallel rays, the image half-height the bounding radius;
+    radii; orthographic: parallel rays, the image half-height the bounding radius (the default:
+    the directions to infinity AO integrates over, so a face counts the same near the eye or
+    far; docs/conventions.md §2), False the paper's perspective pinhole eyes at k R;
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the

@@ -20,6 +20,7 @@ from .opencl import runtime
 
 RESOLUTIONS = ((640, 480), (1280, 960), (2560, 1920))
 VIEWPOINTS = (12, 42, 162, 642)
+PAPER_VIEWS = dict(orthographic=False, distance=3.0)  # Table 1's perspective, not the default
 PAPER_SECONDS = {  # Table 1 of the paper, Lady of Elche, 51,980 polygons
     (640, 480): (6, 8, 16, 53),
     (1280, 960): (7, 15, 39, 166),
@@ -49,7 +50,8 @@ def run_table(vertices: np.ndarray, faces: np.ndarray, *, resolutions=RESOLUTION
             times = []
             for _ in range(1 + repeats):
                 began = time.perf_counter()
-                compute(vertices, faces, viewpoints=count, resolution=resolution, device=device)
+                compute(vertices, faces, viewpoints=count, resolution=resolution, device=device,
+                        **PAPER_VIEWS)
                 times.append(time.perf_counter() - began)
             paper = PAPER_SECONDS.get(tuple(resolution))
             paper_s = paper[VIEWPOINTS.index(count)] if paper and count in VIEWPOINTS else None
@@ -103,7 +105,8 @@ def measure_level(mesh: str, level: int, viewpoints: int, resolution: list[int],
     """One row of `run_scale_series`, measured in this (fresh) process."""
     with np.load(mesh) as arrays:
         vertices, faces = subdivided(arrays["vertices"], arrays["faces"], level)
-    options = dict(viewpoints=viewpoints, resolution=tuple(resolution), device=device)
+    options = dict(viewpoints=viewpoints, resolution=tuple(resolution), device=device,
+                   **PAPER_VIEWS)
     times = []
     for _ in range(1 + repeats):
         result = None      # the peak is one run's: the last result goes before the next run

@@ -16,7 +16,7 @@ from .meshfile import mesh_arrays
 
 def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
                         resolution: Sequence[int] = (1280, 960), distance: float = 3.0,
-                        orthographic: bool = False, min_pixels: int = 1,
+                        orthographic: bool = True, min_pixels: int = 1,
                         keep_subpixel: bool = False, verify: bool = True,
                         device: str | None = None, progress: Progress | None = None) -> dict:
     """Remove from the current mesh the faces seen in fewer than `min_pixels` pixels over all

@@ -46,7 +46,8 @@ OPTIONS = (
            "camera distance from the bounding-sphere centre: a float is a factor of its radius "
            "(> 1), PureValue a distance in mesh units, PercentageValue a percentage of the "
            "bounding-box diagonal"),
-    Option("orthographic", "bool", False, "orthographic views instead of perspective"),
+    Option("orthographic", "bool", True, "orthographic views (False: the paper's perspective "
+                                         "views from the distance)"),
     Option("smoothing", "int", DEFAULT_SMOOTHING, f"vertex quality smoothing passes, 0 to "
                                                   f"{MAX_SMOOTHING}"),
     Option("clip", "(float, float)", DEFAULT_CLIP,

@@ -54,7 +54,7 @@ PARAMETERS = {
     "width": ("RichInt", "1280", "Image width per view, pixels"),
     "height": ("RichInt", "960", "Image height per view, pixels"),
     "distance": ("RichFloat", "3", "Camera distance, bounding-sphere radii (> 1)"),
-    "orthographic": ("RichBool", "false", "Orthographic views"),
+    "orthographic": ("RichBool", "true", "Orthographic views (false: perspective)"),
     "smoothing": ("RichInt", str(DEFAULT_SMOOTHING), "Vertex quality smoothing passes"),
     "clip_low": ("RichFloat", f"{DEFAULT_CLIP[0]:g}", "Low PMI percentile of the map, %"),
     "clip_high": ("RichFloat", f"{DEFAULT_CLIP[1]:g}", "High PMI percentile of the map, %"),

@@ -86,7 +86,7 @@ def normalised(values: np.ndarray, used: np.ndarray) -> np.ndarray:
 
 def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[tuple[int, int]],
                  viewpoint_counts: Sequence[int], view: View, size: tuple[int, int], *,
-                 smooth: int = 0, distance: float = 3.0, orthographic: bool = False,
+                 smooth: int = 0, distance: float = 3.0, orthographic: bool = True,
                  clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
                  subpixel: bool = True, device: str | None = None) -> Image.Image:
     """Figure 5: a row per resolution (W, H), a column per viewpoint count, each tile the vertex
