@@ -13,7 +13,9 @@ legibility rule against it (IQR >= the reference's - 0.05, median >= the referen
 Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
 tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
 IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
-(mean vertex AO of each). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
+(mean vertex AO of each); then issue 24's torus sweep, minor/major 0.25 to 0.9: mean PMI and
+default map over the inner and the outer ring, under orthographic (the default) and perspective
+views (and ray-traced AO in the bench environment). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
 subdivided twice (1,033,888 faces), 42 views, per tone; then the same with the counts of faces
 under AREA_COUNTED pixels replaced by their projected area wherever they are counted at all, the
 SPEC §3 change docs/tone.md proposes (two runs of a million faces: a minute or two).
@@ -135,6 +137,31 @@ def synthetic(args: argparse.Namespace) -> None:
                   flush=True)
 
 
+TORUS_RATIOS = (0.25, 0.45, 0.6, 0.75, 0.9)  # minor / major radius of issue 24's sweep
+
+
+def torus_sweep(args: argparse.Namespace) -> None:
+    print("\ntorus sweep: mean per face over the inner ring (centroid nearer the axis than the "
+          "major radius) / the outer ring")
+    print(f"{'minor/major':>11} {'views':<13} {'PMI bits':>13} {'default map':>13}"
+          + ("" if ray_traced_ao is None else f" {'ray-traced':>13}"))
+    for ratio in TORUS_RATIOS:
+        vertices, faces = shapes.torus(minor=ratio)
+        inner = np.hypot(*vertices[faces].mean(axis=1)[:, :2].T) < 1.0
+        traced = ("" if ray_traced_ao is None else
+                  f" {pair(ray_traced_ao(vertices, faces, args.rays), inner):>13}")
+        for views, orthographic in (("orthographic", True), ("perspective", False)):
+            result = compute(vertices, faces, viewpoints=args.viewpoints,
+                             resolution=args.resolution, orthographic=orthographic)
+            print(f"{ratio:>11} {views:<13} {pair(result.pmi, inner):>13} "
+                  f"{pair(result.ao_face, inner):>13}{traced}", flush=True)
+
+
+def pair(values: np.ndarray, inner: np.ndarray) -> str:
+    """'inner / outer': the means of `values` (F,) over the faces `inner` (F,) and the others."""
+    return f"{values[inner].mean():.2f} / {values[~inner].mean():.2f}"
+
+
 def projected_areas(cameras: Cameras, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Each face's projected area in pixels in each perspective view, (V, F) float32."""
     right, up, forward = cameras.frames()
@@ -188,6 +215,7 @@ def main() -> None:
     args = parser.parse_args()
     table(args)
     synthetic(args)
+    torus_sweep(args)
     if args.stability:
         stability(args)
 
