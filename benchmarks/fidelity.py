@@ -9,13 +9,16 @@ The reference is the paper's formula (8) per face, ray-traced with Embree (raytr
 distance limit). Faces of zero area have no reference and are left out of every figure.
 
 For each shared mesh of ../shared/models, a torus (minor/major 0.45, tests/shapes.py) and a box
-whose walls have a thickness and whose top has an opening (`box_with_opening`), the Spearman
-rank correlation per face with the reference, each with its seconds:
+whose walls have a thickness and whose top has an opening (`thick_box_with_opening`: its inner
+walls see the sky through the opening alone; tests/shapes.py's box_with_opening has 20 faces
+whose outer sides are all open), the Spearman rank correlation per face with the reference,
+each with its seconds:
 - -PMI under perspective views (k = 3, the paper's) and under orthographic views;
 - -PMI under perspective views with each count scaled by (depth / k R)^2, the count the face
   would have at the depth of the bounding sphere's centre (a correction of perspective's
   closeness bias, from the same counts; its seconds include the perspective run's);
 - the default map (`compute`'s ao_face with its defaults);
+- `measure="visibility"` (formula (8) from the same counts, the default views);
 - MeshLab's ambient occlusion (`compute_scalar_ambient_occlusion`, 64 rays, its face quality)
   on the mesh as it is and moved to its bounding sphere's centre.
 Unseen faces (PMI NaN) rank as the most occluded.
@@ -56,7 +59,7 @@ SCANS = ("beast.ply", "lucy.ply", "nefertiti.ply", "dragon.ply", "bunny.obj")
 MESHLAB_RAYS = 64
 
 
-def box_with_opening(n: int = 16, opening: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def thick_box_with_opening(n: int = 16, opening: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """The boundary of a solid of n^3 voxels over [-1, 1]^3 whose inner (n - 2)^3 voxels are
     hollow and whose top layer has a square opening of `opening` x `opening` voxels over the
     middle: an outer wall, a hollow inside seen only through the opening, and the opening's
@@ -126,7 +129,7 @@ def timed(function, *args, **kwargs):
 def meshes(only: list[str]) -> list[tuple[str, np.ndarray, np.ndarray]]:
     found = [(name.split(".")[0], *read_arrays(MODELS / name)) for name in SCANS
              if (MODELS / name).exists()]
-    found += [("torus 0.45", *shapes.torus()), ("box with opening", *box_with_opening())]
+    found += [("torus 0.45", *shapes.torus()), ("box with opening", *thick_box_with_opening())]
     return [mesh for mesh in found if not only or mesh[0] in only]
 
 
@@ -156,6 +159,8 @@ def main() -> None:
         row["orthographic -PMI"] = (-orthographic.pmi, seconds)
         default, seconds = timed(compute, vertices, faces, **options)
         row["default map"] = (default.ao_face, seconds)
+        visibility, seconds = timed(compute, vertices, faces, measure="visibility", **options)
+        row["visibility"] = (visibility.ao_face, seconds)
         row["MeshLab AO"] = timed(meshlab_face_ao, vertices, faces)
         centre = bounding_sphere(vertices, faces)[0]
         row["MeshLab AO centred"] = timed(meshlab_face_ao, vertices - centre, faces)

@@ -14,8 +14,8 @@ Then the synthetic checks of docs/tone.md: a sphere with one small dent, a
 tiled cube and a gently bumped open plane must stay open and calm (share of vertices >= 0.8,
 IQR); the inner ring of a torus and the floor of a slot in a box must be darker than their outer parts
 (mean vertex AO of each); then issue 24's torus sweep, minor/major 0.25 to 0.9: mean PMI and
-default map over the inner and the outer ring, under orthographic (the default) and perspective
-views (and ray-traced AO in the bench environment). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
+default map and `measure="visibility"` over the inner and the outer ring, under orthographic
+(the default) and perspective views (and ray-traced AO in the bench environment). `--stability`: mean |vertex AO at 1280x960 - at 3840x2880| on beast
 subdivided twice (1,033,888 faces), 42 views, per tone; then the same with the counts of faces
 under AREA_COUNTED pixels replaced by their projected area wherever they are counted at all, the
 SPEC §3 change docs/tone.md proposes (two runs of a million faces: a minute or two).
@@ -145,8 +145,8 @@ TORUS_RATIOS = (0.25, 0.45, 0.6, 0.75, 0.9)  # minor / major radius of issue 24'
 def torus_sweep(args: argparse.Namespace) -> None:
     print("\ntorus sweep: mean per face over the inner ring (centroid nearer the axis than the "
           "major radius) / the outer ring")
-    print(f"{'minor/major':>11} {'views':<13} {'PMI bits':>13} {'default map':>13}"
-          + ("" if ray_traced_ao is None else f" {'ray-traced':>13}"))
+    print(f"{'minor/major':>11} {'views':<13} {'PMI bits':>13} {'default map':>13} "
+          f"{'visibility':>13}" + ("" if ray_traced_ao is None else f" {'ray-traced':>13}"))
     for ratio in TORUS_RATIOS:
         vertices, faces = shapes.torus(minor=ratio)
         inner = np.hypot(*vertices[faces].mean(axis=1)[:, :2].T) < 1.0
@@ -154,9 +154,12 @@ def torus_sweep(args: argparse.Namespace) -> None:
                   f" {pair(ray_traced_ao(vertices, faces, args.rays), inner):>13}")
         for views, orthographic in (("orthographic", True), ("perspective", False)):
             result = compute(vertices, faces, viewpoints=args.viewpoints,
-                             resolution=args.resolution, orthographic=orthographic)
+                             resolution=args.resolution, orthographic=orthographic,
+                             keep_counts=True)
+            visibility = result.reweighted(None, measure="visibility").ao_face
             print(f"{ratio:>11} {views:<13} {pair(result.pmi, inner):>13} "
-                  f"{pair(result.ao_face, inner):>13}{traced}", flush=True)
+                  f"{pair(result.ao_face, inner):>13} {pair(visibility, inner):>13}{traced}",
+                  flush=True)
 
 
 def pair(values: np.ndarray, inner: np.ndarray) -> str:
