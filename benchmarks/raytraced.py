@@ -10,13 +10,25 @@ its rays that escape the face's AO. Faces of zero area have no normal and get Na
 
 SPEC §5's legibility rule compares vertex AO spreads (IQR and median) with this reference
 through the map's 2-98 percentile clip: `meets_legibility_rule`.
+
+Run as a script, it writes a mesh's ray-traced AO as grey vertex colours, for `vbao render`
+to draw beside the map (run from the repository root):
+
+    .venv-bench/bin/python benchmarks/raytraced.py MESH OUT.ply [--rays 512] [--smooth 2]
+
+(the face-to-vertex transfer and `--smooth` passes as the map's vertex values take them).
 """
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import open3d
+import pymeshlab
 
 from vbao_mesh.engine.cameras import bounding_sphere
+from vbao_mesh.engine.occlusion import face_to_vertex, smooth_vertex_values
+from vbao_mesh.meshlab.meshfile import read_arrays
 
 OFFSET = 1e-5  # bounding radii: how far along the normal the rays start
 CHUNK_RAYS = 1 << 22  # rays cast at a time (100 MiB of float32 rays)
@@ -80,3 +92,26 @@ def meets_legibility_rule(iqr: float, median: float, reference_iqr: float,
     """SPEC §5: the map's vertex IQR is at least the reference's minus IQR_MARGIN and its median
     at least the reference's minus MEDIAN_MARGIN (the reference through the same clip)."""
     return iqr >= reference_iqr - IQR_MARGIN and median >= reference_median - MEDIAN_MARGIN
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="a mesh's ray-traced AO as grey vertex colours")
+    parser.add_argument("mesh")
+    parser.add_argument("output", metavar="OUT.ply")
+    parser.add_argument("--rays", type=int, default=512)
+    parser.add_argument("--smooth", type=int, default=2)
+    args = parser.parse_args()
+    vertices, faces = read_arrays(args.mesh)
+    ao = ray_traced_ao(vertices, faces, args.rays)
+    faced = np.isfinite(ao)  # faces of zero area have no AO and take no part, as unseen ones
+    vertex = smooth_vertex_values(faces, face_to_vertex(vertices, faces, np.nan_to_num(ao), faced),
+                                  args.smooth, faced)
+    grey = np.repeat(np.floor(vertex * 255.0)[:, None] / 255.0, 3, axis=1)
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces.astype(np.int32),
+                                    v_color_matrix=np.hstack([grey, np.ones((len(grey), 1))])))
+    meshset.save_current_mesh(args.output)
+
+
+if __name__ == "__main__":
+    main()
