@@ -174,6 +174,20 @@ def test_texels_share_the_faces_scale_and_the_face_result_is_computes():
     assert (baked.texture[unseen] == 0).all()
 
 
+def test_the_default_views_are_computes_orthographic_ones():
+    """The bake takes compute's default projection, orthographic (conventions §2): its texture
+    and face result are those of orthographic=True; the paper's perspective is one option away
+    and bakes another texture."""
+    vertices, faces, uvs = ground_and_box()
+    default, orthographic, perspective = (
+        vbao_mesh.bake(vertices, faces, uvs=uvs, size=32, **FAST, **projection)
+        for projection in ({}, dict(orthographic=True), dict(orthographic=False)))
+    assert default.result.orthographic and not perspective.result.orthographic
+    np.testing.assert_array_equal(default.texture, orthographic.texture)
+    np.testing.assert_array_equal(default.result.ao_face, orthographic.result.ao_face)
+    assert np.abs(default.texture - perspective.texture).max() > 0.05
+
+
 def test_a_contact_shadow_falls_inside_a_large_face():
     """Detail vertex AO cannot hold: on a ground of two triangles the texels next to the box
     have more PMI and are darker than those far from it, where the ground's four corner

@@ -49,16 +49,30 @@ def refused_command(capsys, folder: Path, command: str, *argv) -> str:
     return lines[0]
 
 
-def textured_obj(folder: Path, texture_name: str, name: str = "cube") -> Path:
-    """charted_cube as an OBJ whose material names `texture_name` (the name as written)."""
-    vertices, faces, uvs = charted_cube()
-    lines = [f"mtllib {name}.mtl", *(f"v {x} {y} {z}" for x, y, z in vertices),
-             *(f"vt {u} {v}" for u, v in uvs.reshape(-1, 2)), "usemtl m",
+def uv_obj(path: Path, vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
+           material: str | None = None) -> Path:
+    """The mesh as an OBJ at `path` with its wedge UVs `(F, 3, 2)` and, if given, a material
+    library `material` (its file name) whose material m the faces use."""
+    lines = [*([f"mtllib {material}"] if material else []),
+             *(f"v {x} {y} {z}" for x, y, z in vertices),
+             *(f"vt {u} {v}" for u, v in uvs.reshape(-1, 2)), *(["usemtl m"] if material else []),
              *(f"f {a + 1}/{3 * i + 1} {b + 1}/{3 * i + 2} {c + 1}/{3 * i + 3}"
                for i, (a, b, c) in enumerate(faces))]
-    (folder / f"{name}.obj").write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def textured_obj(folder: Path, texture_name: str, name: str = "cube") -> Path:
+    """charted_cube as an OBJ whose material names `texture_name` (the name as written)."""
     (folder / f"{name}.mtl").write_text(f"newmtl m\nKd 1 1 1\nmap_Kd {texture_name}\n")
-    return folder / f"{name}.obj"
+    return uv_obj(folder / f"{name}.obj", *charted_cube(), material=f"{name}.mtl")
+
+
+def ground_obj(folder: Path) -> Path:
+    """test_bake's box on a two-triangle ground, with its UVs, as an OBJ: a mesh whose texture
+    differs between the projections (a convex cube's is white under both)."""
+    from test_bake import ground_and_box
+    return uv_obj(folder / "ground.obj", *ground_and_box())
 
 
 @pytest.fixture
@@ -253,6 +267,21 @@ def test_a_png_bake_is_the_texture_on_the_input_uvs(tmp_path, colour_cube):
     assert main(["bake", str(colour_cube), str(tmp_path / "ao.png"), *QUICK]) == 0
     assert np.array_equal(png_levels((tmp_path / "ao.png").read_bytes(), "t"),
                           np.round(255 * expected_texture(colour_cube)) / 255)
+
+
+@pytest.mark.parametrize("words, orthographic", [
+    ((), True), (("--ortho",), True), (("--projection", "perspective"), False)])
+def test_the_bake_views_are_orthographic_unless_perspective_is_asked_for(tmp_path, words,
+                                                                       orthographic):
+    """vbao bake's views are compute's default, orthographic; --ortho (the old flag) means the
+    same, and --projection perspective the paper's views, which bake another texture."""
+    source = ground_obj(tmp_path)
+    assert main(["bake", str(source), str(tmp_path / "ao.png"), *words, *QUICK]) == 0
+    levels = png_levels((tmp_path / "ao.png").read_bytes(), "t")
+    expected = {flag: np.round(255 * expected_texture(source, orthographic=flag)) / 255
+                for flag in (True, False)}
+    assert not np.array_equal(expected[True], expected[False])
+    assert np.array_equal(levels, expected[orthographic])
 
 
 def test_new_uvs_would_drop_the_base_colour_texture_and_are_refused_for_a_glb(capsys, tmp_path,

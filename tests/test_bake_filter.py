@@ -8,7 +8,7 @@ import pymeshlab
 import pytest
 
 import vbao_mesh
-from test_bake_cli import textured_obj
+from test_bake_cli import ground_obj, textured_obj
 from vbao_mesh.meshlab.aotexture import png_levels
 
 QUICK = dict(size=32, viewpoints=12, resolution=(64, 48))
@@ -38,6 +38,28 @@ def test_save_current_mesh_writes_the_baked_texture_beside_the_mesh(tmp_path, me
     assert np.array_equal(png_levels((out / "ao.png").read_bytes(), "t"),
                           np.round(255 * expected.texture) / 255)
     assert report["texels"] == 32 * 32 and report["overlap_share"] == 0.0
+
+
+def test_the_filter_bakes_with_orthographic_views_unless_told_otherwise(tmp_path):
+    """The bake filter's views are compute's default, orthographic; orthographic=False bakes
+    the paper's perspective texture."""
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(ground_obj(tmp_path)))
+    mesh = meshset.current_mesh()
+    vertices, faces = mesh.vertex_matrix().copy(), mesh.face_matrix().copy()
+    uvs = mesh.wedge_tex_coord_matrix().reshape(-1, 3, 2).copy()
+    expected = {flag: np.round(255 * vbao_mesh.bake(vertices, faces, uvs=uvs, orthographic=flag,
+                                                    **QUICK).texture) / 255
+                for flag in (True, False)}
+    assert not np.array_equal(expected[True], expected[False])
+    for asked, orthographic in (({}, True), (dict(orthographic=False), False)):
+        meshset.set_current_mesh(0)
+        meshset.compute_texmap_by_viewpoint_ambient_occlusion(**QUICK, **asked)
+        out = tmp_path / f"{orthographic}"
+        out.mkdir()
+        meshset.save_current_mesh(str(out / "cube.obj"))
+        assert np.array_equal(png_levels((out / "ao.png").read_bytes(), "t"),
+                              expected[orthographic])
 
 
 def test_the_mesh_baked_stays_as_it_was(meshset):

@@ -10,7 +10,8 @@ import pymeshlab
 import pytest
 
 import vbao_mesh
-from test_bake_cli import refused_command, textured_obj
+from test_bake import ground_and_box
+from test_bake_cli import ground_obj, refused_command, textured_obj
 from test_bake_files import charted_cube
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab import mlx
@@ -52,6 +53,29 @@ def test_a_script_bakes_between_stock_filters_and_writes_the_texture_beside_the_
                               resolution=(64, 48)).texture
     assert np.array_equal(png_levels((out / "baked.png").read_bytes(), "t"),
                           np.round(255 * expected) / 255)
+
+
+@pytest.mark.parametrize("given, orthographic", [
+    (None, True), ("true", True), ("false", False)])
+def test_the_bake_step_views_are_orthographic_unless_the_script_says_false(tmp_path, given,
+                                                                          orthographic):
+    """A bake step without `orthographic` bakes with the default orthographic views; a script
+    that sets it keeps its meaning: true orthographic, false the paper's perspective."""
+    path = script(tmp_path)
+    if given is not None:
+        path.write_text(path.read_text().replace(
+            '<Param name="viewpoints"', f'<Param name="orthographic" type="RichBool" '
+            f'value="{given}"/>\n  <Param name="viewpoints"'))
+    source = ground_obj(tmp_path)
+    assert main(["script", str(path), str(source), str(tmp_path / "out.obj"), "--quiet"]) == 0
+    vertices, faces, uvs = ground_and_box()
+    expected = {flag: np.round(255 * vbao_mesh.bake(vertices, faces, uvs=uvs, size=32,
+                                                    viewpoints=12, resolution=(64, 48),
+                                                    orthographic=flag).texture) / 255
+                for flag in (True, False)}
+    assert not np.array_equal(expected[True], expected[False])
+    assert np.array_equal(png_levels((tmp_path / "baked.png").read_bytes(), "t"),
+                          expected[orthographic])
 
 
 def test_the_bake_step_is_parsed_with_its_own_parameters():
