@@ -27,6 +27,7 @@ import vbao_mesh.engine.opencl as opencl
 opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
 from vbao_mesh import compute
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
+from vbao_mesh.engine import probe
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.raster import Rasteriser
 from vbao_mesh.engine.sphere import viewpoint_directions
@@ -52,7 +53,7 @@ for run in range(3):
     if run and (best is None or took[0] < best[0]):
         best = took
 print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1],
-                      device=opencl.runtime(device or None).device_name)))
+                      device=probe.runtime(device or None).device_name)))
 """
 
 

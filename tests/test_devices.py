@@ -1,6 +1,7 @@
 """Right on every CPU: no kernel vector that can cross an ABI boundary, a known-answer self-test
 that a device passes before any count of it is used, the newest PoCL that passes by default,
-a kernel cache that cannot turn a good build into a broken one, and `vbao devices`."""
+a kernel cache that cannot turn a good build into a broken one, and `vbao devices`. (The
+probe's child process: tests/test_probe.py; the cache's folders: tests/test_kernelcache.py.)"""
 from __future__ import annotations
 
 import os
@@ -16,7 +17,7 @@ import pytest
 
 from conftest import PLATFORMS, USABLE, compiler_refusal, on_ci
 from vbao_mesh import cli
-from vbao_mesh.engine import kernelcache, opencl, selftest
+from vbao_mesh.engine import kernelcache, opencl, probe, selftest
 from vbao_mesh.meshlab.meshfile import default_mesh_path
 from vbao_mesh.shipped import shipped_file
 
@@ -41,7 +42,7 @@ def test_no_vector_in_the_kernels_is_wider_than_256_bits(kernel):
 
 @pytest.mark.parametrize("device", PLATFORMS)
 def test_every_platform_passes_the_known_answer_self_test(device):
-    found = opencl.checked(opencl.candidates(device)[0])
+    found = probe.checked(opencl.candidates(device)[0])
     assert found.failure is None and found.runtime is not None
 
 
@@ -68,7 +69,7 @@ PLANTED = {
 
 
 @pytest.fixture
-def planted(monkeypatch, request):
+def planted(monkeypatch, request, usable_device):
     """The kernels with one fault planted, and the first platform the default (one build of
     them); every device checked afresh, and again after."""
     name, genuine, faulty = PLANTED[request.param]
@@ -76,10 +77,10 @@ def planted(monkeypatch, request):
     assert genuine in sources[name]
     sources[name] = sources[name].replace(genuine, faulty)
     monkeypatch.setattr(opencl, "kernel_sources", lambda: sources)
-    monkeypatch.setenv("VBAO_DEVICE", USABLE[0].values[0])
-    opencl.checked.cache_clear()
+    monkeypatch.setenv("VBAO_DEVICE", usable_device)
+    probe.checked.cache_clear()
     yield request.param
-    opencl.checked.cache_clear()
+    probe.checked.cache_clear()
 
 
 @pytest.mark.parametrize("planted", PLANTED, indirect=True)
@@ -87,7 +88,7 @@ def test_a_device_with_a_planted_fault_is_refused_in_one_line_and_writes_nothing
                                                                                   tmp_path,
                                                                                   capsys):
     with pytest.raises(opencl.DeviceError, match="known-answer self-test"):
-        opencl.runtime()
+        probe.runtime()
     out = tmp_path / "out.ply"
     assert cli.main(["ao", str(default_mesh_path()), str(out), "--viewpoints", "12",
                      "--resolution", "64x48", "--quiet"]) == 2
@@ -110,20 +111,20 @@ def test_the_newest_pocl_that_passes_is_the_default(monkeypatch):
     assert opencl.candidates("pocl 3.0") == [old]
     runtimes = {id(old): "old runtime", id(new): "new runtime"}
     passing = {id(old), id(new)}
-    monkeypatch.setattr(opencl, "checked", lambda d: opencl.Checked(
+    monkeypatch.setattr(probe, "checked", lambda d: probe.Checked(
         runtimes[id(d)] if id(d) in passing else None,
         None if id(d) in passing else f"{d.platform.version} fails"))
-    assert opencl.runtime() == "new runtime"
+    assert probe.runtime() == "new runtime"
     passing.discard(id(new))
-    assert opencl.runtime() == "old runtime"
+    assert probe.runtime() == "old runtime"
     passing.clear()
     with pytest.raises(opencl.DeviceError, match="3.1.*fails.*3.0-rc2 .*fails"):
-        opencl.runtime()
+        probe.runtime()
 
 
 def test_a_device_no_name_matches_is_a_clear_error():
     with pytest.raises(opencl.DeviceError, match="no OpenCL device matches 'no such device'"):
-        opencl.runtime("no such device")
+        probe.runtime("no such device")
 
 
 def test_ci_has_both_pocls():
@@ -145,23 +146,32 @@ print(compute(vertices, faces, viewpoints=12, resolution=(64, 48)).counts().toar
 """
 
 
-def count_cube(caches: Path, device: str) -> subprocess.CompletedProcess:
-    """A fresh process's counts of a cube on `device`, with the PoCL and pyopencl caches in
-    `caches`."""
-    env = dict(os.environ, POCL_CACHE_DIR=str(caches / "pocl"), XDG_CACHE_HOME=str(caches / "xdg"),
-               VBAO_DEVICE=device)
+def count_cube(caches: Path, device: str, owner: str) -> subprocess.CompletedProcess:
+    """A fresh process's counts of a cube on `device`, with vbao's caches in caches/xdg and
+    PoCL's builds there (`owner` "vbao's") or in caches/pocl, named as POCL_CACHE_DIR
+    ("the user's")."""
+    env = {name: value for name, value in os.environ.items() if name != "POCL_CACHE_DIR"}
+    env.update(XDG_CACHE_HOME=str(caches / "xdg"), VBAO_DEVICE=device)
+    if owner == "the user's":
+        env["POCL_CACHE_DIR"] = str(caches / "pocl")
     return subprocess.run([sys.executable, "-c", COUNT_CUBE, str(Path(__file__).parent)],
                           capture_output=True, text=True, env=env)
 
 
+def pocl_folder(caches: Path, owner: str) -> Path:
+    return caches / "xdg" / "vbao-mesh" / "pocl" if owner == "vbao's" else caches / "pocl"
+
+
 @pytest.fixture(scope="module")
 def filled_caches(tmp_path_factory):
-    """Per device, caches that one run filled, and the counts it printed."""
+    """Per device, caches that one run filled (its builds in vbao's folder, and a copy in the
+    folder POCL_CACHE_DIR names), and the counts it printed."""
     def filled(device: str) -> tuple[Path, str]:
         if device not in made:
             caches = tmp_path_factory.mktemp("caches")
-            first = count_cube(caches, device)
+            first = count_cube(caches, device, "vbao's")
             assert first.returncode == 0, first.stderr
+            shutil.copytree(pocl_folder(caches, "vbao's"), pocl_folder(caches, "the user's"))
             made[device] = caches, first.stdout
         return made[device]
     made: dict[str, tuple[Path, str]] = {}
@@ -173,34 +183,51 @@ def cut_in_half(path: Path) -> None:
     path.write_bytes(data[:len(data) // 2])
 
 
-DAMAGES = [pytest.param("truncated", device.values[0], marks=device.marks,
-                        id=f"truncated-{device.id}") for device in PLATFORMS]
-DAMAGES.append(pytest.param("stale", USABLE[0].values[0], id=f"stale-{USABLE[0].id}"))
+DAMAGES = [pytest.param("truncated", device.values[0], owner, marks=device.marks,
+                        id=f"truncated-{device.id}-{owner.split()[-1]}")
+           for device in PLATFORMS for owner in ("vbao's", "the user's")]
+DAMAGES += [pytest.param("stale", device.values[0], owner,
+                         id=f"stale-{device.id}-{owner.split()[-1]}")
+            for device in USABLE[:1] for owner in ("vbao's", "the user's")]
 
 
-@pytest.mark.parametrize("damage, device", DAMAGES)
+@pytest.mark.parametrize("damage, device, owner", DAMAGES)
 def test_a_damaged_kernel_cache_entry_never_breaks_a_build(filled_caches, tmp_path, device,
-                                                           damage):
+                                                           damage, owner):
     """Entries cut in half (every platform: PoCL 3.0 then reads them without kernels, 3.1
     aborts), or each program's bitcode swapped for another's (a stale entry: whole, but without
-    the kernels asked for), give the same counts and a clean exit."""
+    the kernels asked for), give the same counts and a clean exit. In vbao's own folder they
+    are replaced, silently; in the user's they are left byte for byte, and named in one
+    warning line."""
     filled, counts = filled_caches(device)
     shutil.copytree(filled, tmp_path, dirs_exist_ok=True, symlinks=True)
-    programs = sorted((tmp_path / "pocl").glob("*/*/program.bc"))
+    folder = pocl_folder(tmp_path, owner)
+    programs = sorted(folder.glob("*/*/program.bc"))
     assert len(programs) >= 2
     if damage == "truncated":
-        for path in [*programs, *(tmp_path / "pocl").glob("*/*/*/*/*.so")]:
+        damaged = [*programs, *folder.glob("*/*/*/*/*.so")]
+        for path in damaged:
             cut_in_half(path)
     else:
+        damaged = programs
         codes = [path.read_bytes() for path in programs]
         for path, code in zip(programs, codes[1:] + codes[:1]):
             path.write_bytes(code)
-    again = count_cube(tmp_path, device)
+    before = {path: path.read_bytes() for path in damaged}
+    again = count_cube(tmp_path, device, owner)
     assert (again.returncode, again.stdout) == (0, counts), again.stderr
+    if owner == "vbao's":
+        assert again.stderr == ""
+        assert all(not path.exists() or path.read_bytes() != data
+                   for path, data in before.items())
+    else:
+        assert len(again.stderr.splitlines()) == 1, again.stderr
+        assert again.stderr.startswith("vbao: warning: ") and str(folder) in again.stderr
+        assert {path: path.read_bytes() for path in damaged} == before
 
 
-def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches):
-    caches, _ = filled_caches(USABLE[0].values[0])
+def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches, usable_device):
+    caches, _ = filled_caches(usable_device)
     codes = list((caches / "pocl").glob("*/*/program.bc"))
     objects = list((caches / "pocl").glob("*/*/*/*/*.so"))
     assert codes and objects
@@ -216,10 +243,10 @@ def test_the_cache_checks_tell_whole_files_from_cut_ones(filled_caches):
         assert not kernelcache.elf_is_whole(data[:8], len(data))
 
 
-def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
+def test_vbao_devices_lists_every_device_and_marks_the_default(capsys, usable_device):
     assert cli.main(["devices"]) == 0
     out = capsys.readouterr().out
-    default = opencl.runtime().device_name
+    default = probe.runtime().device_name
     assert out.count("[default]") == 1 and out.splitlines()[-1] == f"default: {default}"
     for device in opencl.all_devices():
         line = next(line for line in out.splitlines() if f"device {device.name}:" in line)
@@ -234,12 +261,12 @@ def test_vbao_devices_lists_every_device_and_marks_the_default(capsys):
         {d.platform.int_ptr for d in opencl.all_devices()})
 
 
-def test_the_version_names_the_default_device(capsys):
+def test_the_version_names_the_default_device(capsys, usable_device):
     with pytest.raises(SystemExit) as exited:
         cli.main(["--version"])
     assert exited.value.code == 0
     assert capsys.readouterr().out.strip().endswith(
-        f"OpenCL device: {opencl.runtime().device_name}")
+        f"OpenCL device: {probe.runtime().device_name}")
 
 
 def test_the_kernels_and_the_host_agree_on_the_lanes():
@@ -267,45 +294,3 @@ def test_pips_pocl_alone_is_found_and_used(tmp_path):
         assert run.stdout.startswith("vbao ") and len(run.stdout.splitlines()) == 1
         assert (f"no usable OpenCL device: OpenCL device {opencl.device_name(pips)!r} cannot "
                 f"build vbao's kernels ({refusal}); install Debian's") in run.stdout
-
-
-HUNG = '''
-import sys
-from vbao_mesh import cli
-from vbao_mesh.engine import opencl
-sources = opencl.kernel_sources()
-genuine = "sums[1] += log_weight * a;"
-assert genuine in sources["channel.cl"]
-sources["channel.cl"] = sources["channel.cl"].replace(genuine, "while (1) { } " + genuine, 1)
-opencl.kernel_sources = lambda: sources
-sys.exit(cli.main(sys.argv[1:]))
-'''
-
-
-@pytest.mark.parametrize("device", PLATFORMS)
-def test_a_device_whose_kernels_never_end_is_refused_in_bounded_time(device, tmp_path):
-    """A kernel that never returns (a broken compiler) fails the self-test after
-    $VBAO_SELF_TEST_SECONDS instead of hanging: `vbao ao` says so in one line, exits 2, writes
-    nothing, and the process ends although the kernel still spins."""
-    out = tmp_path / "out.ply"
-    env = dict(os.environ, VBAO_DEVICE=device, VBAO_SELF_TEST_SECONDS="3",
-               POCL_CACHE_DIR=str(tmp_path / "cache"))
-    run = subprocess.run([sys.executable, "-c", HUNG, "ao", str(default_mesh_path()), str(out),
-                          "--viewpoints", "12", "--resolution", "64x48", "--quiet"],
-                         capture_output=True, text=True, env=env, timeout=120)
-    assert run.returncode == 2, run.stderr
-    assert len(run.stderr.splitlines()) == 1 and "did not finish in 3 s" in run.stderr
-    assert not out.exists()
-
-
-def test_a_bound_in_seconds_from_the_environment_is_positive_and_finite_or_named(monkeypatch):
-    from vbao_mesh.settings import seconds_from_environment
-    for bad in ("abc", "0", "-1", "nan", "inf"):
-        monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", bad)
-        with pytest.raises(ValueError, match=f"^VBAO_SELF_TEST_SECONDS='{bad}': expected a "
-                                             "positive number of seconds$"):
-            seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0)
-    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "2.5")
-    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 2.5
-    monkeypatch.setenv("VBAO_SELF_TEST_SECONDS", "")
-    assert seconds_from_environment("VBAO_SELF_TEST_SECONDS", 30.0) == 30.0

@@ -1,9 +1,11 @@
 """The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
-error (bare `vbao` prints the usage and exits 2), 1 internal error, 130 interrupted (Ctrl-C),
-143 and 129 stopped by SIGTERM and SIGHUP (which stop it as Ctrl-C does, cleaning up)."""
+error (bare `vbao` prints the usage and exits 2; a bad VBAO_* setting, every command), 1
+internal error, 130 interrupted (Ctrl-C), 143 and 129 stopped by SIGTERM and SIGHUP (which
+stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import traceback
@@ -11,7 +13,9 @@ import warnings
 
 from .. import __version__
 from . import ao, bake, batch, bench, clean, demo, devices, pictures, script, views
+from ..engine.opencl import kernels_left_running, stop_waiting
 from ..meshlab.output import terminations_as_interrupts
+from ..settings import check_environment
 from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
@@ -51,7 +55,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def run(argv: list[str] | None = None) -> int:
+    """`vbao` as a program: `main`'s exit status, and where a kernel was left running on a
+    device (an interrupt, a kernel past its bound), the process ends at once with it
+    (os._exit, output flushed): neither PoCL's threads nor a waiting thread hold its end."""
+    code = main(argv)
+    if kernels_left_running():
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(code)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        check_environment()
+    except ValueError as error:
+        print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
+        return EXIT_INPUT
     parser = build_parser()
     if not (sys.argv[1:] if argv is None else argv):
         parser.print_help()
@@ -71,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt as interrupt:
+        stop_waiting()   # a thread still waiting on a device gives up
         print("vbao: interrupted", file=sys.stderr)
         return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
             else EXIT_INTERRUPTED

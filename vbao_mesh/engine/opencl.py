@@ -1,35 +1,48 @@
-"""OpenCL devices and kernel programs: which devices there are, the one a run uses (the newest
-PoCL that passes the known-answer self-test, unless another device is named), and its kernels."""
+"""OpenCL devices and the kernels' runtime: which devices there are, their names, a device's
+kernels built into a `Runtime`, and every wait on them, polled so that signals end it.
+Which device a run uses, and whether it can be trusted, is the device probe's (`probe`)."""
 from __future__ import annotations
 
-import concurrent.futures
+import contextlib
+import ctypes
 import os
 import re
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from functools import lru_cache
+from pathlib import Path
 
 import pyopencl as cl
 
-from ..settings import seconds_from_environment
+from .. import settings
 from ..shipped import shipped_file
-from .kernelcache import remove_damaged_entries, remove_entries_used_since
+from . import kernelcache
 
 KEPT_BYTES = 512 << 20  # device scratch memory a runtime keeps between runs
 POCL_PLATFORM = "Portable Computing Language"
 TILE = 8  # edge in pixels of the screen tiles that coarse rasterisation marks
 KERNEL_FILES = ("coverage.cl", "channel.cl", "visibility.cl", "texels.cl")
-SELF_TEST_SECONDS = 30.0  # default bound of the self-test's run (about 4 ms warm)
-SELF_TEST_VARIABLE = "VBAO_SELF_TEST_SECONDS"  # the environment's bound, seconds
+KERNEL_VARIABLE = "VBAO_KERNEL_SECONDS"   # the bound of one kernel's running time, seconds
+FIRST_PAUSE, LONGEST_PAUSE = 50e-6, 5e-3  # seconds between a wait's looks at its kernel
+COMPLETE = cl.command_execution_status.COMPLETE  # an event's status: 0 done, 1 running,
+RUNNING = cl.command_execution_status.RUNNING    # 2 submitted (PoCL compiles then), 3 queued
 ADVICE = ("install Debian's or your distribution's PoCL (pocl-opencl-icd, PoCL 3.1 or newer), "
           "or name another device with --device or VBAO_DEVICE (`vbao devices` lists them)")
 
 
 class DeviceError(ValueError):
     """No OpenCL device can be used: none matches, or every match fails to build the kernels
-    or computes wrong counts in the self-test. Its message is one line for the user."""
+    or computes wrong counts in the self-test, or a kernel failed. Its message is one line for
+    the user."""
+
+
+class KernelTimeout(DeviceError):
+    """A kernel ran past $VBAO_KERNEL_SECONDS; it is left running, and never waited on."""
+
+
+class WaitStopped(RuntimeError):
+    """A wait on a device given up because the process is ending (`stop_waiting`)."""
 
 
 def kernel_sources() -> dict[str, str]:
@@ -60,7 +73,10 @@ def pocl_version(platform: cl.Platform) -> tuple[int, ...] | None:
 
 
 def all_devices() -> list[cl.Device]:
-    """Every OpenCL device of every platform, in the order the ICD loader lists them."""
+    """Every OpenCL device of every platform, in the order the ICD loader lists them; the
+    kernel cache is settled first (`kernelcache.prepare`: PoCL reads its folder as it starts),
+    CacheFolderError where its folder cannot be used."""
+    kernelcache.prepare()
     try:
         platforms = cl.get_platforms()
     except cl.Error:
@@ -111,29 +127,76 @@ class Runtime:
         """'platform (version): device' (`device_name`)."""
         return device_name(self.device)
 
+    def wait(self, event: cl.Event, what: str, holding: object = None) -> None:
+        """Wait for `event`, of the kernel or transfer `what`, to end: its status is polled
+        between short sleeps, so that signal handlers run (Ctrl-C and SIGTERM end the wait at
+        once, where clWaitForEvents held the thread in C). KernelTimeout once it has run
+        $VBAO_KERNEL_SECONDS (PoCL's compile at a kernel's first launch, while it is only
+        submitted, does not count), DeviceError where it failed. A wait given up leaves the
+        kernel running: `holding` (the host arrays and buffers it uses) is then never freed.
+        """
+        bound = settings.seconds(KERNEL_VARIABLE)
+        pause, running_since = FIRST_PAUSE, None
+        with _waiting() as ticket:
+            try:
+                while (status := event.command_execution_status) > COMPLETE:
+                    if ticket < _stop_below:
+                        raise WaitStopped(f"the wait for {what} was given up: the process ends")
+                    now = time.monotonic()
+                    if status == RUNNING and running_since is None:
+                        running_since = now
+                        _notify(what, "running")
+                    if running_since is not None and now - running_since > bound:
+                        raise KernelTimeout(f"OpenCL device {self.device_name!r}: {what} ran "
+                                            f"past {bound:g} s ({KERNEL_VARIABLE}) and is left "
+                                            f"running; set {KERNEL_VARIABLE} higher for work "
+                                            f"this large, or name another device")
+                    time.sleep(pause)
+                    pause = min(2 * pause, LONGEST_PAUSE)
+            except BaseException:
+                _abandoned(holding)
+                raise
+            if running_since is not None:
+                _notify(what, "done")
+        if status < COMPLETE:
+            raise DeviceError(f"OpenCL device {self.device_name!r}: {what} failed (OpenCL "
+                              f"status {status}); {ADVICE}")
+
+
+_opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
+
 
 def built_runtime(device: cl.Device, sources: dict[str, str]) -> Runtime:
     """A runtime of `sources`' kernels on `device`; DeviceError where it lacks double precision
-    or the kernels do not build. A program that comes back from a kernel cache without its
-    kernels is built once more past the caches (and its cache entry removed), then refused."""
+    or the kernels do not build. A program that comes back from the kernel cache without its
+    kernels is built once more, past its entry (`kernelcache.past_stale_entries`), then
+    refused."""
+    global _opencl_pid
     if "cl_khr_fp64" not in device.extensions:
         raise DeviceError(f"OpenCL device {device_name(device)!r} lacks cl_khr_fp64 (double "
                           f"precision); {ADVICE}")
+    cache = kernelcache.prepare()
+    _opencl_pid = os.getpid()
     context = cl.Context([device])
     kernels: dict[str, cl.Kernel] = {}
-    for name, source in sources.items():
-        expected = set(re.findall(r"__kernel\s+void\s+(\w+)", source))
-        began = time.time()
-        found = _kernels(context, source, [f"-DTILE={TILE}"])
-        if set(found) != expected:
-            remove_entries_used_since(began)   # so that the next run finds no broken entry
-            found = _kernels(context, source, [f"-DTILE={TILE}",
-                                               f"-DVBAO_UNCACHED={os.getpid()}_{time.time_ns()}"])
-        if set(found) != expected:
-            missing = ", ".join(sorted(expected - set(found)))
-            raise DeviceError(f"OpenCL device {device_name(device)!r} built {name} without its "
-                              f"kernels {missing}, even past its kernel cache; {ADVICE}")
-        kernels.update(found)
+    stale: list[Path] = []
+    try:
+        for name, source in sources.items():
+            expected = set(re.findall(r"__kernel\s+void\s+(\w+)", source))
+            began = time.time_ns()
+            found = _kernels(context, source, [f"-DTILE={TILE}", *cache.build_options()])
+            if set(found) != expected:
+                past, used = kernelcache.past_stale_entries(cache, began)
+                stale += used
+                found = _kernels(context, source, [f"-DTILE={TILE}", *past])
+            if set(found) != expected:
+                missing = ", ".join(sorted(expected - set(found)))
+                raise DeviceError(f"OpenCL device {device_name(device)!r} built {name} without "
+                                  f"its kernels {missing}, even past its kernel cache; {ADVICE}")
+            kernels.update(found)
+    finally:
+        if stale:
+            kernelcache.warn(stale, cache.folder, "stale")
     return Runtime(context, cl.CommandQueue(context), cl.CommandQueue(context), kernels)
 
 
@@ -159,89 +222,76 @@ def build_error(program: cl.Program, device: cl.Device) -> str | None:
     return next((line.strip() for line in log.splitlines() if "error" in line.lower()), None)
 
 
-@dataclass(frozen=True)
-class Checked:
-    """What a device's check found: its runtime where it passed, else why it failed."""
-
-    runtime: Runtime | None
-    failure: str | None
-
-
-_opencl_pid: int | None = None  # the process that built a runtime (and so started PoCL)
+def forked_after_use() -> bool:
+    """Whether this process was forked after its parent built a runtime: PoCL's worker threads
+    do not survive a fork, and any queue the child makes, even on a new context, would wait
+    forever."""
+    return _opencl_pid is not None and _opencl_pid != os.getpid()
 
 
-@lru_cache(maxsize=None)
-def checked(device: cl.Device) -> Checked:
-    """The device's kernels built and its self-test run, once per process and device."""
-    from .selftest import self_test_failures   # it rasterises, and the rasteriser imports this
-    global _opencl_pid
-    if _opencl_pid is None:
-        remove_damaged_entries()   # before PoCL reads its cache: a damaged entry aborts it
-    _opencl_pid = os.getpid()
+_lock = threading.Lock()
+_in_flight = 0          # waits under way, in any thread
+_left_running = False   # a wait was given up with its kernel still on the device
+_tickets = 0            # waits begun: each has the number of those before it
+_stop_below = 0         # the waits with a smaller number are to give up
+_observer: Callable[[str, str], None] | None = None
+
+
+def observe_waits(observer: Callable[[str, str], None] | None) -> None:
+    """Have observer(what, "running") called when a wait first sees its kernel run, and
+    observer(what, "done") when that wait ends (the device probe's child reports them)."""
+    global _observer
+    _observer = observer
+
+
+def _notify(what: str, state: str) -> None:
+    if _observer is not None:
+        _observer(what, state)
+
+
+@contextlib.contextmanager
+def _waiting() -> Iterator[int]:
+    """A wait under way, and its number."""
+    global _in_flight, _tickets
+    with _lock:
+        _in_flight += 1
+        ticket, _tickets = _tickets, _tickets + 1
     try:
-        built = built_runtime(device, kernel_sources())
-    except DeviceError as error:
-        return Checked(None, str(error))
-    try:
-        failures = bounded(self_test_failures, built)
-    except cl.Error as error:   # a device that cannot even run the scene
-        failures = [f"it failed to run: {str(error).splitlines()[0]}"]
-    if failures:
-        return Checked(None, f"OpenCL device {device_name(device)!r} fails vbao's "
-                                     f"known-answer self-test ({'; '.join(failures)}), so its "
-                                     f"counts cannot be trusted and it is not used; {ADVICE}")
-    return Checked(built, None)
+        yield ticket
+    finally:
+        with _lock:
+            _in_flight -= 1
 
 
-def bounded(self_test: Callable[[Runtime], list[str]], built: Runtime) -> list[str]:
-    """self_test(built), run in a thread of its own for at most $VBAO_SELF_TEST_SECONDS
-    (default SELF_TEST_SECONDS): a kernel that never ends (a broken compiler) is a failure,
-    not a hang. Such a kernel spins on in its device's threads; the process still exits, as
-    the thread is a daemon (an executor's thread would be joined at exit, and hang it)."""
-    seconds = seconds_from_environment(SELF_TEST_VARIABLE, SELF_TEST_SECONDS)
-    outcome: concurrent.futures.Future = concurrent.futures.Future()
-
-    def run() -> None:
-        try:
-            outcome.set_result(self_test(built))
-        except BaseException as error:  # noqa: BLE001 - raised again in the waiting thread
-            outcome.set_exception(error)
-    threading.Thread(target=run, name="vbao self-test", daemon=True).start()
-    try:
-        return outcome.result(timeout=seconds)
-    except concurrent.futures.TimeoutError:
-        return [f"its kernels did not finish in {seconds:g} s"]
+def _abandoned(holding: object) -> None:
+    """A wait given up: its kernel may still read and write what it holds, so that is never
+    freed (its reference count raised for good: the interpreter's exit frees it neither)."""
+    global _left_running
+    _left_running = True
+    if holding is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(holding))
 
 
-def default_device_spec() -> str:
-    """What names the device a run uses by default: $VBAO_DEVICE, else PoCL."""
-    return os.environ.get("VBAO_DEVICE") or POCL_PLATFORM
+def keep_while_running(event: cl.Event, holding: object) -> None:
+    """A kernel left behind unwaited (its caller stopped: an interrupt, an error): where it has
+    not ended, `holding` (the host arrays and buffers it uses) is never freed, as for a wait
+    given up."""
+    if event.command_execution_status > COMPLETE:
+        _abandoned(holding)
 
 
-def runtime(device: str | None = None) -> Runtime:
-    """The runtime of the first device whose name (`device_name`) contains `device` (default
-    `default_device_spec()`) that builds the kernels and passes the self-test, PoCL's newest
-    first: one per device, whatever names it. DeviceError, one line naming the device and
-    what to do, where none does.
+def kernels_left_running() -> bool:
+    """Whether a kernel may still run on a device: a wait was given up, or one is under way
+    in another thread. A process then ends with os._exit (the `vbao` command does), as
+    PoCL's threads and pyopencl's objects cannot be torn down around a running kernel."""
+    with _lock:
+        return _left_running or _in_flight > 0
 
-    RuntimeError in a process forked after its parent built one: PoCL's worker threads do not
-    survive a fork, and any queue the child makes, even on a new context, would wait forever.
-    """
-    if _opencl_pid is not None and _opencl_pid != os.getpid():
-        raise RuntimeError("OpenCL cannot run in a process forked after its parent used it "
-                           "(PoCL's threads stay in the parent); start workers with the "
-                           "'spawn' or 'forkserver' method instead")
-    wanted = device or default_device_spec()
-    found = candidates(wanted)
-    if not found:
-        listed = "; ".join(device_name(d) for d in all_devices())
-        raise DeviceError(f"no OpenCL device matches {wanted!r}; available: "
-                          + (listed or "none; install pyopencl[pocl]"))
-    failures = []
-    for candidate in found:
-        result = checked(candidate)
-        if result.runtime is not None:
-            return result.runtime
-        failures.append(result.failure)
-    raise DeviceError(failures[0] if len(failures) == 1 else
-                      f"no OpenCL device matching {wanted!r} can be used: " + " | ".join(failures))
+
+def stop_waiting() -> None:
+    """Give up every wait on a device under way, in every thread (WaitStopped): the process
+    is ending, and a thread that waits on a kernel that never ends would hold its exit.
+    Waits begun later are not affected."""
+    global _stop_below
+    with _lock:
+        _stop_below = _tickets

@@ -22,7 +22,8 @@ import scipy.sparse
 
 from .cameras import Cameras, UnitFrame
 from .mesh import largest_distance, used_points
-from .opencl import Runtime, runtime
+from .opencl import Runtime
+from .probe import runtime
 from .raster import camera_table
 from .sums import sums_runtime
 
@@ -88,12 +89,13 @@ class VisibilitySums:
         areas_buffer = cl.Buffer(context, mf.WRITE_ONLY, areas.nbytes)
         width, height = self.resolution
         with _launching:
-            self.rt.kernels["visibility_sums"](
+            ran = self.rt.kernels["visibility_sums"](
                 self.rt.sums_queue, (-(-self.n_faces // GROUP) * GROUP,), (GROUP,),
                 self.vertices, self.faces, np.uint32(self.n_faces), inputs[0], np.uint32(views),
                 np.int32(width), np.int32(height), np.int32(self.orthographic), *inputs[1:],
                 areas_buffer, self.sums_buffer)
-        cl.enqueue_copy(self.rt.sums_queue, areas, areas_buffer)
+        self.rt.wait(ran, "visibility_sums", holding=(inputs, areas_buffer))
+        cl.enqueue_copy(self.rt.sums_queue, areas, areas_buffer)   # behind the finished kernel
         self.views_added += views
         return scipy.sparse.csc_array((areas[:columns.nnz], columns.indices, columns.indptr),
                                       shape=columns.shape)
@@ -119,7 +121,7 @@ class VisibilitySums:
         False where it is the other side. Needs every view added."""
         if self.views_added != len(self.table):
             raise ValueError(f"{self.views_added} of {len(self.table)} views were added")
-        cl.enqueue_copy(self.rt.sums_queue, self.sums, self.sums_buffer)
+        cl.enqueue_copy(self.rt.sums_queue, self.sums, self.sums_buffer)   # kernels all done
         return ~(self.sums[:, 3] > self.sums[:, 0])
 
 
