@@ -167,8 +167,12 @@ def test_a_grid_of_the_visibility_measure_is_drawn_from_it(tmp_path):
 
 
 def test_a_convex_shape_reads_open_in_the_filters_visibility_attribute():
-    """A convex shape: every face sees a half-space; the visibility is near 1 everywhere."""
+    """A convex shape: every face sees a half-space; the visibility is near 1 everywhere. At
+    320 x 240: under the default orthographic views a tile is about 17 pixels wide at 160 x 120,
+    and its pixel-rounded visible fraction, capped at 1, reads down to 0.949 there (0.969 at
+    320 x 240, 0.991 at 640 x 480)."""
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(*shapes.tiled_cube(4)))
-    meshset.compute_scalar_by_viewpoint_ambient_occlusion(**FAST, measure="visibility")
+    meshset.compute_scalar_by_viewpoint_ambient_occlusion(**{**FAST, "resolution": (320, 240)},
+                                                          measure="visibility")
     assert meshset.current_mesh().face_custom_scalar_attribute_array("visibility").min() > 0.95
