@@ -439,6 +439,28 @@ def test_a_scheduler_that_never_answers_is_one_line_within_the_timeout(
         silent_listener)
 
 
+def test_a_scheduler_lost_while_dask_reconnects_is_no_answer_not_an_internal_error():
+    """Dask's connection pool can raise RuntimeError ("Cannot change state of expiring
+    Timeout", asyncio's timeout scope rescheduled twice) from a scheduler call when the
+    scheduler dies during a reconnect: that is a scheduler that did not answer."""
+    from vbao_mesh.cluster.client import workers
+
+    class Gone:
+        class scheduler:
+            address = "tcp://127.0.0.1:9"
+
+            @staticmethod
+            def identity(n_workers):
+                return None
+
+        @staticmethod
+        def sync(*args, **kwargs):
+            raise RuntimeError("Cannot change state of expiring Timeout")
+
+    with pytest.raises(ValueError, match="tcp://127.0.0.1:9 did not answer in 3 s"):
+        workers(Gone, 3.0)
+
+
 def held_report(tmp_path: Path) -> tuple[Path, list[str]]:
     """A folder where the dragon's output exists (written by `vbao ao`), and the batch
     options that resume on it, skipping that output: no cluster is needed."""
@@ -650,7 +672,9 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    assert run.returncode == 2 and "lost the Dask scheduler" in err.splitlines()[-1], err
+    last = err.splitlines()[-1]   # lost, or (a slower loss) asked and not answered
+    assert run.returncode == 2 and ("lost the Dask scheduler" in last
+                                    or "did not answer in 3 s" in last), err
     assert all(line.startswith("vbao: error: ") for line in err.splitlines()), err
     found = records(report)
     assert len(found) > 1 and "NoneType" not in report.read_text()

@@ -105,7 +105,9 @@ def workers(client: Client, patience: float) -> int:
     try:
         identity = client.sync(asyncio.wait_for, client.scheduler.identity(n_workers=-1),
                                patience)
-    except (OSError, asyncio.TimeoutError, CancelledError) as error:
+    except (OSError, asyncio.TimeoutError, CancelledError, RuntimeError) as error:
+        # RuntimeError: Dask's connection pool, when the scheduler dies as it reconnects
+        # ("Cannot change state of expiring Timeout", distributed 2026.11 on Python 3.11)
         raise unanswered(client.scheduler.address, patience, error) from None
     return len(identity.get("workers", {}))
 
