@@ -10,6 +10,7 @@ from typing import Any
 
 from .. import meshlab
 from ..engine.api import checked_distance
+from ..engine.levels import DEFAULT_VIEWPOINTS, P99_FACTOR, QUALITY_VIEWPOINTS, checked_quality
 from ..engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, EQUALISED_WIDTH, TONES,
                                 checked_clip)
 from ..engine.sphere import COUNTS
@@ -155,13 +156,19 @@ def subdivision_level(text: str) -> int:
     return int(text)
 
 
+def _checked_text(text: str, read: Callable[[str], Any], check: Callable[[Any], Any],
+                  expected: str) -> Any:
+    """check(read(text)), or one ValueError that says what was `expected` and what came."""
+    try:
+        return check(read(text))
+    except ValueError:
+        raise ValueError(f"{expected}, got {text!r}") from None
+
+
 def smoothing_passes(text: str) -> int:
     """A whole number of smoothing passes, 0 to MAX_SMOOTHING."""
-    try:
-        return check_smoothing(int(text))
-    except ValueError:
-        raise ValueError(f"--smooth must be a whole number 0 to {MAX_SMOOTHING}, "
-                         f"got {text!r}") from None
+    return _checked_text(text, int, check_smoothing,
+                         f"--smooth must be a whole number 0 to {MAX_SMOOTHING}")
 
 
 def plain_extension(text: str) -> str:
@@ -180,12 +187,22 @@ def at_least_one(text: str) -> int:
     return int(text)
 
 
-def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int = 162,
+def parse_quality(text: str) -> float:
+    """A target mean |dAO| strictly between 0 and 1."""
+    return _checked_text(text, float, checked_quality,
+                         "--quality must be a number strictly between 0 and 1 (a mean |dAO|)")
+
+
+def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int | None = 162,
                         resolution: tuple[int, int] = (1280, 960)) -> None:
-    """Options every computing subcommand shares, with units and defaults."""
+    """Options every computing subcommand shares, with units and defaults; viewpoints None
+    for the subcommands with --quality (add_map_options)."""
+    default = (f"{viewpoints}" if viewpoints is not None else
+               f"{DEFAULT_VIEWPOINTS}, or with --quality the most views it may go up to, "
+               f"{QUALITY_VIEWPOINTS}")
     parser.add_argument("--viewpoints", type=int, default=viewpoints, metavar="N",
                         help="viewpoint sphere: a level 0-5 or a count "
-                             f"({', '.join(map(str, COUNTS))}); default {viewpoints}")
+                             f"({', '.join(map(str, COUNTS))}); default {default}")
     parser.add_argument("--resolution", type=parse_resolution, default=resolution,
                         metavar="WxH", help="image size per view in pixels; default "
                                             f"{resolution[0]}x{resolution[1]}")
@@ -220,7 +237,14 @@ def add_smoothing_option(parser: argparse.ArgumentParser) -> None:
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:
-    """Options of the subcommands that write the occlusion map into a mesh."""
+    """Options of the subcommands that write the occlusion map into a mesh (their
+    add_channel_options with viewpoints None)."""
+    parser.add_argument("--quality", type=argument(parse_quality), metavar="Q",
+                        help="target mean |dAO|: go up the viewpoint sphere's levels from 12 "
+                             "views, rendering only each level's new views, and stop at the "
+                             "first whose vertex map moved from the level below's by at most Q "
+                             f"on average and {P99_FACTOR:g}Q at the 99th percentile (or at "
+                             "--viewpoints); default: the views are fixed")
     add_smoothing_option(parser)
     add_clip_option(parser)
     parser.add_argument("--face-quality", choices=FACE_QUALITIES, default="pmi",
@@ -250,7 +274,7 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
 def add_ao_options(parser: argparse.ArgumentParser, scheduler_purpose: str) -> None:
     """The options of `vbao ao` that `vbao batch` shares: channel, map and output options and
     --scheduler, whose workers do `scheduler_purpose`."""
-    add_channel_options(parser)
+    add_channel_options(parser, viewpoints=None)
     add_map_options(parser)
     add_output_options(parser)
     add_scheduler_option(parser, scheduler_purpose)
@@ -285,7 +309,7 @@ def check_ao_options(args: argparse.Namespace) -> None:
     (meshlab.check_options)."""
     checked_distance(args.distance)
     meshlab.check_options(args.viewpoints, args.smooth, args.importance, args.colour,
-                          args.measure)
+                          args.measure, args.quality)
 
 
 def compute_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -308,7 +332,7 @@ def map_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def filter_options(args: argparse.Namespace) -> dict:
     """Keyword arguments of meshlab.apply from the shared command-line options."""
-    return dict(map_options(args), smoothing=args.smooth, importance=args.importance,
-                colour=args.colour, face_quality=args.face_quality,
+    return dict(map_options(args), quality=args.quality, smoothing=args.smooth,
+                importance=args.importance, colour=args.colour, face_quality=args.face_quality,
                 vertex_colour=args.vertex_colour, mark_unseen=args.mark_unseen,
                 unseen_colour=args.unseen_colour)

@@ -14,13 +14,14 @@ import numpy as np
 import scipy.sparse
 
 from .cameras import Cameras, bounding_sphere
-from .channel import (Channel, FaceMeasures, checked_importance, information_channel,
-                      ordered_sum, stacked_view_sums)
-from .mesh import checked_mesh
+from .channel import (Channel, FaceMeasures, OrderedSums, checked_importance,
+                      information_channel, stacked_view_sums)
+from .levels import checked_quality, levels, map_change, settled
+from .mesh import checked_mesh, used_vertices
 from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, face_to_vertex,
                         occlusion_from_pmi, smooth_vertex_values)
 from .raster import Progress, Rasteriser, checked_flag, checked_resolution
-from .sphere import viewpoint_directions
+from .sphere import COUNTS, viewpoint_directions
 from .texels import TexelChannel, TexelPass
 from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
 
@@ -43,6 +44,9 @@ class Result:
     (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
     "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
     "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
+    quality: the target mean |dAO| asked for, or None; level: the sphere level of the views
+    (reached, with quality); estimated_error: with quality, how far the vertex map (unsmoothed)
+    moved from the level below, (mean, p99) of |dAO| (None at the first level or without).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
     vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
     behind `counts()` (None when they were streamed).
@@ -62,6 +66,9 @@ class Result:
     measure: str
     clip: tuple[float, float]
     tone: str
+    quality: float | None
+    level: int
+    estimated_error: tuple[float, float] | None
     seconds: float
     device: str
     vertices: np.ndarray = dataclasses.field(repr=False)
@@ -164,20 +171,21 @@ def checked_distance(distance: float) -> float:
     return float(distance)
 
 
-def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
+def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None = None,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = True, importance: np.ndarray | None = None,
             clip: tuple[float, float] = DEFAULT_CLIP, tone: str = DEFAULT_TONE,
-            measure: str = DEFAULT_MEASURE, subpixel: bool = True, device: str | None = None,
+            measure: str = DEFAULT_MEASURE, subpixel: bool = True,
+            quality: float | None = None, device: str | None = None,
             progress: Progress | None = None, keep_counts: bool | None = None,
             client: distributed.Client | None = None) -> Result:
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
-    162, 642, 2562, 10242); resolution (W, H) in pixels; distance factor k > 1 in bounding-sphere
-    radii; orthographic: parallel rays, the image half-height the bounding radius (the default:
-    the directions to infinity AO integrates over, so a face counts the same near the eye or
-    far; docs/conventions.md §2), False the paper's perspective pinhole eyes at k R;
+    162, 642, 2562, 10242), default 162; resolution (W, H) in pixels; distance factor k > 1 in
+    bounding-sphere radii; orthographic: parallel rays, the image half-height the bounding radius
+    (the default: the directions to infinity AO integrates over, so a face counts the same near
+    the eye or far; docs/conventions.md §2), False the paper's perspective pinhole eyes at k R;
     importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
     the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
@@ -185,10 +193,17 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
     `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
     a face under 4 pixels in a view counts its visible projected area in pixels there, whether
-    or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); device a part of an OpenCL device's name
-    as `vbao devices` prints it (default the newest PoCL that passes the self-test); progress(views_done, views_total) after each batch (a streamed
-    run goes over the views twice, and counts 2V in all). keep_counts: True keeps the counts for
-    `Result.counts()`; False streams them into the
+    or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); quality: a
+    target mean |dAO| in (0, 1): the run goes up the sphere's levels from 12 views, rendering
+    only each level's new views (a level's views are the first of the next), and stops at the
+    first level whose vertex map moved from the level below's by at most that on average (and
+    by at most 4x that at the 99th percentile), or at `viewpoints` (default 2562); the result is
+    then, bit for bit, that of compute(viewpoints=<the level reached>) (no importance with
+    quality); device a part of an OpenCL device's name as `vbao devices` prints it (default the
+    newest PoCL that passes the self-test); progress(views_done, views_total) after each batch
+    (a streamed run goes over the views twice, and counts 2V in all; with quality the total is
+    the level's views). keep_counts: True keeps the counts for `Result.counts()`; False streams
+    them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while all the views' counts,
     extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is
@@ -197,7 +212,8 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int = 162,
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
     return _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance,
-                     clip, tone, measure, subpixel, device, progress, keep_counts, client, None)
+                     clip, tone, measure, subpixel, quality, device, progress, keep_counts, client,
+                     None)
 
 
 def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPass,
@@ -206,7 +222,7 @@ def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPa
     and the PMI of the `texels` from the same views, rendered once for both: each batch's
     resolved keys go to the texel kernel as its counts go to the channel (SPEC §7); under
     measure="visibility" their formula (8) visibility too (SPEC §5)."""
-    for local in ("keep_counts", "client"):
+    for local in ("keep_counts", "client", "quality"):
         if local in options:
             raise ValueError(f"compute_with_texels takes no {local}")
     bound = inspect.signature(compute).bind(vertices, faces, **options)
@@ -217,7 +233,7 @@ def compute_with_texels(vertices: np.ndarray, faces: np.ndarray, texels: TexelPa
 
 
 def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, importance, clip,
-              tone, measure, subpixel, device, progress, keep_counts, client,
+              tone, measure, subpixel, quality, device, progress, keep_counts, client,
               texels: TexelPass | None) -> Result:
     """`compute`, whose arguments these are, positionally; with `texels`, their sums made from
     the first pass's keys."""
@@ -226,11 +242,16 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
     tone = checked_tone(tone)
     measure = checked_measure(measure)
     vertices, faces = checked_mesh(vertices, faces)
-    directions = viewpoint_directions(viewpoints).copy()
+    quality = checked_quality(quality)
+    span = levels(viewpoints, quality)
+    directions = viewpoint_directions(span[-1]).copy()
     resolution = checked_resolution(resolution)
     distance = checked_distance(distance)
     orthographic = checked_flag("orthographic", orthographic)
     subpixel = checked_flag("subpixel", subpixel)
+    if quality is not None and importance is not None:
+        raise ValueError("importance needs a fixed number of views: give viewpoints without "
+                         "quality")
     weights = checked_importance(importance, len(directions))
     if keep_counts is not None and not isinstance(keep_counts, (bool, np.bool_)):
         raise ValueError(f"keep_counts must be True, False or None, got {keep_counts!r}")
@@ -245,31 +266,98 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
         raise ValueError("compute(client=...) needs the cluster layer: import vbao_mesh")
     else:
         views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
+    used = used_vertices(faces, len(vertices))
+    previous = change = None
     with views as rasteriser:
-        kept = _Kept(keep_counts, len(directions))
-        visible = _visibility_masks(rasteriser, keep_counts, len(directions))
-        passes = {} if visible is None else {"visible": visible}  # a cluster keeps no marks
-        visibility_sums = None
+        run = _LevelRun(rasteriser, keep_counts, weights, progress, texels)
         if measure == "visibility":
-            visibility_sums = VisibilitySums(vertices, faces, cameras)
-        batches = kept.passing(rasteriser.count_batches(progress, **passes) if texels is None
-                               else texels.tapped(rasteriser, weights, progress, **passes,
-                                                  face_sums=visibility_sums))
-        if visibility_sums is not None:
-            batches = visibility_sums.passing(batches)
-        measures = FaceMeasures.of(ordered_sum(batches, weights), weights)
-        per_face = measures.per_face
-        if kept.batches is not None:
-            sums = stacked_view_sums(kept.batches, per_face)
-        else:
-            sums = rasteriser.view_sums(per_face, _second_pass(progress), **passes)
-        channel = measures.channel(sums)
-    counts = None if kept.batches is None else KeptCounts(kept.batches)
-    visibility = None if visibility_sums is None else visibility_sums.ao()
-    return Result(directions, cameras.eyes, cameras.target, radius, distance, cameras.fovy,
-                  resolution, orthographic, channel, visibility,
+            run.visibility = VisibilitySums(vertices, faces, cameras)
+        for level in span:
+            measures = run.up_to(COUNTS[level], last=level == span[-1])
+            if quality is None:
+                continue
+            ao = face_to_vertex(vertices, faces, run.occlusion(measures, measure, clip, tone),
+                                measures.p_o > 0)[used]
+            change = None if previous is None else map_change(previous, ao)
+            if change is not None and settled(change, quality):
+                break
+            previous = ao
+        channel = run.channel(measures)
+    counts = None if run.kept.batches is None else KeptCounts(run.kept.batches)
+    visibility = None if run.visibility is None else run.visibility.ao(run.views)
+    reached = slice(0, run.views)
+    return Result(directions[reached], cameras.eyes[reached], cameras.target, radius, distance,
+                  cameras.fovy, resolution, orthographic, channel, visibility,
                   _occlusion(channel, visibility, measure, clip, tone), measure, clip, tone,
-                  time.perf_counter() - start, rasteriser.device_name, vertices, faces, counts)
+                  quality, level, change, time.perf_counter() - start, rasteriser.device_name,
+                  vertices, faces, counts)
+
+
+class _LevelRun:
+    """The views of a run rendered a stretch at a time (the new views of each level), their
+    counts summed in view order (`OrderedSums`, and `visibility`'s sums where it is set) and
+    kept or streamed as keep_counts says (`_Kept`); `channel` makes the channel of every view
+    so far, bit for bit the one of a run that rendered them at once."""
+
+    def __init__(self, rasteriser, keep_counts: bool | None, weights: np.ndarray | None,
+                 progress: Progress | None, texels: TexelPass | None = None):
+        self.rasteriser, self.keep, self.weights, self.progress = (rasteriser, keep_counts,
+                                                                   weights, progress)
+        self.texels = texels   # whose sums the first pass's keys feed (one level only)
+        self.sums = OrderedSums(weights)
+        self.visibility: VisibilitySums | None = None
+        self.kept = _Kept(keep_counts, 0)
+        self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
+        self.views = 0
+
+    def up_to(self, views: int, last: bool) -> FaceMeasures:
+        """Render views self.views..views-1 and return p(v), p(o) and PMI of views 0..views-1;
+        `last`: no view follows (the sums are then spent)."""
+        span = slice(self.views, views)
+        self.kept.views = views
+        marks = self._marks(span)
+        passes = {} if marks is None else {"visible": marks}
+        progress = self.progress and (lambda done, total: self.progress(span.start + done,
+                                                                        views))
+        batches = self.kept.passing(
+            self.rasteriser.count_batches(progress, views=span, **passes) if self.texels is None
+            else self.texels.tapped(self.rasteriser, self.weights, progress, **passes,
+                                    face_sums=self.visibility))
+        if self.visibility is not None:
+            batches = self.visibility.passing(batches)
+        self.sums.add(batches)
+        self.views = views
+        weights = None if self.weights is None else self.weights[:views]
+        return FaceMeasures.of(self.sums.total() if last else self.sums.current(), weights)
+
+    def occlusion(self, measures: FaceMeasures, measure: str, clip: tuple[float, float],
+                  tone: str) -> np.ndarray:
+        """ao_face (F,) of the views so far, from their `measures` (`_occlusion`)."""
+        if measure == "visibility":
+            return self.visibility.ao(self.views)
+        return occlusion_from_pmi(measures.pmi, clip, tone)
+
+    def _marks(self, span: slice) -> np.ndarray | None:
+        """Zeroed marks for the views of `span` while the marks of every view so far may be
+        kept (`_visibility_masks`), else None from then on."""
+        if self.marks is not None:
+            marks = _visibility_masks(self.rasteriser, self.keep, span.stop - span.start,
+                                      span.stop)
+            self.marks = None if marks is None else [*self.marks, marks]
+        return None if self.marks is None else self.marks[-1]
+
+    def channel(self, measures: FaceMeasures) -> Channel:
+        """The channel of views 0..self.views-1 from their `measures`: the kept counts' view
+        sums, or those of a second pass over the views (only the faces each saw, when marked)."""
+        per_face = measures.per_face
+        if self.kept.batches is not None:
+            return measures.channel(stacked_view_sums(self.kept.batches, per_face))
+        passes = {}
+        if self.marks is not None:  # a cluster keeps no marks
+            passes["visible"] = (self.marks[0] if len(self.marks) == 1
+                                 else np.concatenate(self.marks))
+        return measures.channel(self.rasteriser.view_sums(
+            per_face, _second_pass(self.progress), views=slice(0, self.views), **passes))
 
 
 def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
@@ -284,12 +372,14 @@ VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, 
 # that may stream keeps for its second pass, which then rasterises only those faces
 
 
-def _visibility_masks(rasteriser, keep_counts: bool | None, views: int) -> np.ndarray | None:
-    """Zeroed marks for the local rasteriser's first pass where the counts may be streamed and
-    the marks fit VISIBLE_BYTES; else None (the second pass rasterises every face)."""
+def _visibility_masks(rasteriser, keep_counts: bool | None, views: int,
+                      kept_views: int) -> np.ndarray | None:
+    """Zeroed marks of `views` views for the local rasteriser's first pass where the counts may
+    be streamed and the marks of `kept_views` views fit VISIBLE_BYTES; else None (the second
+    pass rasterises every face)."""
     if keep_counts is True or not isinstance(rasteriser, Rasteriser):
         return None
-    if views * rasteriser.mark_words * 4 > VISIBLE_BYTES:
+    if kept_views * rasteriser.mark_words * 4 > VISIBLE_BYTES:
         return None
     return rasteriser.visibility_masks(views)
 

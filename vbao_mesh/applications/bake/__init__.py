@@ -12,10 +12,10 @@ import numpy as np
 
 from ...engine.api import Result, checked_distance, compute, compute_with_texels
 from ...engine.channel import checked_importance
+from ...engine.levels import view_count
 from ...engine.mesh import checked_mesh
 from ...engine.occlusion import checked_clip, checked_tone, fitted_tone
 from ...engine.raster import checked_flag, checked_resolution
-from ...engine.sphere import viewpoint_directions
 from ...engine.texels import TexelPass
 from ...engine.visibility import checked_measure
 from .gutters import filled
@@ -55,7 +55,7 @@ class Baked:
 
 def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = None,
          size: int | tuple[int, int] = 1024, padding: int = 8, uv: str = "keep",
-         strict: bool = False, viewpoints: int = _COMPUTE["viewpoints"].default,
+         strict: bool = False, viewpoints: int | None = _COMPUTE["viewpoints"].default,
          resolution: tuple[int, int] = _COMPUTE["resolution"].default,
          distance: float = _COMPUTE["distance"].default,
          orthographic: bool = _COMPUTE["orthographic"].default,
@@ -90,7 +90,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     if not isinstance(uv, str) or uv not in UV_MODES:
         raise ValueError(f"uv must be one of {', '.join(map(repr, UV_MODES))}, got {uv!r}")
     # compute checks these again; here they fail before a long unwrap
-    checked_importance(importance, len(viewpoint_directions(viewpoints)))
+    checked_importance(importance, view_count(viewpoints, None))
     checked_resolution(resolution)
     checked_distance(distance)
     checked_clip(clip)
