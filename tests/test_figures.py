@@ -72,6 +72,28 @@ def test_vertex_colours_in_the_file_are_what_render_shows(tmp_path):
     assert ((pixels == [255, 0, 0]) | (pixels == [128, 128, 128])).all(axis=2).all()
 
 
+def test_a_mesh_whose_vertices_are_all_white_is_drawn_with_its_ao_as_one_without_colours(
+        tmp_path):
+    """pymeshlab and MeshLab save white vertex colours for a mesh nobody coloured: they carry
+    no picture, so render draws the AO, as for the same mesh saved without colours."""
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*read_arrays(DRAGON)))   # white, as pymeshlab makes it
+    white, plain = tmp_path / "white.ply", tmp_path / "plain.ply"
+    meshset.save_current_mesh(str(white), save_vertex_color=True)
+    meshset.save_current_mesh(str(plain), save_vertex_color=False)
+    reloaded = pymeshlab.MeshSet()
+    reloaded.load_new_mesh(str(white))
+    assert reloaded.current_mesh().has_vertex_color()
+    assert (reloaded.current_mesh().vertex_color_matrix() == 1).all()
+    pictures = []
+    for mesh in (white, plain):
+        out = tmp_path / f"{mesh.stem}.png"
+        assert main(["render", str(mesh), str(out), *RENDER_ARGS]) == 0
+        pictures.append(picture(out))
+    np.testing.assert_array_equal(pictures[0], pictures[1])
+    assert len(np.unique(pictures[0][..., 0])) > 50, "AO's greys, not one white"
+
+
 def test_a_result_file_round_trips_and_draws_the_sphere(tmp_path):
     result = compute(*shapes.triangle_soup(30), viewpoints=42, resolution=(96, 72))
     saved_path, out = tmp_path / "soup.npz", tmp_path / "sphere.png"

@@ -90,6 +90,8 @@ def run_render(args: argparse.Namespace) -> int:
     with errors_named(args.mesh):
         texture = drawn_texture(Path(args.mesh), mesh)
     colours = vertex_colours(mesh)
+    if colours is not None and (colours == 1).all():
+        colours = None   # all white: what pymeshlab and MeshLab save for a mesh never coloured
     result = None
     if (colours is None and texture is None) or needs_channel(args.view):
         with errors_named(args.mesh):
@@ -158,7 +160,8 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "Draw the mesh's vertex colours, interpolated across faces, on a neutral grey "
         "background, headless. A mesh with UVs and one texture (a baked asset: vbao bake) is "
         "drawn through its texture instead, a .glb's occlusion texture first, sampled "
-        "bilinearly. A mesh file without either gets viewpoint-based AO "
+        "bilinearly. A mesh file without either (or whose vertices are all white, as MeshLab "
+        "saves a mesh it never coloured) gets viewpoint-based AO "
         "computed on the fly, by default with 162 views at 640x480 (compute's 1280x960 scaled "
         "down to keep one picture quick); --view best or worst also computes it, to rank the "
         "views.", (480, 360), "the picture")
