@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/tone.py [--viewpoints 162] [--resolution 1280x960] [--smooth 2]
         [--rays 512] [--save FOLDER]
-    .venv/bin/python benchmarks/tone.py --stability [--ortho] [--meshes NAME ...]
+    .venv/bin/python benchmarks/tone.py --stability [--perspective] [--levels N] [--meshes NAME ...]
 
 For each mesh of ../shared/models and of pymeshlab's bundled samples (tests/sample_meshes),
 `compute` once (the tone does not change the channel), then for each tone the vertex AO after
@@ -20,13 +20,14 @@ default map and `measure="visibility"` over the inner and the outer ring, under 
 `--save FOLDER`: the PMI per face of each mesh as FOLDER/NAME.npy (and the ray-traced AO as
 NAME-reference.npy), to try tones on later.
 
-`--stability [--ortho] [--meshes NAME ...]` measures only how the map moves with the resolution
-(SPEC §3's small faces count their visible area): for each mesh of ../shared/models as it is and
-subdivided until 90 % of its faces are under a pixel at 1280x960 (beast twice: 1,033,888
-faces), the mean |vertex AO at one resolution - at another| per tone, `--viewpoints` views, for
-1280x960 against 3840x2880 and 640x480 and 320x240 against 1280x960 (goal: a mean of 0.05 or
-less), and its 99th percentile, with
-`--no-subpixel`'s pixel-centre counts beside it at the first pair. An hour or so.
+`--stability [--perspective] [--levels N] [--meshes NAME ...]` measures only how the map moves with
+the resolution (SPEC §3's small faces count their visible area), under orthographic views (the
+default projection; `--perspective`: the paper's, k = 3): for each mesh of ../shared/models as it is
+and subdivided until 90 % of its faces are under a pixel at 1280x960 (`--levels N`: N times), the
+mean |vertex AO at one resolution - at another| per tone, `--viewpoints` views, for 1280x960 against
+3840x2880 and 640x480 and 320x240 against 1280x960 (goal: a mean of 0.05 or less), and its 99th
+percentile, with pixel-centre counts alone (`subpixel=False`) beside it at the first pair. An hour
+or so.
 """
 from __future__ import annotations
 
@@ -221,11 +222,11 @@ def stability_rows(name: str, vertices: np.ndarray, faces: np.ndarray,
     for resolution, subpixel in runs:
         start = time.perf_counter()
         pmi = compute(vertices, faces, viewpoints=args.viewpoints, resolution=resolution,
-                      orthographic=args.ortho, subpixel=subpixel).pmi
+                      orthographic=not args.perspective, subpixel=subpixel).pmi
         seconds[resolution, subpixel] = time.perf_counter() - start
         maps[resolution, subpixel] = {tone: vertex_ao(vertices, faces, pmi, tone,
                                                       args.smooth)[used] for tone in TONES}
-    share = under_a_pixel(vertices, faces, args.ortho)
+    share = under_a_pixel(vertices, faces, not args.perspective)
     rows = [(pair, True) for pair in STABILITY_PAIRS] + [(STABILITY_PAIRS[0], False)]
     for (coarse, fine), subpixel in rows:
         deltas = {tone: np.abs(maps[coarse, subpixel][tone] - maps[fine, subpixel][tone])
@@ -241,10 +242,10 @@ def stability_rows(name: str, vertices: np.ndarray, faces: np.ndarray,
 
 def stability(args: argparse.Namespace) -> None:
     print(f"resolution stability: mean |delta vertex AO| over the vertices, {args.viewpoints} "
-          f"views, {'orthographic' if args.ortho else 'perspective'}, {args.smooth} smoothing "
-          f"passes, goal <= {STABILITY_GOAL}; 'under 1 px': share of the faces whose projection "
-          "at 1280x960 is under a pixel (12 views); counts: SPEC §3's (areas) or --no-subpixel's "
-          f"(centres); load {os.getloadavg()[0]:.1f}")
+          f"views, {'perspective' if args.perspective else 'orthographic'}, {args.smooth} "
+          f"smoothing passes, goal <= {STABILITY_GOAL}; 'under 1 px': share of the faces whose "
+          "projection at 1280x960 is under a pixel (12 views); counts: SPEC §3's (areas) or "
+          f"--no-subpixel's (centres); load {os.getloadavg()[0]:.1f}")
     print(f"{'mesh':<14} {'faces':>10} {'under 1 px':>10}  {'resolutions':<20} {'counts':<8} "
           "mean / p99 |delta AO| per tone   (seconds of each)")
     for path in sorted(p for p in MODELS.glob("*") if p.suffix.lower() in MESH_SUFFIXES):
@@ -252,7 +253,10 @@ def stability(args: argparse.Namespace) -> None:
             continue
         vertices, faces = read_arrays(path)
         stability_rows(path.stem, vertices, faces, args)
-        vertices, faces, levels = mostly_under_a_pixel(vertices, faces, args.ortho)
+        if args.levels is None:
+            vertices, faces, levels = mostly_under_a_pixel(vertices, faces, not args.perspective)
+        else:
+            vertices, faces, levels = *subdivided(vertices, faces, args.levels), args.levels
         if levels:
             stability_rows(f"{path.stem} x{levels}", vertices, faces, args)
     print(f"load {os.getloadavg()[0]:.1f}")
@@ -265,7 +269,11 @@ def main() -> None:
     parser.add_argument("--smooth", type=int, default=2)
     parser.add_argument("--rays", type=int, default=512)
     parser.add_argument("--stability", action="store_true")
-    parser.add_argument("--ortho", action="store_true", help="orthographic views (--stability)")
+    parser.add_argument("--perspective", action="store_true",
+                        help="the paper's perspective views, not orthographic (--stability)")
+    parser.add_argument("--levels", type=int, metavar="N",
+                        help="subdivide N times, not until 90 %% of the faces are under a pixel "
+                             "(--stability)")
     parser.add_argument("--meshes", nargs="+", metavar="NAME",
                         help="only these meshes of ../shared/models, by stem (--stability)")
     parser.add_argument("--save", metavar="FOLDER")
