@@ -173,21 +173,22 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
 
     Options (`print_parameter_list()` lists them with types and defaults): viewpoints, sphere
     level 0-5 or count 12..10242 (None: 162, or with quality the most it may go up to, 2562);
-    quality, a target mean |dAO| that chooses the view count (`compute`); resolution (W, H) pixels; distance, a float in bounding-sphere
-    radii (> 1), pymeshlab.PureValue in mesh units or PercentageValue of the bounding-box
-    diagonal; orthographic; smoothing, vertex-quality passes; clip, the (low, high) PMI
-    percentiles where the map saturates; tone, 'linear' or 'equalised' (the default; how clipped
-    PMI becomes AO, docs/tone.md); measure, 'pmi' (the default, the PMI map) or 'visibility'
-    (formula (8) from the same counts, also in the face attribute `visibility`); subpixel, whether a visible face smaller than a pixel adds its
-    projected area (False: pixel centres only); importance, weights (V,) for p(V) or a
-    preset 'all', 'best:N', 'saliency:N' or a weight file; face_quality 'pmi' or 'ao';
-    vertex_colour 'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an
-    equirectangular image for colour AO; mark_unseen with unseen_colour (pymeshlab.Color), a
-    face colour on the faces no view sees; saliency, store the face attribute `saliency`;
-    select_unseen, select the faces no view sees; device; progress(views_done, views_total);
-    client, a Dask client whose workers rasterise spans of the views (`compute`). Wrong types or
-    values raise ValueError before anything changes. Returns I(V, O), best viewpoint, unseen
-    faces, the sphere level reached and its estimated error, seconds and the like.
+    quality, a target mean |dAO| that chooses the view count (`compute`); resolution (W, H)
+    pixels; distance, a float in bounding-sphere radii (> 1), pymeshlab.PureValue in mesh units
+    or PercentageValue of the bounding-box diagonal; orthographic; smoothing, vertex-quality
+    passes; clip, the (low, high) PMI percentiles where the map saturates; tone, 'linear' or
+    'equalised' (the default; how clipped PMI becomes AO, docs/tone.md); measure, 'pmi' (the
+    default, the PMI map) or 'visibility' (formula (8) from the same counts, also in the face
+    attribute `visibility`); subpixel, whether a face under 4 pixels counts its visible
+    projected area (False: pixel centres only); importance, weights (V,) for p(V) or a preset
+    'all', 'best:N', 'saliency:N' or a weight file; face_quality 'pmi' or 'ao'; vertex_colour
+    'grey', 'keep' or 'multiply'; colour, light colours (V, 3) in [0, 1] or an equirectangular
+    image for colour AO; mark_unseen with unseen_colour (pymeshlab.Color), a face colour on the
+    faces no view sees; saliency, store the face attribute `saliency`; select_unseen, select
+    the faces no view sees; device; progress(views_done, views_total); client, a Dask client
+    whose workers rasterise spans of the views (`compute`). Wrong types or values raise
+    ValueError before anything changes. Returns I(V, O), best viewpoint, unseen faces, the
+    sphere level reached and its estimated error, seconds and the like.
     """
     progress: Progress | None = options.pop("progress", None)
     client: distributed.Client | None = options.pop("client", None)

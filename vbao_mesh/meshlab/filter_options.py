@@ -63,8 +63,8 @@ OPTIONS = (
     Option("measure", "str", DEFAULT_MEASURE,
            f"what AO is: {' or '.join(map(repr, MEASURES))} (formula (8), each face's "
            "cosine-weighted visible fraction from the same counts; no clip, no tone)"),
-    Option("subpixel", "bool", True, "a visible face smaller than a pixel adds its projected "
-                                     "area (False: pixel centres only, the paper's counts)"),
+    Option("subpixel", "bool", True, "a face under 4 pixels counts its visible projected area "
+                                     "(False: pixel centres only, the paper's counts)"),
     Option("quality", "float | None", None,
            "target mean |dAO| in (0, 1): go up the sphere's levels from 12 views until the "
            "vertex map moves less than this from one level to the next (viewpoints: the most "

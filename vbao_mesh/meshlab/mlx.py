@@ -71,7 +71,7 @@ PARAMETERS = {
              "Tone: " + ", ".join(f"{i} {name}" for i, name in enumerate(TONES))),
     "measure": ("RichEnum", str(MEASURES.index(DEFAULT_MEASURE)),
                 "Measure: 0 pmi (the PMI map), 1 visibility (formula 8, no clip or tone)"),
-    "subpixel": ("RichBool", "true", "Faces smaller than a pixel add their projected area"),
+    "subpixel": ("RichBool", "true", "Faces under 4 pixels count their visible projected area"),
     "face_quality": ("RichEnum", "0", "Face quality: 0 PMI (high = occluded), 1 AO (high = open)"),
     "vertex_colour": ("RichEnum", "0", "Vertex colour: 0 grey AO, 1 keep, 2 multiply by AO"),
     "colorize": ("RichBool", "", "Old name: true = vertex_colour grey, false = keep"),
