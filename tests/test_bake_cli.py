@@ -344,3 +344,15 @@ def test_a_resumed_batch_of_png_textures_records_the_landed_ones(tmp_path, colou
     assert main(argv) == 0
     (out / "vbao-batch.jsonl").unlink()     # the run killed between the texture and its record
     assert main([*argv, "--resume", "--json"]) == 0
+
+
+def test_a_tiny_overlap_warns_with_its_share_never_as_zero(capsys, tmp_path, plain_obj,
+                                                           monkeypatch):
+    """A share of overlapping texels rounds to 3 significant digits, never to 0.00 %."""
+    import vbao_mesh.cli.bake as bake_command
+    monkeypatch.setattr(bake_command, "bake_one",
+                        lambda *args, **kwargs: {"status": "ok", "overlap_share": 6.69e-6})
+    assert main(["bake", str(plain_obj), str(tmp_path / "out.glb"), "--quiet"]) == 0
+    assert capsys.readouterr().err == (
+        "vbao: warning: 0.000669 % of the covered texels lie on overlapping or mirrored UVs, "
+        "each baked at its lowest face (--strict refuses them)\n")

@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"vbao: error: {one_line(record['error'])}", file=sys.stderr)
         return EXIT_INPUT
     if record["overlap_share"] > 0:   # the bake's warning, which main() silences
-        print(f"vbao: warning: {record['overlap_share']:.2%} of the covered texels lie on "
+        print(f"vbao: warning: {100 * record['overlap_share']:.3g} % of the covered texels lie on "
               "overlapping or mirrored UVs, each baked at its lowest face (--strict refuses "
               "them)", file=sys.stderr)
     if args.json:
