@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -884,6 +885,37 @@ def test_an_interrupt_before_the_start_thread_runs_is_raised_at_once_and_starts_
     late.start()
     late.join()
     assert clusters == [], "the thread that ran after all started a cluster"
+
+
+@pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_the_instant_the_private_folder_is_made_removes_it_and_starts_nothing(
+        tmp_path, monkeypatch, number):
+    """Ctrl-C, or SIGTERM (made KeyboardInterrupt as `vbao` makes it), delivered the instant
+    the run's private temporary folder exists (as its os.mkdir returns, before the folder's
+    removal is registered): the interrupt is raised, with the signal's name, the folder is
+    gone, and no cluster was started."""
+    from vbao_mesh.cluster import client
+    from vbao_mesh.meshlab.output import terminations_as_interrupts
+    made: list[str] = []
+    real_mkdir = os.mkdir
+
+    def mkdir_then_signal(path, *args, **kwargs) -> None:
+        real_mkdir(path, *args, **kwargs)
+        if Path(path).name.startswith("vbao-batch-"):
+            made.append(str(path))
+            signal.raise_signal(number)
+    clusters: list[dict] = []
+    monkeypatch.setattr(client, "LocalCluster", lambda **options: clusters.append(options))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with terminations_as_interrupts(), pytest.raises(KeyboardInterrupt) as raised:
+        with monkeypatch.context() as patch:
+            patch.setattr(os, "mkdir", mkdir_then_signal)
+            with client.cluster_client(workers=1):
+                pass
+    assert len(made) == 1, f"the private folder was made {len(made)} times"
+    assert list(tmp_path.iterdir()) == [], "the private folder is left behind"
+    assert str(raised.value) == ("" if number == signal.SIGINT else "SIGTERM"), raised.value
+    assert clusters == [], "a cluster was started after the interrupt"
 
 
 def live_group_members(group: int) -> list[int]:

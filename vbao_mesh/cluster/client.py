@@ -40,6 +40,7 @@ POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
 STARTER_POLL_SECONDS = 0.02  # how often an interrupted start looks for workers to kill
 STARTER_STOP_SECONDS = 10.0  # how long it waits for the start to give up, its workers killed
 CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a contact failed
+HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # what `vbao` takes as interrupts
 
 
 def contact_seconds() -> float:
@@ -141,6 +142,46 @@ def pocl_environment(workers: int) -> dict[str, str]:
     return {"POCL_MAX_PTHREAD_COUNT": share, "POCL_CPU_MAX_CU_COUNT": share}
 
 
+@contextlib.contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Ctrl-C, SIGTERM and SIGHUP arriving inside the block take effect as it ends (each is
+    raised again then, to its handler as it was), not in its midst: for steps that must not
+    be split, such as making a folder and registering its removal. Python runs signal
+    handlers in the main thread only; in another thread the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {number: signal.getsignal(number) for number in HELD_SIGNALS}
+    saved = {number: handler for number, handler in saved.items() if handler is not None}
+    arrived: list[int] = []
+    holding = True
+
+    def hold(number: int, frame) -> None:
+        if holding:
+            arrived.append(number)
+        else:   # the block has ended, its handlers not all back yet: this one's is now
+            signal.signal(number, saved[number])
+            signal.raise_signal(number)
+    try:
+        for number in saved:
+            signal.signal(number, hold)
+        yield
+    finally:
+        holding = False   # one store: from here on a signal takes effect at once
+        for number, handler in saved.items():
+            signal.signal(number, handler)
+        for number in arrived:
+            signal.raise_signal(number)
+
+
+def private_folder(stack: contextlib.ExitStack) -> str:
+    """A new folder `vbao-batch-*` in the temporary directory, removed as `stack` closes.
+    Made with interrupts held until its removal is registered: an interrupt the instant the
+    folder exists cannot leave it behind."""
+    with interrupts_held():
+        return stack.enter_context(tempfile.TemporaryDirectory(prefix="vbao-batch-"))
+
+
 def started_cluster(workers: int, private: str) -> LocalCluster:
     """A LocalCluster of `workers` spawned processes, one thread each, keeping their
     temporary files in the folder `private`; an interrupt while it starts (Ctrl-C, or SIGTERM
@@ -228,7 +269,7 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
         with contextlib.ExitStack() as stack:
             # the workers' temporary files (private read folders, Dask's scratch space) go
             # in a folder of this run's, removed after they are stopped, even killed
-            private = stack.enter_context(tempfile.TemporaryDirectory(prefix="vbao-batch-"))
+            private = private_folder(stack)
             # spawned, whatever the user's Dask configuration says: PoCL's threads do not
             # survive a fork, and a worker must build its own OpenCL runtime
             with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
