@@ -4,6 +4,7 @@ output and `--resume` finishes only what is missing; a view-split `compute` equa
 one bit for bit."""
 import contextlib
 import functools
+import itertools
 import json
 import os
 import signal
@@ -878,7 +879,7 @@ def test_an_interrupt_before_the_start_thread_runs_is_raised_at_once_and_starts_
         patch.setattr(threading.Thread, "start", interrupted_start)
         start = time.monotonic()
         with pytest.raises(KeyboardInterrupt):
-            client.started_cluster(1, str(tmp_path))
+            client.started_cluster(1, str(tmp_path), contextlib.ExitStack())
         took = time.monotonic() - start
     assert took < 1, f"the interrupt was raised after {took:.1f} s"
     (late,) = interrupted
@@ -916,6 +917,64 @@ def test_an_interrupt_the_instant_the_private_folder_is_made_removes_it_and_star
     assert list(tmp_path.iterdir()) == [], "the private folder is left behind"
     assert str(raised.value) == ("" if number == signal.SIGINT else "SIGTERM"), raised.value
     assert clusters == [], "a cluster was started after the interrupt"
+
+
+def test_ctrl_c_at_any_moment_of_the_local_clusters_setup_leaves_nothing_open(
+        tmp_path, monkeypatch):
+    """Ctrl-C at each moment in turn where Python lets it land (a function's start, a builtin
+    call's return: where the interpreter runs signal handlers) in a local cluster's set-up,
+    in cluster.client's, tempfile's and contextlib's code, from the private folder's making
+    until the client is given (the cluster and client are stand-ins): the interrupt is raised,
+    the private folder is gone, and every cluster started is closed. The last try runs the
+    whole set-up uninterrupted."""
+    from vbao_mesh.cluster import client
+    clusters: list = []
+
+    class Cluster:
+        workers: dict = {}
+
+        def __init__(self, **options) -> None:
+            self.closed = False
+            clusters.append(self)
+
+        def close(self) -> None:
+            self.closed = True
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exception) -> None:
+            self.close()
+    monkeypatch.setattr(client, "LocalCluster", Cluster)
+    monkeypatch.setattr(client, "Client", lambda cluster: contextlib.nullcontext(cluster))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    traced = {client.__file__, tempfile.__file__, contextlib.__file__}
+    for moment in itertools.count(1):
+        moments, setting_up, where = 0, True, ""
+
+        def event(frame, kind, arg) -> None:
+            nonlocal moments, where
+            if kind in ("call", "c_return") and setting_up \
+                    and frame.f_code.co_filename in traced:
+                moments += 1
+                if moments == moment:
+                    where = f"{kind} in {Path(frame.f_code.co_filename).name}:{frame.f_lineno}"
+                    signal.raise_signal(signal.SIGINT)
+        interrupted = True
+        sys.setprofile(event)
+        try:
+            with client.cluster_client(workers=1):
+                setting_up = interrupted = False
+        except KeyboardInterrupt:
+            pass
+        finally:
+            sys.setprofile(None)
+        assert list(tmp_path.iterdir()) == [], f"Ctrl-C at {where}: the folder is left"
+        assert all(cluster.closed for cluster in clusters), \
+            f"Ctrl-C at {where}: a cluster is left open"
+        if not interrupted:
+            break
+    assert moment > 50 and len(clusters) > 1, (moment, len(clusters))
 
 
 def live_group_members(group: int) -> list[int]:

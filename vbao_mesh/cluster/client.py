@@ -182,10 +182,12 @@ def private_folder(stack: contextlib.ExitStack) -> str:
         return stack.enter_context(tempfile.TemporaryDirectory(prefix="vbao-batch-"))
 
 
-def started_cluster(workers: int, private: str) -> LocalCluster:
+def started_cluster(workers: int, private: str, stack: contextlib.ExitStack) -> LocalCluster:
     """A LocalCluster of `workers` spawned processes, one thread each, keeping their
-    temporary files in the folder `private`; an interrupt while it starts (Ctrl-C, or SIGTERM
-    and SIGHUP made KeyboardInterrupt) kills the processes spawned so far and is raised.
+    temporary files in the folder `private`, closed as `stack` closes (that registered with
+    interrupts held, so one as the start ends cannot leave it open); an interrupt while it
+    starts (Ctrl-C, or SIGTERM and SIGHUP made KeyboardInterrupt) kills the processes spawned
+    so far and is raised.
 
     It starts in a thread of its own with SIGINT blocked, a mask that every thread it makes
     and every worker process inherits: a terminal's Ctrl-C goes to every process of its
@@ -211,10 +213,17 @@ def started_cluster(workers: int, private: str) -> LocalCluster:
     # started it: started here first, it leaves the cluster's threads as they are
     multiprocessing.resource_tracker.ensure_running()
     others = set(multiprocessing.active_children())
+    registered = False
     try:
         threading.Thread(target=start, name="vbao local cluster start", daemon=True).start()
-        return made.result()
+        cluster = made.result()
+        with interrupts_held():
+            stack.push(cluster)   # its __exit__ closes it; LocalCluster is started on return
+            registered = True
+        return cluster
     except KeyboardInterrupt:
+        if registered:   # the stack closes it
+            raise
         while True:   # the thread has begun (and is waited for), or never will
             with contextlib.suppress(KeyboardInterrupt):
                 with gate:
@@ -274,7 +283,7 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
             # survive a fork, and a worker must build its own OpenCL runtime
             with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
                                   "temporary-directory": private}):
-                cluster = stack.enter_context(started_cluster(workers, private))
+                cluster = started_cluster(workers, private, stack)
             client = stack.enter_context(Client(cluster))
             try:
                 yield client
