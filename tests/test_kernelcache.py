@@ -68,14 +68,18 @@ def mesh(work) -> Path:
 
 
 @pytest.mark.parametrize("device", PLATFORMS)
-def test_a_users_folder_named_as_pocl_cache_dir_loses_nothing(device, tmp_path, mesh):
+def test_a_users_folder_named_as_pocl_cache_dir_loses_nothing(device, tmp_path, mesh, warm):
     """`POCL_CACHE_DIR=$HOME vbao devices` deleted ~/.local/share whole (a 32-bit shared
     object below it), a folder holding a bc script, and hung on a FIFO named program.bc. Now
     every file of the user's survives, byte for byte, `vbao devices`, `--version` and a small
-    `vbao ao`, with a scratch $HOME, and nothing hangs."""
+    `vbao ao`, with a scratch $HOME, and nothing hangs. Beside the user's files the folder
+    holds PoCL's entries of the genuine kernels (a copy of the session's warm cache: no cold
+    build), which PoCL may rewrite."""
     folder = tmp_path / "mine"
     user_files(folder)
     before = snapshot(folder)
+    if device in warm:
+        shutil.copytree(warm[device], folder, dirs_exist_ok=True)
     env = environment(POCL_CACHE_DIR=str(folder), HOME=str(tmp_path / "home"),
                       VBAO_DEVICE=device)
     out = mesh.parent / "out.ply"
@@ -90,12 +94,14 @@ def test_a_users_folder_named_as_pocl_cache_dir_loses_nothing(device, tmp_path, 
 
 
 @pytest.fixture(scope="module")
-def warm(tmp_path_factory) -> Path:
+def version_cache(tmp_path_factory, warm) -> Path:
     """vbao's cache folder (XDG_CACHE_HOME) as one `vbao --version` left it: the kernels built
-    into vbao-mesh/pocl, the device's outcome in vbao-mesh/devices; to copy."""
+    into vbao-mesh/pocl (there already, copied from the session's warm cache), the device's
+    outcome in vbao-mesh/devices; to copy."""
     if not USABLE:
         pytest.skip("no OpenCL device builds kernels here")
     root = tmp_path_factory.mktemp("warm")
+    shutil.copytree(warm[USABLE[0].values[0]], root / "xdg" / "vbao-mesh" / "pocl")
     run = vbao(["--version"], environment(XDG_CACHE_HOME=str(root / "xdg"),
                                           VBAO_DEVICE=USABLE[0].values[0]), root)
     assert run.returncode == 0 and "OpenCL device: " in run.stdout, run.stderr
@@ -124,15 +130,17 @@ def damaged_entries(root: Path) -> list[Path]:
     return made
 
 
-def test_damaged_entries_in_the_users_folder_are_built_past_and_named_once(warm, tmp_path,
-                                                                          mesh, usable_device):
+def test_damaged_entries_in_the_users_folder_are_built_past_and_named_once(version_cache,
+                                                                          tmp_path, mesh,
+                                                                          usable_device):
     folder = tmp_path / "mine"
-    shutil.copytree(warm / "vbao-mesh" / "pocl", folder)
+    shutil.copytree(version_cache / "vbao-mesh" / "pocl", folder)
     made = damaged_entries(folder)
     before = snapshot(folder)
     env = environment(POCL_CACHE_DIR=str(folder), XDG_CACHE_HOME=str(tmp_path / "xdg"),
                       VBAO_DEVICE=usable_device)
-    shutil.copytree(warm / "vbao-mesh" / "devices", tmp_path / "xdg" / "vbao-mesh" / "devices")
+    shutil.copytree(version_cache / "vbao-mesh" / "devices",
+                    tmp_path / "xdg" / "vbao-mesh" / "devices")
     run = vbao(["--version"], env, mesh.parent)
     assert run.returncode == 0 and "OpenCL device: " in run.stdout, run.stderr
     warning = run.stderr.splitlines()
@@ -141,10 +149,11 @@ def test_damaged_entries_in_the_users_folder_are_built_past_and_named_once(warm,
     assert survived(before, folder) == []
 
 
-def test_damaged_entries_in_vbaos_own_folder_are_removed_and_nothing_else(warm, tmp_path,
-                                                                          mesh, usable_device):
+def test_damaged_entries_in_vbaos_own_folder_are_removed_and_nothing_else(version_cache,
+                                                                          tmp_path, mesh,
+                                                                          usable_device):
     own = tmp_path / "xdg" / "vbao-mesh" / "pocl"
-    shutil.copytree(warm, tmp_path / "xdg")
+    shutil.copytree(version_cache, tmp_path / "xdg")
     made = damaged_entries(own)
     user_files(own / "not-pocl")          # not of PoCL's layout: left alone
     (own / "AB" / "too-short").mkdir()
