@@ -100,10 +100,11 @@ def core_dumps_on() -> None:
 
 
 @pytest.mark.parametrize("device", USABLE)
-def test_a_probe_that_aborts_is_named_with_its_signal_and_leaves_no_core(device, tmp_path):
+def test_a_probe_that_aborts_is_named_with_its_signal_and_leaves_no_core(device, tmp_path,
+                                                                        warm):
     """A device whose runtime aborts (SIGABRT, as C++'s terminate does) once the kernels are
-    built: one line naming the device and the signal, the outcome not kept, and no core file
-    in the working folder of a process that allows them."""
+    built (from the session's warm cache): one line naming the device and the signal, the
+    outcome not kept, and no core file in the working folder of a process that allows them."""
     package = tmp_path / "vbao_mesh"
     shutil.copytree(Path(probe.__file__).parents[1], package,
                     ignore=shutil.ignore_patterns("__pycache__"))
@@ -116,7 +117,8 @@ def test_a_probe_that_aborts_is_named_with_its_signal_and_leaves_no_core(device,
     work.mkdir()
     run = subprocess.run([sys.executable, "-c", ABORTING, str(package), device],
                          capture_output=True, text=True, cwd=work, timeout=300,
-                         env=environment(XDG_CACHE_HOME=str(tmp_path / "cache")),
+                         env=environment(XDG_CACHE_HOME=str(tmp_path / "cache"),
+                                         POCL_CACHE_DIR=warm[device]),
                          preexec_fn=core_dumps_on)
     assert run.returncode == 0, run.stderr
     passed_and_lasting, failure = run.stdout.splitlines()
