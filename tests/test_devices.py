@@ -9,6 +9,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -162,15 +163,33 @@ def pocl_folder(caches: Path, owner: str) -> Path:
     return caches / "xdg" / "vbao-mesh" / "pocl" if owner == "vbao's" else caches / "pocl"
 
 
+def read_since(folder: Path, nanoseconds: int) -> set[Path]:
+    """The entries of PoCL's cache `folder` whose last_accessed (touched as PoCL reads or
+    writes the entry) changed at or after `nanoseconds` (time.time_ns())."""
+    return {entry for entry in kernelcache.entries(folder)
+            if (entry / "last_accessed").is_file()
+            and (entry / "last_accessed").stat().st_mtime_ns >= nanoseconds}
+
+
 @pytest.fixture(scope="module")
-def filled_caches(tmp_path_factory):
+def filled_caches(tmp_path_factory, warm):
     """Per device, caches that one run filled (its builds in vbao's folder, and a copy in the
-    folder POCL_CACHE_DIR names), and the counts it printed."""
+    folder POCL_CACHE_DIR names), and the counts it printed. The run starts from a copy of the
+    session's warm cache (no cold build), whose entries it did not read are then removed: the
+    folder holds the run's own entries only, as a cold run leaves it."""
     def filled(device: str) -> tuple[Path, str]:
         if device not in made:
             caches = tmp_path_factory.mktemp("caches")
+            own = pocl_folder(caches, "vbao's")
+            if device in warm:
+                shutil.copytree(warm[device], own)
+            began = time.time_ns()
             first = count_cube(caches, device, "vbao's")
             assert first.returncode == 0, first.stderr
+            used = read_since(own, began)
+            assert used, "the run read no entry of its cache"
+            for entry in set(kernelcache.entries(own)) - used:
+                shutil.rmtree(entry)
             shutil.copytree(pocl_folder(caches, "vbao's"), pocl_folder(caches, "the user's"))
             made[device] = caches, first.stdout
         return made[device]
