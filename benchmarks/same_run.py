@@ -27,7 +27,6 @@ import vbao_mesh.engine.opencl as opencl
 opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
 from vbao_mesh import compute
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
-from vbao_mesh.engine import probe
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.raster import Rasteriser
 from vbao_mesh.engine.sphere import viewpoint_directions
@@ -46,14 +45,14 @@ for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
     if counts_only == "1":
         rasteriser.counts()
+        used = rasteriser.rt.device_name
     else:
-        compute(vertices, faces, viewpoints=int(views), resolution=resolution,
-                device=device or None)
+        used = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
+                       device=device or None).device
     took = (time.perf_counter() - wall, time.process_time() - cpu)
     if run and (best is None or took[0] < best[0]):
         best = took
-print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1],
-                      device=probe.runtime(device or None).device_name)))
+print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], device=used)))
 """
 
 
