@@ -223,6 +223,40 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     assert list(temporary.iterdir()) == [], "no temporary file is left"
 
 
+@pytest.mark.parametrize("later", [0.05, 0.3])
+def test_a_second_ctrl_c_while_the_batch_shuts_down_ends_it_as_one_does(tmp_path, later):
+    """Ctrl-C, then Ctrl-C again `later` seconds after (the workers being stopped, the cluster
+    closing, its folder being removed): one line, exit as interrupted, at once, no temporary
+    file left and no process of the batch's alive. (Before: Dask's errors on stderr, 11 s.)"""
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    folder, out = six_dragons(tmp_path)
+    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
+                            str(out), "--viewpoints", "162", "--resolution", "320x240",
+                            "--quiet", "--workers", "1"], start_new_session=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "TMPDIR": str(temporary)})
+    try:
+        waited_for_records(run, out / "vbao-batch.jsonl", 1)
+        os.killpg(run.pid, signal.SIGINT)
+        time.sleep(later)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(run.pid, signal.SIGINT)
+        began = time.monotonic()
+        _, err = run.communicate(timeout=START_SECONDS)
+        ended = time.monotonic() - began
+        alive = live_group_members(run.pid)
+    finally:
+        killed([run])
+    # killed by the second SIGINT once all was done (Python's own handler is gone as it ends)
+    # reads as 130 to a shell too
+    assert run.returncode in (128 + signal.SIGINT, -signal.SIGINT), (run.returncode, err)
+    assert err == "vbao: interrupted\n", err
+    assert ended < 5, f"the shutdown took {ended:.1f} s after the second Ctrl-C"
+    assert alive == [], "a process of the batch outlived it"
+    assert list(temporary.iterdir()) == [], "no temporary file is left"
+
+
 CHANNEL = ("a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
 
 
@@ -1040,3 +1074,76 @@ def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leav
     assert left == [], "no process of the run is left"
     assert list(temporary.iterdir()) == [], "no temporary file is left"
     assert not out.exists(), "no report, nor the folder made for it"
+
+
+def test_ctrl_c_at_any_moment_of_the_local_clusters_teardown_leaves_nothing_open(
+        tmp_path, monkeypatch):
+    """A second Ctrl-C, at each moment in turn where Python lets it land, while a batch's
+    local cluster shuts down after its work (the client closing, the cluster closing, the
+    private folder, holding the workers' files, being removed): the interrupt is raised, the
+    private folder is gone, and every cluster is closed or its workers stopped at once. The
+    cluster and client are stand-ins; the cluster's close is traced as a slow one would be."""
+    from vbao_mesh.cluster import client
+    clusters: list = []
+
+    class Nanny:
+        pid = None
+
+        def __init__(self, cluster) -> None:
+            self.cluster = cluster
+
+        def close_gracefully(self) -> None:
+            self.cluster.stopped = True
+
+    class Cluster:
+        def __init__(self, **options) -> None:
+            self.closed = self.stopped = False
+            self.workers = {"worker": Nanny(self)}
+            clusters.append(self)
+
+        def close(self) -> None:
+            for _ in range(3):   # a close that waits: moments an interrupt can land in
+                time.monotonic()
+            self.closed = True
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exception) -> None:
+            self.close()
+    monkeypatch.setattr(client, "LocalCluster", Cluster)
+    monkeypatch.setattr(client, "Client", lambda cluster: contextlib.nullcontext(cluster))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    import shutil
+    traced = {client.__file__, tempfile.__file__, contextlib.__file__, shutil.__file__,
+              __file__}
+    for moment in itertools.count(1):
+        moments, tearing_down, where = 0, False, ""
+
+        def event(frame, kind, arg) -> None:
+            nonlocal moments, where
+            if kind in ("call", "c_return") and tearing_down \
+                    and frame.f_code.co_filename in traced:
+                moments += 1
+                if moments == moment:
+                    where = f"{kind} in {Path(frame.f_code.co_filename).name}:{frame.f_lineno}"
+                    signal.raise_signal(signal.SIGINT)
+        interrupted = False
+        sys.setprofile(event)
+        try:
+            with client.cluster_client(workers=1):
+                private, = tmp_path.iterdir()
+                (private / "worker-1").mkdir()   # the workers' files, as Dask leaves them
+                (private / "worker-1" / "storage").write_bytes(b"spilled")
+                (private / "read-1.ply").write_bytes(b"ply")
+                tearing_down = True
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            sys.setprofile(None)
+        assert list(tmp_path.iterdir()) == [], f"Ctrl-C at {where}: the folder is left"
+        assert all(cluster.closed or cluster.stopped for cluster in clusters), \
+            f"Ctrl-C at {where}: a cluster is left open, its workers running"
+        if not interrupted:
+            break
+    assert moment > 20, moment

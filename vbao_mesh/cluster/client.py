@@ -24,7 +24,8 @@ import signal
 import tempfile
 import threading
 import time
-from collections.abc import Iterable, Iterator
+import types
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
 from pathlib import Path
 
@@ -143,31 +144,41 @@ def pocl_environment(workers: int) -> dict[str, str]:
 
 
 @contextlib.contextmanager
-def interrupts_held() -> Iterator[None]:
-    """Ctrl-C, SIGTERM and SIGHUP arriving inside the block take effect as it ends (each is
-    raised again then, to its handler as it was), not in its midst: for steps that must not
-    be split, such as making a folder and registering its removal. Python runs signal
-    handlers in the main thread only; in another thread the block runs as it is."""
+def interrupts_held(now: bool = True, meanwhile: Callable[[], None] | None = None
+                    ) -> Iterator[types.SimpleNamespace]:
+    """Ctrl-C, SIGTERM and SIGHUP arriving while the block holds them take effect as it ends
+    (each is raised again then, to its handler as it was), not in its midst: for steps that
+    must not be split, such as making a folder and registering its removal. It holds them
+    from the start, or with `now=False` from the moment the block sets `.now = True` on what
+    it is given (a store, which no signal can split, where a call could be); till then they
+    take effect at once. `meanwhile`, if given, runs at each held arrival, to hasten a wait in
+    the block. Python runs signal handlers in the main thread only; in another thread the
+    block runs as it is."""
+    held = types.SimpleNamespace(now=now)
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield held
         return
     saved = {number: signal.getsignal(number) for number in HELD_SIGNALS}
     saved = {number: handler for number, handler in saved.items() if handler is not None}
     arrived: list[int] = []
-    holding = True
+    ended = False
 
     def hold(number: int, frame) -> None:
-        if holding:
+        if held.now and not ended:
             arrived.append(number)
-        else:   # the block has ended, its handlers not all back yet: this one's is now
+            if meanwhile is not None:
+                meanwhile()
+        elif not ended and callable(saved[number]):   # not held yet: as it was
+            saved[number](number, frame)
+        else:   # the block has ended, its handlers not all back yet (or a default action)
             signal.signal(number, saved[number])
             signal.raise_signal(number)
     try:
         for number in saved:
             signal.signal(number, hold)
-        yield
+        yield held
     finally:
-        holding = False   # one store: from here on a signal takes effect at once
+        ended = True   # one store: from here on a signal takes effect at once
         for number, handler in saved.items():
             signal.signal(number, handler)
         for number in arrived:
@@ -256,6 +267,7 @@ def stop_at_once(cluster: LocalCluster) -> None:
     """Kill the local workers' processes, not to be restarted: the task a worker was running
     when interrupted must not land its output afterwards. (Its staging folder stays; the
     caller removes it once the cluster has closed.)"""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # nannies telling of it: no news
     for nanny in list(cluster.workers.values()):
         nanny.close_gracefully()  # the nanny's word for "do not restart the worker"
         if nanny.pid:
@@ -275,21 +287,31 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None
     logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
     if scheduler is None:
         workers = workers or default_workers()
-        with contextlib.ExitStack() as stack:
-            # the workers' temporary files (private read folders, Dask's scratch space) go
-            # in a folder of this run's, removed after they are stopped, even killed
-            private = private_folder(stack)
-            # spawned, whatever the user's Dask configuration says: PoCL's threads do not
-            # survive a fork, and a worker must build its own OpenCL runtime
-            with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
-                                  "temporary-directory": private}):
-                cluster = started_cluster(workers, private, stack)
-            client = stack.enter_context(Client(cluster))
+        stack, started = contextlib.ExitStack(), []
+        with interrupts_held(now=False, meanwhile=lambda: [stop_at_once(cluster)
+                                                           for cluster in started]) as held:
             try:
-                yield client
-            except KeyboardInterrupt:
-                stop_at_once(cluster)
-                raise
+                # the workers' temporary files (private read folders, Dask's scratch space)
+                # go in a folder of this run's, removed after they are stopped, even killed
+                private = private_folder(stack)
+                # spawned, whatever the user's Dask configuration says: PoCL's threads do
+                # not survive a fork, and a worker must build its own OpenCL runtime
+                with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                                      "temporary-directory": private}):
+                    started.append(started_cluster(workers, private, stack))
+                client = stack.enter_context(Client(started[0]))
+                try:
+                    yield client
+                except KeyboardInterrupt:
+                    held.now = True
+                    stop_at_once(started[0])
+                    raise
+            finally:
+                # the client, the cluster, then the folder, all of them and in that order:
+                # from this store on, an interrupt (a second Ctrl-C) stops the workers at
+                # once instead of splitting the teardown, and is raised when it is done
+                held.now = True
+                stack.close()
         return
     # what went wrong is said in one line by the caller, not logged by Dask as it happens
     for name in ("distributed", "distributed.client"):   # Dask's own logging levels
