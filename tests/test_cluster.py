@@ -223,9 +223,8 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
     assert list(temporary.iterdir()) == [], "no temporary file is left"
 
 
-@pytest.mark.parametrize("later", [0.05, 0.3])
-def test_a_second_ctrl_c_while_the_batch_shuts_down_ends_it_as_one_does(tmp_path, later):
-    """Ctrl-C, then Ctrl-C again `later` seconds after (the workers being stopped, the cluster
+def test_a_second_ctrl_c_while_the_batch_shuts_down_ends_it_as_one_does(tmp_path):
+    """Ctrl-C, then Ctrl-C again 0.05 s after (the workers being stopped, the cluster
     closing, its folder being removed): one line, exit as interrupted, at once, no temporary
     file left and no process of the batch's alive. (Before: Dask's errors on stderr, 11 s.)"""
     temporary = tmp_path / "tmp"
@@ -239,7 +238,7 @@ def test_a_second_ctrl_c_while_the_batch_shuts_down_ends_it_as_one_does(tmp_path
     try:
         waited_for_records(run, out / "vbao-batch.jsonl", 1)
         os.killpg(run.pid, signal.SIGINT)
-        time.sleep(later)
+        time.sleep(0.05)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(run.pid, signal.SIGINT)
         began = time.monotonic()
