@@ -13,6 +13,8 @@ import sys
 import tempfile
 import threading
 import time
+import types
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -952,56 +954,84 @@ def test_an_interrupt_the_instant_the_private_folder_is_made_removes_it_and_star
     assert clusters == [], "a cluster was started after the interrupt"
 
 
+class StandInCluster:
+    """A local cluster's stand-in, its close a wait (moments an interrupt can land in) and its
+    workers a nanny that records being stopped at once."""
+    made: list = []
+
+    def __init__(self, **options) -> None:
+        self.closed = self.stopped = False
+        self.workers = {"worker": types.SimpleNamespace(pid=None,
+                                                        close_gracefully=self.stop)}
+        self.made.append(self)
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    def close(self) -> None:
+        for _ in range(3):
+            time.monotonic()
+        self.closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exception) -> None:
+        self.close()
+
+
+@pytest.fixture
+def stand_ins(tmp_path, monkeypatch):
+    """cluster.client with stand-ins for Dask's LocalCluster and Client, the temporary folder
+    in tmp_path: (the module, the clusters it made)."""
+    from vbao_mesh.cluster import client
+    monkeypatch.setattr(StandInCluster, "made", [])
+    monkeypatch.setattr(client, "LocalCluster", StandInCluster)
+    monkeypatch.setattr(client, "Client", lambda cluster: contextlib.nullcontext(cluster))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    return client, StandInCluster.made
+
+
+def ctrl_c_at(moment: int, traced: set[str], body: Callable[[types.SimpleNamespace], None]
+              ) -> tuple[bool, str]:
+    """Run body(phase) with Ctrl-C raised at its `moment`-th moment (a function's start, a
+    builtin call's return: where the interpreter runs signal handlers) in the files `traced`
+    while it sets `phase.on`: whether KeyboardInterrupt came out of it, and where it landed."""
+    phase, moments, where = types.SimpleNamespace(on=False), 0, ""
+
+    def event(frame, kind, arg) -> None:
+        nonlocal moments, where
+        if kind in ("call", "c_return") and phase.on and frame.f_code.co_filename in traced:
+            moments += 1
+            if moments == moment:
+                where = f"{kind} in {Path(frame.f_code.co_filename).name}:{frame.f_lineno}"
+                signal.raise_signal(signal.SIGINT)
+    sys.setprofile(event)
+    try:
+        body(phase)
+    except KeyboardInterrupt:
+        return True, where
+    finally:
+        sys.setprofile(None)
+    return False, where
+
+
 def test_ctrl_c_at_any_moment_of_the_local_clusters_setup_leaves_nothing_open(
-        tmp_path, monkeypatch):
-    """Ctrl-C at each moment in turn where Python lets it land (a function's start, a builtin
-    call's return: where the interpreter runs signal handlers) in a local cluster's set-up,
+        tmp_path, stand_ins):
+    """Ctrl-C at each moment in turn where Python lets it land in a local cluster's set-up,
     in cluster.client's, tempfile's and contextlib's code, from the private folder's making
     until the client is given (the cluster and client are stand-ins): the interrupt is raised,
     the private folder is gone, and every cluster started is closed. The last try runs the
     whole set-up uninterrupted."""
-    from vbao_mesh.cluster import client
-    clusters: list = []
+    client, clusters = stand_ins
 
-    class Cluster:
-        workers: dict = {}
-
-        def __init__(self, **options) -> None:
-            self.closed = False
-            clusters.append(self)
-
-        def close(self) -> None:
-            self.closed = True
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exception) -> None:
-            self.close()
-    monkeypatch.setattr(client, "LocalCluster", Cluster)
-    monkeypatch.setattr(client, "Client", lambda cluster: contextlib.nullcontext(cluster))
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    traced = {client.__file__, tempfile.__file__, contextlib.__file__}
+    def set_up(phase) -> None:
+        phase.on = True
+        with client.cluster_client(workers=1):
+            phase.on = False
     for moment in itertools.count(1):
-        moments, setting_up, where = 0, True, ""
-
-        def event(frame, kind, arg) -> None:
-            nonlocal moments, where
-            if kind in ("call", "c_return") and setting_up \
-                    and frame.f_code.co_filename in traced:
-                moments += 1
-                if moments == moment:
-                    where = f"{kind} in {Path(frame.f_code.co_filename).name}:{frame.f_lineno}"
-                    signal.raise_signal(signal.SIGINT)
-        interrupted = True
-        sys.setprofile(event)
-        try:
-            with client.cluster_client(workers=1):
-                setting_up = interrupted = False
-        except KeyboardInterrupt:
-            pass
-        finally:
-            sys.setprofile(None)
+        interrupted, where = ctrl_c_at(
+            moment, {client.__file__, tempfile.__file__, contextlib.__file__}, set_up)
         assert list(tmp_path.iterdir()) == [], f"Ctrl-C at {where}: the folder is left"
         assert all(cluster.closed for cluster in clusters), \
             f"Ctrl-C at {where}: a cluster is left open"
@@ -1076,70 +1106,26 @@ def test_an_interrupt_while_the_local_cluster_starts_ends_the_batch_at_once_leav
 
 
 def test_ctrl_c_at_any_moment_of_the_local_clusters_teardown_leaves_nothing_open(
-        tmp_path, monkeypatch):
+        tmp_path, stand_ins):
     """A second Ctrl-C, at each moment in turn where Python lets it land, while a batch's
     local cluster shuts down after its work (the client closing, the cluster closing, the
     private folder, holding the workers' files, being removed): the interrupt is raised, the
     private folder is gone, and every cluster is closed or its workers stopped at once. The
     cluster and client are stand-ins; the cluster's close is traced as a slow one would be."""
-    from vbao_mesh.cluster import client
-    clusters: list = []
-
-    class Nanny:
-        pid = None
-
-        def __init__(self, cluster) -> None:
-            self.cluster = cluster
-
-        def close_gracefully(self) -> None:
-            self.cluster.stopped = True
-
-    class Cluster:
-        def __init__(self, **options) -> None:
-            self.closed = self.stopped = False
-            self.workers = {"worker": Nanny(self)}
-            clusters.append(self)
-
-        def close(self) -> None:
-            for _ in range(3):   # a close that waits: moments an interrupt can land in
-                time.monotonic()
-            self.closed = True
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exception) -> None:
-            self.close()
-    monkeypatch.setattr(client, "LocalCluster", Cluster)
-    monkeypatch.setattr(client, "Client", lambda cluster: contextlib.nullcontext(cluster))
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     import shutil
+    client, clusters = stand_ins
+
+    def work_then_tear_down(phase) -> None:
+        with client.cluster_client(workers=1):
+            private, = tmp_path.iterdir()
+            (private / "worker-1").mkdir()   # the workers' files, as Dask leaves them
+            (private / "worker-1" / "storage").write_bytes(b"spilled")
+            (private / "read-1.ply").write_bytes(b"ply")
+            phase.on = True
     traced = {client.__file__, tempfile.__file__, contextlib.__file__, shutil.__file__,
               __file__}
     for moment in itertools.count(1):
-        moments, tearing_down, where = 0, False, ""
-
-        def event(frame, kind, arg) -> None:
-            nonlocal moments, where
-            if kind in ("call", "c_return") and tearing_down \
-                    and frame.f_code.co_filename in traced:
-                moments += 1
-                if moments == moment:
-                    where = f"{kind} in {Path(frame.f_code.co_filename).name}:{frame.f_lineno}"
-                    signal.raise_signal(signal.SIGINT)
-        interrupted = False
-        sys.setprofile(event)
-        try:
-            with client.cluster_client(workers=1):
-                private, = tmp_path.iterdir()
-                (private / "worker-1").mkdir()   # the workers' files, as Dask leaves them
-                (private / "worker-1" / "storage").write_bytes(b"spilled")
-                (private / "read-1.ply").write_bytes(b"ply")
-                tearing_down = True
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            sys.setprofile(None)
+        interrupted, where = ctrl_c_at(moment, traced, work_then_tear_down)
         assert list(tmp_path.iterdir()) == [], f"Ctrl-C at {where}: the folder is left"
         assert all(cluster.closed or cluster.stopped for cluster in clusters), \
             f"Ctrl-C at {where}: a cluster is left open, its workers running"
