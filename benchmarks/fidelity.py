@@ -21,7 +21,9 @@ each with its seconds:
 - `measure="visibility"` (formula (8) from the same counts, the default views);
 - MeshLab's ambient occlusion (`compute_scalar_ambient_occlusion`, 64 rays, its face quality)
   on the mesh as it is and moved to its bounding sphere's centre.
-Unseen faces (PMI NaN) rank as the most occluded.
+Unseen faces (PMI NaN) rank as the most occluded. Each mesh's header also gives the share of
+faces at the reference's largest value (1 where they see the whole sky: 50 % of the torus, 56 %
+of the box) and the highest rho a map that ties none of them can reach (`tie_ceiling`).
 
 Then SPEC §5's legibility figures: vertex AO IQR (p75 - p25) and median after the
 face-to-vertex transfer and `--smooth` passes, over the vertices faces use, for the default map
@@ -120,6 +122,15 @@ def rank_correlation(values: np.ndarray, reference: np.ndarray) -> float:
                                        reference[keep]).statistic)
 
 
+def tie_ceiling(reference: np.ndarray) -> float:
+    """The highest Spearman rho against `reference` (F,; NaN left out) of any values with no
+    ties: rho between its tied ranks and the same ranks with the ties broken (in any order; it
+    is sqrt(1 - t^3) for one tie of a share t of the faces)."""
+    finite = reference[np.isfinite(reference)]
+    return float(scipy.stats.spearmanr(finite, scipy.stats.rankdata(finite, method="ordinal"))
+                 .statistic)
+
+
 def timed(function, *args, **kwargs):
     start = time.perf_counter()
     value = function(*args, **kwargs)
@@ -164,8 +175,11 @@ def main() -> None:
         row["MeshLab AO"] = timed(meshlab_face_ao, vertices, faces)
         centre = bounding_sphere(vertices, faces)[0]
         row["MeshLab AO centred"] = timed(meshlab_face_ao, vertices - centre, faces)
+        finite = reference[np.isfinite(reference)]
         print(f"\n{name}: {len(faces):,} faces, reference {ray_seconds:.1f} s, "
-              f"mean {np.nanmean(reference):.3f}", flush=True)
+              f"mean {finite.mean():.3f}, {np.mean(finite == finite.max()):.1%} of the faces at "
+              f"its largest value {finite.max():g} (a map that ties none reaches at most "
+              f"{tie_ceiling(reference):.3f})", flush=True)
         for label, (values, seconds) in row.items():
             print(f"  {label:<30} {rank_correlation(values, reference):6.3f}  ({seconds:.2f} s)",
                   flush=True)
