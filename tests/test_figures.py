@@ -202,6 +202,19 @@ def test_classic_ao_of_a_mesh_far_from_the_origin_equals_the_centred_meshs():
     np.testing.assert_allclose(meshlab_ambient_occlusion(far, faces), here, atol=1e-6)
 
 
+def test_classic_ao_of_a_large_mesh_equals_the_same_mesh_at_unit_size():
+    """The tolerance by which Embree's rays leave their face does not grow with the mesh either:
+    the shared dragon scaled to a bounding radius of 1024 units (lucy's is 920) paints open faces
+    black. It runs on the mesh scaled to a unit bounding radius too (which changes no
+    occlusion), so the classic panel does not depend on the mesh's units."""
+    vertices, faces = read_arrays(DRAGON)
+    centre, radius = vbao_mesh.bounding_sphere(vertices, faces)
+    unit = (vertices - centre) / radius
+    here = meshlab_ambient_occlusion(unit, faces)
+    assert (here == 0).mean() < 0.01  # the unit mesh's open faces are open
+    np.testing.assert_allclose(meshlab_ambient_occlusion(unit * 1024.0, faces), here, atol=1e-6)
+
+
 def test_the_classic_panel_of_vbao_compare_does_not_move_with_the_mesh(tmp_path):
     vertices, faces = read_arrays(DRAGON)
     centred = vertices - vbao_mesh.bounding_sphere(vertices, faces)[0]

@@ -194,7 +194,8 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         commands, "compare", "viewpoint-based AO beside MeshLab's classic AO",
         "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
         "(compute_scalar_ambient_occlusion, Embree, run on the mesh moved to its bounding "
-        "sphere's centre, where its float32 rays keep their precision), from the same camera, "
+        "sphere's centre and scaled to a unit radius, where its float32 rays keep their "
+        "precision), from the same camera, "
         "as in the paper's Figure 3: MeshLab's vertex AO goes through the same --clip "
         "percentiles over the vertices as our map over the faces, mapped linearly (with "
         "--measure visibility, neither is clipped); our panel takes --tone (linear or "
