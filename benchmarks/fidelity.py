@@ -20,7 +20,9 @@ each with its seconds:
 - the default map (`compute`'s ao_face with its defaults);
 - `measure="visibility"` (formula (8) from the same counts, the default views);
 - MeshLab's ambient occlusion (`compute_scalar_ambient_occlusion`, 64 rays, its face quality)
-  on the mesh as it is and moved to its bounding sphere's centre.
+  on the mesh as it is, moved to its bounding sphere's centre, and moved there and scaled to a
+  unit bounding radius (as `vbao compare` runs it: the filter's rays leave their faces by an
+  offset that does not grow with the mesh).
 Unseen faces (PMI NaN) rank as the most occluded. Each mesh's header also gives the share of
 faces at the reference's largest value (1 where they see the whole sky: 50 % of the torus, 56 %
 of the box) and the highest rho a map that ties none of them can reach (`tie_ceiling`).
@@ -173,8 +175,10 @@ def main() -> None:
         visibility, seconds = timed(compute, vertices, faces, measure="visibility", **options)
         row["visibility"] = (visibility.ao_face, seconds)
         row["MeshLab AO"] = timed(meshlab_face_ao, vertices, faces)
-        centre = bounding_sphere(vertices, faces)[0]
+        centre, radius = bounding_sphere(vertices, faces)
         row["MeshLab AO centred"] = timed(meshlab_face_ao, vertices - centre, faces)
+        row["MeshLab AO centred, radius 1"] = timed(meshlab_face_ao, (vertices - centre) / radius,
+                                                    faces)
         finite = reference[np.isfinite(reference)]
         print(f"\n{name}: {len(faces):,} faces, reference {ray_seconds:.1f} s, "
               f"mean {finite.mean():.3f}, {np.mean(finite == finite.max()):.1%} of the faces at "
