@@ -1,8 +1,9 @@
 """A real glTF client for the tests: Debian's three.js (libjs-three, r111: three.min.js and
 examples/js/loaders/GLTFLoader.js) in Debian's headless Chromium, with WebGL on its software
 path (SwiftShader through ANGLE; `--use-gl=swiftshader` gives no WebGL in Chromium 156). The
-page parses a .glb embedded in it, renders one frame from a camera the test gives, and
-Chromium saves a screenshot. Every run is bounded: past its time the browser's whole process
+page parses .glb files embedded in it, renders one frame of each from a camera the test gives,
+in a canvas of its own, and Chromium saves one screenshot of them all (one browser start for
+many pictures). Every run is bounded: past its time the browser's whole process
 group is killed."""
 from __future__ import annotations
 
@@ -45,25 +46,33 @@ def missing() -> str | None:
     return None
 
 
-def page(glb: bytes, *, eye, target, up, fovy: float, size: tuple[int, int],
-         ambient: float = 0.0, directional: float = 0.0) -> str:
-    """The HTML of a page that shows `glb` with THREE.GLTFLoader: a perspective camera at
-    `eye` looking at `target` with image-up `up`, vertical field of view `fovy` radians,
-    `size` (W, H) pixels, an ambient (indirect) and a headlight directional (direct) light of
-    the given intensities, linear output. It logs "vbao: rendered {...}" or "vbao: error ..."."""
+def scene(glb: bytes, *, eye, target, up, fovy: float, size: tuple[int, int],
+          ambient: float = 0.0, directional: float = 0.0) -> dict:
+    """One picture for `page`: `glb` shown with THREE.GLTFLoader by a perspective camera at
+    `eye` looking at `target` with image-up `up`, vertical field of view `fovy` radians, `size`
+    (W, H) pixels, under an ambient (indirect) and a headlight directional (direct) light of the
+    given intensities, linear output."""
     width, height = size
+    return dict(glb=base64.b64encode(glb).decode(), eye=list(map(float, eye)),
+                target=list(map(float, target)), up=list(map(float, up)),
+                fovy=float(np.degrees(fovy)), width=width, height=height, ambient=ambient,
+                directional=directional)
+
+
+def page(scenes: list[dict]) -> str:
+    """The HTML of a page that shows each of `scenes` in a canvas of its own, one below the
+    other, each with its own renderer, camera and lights (nothing shared between them). When
+    every one has rendered it logs "vbao: rendered [{...}, ...]" (what each loader made of the
+    material), or "vbao: error ..."."""
     scripts = "\n".join(f'<script src="{path.as_uri()}"></script>' for path in SCRIPTS)
-    setup = json.dumps(dict(eye=list(map(float, eye)), target=list(map(float, target)),
-                            up=list(map(float, up)), fovy=float(np.degrees(fovy)),
-                            width=width, height=height, ambient=ambient,
-                            directional=directional))
     return f"""<!doctype html><html><head><meta charset="utf-8">
 <style>html, body {{ margin: 0; padding: 0; overflow: hidden;
-  background: rgb{BACKGROUND}; }}</style>
+  background: rgb{BACKGROUND}; }} canvas {{ display: block; }}</style>
 {scripts}</head><body><script>
-var setup = {setup};
-var glb = Uint8Array.from(atob("{base64.b64encode(glb).decode()}"), c => c.charCodeAt(0));
-try {{
+var scenes = {json.dumps(scenes)};
+var found = new Array(scenes.length), left = scenes.length;
+function show(setup, index) {{
+  var glb = Uint8Array.from(atob(setup.glb), c => c.charCodeAt(0));
   var renderer = new THREE.WebGLRenderer({{preserveDrawingBuffer: true, antialias: false}});
   renderer.setPixelRatio(1);
   renderer.setSize(setup.width, setup.height);
@@ -86,16 +95,17 @@ try {{
   }}
   new THREE.GLTFLoader().parse(glb.buffer, "", function (gltf) {{
     scene.add(gltf.scene);
-    var found = {{}};
+    found[index] = {{}};
     gltf.scene.traverse(function (node) {{
-      if (node.isMesh) found = {{aoMap: !!node.material.aoMap, map: !!node.material.map,
+      if (node.isMesh) found[index] = {{aoMap: !!node.material.aoMap, map: !!node.material.map,
         vertexColors: node.material.vertexColors, uv2: !!node.geometry.attributes.uv2,
         uv: !!node.geometry.attributes.uv, material: node.material.type}};
     }});
     renderer.render(scene, camera);
-    console.log("vbao: rendered " + JSON.stringify(found));
+    if (--left == 0) console.log("vbao: rendered " + JSON.stringify(found));
   }}, function (error) {{ console.log("vbao: error " + error); }});
-}} catch (error) {{ console.log("vbao: error " + error); }}
+}}
+try {{ scenes.forEach(show); }} catch (error) {{ console.log("vbao: error " + error); }}
 </script></body></html>"""
 
 
@@ -103,11 +113,13 @@ class BrowserFailed(RuntimeError):
     """Chromium ended without a screenshot, or the page logged an error."""
 
 
-def screenshot(html: str, size: tuple[int, int],
-               seconds: float = SECONDS) -> tuple[np.ndarray, dict]:
-    """RGB (H, W, 3) uint8 of Chromium's screenshot of the page `html`, and what the page
-    logged after "vbao: rendered" (a dict); BrowserFailed otherwise. A fresh profile each run;
-    the browser's process group is killed past `seconds`."""
+def screenshots(scenes: list[dict], seconds: float = SECONDS) -> list[tuple[np.ndarray, dict]]:
+    """Per scene (see `scene`), RGB (H, W, 3) uint8 of its canvas in Chromium's screenshot of
+    `page(scenes)`, and what the page logged for it after "vbao: rendered" (a dict);
+    BrowserFailed otherwise. One browser run for all of them, in a fresh profile; its process
+    group is killed past `seconds`."""
+    size = (max(setup["width"] for setup in scenes), sum(setup["height"] for setup in scenes))
+    html = page(scenes)
     with tempfile.TemporaryDirectory(prefix="vbao-browser-") as private:
         folder = Path(private)
         (folder / "page.html").write_text(html)
@@ -135,4 +147,10 @@ def screenshot(html: str, size: tuple[int, int],
             raise BrowserFailed(f"no rendered page (exit {process.returncode}): "
                                 f"{said or tail}")
         with Image.open(shot) as image:
-            return np.asarray(image.convert("RGB")), json.loads(said[-1][len("rendered "):])
+            picture = np.asarray(image.convert("RGB"))
+        if picture.shape[:2] != (size[1], size[0]):
+            raise BrowserFailed(f"a screenshot of {picture.shape[1]}x{picture.shape[0]} pixels, "
+                                f"not {size[0]}x{size[1]}")
+        tops = np.cumsum([0] + [setup["height"] for setup in scenes])
+        return [(picture[top:top + setup["height"], :setup["width"]], found) for top, setup, found
+                in zip(tops, scenes, json.loads(said[-1][len("rendered "):]))]

@@ -63,31 +63,47 @@ def vertex_ao(vertices: np.ndarray) -> np.ndarray:
     return np.where((vertices[:, 2] == -1) & (vertices[:, 1] == 0), 0.25, 1.0)
 
 
-def shoot(tmp_path, into: str, ambient: float, directional: float, name: str):
-    """three.js's picture of the crease's .glb (RGB in [0, 1], (H, W, 3)), what its loader
-    made of the material, and from our renderer at the same camera: the texture seen at each
-    pixel (NaN off the mesh), each pixel's v, the pixels well inside the mesh (3 pixels off
-    its outline) and those well inside the floor."""
+CREASE_SHOTS = {"ambient": ("occlusion", 1.0, 0.0),   # name: into, ambient, directional
+                "direct": ("occlusion", 0.0, 1.0), "colour": ("base-colour", 0.0, 1.0)}
+
+
+@pytest.fixture(scope="module")
+def crease_shots(tmp_path_factory) -> dict[str, tuple[np.ndarray, dict]]:
+    """Per name of CREASE_SHOTS, three.js's picture of the crease's .glb written with its
+    `into`, under its lights (RGB in [0, 1], (H, W, 3)), and what its loader made of the
+    material: all from one browser run (a browser start is most of a picture's time)."""
+    folder = tmp_path_factory.mktemp("gltf")
     vertices, faces, uvs = crease()
     mesh = baked.BakedMesh(vertices, faces, uvs, made_texture(), vertex_ao=vertex_ao(vertices))
-    glb = baked.write_baked(tmp_path / f"{name}.glb", mesh, into=into)[0].read_bytes()
     camera = picture_camera(vertices, faces, VIEW, SIZE)
-    right, up, forward = camera.frames()
-    shot, found = browser.screenshot(browser.page(glb, eye=camera.eyes[0], target=camera.target,
-                                                  up=up[0], fovy=camera.fovy, size=SIZE,
-                                                  ambient=ambient, directional=directional),
-                                     SIZE)
-    Image.fromarray(shot).save(tmp_path / f"{name}.png")   # kept for a person to look at
+    up = camera.frames()[1][0]
+    scenes = [browser.scene(baked.write_baked(folder / f"{name}.glb", mesh, into=into)[0]
+                            .read_bytes(), eye=camera.eyes[0], target=camera.target, up=up,
+                            fovy=camera.fovy, size=SIZE, ambient=ambient, directional=directional)
+              for name, (into, ambient, directional) in CREASE_SHOTS.items()]
+    shots = dict(zip(CREASE_SHOTS, browser.screenshots(scenes)))
+    for name, (shot, _) in shots.items():
+        Image.fromarray(shot).save(folder / f"{name}.png")   # kept for a person to look at
+    return {name: (shot.astype(np.float64) / 255.0, found) for name, (shot, found) in shots.items()}
+
+
+def shoot(crease_shots: dict, name: str):
+    """The picture named `name` in `crease_shots` and what its loader made of the material,
+    and from our renderer at the same camera: the texture seen at each pixel (NaN off the
+    mesh), each pixel's v, the pixels well inside the mesh (3 pixels off its outline) and those
+    well inside the floor."""
+    vertices, faces, uvs = crease()
+    camera = picture_camera(vertices, faces, VIEW, SIZE)
     fragments = rasterise(vertices, faces, camera)[0]
-    ours = fragments.on_grid(textured(fragments, uvs, mesh.texture), np.nan)
+    ours = fragments.on_grid(textured(fragments, uvs, made_texture()), np.nan)
     v = fragments.on_grid(pixel_uvs(fragments, uvs)[:, 1], np.nan)
     inner = ndimage.binary_erosion(fragments.covered, iterations=3)
     floor = ndimage.binary_erosion(np.isin(fragments.face, FLOOR), iterations=3)
-    return shot.astype(np.float64) / 255.0, found, ours, v, inner, floor
+    return *crease_shots[name], ours, v, inner, floor
 
 
-def test_three_js_shows_the_occlusion_texture_where_our_render_puts_it(tmp_path):
-    shot, found, ours, _, inner, _ = shoot(tmp_path, "occlusion", 1.0, 0.0, "ambient")
+def test_three_js_shows_the_occlusion_texture_where_our_render_puts_it(crease_shots):
+    shot, found, ours, _, inner, _ = shoot(crease_shots, "ambient")
     assert shot.shape == (SIZE[1], SIZE[0], 3)
     # r111 reads the aoMap through uv2, which its loader copied from TEXCOORD_0
     assert found["aoMap"] and found["uv2"] and found["material"] == "MeshStandardMaterial"
@@ -103,8 +119,8 @@ def test_three_js_shows_the_occlusion_texture_where_our_render_puts_it(tmp_path)
     assert theirs[dark].mean() < theirs[light].mean() - 0.4  # the crease darker than open faces
 
 
-def test_the_spot_inside_a_face_shows_in_three_js_where_our_render_puts_it(tmp_path):
-    shot, _, ours, v, _, floor = shoot(tmp_path, "occlusion", 1.0, 0.0, "spot")
+def test_the_spot_inside_a_face_shows_in_three_js_where_our_render_puts_it(crease_shots):
+    shot, _, ours, v, _, floor = shoot(crease_shots, "ambient")
     spot = floor & (v < 0.35) & (ours < 0.5)     # far from the crease, dark: the spot
     assert 20 < spot.sum() < 0.05 * floor.sum()
     open_floor = floor & (v < 0.35) & (ours > 0.9)
@@ -112,8 +128,8 @@ def test_the_spot_inside_a_face_shows_in_three_js_where_our_render_puts_it(tmp_p
     assert theirs[spot].mean() < theirs[open_floor].mean() - 0.3
 
 
-def test_under_a_direct_light_alone_the_occlusion_texture_shows_nothing(tmp_path):
-    shot, found, ours, _, _, floor = shoot(tmp_path, "occlusion", 0.0, 1.0, "direct")
+def test_under_a_direct_light_alone_the_occlusion_texture_shows_nothing(crease_shots):
+    shot, found, ours, _, _, floor = shoot(crease_shots, "direct")
     assert found["aoMap"]
     lit = shot[..., 0][floor]
     # one flat face under one directional light: one shade, whatever the texture says
@@ -121,8 +137,9 @@ def test_under_a_direct_light_alone_the_occlusion_texture_shows_nothing(tmp_path
     assert ours[floor].max() - ours[floor].min() > 0.6     # which says a lot
 
 
-def test_with_into_base_colour_the_vertex_ao_darkens_the_crease_under_a_direct_light(tmp_path):
-    shot, found, _, v, _, floor = shoot(tmp_path, "base-colour", 0.0, 1.0, "colour")
+def test_with_into_base_colour_the_vertex_ao_darkens_the_crease_under_a_direct_light(
+        crease_shots):
+    shot, found, _, v, _, floor = shoot(crease_shots, "colour")
     assert found["vertexColors"] and not found["aoMap"]
     lit = shot[..., 0]
     near, far = floor & (v > 0.45), floor & (v < 0.05)   # v = 0.5 on the crease
@@ -142,9 +159,9 @@ def test_a_real_bake_shows_its_contact_shadow_in_three_js_where_our_render_puts_
     direction = np.array([0.5, 0.6, 1.0]) / np.linalg.norm([0.5, 0.6, 1.0])
     camera = picture_camera(vertices, faces, direction, SIZE)
     up = camera.frames()[1][0]
-    shot, found = browser.screenshot(browser.page(glb, eye=camera.eyes[0], target=camera.target,
-                                                  up=up, fovy=camera.fovy, size=SIZE,
-                                                  ambient=1.0), SIZE)
+    [(shot, found)] = browser.screenshots([browser.scene(
+        glb, eye=camera.eyes[0], target=camera.target, up=up, fovy=camera.fovy, size=SIZE,
+        ambient=1.0)])
     Image.fromarray(shot).save(tmp_path / "box.png")
     fragments = rasterise(vertices, faces, camera)[0]
     ours = fragments.on_grid(textured(fragments, result.uvs, result.texture), np.nan)
