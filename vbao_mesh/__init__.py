@@ -2,21 +2,108 @@
 
 `compute` rasterises a mesh from a sphere of viewpoints with OpenCL kernels (PoCL on the CPU by
 default), builds the viewpoint information channel and returns PMI, VMI and the occlusion map.
+
+The public names load when first used (PEP 562), so that `import vbao_mesh`, and every process
+that imports a part of it (`vbao --help`, a Dask worker, a probe), starts in a fraction of the
+time the whole package takes. The pymeshlab filter and bake are methods of every
+`pymeshlab.MeshSet` from the moment both vbao_mesh and pymeshlab are imported, in either order;
+`compute(client=...)` finds the cluster layer from the moment the engine's API is imported.
 """
-from . import meshlab
-from .applications.bake import Baked, bake
-from .cluster import split_views
-from .engine.api import Result, compute, use_view_splitter
-from .engine.cameras import Cameras, bounding_sphere
-from .engine.channel import Channel, information_channel
-from .engine.raster import coverage
-from .engine.sphere import COUNTS as VIEWPOINT_COUNTS
-from .engine.sphere import viewpoint_directions
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+from collections.abc import Callable
 
 __all__ = ["Baked", "Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bake", "bounding_sphere",
            "compute", "coverage", "information_channel", "viewpoint_directions"]
 __version__ = "0.1.0"
 
-meshlab.register()  # MeshSet.compute_scalar_by_viewpoint_ambient_occlusion
-meshlab.register_bake()  # MeshSet.compute_texmap_by_viewpoint_ambient_occlusion
-use_view_splitter(split_views)  # compute(client=...): the engine imports nothing above it
+# public name: (module, its name there); also split_views and use_view_splitter, as before
+_PLACES = {"Baked": (".applications.bake", "Baked"), "bake": (".applications.bake", "bake"),
+           "split_views": (".cluster", "split_views"), "Result": (".engine.api", "Result"),
+           "compute": (".engine.api", "compute"),
+           "use_view_splitter": (".engine.api", "use_view_splitter"),
+           "Cameras": (".engine.cameras", "Cameras"),
+           "bounding_sphere": (".engine.cameras", "bounding_sphere"),
+           "Channel": (".engine.channel", "Channel"),
+           "information_channel": (".engine.channel", "information_channel"),
+           "coverage": (".engine.raster", "coverage"),
+           "VIEWPOINT_COUNTS": (".engine.sphere", "COUNTS"),
+           "viewpoint_directions": (".engine.sphere", "viewpoint_directions")}
+
+
+def __getattr__(name: str):
+    """A public name, or a subpackage (`vbao_mesh.meshlab`), imported when first asked for."""
+    if name in _PLACES:
+        module, attribute = _PLACES[name]
+        value = getattr(importlib.import_module(module, __name__), attribute)
+    else:
+        try:
+            value = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as error:
+            if error.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PLACES))
+
+
+class _AfterImport(importlib.abc.MetaPathFinder):
+    """On sys.meta_path until the module `name` is first imported: runs `then()` as soon as
+    that module has run, before whoever imported it goes on."""
+
+    def __init__(self, name: str, then: Callable[[], None]):
+        self.name, self.then = name, then
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != self.name:
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        loader, run = spec.loader, spec.loader.exec_module
+
+        def run_then(module):
+            try:
+                run(module)
+            except BaseException:
+                sys.meta_path.insert(0, self)   # a later import of it tries again
+                raise
+            finally:
+                del loader.exec_module
+            self.then()
+        loader.exec_module = run_then
+        return spec
+
+
+def _after_import(name: str, then: Callable[[], None]) -> None:
+    """`then()` now if the module `name` is imported, else right after its import."""
+    if name in sys.modules:
+        then()
+    else:
+        sys.meta_path.insert(0, _AfterImport(name, then))
+
+
+def _register_filters() -> None:
+    """vbao_mesh.meshlab registers the filter and the bake when it has loaded: now, or, where
+    its own import is what imported pymeshlab, at that import's end."""
+    importlib.import_module(f"{__name__}.meshlab")
+
+
+def _use_cluster_layer() -> None:
+    """The engine imports nothing above it: the cluster layer gives it split_views."""
+    from .cluster import split_views
+    from .engine.api import use_view_splitter
+    use_view_splitter(split_views)
+
+
+_after_import("pymeshlab", _register_filters)   # MeshSet.compute_*_by_viewpoint_ambient_occlusion
+_after_import(f"{__name__}.engine.api", _use_cluster_layer)   # compute(client=...)
