@@ -574,6 +574,32 @@ def test_sigterm_and_sighup_interrupt_like_ctrl_c(tmp_path, number):
     assert not (tmp_path / "out").exists(), "no empty report, nor the folder made for it"
 
 
+def test_an_interrupt_ends_the_handshake_at_once_even_where_a_cancellation_is_lost(monkeypatch):
+    """Ctrl-C (SIGTERM, SIGHUP) while the scheduler's handshake waits ends it at once, not
+    at the end of $VBAO_SCHEDULER_TIMEOUT, even where the handshake goes on waiting after its
+    first cancellation, as one that lands just as an awaited step completes can be lost
+    (Python 3.11's asyncio.wait_for then returns the step's result): the SIGHUP test once
+    took the whole 60 s of its timeout to end."""
+    import asyncio
+
+    from vbao_mesh.cluster import client
+
+    async def deaf(address, timeout):   # a connect that takes one cancellation for nothing
+        try:
+            await asyncio.sleep(timeout)
+        except asyncio.CancelledError:
+            pass
+        await asyncio.sleep(timeout)
+
+    monkeypatch.setattr(client, "connect", deaf)
+    main = threading.main_thread().ident   # where a Ctrl-C lands, waking the loop's select
+    threading.Timer(0.3, signal.pthread_kill, [main, signal.SIGINT]).start()
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        client.answered("tcp://127.0.0.1:9", 30)
+    assert time.monotonic() - start < 5, "the handshake held the interrupt"
+
+
 def test_a_name_holding_a_line_break_cannot_add_a_line_to_an_error(tmp_path, capsys):
     bad = tmp_path / "evil\nvbao: error: forged.ply"
     bad.write_bytes(b"ply\nnonsense")

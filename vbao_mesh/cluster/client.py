@@ -39,6 +39,7 @@ MAX_SCHEDULER_FILE_BYTES = 1 << 16
 POLL_SECONDS = 1.0  # how often a wait for tasks asks whether any worker is left
 STARTER_POLL_SECONDS = 0.02  # how often an interrupted start looks for workers to kill
 STARTER_STOP_SECONDS = 10.0  # how long it waits for the start to give up, its workers killed
+CANCEL_SECONDS = 2.0  # how long an interrupted handshake may take to end
 CONTACT_ERRORS = (OSError, ValueError, TypeError, asyncio.TimeoutError)  # a contact failed
 HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # what `vbao` takes as interrupts
 
@@ -87,12 +88,21 @@ def answered(address: str, seconds: float) -> None:
         loop.run_until_complete(task)
     except CONTACT_ERRORS as error:
         raise unanswered(address, seconds, error) from None
-    finally:   # interrupted (Ctrl-C, SIGTERM): the task ends here
-        if not task.done():
-            task.cancel()
-            with contextlib.suppress(BaseException):
-                loop.run_until_complete(task)
+    finally:   # interrupted (Ctrl-C, SIGTERM): the task ends here, at once
+        cancelled(loop, task)
         loop.close()
+
+
+def cancelled(loop: asyncio.AbstractEventLoop, task: asyncio.Task) -> None:
+    """Cancel `task` and run `loop` until it ends, cancelling it again while it goes on: a
+    cancellation that lands just as an awaited step completes can be lost (Python 3.11's
+    asyncio.wait_for then returns the step's result), and the handshake would wait out its
+    whole bound. A task still going after CANCEL_SECONDS is left to the loop's close."""
+    deadline = time.monotonic() + CANCEL_SECONDS
+    while not task.done() and time.monotonic() < deadline:
+        task.cancel()
+        with contextlib.suppress(BaseException):
+            loop.run_until_complete(asyncio.wait([task], timeout=STARTER_POLL_SECONDS))
 
 
 def unanswered(address: str, seconds: float, error: Exception) -> ValueError:
