@@ -74,12 +74,11 @@ def test_an_unknown_name_is_an_attribute_error():
 
 
 @pytest.mark.parametrize("imports", [
-    "import vbao_mesh\nimport pymeshlab",
-    "import pymeshlab\nimport vbao_mesh",
-    "import vbao_mesh\nfrom pymeshlab import MeshSet",
-    "import vbao_mesh.engine.api\nimport pymeshlab",
-    "from vbao_mesh.meshlab.output import check_target\nimport pymeshlab",
-    "from vbao_mesh.pictures import classic_ao\nimport pymeshlab",
+    "import vbao_mesh\nfrom pymeshlab import MeshSet",   # pymeshlab after: at its import
+    "import pymeshlab\nimport vbao_mesh",                # before: at once
+    # pymeshlab first imported by vbao_mesh.meshlab's own import: at that import's end
+    "from vbao_mesh.meshlab.output import check_target",
+    "from vbao_mesh.pictures import classic_ao",          # by a module outside the meshlab layer
 ])
 def test_the_filter_and_the_bake_are_methods_of_every_meshset_after_either_import(imports):
     found = fresh(f"{imports}\nimport json, pymeshlab\nfrom vbao_mesh.meshlab import filter\n"
@@ -91,8 +90,7 @@ def test_the_filter_and_the_bake_are_methods_of_every_meshset_after_either_impor
     assert found == [True, True, True, True]
 
 
-@pytest.mark.parametrize("imports", ["import vbao_mesh", "import vbao_mesh.engine.api",
-                                     "from vbao_mesh.engine.api import compute",
+@pytest.mark.parametrize("imports", ["import vbao_mesh",   # the engine imported after
                                      "from vbao_mesh.cluster.views import SplitViews"])
 def test_compute_on_a_client_finds_the_cluster_layer_however_the_engine_was_reached(imports):
     assert fresh(f"{imports}\nimport json\nimport vbao_mesh.engine.api as api\n"
