@@ -12,10 +12,8 @@ time the whole package takes. The pymeshlab filter and bake are methods of every
 from __future__ import annotations
 
 import importlib
-import importlib.abc
-import importlib.util
-import sys
-from collections.abc import Callable
+
+import wrapt
 
 __all__ = ["Baked", "Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bake", "bounding_sphere",
            "compute", "coverage", "information_channel", "viewpoint_directions"]
@@ -55,55 +53,18 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_PLACES))
 
 
-class _AfterImport(importlib.abc.MetaPathFinder):
-    """On sys.meta_path until the module `name` is first imported: runs `then()` as soon as
-    that module has run, before whoever imported it goes on."""
-
-    def __init__(self, name: str, then: Callable[[], None]):
-        self.name, self.then = name, then
-
-    def find_spec(self, fullname, path=None, target=None):
-        if fullname != self.name:
-            return None
-        sys.meta_path.remove(self)
-        spec = importlib.util.find_spec(fullname)
-        if spec is None or spec.loader is None:
-            return spec
-        loader, run = spec.loader, spec.loader.exec_module
-
-        def run_then(module):
-            try:
-                run(module)
-            except BaseException:
-                sys.meta_path.insert(0, self)   # a later import of it tries again
-                raise
-            finally:
-                del loader.exec_module
-            self.then()
-        loader.exec_module = run_then
-        return spec
-
-
-def _after_import(name: str, then: Callable[[], None]) -> None:
-    """`then()` now if the module `name` is imported, else right after its import."""
-    if name in sys.modules:
-        then()
-    else:
-        sys.meta_path.insert(0, _AfterImport(name, then))
-
-
-def _register_filters() -> None:
-    """vbao_mesh.meshlab registers the filter and the bake when it has loaded: now, or, where
-    its own import is what imported pymeshlab, at that import's end."""
+def _register_filters(pymeshlab) -> None:
+    """Once pymeshlab is imported: vbao_mesh.meshlab registers the filter and the bake as it
+    loads (MeshSet.compute_*_by_viewpoint_ambient_occlusion)."""
     importlib.import_module(f"{__name__}.meshlab")
 
 
-def _use_cluster_layer() -> None:
+def _use_cluster_layer(api) -> None:
     """The engine imports nothing above it: the cluster layer gives it split_views."""
     from .cluster import split_views
-    from .engine.api import use_view_splitter
-    use_view_splitter(split_views)
+    api.use_view_splitter(split_views)
 
 
-_after_import("pymeshlab", _register_filters)   # MeshSet.compute_*_by_viewpoint_ambient_occlusion
-_after_import(f"{__name__}.engine.api", _use_cluster_layer)   # compute(client=...)
+# wrapt's post-import hooks run now if the module is imported, else right after its import
+wrapt.register_post_import_hook(_register_filters, "pymeshlab")
+wrapt.register_post_import_hook(_use_cluster_layer, f"{__name__}.engine.api")
