@@ -188,7 +188,7 @@ def self_test(device: str, env: dict) -> str:
 def run_tests(files: list[str], select: str, env: dict, timeout: float) -> str:
     try:
         done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               "-p", "_vbao_no_self_test", *files, "-k", select],
+                               "-n", "0", "-p", "_vbao_no_self_test", *files, "-k", select],
                               capture_output=True, env=env, timeout=timeout)
     except subprocess.TimeoutExpired:
         return "killed"

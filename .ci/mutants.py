@@ -30,7 +30,7 @@ def run_tests(pytest_args: list[str], timeout: float) -> str:
     """'killed', 'survived' or 'timeout' for the tests against the module as it is on disk."""
     try:
         done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               *NO_HYPOTHESIS, *pytest_args], capture_output=True,
+                               "-n", "0", *NO_HYPOTHESIS, *pytest_args], capture_output=True,
                               timeout=timeout)
     except subprocess.TimeoutExpired:
         return "timeout"
