@@ -115,17 +115,18 @@ def measure_level(mesh: str, level: int, viewpoints: int, resolution: list[int],
         times.append(time.perf_counter() - began)
     peak = peak_memory_mib()
     return dict(level=level, faces=len(faces), first_s=times[0], ours_s=min(times[1:]),
-                peak_mib=peak, embree_s=embree_cast_seconds(vertices, faces, result.cameras()))
+                peak_mib=peak, embree_s=embree_cast_seconds(vertices, faces, result.cameras())[0])
 
 
 def embree_cast_seconds(vertices: np.ndarray, faces: np.ndarray,
-                        cameras: Cameras) -> float | None:
-    """Seconds Open3D's Embree scene takes to cast one ray through every pixel centre of every
-    camera (each view's rays built before its timer starts), or None without Open3D."""
+                        cameras: Cameras) -> tuple[float, float] | tuple[None, None]:
+    """Wall and CPU seconds Open3D's Embree scene takes to cast one ray through every pixel
+    centre of every camera, perspective or orthographic as the cameras are (each view's rays
+    built before its timers start), or (None, None) without Open3D."""
     try:
         import open3d
     except ImportError:
-        return None
+        return None, None
     scene = open3d.t.geometry.RaycastingScene()
     scene.add_triangles(open3d.core.Tensor(vertices.astype(np.float32)),
                         open3d.core.Tensor(faces.astype(np.uint32)))
@@ -134,13 +135,16 @@ def embree_cast_seconds(vertices: np.ndarray, faces: np.ndarray,
     scale = cameras.scales()
     x = (np.arange(width) + 0.5 - width / 2.0)[None, :, None]
     y = (np.arange(height) + 0.5 - height / 2.0)[:, None, None]
-    seconds = 0.0
+    wall = cpu = 0.0
     for view, eye in enumerate(cameras.eyes):
-        directions = (forward[view] + x / scale[view] * right[view]
-                      - y / scale[view] * up[view]).reshape(-1, 3)
-        rays = np.hstack([np.broadcast_to(eye, directions.shape), directions])
-        rays = open3d.core.Tensor(rays.astype(np.float32))
-        began = time.perf_counter()
+        offsets = (x / scale[view] * right[view] - y / scale[view] * up[view]).reshape(-1, 3)
+        if cameras.orthographic:   # parallel rays from the image plane through the eye
+            origins, directions = eye + offsets, np.broadcast_to(forward[view], offsets.shape)
+        else:
+            origins, directions = np.broadcast_to(eye, offsets.shape), forward[view] + offsets
+        rays = open3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+        began, began_cpu = time.perf_counter(), time.process_time()
         scene.cast_rays(rays)["primitive_ids"].numpy()
-        seconds += time.perf_counter() - began
-    return seconds
+        wall += time.perf_counter() - began
+        cpu += time.process_time() - began_cpu
+    return wall, cpu
