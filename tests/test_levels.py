@@ -1,7 +1,8 @@
 """Nested levels (issue 34, item 3): a run with `quality` goes up the sphere's levels rendering
 only each level's new views, and its channel is, bit for bit, that of the level it reached
-rendered at once, kept or streamed; it stops at the first level whose vertex map moved less than
-the target from the level below's, and reports that move."""
+rendered at once, kept or streamed; it stops at the first level whose estimated error (from how far
+its vertex map moved between levels) reaches the target, and reports that estimate, which bounds
+the level's true error within a stated factor."""
 from __future__ import annotations
 
 import json
@@ -14,14 +15,17 @@ import shapes
 import vbao_mesh
 from vbao_mesh.cli.main import main
 from vbao_mesh.engine import api, channel
-from vbao_mesh.engine.levels import P99_FACTOR, QUALITY_VIEWPOINTS
+from vbao_mesh.engine.levels import (FIRST_MOVE_RATIO, MOVE_RATIO, P99_FACTOR,
+                                     QUALITY_VIEWPOINTS, estimated_error, map_change, settled)
 from vbao_mesh.engine.mesh import used_vertices
 from vbao_mesh.engine.occlusion import face_to_vertex
 from vbao_mesh.engine.sphere import COUNTS
 from vbao_mesh.meshlab import mlx
-from vbao_mesh.meshlab.meshfile import read_arrays
+from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 SIZE = (64, 48)
+CONSERVATIVE = 1.5  # the most a quality run's estimated error may exceed the true error
+DRAGON_SIZE = (160, 120)  # the dragon's: at 64x48 its error falls slower than at 640x480 up
 FIELDS = ("viewpoints", "eyes", "a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
 
 
@@ -104,17 +108,56 @@ def vertex_map(result) -> np.ndarray:
     return face_to_vertex(result.vertices, result.faces, result.ao_face, result.seen)[used]
 
 
-def test_a_quality_run_stops_at_the_first_level_whose_map_moved_less_than_the_target(torus):
+def test_a_quality_run_stops_at_the_first_level_whose_estimated_error_reaches_the_target(torus):
+    """The error of a level is estimated from the move of its map from the level below's
+    (`estimated_error`, of maps each level rendered at once); the run reports the estimate of
+    the level it stopped at."""
     direct = [vbao_mesh.compute(*torus, viewpoints=level, resolution=SIZE) for level in range(4)]
     moves = [(np.abs(after - before).mean(), np.percentile(np.abs(after - before), 99))
              for before, after in zip(map(vertex_map, direct), map(vertex_map, direct[1:]))]
-    # the target the move from level 1 to 2 just reaches; the move from 0 to 1 must not
-    quality = max(moves[1][0], moves[1][1] / P99_FACTOR)
-    assert moves[0][0] > quality or moves[0][1] > P99_FACTOR * quality, moves
+    first, second = estimated_error(moves[0], 1), estimated_error(moves[1], 2)
+    # the target the estimate of level 2 just reaches; that of level 1 must not
+    quality = max(second[0], second[1] / P99_FACTOR)
+    assert not settled(first, quality), (first, second)
     nested = vbao_mesh.compute(*torus, resolution=SIZE, quality=quality)
     assert nested.level == 2 and nested.quality == quality
-    assert nested.estimated_error == pytest.approx(moves[1], rel=1e-12)
+    assert nested.estimated_error == pytest.approx(second, rel=1e-12)
     assert_same_bits(nested, direct[2])
+
+
+@pytest.mark.parametrize("level, ratio", [(1, FIRST_MOVE_RATIO), (2, MOVE_RATIO),
+                                          (5, MOVE_RATIO)])
+def test_the_estimated_error_is_the_move_from_the_level_below_times_a_measured_ratio(level, ratio):
+    assert estimated_error((0.05, 0.2), level) == pytest.approx((0.05 * ratio, 0.2 * ratio))
+    assert 0 < MOVE_RATIO < FIRST_MOVE_RATIO < 1
+
+
+@pytest.fixture(scope="module")
+def dragon_maps():
+    """The bundled dragon at DRAGON_SIZE and the unsmoothed vertex maps of levels 1, 2 and 4,
+    each level rendered at once."""
+    dragon = read_arrays(default_mesh_path())
+    return dragon, [vertex_map(vbao_mesh.compute(*dragon, viewpoints=count,
+                                                 resolution=DRAGON_SIZE))
+                    for count in (42, 162, 2562)]
+
+
+def test_the_error_a_quality_run_estimates_bounds_its_true_error_within_a_factor(dragon_maps):
+    """The true error of level 2 (162 views) is its vertex map's |dAO| against 2562 views'
+    (mean, p99; the views are nested, and the error of a level nearer 2562 would read low).
+    Asked for CONSERVATIVE x that (mean, and P99_FACTOR x at p99), which level 1 does not
+    reach, a run stops at level 2, not later, and the error it estimates there is at least the
+    true error and at most CONSERVATIVE x it: the estimate is safe and at most that
+    conservative (here 1.43x; the move from level 1 alone, the estimate before, is 2.4x the
+    true error)."""
+    dragon, (first, second, reference) = dragon_maps
+    below, truth = map_change(first, reference), map_change(second, reference)
+    quality = CONSERVATIVE * max(truth[0], truth[1] / P99_FACTOR)
+    assert not settled(below, quality), (below, truth)
+    result = vbao_mesh.compute(*dragon, viewpoints=642, resolution=DRAGON_SIZE, quality=quality)
+    assert result.level == 2, (truth, result.estimated_error)
+    for estimate, true in zip(result.estimated_error, truth):
+        assert true <= estimate <= CONSERVATIVE * true, (result.estimated_error, truth)
 
 
 def test_a_quality_run_that_reaches_its_cap_reports_the_last_move(torus):
@@ -174,9 +217,9 @@ def test_vbao_ao_with_quality_says_the_level_and_the_move_and_the_json_holds_the
     words = ["--quality", "0.2", "--resolution", "64x48"]
     assert main(["ao", str(source), str(tmp_path / "a.ply"), *words]) == 0
     mean, p99 = result.estimated_error
-    assert (f"quality 0.2: level {result.level} ({len(result.viewpoints)} views), map moved "
-            f"{mean:.4f} on average, {p99:.4f} at the 99th percentile, from the level below"
-            ) in capsys.readouterr().out
+    assert (f"quality 0.2: level {result.level} ({len(result.viewpoints)} views), estimated "
+            f"error {mean:.4f} on average, {p99:.4f} at the 99th percentile") in \
+        capsys.readouterr().out
     assert main(["ao", str(source), str(tmp_path / "b.ply"), *words, "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert (record["level"], record["estimated_error"]) == (result.level, [mean, p99])

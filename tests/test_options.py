@@ -288,9 +288,9 @@ SHARED_HELP = {
                           "to, 2562"),
     "--quality": ("Q", "target mean |dAO|: go up the viewpoint sphere's levels from 12 views, "
                        "rendering only each level's new views, and stop at the first whose "
-                       "vertex map moved from the level below's by at most Q on average and 4Q "
-                       "at the 99th percentile (or at --viewpoints); default: the views are "
-                       "fixed"),
+                       "error, estimated from how far its vertex map moved between levels, is at "
+                       "most Q on average and 4Q at the 99th percentile (or at --viewpoints); "
+                       "default: the views are fixed"),
     "--resolution": ("WxH", "image size per view in pixels; default 1280x960"),
     "--distance": ("K", "camera distance in bounding-sphere radii, > 1, of perspective views "
                         "(orthographic ones count the same from any distance); default 3"),

@@ -242,9 +242,10 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quality", type=argument(parse_quality), metavar="Q",
                         help="target mean |dAO|: go up the viewpoint sphere's levels from 12 "
                              "views, rendering only each level's new views, and stop at the "
-                             "first whose vertex map moved from the level below's by at most Q "
-                             f"on average and {P99_FACTOR:g}Q at the 99th percentile (or at "
-                             "--viewpoints); default: the views are fixed")
+                             "first whose error, estimated from how far its vertex map moved "
+                             f"between levels, is at most Q on average and {P99_FACTOR:g}Q at "
+                             "the 99th percentile (or at --viewpoints); default: the views are "
+                             "fixed")
     add_smoothing_option(parser)
     add_clip_option(parser)
     parser.add_argument("--face-quality", choices=FACE_QUALITIES, default="pmi",

@@ -29,13 +29,13 @@ def describe(report: dict) -> str:
 
 
 def levels_reached(report: dict) -> str:
-    """The line of a run with a quality target: the level it reached and how far its map
-    moved from the level below's."""
-    moved = report["estimated_error"]
-    estimate = ("no level below to compare" if moved is None else
-                f"map moved {moved[0]:.4f} on average, {moved[1]:.4f} at the 99th percentile, "
-                "from the level below")
-    short = "" if moved is not None and settled(moved, report["quality"]) else (
+    """The line of a run with a quality target: the level it reached and the error estimated
+    for its map from how far the map moved between levels."""
+    error = report["estimated_error"]
+    estimate = ("no level below to compare" if error is None else
+                f"estimated error {error[0]:.4f} on average, {error[1]:.4f} at the 99th "
+                "percentile")
+    short = "" if error is not None and settled(error, report["quality"]) else (
         "; the target is not reached within the views allowed (--viewpoints)")
     return (f"quality {report['quality']:g}: level {report['level']} "
             f"({report['viewpoints']} views), {estimate}{short}")

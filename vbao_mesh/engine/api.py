@@ -16,7 +16,7 @@ import scipy.sparse
 from .cameras import Cameras, bounding_sphere
 from .channel import (Channel, FaceMeasures, OrderedSums, checked_importance,
                       information_channel, stacked_view_sums)
-from .levels import checked_quality, levels, map_change, settled
+from .levels import checked_quality, estimated_error, levels, map_change, settled
 from .mesh import checked_mesh, used_vertices
 from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, face_to_vertex,
                         occlusion_from_pmi, smooth_vertex_values)
@@ -45,8 +45,9 @@ class Result:
     "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
     "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     quality: the target mean |dAO| asked for, or None; level: the sphere level of the views
-    (reached, with quality); estimated_error: with quality, how far the vertex map (unsmoothed)
-    moved from the level below, (mean, p99) of |dAO| (None at the first level or without).
+    (reached, with quality); estimated_error: with quality, the error of the vertex map
+    (unsmoothed) against the converged map, (mean, p99) of |dAO|, estimated from how far the map
+    moved between levels (`levels.estimated_error`; None at the first level or without).
     seconds: wall time of `compute`; device: the OpenCL device's name (a worker's on a cluster);
     vertices (N, 3) float64 and faces (F, 3) uint32 as checked; pixel_counts: the kept counts
     behind `counts()` (None when they were streamed).
@@ -196,14 +197,14 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); quality: a
     target mean |dAO| in (0, 1): the run goes up the sphere's levels from 12 views, rendering
     only each level's new views (a level's views are the first of the next), and stops at the
-    first level whose vertex map moved from the level below's by at most that on average (and
-    by at most 4x that at the 99th percentile), or at `viewpoints` (default 2562); the result is
-    then, bit for bit, that of compute(viewpoints=<the level reached>) (no importance with
-    quality); device a part of an OpenCL device's name as `vbao devices` prints it (default the
-    newest PoCL that passes the self-test); progress(views_done, views_total) after each batch
-    (a streamed run goes over the views twice, and counts 2V in all; with quality the total is
-    the level's views). keep_counts: True keeps the counts for `Result.counts()`; False streams
-    them into the
+    first level whose vertex map's estimated error (Result.estimated_error) is at most that on
+    average (and at most 4x that at the 99th percentile), or at `viewpoints` (default 2562);
+    the result is then, bit for bit, that of compute(viewpoints=<the level reached>) (no
+    importance with quality); device a part of an OpenCL device's name as `vbao devices` prints
+    it (default the newest PoCL that passes the self-test); progress(views_done, views_total)
+    after each batch (a streamed run goes over the views twice, and counts 2V in all; with
+    quality the total is the level's views). keep_counts: True keeps the counts for
+    `Result.counts()`; False streams them into the
     channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
     does not grow with views x faces; None (default) keeps them while all the views' counts,
     extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is
@@ -267,7 +268,7 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
     else:
         views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
     used = used_vertices(faces, len(vertices))
-    previous = change = None
+    previous = estimate = None
     with views as rasteriser:
         run = _LevelRun(rasteriser, keep_counts, weights, progress, texels)
         if measure == "visibility":
@@ -278,8 +279,9 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
                 continue
             ao = face_to_vertex(vertices, faces, run.occlusion(measures, measure, clip, tone),
                                 measures.p_o > 0)[used]
-            change = None if previous is None else map_change(previous, ao)
-            if change is not None and settled(change, quality):
+            estimate = (None if previous is None
+                        else estimated_error(map_change(previous, ao), level))
+            if estimate is not None and settled(estimate, quality):
                 break
             previous = ao
         channel = run.channel(measures)
@@ -289,7 +291,7 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
     return Result(directions[reached], cameras.eyes[reached], cameras.target, radius, distance,
                   cameras.fovy, resolution, orthographic, channel, visibility,
                   _occlusion(channel, visibility, measure, clip, tone), measure, clip, tone,
-                  quality, level, change, time.perf_counter() - start, rasteriser.device_name,
+                  quality, level, estimate, time.perf_counter() - start, rasteriser.device_name,
                   vertices, faces, counts)
 
 

@@ -1,6 +1,6 @@
 """Nested levels of the viewpoint sphere (SPEC §1) for a run that chooses its own view count: it
-goes up the levels, rendering only each level's new views, until its map moves less than a
-target between two levels."""
+goes up the levels, rendering only each level's new views, until the error it estimates for the
+level's map (from how far the map moved between levels) reaches a target."""
 from __future__ import annotations
 
 import numbers
@@ -11,7 +11,14 @@ from .sphere import COUNTS, level_of
 
 DEFAULT_VIEWPOINTS = 162  # views of a run with neither viewpoints nor quality
 QUALITY_VIEWPOINTS = 2562  # the most views a quality run goes up to, unless viewpoints says
-P99_FACTOR = 4.0  # a level has settled when the 99th percentile moved at most this x quality
+P99_FACTOR = 4.0  # a level has settled when its p99 error is at most this x quality
+# The error of level L (its map against the converged one) from the move of its map from level
+# L-1's: Richardson's error(L) = move / (r - 1) for an error falling r-fold a level, with r the
+# slowest fall measured from level 2 up (beast, 2.7) and these ratios the largest measured error /
+# move on five meshes at 640x480 and 1280x960 (0.51 and 0.71) with a margin (docs/benchmarks.md,
+# "The stopping rule"): the estimate is at least the true error on every one of them.
+MOVE_RATIO = 0.6         # levels 2 and up (162 views and more)
+FIRST_MOVE_RATIO = 0.8   # level 1 (42 views), from the move from 12 views' map
 
 
 def checked_quality(quality: float | None) -> float | None:
@@ -48,8 +55,16 @@ def map_change(before: np.ndarray, after: np.ndarray) -> tuple[float, float]:
     return float(moved.mean()), float(np.percentile(moved, 99))
 
 
-def settled(change: tuple[float, float], quality: float) -> bool:
-    """Whether a map that moved by `change` (mean, p99) has reached the target `quality`: mean
-    at most quality and p99 at most P99_FACTOR x quality."""
-    mean, p99 = change
+def estimated_error(moved: tuple[float, float], level: int) -> tuple[float, float]:
+    """The error (mean, p99 of |dAO| against the converged map) of level `level`'s vertex map,
+    from `moved`, the `map_change` to it from level `level` - 1's: MOVE_RATIO x moved
+    (FIRST_MOVE_RATIO x moved at level 1)."""
+    ratio = FIRST_MOVE_RATIO if level == 1 else MOVE_RATIO
+    return ratio * moved[0], ratio * moved[1]
+
+
+def settled(error: tuple[float, float], quality: float) -> bool:
+    """Whether a map of error `error` (mean, p99) has reached the target `quality`: mean at most
+    quality and p99 at most P99_FACTOR x quality."""
+    mean, p99 = error
     return mean <= quality and p99 <= P99_FACTOR * quality

@@ -67,8 +67,8 @@ OPTIONS = (
                                      "(False: pixel centres only, the paper's counts)"),
     Option("quality", "float | None", None,
            "target mean |dAO| in (0, 1): go up the sphere's levels from 12 views until the "
-           "vertex map moves less than this from one level to the next (viewpoints: the most "
-           "views); None: the views are fixed"),
+           "vertex map's error, estimated from how far it moved between levels, is at most this "
+           "(viewpoints: the most views); None: the views are fixed"),
     Option("importance", "str | numpy.ndarray", None,
            "p(V): None (projected areas), 'all', 'best:N', 'saliency:N', a weight file, or "
            "weights (V,)"),
