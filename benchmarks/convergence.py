@@ -147,21 +147,29 @@ def meshlab(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray,
 def embree_cells(name: str, vertices: np.ndarray, faces: np.ndarray,
                  repeats: int) -> list[Cell]:
     """`compute`'s defaults timed (best of `repeats`), then Embree casting one ray through every
-    pixel centre of the same cameras (benchmarks.md's "Millions of faces"), both printed; their
-    cells carry no error (NaN)."""
+    pixel centre of the same cameras (benchmarks.md's "Millions of faces"), both printed; where
+    the defaults streamed the counts (and so rasterised the views twice), also with the counts
+    kept (one pass). Their cells carry no error (NaN)."""
     result, wall, cpu = timed(lambda: compute(vertices, faces), repeats)
-    print(f"  vbao defaults ({len(result.viewpoints)} views "
-          f"{result.cameras().resolution[0]}x{result.cameras().resolution[1]}): {wall:.2f} s "
-          f"({cpu:.2f} s CPU), load {load():.1f}", flush=True)
+    width, height = result.cameras().resolution
+    streamed = result.pixel_counts is None
+    print(f"  vbao defaults ({len(result.viewpoints)} views {width}x{height}"
+          f"{', counts streamed' if streamed else ''}): {wall:.2f} s ({cpu:.2f} s CPU), "
+          f"load {load():.1f}", flush=True)
     cast = min(embree_cast_seconds(vertices, faces, result.cameras()) for _ in range(repeats))
     if cast[0] is None:
         raise SystemExit("--embree needs Open3D: bash .ci/bench-setup, then "
                          ".venv-bench/bin/python")
     print(f"  Embree, a ray per pixel of those cameras: {cast[0]:.2f} s ({cast[1]:.2f} s CPU), "
           f"load {load():.1f}", flush=True)
+    timings = [("vbao", DEFAULTS, (wall, cpu)), ("embree", "a ray per pixel", cast)]
+    if streamed:
+        kept = timed(lambda: compute(vertices, faces, keep_counts=True), repeats)[1:]
+        print(f"  vbao defaults, counts kept (one pass): {kept[0]:.2f} s ({kept[1]:.2f} s CPU), "
+              f"load {load():.1f}", flush=True)
+        timings.append(("vbao", "defaults, counts kept", kept))
     return [Cell(name, len(faces), method, setting, *seconds, float("nan"), float("nan"), load())
-            for method, setting, seconds in (("vbao", DEFAULTS, (wall, cpu)),
-                                             ("embree", "a ray per pixel", cast))]
+            for method, setting, seconds in timings]
 
 
 def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
@@ -217,12 +225,15 @@ def cheapest(cells: list[Cell], method: str, mean: float, p99: float) -> Cell | 
 
 
 def against_embree(cells: list[Cell]) -> None:
-    """Our defaults' seconds over Embree's ray per pixel, where `embree_cells` measured both."""
-    cast = {c.method: c for c in cells if c.setting in (DEFAULTS, "a ray per pixel")}
-    if len(cast) == 2:
-        print(f"  our defaults / Embree's ray per pixel of their cameras: "
-              f"{cast['vbao'].seconds / cast['embree'].seconds:.2f} wall, "
-              f"{cast['vbao'].cpu_seconds / cast['embree'].cpu_seconds:.2f} CPU")
+    """Our defaults' seconds (and with the counts kept, where measured) over Embree's ray per
+    pixel, where `embree_cells` measured them (cells of one mesh)."""
+    cast = {c.setting: c for c in cells if c.method in ("vbao", "embree")
+            and c.setting in (DEFAULTS, "defaults, counts kept", "a ray per pixel")}
+    embree = cast.pop("a ray per pixel", None)
+    for setting, cell in cast.items() if embree else ():
+        print(f"  our {setting} / Embree's ray per pixel of their cameras: "
+              f"{cell.seconds / embree.seconds:.2f} wall, "
+              f"{cell.cpu_seconds / embree.cpu_seconds:.2f} CPU")
 
 
 def summarise(cells: list[Cell]) -> None:
@@ -365,8 +376,9 @@ def main() -> None:
         vertices, faces = subdivided(*read_arrays(path), level)
         if args.embree_only:
             print(f"\n{name}: {len(faces):,} faces; load {load():.1f}", flush=True)
-            cells += embree_cells(name, centred(vertices, faces), faces, args.repeats)
-            against_embree(cells[-2:])
+            measured = embree_cells(name, centred(vertices, faces), faces, args.repeats)
+            against_embree(measured)
+            cells += measured
             continue
         cells += measure_mesh(name, centred(vertices, faces), faces, per_mesh["grid"][index],
                               args.repeats, args.quality, per_mesh["reference_views"][index],
