@@ -131,7 +131,7 @@ def ours(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray, views: int |
         result = compute(vertices, faces, viewpoints=views, resolution=resolution,
                          quality=quality)
         if reached is not None:
-            reached.append(f"{len(result.viewpoints)} views, moved "
+            reached.append(f"{len(result.viewpoints)} views, estimated error "
                            f"{result.estimated_error[0]:.4f}/{result.estimated_error[1]:.3f}")
         return result.ao_vertex(DEFAULT_SMOOTHING)[used]
     return run
