@@ -200,8 +200,9 @@ def six_dragons(tmp_path: Path) -> tuple[Path, Path]:
     return folder, tmp_path / "out"
 
 
-def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folders(tmp_path):
-    """... and their temporary files (private read folders, Dask's scratch space)."""
+def six_dragons_batch(tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
+    """`vbao batch` of six dragons on one local worker, in a session of its own, its temporary
+    files in a folder of tmp_path's: the run, its output folder and that temporary folder."""
     temporary = tmp_path / "tmp"
     temporary.mkdir()
     folder, out = six_dragons(tmp_path)
@@ -210,6 +211,12 @@ def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folder
                             "--quiet", "--workers", "1"], start_new_session=True,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "TMPDIR": str(temporary)})
+    return run, out, temporary
+
+
+def test_ctrl_c_stops_the_local_workers_at_once_and_removes_their_staging_folders(tmp_path):
+    """... and their temporary files (private read folders, Dask's scratch space)."""
+    run, out, temporary = six_dragons_batch(tmp_path)
     report = out / "vbao-batch.jsonl"
     try:
         waited_for_records(run, report, 1)
@@ -229,14 +236,7 @@ def test_a_second_ctrl_c_while_the_batch_shuts_down_ends_it_as_one_does(tmp_path
     """Ctrl-C, then Ctrl-C again 0.05 s after (the workers being stopped, the cluster
     closing, its folder being removed): one line, exit as interrupted, at once, no temporary
     file left and no process of the batch's alive. (Before: Dask's errors on stderr, 11 s.)"""
-    temporary = tmp_path / "tmp"
-    temporary.mkdir()
-    folder, out = six_dragons(tmp_path)
-    run = subprocess.Popen([sys.executable, "-m", "vbao_mesh", "batch", str(folder), "-o",
-                            str(out), "--viewpoints", "162", "--resolution", "320x240",
-                            "--quiet", "--workers", "1"], start_new_session=True,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                           env={**os.environ, "TMPDIR": str(temporary)})
+    run, out, temporary = six_dragons_batch(tmp_path)
     try:
         waited_for_records(run, out / "vbao-batch.jsonl", 1)
         os.killpg(run.pid, signal.SIGINT)
