@@ -31,12 +31,13 @@ from pathlib import Path
 
 from mutation_log import decided
 
-KERNELS = ("coverage.cl", "channel.cl", "visibility.cl")
+KERNELS = ("coverage.cl", "channel.cl", "visibility.cl", "texels.cl")
 TESTS = {  # the fast exactness tests of each kernel file
     "coverage.cl": ["tests/test_coverage.py", "tests/test_subpixel.py", "tests/test_streaming.py",
                     "tests/test_properties.py::test_kernel_counts_equal_the_slow_reference_on_random_small_meshes"],
     "channel.cl": ["tests/test_channel.py", "tests/test_streaming.py"],
     "visibility.cl": ["tests/test_visibility.py", "tests/test_streaming.py"],
+    "texels.cl": ["tests/test_texels.py", "tests/test_texel_visibility.py"],
 }
 TOKEN = re.compile(r"""
     (?P<comment>//[^\n]*|/\*.*?\*/)
@@ -89,6 +90,8 @@ def function_spans(source: str) -> list[tuple[str, int, int]]:
     """(name, body start, body end) of each function defined in the source."""
     spans = []
     for found in FUNCTION.finditer(source):
+        if source[source.rfind("\n", 0, found.start()) + 1:found.start()].lstrip().startswith("#"):
+            continue                         # a macro such as INLINE's definition
         body = source.find("{", found.end())
         semicolon = source.find(";", found.end())
         if body < 0 or 0 <= semicolon < body:
