@@ -11,6 +11,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pymeshlab
 import pytest
 import scipy.ndimage
 
@@ -19,6 +20,7 @@ import vbao_mesh
 import vbao_mesh.applications.bake as bake_module
 from vbao_mesh.applications.bake import gutters, unwrap, uv
 from vbao_mesh.engine.occlusion import fitted_tone
+from vbao_mesh.meshlab.meshfile import default_mesh_path
 
 FAST = dict(viewpoints=12, resolution=(64, 48))
 
@@ -447,6 +449,21 @@ def test_xatlas_process_ends_at_once_when_its_parent_is_killed(tmp_path):
             break
         time.sleep(0.05)
     assert time.monotonic() - killed < 1.5
+
+
+def test_an_overlap_in_xatlass_own_charts_is_named_as_xatlass_not_the_meshs_uvs():
+    """xatlas's charts can overlap a little (the bundled dragon decimated to 1,000 faces at
+    256 x 256: faces 118 and 996 both hold a texel centre strictly inside): the warning says
+    the UVs are xatlas's, where the user gave none."""
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(str(default_mesh_path()))
+    meshset.meshing_decimation_quadric_edge_collapse(targetfacenum=1000)
+    mesh = meshset.current_mesh()
+    with pytest.warns(UserWarning, match=r"\d+ texels, [\d.]+ % of the covered ones, lie in "
+                                         r"two or more of xatlas's UV triangles"):
+        baked = vbao_mesh.bake(mesh.vertex_matrix(), mesh.face_matrix(), size=256, padding=2,
+                               **FAST)
+    assert baked.overlap_share > 0
 
 
 def test_warnings_name_no_overlap_for_clean_uvs():

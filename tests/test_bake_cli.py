@@ -346,13 +346,19 @@ def test_a_resumed_batch_of_png_textures_records_the_landed_ones(tmp_path, colou
     assert main([*argv, "--resume", "--json"]) == 0
 
 
+@pytest.mark.parametrize("uv, lie_on", [
+    ("keep", "overlapping or mirrored UVs"),
+    ("new", "overlapping charts of xatlas's unwrap")])   # the UVs are ours, not the user's
 def test_a_tiny_overlap_warns_with_its_share_never_as_zero(capsys, tmp_path, plain_obj,
-                                                           monkeypatch):
-    """A share of overlapping texels rounds to 3 significant digits, never to 0.00 %."""
+                                                           monkeypatch, uv, lie_on):
+    """A share of overlapping texels rounds to 3 significant digits, never to 0.00 %, in the
+    warning and in the summary, which say whose UVs they are."""
     import vbao_mesh.cli.bake as bake_command
-    monkeypatch.setattr(bake_command, "bake_one",
-                        lambda *args, **kwargs: {"status": "ok", "overlap_share": 6.69e-6})
-    assert main(["bake", str(plain_obj), str(tmp_path / "out.glb"), "--quiet"]) == 0
-    assert capsys.readouterr().err == (
-        "vbao: warning: 0.000669 % of the covered texels lie on overlapping or mirrored UVs, "
-        "each baked at its lowest face (--strict refuses them)\n")
+    monkeypatch.setattr(bake_command, "bake_one", lambda *args, **kwargs: dict(
+        status="ok", overlap_share=6.69e-6, uv=uv, files=["out.glb"], faces=12,
+        unseen_texels=0, seconds=1.0))
+    assert main(["bake", str(plain_obj), str(tmp_path / "out.glb")]) == 0
+    out, err = capsys.readouterr()
+    assert err == (f"vbao: warning: 0.000669 % of the covered texels lie on {lie_on}, "
+                   "each baked at its lowest face (--strict refuses them)\n")
+    assert "overlapping UVs 0.000669 %," in out

@@ -146,16 +146,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"vbao: error: {one_line(record['error'])}", file=sys.stderr)
         return EXIT_INPUT
     if record["overlap_share"] > 0:   # the bake's warning, which main() silences
+        lie_on = ("overlapping charts of xatlas's unwrap" if record["uv"] == "new" else
+                  "overlapping or mirrored UVs")
         print(f"vbao: warning: {100 * record['overlap_share']:.3g} % of the covered texels lie on "
-              "overlapping or mirrored UVs, each baked at its lowest face (--strict refuses "
-              "them)", file=sys.stderr)
+              f"{lie_on}, each baked at its lowest face (--strict refuses them)",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(record, indent=2))
     elif not args.quiet:
         width, height = args.size
         print(f"{source} -> {', '.join(Path(p).name for p in record['files'])}\n"
               f"faces {record['faces']}, {width}x{height} texels, unseen texels "
-              f"{record['unseen_texels']}, overlapping UVs {record['overlap_share']:.1%}, "
+              f"{record['unseen_texels']}, overlapping UVs {100 * record['overlap_share']:.3g} %, "
               f"{record['seconds']:.2f} s")
     return EXIT_OK
 

@@ -98,10 +98,11 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     checked_measure(measure)
     for name, flag in (("orthographic", orthographic), ("subpixel", subpixel)):
         checked_flag(name, flag)
-    if uv == "keep" and uvs is not None:
-        wedges = checked_uvs(uvs, faces, len(vertices))
-    else:
+    unwrapped = uv == "new" or uvs is None
+    if unwrapped:
         wedges = new_uvs(vertices, faces, size, CHART_GAP, progress)
+    else:
+        wedges = checked_uvs(uvs, faces, len(vertices))
     texels = TexelMap.of(wedges, size)
     if not texels.covered.any():
         raise ValueError(f"the UVs hold no texel centre of a {size[0]}x{size[1]} texture: "
@@ -109,9 +110,10 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
     overlap = texels.overlap_share
     if overlap > 0:
         held = int((texels.claims > 1).sum())
+        triangles = ("of xatlas's UV triangles (its charts overlap there)" if unwrapped else
+                     "UV triangles (overlapping or mirrored UVs)")
         message = (f"{held} texels, {100 * overlap:.3g} % of the covered ones, lie in two or "
-                   f"more UV triangles (overlapping or mirrored UVs): each bakes the lowest "
-                   f"face's point")
+                   f"more {triangles}: each bakes the lowest face's point")
         if strict:
             raise ValueError(message + "; strict refuses them")
         warnings.warn(message, stacklevel=2)
