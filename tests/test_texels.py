@@ -79,7 +79,7 @@ def test_texel_sums_equal_the_slow_reference_texel_by_texel(device, orthographic
     seen = u > 0
     assert seen[texel_faces != INSIDE].all() and not seen[texel_faces == INSIDE].any()
     np.testing.assert_allclose(texels.sums[decided, 0], u[decided], rtol=1e-9, atol=0)
-    np.testing.assert_allclose(texels.sums[decided, 1], w[decided], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(texels.sums[decided, 1], w[decided], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(channel.seen[decided], seen[decided])
     np.testing.assert_allclose(texels.visibility_sums[decided], sides[decided], rtol=1e-9,
                                atol=1e-12)
