@@ -56,18 +56,20 @@ def texel_run(vertices, faces, texel_faces, barycentrics, **options):
 
 @pytest.mark.parametrize("device", PLATFORMS)
 @pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
-def test_texel_sums_equal_the_slow_reference_texel_by_texel(device, orthographic):
+@pytest.mark.parametrize("resolution", [(48, 40), (32, 48)], ids=["landscape", "portrait"])
+def test_texel_sums_equal_the_slow_reference_texel_by_texel(device, orthographic, resolution):
     """Every texel's two sums (sum_v t(v) g and sum_v t(v) g (log2 g - log2 a_v) over the views
     that see it) and, under measure="visibility", its four formula (8) sums (sum_v |d| vis_v(t)
     and sum_v |d| on either side of its normal, d = n_t . e_v, e_v towards the eye from x_t)
     equal the reference's, which casts its own ray through each texel's pixel centre against
     the plane of the texel's face and reads the exact depth the reference rasteriser resolved
     there; only texels with a decision within 1e-9 of the tolerance's edge (none expected) are
-    left out. The texels' visibility takes the side its face's open side is on."""
+    left out. The texels' visibility takes the side its face's open side is on. In a portrait
+    image the bounding sphere overflows the sides, so some texels fall outside some views."""
     vertices, faces = box_on_ground()
     texel_faces, barycentrics = random_texels(faces, 240)
     result, channel, texels = texel_run(vertices, faces, texel_faces, barycentrics,
-                                        viewpoints=12, resolution=(48, 40),
+                                        viewpoints=12, resolution=resolution,
                                         orthographic=orthographic, device=device,
                                         measure="visibility")
     a_v = result.a_v
