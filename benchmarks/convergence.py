@@ -58,6 +58,7 @@ import numpy as np
 from vbao_mesh import compute
 from vbao_mesh.engine.bench import embree_cast_seconds
 from vbao_mesh.engine.cameras import bounding_sphere
+from vbao_mesh.engine.levels import map_change
 from vbao_mesh.engine.mesh import subdivided, used_vertices
 from vbao_mesh.engine.occlusion import DEFAULT_CLIP
 from vbao_mesh.engine.sphere import COUNTS
@@ -114,12 +115,6 @@ def timed(run: Callable[[], np.ndarray], repeats: int) -> tuple[np.ndarray, floa
         values = run()
         best = min(best, (time.perf_counter() - wall, time.process_time() - cpu))
     return values, *best
-
-
-def errors(values: np.ndarray, converged: np.ndarray) -> tuple[float, float]:
-    """Mean and 99th percentile of |values - converged|."""
-    difference = np.abs(values - converged)
-    return float(difference.mean()), float(np.percentile(difference, 99))
 
 
 def ours(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray, views: int | None,
@@ -206,7 +201,7 @@ def measure_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, grid: str,
     for method, setting, run in settings:
         values, wall, cpu = timed(run, repeats)
         cell = Cell(name, len(faces), method, setting, wall, cpu,
-                    *errors(values, converged[method]), load(),
+                    *map_change(values, converged[method]), load(),
                     reached[-1] if setting.startswith("quality") else "")
         cells.append(cell)
         mark = " *" if cell.reaches(TARGET_MEAN, TARGET_P99) else ""
@@ -282,10 +277,11 @@ def level_errors(name: str, vertices: np.ndarray, faces: np.ndarray,
         unsmoothed = maps[0]
         row = dict(mesh=name, faces=len(faces), resolution=list(resolution), level=level,
                    views=count,
-                   below=errors(unsmoothed[level], unsmoothed[level - 1]) if level else None,
-                   above=errors(unsmoothed[level], unsmoothed[level + 1]),
-                   error=errors(unsmoothed[level], unsmoothed[-1]),
-                   smoothed=errors(maps[DEFAULT_SMOOTHING][level], maps[DEFAULT_SMOOTHING][-1]))
+                   below=map_change(unsmoothed[level], unsmoothed[level - 1]) if level else None,
+                   above=map_change(unsmoothed[level], unsmoothed[level + 1]),
+                   error=map_change(unsmoothed[level], unsmoothed[-1]),
+                   smoothed=map_change(maps[DEFAULT_SMOOTHING][level],
+                                       maps[DEFAULT_SMOOTHING][-1]))
         rows.append(row)
         print(f"  {level:5} {count:5}  " + "   ".join(
             "        -      " if row[key] is None else f"{row[key][0]:.4f} / {row[key][1]:.3f}"
