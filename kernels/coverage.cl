@@ -263,36 +263,23 @@ INLINE ulongf depth_keys(const floatf w, const uintf o, const int orthographic)
 // and it is under 4 pixels, when its box holds no pixel centre of the image; only the lanes
 // set in `wanted` are set up.
 // False when no lane can cover anything.
-// The projected corners of faces k .. k + LANES - 1, as one view's projection gives them.
-typedef struct {
-    intf ax, ay, bx, by, cx, cy;   // fixed-point screen positions, in the mesh's corner order
-    doublef da, db, dc;            // depth interpolants
-    intf flat;                     // faces of zero area in space
-} CornerLanes;
-
-INLINE void load_corners(__global const uint *faces, __global const uchar *flat,
-                         __global const Projected *p, const uint k, __private CornerLanes *q)
-{
-#pragma unroll
-    for (int i = 0; i < LANES; ++i) {
-        __global const uint *corners = faces + 3 * ((size_t)k + i);
-        const Projected a = p[corners[0]], b = p[corners[1]], c = p[corners[2]];
-        q->ax[i] = a.screen.x; q->ay[i] = a.screen.y; q->da[i] = a.depth;
-        q->bx[i] = b.screen.x; q->by[i] = b.screen.y; q->db[i] = b.depth;
-        q->cx[i] = c.screen.x; q->cy[i] = c.screen.y; q->dc[i] = c.depth;
-        q->flat[i] = flat[k + i];
-    }
-}
-
-INLINE bool setup_faces(const __private CornerLanes *q, __global const uint *face_ids,
-                        const uint k,
+INLINE bool setup_faces(__global const uint *faces, __global const uint *face_ids,
+                        __global const uchar *flat, __global const Projected *p, const uint k,
                         const uint wanted, const int width, const int height, const int stride,
                         const int tiles_x, const int orthographic, const int subpixel,
                         __private FaceLanes *f)
 {
-    const intf ax = q->ax, ay = q->ay, bx0 = q->bx, by0 = q->by, cx0 = q->cx, cy0 = q->cy;
-    const intf flats = q->flat;
-    const doublef da = q->da, db0 = q->db, dc0 = q->dc;
+    intf ax, ay, bx0, by0, cx0, cy0, flats;
+    doublef da, db0, dc0;
+#pragma unroll
+    for (int i = 0; i < LANES; ++i) {
+        __global const uint *corners = faces + 3 * ((size_t)k + i);
+        const Projected a = p[corners[0]], b = p[corners[1]], c = p[corners[2]];
+        ax[i] = a.screen.x; ay[i] = a.screen.y; da[i] = a.depth;
+        bx0[i] = b.screen.x; by0[i] = b.screen.y; db0[i] = b.depth;
+        cx0[i] = c.screen.x; cy0[i] = c.screen.y; dc0[i] = c.depth;
+        flats[i] = flat[k + i];
+    }
     f->face = *(__global const unaligned_uintf *)(face_ids + k);
     const longf signed_area2 = CONVERT_LANES(long, bx0 - ax) * CONVERT_LANES(long, cy0 - ay)
                                - CONVERT_LANES(long, by0 - ay) * CONVERT_LANES(long, cx0 - ax);
@@ -450,119 +437,6 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
         }
     }
     return (uint)(held.x + held.y + held.z + held.w);
-}
-
-// Fine rasterisation of face o in a view and in its mirror image, the orthographic view from
-// the antipode (the same lines of sight, seen from the other end): t in the view, m in the
-// mirror, whose corners are t's at x' = S - x (S = 256 width), b and c swapped. Each of m's
-// edges is one of t's reversed and mirrored, and takes t's edge value at the mirrored pixel
-// (W - 1 - x, y), so one evaluation serves both; only the top-left rule differs (a pixel
-// centre on an edge goes by (dx, -dy)). Each view's depth is its own plane evaluated as
-// fine_rasterise evaluates it: m's dX at the mirrored pixel is exactly -dX. m's keys are
-// written a reversed row at a time at x' = W - 4 - bx, which reaches up to 3 keys before a row
-// (into the row above's spare columns, or the buffer's leading pad). Returns t's pixel
-// centres, m's in *held_m: the same pixels, ties aside, as fine_rasterise of each alone.
-INLINE uint fine_rasterise_pair(const __private Triangle *t, const __private Triangle *m,
-                                const uint o, const int orthographic, __global ulong *keys,
-                                __global ulong *mirror_keys, const int stride, const int width,
-                                __private uint *held_m)
-{
-    const int2 a = t->a, b = t->b, c = t->c;
-    const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
-    const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
-    const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
-    const long mirror_bias0 = edge_bias(c.x - b.x, b.y - c.y);
-    const long mirror_bias1 = edge_bias(a.x - c.x, c.y - a.y);
-    const long mirror_bias2 = edge_bias(b.x - a.x, a.y - b.y);
-    const long4 along0 = ROW_X * ((long)(b.y - c.y) * SUBPIXEL);
-    const long4 along1 = ROW_X * ((long)(c.y - a.y) * SUBPIXEL);
-    const long4 along2 = ROW_X * ((long)(a.y - b.y) * SUBPIXEL);
-    const float mirror_dw_dx = -m->dw_dx;   // times dX: m's plane at its own -dX, exactly
-    long4 held = 0, mirror_held = 0;
-    for (int by = t->y0; by <= t->y1; by += BLOCK) {
-        for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
-            const int X = bx * SUBPIXEL + HALF_PIXEL;
-            const long4 in_box_x = ROW_X <= (long)(t->x1 - bx);
-            const float4 dX = convert_float4((int4)(X - a.x) + INT_ROW_X * SUBPIXEL);
-#pragma unroll
-            for (int row = 0; row < BLOCK; ++row) {
-                const int Y = (by + row) * SUBPIXEL + HALF_PIXEL;
-                const long4 e0 = edge_value(b, c, X, Y) + along0;
-                const long4 e1 = edge_value(c, a, X, Y) + along1;
-                const long4 e2 = edge_value(a, b, X, Y) + along2;
-                const long4 in_box = in_box_x & (long4)-(long)(by + row <= t->y1);
-                const long4 inside = (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2) & in_box;
-                const long4 mirror_inside = (e0 >= mirror_bias0) & (e1 >= mirror_bias1)
-                                            & (e2 >= mirror_bias2) & in_box;
-                const float4 w = (t->w_a + (float)(Y - a.y) * t->dw_dy) + dX * t->dw_dx;
-                const float4 mw = (m->w_a + (float)(Y - a.y) * m->dw_dy) + dX * mirror_dw_dx;
-                const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);
-                const uint4 mirror_nearness = orthographic ? as_uint4(mw) : ~as_uint4(mw);
-                const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
-                const ulong4 mirror_candidate = (convert_ulong4(mirror_nearness) << 32) | (ulong)o;
-                update_block_row(keys + (by + row) * stride + bx, candidate, inside);
-                update_block_row(mirror_keys + (by + row) * stride + (width - BLOCK - bx),
-                                 mirror_candidate.wzyx, mirror_inside.wzyx);
-                held -= inside;
-                mirror_held -= mirror_inside;
-            }
-        }
-    }
-    *held_m = (uint)(mirror_held.x + mirror_held.y + mirror_held.z + mirror_held.w);
-    return (uint)(held.x + held.y + held.z + held.w);
-}
-
-// The corners of faces in the mirror view, from the view's: x' = S - x, the same y, and the
-// mirror's own depths (the projection of the mirror view gives exactly these screen positions
-// when mirrored_projections holds).
-INLINE void mirror_corners(const __private CornerLanes *q, __global const uint *faces,
-                           __global const Projected *mirror_p, const uint k, const int width,
-                           __private CornerLanes *m)
-{
-    const intf S = (intf)(width * SUBPIXEL);
-    m->ax = S - q->ax; m->bx = S - q->bx; m->cx = S - q->cx;
-    m->ay = q->ay; m->by = q->by; m->cy = q->cy;
-    m->flat = q->flat;
-#pragma unroll
-    for (int i = 0; i < LANES; ++i) {
-        __global const uint *corners = faces + 3 * ((size_t)k + i);
-        m->da[i] = mirror_p[corners[0]].depth;
-        m->db[i] = mirror_p[corners[1]].depth;
-        m->dc[i] = mirror_p[corners[2]].depth;
-    }
-}
-
-// Whether view m's projection is view p's mirrored exactly: x' = S - x and y' = y at every vertex.
-INLINE bool mirrored_projections(__global const Projected *p, __global const Projected *m,
-                                 const uint n_vertices, const int width)
-{
-    const int S = width * SUBPIXEL;
-    int differs = 0;
-    for (uint i = 0; i < n_vertices; ++i)
-        differs |= (m[i].screen.x != S - p[i].screen.x) | (m[i].screen.y != p[i].screen.y);
-    return differs == 0;
-}
-
-// The large faces of a pair's lanes, rasterised once for both views; their pixel centres go to
-// each view's held, and their lanes are left for rasterise_lanes as done.
-INLINE void rasterise_large_pair(__private FaceLanes *f, __private FaceLanes *m,
-                                 const int orthographic, __global ulong *keys,
-                                 __global ulong *mirror_keys, const int stride, const int width,
-                                 __global uchar *marks, __global uchar *mirror_marks,
-                                 const int tiles_x)
-{
-    for (uint lanes = f->large; lanes != 0; lanes &= lanes - 1) {
-        const int i = __builtin_ctz(lanes);
-        const Triangle t = lane_triangle(f, i), tm = lane_triangle(m, i);
-        mark_tiles(&t, marks, tiles_x);
-        mark_tiles(&tm, mirror_marks, tiles_x);
-        uint held_m;
-        f->held[i] = fine_rasterise_pair(&t, &tm, f->face[i], orthographic, keys, mirror_keys,
-                                         stride, width, &held_m);
-        m->held[i] = held_m;
-    }
-    f->large = 0;
-    m->large = 0;
 }
 
 // A face under 4 pixels, kept until the view's keys are final.
@@ -751,86 +625,6 @@ INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const in
     return sum;
 }
 
-// Keys start KEY_PAD keys into their buffer: a mirrored block row reaches up to 3 keys before
-// its row (fine_rasterise_pair).
-#define KEY_PAD 8
-
-// One view's scratch buffers.
-typedef struct {
-    __global Projected *projected;
-    __global ulong *keys;
-    __global uchar *marks;
-    __global uint *counts;
-    __global Candidate *candidates;
-} ViewScratch;
-
-// What every view's walk over the faces reads.
-typedef struct {
-    __global const uint *faces, *face_ids;
-    __global const uchar *flat;
-    uint n_faces;
-    int width, height, stride, tiles_x, orthographic, subpixel, visibility;
-    size_t mark_words;                    // uint words of a view's visibility marks
-} Walk;
-
-// The lanes of faces k .. k + LANES - 1 that the view's pass rasterises (ONLY_VISIBLE: those
-// marked visible in the view).
-INLINE uint wanted_lanes(const __private Walk *w, __global const uint *visible,
-                         const size_t view, const uint k)
-{
-    return w->visibility == ONLY_VISIBLE
-           ? (visible[view * w->mark_words + k / 32] >> (k % 32)) & ((1u << LANES) - 1)
-           : (1u << LANES) - 1;
-}
-
-// One view's faces, projected into s->projected, into its keys, marks and kept faces.
-INLINE void rasterise_faces(const __private Walk *w, __global const uint *visible,
-                            const size_t view, const __private ViewScratch *s,
-                            __private KeptFaces *kept)
-{
-    for (uint k = 0; k < w->n_faces; k += LANES) {      // faces are padded to whole lanes
-        const uint wanted = wanted_lanes(w, visible, view, k);
-        if (wanted == 0) continue;
-        CornerLanes q;
-        FaceLanes f;
-        load_corners(w->faces, w->flat, s->projected, k, &q);
-        if (!setup_faces(&q, w->face_ids, k, wanted, w->width, w->height, w->stride,
-                         w->tiles_x, w->orthographic, w->subpixel, &f))
-            continue;
-        rasterise_lanes(&f, w->orthographic, s->keys, w->stride, s->marks, w->tiles_x, kept);
-    }
-}
-
-// The faces of views pair[0] and pair[1], each other's mirror image (mirrored_projections),
-// in one walk: each face's corners are loaded once and its large faces' edges evaluated once
-// for both. ONLY_VISIBLE rasterises the faces marked in either view: a face that a view does
-// not see still holds no nearest key there, so every count is the same.
-INLINE void rasterise_pair(const __private Walk *w, __global const uint *visible,
-                           const size_t *pair, const __private ViewScratch *s,
-                           __private KeptFaces *kept)
-{
-    for (uint k = 0; k < w->n_faces; k += LANES) {
-        const uint wanted = wanted_lanes(w, visible, pair[0], k)
-                            | wanted_lanes(w, visible, pair[1], k);
-        if (wanted == 0) continue;
-        CornerLanes q, qm;
-        FaceLanes f, m;
-        load_corners(w->faces, w->flat, s[0].projected, k, &q);
-        if (!setup_faces(&q, w->face_ids, k, wanted, w->width, w->height, w->stride,
-                         w->tiles_x, w->orthographic, w->subpixel, &f))
-            continue;                            // then the mirror's lanes cover nothing too
-        mirror_corners(&q, w->faces, s[1].projected, k, w->width, &qm);
-        setup_faces(&qm, w->face_ids, k, wanted, w->width, w->height, w->stride, w->tiles_x,
-                    w->orthographic, w->subpixel, &m);
-        rasterise_large_pair(&f, &m, w->orthographic, s[0].keys, s[1].keys, w->stride,
-                             w->width, s[0].marks, s[1].marks, w->tiles_x);
-        rasterise_lanes(&f, w->orthographic, s[0].keys, w->stride, s[0].marks, w->tiles_x,
-                        &kept[0]);
-        rasterise_lanes(&m, w->orthographic, s[1].keys, w->stride, s[1].marks, w->tiles_x,
-                        &kept[1]);
-    }
-}
-
 // A few work-items (one per core) share a batch of views: each takes the next view from
 // next_view until none is left, and owns one set of per-view scratch buffers: screen and depth
 // per vertex, keys per pixel (all EMPTY_KEY), marks per tile and counts per face (all zero),
@@ -873,63 +667,43 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               __global double2 *view_sums,          // [n_views] if sum_views
                               __global const uint *walk_positions,  // [n_faces] of mesh faces
                               const int visibility,
-                              __global uint *visible,               // [n_views][walked / 32]
-                              __global const uint *order,           // [n_views]
-                              const uint pairs)
+                              __global uint *visible)               // [n_views][walked / 32]
 {
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
+    __global Projected *own_projected = projected + worker * n_vertices;
+    __global ulong *own_keys = keys + worker * stride * (height + BLOCK - 1);
+    __global uchar *own_marks = marks + worker * tiles_x * tiles_y;
+    __global uint *own_counts = counts + worker * n_faces;
     const size_t walked_faces = (n_faces + LANES - 1) / LANES * LANES;   // padded to whole lanes
-    const size_t slots = pairs > 0 ? 2 : 1;     // a pair's two views each have their own
-    ViewScratch own[2];
-    for (size_t i = 0; i < slots; ++i) {
-        const size_t slot = worker * slots + i;
-        own[i].projected = projected + slot * n_vertices;
-        own[i].keys = keys + KEY_PAD + slot * stride * (height + BLOCK - 1);
-        own[i].marks = marks + slot * tiles_x * tiles_y;
-        own[i].counts = counts + slot * n_faces;
-        own[i].candidates = candidates + (subpixel ? slot * walked_faces : 0);
-    }
-    const Walk walk = {faces, face_ids, flat, n_faces, width, height, stride, tiles_x,
-                       orthographic, subpixel, visibility, (walked_faces + 31) / 32};
-    const uint jobs = n_views - pairs;          // a pair is one job
-    for (size_t job; (job = atomic_inc(next_view)) < jobs;) {
-        const size_t pair[2] = {order[job < pairs ? 2 * job : job + pairs],
-                                order[job < pairs ? 2 * job + 1 : job + pairs]};
-        __global const double *camera = cameras + pair[0] * CAMERA_STRIDE;
+    __global Candidate *own_candidates = candidates + (subpixel ? worker * walked_faces : 0);
+    for (size_t view; (view = atomic_inc(next_view)) < n_views;) {
+        __global const double *camera = cameras + view * CAMERA_STRIDE;
+        __global uint *own_visible = visible + view * ((walked_faces + 31) / 32);
         project_vertices(vertices, camera, n_vertices, width, height, orthographic,
-                         own[0].projected, status);
-        KeptFaces kept[2] = {{own[0].candidates, walked_faces, 0, 0},
-                             {own[1 % slots].candidates, walked_faces, 0, 0}};
-        bool paired = false;
-        if (job < pairs) {
-            project_vertices(vertices, cameras + pair[1] * CAMERA_STRIDE, n_vertices, width, height,
-                             orthographic, own[1].projected, status);
-            paired = mirrored_projections(own[0].projected, own[1].projected, n_vertices,
-                                          width);
+                         own_projected, status);
+        KeptFaces kept = {own_candidates, walked_faces, 0, 0};
+        for (uint k = 0; k < n_faces; k += LANES) {      // faces are padded to whole lanes
+            const uint wanted = visibility == ONLY_VISIBLE
+                                ? (own_visible[k / 32] >> (k % 32)) & ((1u << LANES) - 1)
+                                : (1u << LANES) - 1;
+            FaceLanes f;
+            if (wanted == 0
+                || !setup_faces(faces, face_ids, flat, own_projected, k, wanted, width, height,
+                                stride, tiles_x, orthographic, subpixel, &f))
+                continue;
+            rasterise_lanes(&f, orthographic, own_keys, stride, own_marks, tiles_x, &kept);
         }
-        if (paired)
-            rasterise_pair(&walk, visible, pair, own, kept);
+        test_candidates(&kept, own_keys, camera, orthographic, own_counts);
+        resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
+                      items + view * width * height * (write_items == ITEM_KEYS ? 2 : 1));
+        share_areas(&kept, own_counts);
+        if (sum_views)
+            view_sums[view] = weighted_sums(own_counts, n_faces, float_counts, per_face);
         else
-            rasterise_faces(&walk, visible, pair[0], &own[0], &kept[0]);
-        for (size_t i = 0; i < (job < pairs ? 2 : 1); ++i) {
-            if (i == 1 && !paired)
-                rasterise_faces(&walk, visible, pair[1], &own[1], &kept[1]);
-            const size_t v = pair[i];
-            __global const double *cam = cameras + v * CAMERA_STRIDE;
-            test_candidates(&kept[i], own[i].keys, cam, orthographic, own[i].counts);
-            resolve_tiles(own[i].keys, stride, own[i].marks, width, height, own[i].counts,
-                          write_items,
-                          items + v * width * height * (write_items == ITEM_KEYS ? 2 : 1));
-            share_areas(&kept[i], own[i].counts);
-            if (sum_views)
-                view_sums[v] = weighted_sums(own[i].counts, n_faces, float_counts, per_face);
-            else
-                nonzeros[v] = compact_counts(own[i].counts, n_faces, float_counts,
-                                             nonzero_faces + v * n_faces,
-                                             nonzero_counts + v * n_faces, walk_positions,
-                                             visibility == RECORD_VISIBLE
-                                             ? visible + v * walk.mark_words : 0);
-        }
+            nonzeros[view] = compact_counts(own_counts, n_faces, float_counts,
+                                            nonzero_faces + view * n_faces,
+                                            nonzero_counts + view * n_faces, walk_positions,
+                                            visibility == RECORD_VISIBLE ? own_visible : 0);
     }
 }

@@ -26,8 +26,6 @@ BATCH_BYTES = 1 << 26     # device memory a batch's outputs may use (views x fac
 WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
-KEY_PAD = 8               # keys before a worker's first key buffer, as in the kernels
-PAIR_VIEWS = True         # antipodal orthographic views in a batch are rasterised in pairs
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
 NO_FACE = 0xFFFFFFFF      # item-buffer value of a background pixel
@@ -299,16 +297,14 @@ class Rasteriser:
         queue, kernel = self.rt.queue, self.rt.kernels["rasterise_views"]
         scratch = functools.partial(self._scratch, buffers)
         views = len(table)
-        order, pairs = self._pairs(table)
         workers = self.workers(views)
-        slots = workers * (2 if pairs else 1)
         cameras = scratch("cameras", table.nbytes)
         cl.enqueue_copy(queue, cameras, np.ascontiguousarray(table))
         next_view, status = scratch("next_view", 4), scratch("status", 4)
         for counter in (next_view, status):
             cl.enqueue_fill_buffer(queue, counter, np.uint8(0), 0, 4)
         summing = per_face is not None
-        per_worker_face = 4 * slots * self.n_faces
+        per_worker_face = 4 * workers * self.n_faces
         per_view_face = 0 if summing else 4 * views * self.n_faces
         visible_marks = scratch("visible", 4 if visible is None else visible[rows].nbytes)
         if visibility == ONLY_VISIBLE:
@@ -321,42 +317,23 @@ class Rasteriser:
                              scratch("view_sums", 16 * views) if summing else None,
                              visible[rows] if visibility == RECORD_VISIBLE else None,
                              visible_marks)
-        candidates = scratch("candidates", CANDIDATE_BYTES * slots * self.walked_faces
+        candidates = scratch("candidates", CANDIDATE_BYTES * workers * self.walked_faces
                              if self.subpixel else CANDIDATE_BYTES)
         launched.kernel = kernel(
             queue, (workers,), (1,), self.vertices, self.faces, self.face_ids, self.flat,
             np.uint32(self.n_vertices), np.uint32(self.n_faces), cameras, np.uint32(views),
             next_view, np.int32(self.width), np.int32(self.height),
             np.int32(self.cameras.orthographic),
-            scratch("projected", 16 * slots * self.n_vertices), status,
-            scratch("keys", 8 * (KEY_PAD + slots * self.key_stride * self.key_rows), EMPTY_KEY),
-            np.int32(self.key_stride), scratch("marks", slots * self.n_tiles, 0),
+            scratch("projected", 16 * workers * self.n_vertices), status,
+            scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
+            np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
             scratch("counts", per_worker_face, 0), launched.nonzero_faces,
             launched.nonzero_counts, launched.nonzeros, np.int32(items), launched.items,
             np.int32(self.subpixel), candidates, np.int32(self.float_counts),
             np.int32(summing), per_face if summing else cameras,
             launched.view_sums if summing else cameras, self.walk_positions,
-            np.int32(visibility), visible_marks, order, np.uint32(pairs))
+            np.int32(visibility), visible_marks)
         return launched
-
-    def _pairs(self, table: np.ndarray) -> tuple[cl.Buffer, int]:
-        """The order in which the kernel takes a batch's views (its rows of `table`), on the
-        device, and how many pairs of antipodal orthographic views lead it."""
-        views = len(table)
-        order = np.arange(views, dtype=np.uint32)
-        pairs = 0
-        if PAIR_VIEWS and self.cameras.orthographic:
-            forward = table[:, 9:12]
-            opposite = forward @ forward.T < -1 + 1e-9
-            first, second = np.nonzero(np.triu(opposite))
-            if len(first):
-                order = np.concatenate([np.stack([first, second], axis=1).ravel(),
-                                        np.setdiff1d(order, np.concatenate([first, second]))]
-                                       ).astype(np.uint32)
-                pairs = len(first)
-        buffer = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                           hostbuf=order)
-        return buffer, pairs
 
     def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
                                                                       np.ndarray | None]]:
