@@ -21,9 +21,9 @@ from .options import (EXIT_INPUT, EXIT_OK, add_ao_options, check_ao_options, fil
 from .progress import Steps, describe, steps_bar, wants_bar
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     convert = commands.add_parser(
-        "ao", help="compute the occlusion map of meshes and write them",
+        "ao",
         description="Read meshes (any format pymeshlab reads), compute viewpoint-based AO and "
                     "write them by the output's extension, one of those that keep the map: "
                     + "; ".join(f"{suffix} ({kept})" for suffix, kept in MESH_FORMATS.items())

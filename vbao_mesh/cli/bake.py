@@ -74,9 +74,9 @@ def add_bake_options(parser: argparse.ArgumentParser) -> None:
                              "texel) instead of warning with their share")
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     bake = commands.add_parser(
-        "bake", help="bake the occlusion map into a texture: .glb, .obj or .png",
+        "bake",
         description="Compute viewpoint-based AO at every texel of the mesh's UV map (the "
                     "input's own UVs, or new ones from xatlas) from the same views as the "
                     "faces, and write by OUTPUT's extension: "

@@ -32,9 +32,9 @@ MESH_SUFFIXES = frozenset(".ply .obj .off .stl .3ds .dae .ctm .gltf .glb .wrl .x
                           ".ptx .gts .tri .asc".split())
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     batch = commands.add_parser(
-        "batch", help="compute the occlusion map of many meshes on a Dask cluster",
+        "batch",
         description="vbao ao -o DIR for many meshes: each INPUT is one task that a worker "
                     "reads, computes and writes through a staging folder; one failure never "
                     "stops the rest. A JSON-lines report gets one record per input as it "

@@ -8,9 +8,9 @@ from ..meshlab.meshfile import default_mesh_path, read_arrays
 from .options import EXIT_OK, at_least_one, subdivision_level, parse_resolution
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     timing = commands.add_parser(
-        "bench", help="time the paper's Table 1 grid",
+        "bench",
         description="Time compute() over resolutions x viewpoint counts, beside the paper's "
                     "Table 1; the first run of each cell is reported apart from the warm ones.")
     timing.add_argument("mesh", nargs="?", help="mesh file; default the bundled dragon")

@@ -14,9 +14,9 @@ from .options import (EXIT_OK, add_channel_options, add_mesh_in_and_out, at_leas
 from .progress import progress_bar, wants_bar
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     cleaner = commands.add_parser(
-        "clean", help="remove the faces no viewpoint sees",
+        "clean",
         description="Write INPUT without the faces seen in fewer than K pixels over all views "
                     "(K = 1: only faces no view sees), nor at twice the resolution, and without "
                     "the vertices only they used; the faces that stay keep every attribute. "

@@ -9,8 +9,8 @@ from .options import EXIT_OK, add_channel_options, add_map_options, filter_optio
 from .progress import describe, progress_bar, wants_bar
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
-    demo = commands.add_parser("demo", help="run on the bundled dragon and print a summary",
+def add_parsers(commands: argparse._SubParsersAction) -> None:
+    demo = commands.add_parser("demo",
                                description="Compute the occlusion map of the bundled mesh "
                                            "(the Stanford dragon, 10,000 faces).")
     add_channel_options(demo, viewpoints=None)

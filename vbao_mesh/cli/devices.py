@@ -8,12 +8,12 @@ import sys
 
 from ..engine.opencl import all_devices, device_name
 from ..engine.probe import checked, runtime
-from .options import EXIT_INPUT, EXIT_OK
+from .errors import EXIT_INPUT, EXIT_OK
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     listing = commands.add_parser(
-        "devices", help="list the OpenCL devices and the one vbao uses",
+        "devices",
         description="List every OpenCL platform and device: its version, double precision, "
                     "the outcome of vbao's known-answer self-test (cached, or measured now), "
                     "and the default device (the newest PoCL that passes, or the first match "

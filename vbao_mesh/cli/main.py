@@ -1,25 +1,46 @@
-"""The `vbao` command line: one subcommand per module. Exit codes: 0 success, 2 usage or input
+"""The `vbao` command line: one subcommand per module, loaded only when that subcommand is
+chosen (`vbao --help` and `vbao --version` load none of them). Exit codes: 0 success, 2 usage or input
 error (bare `vbao` prints the usage and exits 2; a bad VBAO_* setting, every command), 1
 internal error, 130 interrupted (Ctrl-C), 143 and 129 stopped by SIGTERM and SIGHUP (which
 stop it as Ctrl-C does, cleaning up)."""
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
 import traceback
 import warnings
+from collections.abc import Iterator, Mapping
+from types import ModuleType
 
 from .. import __version__
-from . import ao, bake, batch, bench, clean, demo, devices, pictures, script, views
-from ..engine.opencl import kernels_left_running, stop_waiting
-from ..meshlab.output import terminations_as_interrupts
 from ..settings import check_environment
-from .options import EXIT_INPUT, EXIT_INTERNAL, one_line
+from .errors import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
 TERMINATIONS = ("SIGTERM", "SIGHUP")  # stop like Ctrl-C, with 128 + their number
+OPENCL = "vbao_mesh.engine.opencl"  # the module that runs kernels: none ran where it is not loaded
+
+# Every subcommand, in the order `vbao -h` lists it: the module of this package whose
+# add_parsers(commands) makes its parser (loaded only when the subcommand is chosen, or when every
+# parser is asked for: docs/cli.md's reference), and the summary `vbao -h` gives it.
+COMMANDS = {
+    "demo": ("demo", "run on the bundled dragon and print a summary"),
+    "ao": ("ao", "compute the occlusion map of meshes and write them"),
+    "bake": ("bake", "bake the occlusion map into a texture: .glb, .obj or .png"),
+    "batch": ("batch", "compute the occlusion map of many meshes on a Dask cluster"),
+    "script": ("script", "run a MeshLab .mlx filter script that may use our filter"),
+    "views": ("views", "rank the viewpoints and print cameras for the best ones"),
+    "clean": ("clean", "remove the faces no viewpoint sees"),
+    "bench": ("bench", "time the paper's Table 1 grid"),
+    "devices": ("devices", "list the OpenCL devices and the one vbao uses"),
+    "render": ("pictures", "draw one view of a mesh's AO as a PNG"),
+    "sphere": ("pictures", "draw the viewpoint sphere coloured by PMI(v)"),
+    "compare": ("pictures", "viewpoint-based AO beside MeshLab's classic AO"),
+    "grid": ("pictures", "AO maps over resolutions x viewpoint counts (Figure 5)"),
+}
 
 
 class Parser(argparse.ArgumentParser):
@@ -37,8 +58,55 @@ class VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        print(f"vbao {__version__}; {devices.default_device_line()}")
+        from .devices import default_device_line   # OpenCL, loaded only when asked
+        print(f"vbao {__version__}; {default_device_line()}")
         parser.exit()
+
+
+class Parsers(Mapping):
+    """Each subcommand's name -> its parser, made (its module loaded) when first asked for."""
+
+    def __init__(self, commands: Commands) -> None:
+        self.commands = commands
+        self.made: dict[str, argparse.ArgumentParser] = {}
+
+    def __getitem__(self, name: str) -> argparse.ArgumentParser:
+        if name not in self.made:
+            module = COMMANDS[name][0]   # KeyError for no subcommand, as argparse expects
+            importlib.import_module(f".{module}", __package__).add_parsers(self.commands)
+        return self.made[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in COMMANDS   # asking loads nothing
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(COMMANDS)
+
+    def __len__(self) -> int:
+        return len(COMMANDS)
+
+
+class Commands(argparse._SubParsersAction):
+    """The subcommands of COMMANDS, listed with their summaries at once; the parser of one is
+    made by its module when it is chosen (argparse asks `choices` for it)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._name_parser_map = self.choices = Parsers(self)
+        self._choices_actions.extend(self._ChoicesPseudoAction(name, (), summary)
+                                     for name, (_, summary) in COMMANDS.items())
+
+    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        """The parser of the subcommand `name` (its summary comes from COMMANDS)."""
+        parser = self._parser_class(prog=f"{self._prog_prefix} {name}", **kwargs)
+        self.choices.made[name] = parser
+        return parser
+
+
+def opencl_module() -> ModuleType | None:
+    """The engine's OpenCL module where this process loaded it, else None: then no kernel ran
+    and no thread waits on a device."""
+    return sys.modules.get(OPENCL)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,10 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
     parser.add_argument("--version", action=VersionAction,
                         help="show the version and the OpenCL device a run uses, and exit")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, ao, bake, batch, script, views, clean, bench, devices):
-        module.add_parser(commands)
-    pictures.add_parsers(commands)
+    parser.add_subparsers(action=Commands, dest="command", required=True, metavar="COMMAND")
     return parser
 
 
@@ -60,7 +125,8 @@ def run(argv: list[str] | None = None) -> int:
     device (an interrupt, a kernel past its bound), the process ends at once with it
     (os._exit, output flushed): neither PoCL's threads nor a waiting thread hold its end."""
     code = main(argv)
-    if kernels_left_running():
+    opencl = opencl_module()
+    if opencl is not None and opencl.kernels_left_running():
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
         os._exit(code)
@@ -84,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.debug:
         warnings.simplefilter("ignore")  # library warnings are no errors of the user's
     try:
+        # pymeshlab's module, loaded after the parse: every subcommand but `devices` loaded it
+        from ..meshlab.output import terminations_as_interrupts
         with terminations_as_interrupts():   # SIGTERM and SIGHUP stop it as Ctrl-C does
             return args.run(args)
     except ValueError as error:
@@ -92,7 +160,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt as interrupt:
-        stop_waiting()   # a thread still waiting on a device gives up
+        opencl = opencl_module()
+        if opencl is not None:
+            opencl.stop_waiting()   # a thread still waiting on a device gives up
         print("vbao: interrupted", file=sys.stderr)
         return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
             else EXIT_INTERRUPTED

@@ -18,15 +18,9 @@ from ..engine.visibility import DEFAULT_MEASURE, MEASURES
 from ..meshlab import DEFAULT_SMOOTHING
 from ..meshlab.filter_options import (DEFAULT_UNSEEN_COLOUR, FACE_QUALITIES, MAX_SMOOTHING,
                                       VERTEX_COLOURS, check_smoothing)
-
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
-
-
-def one_line(text: str) -> str:
-    """`text` with its line breaks and other unprintable characters escaped (\\n, \\x1b,
-    \\udcff for a byte of a name that is no UTF-8): no name in an error adds a line to it."""
-    return "".join(c if c.isprintable() else c.encode("unicode_escape", "backslashreplace")
-                   .decode("ascii") for c in text)
+# the subcommands take these from here with their options; they live where `vbao` finds them
+# before any subcommand (and so this module and what it imports) is loaded
+from .errors import EXIT_INPUT, EXIT_INTERNAL, EXIT_OK, one_line  # noqa: F401
 
 
 def named(source: str | Path, message: str) -> str:

@@ -39,11 +39,11 @@ def add_picture_options(parser: argparse.ArgumentParser, size: tuple[int, int],
                         help="no progress bar and no line naming the picture written")
 
 
-def add_mesh_picture_parser(commands: argparse._SubParsersAction, name: str, summary: str,
-                            description: str, size: tuple[int, int],
+def add_mesh_picture_parser(commands: argparse._SubParsersAction, name: str, description: str,
+                            size: tuple[int, int],
                             what: str) -> argparse.ArgumentParser:
     """A subcommand that draws a mesh: MESH, the picture options, --view and --smooth."""
-    parser = commands.add_parser(name, help=summary, description=description)
+    parser = commands.add_parser(name, description=description)
     parser.add_argument("mesh", help="mesh file (any format pymeshlab reads)")
     add_picture_options(parser, size, what)
     parser.add_argument("--view", type=argument(parse_view), default="best",
@@ -156,7 +156,7 @@ def run_grid(args: argparse.Namespace) -> int:
 def add_parsers(commands: argparse._SubParsersAction) -> None:
     """render, sphere, compare and grid: PNG pictures drawn from the item buffer, headless."""
     render = add_mesh_picture_parser(
-        commands, "render", "draw one view of a mesh's AO as a PNG",
+        commands, "render",
         "Draw the mesh's vertex colours, interpolated across faces, on a neutral grey "
         "background, headless. A mesh with UVs and one texture (a baked asset: vbao bake) is "
         "drawn through its texture instead, a .glb's occlusion texture first, sampled "
@@ -179,7 +179,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     render.set_defaults(run=run_render)
 
     sphere = commands.add_parser(
-        "sphere", help="draw the viewpoint sphere coloured by PMI(v)",
+        "sphere",
         description="Draw the viewpoint sphere coloured by PMI(v) (warm high, cold low) from "
                     "+Z and from -Z, with a colour bar in bits, as in the paper's Figure 6.")
     sphere.add_argument("source", metavar="RESULT-or-MESH",
@@ -191,7 +191,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     sphere.set_defaults(run=run_sphere)
 
     compare = add_mesh_picture_parser(
-        commands, "compare", "viewpoint-based AO beside MeshLab's classic AO",
+        commands, "compare",
         "Viewpoint-based AO beside MeshLab's ray-counted ambient occlusion "
         "(compute_scalar_ambient_occlusion, Embree, run on the mesh moved to its bounding "
         "sphere's centre and scaled to a unit radius, where its float32 rays keep their "
@@ -207,7 +207,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     compare.set_defaults(run=run_compare)
 
     grid = add_mesh_picture_parser(
-        commands, "grid", "AO maps over resolutions x viewpoint counts (Figure 5)",
+        commands, "grid",
         "Viewpoint-based AO for each resolution (rows) and viewpoint count (columns), every "
         "tile labelled with the seconds compute() took, as in the paper's Figure 5. The view "
         "is chosen on the last (finest) cell; the times make this the one picture whose bytes "

@@ -21,9 +21,9 @@ def shown_default(kind: str, default: str) -> str:
     return default or ("empty" if kind == "RichString" else "unset")
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     script = commands.add_parser(
-        "script", help="run a MeshLab .mlx filter script that may use our filter",
+        "script",
         description=f"Run SCRIPT.mlx on INPUT and write OUTPUT. Steps named "
                     f"{mlx.FILTER_NAME!r} run our filter, steps named "
                     f"{mlx.BAKE_FILTER_NAME!r} our bake (its texture written beside OUTPUT, "

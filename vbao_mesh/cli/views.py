@@ -19,9 +19,9 @@ RANKING_ORDER = dict(pmi="most PMI seen first", vmi="least VMI, the most represe
                      saliency="most saliency seen first")
 
 
-def add_parser(commands: argparse._SubParsersAction) -> None:
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     ranking = commands.add_parser(
-        "views", help="rank the viewpoints and print cameras for the best ones",
+        "views",
         description="Compute the viewpoint channel of a mesh and print its best views, each with "
                     "a camera ready to render it and its scores in bits.")
     ranking.add_argument("input", help="mesh file (any format pymeshlab reads)")
