@@ -260,12 +260,7 @@ def test_new_uvs_cover_every_face_without_overlap_and_keep_charts_apart():
     assert steps[0] == "unwrapping" and steps[-1] == "views"
     assert calls[-1][1:] == (12, 12)
     assert all(0 <= done <= total for step, done, total in calls if step == "unwrapping")
-    texels = uv.TexelMap.of(baked.uvs, (96, 96))
-    chart = np.where(texels.covered, uv.charts(faces, baked.uvs)[texels.owner], -1)
-    for c in np.unique(chart[chart >= 0]):
-        distance = scipy.ndimage.distance_transform_edt(chart != c)
-        others = (chart >= 0) & (chart != c)
-        assert distance[others].min() > 2, c      # more than 2 texel steps: 2 gutter texels
+    assert_charts_apart(faces, baked.uvs, (96, 96), 2)
 
 
 def test_a_bilinear_sample_next_to_a_covered_texel_never_reads_black_or_a_foreign_chart():
@@ -428,7 +423,7 @@ def test_xatlas_process_ends_at_once_when_its_parent_is_killed(tmp_path):
                                  stdin=subprocess.PIPE, stdout=subprocess.DEVNULL)
         header = np.array([len(vertices), len(faces), 2048, 2048, 2, os.getpid()], "<i8")
         child.stdin.write(header.tobytes() + vertices.astype("<f4").tobytes()
-                          + faces.astype("<u4").tobytes())
+                          + faces.astype("<u4").tobytes() + bytes(len(faces)))
         child.stdin.flush()
         print(child.pid, flush=True)
         time.sleep(60)
@@ -451,19 +446,95 @@ def test_xatlas_process_ends_at_once_when_its_parent_is_killed(tmp_path):
     assert time.monotonic() - killed < 1.5
 
 
-def test_an_overlap_in_xatlass_own_charts_is_named_as_xatlass_not_the_meshs_uvs():
-    """xatlas's charts can overlap a little (the bundled dragon decimated to 1,000 faces at
-    256 x 256: faces 118 and 996 both hold a texel centre strictly inside): the warning says
-    the UVs are xatlas's, where the user gave none."""
+def decimated_dragon(target: int = 1000) -> tuple[np.ndarray, np.ndarray]:
+    """The bundled dragon decimated by pymeshlab's quadric edge collapse to `target` faces."""
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(default_mesh_path()))
-    meshset.meshing_decimation_quadric_edge_collapse(targetfacenum=1000)
+    meshset.meshing_decimation_quadric_edge_collapse(targetfacenum=target)
     mesh = meshset.current_mesh()
+    return mesh.vertex_matrix(), mesh.face_matrix()
+
+
+def assert_charts_apart(faces: np.ndarray, uvs: np.ndarray, size: tuple[int, int],
+                        gap: int) -> None:
+    """Every two charts of `uvs` lie more than `gap` texel steps apart at `size`: at least
+    `gap` gutter texels between them (SPEC §7)."""
+    texels = uv.TexelMap.of(uvs, size)
+    chart = np.where(texels.covered, uv.charts(faces, uvs)[texels.owner], -1)
+    for c in np.unique(chart[chart >= 0]):
+        distance = scipy.ndimage.distance_transform_edt(chart != c)
+        others = (chart >= 0) & (chart != c)
+        assert distance[others].min() > gap, c
+
+
+def test_new_uvs_of_the_decimated_dragon_hold_no_texel_twice_and_strict_takes_them():
+    """xatlas folds one of its charts over itself on the bundled dragon decimated to 1,000
+    faces at 256 x 256 (faces 118 and 996 both hold texel (77, 100)); uv="new" cuts the faces
+    that share a texel into charts of their own and packs the charts again, so the bake holds no
+    texel twice, warns of nothing and strict=True takes it. The UVs lie in [0, 1], every face
+    keeps a UV area near its share of the surface (xatlas's one texel density, within its
+    charts' stretch), and the charts stay more than 2 texels apart."""
+    vertices, faces = decimated_dragon()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        baked = vbao_mesh.bake(vertices, faces, size=256, padding=2, uv="new", strict=True,
+                               **FAST)
+    assert baked.overlap_share == 0
+    assert (baked.uvs >= 0).all() and (baked.uvs <= 1).all()
+    corners = vertices[faces]
+    surface = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                      corners[:, 2] - corners[:, 0]), axis=1)
+    area = np.abs(uv._cross(baked.uvs[:, 1] - baked.uvs[:, 0], baked.uvs[:, 2] - baked.uvs[:, 0]))
+    solid = surface > 0                                    # faces of some area
+    share = (area / area[solid].sum()) / (surface / surface[solid].sum())
+    assert solid.sum() > 990 and 0.2 < share[solid].min() and share[solid].max() < 5
+    assert_charts_apart(faces, baked.uvs, (256, 256), bake_module.CHART_GAP)
+
+
+def test_overlaps_left_after_the_last_unwrap_are_named_as_xatlass_not_the_meshs_uvs(
+        monkeypatch):
+    """With one xatlas run allowed (no repack), the fold of the dragon's chart stays: the
+    bake warns with its share, and the warning says the UVs are xatlas's, where the user gave
+    none."""
+    monkeypatch.setattr(unwrap, "UNWRAP_ROUNDS", 1)
+    vertices, faces = decimated_dragon()
     with pytest.warns(UserWarning, match=r"\d+ texels, [\d.]+ % of the covered ones, lie in "
                                          r"two or more of xatlas's UV triangles"):
-        baked = vbao_mesh.bake(mesh.vertex_matrix(), mesh.face_matrix(), size=256, padding=2,
-                               **FAST)
+        baked = vbao_mesh.bake(vertices, faces, size=256, padding=2, **FAST)
     assert baked.overlap_share > 0
+
+
+def folding_child(tmp_path) -> str:
+    """A stand-in for xatlas's process that puts every face on one UV triangle (all overlap)
+    on its first run, and on a later run (some face cut) writes its pid and sleeps."""
+    script = tmp_path / "folder.py"
+    script.write_text(textwrap.dedent(f"""
+        import os, sys, time
+        import numpy as np
+        data = sys.stdin.buffer.read()
+        n_vertices, n_faces = (int(n) for n in np.frombuffer(data[:16], "<i8"))
+        mask = 48 + 12 * n_vertices + 12 * n_faces
+        if np.frombuffer(data[mask:mask + n_faces], "u1").any():
+            open({str(tmp_path / 'pid')!r}, "w").write(str(os.getpid()))
+            time.sleep(60)
+        uvs = np.tile([[0.1, 0.1], [0.9, 0.1], [0.5, 0.9]], (n_faces, 1, 1))
+        sys.stdout.buffer.write(uvs.astype("<f8").tobytes() + np.zeros(4, "<i8").tobytes())
+    """))
+    return str(script)
+
+
+def test_a_repack_past_the_time_bound_keeps_the_uvs_that_came_in_time(tmp_path, monkeypatch):
+    """The bound covers every xatlas run together: a later run still going at the bound is
+    killed, and the UVs of the run before stand, their overlaps for the bake to report."""
+    monkeypatch.setattr(unwrap, "CHILD", folding_child(tmp_path))
+    monkeypatch.setenv(unwrap.UNWRAP_VARIABLE, "1.5")
+    vertices, faces = shapes.cube()
+    start = time.monotonic()
+    uvs = unwrap.new_uvs(vertices, faces, (64, 64), 2)
+    assert time.monotonic() - start < 5
+    np.testing.assert_array_equal(uvs, np.tile([[0.1, 0.1], [0.9, 0.1], [0.5, 0.9]],
+                                               (len(faces), 1, 1)))
+    assert gone(tmp_path)
 
 
 def test_warnings_name_no_overlap_for_clean_uvs():

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pymeshlab
 import pytest
 from PIL import Image
 
@@ -362,3 +363,21 @@ def test_a_tiny_overlap_warns_with_its_share_never_as_zero(capsys, tmp_path, pla
     assert err == (f"vbao: warning: 0.000669 % of the covered texels lie on {lie_on}, "
                    "each baked at its lowest face (--strict refuses them)\n")
     assert "overlapping UVs 0.000669 %," in out
+
+
+def test_strict_takes_the_new_uvs_of_the_decimated_dragon(tmp_path, capsys):
+    """`--strict --uv new` on the bundled dragon decimated to 1,000 faces at 256 x 256, where
+    xatlas's first unwrap folds a chart over two texels: the repack leaves no texel in two
+    UV triangles, so the bake succeeds with no warning and records an overlap share of 0."""
+    from test_bake import decimated_dragon
+    vertices, faces = decimated_dragon()
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices, faces))
+    meshset.save_current_mesh(str(tmp_path / "dragon.ply"))
+    assert main(["bake", str(tmp_path / "dragon.ply"), str(tmp_path / "dragon.glb"),
+                 "--uv", "new", "--strict", "--json", "--padding", "2", *QUICK,
+                 "--size", "256"]) == 0
+    out, err = capsys.readouterr()
+    record = json.loads(out)
+    assert err == "" and record["status"] == "ok" and record["overlap_share"] == 0
+    assert (tmp_path / "dragon.glb").is_file()
