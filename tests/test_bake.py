@@ -504,9 +504,10 @@ def test_overlaps_left_after_the_last_unwrap_are_named_as_xatlass_not_the_meshs_
     assert baked.overlap_share > 0
 
 
-def folding_child(tmp_path) -> str:
+def folding_child(tmp_path, later: str) -> str:
     """A stand-in for xatlas's process that puts every face on one UV triangle (all overlap)
-    on its first run, and on a later run (some face cut) writes its pid and sleeps."""
+    on its first run, and on a later run (some face cut) writes its pid and runs `later`
+    (Python: sleep, or fail)."""
     script = tmp_path / "folder.py"
     script.write_text(textwrap.dedent(f"""
         import os, sys, time
@@ -516,17 +517,20 @@ def folding_child(tmp_path) -> str:
         mask = 48 + 12 * n_vertices + 12 * n_faces
         if np.frombuffer(data[mask:mask + n_faces], "u1").any():
             open({str(tmp_path / 'pid')!r}, "w").write(str(os.getpid()))
-            time.sleep(60)
+            {later}
         uvs = np.tile([[0.1, 0.1], [0.9, 0.1], [0.5, 0.9]], (n_faces, 1, 1))
         sys.stdout.buffer.write(uvs.astype("<f8").tobytes() + np.zeros(4, "<i8").tobytes())
     """))
     return str(script)
 
 
-def test_a_repack_past_the_time_bound_keeps_the_uvs_that_came_in_time(tmp_path, monkeypatch):
+@pytest.mark.parametrize("later", ["time.sleep(60)", "sys.exit('xatlas failed')"])
+def test_a_repack_past_the_time_bound_or_failed_keeps_the_uvs_of_the_run_before(
+        tmp_path, monkeypatch, later):
     """The bound covers every xatlas run together: a later run still going at the bound is
-    killed, and the UVs of the run before stand, their overlaps for the bake to report."""
-    monkeypatch.setattr(unwrap, "CHILD", folding_child(tmp_path))
+    killed, and the UVs of the run before stand, their overlaps for the bake to report; so
+    they do where a later run fails."""
+    monkeypatch.setattr(unwrap, "CHILD", folding_child(tmp_path, later))
     monkeypatch.setenv(unwrap.UNWRAP_VARIABLE, "1.5")
     vertices, faces = shapes.cube()
     start = time.monotonic()

@@ -33,7 +33,7 @@ from .uv import TexelMap
 
 UNWRAP_VARIABLE = "VBAO_UNWRAP_SECONDS"  # the environment's bound, seconds
 UNWRAP_TICK = 0.25                 # seconds between progress calls
-UNWRAP_ROUNDS = 4                  # xatlas runs at most: the first and the re-unwraps
+UNWRAP_ROUNDS = 4                  # xatlas runs at most: the first and the repacks
 CHILD = Path(__file__).with_name("xatlas_child.py")
 
 StepProgress = Callable[[str, float, float], None]
@@ -49,9 +49,9 @@ def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap:
     and faces (F, 3), packed so that charts lie at least `gap` texels apart in a texture of
     size (W, H). Faces that share a texel centre at that size are cut into charts of their
     own and the charts packed again, up to UNWRAP_ROUNDS runs; the UVs of the last run that
-    ended within $VBAO_UNWRAP_SECONDS (`settings.SETTINGS` holds its default) are returned,
-    with any overlap that remains (the bake's TexelMap reports it).
-    ValueError where xatlas fails, or where its first run does not end within the bound."""
+    ended within $VBAO_UNWRAP_SECONDS (`settings.SETTINGS` holds its default) and did not
+    fail are returned, with any overlap that remains (the bake's TexelMap reports it).
+    ValueError where xatlas's first run fails or does not end within the bound."""
     bound = settings.seconds(UNWRAP_VARIABLE)
     start = time.monotonic()
     cut = np.zeros(len(faces), bool)
@@ -59,12 +59,14 @@ def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap:
     for _ in range(UNWRAP_ROUNDS):
         try:
             uvs = _unwrapped(vertices, faces, cut, uvs, size, gap, start, bound, progress)
-        except _PastBound:
-            if not cut.any():
+        except (_PastBound, ValueError) as error:
+            if cut.any():
+                break              # a repack past the bound or failed: the last run's UVs stand
+            if isinstance(error, _PastBound):
                 raise ValueError(f"xatlas did not unwrap the mesh's {len(faces)} faces within "
                                  f"{bound:g} s ({UNWRAP_VARIABLE}); give the mesh UVs, clean "
                                  f"or simplify it, or raise {UNWRAP_VARIABLE}") from None
-            break                  # the last run's UVs stand
+            raise
         shared = sharing_faces(TexelMap.of(uvs, size), uvs, size)
         if not (shared & ~cut).any():  # none, or only faces alone in their charts already
             break

@@ -6,8 +6,9 @@ thread of this process could notice, and it has no way to be stopped but this pr
 
 stdin: (N, F, W, H, gap, parent's pid) as int64, then positions (N, 3) float32, faces
 (F, 3) uint32 and a cut mask (F,) uint8 (1: the face goes into a chart of its own), and where
-some face is cut the last run's wedge UVs (F, 3, 2) float64, raw and little-endian. stdout: uvs (F, 3, 2) float64 in [0, 1] (OBJ's
-convention) and (atlas width, atlas height, xatlas padding, charts) int64, raw.
+some face is cut the last run's wedge UVs (F, 3, 2) float64, raw and little-endian. stdout:
+uvs (F, 3, 2) float64 in [0, 1] (OBJ's convention) and (atlas width, atlas height, xatlas
+padding, charts) int64, raw.
 """
 import ctypes
 import os
@@ -43,14 +44,15 @@ def unwrapped(positions, faces, cut, previous, width, height, gap):
     padding = int(np.ceil(gap / 2 * OVERSHOOT))
     alone = np.flatnonzero(cut)
     kept = np.flatnonzero(~cut)
-    if alone.size:
+    if not alone.size:
+        meshes = [(positions, faces, None)]
+    else:
         corners = np.ascontiguousarray(positions[faces[kept]].reshape(-1, 3))
-        meshes = [(corners, np.arange(len(corners), dtype=np.uint32).reshape(-1, 3),
-                   np.ascontiguousarray(previous[kept].reshape(-1, 2), np.float32))]
+        meshes = [] if not kept.size else [(
+            corners, np.arange(len(corners), dtype=np.uint32).reshape(-1, 3),
+            np.ascontiguousarray(previous[kept].reshape(-1, 2), np.float32))]
         meshes += [(np.ascontiguousarray(positions[faces[face]]), TRIANGLE,
                     previous[face].astype(np.float32)) for face in alone]
-    else:
-        meshes = [(positions, faces, None)]
     chart = xatlas.ChartOptions()
     chart.use_input_mesh_uvs = bool(alone.size)
     while True:
