@@ -1,7 +1,7 @@
 """The map against ray-traced ambient occlusion (run from the repository root, in the bench
 environment that `bash .ci/bench-setup` makes):
 
-    .venv-bench/bin/python benchmarks/fidelity.py [--viewpoints 162] [--resolution 1280x960]
+    .venv-bench/bin/python benchmarks/fidelity.py [--viewpoints 642] [--resolution 1280x960]
         [--rays 512] [--smooth 2] [--only NAME ...] [--save FOLDER]
 
 The reference is the paper's formula (8) per face, ray-traced with Embree (raytraced.py:
@@ -55,6 +55,7 @@ from tone import MODELS, spread, vertex_ao  # noqa: E402
 from vbao_mesh import compute  # noqa: E402
 from vbao_mesh.cli.options import parse_resolution  # noqa: E402
 from vbao_mesh.engine.cameras import bounding_sphere  # noqa: E402
+from vbao_mesh.engine.levels import DEFAULT_VIEWPOINTS  # noqa: E402
 from vbao_mesh.engine.channel import information_channel  # noqa: E402
 from vbao_mesh.engine.mesh import used_vertices  # noqa: E402
 from vbao_mesh.meshlab.meshfile import read_arrays  # noqa: E402
@@ -148,7 +149,7 @@ def meshes(only: list[str]) -> list[tuple[str, np.ndarray, np.ndarray]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--viewpoints", type=int, default=162)
+    parser.add_argument("--viewpoints", type=int, default=DEFAULT_VIEWPOINTS)
     parser.add_argument("--resolution", type=parse_resolution, default=(1280, 960))
     parser.add_argument("--rays", type=int, default=512)
     parser.add_argument("--smooth", type=int, default=2)

@@ -155,7 +155,7 @@ def test_nan_coordinates_are_named_even_where_the_reader_drops_them(tmp_path):
 
 def test_help_explains_every_option_with_units_and_defaults():
     text = vbao("ao", "--help").stdout
-    for words in ("--viewpoints", "default 162", "pixels", "default 1280x960", "radii",
+    for words in ("--viewpoints", "default 642", "pixels", "default 1280x960", "radii",
                   "--smooth", "--force", "--json", "--quiet", "-o DIR", "--device"):
         assert words in text, words
     assert vbao("--help").returncode == 0 and "script" in vbao("--help").stdout

@@ -15,7 +15,7 @@ import shapes
 import vbao_mesh
 from vbao_mesh.cli.main import main
 from vbao_mesh.engine import api, channel
-from vbao_mesh.engine.levels import (FIRST_MOVE_RATIO, MOVE_RATIO, P99_FACTOR,
+from vbao_mesh.engine.levels import (DEFAULT_VIEWPOINTS, FIRST_MOVE_RATIO, MOVE_RATIO, P99_FACTOR,
                                      QUALITY_VIEWPOINTS, estimated_error, map_change, settled)
 from vbao_mesh.engine.mesh import used_vertices
 from vbao_mesh.engine.occlusion import face_to_vertex
@@ -170,7 +170,7 @@ def test_a_quality_run_that_reaches_its_cap_reports_the_last_move(torus):
 
 def test_without_quality_the_views_are_fixed_and_nothing_is_estimated(torus):
     result = vbao_mesh.compute(*torus, resolution=SIZE)
-    assert (result.level, len(result.viewpoints)) == (2, 162)
+    assert (result.level, len(result.viewpoints)) == (3, DEFAULT_VIEWPOINTS)
     assert result.quality is None and result.estimated_error is None
 
 
@@ -204,7 +204,8 @@ def test_the_filter_reports_the_level_reached_and_how_far_its_map_moved():
         result.level, len(result.viewpoints), 0.2)
     assert report["estimated_error"] == list(result.estimated_error)
     fixed = meshset.compute_scalar_by_viewpoint_ambient_occlusion(resolution=SIZE)
-    assert (fixed["level"], fixed["viewpoints"], fixed["estimated_error"]) == (2, 162, None)
+    assert (fixed["level"], fixed["viewpoints"], fixed["estimated_error"]) == (
+        3, DEFAULT_VIEWPOINTS, None)
 
 
 def test_vbao_ao_with_quality_says_the_level_and_the_move_and_the_json_holds_them(
@@ -239,7 +240,7 @@ def test_a_script_step_reads_quality_and_leaves_the_views_open_unless_it_names_t
     def param(name, kind, value):
         return f'<Param name="{name}" type="{kind}" value="{value}"/>'
 
-    assert options("")["quality"] is None and options("")["viewpoints"] == 162
+    assert options("")["quality"] is None and options("")["viewpoints"] == DEFAULT_VIEWPOINTS
     open_views = options(param("quality", "RichFloat", "0.03"))
     assert (open_views["quality"], open_views["viewpoints"]) == (0.03, None)
     capped = options(param("quality", "RichFloat", "0.03") + param("viewpoints", "RichInt", "642"))

@@ -26,7 +26,7 @@ def parsed(*words: str) -> argparse.Namespace:
 
 def test_the_defaults_are_the_documented_ones():
     assert DEFAULT_SMOOTHING == 2
-    assert filter_options(parsed()) == dict(  # viewpoints None: 162 (the filter's default)
+    assert filter_options(parsed()) == dict(  # viewpoints None: the filter's default, 642
         viewpoints=None, quality=None, resolution=(1280, 960), distance=3.0, orthographic=True,
         device=None, smoothing=2, importance=None, colour=None, clip=(2.0, 98.0),
         tone="equalised", subpixel=True, measure="pmi", face_quality="pmi",
@@ -284,7 +284,7 @@ def test_commands_without_a_map_refuse_clip_and_tone_and_say_so_in_their_help(co
 # these lines is a change of the documented interface and should be made here on purpose.
 SHARED_HELP = {
     "--viewpoints": ("N", "viewpoint sphere: a level 0-5 or a count (12, 42, 162, 642, 2562, "
-                          "10242); default 162, or with --quality the most views it may go up "
+                          "10242); default 642, or with --quality the most views it may go up "
                           "to, 2562"),
     "--quality": ("Q", "target mean |dAO|: go up the viewpoint sphere's levels from 12 views, "
                        "rendering only each level's new views, and stop at the first whose "

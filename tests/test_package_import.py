@@ -17,7 +17,8 @@ import vbao_mesh
 HEAVY = ("numpy", "scipy", "pyopencl", "pymeshlab", "dask", "distributed", "PIL", "pygltflib",
          "xatlas")
 PLACES = {"Baked": "vbao_mesh.applications.bake", "bake": "vbao_mesh.applications.bake",
-          "split_views": "vbao_mesh.cluster", "Result": "vbao_mesh.engine.api",
+          "split_views": "vbao_mesh.cluster", "PAPER": "vbao_mesh.engine.api",
+          "Result": "vbao_mesh.engine.api",
           "compute": "vbao_mesh.engine.api", "use_view_splitter": "vbao_mesh.engine.api",
           "Cameras": "vbao_mesh.engine.cameras", "bounding_sphere": "vbao_mesh.engine.cameras",
           "Channel": "vbao_mesh.engine.channel",

@@ -15,13 +15,14 @@ import importlib
 
 import wrapt
 
-__all__ = ["Baked", "Cameras", "Channel", "Result", "VIEWPOINT_COUNTS", "bake", "bounding_sphere",
-           "compute", "coverage", "information_channel", "viewpoint_directions"]
+__all__ = ["Baked", "Cameras", "Channel", "PAPER", "Result", "VIEWPOINT_COUNTS", "bake",
+           "bounding_sphere", "compute", "coverage", "information_channel", "viewpoint_directions"]
 __version__ = "0.1.0"
 
 # public name: (module, its name there); also split_views and use_view_splitter, as before
 _PLACES = {"Baked": (".applications.bake", "Baked"), "bake": (".applications.bake", "bake"),
-           "split_views": (".cluster", "split_views"), "Result": (".engine.api", "Result"),
+           "split_views": (".cluster", "split_views"), "PAPER": (".engine.api", "PAPER"),
+           "Result": (".engine.api", "Result"),
            "compute": (".engine.api", "compute"),
            "use_view_splitter": (".engine.api", "use_view_splitter"),
            "Cameras": (".engine.cameras", "Cameras"),

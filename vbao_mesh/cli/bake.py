@@ -17,7 +17,8 @@ from ..meshlab.baked import BAKE_FORMATS, check_bake_format
 from ..meshlab.output import check_target
 from ..meshlab.gltf import DEFAULT_INTO, INTO
 from .options import (EXIT_INPUT, EXIT_OK, add_channel_options, add_clip_option,
-                      add_output_options, add_smoothing_option, map_options, named, one_line)
+                      add_output_options, add_paper_option, add_smoothing_option, map_options,
+                      named, one_line)
 from .progress import steps_bar, wants_bar
 
 DEFAULT_SIZE = 1024
@@ -88,6 +89,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_channel_options(bake)
     add_smoothing_option(bake)
     add_clip_option(bake)
+    add_paper_option(bake)
     add_output_options(bake)
     bake.add_argument("--quiet", action="store_true",
                       help="no progress bar and no summary (errors still go to stderr)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 
 from ..engine import bench
+from ..engine.api import PAPER
 from ..meshlab.meshfile import default_mesh_path, read_arrays
 from .options import EXIT_OK, at_least_one, subdivision_level, parse_resolution
 
@@ -38,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"mesh {path}")
     if args.subdivide:
         bench.run_scale_series(vertices, faces, args.subdivide,
-                               viewpoints=(args.viewpoints or [162])[0],
-                               resolution=(args.resolutions or [(1280, 960)])[0],
+                               viewpoints=(args.viewpoints or [PAPER["viewpoints"]])[0],
+                               resolution=(args.resolutions or [PAPER["resolution"]])[0],
                                repeats=args.repeats, device=args.device)
         return EXIT_OK
     bench.run_table(vertices, faces, resolutions=args.resolutions or list(bench.RESOLUTIONS),

@@ -3,13 +3,13 @@ from __future__ import annotations
 
 import argparse
 import re
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from .. import meshlab
-from ..engine.api import checked_distance
+from ..engine.api import PAPER, checked_distance
 from ..engine.levels import DEFAULT_VIEWPOINTS, P99_FACTOR, QUALITY_VIEWPOINTS, checked_quality
 from ..engine.occlusion import (DEFAULT_CLIP, DEFAULT_TONE, EQUALISED_WIDTH, TONES,
                                 checked_clip)
@@ -55,6 +55,60 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 
 PROJECTIONS = ("orthographic", "perspective")  # --projection's choices, the default first
+GIVEN = "options_given"  # the namespace's set of the dests given on the command line (Given)
+
+
+class Given(argparse.Action):
+    """An option that a preset (--paper) never overrides: it stores its value (its const where
+    it takes no value, as store_const and store_false do) and notes its dest as given, wherever
+    it stands on the command line, before or after the preset."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+        vars(namespace).setdefault(GIVEN, set()).add(self.dest)
+
+
+class Preset(argparse.Action):
+    """A flag that sets several options at once (`settings`, dest -> value), but not those
+    given on the command line (Given): they win, before or after it."""
+
+    def __init__(self, option_strings, dest, settings: Mapping[str, Any], **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=False, **kwargs)
+        self.settings = dict(settings)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, True)
+        given = vars(namespace).get(GIVEN, set())
+        for dest, value in self.settings.items():
+            if dest not in given and hasattr(namespace, dest):
+                setattr(namespace, dest, value)
+
+
+def paper_settings() -> dict[str, Any]:
+    """`PAPER` (compute's keywords) as the shared options' dests hold it."""
+    settings = dict(PAPER)
+    settings["projection"] = PROJECTIONS[0] if settings.pop("orthographic") else PROJECTIONS[1]
+    return settings
+
+
+def paper_method() -> str:
+    """What --paper sets besides the views and the resolution, as the options spell it."""
+    clip = ",".join(f"{bound:g}" for bound in PAPER["clip"])
+    return (f"perspective eyes at --distance {PAPER['distance']:g}, pixel-centre counts "
+            f"(--no-subpixel) and its literal map (--tone {PAPER['tone']} --clip {clip}, "
+            f"--measure {PAPER['measure']})")
+
+
+def add_paper_option(parser: argparse.ArgumentParser, settings: Mapping[str, Any] | None = None,
+                     views: str | None = None) -> None:
+    """--paper: the paper's settings (`settings`, default `paper_settings()`) for the options
+    the subcommand has; `views` says which views and resolutions they are (default PAPER's);
+    the options given beside it win."""
+    width, height = PAPER["resolution"]
+    views = views or f"{PAPER['viewpoints']} views at {width}x{height}"
+    parser.add_argument("--paper", action=Preset, settings=settings or paper_settings(),
+                        help=f"the paper's method: {views}, {paper_method()}; the options "
+                             "given beside it win, before or after it")
 MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
 
 
@@ -105,11 +159,12 @@ def parse_rgb(text: str) -> tuple[int, int, int, int]:
 
 
 def add_clip_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--clip", type=parse_clip, default=DEFAULT_CLIP, metavar="LOW,HIGH",
+    parser.add_argument("--clip", action=Given, type=parse_clip, default=DEFAULT_CLIP,
+                        metavar="LOW,HIGH",
                         help="percentiles of PMI over the seen faces where the map saturates "
                              "(black above HIGH, white below LOW); 0,100 is the paper's min-max; "
                              f"default {DEFAULT_CLIP[0]:g},{DEFAULT_CLIP[1]:g}")
-    parser.add_argument("--tone", choices=TONES, default=DEFAULT_TONE,
+    parser.add_argument("--tone", action=Given, choices=TONES, default=DEFAULT_TONE,
                         help="how the clipped PMI becomes AO: linear (with --clip 0,100 the "
                              "paper's literal map) or equalised (faces ranked, the middle of "
                              "the distribution spread over the grey range, but AO never moves "
@@ -117,16 +172,21 @@ def add_clip_option(parser: argparse.ArgumentParser) -> None:
                              f"less than {EQUALISED_WIDTH:g} bits above the open ones is at "
                              "most 0.2 dark; docs/tone.md); "
                              f"default {DEFAULT_TONE}")
-    parser.add_argument("--measure", choices=MEASURES, default=DEFAULT_MEASURE,
+    parser.add_argument("--measure", action=Given, choices=MEASURES, default=DEFAULT_MEASURE,
                         help="what AO is: pmi (the paper's PMI map, through --clip and --tone) "
                              "or visibility (the paper's classic AO, formula 8, estimated from "
                              "the same pixel counts: each face's visible fraction, "
                              "cosine-weighted over the views, on its open side; already in "
                              f"[0, 1], no clip, no tone); default {DEFAULT_MEASURE}")
-    parser.add_argument("--no-subpixel", dest="subpixel", action="store_false",
+    counts = parser.add_mutually_exclusive_group()
+    counts.add_argument("--no-subpixel", dest="subpixel", action=Given, nargs=0, const=False,
+                        default=True,
                         help="count only pixel centres: a visible face smaller than a pixel "
                              "then counts as unseen (the paper's literal counts); default: a "
                              "face under 4 pixels counts its visible projected area")
+    counts.add_argument("--subpixel", action=Given, nargs=0, const=True,
+                        help="a face under 4 pixels counts its visible projected area (the "
+                             "default; beside --paper, which counts pixel centres)")
 
 
 def refuse_clip(parser: argparse.ArgumentParser, why: str) -> None:
@@ -193,17 +253,20 @@ def parse_quality(text: str) -> float:
                          "--quality must be a number strictly between 0 and 1 (a mean |dAO|)")
 
 
-def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int | None = 162,
+def add_channel_options(parser: argparse.ArgumentParser,
+                        viewpoints: int | None = DEFAULT_VIEWPOINTS,
                         resolution: tuple[int, int] = (1280, 960)) -> None:
     """Options every computing subcommand shares, with units and defaults; viewpoints None
     for the subcommands with --quality (add_map_options)."""
     default = (f"{viewpoints}" if viewpoints is not None else
                f"{DEFAULT_VIEWPOINTS}, or with --quality the most views it may go up to, "
                f"{QUALITY_VIEWPOINTS}")
-    parser.add_argument("--viewpoints", type=int, default=viewpoints, metavar="N",
+    parser.add_argument("--viewpoints", action=Given, type=int, default=viewpoints,
+                        metavar="N",
                         help="viewpoint sphere: a level 0-5 or a count "
                              f"({', '.join(map(str, COUNTS))}); default {default}")
-    parser.add_argument("--resolution", type=parse_resolution, default=resolution,
+    parser.add_argument("--resolution", action=Given, type=parse_resolution,
+                        default=resolution,
                         metavar="WxH", help="image size per view in pixels; default "
                                             f"{resolution[0]}x{resolution[1]}")
     add_camera_options(parser)
@@ -211,17 +274,18 @@ def add_channel_options(parser: argparse.ArgumentParser, viewpoints: int | None 
 
 def add_camera_options(parser: argparse.ArgumentParser) -> None:
     """The shared computing options other than the viewpoint count and the resolution."""
-    parser.add_argument("--distance", type=float, default=3.0, metavar="K",
+    parser.add_argument("--distance", action=Given, type=float, default=3.0, metavar="K",
                         help="camera distance in bounding-sphere radii, > 1, of perspective "
                              "views (orthographic ones count the same from any distance); "
                              "default 3")
     projection = parser.add_mutually_exclusive_group()
-    projection.add_argument("--projection", choices=PROJECTIONS, default=PROJECTIONS[0],
+    projection.add_argument("--projection", action=Given, choices=PROJECTIONS,
+                            default=PROJECTIONS[0],
                             help="orthographic (parallel rays: the directions ambient occlusion "
                                  "integrates over, so a face counts the same near or far; "
                                  "docs/conventions.md §2) or perspective (the paper's pinhole "
                                  "eyes at --distance); default orthographic")
-    projection.add_argument("--ortho", action="store_const", const="orthographic",
+    projection.add_argument("--ortho", action=Given, nargs=0, const=PROJECTIONS[0],
                             dest="projection",
                             help="the same as --projection orthographic (an old spelling)")
     parser.add_argument("--device", default=None, metavar="NAME",
@@ -248,6 +312,7 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
                              "fixed")
     add_smoothing_option(parser)
     add_clip_option(parser)
+    add_paper_option(parser)
     parser.add_argument("--face-quality", choices=FACE_QUALITIES, default="pmi",
                         help="face quality: pmi (bits, high = occluded) or ao (0-1, high = "
                              "open, as MeshLab's own AO filter writes it); default pmi")

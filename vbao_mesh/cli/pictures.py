@@ -11,6 +11,7 @@ from PIL import Image
 from ..applications.resultfile import load_result
 from ..applications.views import needs_channel, parse_view, picture_camera, view_direction
 from ..engine import bench
+from ..engine.levels import DEFAULT_VIEWPOINTS
 from ..engine.sphere import viewpoint_directions
 from ..meshlab.assettextures import drawn_texture
 from ..meshlab.meshfile import load_meshset, mesh_arrays, read_arrays, vertex_colours
@@ -20,10 +21,18 @@ from ..pictures.figures import SHADES, compare_picture, grid_picture, mesh_pictu
 from ..pictures.npr import PALETTES, parse_palette
 from ..pictures.render import grey, rasterise
 from ..pictures.textured import textured_picture
-from .options import (EXIT_OK, add_camera_options, add_channel_options, add_clip_option,
-                      add_smoothing_option, argument, at_least_one, errors_named,
-                      orthographic_views, parse_resolution, picture_size, refuse_clip)
+from .options import (EXIT_OK, Given, add_camera_options, add_channel_options, add_clip_option,
+                      add_paper_option, add_smoothing_option, argument, at_least_one,
+                      errors_named, orthographic_views, paper_settings, parse_resolution,
+                      picture_size, refuse_clip)
 from .progress import computed
+
+# render's map of a mesh without colours, computed on the fly: a preview, not compute's default
+# (DEFAULT_VIEWPOINTS at 1280x960). On beast (docs/benchmarks.md, "Time to a converged map")
+# 162 views at 640x480 are 0.032 / 0.099 (mean / p99 |dAO|) from converged in 0.62 s of CPU;
+# 642 views there take 3.4 times as long for 0.025 / 0.102 (more views pay at 1280x960 only:
+# 0.013 / 0.038 in 3.51 s), which a picture of a few hundred pixels does not show.
+PREVIEW_VIEWPOINTS, PREVIEW_RESOLUTION = 162, (640, 480)
 
 
 def add_picture_options(parser: argparse.ArgumentParser, size: tuple[int, int],
@@ -140,11 +149,10 @@ def run_compare(args: argparse.Namespace) -> int:
 
 def run_grid(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
-    resolutions, counts = ((bench.RESOLUTIONS, bench.VIEWPOINTS) if args.paper
-                           else (args.resolutions, args.viewpoints))
     with errors_named(args.mesh):
         vertices, faces = read_arrays(args.mesh)
-        image = grid_picture(vertices, faces, resolutions, counts, args.view, args.size,
+        image = grid_picture(vertices, faces, args.resolutions, args.viewpoints, args.view,
+                             args.size,
                              smooth=args.smooth, distance=args.distance,
                              orthographic=orthographic_views(args), clip=args.clip,
                              tone=args.tone,
@@ -162,8 +170,10 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "drawn through its texture instead, a .glb's occlusion texture first, sampled "
         "bilinearly. A mesh file without either (or whose vertices are all white, as MeshLab "
         "saves a mesh it never coloured) gets viewpoint-based AO "
-        "computed on the fly, by default with 162 views at 640x480 (compute's 1280x960 scaled "
-        "down to keep one picture quick); --view best or worst also computes it, to rank the "
+        f"computed on the fly, by default a preview of {PREVIEW_VIEWPOINTS} views at "
+        f"{PREVIEW_RESOLUTION[0]}x{PREVIEW_RESOLUTION[1]} (about a sixth of the time of vbao ao's "
+        f"{DEFAULT_VIEWPOINTS} views at 1280x960, which --viewpoints {DEFAULT_VIEWPOINTS} "
+        "--resolution 1280x960 draws); --view best or worst also computes it, to rank the "
         "views.", (480, 360), "the picture")
     looks = render.add_mutually_exclusive_group()
     looks.add_argument("--shade", choices=SHADES, default="ao",
@@ -175,7 +185,8 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
                        help="non-photorealistic relighting (Figure 9): AO levels through a "
                             f"palette ({', '.join(PALETTES)}, or '#rrggbb,...' from most "
                             "occluded to most open), cel shading and silhouette lines")
-    add_channel_options(render, viewpoints=162, resolution=(640, 480))
+    add_channel_options(render, viewpoints=PREVIEW_VIEWPOINTS, resolution=PREVIEW_RESOLUTION)
+    add_paper_option(render)
     render.set_defaults(run=run_render)
 
     sphere = commands.add_parser(
@@ -204,6 +215,7 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
     compare.add_argument("--rays", type=at_least_one, default=DEFAULT_RAYS, metavar="N",
                          help=f"rays per face for MeshLab's AO; default {DEFAULT_RAYS}")
     add_channel_options(compare)
+    add_paper_option(compare)
     compare.set_defaults(run=run_compare)
 
     grid = add_mesh_picture_parser(
@@ -212,13 +224,14 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:
         "tile labelled with the seconds compute() took, as in the paper's Figure 5. The view "
         "is chosen on the last (finest) cell; the times make this the one picture whose bytes "
         "change from run to run.", (200, 150), "each tile")
-    grid.add_argument("--resolutions", type=parse_resolution, nargs="+",
+    grid.add_argument("--resolutions", action=Given, type=parse_resolution, nargs="+",
                       default=[(320, 240), (640, 480), (1280, 960)], metavar="WxH",
                       help="image sizes per view in pixels; default 320x240 640x480 1280x960")
-    grid.add_argument("--viewpoints", type=int, nargs="+", default=[12, 42, 162], metavar="N",
-                      help="viewpoint counts; default 12 42 162")
-    grid.add_argument("--paper", action="store_true",
-                      help="the paper's full set instead: 640x480 1280x960 2560x1920 by "
-                           "12 42 162 642 views")
+    grid.add_argument("--viewpoints", action=Given, type=int, nargs="+", default=[12, 42, 162],
+                      metavar="N", help="viewpoint counts; default 12 42 162")
     add_camera_options(grid)
+    add_paper_option(grid, dict(paper_settings(), resolutions=list(bench.RESOLUTIONS),
+                                viewpoints=list(bench.VIEWPOINTS)),
+                     "its Table 1 grid, " + " ".join(f"{w}x{h}" for w, h in bench.RESOLUTIONS)
+                     + " by " + " ".join(map(str, bench.VIEWPOINTS)) + " views")
     grid.set_defaults(run=run_grid)

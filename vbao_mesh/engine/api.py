@@ -6,9 +6,10 @@ import dataclasses
 import inspect
 import numbers
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ContextManager
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ContextManager, Final
 
 import numpy as np
 import scipy.sparse
@@ -172,6 +173,14 @@ def checked_distance(distance: float) -> float:
     return float(distance)
 
 
+# The paper's method, as `compute`'s keywords: 162 views at 1280x960 (its Table 1's balance),
+# perspective eyes at k = 3, pixel-centre counts, and its literal map (the linear tone over PMI's
+# min-max, SPEC §5). `compute(vertices, faces, **PAPER)`; the filter takes the same names.
+PAPER: Final[Mapping[str, Any]] = MappingProxyType(dict(
+    viewpoints=162, resolution=(1280, 960), distance=3.0, orthographic=False, subpixel=False,
+    tone="linear", clip=(0.0, 100.0), measure="pmi"))
+
+
 def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None = None,
             resolution: tuple[int, int] = (1280, 960), distance: float = 3.0,
             orthographic: bool = True, importance: np.ndarray | None = None,
@@ -183,12 +192,14 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     """Viewpoint-based ambient occlusion of a triangle mesh.
 
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
-    162, 642, 2562, 10242), default 162; resolution (W, H) in pixels; distance factor k > 1 in
-    bounding-sphere radii; orthographic: parallel rays, the image half-height the bounding radius
-    (the default: the directions to infinity AO integrates over, so a face counts the same near
-    the eye or far; docs/conventions.md §2), False the paper's perspective pinhole eyes at k R;
-    importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI over
-    the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone, how
+    162, 642, 2562, 10242), default `levels.DEFAULT_VIEWPOINTS` (642; the paper's 162 with its
+    other settings: `compute(vertices, faces, **PAPER)`); resolution (W, H) in pixels; distance
+    factor k > 1 in bounding-sphere radii; orthographic: parallel rays, the image half-height
+    the bounding radius (the default: the directions to infinity AO integrates over, so a face
+    counts the same near the eye or far; docs/conventions.md §2), False the paper's perspective
+    pinhole eyes at k R; importance (V,) optional weights for p(V); clip (low, high)
+    percentiles of PMI over the seen faces where the occlusion map saturates ((0, 100): the
+    paper's min-max); tone, how
     clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
     middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
     paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,

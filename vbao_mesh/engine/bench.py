@@ -13,14 +13,14 @@ from typing import TextIO
 
 import numpy as np
 
-from .api import compute
+from .api import PAPER, compute
 from .cameras import Cameras
 from .mesh import subdivided
 from .probe import runtime
 
 RESOLUTIONS = ((640, 480), (1280, 960), (2560, 1920))
 VIEWPOINTS = (12, 42, 162, 642)
-PAPER_VIEWS = dict(orthographic=False, distance=3.0)  # Table 1's perspective, not the default
+PAPER_VIEWS = {name: PAPER[name] for name in ("orthographic", "distance")}  # Table 1's eyes
 PAPER_SECONDS = {  # Table 1 of the paper, Lady of Elche, 51,980 polygons
     (640, 480): (6, 8, 16, 53),
     (1280, 960): (7, 15, 39, 166),
@@ -68,7 +68,8 @@ def run_table(vertices: np.ndarray, faces: np.ndarray, *, resolutions=RESOLUTION
 
 
 def run_scale_series(vertices: np.ndarray, faces: np.ndarray, levels: list[int], *,
-                     viewpoints: int = 162, resolution: tuple[int, int] = (1280, 960),
+                     viewpoints: int = PAPER["viewpoints"],
+                     resolution: tuple[int, int] = PAPER["resolution"],
                      repeats: int = 1, device: str | None = None,
                      out: TextIO = sys.stdout) -> list[dict]:
     """Per midpoint-subdivision level: faces, our warm seconds (best of `repeats` after a first

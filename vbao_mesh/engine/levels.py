@@ -9,7 +9,11 @@ import numpy as np
 
 from .sphere import COUNTS, level_of
 
-DEFAULT_VIEWPOINTS = 162  # views of a run with neither viewpoints nor quality
+# Views of a run with neither viewpoints nor quality: the fewest that reach mean |dAO| <= 0.02
+# and p99 <= 0.08 against the converged map on every real scan measured at 1280x960 (162 views
+# miss on beast and beast subdivided to 1 M and 4 M faces; docs/benchmarks.md, "Time to a
+# converged map"), and rank with ray-traced AO at 0.9 or more (162: nefertiti 0.886, bunny 0.890).
+DEFAULT_VIEWPOINTS = 642
 QUALITY_VIEWPOINTS = 2562  # the most views a quality run goes up to, unless viewpoints says
 P99_FACTOR = 4.0  # a level has settled when its p99 error is at most this x quality
 # The error of level L (its map against the converged one) from the move of its map from level

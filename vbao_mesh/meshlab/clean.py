@@ -9,12 +9,13 @@ import pymeshlab
 
 from ..applications.clean import checked_min_pixels, faces_to_remove
 from ..engine.api import compute
+from ..engine.levels import DEFAULT_VIEWPOINTS
 from ..engine.raster import MAX_SIDE, Progress
 from .filter import set_attribute
 from .meshfile import mesh_arrays
 
 
-def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
+def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = DEFAULT_VIEWPOINTS,
                         resolution: Sequence[int] = (1280, 960), distance: float = 3.0,
                         orthographic: bool = True, min_pixels: int = 1,
                         keep_subpixel: bool = False, verify: bool = True,
@@ -23,7 +24,9 @@ def remove_hidden_faces(meshset: pymeshlab.MeshSet, *, viewpoints: int = 162,
     views (a face seen at all counts as one at least; and, when `verify`, at twice the
     resolution too), then the vertices only they used;
     everything of the faces that stay is kept. The face attribute `hidden` marks what was
-    selected. Returns the counts removed and kept."""
+    selected. Returns the counts removed and kept. The views default to the map's
+    (DEFAULT_VIEWPOINTS): fewer would take more faces that some direction sees for hidden
+    (docs/applications.md)."""
     checked_min_pixels(min_pixels)
     mesh = meshset.current_mesh()
     vertices, faces = mesh_arrays(mesh)

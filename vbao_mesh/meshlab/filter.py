@@ -171,8 +171,9 @@ def summary(result: Result) -> dict:
 def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     """Viewpoint-based ambient occlusion of the current mesh of `meshset`, in place.
 
-    Options (`print_parameter_list()` lists them with types and defaults): viewpoints, sphere
-    level 0-5 or count 12..10242 (None: 162, or with quality the most it may go up to, 2562);
+    Options (`print_parameter_list()` lists them with types and defaults; the paper's settings
+    are `**vbao_mesh.PAPER`): viewpoints, sphere level 0-5 or count 12..10242 (None:
+    engine.levels.DEFAULT_VIEWPOINTS, 642, or with quality the most it may go up to, 2562);
     quality, a target mean |dAO| that chooses the view count (`compute`); resolution (W, H)
     pixels; distance, a float in bounding-sphere radii (> 1), pymeshlab.PureValue in mesh units
     or PercentageValue of the bounding-box diagonal; orthographic; smoothing, vertex-quality

@@ -31,6 +31,7 @@ import pymeshlab
 
 from . import filter as meshlab
 from . import workload
+from ..engine.levels import DEFAULT_VIEWPOINTS, QUALITY_VIEWPOINTS
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE, TONES
 from ..engine.raster import Progress
 from ..engine.visibility import DEFAULT_MEASURE, MEASURES
@@ -57,8 +58,9 @@ _STRUCTURED = {"RichColor": tuple("rgba"), "RichPoint3f": _POINT, "RichDirection
 ENUMS = {"face_quality": FACE_QUALITIES, "vertex_colour": VERTEX_COLOURS, "tone": TONES,
          "measure": MEASURES}
 PARAMETERS = {
-    "viewpoints": ("RichInt", "162", "Viewpoints: sphere level 0-5 or count 12, 42, 162, ...; "
-                                     "with quality the most (absent: 2562)"),
+    "viewpoints": ("RichInt", str(DEFAULT_VIEWPOINTS),
+                   "Viewpoints: sphere level 0-5 or count 12, 42, 162, ...; with quality the "
+                   f"most (absent: {QUALITY_VIEWPOINTS})"),
     "quality": ("RichFloat", "0", "Target mean |dAO| that chooses the views (0: fixed views)"),
     "width": ("RichInt", "1280", "Image width per view, pixels"),
     "height": ("RichInt", "960", "Image height per view, pixels"),
