@@ -10,11 +10,11 @@ import pymeshlab
 import pytest
 
 import shapes
+from test_mlx import shipped_script_with
 import vbao_mesh
 from vbao_mesh import cli
 from vbao_mesh.meshlab import output
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
-from vbao_mesh.shipped import shipped_file
 
 TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
 FAST = ["--viewpoints", "42", "--resolution", "320x240"]
@@ -32,10 +32,15 @@ def face_quality(path: Path) -> np.ndarray:
 
 
 def test_api_filter_script_and_converter_give_the_same_pmi(tmp_path, capsys):
-    pmi = np.nan_to_num(vbao_mesh.compute(*read_arrays(default_mesh_path())).pmi)
-    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "ao.ply"), "--quiet"]) == 0
-    assert cli.main(["script", str(shipped_file("filters", "vbao.mlx")),
-                     str(default_mesh_path()), str(tmp_path / "script.ply"), "--quiet"]) == 0
+    """The three ways in at the same views (the shipped script with FAST's views and size)."""
+    pmi = np.nan_to_num(vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                                          resolution=(320, 240)).pmi)
+    assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "ao.ply"), "--quiet",
+                     *FAST]) == 0
+    script = tmp_path / "vbao.mlx"
+    script.write_text(shipped_script_with("vbao.mlx", viewpoints=42, width=320, height=240))
+    assert cli.main(["script", str(script), str(default_mesh_path()),
+                     str(tmp_path / "script.ply"), "--quiet"]) == 0
     np.testing.assert_allclose(face_quality(tmp_path / "ao.ply"), pmi, rtol=1e-6)
     np.testing.assert_array_equal(face_quality(tmp_path / "script.ply"),
                                   face_quality(tmp_path / "ao.ply"))

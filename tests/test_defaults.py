@@ -93,9 +93,13 @@ def test_a_script_step_takes_the_default_views_and_an_old_one_that_spells_162_ke
     assert [report["viewpoints"] for report in mlx.run_script(meshset, steps)] == [162]
 
 
-def test_the_shipped_script_spells_the_default_views():
-    steps = mlx.parse_script(shipped_file("filters", "vbao.mlx").read_text())
-    assert steps[0].params["viewpoints"][1] == str(DEFAULT_VIEWPOINTS)
+def test_the_shipped_script_spells_the_default_views_and_every_other_default_but_colour():
+    """vbao.mlx is our filter at its defaults, but that it leaves the vertex colours to the
+    stock steps after it (docs/mlx.md); the tests run it at fewer views (test_mlx)."""
+    step = mlx.parse_script(shipped_file("filters", "vbao.mlx").read_text())[0]
+    assert step.params["viewpoints"][1] == str(DEFAULT_VIEWPOINTS)
+    assert {name: value for name, (_, value) in step.params.items()} == {
+        name: mlx.PARAMETERS[name][1] for name in step.params} | {"vertex_colour": "1"}
 
 
 def test_removing_hidden_faces_looks_from_the_default_views():

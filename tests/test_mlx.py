@@ -23,11 +23,27 @@ def param(name, kind, value):
     return f'<Param name="{name}" type="{kind}" value="{value}"/>'
 
 
+QUICK_VIEWS = dict(viewpoints=42, width=320, height=240)  # the tests' views of a shipped script
+
+
+def shipped_script_with(name: str, **values) -> str:
+    """The text of the shipped script `name` with our step's parameters `values` changed: the
+    same script at the tests' views (tests/test_defaults.py checks that the shipped values are
+    the filter's defaults)."""
+    text = shipped_file("filters", name).read_text()
+    for parameter, value in values.items():
+        text, done = re.subn(rf'(name="{parameter}" value=)"[^"]*"', rf'\g<1>"{value}"', text)
+        assert done == 1, parameter
+    return text
+
+
 def test_vbao_mlx_gives_the_same_mesh_as_the_filter_with_smoothing_and_colour():
     scripted = load_meshset(default_mesh_path())
-    mlx.run_script(scripted, mlx.parse_script(shipped_file("filters", "vbao.mlx").read_text()))
+    mlx.run_script(scripted, mlx.parse_script(shipped_script_with("vbao.mlx", **QUICK_VIEWS)))
     direct = load_meshset(default_mesh_path())
-    direct.compute_scalar_by_viewpoint_ambient_occlusion(smoothing=2, colorize=True)
+    direct.compute_scalar_by_viewpoint_ambient_occlusion(
+        smoothing=2, colorize=True, viewpoints=QUICK_VIEWS["viewpoints"],
+        resolution=(QUICK_VIEWS["width"], QUICK_VIEWS["height"]))
     a, b = scripted.current_mesh(), direct.current_mesh()
     np.testing.assert_array_equal(a.face_scalar_array(), b.face_scalar_array())
     np.testing.assert_array_equal(a.vertex_scalar_array(), b.vertex_scalar_array())
