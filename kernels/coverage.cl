@@ -20,8 +20,9 @@
 //   then, per view,
 //     test_candidates  -> a kept face that holds no centre and whose depth at its centroid's
 //                         pixel centre is not behind the depth that pixel resolved (by more than
-//                         a pixel's footprint) is visible: its count word holds its projected
-//                         area (SUBPIXEL_FLAG set)
+//                         a pixel's footprint), nor behind the planes of the faces seen at the
+//                         four centres around its centroid, is visible: its count word holds its
+//                         projected area (SUBPIXEL_FLAG set)
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
 //     share_areas      -> a kept face that holds centres counts its area x the share it won
@@ -501,27 +502,87 @@ INLINE void rasterise_lanes(const __private FaceLanes *f, const int orthographic
     kept->shared = shared;
 }
 
-// The kept faces that hold no pixel centre and are visible get their area in their count word
-// (the others 0, as it was). Visible: its centroid's pixel saw nothing, or the face's z there
-// is at most one pixel's footprint behind the resolved surface's z_s: z <= z_s (1 + 1 / scale)
-// in perspective (a pixel spans z / scale there), or z <= z_s + 1 / scale orthographic, scale
-// in pixels per unit of x / z or of x. In the depth interpolants d of project_vertices (camera
+// How far a depth interpolant d lies behind a surface's d_s beyond one pixel's footprint
+// (positive: further), as test_candidates compares them: z <= z_s (1 + 1 / scale) in
+// perspective (a pixel spans z / scale there), or z <= z_s + 1 / scale orthographic, scale in
+// pixels per unit of x / z or of x. In the depth interpolants d of project_vertices (camera
 // constant b): d_s + b <= (d + b)(1 + 1 / scale) in perspective, where z = a b / (d + b);
 // d <= d_s + b / scale orthographic, where z = d / b + a.
+INLINE double behind(const double d, const double d_s, const double scale, const double b,
+                     const int orthographic)
+{
+    return orthographic ? d - (d_s + b / scale) : (d_s + b) - (d + b) * (1.0 + 1.0 / scale);
+}
+
+// The plane of walked face k at the point (X3, Y3) / 3 on the fixed-point grid, from its
+// barycentric weights there (integer edge functions at 3x scale: exact in 64 bits inside the
+// guard band), and the square of its gradient per grid unit, in double.
+INLINE double plane_at(__global const uint *faces, __global const Projected *p, const uint k,
+                       const long X3, const long Y3, __private double *slope2)
+{
+    const Projected a = p[faces[3 * (size_t)k]], b = p[faces[3 * (size_t)k + 1]],
+                    c = p[faces[3 * (size_t)k + 2]];
+    const long ax = a.screen.x, ay = a.screen.y, bx = b.screen.x, by = b.screen.y;
+    const long cx = c.screen.x, cy = c.screen.y;
+    const long area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
+    const long wa = (3 * cx - 3 * bx) * (Y3 - 3 * by) - (3 * cy - 3 * by) * (X3 - 3 * bx);
+    const long wb = (3 * ax - 3 * cx) * (Y3 - 3 * cy) - (3 * ay - 3 * cy) * (X3 - 3 * cx);
+    const long wc = (3 * bx - 3 * ax) * (Y3 - 3 * ay) - (3 * by - 3 * ay) * (X3 - 3 * ax);
+    const double gx = ((double)(by - cy) * a.depth + (double)(cy - ay) * b.depth)
+                      + (double)(ay - by) * c.depth;
+    const double gy = ((double)(cx - bx) * a.depth + (double)(ax - cx) * b.depth)
+                      + (double)(bx - ax) * c.depth;
+    const double dx = gx / (double)area2, dy = gy / (double)area2;
+    *slope2 = dx * dx + dy * dy;
+    return (((double)wa * a.depth + (double)wb * b.depth) + (double)wc * c.depth)
+           / (double)(9 * area2);
+}
+
+#define QUARTER_PIXEL (SUBPIXEL / 4.0)   // grid units of the cell test's slope allowance
+
+// The kept faces that hold no pixel centre and are visible get their area in their count word
+// (the others 0, as it was). Visible: (1) its centroid's pixel saw nothing, or the face's
+// plane there is not `behind` the resolved surface's depth; and (2) at none of the four pixel
+// centres around its centroid C (the cell of the lattice of centres that holds C) that see a
+// face q does q's plane at C lie in front of the face's own depth at C (the mean of its
+// corners' interpolants) by more than a footprint plus how much q's depth changes over a
+// quarter pixel. Near a silhouette a face of the far sheet holds no centre, and its centroid's
+// pixel centre may lie past the outline (background, or a surface further back) while the
+// near sheet that hides it owns the centres on the other side of the cell: (2) hides it.
 INLINE void test_candidates(const __private KeptFaces *kept, __global const ulong *keys,
                             __global const double *camera, const int orthographic,
-                            __global uint *counts)
+                            __global const uint *faces, __global const uint *walk_positions,
+                            __global const Projected *projected, const int width,
+                            const int height, const int stride, __global uint *counts)
 {
     const double scale = camera[12], b = camera[14];
     for (uint i = 0; i < kept->tested; ++i) {
         const Candidate c = kept->kept[i];
         const ulong key = keys[c.pixel_or_held];
         const uint nearness = (uint)(key >> 32);
-        const double d = c.depth;
         const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
-        const bool visible = key == EMPTY_KEY
-                             || (orthographic ? d <= resolved + b / scale
-                                              : (d + b) * (1.0 + 1.0 / scale) >= resolved + b);
+        bool visible = key == EMPTY_KEY
+                       || !(behind(c.depth, resolved, scale, b, orthographic) > 0.0);
+        const uint k = walk_positions[c.face];
+        const Projected pa = projected[faces[3 * (size_t)k]];
+        const Projected pb = projected[faces[3 * (size_t)k + 1]];
+        const Projected pc = projected[faces[3 * (size_t)k + 2]];
+        const long X3 = (long)pa.screen.x + pb.screen.x + pc.screen.x;   // 3 x the centroid,
+        const long Y3 = (long)pa.screen.y + pb.screen.y + pc.screen.y;   // >= 0 on the image
+        const double own = ((pa.depth + pb.depth) + pc.depth) / 3.0;
+        const int x0 = (int)((X3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // centres at or
+        const int y0 = (int)((Y3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // left of / above C
+        for (int corner = 0; corner < 4 && visible; ++corner) {
+            const int x = x0 + (corner & 1), y = y0 + (corner >> 1);
+            if (x < 0 || y < 0 || x >= width || y >= height) continue;
+            const ulong seen = keys[y * stride + x];
+            if (seen == EMPTY_KEY) continue;
+            double slope2;
+            const double at_c = plane_at(faces, projected, walk_positions[(uint)seen], X3, Y3,
+                                         &slope2);
+            const double excess = behind(own, at_c, scale, b, orthographic);
+            visible = !(excess > 0.0 && excess * excess > QUARTER_PIXEL * QUARTER_PIXEL * slope2);
+        }
         counts[c.face] = visible ? SUBPIXEL_FLAG | c.area2 : 0;
     }
 }
@@ -694,7 +755,8 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                 continue;
             rasterise_lanes(&f, orthographic, own_keys, stride, own_marks, tiles_x, &kept);
         }
-        test_candidates(&kept, own_keys, camera, orthographic, own_counts);
+        test_candidates(&kept, own_keys, camera, orthographic, faces, walk_positions,
+                        own_projected, width, height, stride, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height * (write_items == ITEM_KEYS ? 2 : 1));
         share_areas(&kept, own_counts);

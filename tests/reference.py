@@ -11,7 +11,8 @@ projection, rint snapping to 1/256 pixel, int64 edge functions, top-left rule, a
 documented depth interpolant (affine in z, or in 1/z in perspective) solved in float64 and
 evaluated in float32, then the lower face index on equal depth. With sub-pixel faces, a face under
 4 pixels on the grid counts its area times the share of the pixel centres it holds that it won,
-or, holding none, its area where §3's visibility test at its centroid's pixel passes, in the
+or, holding none, its area where §3's visibility tests pass (at its centroid's pixel, and
+against the planes of the faces seen at the four pixel centres around its centroid), in the
 same arithmetic.
 """
 from __future__ import annotations
@@ -176,7 +177,8 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
     """The view's (depth, face) keys (H, W) uint64; its small faces, those under 4 pixels on the
     grid, as (face, pixel centres of the image the triangle holds, twice its area on the grid,
     and for one that holds none the centroid's pixel x, y, on the image or None, and the depth
-    at that pixel's centre); its pixels per unit and depth constant b."""
+    at that pixel's centre); its pixels per unit and depth constant b; and the projected
+    vertices, fixed-point screen positions (N, 2) int64 and depth interpolants (N,)."""
     views = as_views(cameras)
     width, height = views.resolution
     vertices, views, radius = unit_frame(vertices, faces, views)  # all float work in the frame
@@ -228,21 +230,76 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
         candidate = (nearness.astype(np.uint64) << np.uint64(32)) | np.uint64(o)
         region = keys[window]
         region[inside] = np.minimum(region[inside], candidate)
-    return keys, small, pixels_per_unit(views, view), depth_b
+    return keys, small, pixels_per_unit(views, view), depth_b, (fixed, depth)
 
 
 def visible(key: np.uint64, depth: float, scale: float, b: float, orthographic: bool) -> bool:
-    """§3's test for a face that covered no pixel centre: its z at its centroid's pixel centre
-    is at most one pixel's footprint behind the z that pixel resolved (z / scale in perspective,
-    1 / scale orthographic), written in the depth interpolants d with the view's constant b:
-    z = a b / (d + b) in perspective, z = d / b + a orthographic."""
+    """§3's test for a face that covered no pixel centre, at its centroid's pixel P: its z at
+    P's centre is at most one pixel's footprint behind the z that pixel resolved (z / scale in
+    perspective, 1 / scale orthographic), written in the depth interpolants d with the view's
+    constant b: z = a b / (d + b) in perspective, z = d / b + a orthographic."""
     if key == EMPTY:
         return True
     nearness = np.uint32(int(key) >> 32)
     resolved = float((nearness if orthographic else ~nearness).view(np.float32))
+    return not behind(depth, resolved, scale, b, orthographic) > 0.0
+
+
+def behind(depth: float, surface: float, scale: float, b: float, orthographic: bool) -> float:
+    """How far the depth interpolant `depth` lies behind `surface` beyond one pixel's
+    footprint (positive: further), in the arithmetic of §3's tests: depth - (surface + b/s)
+    orthographic, (surface + b) - (depth + b)(1 + 1/s) in perspective."""
     if orthographic:
-        return depth <= resolved + b / scale
-    return (depth + b) * (1.0 + 1.0 / scale) >= resolved + b
+        return depth - (surface + b / scale)
+    return (surface + b) - (depth + b) * (1.0 + 1.0 / scale)
+
+
+def under_the_cell(keys: np.ndarray, faces: np.ndarray, projected, corners: tuple,
+                   scale: float, b: float, orthographic: bool) -> bool:
+    """§3's second test for a face that holds no pixel centre, the corners of a face of the
+    mesh: its centroid C (the mean of its snapped corners) lies in a cell of the lattice of
+    pixel centres; it is hidden when, at one of the cell's four centres on the image that sees
+    a face q, q's plane (its snapped corners' depth interpolants) evaluated at C lies in front
+    of the face's own depth at C (the mean of its corners' interpolants) by more than a pixel's
+    footprint plus how much q's depth changes over a quarter pixel. True where it is hidden."""
+    fixed, depth = projected
+    height, width = keys.shape
+    sx, sy = (int(v) for v in fixed[list(corners)].sum(axis=0))   # 3 C in 1/256 pixel
+    ia, ib, ic = corners
+    own = (depth[ia] + depth[ib]) + depth[ic]
+    own = own / 3.0
+    x0 = (sx + 3 * SUBPIXEL // 2) // (3 * SUBPIXEL) - 1      # the centres at or left of C
+    y0 = (sy + 3 * SUBPIXEL // 2) // (3 * SUBPIXEL) - 1
+    for y in (y0, y0 + 1):
+        for x in (x0, x0 + 1):
+            if not (0 <= x < width and 0 <= y < height) or keys[y, x] == EMPTY:
+                continue
+            q = faces[int(keys[y, x]) & 0xFFFFFFFF]
+            at_c, slope2 = plane_at(fixed[q], depth[q], sx, sy)
+            excess = behind(own, at_c, scale, b, orthographic)
+            if excess > 0.0 and excess * excess > QUARTER_PIXEL ** 2 * slope2:
+                return True
+    return False
+
+
+QUARTER_PIXEL = SUBPIXEL / 4.0  # the fixed-point distance of under_the_cell's allowance
+
+
+def plane_at(corners: np.ndarray, depths: np.ndarray, sx: int, sy: int) -> tuple[float, float]:
+    """The plane through a face's snapped corners (3, 2) int64 and depth interpolants (3,) at
+    the point (sx, sy) / 3 in 1/256 pixel, from its barycentric weights (integer edge
+    functions at 3x scale, exact in int64), and the square of its gradient per 1/256 pixel; in
+    float64, in the kernel's order of operations."""
+    (ax, ay), (bx, by), (cx, cy) = (tuple(int(v) for v in p) for p in corners)
+    da, db, dc = (float(d) for d in depths)
+    area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    wa = (3 * cx - 3 * bx) * (sy - 3 * by) - (3 * cy - 3 * by) * (sx - 3 * bx)
+    wb = (3 * ax - 3 * cx) * (sy - 3 * cy) - (3 * ay - 3 * cy) * (sx - 3 * cx)
+    wc = (3 * bx - 3 * ax) * (sy - 3 * ay) - (3 * by - 3 * ay) * (sx - 3 * ax)
+    at = ((float(wa) * da + float(wb) * db) + float(wc) * dc) / float(9 * area2)
+    gx = ((float(by - cy) * da + float(cy - ay) * db) + float(ay - by) * dc) / float(area2)
+    gy = ((float(cx - bx) * da + float(ax - cx) * db) + float(bx - ax) * dc) / float(area2)
+    return at, gx * gx + gy * gy
 
 
 def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = False
@@ -250,11 +307,12 @@ def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = Fa
     """Counts a(v, o), dense (V, F): pixel counts (int64) or, with `subpixel`, float64 where
     each face under 4 pixels on the grid counts its visible area instead: area x won / held
     (pixel centres of the image it wins and holds), rounded up to a multiple of 2^-17 pixel;
-    holding none, its area where it is `visible` at its centroid's pixel, else 0."""
+    holding none, its area where it is `visible` at its centroid's pixel and not
+    `under_the_cell`, else 0."""
     views = as_views(cameras)
     result = np.zeros((len(views.eyes), len(faces)), np.float64 if subpixel else np.int64)
     for view in range(len(views.eyes)):
-        keys, small, scale, b = rasterise(vertices, faces, views, view)
+        keys, small, scale, b, projected = rasterise(vertices, faces, views, view)
         seen = faces_seen(keys)
         result[view] = np.bincount(seen[seen >= 0], minlength=len(faces))
         for o, held, area2, centroid, depth in small if subpixel else ():
@@ -263,6 +321,8 @@ def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = Fa
                 share = -(-area2 * won // held)     # area2 x won / held, rounded up
             else:
                 share = area2 if centroid is not None and visible(
-                    keys[centroid[1], centroid[0]], depth, scale, b, views.orthographic) else 0
+                    keys[centroid[1], centroid[0]], depth, scale, b, views.orthographic
+                ) and not under_the_cell(keys, faces, projected, faces[o], scale, b,
+                                         views.orthographic) else 0
             result[view, o] = share / AREA2_UNITS
     return result

@@ -85,8 +85,10 @@ def test_subpixel_faces_keep_the_centres_of_faces_of_4_pixels_and_each_views_are
     their exact pixel-centre counts (every watertightness property of those holds); a face
     under 4 pixels counts at most its area (up to the 1/256-pixel grid), and never 0 where it
     wins a centre. The counts then estimate area: each view's total stays its pixel count to
-    within 2 % (0.3 % on average), where whole pixels for the small faces that win centres
-    overshot it by 4 % on average."""
+    within 2 % (1.2 % on average), where whole pixels for the small faces that win centres
+    overshot it by 4 % on average. (The total falls short by about 1 %: the cell test of
+    docs/conventions.md §3 hides a few near-sheet faces at the outline; before it, faces of the
+    far sheet made up for them, and the total was within 0.3 % on average.)"""
     vertices, faces = shapes.icosphere(3)
     cameras = around(vertices, faces, 42, (48, 36))
     centres, subpixel = (kernel_counts(vertices, faces, cameras, flag) for flag in (False, True))
@@ -97,7 +99,7 @@ def test_subpixel_faces_keep_the_centres_of_faces_of_4_pixels_and_each_views_are
     assert (subpixel[small] <= areas[small] + 0.02).all()
     assert (subpixel[centres > 0] > 0).all()
     share = subpixel.sum(axis=1) / centres.sum(axis=1) - 1
-    assert np.abs(share).max() < 0.02 and abs(share.mean()) < 0.003, share
+    assert np.abs(share).max() < 0.02 and abs(share.mean()) < 0.012, share
     assert subpixel.dtype == np.float32 and centres.dtype == np.uint32
 
 

@@ -10,7 +10,7 @@ import reference
 import shapes
 import vbao_mesh
 from conftest import PLATFORMS
-from test_coverage import facing_camera, kernel_counts
+from test_coverage import around, facing_camera, kernel_counts, projected_areas
 from vbao_mesh.engine import selftest
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.visibility import VisibilitySums
@@ -206,3 +206,97 @@ def test_the_self_test_scene_expects_what_the_reference_counts(orthographic):
     assert by_what["small face, partly hidden"] == area(
         ((2.53125, 27.53125), (5.46875, 28.40625), (3.40625, 30.46875))) * 2 / 3
     assert by_what["small depth tie, higher index"] == 0
+
+
+def facing_away(vertices, faces, cameras) -> np.ndarray:
+    """(V, F) True where a face of a closed, outward-wound mesh faces away from an orthographic
+    view (its normal along the view direction): no eye sees it from there. A diagnostic of
+    the tests only: the counts never look at a face's winding."""
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                       vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    return cameras.frames()[2] @ normals.T > 0
+
+
+def sphere_in_few_pixels(flipped: bool = False):
+    """icosphere(4) (5,120 outward-wound faces) in 12 orthographic views of 32 x 24 pixels:
+    faces of about a tenth of a pixel, most holding no centre; with `flipped`, every other
+    face's winding reversed."""
+    vertices, faces = shapes.icosphere(4)
+    if flipped:
+        faces = faces.copy()
+        faces[::2] = faces[::2, ::-1]
+    return vertices, faces, around(vertices, faces, 12, (32, 24), orthographic=True)
+
+
+def test_the_far_sheet_of_a_closed_surface_counts_nothing_near_its_outline():
+    """Near the outline of a finely tessellated sphere, faces of the far sheet hold no centre,
+    and the centre of their centroid's pixel often lies past the outline (background): the
+    test at that pixel alone passed them (2.4 % of every view's counted area came from faces
+    facing away from the eye, none of which any eye sees). The cell test hides them: at most
+    0.05 % remains, while the near sheet keeps at least 98.5 % of its exact projected area."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    counts = kernel_counts(vertices, faces, cameras, True)
+    away = facing_away(vertices, faces, cameras)
+    areas = projected_areas(vertices, faces, cameras)
+    assert away.sum() > 30000
+    assert counts[away].sum() < 0.0005 * counts.sum(), counts[away].sum() / counts.sum()
+    near_sheet = counts[~away].sum() / areas[~away].sum()
+    assert 0.985 < near_sheet <= 1.0 + 1e-3, near_sheet
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_the_cell_test_equals_the_reference_and_ignores_winding(device):
+    """The sphere's counts with the cell test equal the slow reference's, bit for bit, and
+    reversing every other face's winding changes none of them."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    expected = reference.counts(vertices, faces, cameras, subpixel=True)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True, device), expected)
+    vertices, flipped, cameras = sphere_in_few_pixels(flipped=True)
+    np.testing.assert_array_equal(kernel_counts(vertices, flipped, cameras, True, device),
+                                  expected)
+
+
+def test_the_cell_test_does_not_depend_on_units_or_position():
+    """The sphere scaled by 2^-90 counts the same, bit for bit; moved by 1e6 along each axis,
+    all but 1e-4 of its counted area (the rounding of moving it, as tests/test_precision.py
+    allows), and its far sheet still counts nothing."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    expected = kernel_counts(vertices, faces, cameras, True)
+    for points in (np.ldexp(vertices, -90), vertices + 1e6):
+        moved_cameras = around(points, faces, 12, (32, 24), orthographic=True)
+        counts = kernel_counts(points, faces, moved_cameras, True)
+        if points[0, 0] < 1:
+            np.testing.assert_array_equal(counts, expected)
+        assert np.abs(counts - expected).sum() <= 1e-4 * expected.sum()
+        assert counts[facing_away(points, faces, moved_cameras)].sum() < 0.0005 * counts.sum()
+
+
+def folded_sheet(degrees: float, n: int = 64):
+    """A sheet facing +z: x in [-4, 0] one flat pair of big faces, x in [0, 4] bent away from
+    the eye by `degrees` at the crease x = 0 (a ridge) and cut into n x n cells of two faces
+    (faces of 1/256 pixel at one pixel per unit): (vertices, faces, index of the first face
+    of the bent half)."""
+    flat = np.array([[-4.0, -4.0, 0.0], [0.0, -4.0, 0.0], [0.0, 4.0, 0.0], [-4.0, 4.0, 0.0]])
+    u, v = np.meshgrid(np.linspace(0, 4, n + 1), np.linspace(-4, 4, n + 1))
+    slope = np.tan(np.radians(degrees))
+    width = 4 / np.sqrt(1 + slope ** 2)    # the bent half's run, so that its surface is 4 wide
+    grid = np.column_stack([u.ravel() * width / 4, v.ravel(), -u.ravel() * width / 4 * slope])
+    i = np.arange(n)
+    corner = (i[:, None] * (n + 1) + i[None, :]).ravel() + 4
+    bent = np.concatenate([np.column_stack([corner, corner + 1, corner + n + 2]),
+                           np.column_stack([corner, corner + n + 2, corner + n + 1])])
+    return np.vstack([flat, grid]), np.vstack([[[0, 1, 2], [0, 2, 3]], bent]), 2
+
+
+@pytest.mark.parametrize("degrees", [20.0, 30.0])
+def test_small_faces_just_past_a_ridge_of_up_to_30_degrees_count_their_area(degrees):
+    """Past a ridge of 30 degrees or less, every small face of the bent half is seen and counts
+    its area, though the flat faces that own the pixel centres around it lie in front of its
+    plane by up to 1.41 px x tan(30 degrees) = 0.82 pixel footprints: the cell test allows a
+    footprint. The bent half's counts sum to its projected area."""
+    vertices, faces, first = folded_sheet(degrees)
+    camera = facing_camera((16, 12), 1.0)
+    counts = kernel_counts(vertices, faces, camera, True)[0]
+    areas = projected_areas(vertices, faces, camera)[0]
+    assert (counts[first:] > 0).all(), np.flatnonzero(counts[first:] == 0)
+    assert counts[first:].sum() == pytest.approx(areas[first:].sum(), rel=1e-3)
