@@ -271,6 +271,20 @@ def test_the_cell_test_does_not_depend_on_units_or_position():
         assert counts[facing_away(points, faces, moved_cameras)].sum() < 0.0005 * counts.sum()
 
 
+def test_coincident_copies_of_a_small_face_holding_no_centre_both_count():
+    """Every face of the sphere duplicated (the copies after the originals): the originals
+    count what the clean sphere counts, bit for bit (they win the depth ties, so the cell test
+    sees the same planes), and each copy counts what its original does where that holds no
+    centre (coincident sheets are one surface), or 0 where it loses its centres' ties."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    clean = kernel_counts(vertices, faces, cameras, True)
+    doubled = kernel_counts(vertices, np.vstack([faces, faces]), cameras, True)
+    originals, copies = doubled[:, :len(faces)], doubled[:, len(faces):]
+    np.testing.assert_array_equal(originals, clean)
+    assert ((copies == originals) | (copies == 0)).all()
+    assert ((copies == originals) & (copies > 0)).sum() > 10000
+
+
 def folded_sheet(degrees: float, n: int = 64):
     """A sheet facing +z: x in [-4, 0] one flat pair of big faces, x in [0, 4] bent away from
     the eye by `degrees` at the crease x = 0 (a ridge) and cut into n x n cells of two faces
