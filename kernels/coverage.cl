@@ -20,9 +20,9 @@
 //   then, per view,
 //     test_candidates  -> a kept face that holds no centre and whose depth at its centroid's
 //                         pixel centre is not behind the depth that pixel resolved (by more than
-//                         a pixel's footprint), nor behind the planes of the faces seen at the
-//                         four centres around its centroid, is visible: its count word holds its
-//                         projected area (SUBPIXEL_FLAG set)
+//                         a pixel's footprint), nor behind the plane of a face seen at one of the
+//                         four centres around its centroid whose depth runs against its own,
+//                         is visible: its count word holds its projected area (SUBPIXEL_FLAG set)
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
 //     share_areas      -> a kept face that holds centres counts its area x the share it won
@@ -514,11 +514,23 @@ INLINE double behind(const double d, const double d_s, const double scale, const
     return orthographic ? d - (d_s + b / scale) : (d_s + b) - (d + b) * (1.0 + 1.0 / scale);
 }
 
+// The depth gradient of a plane through fixed-point corners a, b, c with depth interpolants
+// da, db, dc, per grid unit, in double.
+INLINE double2 plane_gradient(const long ax, const long ay, const long bx, const long by,
+                              const long cx, const long cy, const double da, const double db,
+                              const double dc)
+{
+    const double area2 = (double)((bx - ax) * (cy - ay) - (by - ay) * (cx - ax));
+    const double gx = ((double)(by - cy) * da + (double)(cy - ay) * db) + (double)(ay - by) * dc;
+    const double gy = ((double)(cx - bx) * da + (double)(ax - cx) * db) + (double)(bx - ax) * dc;
+    return (double2)(gx / area2, gy / area2);
+}
+
 // The plane of walked face k at the point (X3, Y3) / 3 on the fixed-point grid, from its
 // barycentric weights there (integer edge functions at 3x scale: exact in 64 bits inside the
-// guard band), and the square of its gradient per grid unit, in double.
+// guard band), in double, and its gradient.
 INLINE double plane_at(__global const uint *faces, __global const Projected *p, const uint k,
-                       const long X3, const long Y3, __private double *slope2)
+                       const long X3, const long Y3, __private double2 *gradient)
 {
     const Projected a = p[faces[3 * (size_t)k]], b = p[faces[3 * (size_t)k + 1]],
                     c = p[faces[3 * (size_t)k + 2]];
@@ -528,27 +540,23 @@ INLINE double plane_at(__global const uint *faces, __global const Projected *p, 
     const long wa = (3 * cx - 3 * bx) * (Y3 - 3 * by) - (3 * cy - 3 * by) * (X3 - 3 * bx);
     const long wb = (3 * ax - 3 * cx) * (Y3 - 3 * cy) - (3 * ay - 3 * cy) * (X3 - 3 * cx);
     const long wc = (3 * bx - 3 * ax) * (Y3 - 3 * ay) - (3 * by - 3 * ay) * (X3 - 3 * ax);
-    const double gx = ((double)(by - cy) * a.depth + (double)(cy - ay) * b.depth)
-                      + (double)(ay - by) * c.depth;
-    const double gy = ((double)(cx - bx) * a.depth + (double)(ax - cx) * b.depth)
-                      + (double)(bx - ax) * c.depth;
-    const double dx = gx / (double)area2, dy = gy / (double)area2;
-    *slope2 = dx * dx + dy * dy;
+    *gradient = plane_gradient(ax, ay, bx, by, cx, cy, a.depth, b.depth, c.depth);
     return (((double)wa * a.depth + (double)wb * b.depth) + (double)wc * c.depth)
            / (double)(9 * area2);
 }
-
-#define QUARTER_PIXEL (SUBPIXEL / 4.0)   // grid units of the cell test's slope allowance
 
 // The kept faces that hold no pixel centre and are visible get their area in their count word
 // (the others 0, as it was). Visible: (1) its centroid's pixel saw nothing, or the face's
 // plane there is not `behind` the resolved surface's depth; and (2) at none of the four pixel
 // centres around its centroid C (the cell of the lattice of centres that holds C) that see a
-// face q does q's plane at C lie in front of the face's own depth at C (the mean of its
-// corners' interpolants) by more than a footprint plus how much q's depth changes over a
-// quarter pixel. Near a silhouette a face of the far sheet holds no centre, and its centroid's
-// pixel centre may lie past the outline (background, or a surface further back) while the
-// near sheet that hides it owns the centres on the other side of the cell: (2) hides it.
+// face q does the face lie `behind` q's plane at C (its own depth at C: the mean of its
+// corners' interpolants) while its depth runs against q's on screen (their gradients' dot
+// product < 0). Near an outline the near and far sheets fold over each other, the near one
+// going away from the eye towards the outline and the far one coming towards it: a face of
+// the far sheet holds no centre, its centroid's pixel centre may lie past the outline
+// (background, or a surface further back), and the near sheet that hides it owns the centres
+// on the other side of the cell: (2) hides it. A face of the near sheet lies behind a
+// neighbour's plane by the surface's bending, its depth running with the neighbour's.
 INLINE void test_candidates(const __private KeptFaces *kept, __global const ulong *keys,
                             __global const double *camera, const int orthographic,
                             __global const uint *faces, __global const uint *walk_positions,
@@ -570,6 +578,9 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
         const long X3 = (long)pa.screen.x + pb.screen.x + pc.screen.x;   // 3 x the centroid,
         const long Y3 = (long)pa.screen.y + pb.screen.y + pc.screen.y;   // >= 0 on the image
         const double own = ((pa.depth + pb.depth) + pc.depth) / 3.0;
+        const double2 slope = plane_gradient(pa.screen.x, pa.screen.y, pb.screen.x, pb.screen.y,
+                                             pc.screen.x, pc.screen.y, pa.depth, pb.depth,
+                                             pc.depth);
         const int x0 = (int)((X3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // centres at or
         const int y0 = (int)((Y3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // left of / above C
         for (int corner = 0; corner < 4 && visible; ++corner) {
@@ -577,11 +588,11 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
             if (x < 0 || y < 0 || x >= width || y >= height) continue;
             const ulong seen = keys[y * stride + x];
             if (seen == EMPTY_KEY) continue;
-            double slope2;
+            double2 seen_slope;
             const double at_c = plane_at(faces, projected, walk_positions[(uint)seen], X3, Y3,
-                                         &slope2);
-            const double excess = behind(own, at_c, scale, b, orthographic);
-            visible = !(excess > 0.0 && excess * excess > QUARTER_PIXEL * QUARTER_PIXEL * slope2);
+                                         &seen_slope);
+            visible = !(behind(own, at_c, scale, b, orthographic) > 0.0
+                        && slope.x * seen_slope.x + slope.y * seen_slope.y < 0.0);
         }
         counts[c.face] = visible ? SUBPIXEL_FLAG | c.area2 : 0;
     }

@@ -12,8 +12,8 @@ documented depth interpolant (affine in z, or in 1/z in perspective) solved in f
 evaluated in float32, then the lower face index on equal depth. With sub-pixel faces, a face under
 4 pixels on the grid counts its area times the share of the pixel centres it holds that it won,
 or, holding none, its area where §3's visibility tests pass (at its centroid's pixel, and
-against the planes of the faces seen at the four pixel centres around its centroid), in the
-same arithmetic.
+against the planes of the faces seen at the four pixel centres around its centroid whose depth
+runs against its own), in the same arithmetic.
 """
 from __future__ import annotations
 
@@ -259,15 +259,16 @@ def under_the_cell(keys: np.ndarray, faces: np.ndarray, projected, corners: tupl
     """§3's second test for a face that holds no pixel centre, the corners of a face of the
     mesh: its centroid C (the mean of its snapped corners) lies in a cell of the lattice of
     pixel centres; it is hidden when, at one of the cell's four centres on the image that sees
-    a face q, q's plane (its snapped corners' depth interpolants) evaluated at C lies in front
-    of the face's own depth at C (the mean of its corners' interpolants) by more than a pixel's
-    footprint plus how much q's depth changes over a quarter pixel. True where it is hidden."""
+    a face q, the face's own depth at C (the mean of its corners' interpolants) lies `behind`
+    q's plane at C (through q's snapped corners' interpolants) while the two planes' depth
+    gradients on screen point against each other (dot product < 0). True where it is hidden."""
     fixed, depth = projected
     height, width = keys.shape
     sx, sy = (int(v) for v in fixed[list(corners)].sum(axis=0))   # 3 C in 1/256 pixel
     ia, ib, ic = corners
     own = (depth[ia] + depth[ib]) + depth[ic]
     own = own / 3.0
+    own_slope = plane_gradient(fixed[list(corners)], depth[list(corners)])
     x0 = (sx + 3 * SUBPIXEL // 2) // (3 * SUBPIXEL) - 1      # the centres at or left of C
     y0 = (sy + 3 * SUBPIXEL // 2) // (3 * SUBPIXEL) - 1
     for y in (y0, y0 + 1):
@@ -275,31 +276,36 @@ def under_the_cell(keys: np.ndarray, faces: np.ndarray, projected, corners: tupl
             if not (0 <= x < width and 0 <= y < height) or keys[y, x] == EMPTY:
                 continue
             q = faces[int(keys[y, x]) & 0xFFFFFFFF]
-            at_c, slope2 = plane_at(fixed[q], depth[q], sx, sy)
-            excess = behind(own, at_c, scale, b, orthographic)
-            if excess > 0.0 and excess * excess > QUARTER_PIXEL ** 2 * slope2:
+            at_c = plane_at(fixed[q], depth[q], sx, sy)
+            slope = plane_gradient(fixed[q], depth[q])
+            if (behind(own, at_c, scale, b, orthographic) > 0.0
+                    and own_slope[0] * slope[0] + own_slope[1] * slope[1] < 0.0):
                 return True
     return False
 
 
-QUARTER_PIXEL = SUBPIXEL / 4.0  # the fixed-point distance of under_the_cell's allowance
-
-
-def plane_at(corners: np.ndarray, depths: np.ndarray, sx: int, sy: int) -> tuple[float, float]:
+def plane_at(corners: np.ndarray, depths: np.ndarray, sx: int, sy: int) -> float:
     """The plane through a face's snapped corners (3, 2) int64 and depth interpolants (3,) at
     the point (sx, sy) / 3 in 1/256 pixel, from its barycentric weights (integer edge
-    functions at 3x scale, exact in int64), and the square of its gradient per 1/256 pixel; in
-    float64, in the kernel's order of operations."""
+    functions at 3x scale, exact in int64), in float64 in the kernel's order of operations."""
     (ax, ay), (bx, by), (cx, cy) = (tuple(int(v) for v in p) for p in corners)
     da, db, dc = (float(d) for d in depths)
     area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     wa = (3 * cx - 3 * bx) * (sy - 3 * by) - (3 * cy - 3 * by) * (sx - 3 * bx)
     wb = (3 * ax - 3 * cx) * (sy - 3 * cy) - (3 * ay - 3 * cy) * (sx - 3 * cx)
     wc = (3 * bx - 3 * ax) * (sy - 3 * ay) - (3 * by - 3 * ay) * (sx - 3 * ax)
-    at = ((float(wa) * da + float(wb) * db) + float(wc) * dc) / float(9 * area2)
-    gx = ((float(by - cy) * da + float(cy - ay) * db) + float(ay - by) * dc) / float(area2)
-    gy = ((float(cx - bx) * da + float(ax - cx) * db) + float(bx - ax) * dc) / float(area2)
-    return at, gx * gx + gy * gy
+    return ((float(wa) * da + float(wb) * db) + float(wc) * dc) / float(9 * area2)
+
+
+def plane_gradient(corners: np.ndarray, depths: np.ndarray) -> tuple[float, float]:
+    """The depth gradient (per 1/256 pixel, x and y) of the plane through snapped corners
+    (3, 2) and depth interpolants (3,), in float64 in the kernel's order of operations."""
+    (ax, ay), (bx, by), (cx, cy) = (tuple(int(v) for v in p) for p in corners)
+    da, db, dc = (float(d) for d in depths)
+    area2 = float((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))
+    gx = (float(by - cy) * da + float(cy - ay) * db) + float(ay - by) * dc
+    gy = (float(cx - bx) * da + float(ax - cx) * db) + float(bx - ax) * dc
+    return gx / area2, gy / area2
 
 
 def counts(vertices: np.ndarray, faces: np.ndarray, cameras, subpixel: bool = False

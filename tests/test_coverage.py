@@ -84,11 +84,12 @@ def test_subpixel_faces_keep_the_centres_of_faces_of_4_pixels_and_each_views_are
     """A sphere of faces of about half a pixel to a few pixels. Faces of 4 pixels or more keep
     their exact pixel-centre counts (every watertightness property of those holds); a face
     under 4 pixels counts at most its area (up to the 1/256-pixel grid), and never 0 where it
-    wins a centre. The counts then estimate area: each view's total stays its pixel count to
-    within 2 % (1.2 % on average), where whole pixels for the small faces that win centres
-    overshot it by 4 % on average. (The total falls short by about 1 %: the cell test of
-    docs/conventions.md §3 hides a few near-sheet faces at the outline; before it, faces of the
-    far sheet made up for them, and the total was within 0.3 % on average.)"""
+    wins a centre. The counts then estimate area: each view's total is the exact projected
+    area of the faces facing its eye (the outline's, from the winding, which the counts never
+    look at) to within 1 % (0.1 % on average), where whole pixels for the small faces that win
+    centres overshot the pixel count by 4 % on average, and faces of the far sheet counted
+    near the outline before docs/conventions.md §3's cell test (+0.3 % against the pixel
+    count, which itself lies 0.8 % above the outline's area here)."""
     vertices, faces = shapes.icosphere(3)
     cameras = around(vertices, faces, 42, (48, 36))
     centres, subpixel = (kernel_counts(vertices, faces, cameras, flag) for flag in (False, True))
@@ -98,8 +99,12 @@ def test_subpixel_faces_keep_the_centres_of_faces_of_4_pixels_and_each_views_are
     np.testing.assert_array_equal(subpixel[large], centres[large])
     assert (subpixel[small] <= areas[small] + 0.02).all()
     assert (subpixel[centres > 0] > 0).all()
-    share = subpixel.sum(axis=1) / centres.sum(axis=1) - 1
-    assert np.abs(share).max() < 0.02 and abs(share.mean()) < 0.012, share
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                       vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    centroids = vertices[faces].mean(axis=1)
+    facing = np.array([((centroids - eye) * normals).sum(axis=1) < 0 for eye in cameras.eyes])
+    share = subpixel.sum(axis=1) / np.where(facing, areas, 0.0).sum(axis=1) - 1
+    assert np.abs(share).max() < 0.01 and abs(share.mean()) < 0.001, share
     assert subpixel.dtype == np.float32 and centres.dtype == np.uint32
 
 

@@ -232,16 +232,15 @@ def test_the_far_sheet_of_a_closed_surface_counts_nothing_near_its_outline():
     """Near the outline of a finely tessellated sphere, faces of the far sheet hold no centre,
     and the centre of their centroid's pixel often lies past the outline (background): the
     test at that pixel alone passed them (2.4 % of every view's counted area came from faces
-    facing away from the eye, none of which any eye sees). The cell test hides them: at most
-    0.05 % remains, while the near sheet keeps at least 98.5 % of its exact projected area."""
+    facing away from the eye, none of which any eye sees). The cell test hides every one of
+    them, and the near sheet keeps its exact projected area (to the 1/256-pixel grid)."""
     vertices, faces, cameras = sphere_in_few_pixels()
     counts = kernel_counts(vertices, faces, cameras, True)
     away = facing_away(vertices, faces, cameras)
     areas = projected_areas(vertices, faces, cameras)
     assert away.sum() > 30000
-    assert counts[away].sum() < 0.0005 * counts.sum(), counts[away].sum() / counts.sum()
-    near_sheet = counts[~away].sum() / areas[~away].sum()
-    assert 0.985 < near_sheet <= 1.0 + 1e-3, near_sheet
+    assert counts[away].max() == 0, counts[away].sum() / counts.sum()
+    assert counts[~away].sum() == pytest.approx(areas[~away].sum(), rel=1e-3)
 
 
 @pytest.mark.parametrize("device", PLATFORMS)
@@ -268,7 +267,7 @@ def test_the_cell_test_does_not_depend_on_units_or_position():
         if points[0, 0] < 1:
             np.testing.assert_array_equal(counts, expected)
         assert np.abs(counts - expected).sum() <= 1e-4 * expected.sum()
-        assert counts[facing_away(points, faces, moved_cameras)].sum() < 0.0005 * counts.sum()
+        assert counts[facing_away(points, faces, moved_cameras)].max() == 0
 
 
 def test_coincident_copies_of_a_small_face_holding_no_centre_both_count():
@@ -285,32 +284,50 @@ def test_coincident_copies_of_a_small_face_holding_no_centre_both_count():
     assert ((copies == originals) & (copies > 0)).sum() > 10000
 
 
-def folded_sheet(degrees: float, n: int = 64):
-    """A sheet facing +z: x in [-4, 0] one flat pair of big faces, x in [0, 4] bent away from
-    the eye by `degrees` at the crease x = 0 (a ridge) and cut into n x n cells of two faces
-    (faces of 1/256 pixel at one pixel per unit): (vertices, faces, index of the first face
-    of the bent half)."""
-    flat = np.array([[-4.0, -4.0, 0.0], [0.0, -4.0, 0.0], [0.0, 4.0, 0.0], [-4.0, 4.0, 0.0]])
-    u, v = np.meshgrid(np.linspace(0, 4, n + 1), np.linspace(-4, 4, n + 1))
-    slope = np.tan(np.radians(degrees))
-    width = 4 / np.sqrt(1 + slope ** 2)    # the bent half's run, so that its surface is 4 wide
-    grid = np.column_stack([u.ravel() * width / 4, v.ravel(), -u.ravel() * width / 4 * slope])
+def roof(degrees: float, n: int = 64):
+    """A sheet facing +z folded into a ridge along x = 0 that turns by `degrees`: each half
+    tilted away from the eye by half of it, x in [-4, 0] one pair of big faces, x in [0, 4] cut
+    into n x n cells of two faces (faces of 1/256 pixel at one pixel per unit): (vertices,
+    faces, index of the first face of the fine half)."""
+    slope = np.tan(np.radians(degrees / 2))
+    run = 4 / np.sqrt(1 + slope ** 2)      # each half's width on screen, 4 units of surface
+    coarse = np.array([[-run, -4.0, -run * slope], [0.0, -4.0, 0.0], [0.0, 4.0, 0.0],
+                       [-run, 4.0, -run * slope]])
+    u, v = np.meshgrid(np.linspace(0, run, n + 1), np.linspace(-4, 4, n + 1))
+    grid = np.column_stack([u.ravel(), v.ravel(), -u.ravel() * slope])
     i = np.arange(n)
     corner = (i[:, None] * (n + 1) + i[None, :]).ravel() + 4
-    bent = np.concatenate([np.column_stack([corner, corner + 1, corner + n + 2]),
+    fine = np.concatenate([np.column_stack([corner, corner + 1, corner + n + 2]),
                            np.column_stack([corner, corner + n + 2, corner + n + 1])])
-    return np.vstack([flat, grid]), np.vstack([[[0, 1, 2], [0, 2, 3]], bent]), 2
+    return np.vstack([coarse, grid]), np.vstack([[[0, 1, 2], [0, 2, 3]], fine]), 2
 
 
-@pytest.mark.parametrize("degrees", [20.0, 30.0])
-def test_small_faces_just_past_a_ridge_of_up_to_30_degrees_count_their_area(degrees):
-    """Past a ridge of 30 degrees or less, every small face of the bent half is seen and counts
-    its area, though the flat faces that own the pixel centres around it lie in front of its
-    plane by up to 1.41 px x tan(30 degrees) = 0.82 pixel footprints: the cell test allows a
-    footprint. The bent half's counts sum to its projected area."""
-    vertices, faces, first = folded_sheet(degrees)
+@pytest.mark.parametrize("degrees", [20.0, 34.0])
+def test_small_faces_just_past_a_ridge_of_up_to_34_degrees_count_their_area(degrees):
+    """Past a ridge that turns by up to 34 degrees, every small face of the fine half is seen
+    and counts its area, though its depth runs against the coarse half's, whose faces own the
+    pixel centres around it and whose plane lies in front of it by up to 1.41 px x 2 tan(17
+    degrees) = 0.86 pixel footprints: the cell test allows a footprint. The fine half's counts
+    sum to its projected area."""
+    vertices, faces, first = roof(degrees)
     camera = facing_camera((16, 12), 1.0)
     counts = kernel_counts(vertices, faces, camera, True)[0]
     areas = projected_areas(vertices, faces, camera)[0]
     assert (counts[first:] > 0).all(), np.flatnonzero(counts[first:] == 0)
     assert counts[first:].sum() == pytest.approx(areas[first:].sum(), rel=1e-3)
+
+
+def test_past_a_sharper_ridge_the_faces_nearest_it_may_be_hidden():
+    """At 90 degrees (each half at 45), with the crease 0.1 px right of a column of pixel
+    centres that the coarse half owns, the coarse plane lies 2 footprints a pixel in front of
+    the fine half past the crease: faces of the fine half more than half a pixel past it whose
+    cell still has coarse corners (and that hold no centre) read 0, so the bound above is the
+    cell test's; those more than a pixel past it (their cells on the fine half) count."""
+    vertices, faces, first = roof(90.0)
+    vertices = vertices - [0.4, 0.0, 0.0]           # the crease at x = 7.6 px, centres at 7.5
+    camera = facing_camera((16, 12), 1.0)
+    counts = kernel_counts(vertices, faces, camera, True)[0][first:]
+    past = vertices[faces[first:]].mean(axis=1)[:, 0] + 0.4   # the centroid's run past it
+    assert ((counts == 0) & (past > 0.5) & (past < 0.9)).sum() > 100
+    assert (counts[past > 1.0] > 0).all()
+    assert (counts[past < 0.5] > 0).all()
