@@ -54,12 +54,17 @@ def test_a_double_walled_box_keeps_its_inner_walls_only_when_open(closed):
 
 
 def test_a_real_mesh_with_no_hidden_faces_loses_none_of_its_small_ones(model_path):
-    """Lucy (99,970 faces) has no hidden face: at 640x480 without a verify run nothing goes,
-    where pixel centres alone would take over a hundred faces too small to win one."""
+    """Lucy (99,970 faces) has no hidden face: at 640x480 with the verify run at 1280x960
+    nothing goes, where pixel centres alone would take over a hundred faces too small to win
+    one. (Without it one face goes, 2405, in a crevice: 8x finer views find 2 of their pixels
+    of it in one of the 162 views, 0.03 pixel at this size, and the cell test of
+    docs/conventions.md §3 hides it; at 1280x960 it counts in 2 views.)"""
     vertices, faces = read_arrays(model_path("lucy.ply"))
     options = dict(viewpoints=162, resolution=(640, 480))
-    remove, _ = faces_to_remove(vbao_mesh.compute(vertices, faces, **options))
-    assert not remove.any()
+    result = vbao_mesh.compute(vertices, faces, **options)
+    finer = vbao_mesh.compute(vertices, faces, viewpoints=162, resolution=(1280, 960))
+    assert np.flatnonzero(faces_to_remove(result)[0]).tolist() == [2405]
+    assert not faces_to_remove(result, verification=finer)[0].any()
     by_centres, _ = faces_to_remove(vbao_mesh.compute(vertices, faces, subpixel=False, **options))
     assert by_centres.sum() > 100
 
