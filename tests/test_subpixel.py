@@ -10,7 +10,7 @@ import reference
 import shapes
 import vbao_mesh
 from conftest import PLATFORMS
-from test_coverage import facing_camera, kernel_counts
+from test_coverage import around, facing_camera, kernel_counts, projected_areas
 from vbao_mesh.engine import selftest
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.visibility import VisibilitySums
@@ -206,3 +206,128 @@ def test_the_self_test_scene_expects_what_the_reference_counts(orthographic):
     assert by_what["small face, partly hidden"] == area(
         ((2.53125, 27.53125), (5.46875, 28.40625), (3.40625, 30.46875))) * 2 / 3
     assert by_what["small depth tie, higher index"] == 0
+
+
+def facing_away(vertices, faces, cameras) -> np.ndarray:
+    """(V, F) True where a face of a closed, outward-wound mesh faces away from an orthographic
+    view (its normal along the view direction): no eye sees it from there. A diagnostic of
+    the tests only: the counts never look at a face's winding."""
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                       vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    return cameras.frames()[2] @ normals.T > 0
+
+
+def sphere_in_few_pixels(flipped: bool = False):
+    """icosphere(4) (5,120 outward-wound faces) in 12 orthographic views of 32 x 24 pixels:
+    faces of about a tenth of a pixel, most holding no centre; with `flipped`, every other
+    face's winding reversed."""
+    vertices, faces = shapes.icosphere(4)
+    if flipped:
+        faces = faces.copy()
+        faces[::2] = faces[::2, ::-1]
+    return vertices, faces, around(vertices, faces, 12, (32, 24), orthographic=True)
+
+
+def test_the_far_sheet_of_a_closed_surface_counts_nothing_near_its_outline():
+    """Near the outline of a finely tessellated sphere, faces of the far sheet hold no centre,
+    and the centre of their centroid's pixel often lies past the outline (background): the
+    test at that pixel alone passed them (2.4 % of every view's counted area came from faces
+    facing away from the eye, none of which any eye sees). The cell test hides every one of
+    them, and the near sheet keeps its exact projected area (to the 1/256-pixel grid)."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    counts = kernel_counts(vertices, faces, cameras, True)
+    away = facing_away(vertices, faces, cameras)
+    areas = projected_areas(vertices, faces, cameras)
+    assert away.sum() > 30000
+    assert counts[away].max() == 0, counts[away].sum() / counts.sum()
+    assert counts[~away].sum() == pytest.approx(areas[~away].sum(), rel=1e-3)
+
+
+@pytest.mark.parametrize("device", PLATFORMS)
+def test_the_cell_test_equals_the_reference_and_ignores_winding(device):
+    """The sphere's counts with the cell test equal the slow reference's, bit for bit, and
+    reversing every other face's winding changes none of them."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    expected = reference.counts(vertices, faces, cameras, subpixel=True)
+    np.testing.assert_array_equal(kernel_counts(vertices, faces, cameras, True, device), expected)
+    vertices, flipped, cameras = sphere_in_few_pixels(flipped=True)
+    np.testing.assert_array_equal(kernel_counts(vertices, flipped, cameras, True, device),
+                                  expected)
+
+
+def test_the_cell_test_does_not_depend_on_units_or_position():
+    """The sphere scaled by 2^-90 counts the same, bit for bit; moved by 1e6 along each axis,
+    all but 1e-4 of its counted area (the rounding of moving it, as tests/test_precision.py
+    allows), and its far sheet still counts nothing."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    expected = kernel_counts(vertices, faces, cameras, True)
+    for points in (np.ldexp(vertices, -90), vertices + 1e6):
+        moved_cameras = around(points, faces, 12, (32, 24), orthographic=True)
+        counts = kernel_counts(points, faces, moved_cameras, True)
+        if points[0, 0] < 1:
+            np.testing.assert_array_equal(counts, expected)
+        assert np.abs(counts - expected).sum() <= 1e-4 * expected.sum()
+        assert counts[facing_away(points, faces, moved_cameras)].max() == 0
+
+
+def test_coincident_copies_of_a_small_face_holding_no_centre_both_count():
+    """Every face of the sphere duplicated (the copies after the originals): the originals
+    count what the clean sphere counts, bit for bit (they win the depth ties, so the cell test
+    sees the same planes), and each copy counts what its original does where that holds no
+    centre (coincident sheets are one surface), or 0 where it loses its centres' ties."""
+    vertices, faces, cameras = sphere_in_few_pixels()
+    clean = kernel_counts(vertices, faces, cameras, True)
+    doubled = kernel_counts(vertices, np.vstack([faces, faces]), cameras, True)
+    originals, copies = doubled[:, :len(faces)], doubled[:, len(faces):]
+    np.testing.assert_array_equal(originals, clean)
+    assert ((copies == originals) | (copies == 0)).all()
+    assert ((copies == originals) & (copies > 0)).sum() > 10000
+
+
+def roof(degrees: float, n: int = 64):
+    """A sheet facing +z folded into a ridge along x = 0 that turns by `degrees`: each half
+    tilted away from the eye by half of it, x in [-4, 0] one pair of big faces, x in [0, 4] cut
+    into n x n cells of two faces (faces of 1/256 pixel at one pixel per unit): (vertices,
+    faces, index of the first face of the fine half)."""
+    slope = np.tan(np.radians(degrees / 2))
+    run = 4 / np.sqrt(1 + slope ** 2)      # each half's width on screen, 4 units of surface
+    coarse = np.array([[-run, -4.0, -run * slope], [0.0, -4.0, 0.0], [0.0, 4.0, 0.0],
+                       [-run, 4.0, -run * slope]])
+    u, v = np.meshgrid(np.linspace(0, run, n + 1), np.linspace(-4, 4, n + 1))
+    grid = np.column_stack([u.ravel(), v.ravel(), -u.ravel() * slope])
+    i = np.arange(n)
+    corner = (i[:, None] * (n + 1) + i[None, :]).ravel() + 4
+    fine = np.concatenate([np.column_stack([corner, corner + 1, corner + n + 2]),
+                           np.column_stack([corner, corner + n + 2, corner + n + 1])])
+    return np.vstack([coarse, grid]), np.vstack([[[0, 1, 2], [0, 2, 3]], fine]), 2
+
+
+@pytest.mark.parametrize("degrees", [20.0, 34.0])
+def test_small_faces_just_past_a_ridge_of_up_to_34_degrees_count_their_area(degrees):
+    """Past a ridge that turns by up to 34 degrees, every small face of the fine half is seen
+    and counts its area, though its depth runs against the coarse half's, whose faces own the
+    pixel centres around it and whose plane lies in front of it by up to 1.41 px x 2 tan(17
+    degrees) = 0.86 pixel footprints: the cell test allows a footprint. The fine half's counts
+    sum to its projected area."""
+    vertices, faces, first = roof(degrees)
+    camera = facing_camera((16, 12), 1.0)
+    counts = kernel_counts(vertices, faces, camera, True)[0]
+    areas = projected_areas(vertices, faces, camera)[0]
+    assert (counts[first:] > 0).all(), np.flatnonzero(counts[first:] == 0)
+    assert counts[first:].sum() == pytest.approx(areas[first:].sum(), rel=1e-3)
+
+
+def test_past_a_sharper_ridge_the_faces_nearest_it_may_be_hidden():
+    """At 90 degrees (each half at 45), with the crease 0.1 px right of a column of pixel
+    centres that the coarse half owns, the coarse plane lies 2 footprints a pixel in front of
+    the fine half past the crease: faces of the fine half more than half a pixel past it whose
+    cell still has coarse corners (and that hold no centre) read 0, so the bound above is the
+    cell test's; those more than a pixel past it (their cells on the fine half) count."""
+    vertices, faces, first = roof(90.0)
+    vertices = vertices - [0.4, 0.0, 0.0]           # the crease at x = 7.6 px, centres at 7.5
+    camera = facing_camera((16, 12), 1.0)
+    counts = kernel_counts(vertices, faces, camera, True)[0][first:]
+    past = vertices[faces[first:]].mean(axis=1)[:, 0] + 0.4   # the centroid's run past it
+    assert ((counts == 0) & (past > 0.5) & (past < 0.9)).sum() > 100
+    assert (counts[past > 1.0] > 0).all()
+    assert (counts[past < 0.5] > 0).all()
