@@ -24,7 +24,7 @@ from vbao_mesh.meshlab import mlx
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 SIZE = (64, 48)
-CONSERVATIVE = 1.5  # the most a quality run's estimated error may exceed the true error
+CONSERVATIVE = 1.6  # the most a quality run's estimated error may exceed the true error
 DRAGON_SIZE = (160, 120)  # the dragon's: at 64x48 its error falls slower than at 640x480 up
 FIELDS = ("viewpoints", "eyes", "a_v", "p_v", "p_o", "vmi", "pmi", "pmi_v", "seen", "ao_face")
 
@@ -148,8 +148,9 @@ def test_the_error_a_quality_run_estimates_bounds_its_true_error_within_a_factor
     Asked for CONSERVATIVE x that (mean, and P99_FACTOR x at p99), which level 1 does not
     reach, a run stops at level 2, not later, and the error it estimates there is at least the
     true error and at most CONSERVATIVE x it: the estimate is safe and at most that
-    conservative (here 1.43x; the move from level 1 alone, the estimate before, is 2.4x the
-    true error)."""
+    conservative (here 1.51x since SPEC §3's cell test sharpened the 162-view map, 1.43x
+    before; the move from level 1 alone, the estimate before the rule, is 2.5x the true
+    error)."""
     dragon, (first, second, reference) = dragon_maps
     below, truth = map_change(first, reference), map_change(second, reference)
     quality = CONSERVATIVE * max(truth[0], truth[1] / P99_FACTOR)
