@@ -32,9 +32,12 @@ def face_quality(path: Path) -> np.ndarray:
 
 
 def test_api_filter_script_and_converter_give_the_same_pmi(tmp_path, capsys):
-    """The three ways in at the same views (the shipped script with FAST's views and size)."""
-    pmi = np.nan_to_num(vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
-                                          resolution=(320, 240)).pmi)
+    """The three ways in at the same views (the shipped script with FAST's views and size).
+    Face quality is PMI, and an unseen face (one of the dragon's crevices at these views) reads
+    the largest seen PMI (SPEC §6: the most occluded value)."""
+    result = vbao_mesh.compute(*read_arrays(default_mesh_path()), viewpoints=42,
+                               resolution=(320, 240))
+    pmi = np.where(result.seen, result.pmi, np.nanmax(result.pmi))
     assert cli.main(["ao", str(default_mesh_path()), str(tmp_path / "ao.ply"), "--quiet",
                      *FAST]) == 0
     script = tmp_path / "vbao.mlx"
