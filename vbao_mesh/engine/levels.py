@@ -20,7 +20,9 @@ P99_FACTOR = 4.0  # a level has settled when its p99 error is at most this x qua
 # L-1's: Richardson's error(L) = move / (r - 1) for an error falling r-fold a level, with r the
 # slowest fall measured from level 2 up (beast, 2.7) and these ratios the largest measured error /
 # move on five meshes at 640x480 and 1280x960 (0.51 and 0.71) with a margin (docs/benchmarks.md,
-# "The stopping rule"): the estimate is at least the true error on every one of them.
+# "The stopping rule"): the estimate was at least the true error on every one of them. Since
+# SPEC §3's cell test beast's 162-view map at 1280x960 is 0.71 x its move (an estimate 0.85 x
+# its error): the fit is due again (docs/benchmarks.md says what it needs).
 MOVE_RATIO = 0.6         # levels 2 and up (162 views and more)
 FIRST_MOVE_RATIO = 0.8   # level 1 (42 views), from the move from 12 views' map
 
