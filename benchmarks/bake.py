@@ -205,7 +205,8 @@ def timed(function, *args, **kwargs):
 
 def unwrapped(vertices: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, float]:
     """xatlas's UVs as the bake makes them (charts 8 texels apart at `size`), and seconds."""
-    return timed(new_uvs, vertices, faces, (size, size), 8)
+    (uvs, _), seconds = timed(new_uvs, vertices, faces, (size, size), 8)
+    return uvs, seconds
 
 
 def fidelity(name: str, vertices: np.ndarray, faces: np.ndarray, args, options: dict) -> None:

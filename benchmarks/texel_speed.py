@@ -38,7 +38,7 @@ def main() -> None:
     vertices, faces = read_arrays(args.mesh)
     options = dict(viewpoints=args.viewpoints, resolution=resolution)
     start = time.perf_counter()
-    uvs = new_uvs(vertices, faces, (max(args.sizes),) * 2, CHART_GAP)
+    uvs, _ = new_uvs(vertices, faces, (max(args.sizes),) * 2, CHART_GAP)
     print(f"{args.mesh}: {len(faces)} faces, {args.viewpoints} views at {args.resolution}; "
           f"xatlas {time.perf_counter() - start:.1f} s (once, apart)")
     vbao_mesh.compute(vertices, faces, viewpoints=12, resolution=(64, 48))  # kernels built

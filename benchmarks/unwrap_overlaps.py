@@ -35,9 +35,8 @@ def decimated(path: str, target: int) -> tuple[np.ndarray, np.ndarray]:
 def report(vertices: np.ndarray, faces: np.ndarray, size: int, rounds: int) -> str:
     unwrap.UNWRAP_ROUNDS = rounds
     start = time.perf_counter()
-    uvs = unwrap.new_uvs(vertices, faces, (size, size), CHART_GAP)
+    uvs, texels = unwrap.new_uvs(vertices, faces, (size, size), CHART_GAP)
     seconds = time.perf_counter() - start
-    texels = uv.TexelMap.of(uvs, (size, size))
     twice = texels.claims > 1
     chart = uv.charts(faces, uvs)
     highest = len(faces) - 1 - uv.TexelMap.of(uvs[::-1], (size, size)).owner[twice]

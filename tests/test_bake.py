@@ -534,7 +534,7 @@ def test_a_repack_past_the_time_bound_or_failed_keeps_the_uvs_of_the_run_before(
     monkeypatch.setenv(unwrap.UNWRAP_VARIABLE, "1.5")
     vertices, faces = shapes.cube()
     start = time.monotonic()
-    uvs = unwrap.new_uvs(vertices, faces, (64, 64), 2)
+    uvs, _ = unwrap.new_uvs(vertices, faces, (64, 64), 2)
     assert time.monotonic() - start < 5
     np.testing.assert_array_equal(uvs, np.tile([[0.1, 0.1], [0.9, 0.1], [0.5, 0.9]],
                                                (len(faces), 1, 1)))

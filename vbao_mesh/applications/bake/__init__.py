@@ -100,10 +100,10 @@ def bake(vertices: np.ndarray, faces: np.ndarray, *, uvs: np.ndarray | None = No
         checked_flag(name, flag)
     unwrapped = uv == "new" or uvs is None
     if unwrapped:
-        wedges = new_uvs(vertices, faces, size, CHART_GAP, progress)
+        wedges, texels = new_uvs(vertices, faces, size, CHART_GAP, progress)
     else:
         wedges = checked_uvs(uvs, faces, len(vertices))
-    texels = TexelMap.of(wedges, size)
+        texels = TexelMap.of(wedges, size)
     if not texels.covered.any():
         raise ValueError(f"the UVs hold no texel centre of a {size[0]}x{size[1]} texture: "
                          f"nothing to bake (a larger size, or UVs of some area)")

@@ -44,14 +44,14 @@ class _PastBound(Exception):
 
 
 def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap: int,
-            progress: StepProgress | None = None) -> np.ndarray:
+            progress: StepProgress | None = None) -> tuple[np.ndarray, TexelMap]:
     """Wedge UVs (F, 3, 2) float64 in [0, 1] (u right, v up) from xatlas for vertices (N, 3)
     and faces (F, 3), packed so that charts lie at least `gap` texels apart in a texture of
-    size (W, H). Faces that share a texel centre at that size are cut into charts of their
-    own and the charts packed again, up to UNWRAP_ROUNDS runs; the UVs of the last run that
-    ended within $VBAO_UNWRAP_SECONDS (`settings.SETTINGS` holds its default) and did not
-    fail are returned, with any overlap that remains (the bake's TexelMap reports it).
-    ValueError where xatlas's first run fails or does not end within the bound."""
+    size (W, H), and their TexelMap at that size. Faces that share a texel centre at that size
+    are cut into charts of their own and the charts packed again, up to UNWRAP_ROUNDS runs;
+    the UVs of the last run that ended within $VBAO_UNWRAP_SECONDS (`settings.SETTINGS` holds
+    its default) and did not fail are returned, with any overlap that remains (their TexelMap
+    reports it). ValueError where xatlas's first run fails or does not end within the bound."""
     bound = settings.seconds(UNWRAP_VARIABLE)
     start = time.monotonic()
     cut = np.zeros(len(faces), bool)
@@ -67,13 +67,14 @@ def new_uvs(vertices: np.ndarray, faces: np.ndarray, size: tuple[int, int], gap:
                                  f"{bound:g} s ({UNWRAP_VARIABLE}); give the mesh UVs, clean "
                                  f"or simplify it, or raise {UNWRAP_VARIABLE}") from None
             raise
-        shared = sharing_faces(TexelMap.of(uvs, size), uvs, size)
+        texels = TexelMap.of(uvs, size)
+        shared = sharing_faces(texels, uvs, size)
         if not (shared & ~cut).any():  # none, or only faces alone in their charts already
             break
         cut |= shared
     if progress is not None:
         progress("unwrapping", min(time.monotonic() - start, bound), bound)
-    return uvs
+    return uvs, texels
 
 
 def sharing_faces(texels: TexelMap, uvs: np.ndarray, size: tuple[int, int]) -> np.ndarray:
