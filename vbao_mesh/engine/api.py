@@ -280,6 +280,7 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
         views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
     used = used_vertices(faces, len(vertices))
     previous = estimate = None
+    moves: list[tuple[float, float]] = []
     with views as rasteriser:
         run = _LevelRun(rasteriser, keep_counts, weights, progress, texels)
         if measure == "visibility":
@@ -290,10 +291,11 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
                 continue
             ao = face_to_vertex(vertices, faces, run.occlusion(measures, measure, clip, tone),
                                 measures.p_o > 0)[used]
-            estimate = (None if previous is None
-                        else estimated_error(map_change(previous, ao), level))
-            if estimate is not None and settled(estimate, quality):
-                break
+            if previous is not None:
+                moves.append(map_change(previous, ao))
+                estimate = estimated_error(moves)
+                if settled(estimate, quality):
+                    break
             previous = ao
         channel = run.channel(measures)
     counts = None if run.kept.batches is None else KeptCounts(run.kept.batches)

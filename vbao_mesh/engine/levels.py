@@ -16,15 +16,18 @@ from .sphere import COUNTS, level_of
 DEFAULT_VIEWPOINTS = 642
 QUALITY_VIEWPOINTS = 2562  # the most views a quality run goes up to, unless viewpoints says
 P99_FACTOR = 4.0  # a level has settled when its p99 error is at most this x quality
-# The error of level L (its map against the converged one) from the move of its map from level
-# L-1's: Richardson's error(L) = move / (r - 1) for an error falling r-fold a level, with r the
-# slowest fall measured from level 2 up (beast, 2.7) and these ratios the largest measured error /
-# move on five meshes at 640x480 and 1280x960 (0.51 and 0.71) with a margin (docs/benchmarks.md,
-# "The stopping rule"): the estimate was at least the true error on every one of them. Since
-# SPEC §3's cell test beast's 162-view map at 1280x960 is 0.71 x its move (an estimate 0.85 x
-# its error): the fit is due again (docs/benchmarks.md says what it needs).
-MOVE_RATIO = 0.6         # levels 2 and up (162 views and more)
-FIRST_MOVE_RATIO = 0.8   # level 1 (42 views), from the move from 12 views' map
+# The error of level L (its map against the converged one) from the moves of its map from level
+# L-1's, m, and of L-1's from L-2's: if each move is r x the one before, the moves still to come
+# sum to m r / (1 - r), a geometric tail with r read from the last two moves. Measured on five
+# scans at 320x240, 640x480 and 1280x960 against 10,242 views (docs/benchmarks.md, "The stopping
+# rule"), the error is up to 0.81 x m at level 1 (beast at 1280x960; 0.89 x at p99 on the pits of
+# tests/test_levels.py), and from level 2 up 0.73 x m (p99 0.98 x) at 162 views on beast at
+# 1280x960, whose moves fall only 0.51-fold a level, 0.22 to 0.63 x m elsewhere. The floor covers
+# levels whose last two moves fall faster than their error (nefertiti's 162 views: r 0.21, error
+# 0.34 x m; lucy's 642 at 320x240: r 0.38, error 0.62 x m at p99).
+FIRST_FALL = 0.5          # r at level 1, which has one move: an error that halves a level
+SLOWEST_FALL = 0.75       # r at most (3 x m), also where the map moved more than before
+LEAST_MOVE_RATIO = 0.65   # the estimate is at least this x m
 
 
 def checked_quality(quality: float | None) -> float | None:
@@ -61,13 +64,21 @@ def map_change(before: np.ndarray, after: np.ndarray) -> tuple[float, float]:
     return float(moved.mean()), float(np.percentile(moved, 99))
 
 
-def estimated_error(moved: tuple[float, float], level: int) -> tuple[float, float]:
-    """The error (mean, p99 of |dAO| against the converged map) of level `level`'s vertex map,
-    from `moved`, the `map_change` to it from level `level` - 1's: MOVE_RATIO x moved
-    (FIRST_MOVE_RATIO x moved at level 1)."""
-    ratio = FIRST_MOVE_RATIO if level == 1 else MOVE_RATIO
-    return ratio * moved[0], ratio * moved[1]
-
+def estimated_error(moves: list[tuple[float, float]]) -> tuple[float, float]:
+    """The error (mean, p99 of |dAO| against the converged map) of the vertex map of level
+    len(moves), from `moves`, the `map_change` to each level's map from the level below's,
+    levels 1 up to it: the sum of the moves still to come if each is r x the one before, the
+    last move m x r / (1 - r) (mean and p99 alike), with r the mean move over the one before at
+    most SLOWEST_FALL (FIRST_FALL at level 1), and at least LEAST_MOVE_RATIO x m."""
+    last = moves[-1]
+    if len(moves) == 1:
+        fall = FIRST_FALL
+    elif last[0] >= SLOWEST_FALL * moves[-2][0]:
+        fall = SLOWEST_FALL
+    else:
+        fall = last[0] / moves[-2][0]
+    ratio = max(LEAST_MOVE_RATIO, fall / (1 - fall))
+    return ratio * last[0], ratio * last[1]
 
 def settled(error: tuple[float, float], quality: float) -> bool:
     """Whether a map of error `error` (mean, p99) has reached the target `quality`: mean at most
