@@ -6,6 +6,7 @@
         [--extra-rays 1024] [--embree | --embree-only] [--json FILE]
     .venv/bin/python benchmarks/convergence.py --summarise FILE [FILE ...]
     .venv/bin/python benchmarks/convergence.py --levels 1280x960 [--levels-top 4] [--meshes ...]
+        [--quality 0.04 0.03 0.02 0.01]
 
 For each mesh (beast, lucy, nefertiti, the bunny and the dragon of ../shared/models, then beast
 subdivided `--subdivide` times: 2 gives 1,033,888 faces, 3 gives 4,135,552), moved to its
@@ -40,8 +41,9 @@ with every cell: only ratios within one run compare. `--grid quick` is a small g
 look; the full grid with `--subdivide 3` takes about an hour on two quiet cores.
 
 `--levels` measures the stopping rule instead (`level_errors`): each level of each mesh at each
-resolution given, how far its map moved from the level below's and its error against level
-`--levels-top`.
+resolution given, how far its map moved from the level below's, the error the rule estimates
+from that and its error against level `--levels-top`; then for each of `--quality` the views a
+quality run stops at and the fewest whose error reaches the target.
 """
 from __future__ import annotations
 
@@ -58,7 +60,8 @@ import numpy as np
 from vbao_mesh import compute
 from vbao_mesh.engine.bench import embree_cast_seconds
 from vbao_mesh.engine.cameras import bounding_sphere
-from vbao_mesh.engine.levels import map_change
+from vbao_mesh.engine.levels import (QUALITY_VIEWPOINTS, estimated_error, map_change,
+                                     settled)
 from vbao_mesh.engine.mesh import subdivided, used_vertices
 from vbao_mesh.engine.occlusion import DEFAULT_CLIP
 from vbao_mesh.engine.sphere import COUNTS
@@ -256,11 +259,13 @@ def summarise(cells: list[Cell]) -> None:
 
 
 def level_errors(name: str, vertices: np.ndarray, faces: np.ndarray,
-                 resolution: tuple[int, int], top: int) -> list[dict]:
+                 resolution: tuple[int, int], top: int, qualities: list[float]) -> list[dict]:
     """The sphere's levels 0 to `top` at one resolution, each rendered at once: per level below
     `top`, how far its vertex map moved from the level below's and to the level above's (what
-    `quality=` sees) and its error against level `top`, mean and p99, unsmoothed (what the
-    stopping rule compares) and with DEFAULT_SMOOTHING passes; printed and returned. The
+    `quality=` sees), the error the stopping rule estimates from those moves
+    (`levels.estimated_error`) and its error against level `top`, mean and p99, unsmoothed
+    (what the stopping rule compares) and with DEFAULT_SMOOTHING passes; then for each of
+    `qualities` the views a quality run stops at (`level_stops`). Printed and returned. The
     levels are nested, so level `top` holds the views of those below: the error of the level
     just below it (a quarter of its views) reads low (on the dragon at 64x48, level 3 against
     level 4 by a quarter of its error against level 5)."""
@@ -270,23 +275,52 @@ def level_errors(name: str, vertices: np.ndarray, faces: np.ndarray,
     maps = {smooth: [result.ao_vertex(smooth)[used] for result in results]
             for smooth in (0, DEFAULT_SMOOTHING)}
     print(f"\n{name}: {len(faces):,} faces, {resolution[0]}x{resolution[1]}, load {load():.1f}"
-          f"\n  level views  moved from below   moved to above   error (vs level {top})"
-          f"   error smoothed", flush=True)
-    rows = []
+          f"\n  level views  moved from below   moved to above    estimated (x error)         "
+          f"  error (vs level {top})  error smoothed", flush=True)
+    rows, moves, unsmoothed = [], [], maps[0]
     for level, count in enumerate(COUNTS[:top]):
-        unsmoothed = maps[0]
+        if level:
+            moves.append(map_change(unsmoothed[level], unsmoothed[level - 1]))
         row = dict(mesh=name, faces=len(faces), resolution=list(resolution), level=level,
-                   views=count,
-                   below=map_change(unsmoothed[level], unsmoothed[level - 1]) if level else None,
+                   views=count, below=moves[-1] if level else None,
                    above=map_change(unsmoothed[level], unsmoothed[level + 1]),
+                   estimate=estimated_error(moves) if level else None,
                    error=map_change(unsmoothed[level], unsmoothed[-1]),
                    smoothed=map_change(maps[DEFAULT_SMOOTHING][level],
                                        maps[DEFAULT_SMOOTHING][-1]))
         rows.append(row)
-        print(f"  {level:5} {count:5}  " + "   ".join(
-            "        -      " if row[key] is None else f"{row[key][0]:.4f} / {row[key][1]:.3f}"
-            for key in ("below", "above", "error", "smoothed")), flush=True)
+        times = "" if not level else "({:.2f}/{:.2f})".format(
+            *np.divide(row["estimate"], row["error"]))
+        print(f"  {level:5} {count:5}  {pair(row['below'])}   {pair(row['above'])}   "
+              f"{pair(row['estimate'])} {times:<11}   {pair(row['error'])}   "
+              f"{pair(row['smoothed'])}", flush=True)
+    for quality in qualities:
+        stop, enough = level_stops(rows, quality)
+        print(f"  quality {quality:g}: stops at " + (
+            "more views than these" if stop is None else
+            f"{COUNTS[stop]} views (error {pair(rows[stop]['error'])}, "
+            f"{'reached' if settled(rows[stop]['error'], quality) else 'MISSED'})")
+            + "; the fewest whose error reaches it: "
+            + ("more than these" if enough is None else f"{COUNTS[enough]}"), flush=True)
     return rows
+
+
+def level_stops(rows: list[dict], quality: float) -> tuple[int | None, int | None]:
+    """For rows of `level_errors` (levels 0 up, one mesh and resolution): the level a run with
+    `quality` stops at, the first from 1 whose estimate has settled (else QUALITY_VIEWPOINTS'
+    level, the cap, where the rows reach it; None where they do not), and the first from 1
+    whose true error has settled (None where none has)."""
+    def first(key: str) -> int | None:
+        return next((row["level"] for row in rows[1:] if settled(row[key], quality)), None)
+    stop = first("estimate")
+    if stop is None and rows[-1]["views"] == QUALITY_VIEWPOINTS:
+        stop = rows[-1]["level"]
+    return stop, first("error")
+
+
+def pair(value: tuple[float, float] | None) -> str:
+    """A (mean, p99) pair as the tables print it, or a dash."""
+    return "        -      " if value is None else f"{value[0]:.4f} / {value[1]:.3f}"
 
 
 def centred(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -358,7 +392,7 @@ def main() -> None:
             vertices, faces = subdivided(*read_arrays(path), level)
             rows += [row for size in args.levels for row in level_errors(
                 name, centred(vertices, faces), faces,
-                tuple(int(x) for x in size.split("x")), args.levels_top)]
+                tuple(int(x) for x in size.split("x")), args.levels_top, args.quality)]
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=1))
         return
