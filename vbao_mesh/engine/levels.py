@@ -80,6 +80,7 @@ def estimated_error(moves: list[tuple[float, float]]) -> tuple[float, float]:
     ratio = max(LEAST_MOVE_RATIO, fall / (1 - fall))
     return ratio * last[0], ratio * last[1]
 
+
 def settled(error: tuple[float, float], quality: float) -> bool:
     """Whether a map of error `error` (mean, p99) has reached the target `quality`: mean at most
     quality and p99 at most P99_FACTOR x quality."""
