@@ -575,15 +575,15 @@ def lonely_scheduler(tmp_path_factory):
 
 def test_a_scheduler_without_workers_is_one_line_within_the_timeout(tmp_path, lonely_scheduler,
                                                                     capsys, monkeypatch):
-    start = time.monotonic()
     run = vbao("batch", default_mesh_path(), "-o", tmp_path / "out", *FAST, "--scheduler",
                lonely_scheduler, env={"VBAO_SCHEDULER_TIMEOUT": "1"}, timeout=40)
-    assert "has no workers" in one_error_line(run)
-    assert time.monotonic() - start < 20, "the bound of 1 s applies to the wait for a worker"
+    assert "has no workers (none joined in 1 s)" in one_error_line(run)
     monkeypatch.setenv("VBAO_SCHEDULER_TIMEOUT", "1")
-    assert "has no workers" in in_process_error(capsys, "ao", default_mesh_path(),
-                                                tmp_path / "ao.ply", *FAST, "--scheduler",
-                                                lonely_scheduler)
+    start = time.monotonic()   # timed in this process: no interpreter start-up in the figure
+    assert "has no workers (none joined in 1 s)" in in_process_error(
+        capsys, "ao", default_mesh_path(), tmp_path / "ao.ply", *FAST, "--scheduler",
+        lonely_scheduler)
+    assert time.monotonic() - start < 8, "the bound of 1 s, not the default 10 s, applies"
 
 
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGHUP])
