@@ -8,13 +8,15 @@ run in a fresh process, the trees interleaved, so that the machine's swings touc
 Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
 kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
 seconds (the best of a second and third compute in that process; the first builds the kernels)
-with its CPU seconds. `--counts` times the rasteriser alone instead: the kept counts of the
-views (`--viewpoints 32` is one batch of views, one launch of the kernel), no channel.
+with its CPU seconds and the machine's load (1-minute average) as it ended. `--counts` times
+the rasteriser alone instead: the kept counts of the views (`--viewpoints 32` is one batch of
+views, one launch of the kernel), no channel.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 
@@ -80,7 +82,8 @@ def main() -> int:
                 continue
             row = json.loads(done.stdout.splitlines()[-1])
             print(f"round {round_number + 1} {tree}: {row['faces']} faces, {row['wall']:.3f} s "
-                  f"wall ({row['cpu']:.2f} s CPU) on {row['device']}", flush=True)
+                  f"wall ({row['cpu']:.2f} s CPU) on {row['device']}, load "
+                  f"{os.getloadavg()[0]:.1f}", flush=True)
     return 0
 
 

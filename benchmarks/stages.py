@@ -1,7 +1,7 @@
 """Where the time of a run goes, stage by stage (run from the repository root, Linux only):
 
     .venv/bin/python benchmarks/stages.py MESH [--subdivide L] [--viewpoints 162]
-        [--resolution 1280x960] [--runs 2] [--inlined]
+        [--resolution 1280x960] [--runs 2] [--inlined] [--counts]
 
 Runs `compute` of MESH `--runs` times (warm: a first small run builds the kernels) in a child
 process under `perf record` (Linux perf, CPU-clock samples of that process's threads alone, so
@@ -13,7 +13,9 @@ per face-view, grouped as the kernel's stages (setup, coarse and fine rasterisat
 the channel's sums (kernels/channel.cl and numpy), copies, and the rest (Python, scipy, the
 driver). The counts are the same either way (the stages compute what they did), and the child
 prints its wall and CPU seconds per run; `--inlined` runs the shipped kernels instead, to see
-what the calls cost.
+what the calls cost. `--counts` profiles the rasteriser's kept counts of the views alone (as
+`same_run.py --counts`: the first views of the sphere's smallest level that has as many), no
+channel.
 """
 from __future__ import annotations
 
@@ -43,22 +45,36 @@ WALK = "rasterise_views"        # what is left in the kernel's own function: the
 CHILD = r"""
 import json, sys, time
 from pathlib import Path
-variant, mesh, level, views, width, height, runs = sys.argv[1:8]
+variant, mesh, level, views, width, height, runs, counts_only = sys.argv[1:9]
 import vbao_mesh.engine.opencl as opencl
 if variant:
     shipped = opencl.kernel_sources
     opencl.kernel_sources = lambda: {**shipped(), "coverage.cl": Path(variant).read_text()}
 from vbao_mesh import compute
 from vbao_mesh.engine.mesh import subdivided
+from vbao_mesh.engine.cameras import Cameras, bounding_sphere
+from vbao_mesh.engine.raster import Rasteriser
+from vbao_mesh.engine.sphere import viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 vertices, faces = subdivided(*read_arrays(mesh), int(level))
-compute(vertices, faces, viewpoints=12, resolution=(64, 48))
+if counts_only == "1":
+    centre, radius = bounding_sphere(vertices, faces)
+    level = next(n for n in (12, 42, 162, 642, 2562, 10242) if n >= int(views))
+    cameras = Cameras.around(centre, radius, viewpoint_directions(level)[:int(views)], 3.0,
+                             (int(width), int(height)))
+    rasteriser = Rasteriser(vertices, faces, cameras)
+    rasteriser.counts()
+    run = lambda: (rasteriser.counts(), rasteriser.rt.device_name)[1]
+else:
+    compute(vertices, faces, viewpoints=12, resolution=(64, 48))
+    run = lambda: compute(vertices, faces, viewpoints=int(views),
+                          resolution=(int(width), int(height))).device
 print(json.dumps(dict(began=time.monotonic())), flush=True)
 for _ in range(int(runs)):
     wall, cpu = time.perf_counter(), time.process_time()
-    result = compute(vertices, faces, viewpoints=int(views), resolution=(int(width), int(height)))
+    device = run()
     print(json.dumps(dict(faces=len(faces), wall=time.perf_counter() - wall,
-                          cpu=time.process_time() - cpu, device=result.device)), flush=True)
+                          cpu=time.process_time() - cpu, device=device)), flush=True)
 """
 
 
@@ -113,6 +129,8 @@ def main() -> None:
     parser.add_argument("--resolution", default="1280x960")
     parser.add_argument("--runs", type=int, default=2)
     parser.add_argument("--inlined", action="store_true")
+    parser.add_argument("--counts", action="store_true",
+                        help="profile the rasteriser's counts of the views alone, not compute")
     args = parser.parse_args()
     width, height = (int(side) for side in args.resolution.lower().split("x"))
     with tempfile.TemporaryDirectory(prefix="vbao-stages-") as folder:
@@ -126,7 +144,8 @@ def main() -> None:
             ["perf", "record", "-q", "-k", "CLOCK_MONOTONIC", "-F", "4000", "-o", str(data),
              "--", sys.executable, "-c",
              CHILD, variant, args.mesh, str(args.subdivide), str(args.viewpoints), str(width),
-             str(height), str(args.runs)], capture_output=True, text=True, check=True)
+             str(height), str(args.runs), str(int(args.counts))],
+            capture_output=True, text=True, check=True)
         lines = [json.loads(line) for line in child.stdout.splitlines() if line.startswith("{")]
         counted, runs = samples(data, after=lines[0]["began"]), lines[1:]
     print(f"{Path(args.mesh).name} x{args.subdivide}: {runs[0]['faces']:,} faces, "

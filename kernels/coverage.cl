@@ -22,7 +22,9 @@
 //                         pixel centre is not behind the depth that pixel resolved (by more than
 //                         a pixel's footprint), nor behind the plane of a face seen at one of the
 //                         four centres around its centroid whose depth runs against its own,
-//                         is visible: its count word holds its projected area (SUBPIXEL_FLAG set)
+//                         is visible: its count word holds its projected area (SUBPIXEL_FLAG set);
+//                         the four centres' faces are tested together in vector lanes
+//                         (hidden_by_cell), each face's corners one gather from its mesh index
 //     resolve_tiles    -> the marked tiles' keys become per-face pixel counts (and, when asked,
 //                         the item buffer); keys and marks are left cleared for the next view
 //     share_areas      -> a kept face that holds centres counts its area x the share it won
@@ -526,23 +528,56 @@ INLINE double2 plane_gradient(const long ax, const long ay, const long bx, const
     return (double2)(gx / area2, gy / area2);
 }
 
-// The plane of walked face k at the point (X3, Y3) / 3 on the fixed-point grid, from its
-// barycentric weights there (integer edge functions at 3x scale: exact in 64 bits inside the
-// guard band), in double, and its gradient.
-INLINE double plane_at(__global const uint *faces, __global const Projected *p, const uint k,
-                       const long X3, const long Y3, __private double2 *gradient)
+// Whether a face whose own depth at the point C = (X3, Y3) / 3 on the fixed-point grid is `own`
+// and whose gradient is `slope` lies `behind` the plane of any face seen at the four pixel
+// centres `at` (key indices) around C while its depth runs against that face's: test_candidates'
+// part (2). Four lanes, one per centre; a lane is left out where `inside` is clear, where the
+// centre saw nothing, or where its face was seen at an earlier lane (its answer is that lane's).
+// Each face's plane at C comes from its barycentric weights there (integer edge functions at
+// 3x scale: exact in 64 bits inside the guard band), in double, as scalar code would give it:
+// the lanes only let the gathers of the four faces' corners overlap. `corners` holds each mesh
+// face's corners (indices into the view's projected vertices) by mesh index, so that a face
+// seen in a key is one gather from its corners.
+INLINE bool hidden_by_cell(__global const ulong *keys, const int4 at, const int4 inside,
+                           __global const uint *corners, __global const Projected *p,
+                           const long X3, const long Y3, const double own, const double2 slope,
+                           const double scale, const double b, const int orthographic)
 {
-    const Projected a = p[faces[3 * (size_t)k]], b = p[faces[3 * (size_t)k + 1]],
-                    c = p[faces[3 * (size_t)k + 2]];
-    const long ax = a.screen.x, ay = a.screen.y, bx = b.screen.x, by = b.screen.y;
-    const long cx = c.screen.x, cy = c.screen.y;
-    const long area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
-    const long wa = (3 * cx - 3 * bx) * (Y3 - 3 * by) - (3 * cy - 3 * by) * (X3 - 3 * bx);
-    const long wb = (3 * ax - 3 * cx) * (Y3 - 3 * cy) - (3 * ay - 3 * cy) * (X3 - 3 * cx);
-    const long wc = (3 * bx - 3 * ax) * (Y3 - 3 * ay) - (3 * by - 3 * ay) * (X3 - 3 * ax);
-    *gradient = plane_gradient(ax, ay, bx, by, cx, cy, a.depth, b.depth, c.depth);
-    return (((double)wa * a.depth + (double)wb * b.depth) + (double)wc * c.depth)
-           / (double)(9 * area2);
+    uint4 seen;
+#pragma unroll
+    for (int lane = 0; lane < 4; ++lane) {
+        const ulong key = keys[at[lane]];
+        seen[lane] = inside[lane] && key != EMPTY_KEY ? (uint)key : NO_FACE;
+    }
+    const int4 used = (seen != NO_FACE) & ((seen != seen.s0000) | (int4)(-1, 0, 0, 0))
+                      & ((seen != seen.s1111) | (int4)(-1, -1, 0, 0))
+                      & ((seen != seen.s2222) | (int4)(-1, -1, -1, 0));
+    long4 ax, ay, bx, by, cx, cy;
+    double4 da, db, dc;
+#pragma unroll
+    for (int lane = 0; lane < 4; ++lane) {
+        __global const uint *of = corners + 3 * (size_t)(used[lane] ? seen[lane] : 0);
+        const Projected a = p[of[0]], b = p[of[1]], c = p[of[2]];
+        ax[lane] = a.screen.x; ay[lane] = a.screen.y; da[lane] = a.depth;
+        bx[lane] = b.screen.x; by[lane] = b.screen.y; db[lane] = b.depth;
+        cx[lane] = c.screen.x; cy[lane] = c.screen.y; dc[lane] = c.depth;
+    }
+    const long4 area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
+    const long4 wa = (3 * cx - 3 * bx) * (Y3 - 3 * by) - (3 * cy - 3 * by) * (X3 - 3 * bx);
+    const long4 wb = (3 * ax - 3 * cx) * (Y3 - 3 * cy) - (3 * ay - 3 * cy) * (X3 - 3 * cx);
+    const long4 wc = (3 * bx - 3 * ax) * (Y3 - 3 * ay) - (3 * by - 3 * ay) * (X3 - 3 * ax);
+    const double4 at_c = ((convert_double4(wa) * da + convert_double4(wb) * db)
+                          + convert_double4(wc) * dc) / convert_double4(9 * area2);
+    long4 hides;
+#pragma unroll
+    for (int lane = 0; lane < 4; ++lane) {
+        const double2 g = plane_gradient(ax[lane], ay[lane], bx[lane], by[lane], cx[lane],
+                                         cy[lane], da[lane], db[lane], dc[lane]);
+        hides[lane] = used[lane] && behind(own, at_c[lane], scale, b, orthographic) > 0.0
+                      && slope.x * g.x + slope.y * g.y < 0.0;
+    }
+    const long2 halves = hides.lo | hides.hi;
+    return (halves.x | halves.y) != 0;
 }
 
 // The kept faces that hold no pixel centre and are visible get their area in their count word
@@ -557,11 +592,14 @@ INLINE double plane_at(__global const uint *faces, __global const Projected *p, 
 // (background, or a surface further back), and the near sheet that hides it owns the centres
 // on the other side of the cell: (2) hides it. A face of the near sheet lies behind a
 // neighbour's plane by the surface's bending, its depth running with the neighbour's.
+// (2) is asked only where (1) passes, the four centres at once (hidden_by_cell): at a million
+// faces and more nearly every face on the image is a candidate, and the gathers of the seen
+// faces' corners are most of the test's time. `corners`: each mesh face's corners by mesh index.
 INLINE void test_candidates(const __private KeptFaces *kept, __global const ulong *keys,
                             __global const double *camera, const int orthographic,
-                            __global const uint *faces, __global const uint *walk_positions,
-                            __global const Projected *projected, const int width,
-                            const int height, const int stride, __global uint *counts)
+                            __global const uint *corners, __global const Projected *projected,
+                            const int width, const int height, const int stride,
+                            __global uint *counts)
 {
     const double scale = camera[12], b = camera[14];
     for (uint i = 0; i < kept->tested; ++i) {
@@ -571,10 +609,8 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
         const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
         bool visible = key == EMPTY_KEY
                        || !(behind(c.depth, resolved, scale, b, orthographic) > 0.0);
-        const uint k = walk_positions[c.face];
-        const Projected pa = projected[faces[3 * (size_t)k]];
-        const Projected pb = projected[faces[3 * (size_t)k + 1]];
-        const Projected pc = projected[faces[3 * (size_t)k + 2]];
+        __global const uint *of = corners + 3 * (size_t)c.face;
+        const Projected pa = projected[of[0]], pb = projected[of[1]], pc = projected[of[2]];
         const long X3 = (long)pa.screen.x + pb.screen.x + pc.screen.x;   // 3 x the centroid,
         const long Y3 = (long)pa.screen.y + pb.screen.y + pc.screen.y;   // >= 0 on the image
         const double own = ((pa.depth + pb.depth) + pc.depth) / 3.0;
@@ -583,17 +619,11 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
                                              pc.depth);
         const int x0 = (int)((X3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // centres at or
         const int y0 = (int)((Y3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // left of / above C
-        for (int corner = 0; corner < 4 && visible; ++corner) {
-            const int x = x0 + (corner & 1), y = y0 + (corner >> 1);
-            if (x < 0 || y < 0 || x >= width || y >= height) continue;
-            const ulong seen = keys[y * stride + x];
-            if (seen == EMPTY_KEY) continue;
-            double2 seen_slope;
-            const double at_c = plane_at(faces, projected, walk_positions[(uint)seen], X3, Y3,
-                                         &seen_slope);
-            visible = !(behind(own, at_c, scale, b, orthographic) > 0.0
-                        && slope.x * seen_slope.x + slope.y * seen_slope.y < 0.0);
-        }
+        const int4 xs = x0 + (int4)(0, 1, 0, 1), ys = y0 + (int4)(0, 0, 1, 1);
+        const int4 inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height);
+        visible = visible && !hidden_by_cell(keys, inside ? ys * stride + xs : (int4)0, inside,
+                                             corners, projected, X3, Y3, own, slope, scale, b,
+                                             orthographic);
         counts[c.face] = visible ? SUBPIXEL_FLAG | c.area2 : 0;
     }
 }
@@ -738,6 +768,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               __global const double2 *per_face,     // [n_faces] if sum_views
                               __global double2 *view_sums,          // [n_views] if sum_views
                               __global const uint *walk_positions,  // [n_faces] of mesh faces
+                              __global const uint *mesh_corners,    // [n_faces][3] of mesh faces
                               const int visibility,
                               __global uint *visible)               // [n_views][walked / 32]
 {
@@ -766,7 +797,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                 continue;
             rasterise_lanes(&f, orthographic, own_keys, stride, own_marks, tiles_x, &kept);
         }
-        test_candidates(&kept, own_keys, camera, orthographic, faces, walk_positions,
+        test_candidates(&kept, own_keys, camera, orthographic, mesh_corners,
                         own_projected, width, height, stride, own_counts);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height * (write_items == ITEM_KEYS ? 2 : 1));

@@ -168,6 +168,10 @@ class Rasteriser:
         self.faces = cl.Buffer(self.rt.context, flags, hostbuf=walked)
         self.face_ids = cl.Buffer(self.rt.context, flags, hostbuf=order)
         self.walk_positions = cl.Buffer(self.rt.context, flags, hostbuf=walk_positions)
+        # each mesh face's corners by mesh index: the sub-pixel faces' test finds a face seen in
+        # a key's face index in one gather
+        self.mesh_corners = cl.Buffer(self.rt.context, flags,
+                                      hostbuf=np.ascontiguousarray(walked[walk_positions]))
         self.flat = cl.Buffer(self.rt.context, cl.mem_flags.READ_WRITE, lanes)
         self.rt.wait(self.rt.kernels["flag_flat_faces"](
             self.rt.queue, (_padded(lanes),), None, self.faces, self.vertices,
@@ -332,7 +336,7 @@ class Rasteriser:
             np.int32(self.subpixel), candidates, np.int32(self.float_counts),
             np.int32(summing), per_face if summing else cameras,
             launched.view_sums if summing else cameras, self.walk_positions,
-            np.int32(visibility), visible_marks)
+            self.mesh_corners, np.int32(visibility), visible_marks)
         return launched
 
     def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
