@@ -516,16 +516,18 @@ INLINE double behind(const double d, const double d_s, const double scale, const
     return orthographic ? d - (d_s + b / scale) : (d_s + b) - (d + b) * (1.0 + 1.0 / scale);
 }
 
-// The depth gradient of a plane through fixed-point corners a, b, c with depth interpolants
-// da, db, dc, per grid unit, in double.
-INLINE double2 plane_gradient(const long ax, const long ay, const long bx, const long by,
-                              const long cx, const long cy, const double da, const double db,
-                              const double dc)
+// The depth gradients (gx, gy) of planes through fixed-point corners a, b, c with depth
+// interpolants da, db, dc, per grid unit, in double, four planes at a time (each lane as scalar
+// code would give it).
+INLINE void plane_gradients(const long4 ax, const long4 ay, const long4 bx, const long4 by,
+                            const long4 cx, const long4 cy, const double4 da, const double4 db,
+                            const double4 dc, __private double4 *gx, __private double4 *gy)
 {
-    const double area2 = (double)((bx - ax) * (cy - ay) - (by - ay) * (cx - ax));
-    const double gx = ((double)(by - cy) * da + (double)(cy - ay) * db) + (double)(ay - by) * dc;
-    const double gy = ((double)(cx - bx) * da + (double)(ax - cx) * db) + (double)(bx - ax) * dc;
-    return (double2)(gx / area2, gy / area2);
+    const double4 area2 = convert_double4((bx - ax) * (cy - ay) - (by - ay) * (cx - ax));
+    *gx = ((convert_double4(by - cy) * da + convert_double4(cy - ay) * db)
+           + convert_double4(ay - by) * dc) / area2;
+    *gy = ((convert_double4(cx - bx) * da + convert_double4(ax - cx) * db)
+           + convert_double4(bx - ax) * dc) / area2;
 }
 
 // Whether a face whose own depth at the point C = (X3, Y3) / 3 on the fixed-point grid is `own`
@@ -568,14 +570,14 @@ INLINE bool hidden_by_cell(__global const ulong *keys, const int4 at, const int4
     const long4 wc = (3 * bx - 3 * ax) * (Y3 - 3 * ay) - (3 * by - 3 * ay) * (X3 - 3 * ax);
     const double4 at_c = ((convert_double4(wa) * da + convert_double4(wb) * db)
                           + convert_double4(wc) * dc) / convert_double4(9 * area2);
-    long4 hides;
+    double4 gx, gy;
+    plane_gradients(ax, ay, bx, by, cx, cy, da, db, dc, &gx, &gy);
+    double4 further;
 #pragma unroll
-    for (int lane = 0; lane < 4; ++lane) {
-        const double2 g = plane_gradient(ax[lane], ay[lane], bx[lane], by[lane], cx[lane],
-                                         cy[lane], da[lane], db[lane], dc[lane]);
-        hides[lane] = used[lane] && behind(own, at_c[lane], scale, b, orthographic) > 0.0
-                      && slope.x * g.x + slope.y * g.y < 0.0;
-    }
+    for (int lane = 0; lane < 4; ++lane)
+        further[lane] = behind(own, at_c[lane], scale, b, orthographic);
+    const long4 hides = convert_long4(used) & (further > 0.0)
+                        & (slope.x * gx + slope.y * gy < 0.0);
     const long2 halves = hides.lo | hides.hi;
     return (halves.x | halves.y) != 0;
 }
@@ -607,24 +609,24 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
         const ulong key = keys[c.pixel_or_held];
         const uint nearness = (uint)(key >> 32);
         const double resolved = orthographic ? as_float(nearness) : as_float(~nearness);
-        bool visible = key == EMPTY_KEY
-                       || !(behind(c.depth, resolved, scale, b, orthographic) > 0.0);
+        if (key != EMPTY_KEY && behind(c.depth, resolved, scale, b, orthographic) > 0.0)
+            continue;                            // (1) hides it: its count word stays 0
         __global const uint *of = corners + 3 * (size_t)c.face;
         const Projected pa = projected[of[0]], pb = projected[of[1]], pc = projected[of[2]];
         const long X3 = (long)pa.screen.x + pb.screen.x + pc.screen.x;   // 3 x the centroid,
         const long Y3 = (long)pa.screen.y + pb.screen.y + pc.screen.y;   // >= 0 on the image
         const double own = ((pa.depth + pb.depth) + pc.depth) / 3.0;
-        const double2 slope = plane_gradient(pa.screen.x, pa.screen.y, pb.screen.x, pb.screen.y,
-                                             pc.screen.x, pc.screen.y, pa.depth, pb.depth,
-                                             pc.depth);
+        double4 gx, gy;
+        plane_gradients(pa.screen.x, pa.screen.y, pb.screen.x, pb.screen.y, pc.screen.x,
+                        pc.screen.y, pa.depth, pb.depth, pc.depth, &gx, &gy);
         const int x0 = (int)((X3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // centres at or
         const int y0 = (int)((Y3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // left of / above C
         const int4 xs = x0 + (int4)(0, 1, 0, 1), ys = y0 + (int4)(0, 0, 1, 1);
         const int4 inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height);
-        visible = visible && !hidden_by_cell(keys, inside ? ys * stride + xs : (int4)0, inside,
-                                             corners, projected, X3, Y3, own, slope, scale, b,
-                                             orthographic);
-        counts[c.face] = visible ? SUBPIXEL_FLAG | c.area2 : 0;
+        if (!hidden_by_cell(keys, inside ? ys * stride + xs : (int4)0, inside, corners,
+                            projected, X3, Y3, own, (double2)(gx.x, gy.x), scale, b,
+                            orthographic))
+            counts[c.face] = SUBPIXEL_FLAG | c.area2;
     }
 }
 
