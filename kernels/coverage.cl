@@ -770,7 +770,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               __global const double2 *per_face,     // [n_faces] if sum_views
                               __global double2 *view_sums,          // [n_views] if sum_views
                               __global const uint *walk_positions,  // [n_faces] of mesh faces
-                              __global const uint *mesh_corners,    // [n_faces][3] of mesh faces
+                              __global const uint *mesh_corners,    // [n_faces][3], mesh order
                               const int visibility,
                               __global uint *visible)               // [n_views][walked / 32]
 {
