@@ -597,12 +597,19 @@ INLINE bool hidden_by_cell(__global const ulong *keys, const int4 at, const int4
 // (2) is asked only where (1) passes, the four centres at once (hidden_by_cell): at a million
 // faces and more nearly every face on the image is a candidate, and the gathers of the seen
 // faces' corners are most of the test's time. `corners`: each mesh face's corners by mesh index.
+// With `marked` (ONLY_VISIBLE's second pass) every kept face is one the first pass counted,
+// having passed this test on the same final keys: its area is counted, untested.
 INLINE void test_candidates(const __private KeptFaces *kept, __global const ulong *keys,
                             __global const double *camera, const int orthographic,
                             __global const uint *corners, __global const Projected *projected,
                             const int width, const int height, const int stride,
-                            __global uint *counts)
+                            __global uint *counts, const int marked)
 {
+    if (marked) {
+        for (uint i = 0; i < kept->tested; ++i)
+            counts[kept->kept[i].face] = SUBPIXEL_FLAG | kept->kept[i].area2;
+        return;
+    }
     const double scale = camera[12], b = camera[14];
     for (uint i = 0; i < kept->tested; ++i) {
         const Candidate c = kept->kept[i];
@@ -740,8 +747,9 @@ INLINE double2 weighted_sums(__global uint *counts, const uint n_faces, const in
 // Visibility: RECORD_VISIBLE writes each view's bits of the faces with a non-zero count, by walk
 // position, into visible[view]; ONLY_VISIBLE rasterises only the faces whose bits are set there.
 // Those faces alone give the same keys, so the same counts: a face whose count is zero holds
-// the nearest key of no pixel, a kept face's test reads only the final keys, and the centres a
-// kept face holds are its own geometry.
+// the nearest key of no pixel, a kept face's test reads only the final keys (so the marked ones
+// that hold no centre pass it again: they are counted untested), and the centres a kept face
+// holds are its own geometry.
 __kernel void rasterise_views(__global const double *vertices,      // [3][n_vertices]
                               __global const uint *faces,           // [n_faces][3], walk order
                               __global const uint *face_ids,        // [n_faces] mesh index of each
@@ -800,7 +808,8 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
             rasterise_lanes(&f, orthographic, own_keys, stride, own_marks, tiles_x, &kept);
         }
         test_candidates(&kept, own_keys, camera, orthographic, mesh_corners,
-                        own_projected, width, height, stride, own_counts);
+                        own_projected, width, height, stride, own_counts,
+                        visibility == ONLY_VISIBLE);
         resolve_tiles(own_keys, stride, own_marks, width, height, own_counts, write_items,
                       items + view * width * height * (write_items == ITEM_KEYS ? 2 : 1));
         share_areas(&kept, own_counts);

@@ -180,6 +180,27 @@ def test_the_second_pass_sees_only_the_faces_the_first_counted_and_sums_the_same
     assert rasteriser.view_sums(per_face, visible=visible)[0, 0] != every_face[0, 0]
 
 
+@pytest.mark.parametrize("orthographic", [False, True], ids=["perspective", "orthographic"])
+def test_the_second_pass_does_not_test_the_marked_sub_pixel_faces_again(orthographic):
+    """A sub-pixel face that holds no pixel centre and is marked passed the cell test in the
+    first pass, on the same final keys (SPEC §3): the second pass counts its area untested. So
+    only the first pass's own marks give the sums of every face: marking every face of a view
+    counts the sub-pixel faces the test hides there, and only those (the test still decides
+    without marks)."""
+    mesh = shapes.icosphere(4)              # its far side: sub-pixel faces the cell test hides
+    rasteriser = _rasteriser(mesh, orthographic, subpixel=True)
+    visible = rasteriser.visibility_masks(42)
+    counts = scipy.sparse.vstack(list(rasteriser.count_batches(visible=visible)), format="csr")
+    per_face = np.random.default_rng(2).random((rasteriser.n_faces, 2))
+    every_face = rasteriser.view_sums(per_face)
+    np.testing.assert_array_equal(channel.view_sums(counts, per_face), every_face)
+    np.testing.assert_array_equal(rasteriser.view_sums(per_face, visible=visible), every_face)
+    visible[0] = ~np.uint32(0)                       # view 0: every face marked
+    marked = rasteriser.view_sums(per_face, visible=visible)
+    np.testing.assert_array_equal(marked[1:], every_face[1:])
+    assert marked[0, 0] > every_face[0, 0] and marked[0, 1] > every_face[0, 1]
+
+
 def test_kept_batches_are_stacked_once_when_the_counts_are_first_asked_for(soup, monkeypatch):
     """compute holds the kept counts once (its batches): stacking them into one array, which
     holds them a second time, waits for `counts()`, and happens once."""

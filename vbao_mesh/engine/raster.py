@@ -229,7 +229,9 @@ class Rasteriser:
         over its faces in order, for per_face (F, 2) float64; the same bits as
         `channel.view_sums` of its counts, which are not read back. Given the `visible` marks
         that `batches` wrote for these views, only the faces marked are rasterised: alone they
-        give every pixel the same nearest face, so the same counts."""
+        give every pixel the same nearest face, so the same counts, and a marked face under 4
+        pixels that holds no pixel centre is counted without its cell test, which it passed
+        there (so no other marks will do)."""
         weights = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                             hostbuf=np.ascontiguousarray(per_face, np.float64))
         launch = functools.partial(self._launch, items=0, per_face=weights,
