@@ -103,6 +103,8 @@ def add_paper_option(parser: argparse.ArgumentParser, settings: Mapping[str, Any
     parser.add_argument("--paper", action=Preset, settings=settings or paper_settings(),
                         help=f"the paper's method: {views}, {paper_method()}; the options "
                              "given beside it win, before or after it")
+
+
 MAX_PICTURE_PIXELS = 1 << 24  # 4096 x 4096: the item buffer and its shading stay under 1 GB
 
 

@@ -152,8 +152,7 @@ def run_grid(args: argparse.Namespace) -> int:
     with errors_named(args.mesh):
         vertices, faces = read_arrays(args.mesh)
         image = grid_picture(vertices, faces, args.resolutions, args.viewpoints, args.view,
-                             args.size,
-                             smooth=args.smooth, distance=args.distance,
+                             args.size, smooth=args.smooth, distance=args.distance,
                              orthographic=orthographic_views(args), clip=args.clip,
                              tone=args.tone,
                              measure=args.measure, subpixel=args.subpixel,
