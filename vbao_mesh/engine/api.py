@@ -194,32 +194,30 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     vertices (N, 3) and faces (F, 3) indices; viewpoints a sphere level (0-5) or count (12, 42,
     162, 642, 2562, 10242), default `levels.DEFAULT_VIEWPOINTS` (642; the paper's 162 with its
     other settings: `compute(vertices, faces, **PAPER)`); resolution (W, H) in pixels; distance
-    factor k > 1 in bounding-sphere radii; orthographic: parallel rays, the image half-height
-    the bounding radius (the default: the directions to infinity AO integrates over, so a face
-    counts the same near the eye or far; docs/conventions.md §2), False the paper's perspective
-    pinhole eyes at k R; importance (V,) optional weights for p(V); clip (low, high)
-    percentiles of PMI over the seen faces where the occlusion map saturates ((0, 100): the
-    paper's min-max); tone, how
-    clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
+    factor k > 1 in bounding-sphere radii; orthographic: parallel rays, the image half-height the
+    bounding radius (the default: the directions to infinity AO integrates over, so a face counts
+    the same near the eye or far; docs/conventions.md §2), False the paper's perspective pinhole
+    eyes at k R; importance (V,) optional weights for p(V); clip (low, high) percentiles of PMI
+    over the seen faces where the occlusion map saturates ((0, 100): the paper's min-max); tone,
+    how clipped PMI becomes AO: "linear" (with clip (0, 100) the paper's map) or "equalised" (the
     middle of the distribution spread, docs/tone.md); measure, what ao_face holds: "pmi" (the
     paper's PMI map, through clip and tone) or "visibility" (formula (8) from the same counts,
-    `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel:
-    a face under 4 pixels in a view counts its visible projected area in pixels there, whether
-    or not it wins a pixel centre (False: pixel-centre counts alone, as uint32); quality: a
-    target mean |dAO| in (0, 1): the run goes up the sphere's levels from 12 views, rendering
-    only each level's new views (a level's views are the first of the next), and stops at the
-    first level whose vertex map's estimated error (Result.estimated_error) is at most that on
-    average (and at most 4x that at the 99th percentile), or at `viewpoints` (default 2562);
-    the result is then, bit for bit, that of compute(viewpoints=<the level reached>) (no
-    importance with quality); device a part of an OpenCL device's name as `vbao devices` prints
-    it (default the newest PoCL that passes the self-test); progress(views_done, views_total)
-    after each batch (a streamed run goes over the views twice, and counts 2V in all; with
-    quality the total is the level's views). keep_counts: True keeps the counts for
-    `Result.counts()`; False streams them into the
-    channel's sums and rasterises the views a second time for VMI and PMI(v), in memory that
-    does not grow with views x faces; None (default) keeps them while all the views' counts,
-    extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is
-    the same, bit for bit, either way.
+    `engine.visibility`, also kept as Result.visibility; clip and tone do not apply); subpixel: a
+    face under 4 pixels in a view counts its visible projected area in pixels there, whether or not
+    it wins a pixel centre (False: pixel-centre counts alone, as uint32); quality: a target mean
+    |dAO| in (0, 1): the run goes up the sphere's levels from 12 views, rendering only each level's
+    new views (a level's views are the first of the next), and stops at the first level whose
+    vertex map's estimated error (Result.estimated_error) is at most that on average (and at most
+    4x that at the 99th percentile), or at `viewpoints` (default 2562); the result is then, bit for
+    bit, that of compute(viewpoints=<the level reached>) (no importance with quality); device a
+    part of an OpenCL device's name as `vbao devices` prints it (default the newest PoCL that
+    passes the self-test); progress(views_done, views_total) after each batch (a streamed run goes
+    over the views twice, and counts 2V in all; with quality the total is the level's views).
+    keep_counts: True keeps the counts for `Result.counts()`; False streams them into the channel's
+    sums and rasterises the views a second time for VMI and PMI(v), in memory that does not grow
+    with views x faces; None (default) keeps them while all the views' counts, extrapolated from
+    those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is the same, bit for bit,
+    either way.
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
