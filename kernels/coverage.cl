@@ -92,6 +92,26 @@ INLINE uint lane_bits(const intf mask)
     return (uint)(halves.x | halves.y);
 }
 
+// Where pixel (x, y)'s key lies in a view's key buffer, per lane: every stage that reads or
+// writes a key goes through here. Rows of `stride` keys; a BLOCK-wide block row at x is the
+// keys at key_indices(x, y) + 0 .. BLOCK - 1.
+INLINE intf key_indices(const intf x, const intf y, const int stride)
+{
+    return y * stride + x;
+}
+
+INLINE int key_index(const int x, const int y, const int stride)
+{
+    return key_indices((intf)x, (intf)y, stride).s0;
+}
+
+// Keys in one worker's buffer for an image `height` rows high, with BLOCK - 1 spare rows (and
+// the spare columns in `stride`) for blocks that reach past the image.
+INLINE size_t key_buffer_keys(const int stride, const int height)
+{
+    return (size_t)stride * (height + BLOCK - 1);
+}
+
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
 // Vector operators only, through an 8-byte aligned vector type: PoCL calls its min, select and
 // vload builtins out of line.
@@ -232,9 +252,9 @@ typedef struct {
     floatf w_a, dw_dx, dw_dy;      // depth plane: w = (w_a + (Y - a.y) dw_dy) + (X - a.x) dw_dx
     uintf face;                    // mesh index
     ulongf sample_key[SAMPLES];    // small faces: (depth, face) key at sample s of the box,
-    uintf sample_pixel[SAMPLES];   // its key index (y * stride + x), pixel (x0, y0) + (s % 2,
+    uintf sample_pixel[SAMPLES];   // its key index (key_indices), pixel (x0, y0) + (s % 2,
     uintf sample_tile[SAMPLES];    // s / 2), and its tile
-    uintf centroid_pixel;          // key index (y * stride + x) of the pixel holding the centroid
+    uintf centroid_pixel;          // key index (key_indices) of the pixel holding the centroid
     floatf centroid_depth;         // the plane's depth interpolant at that pixel's centre
     uintf area2;                   // twice the area on the grid, 1/65536 pixel^2 (of by_area lanes)
     uintf held;                    // pixel centres of the image the triangle holds (small faces;
@@ -337,7 +357,7 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
                             & (edge_values(f->cx, f->cy, ax, ay, X, Y) >= bias_ca)
                             & (edge_values(ax, ay, f->bx, f->by, X, Y) >= bias_ab);
         f->sample_key[s] = depth_keys(plane_depths(f, X, Y), f->face, orthographic);
-        f->sample_pixel[s] = AS_LANES(uint, y) * stride + AS_LANES(uint, x);
+        f->sample_pixel[s] = AS_LANES(uint, key_indices(x, y, stride));
         f->sample_tile[s] = AS_LANES(uint, (y / TILE) * tiles_x + x / TILE);
         f->covers_sample[s] = lane_bits(inside);
         held -= inside;
@@ -348,7 +368,7 @@ INLINE bool setup_faces(__global const uint *faces, __global const uint *face_id
     const intf sum_x = ax + f->bx + f->cx, sum_y = ay + f->by + f->cy;  // 3 x the centroid
     const intf x = sum_x / (3 * SUBPIXEL), y = sum_y / (3 * SUBPIXEL);
     const intf on_image = (sum_x >= 0) & (sum_y >= 0) & (x < width) & (y < height);
-    f->centroid_pixel = AS_LANES(uint, y) * stride + AS_LANES(uint, x);   // wraps off the image: unused
+    f->centroid_pixel = AS_LANES(uint, key_indices(x, y, stride));   // wraps off the image: unused
     f->centroid_depth = plane_depths(f, x * SUBPIXEL + HALF_PIXEL, y * SUBPIXEL + HALF_PIXEL);
     f->area2 = CONVERT_LANES(uint, area2);   // wraps for large faces: unused
     f->by_area = lane_bits(alive & by_area);
@@ -404,8 +424,8 @@ INLINE long edge_value(const int2 p, const int2 q, const long X, const long Y)
 }
 
 // Fine rasterisation of face o: keep its key in every covered pixel where it is nearer, and
-// return how many pixel centres it covers. keys has `stride` keys per row and BLOCK - 1 spare
-// rows and columns for blocks that reach past the box.
+// return how many pixel centres it covers. keys has BLOCK - 1 spare rows and columns for
+// blocks that reach past the box (key_buffer_keys).
 INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int orthographic,
                            __global ulong *keys, const int stride)
 {
@@ -434,7 +454,7 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
                 const float4 w = (t->w_a + (float)(Y - a.y) * t->dw_dy) + dX * t->dw_dx;
                 const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);  // as depth_keys
                 const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
-                update_block_row(keys + (by + row) * stride + bx, candidate, inside);
+                update_block_row(keys + key_index(bx, by + row, stride), candidate, inside);
                 held -= inside;
             }
         }
@@ -446,7 +466,7 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
 typedef struct {
     uint face;                   // mesh index
     uint area2;                  // twice its area on the grid, 1/65536 pixel^2, below SMALL_AREA2
-    uint pixel_or_held;          // holding no pixel centre: the key index (y * stride + x) of the
+    uint pixel_or_held;          // holding no pixel centre: the key index (key_indices) of the
                                  // pixel holding its centroid; else how many centres it holds
     float depth;                 // holding none: its plane's depth interpolant at that pixel's
                                  // centre
@@ -630,7 +650,7 @@ INLINE void test_candidates(const __private KeptFaces *kept, __global const ulon
         const int y0 = (int)((Y3 + 3 * HALF_PIXEL) / (3 * SUBPIXEL)) - 1;  // left of / above C
         const int4 xs = x0 + (int4)(0, 1, 0, 1), ys = y0 + (int4)(0, 0, 1, 1);
         const int4 inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height);
-        if (!hidden_by_cell(keys, inside ? ys * stride + xs : (int4)0, inside, corners,
+        if (!hidden_by_cell(keys, inside ? key_indices(xs, ys, stride) : (int4)0, inside, corners,
                             projected, X3, Y3, own, (double2)(gx.x, gy.x), scale, b,
                             orthographic))
             counts[c.face] = SUBPIXEL_FLAG | c.area2;
@@ -671,7 +691,7 @@ INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar
         const int x1 = SMALLER(x0 + TILE, width), y1 = SMALLER(y0 + TILE, height);
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
-                __global ulong *key = keys + y * stride + x;
+                __global ulong *key = keys + key_index(x, y, stride);
                 const ulong resolved = marked ? *key : EMPTY_KEY;
                 const uint o = (uint)resolved;   // an empty key reads NO_FACE
                 if (write_items == ITEM_FACES) items[y * width + x] = o;
@@ -785,7 +805,7 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
     const size_t worker = get_global_id(0);
     const int tiles_x = (width + TILE - 1) / TILE, tiles_y = (height + TILE - 1) / TILE;
     __global Projected *own_projected = projected + worker * n_vertices;
-    __global ulong *own_keys = keys + worker * stride * (height + BLOCK - 1);
+    __global ulong *own_keys = keys + worker * key_buffer_keys(stride, height);
     __global uchar *own_marks = marks + worker * tiles_x * tiles_y;
     __global uint *own_counts = counts + worker * n_faces;
     const size_t walked_faces = (n_faces + LANES - 1) / LANES * LANES;   // padded to whole lanes
