@@ -433,30 +433,44 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
     const long bias0 = edge_bias(c.x - b.x, c.y - b.y);
     const long bias1 = edge_bias(a.x - c.x, a.y - c.y);
     const long bias2 = edge_bias(b.x - a.x, b.y - a.y);
-    // edge functions along a row of a block (dE/dX = p.y - q.y per pixel)
+    // edge functions along a row of a block (dE/dX = p.y - q.y per pixel), stepped from block
+    // to block (BLOCK pixels right) and row to row (dE/dY = q.x - p.x per pixel down): exact
+    // 64-bit integers, equal to edge_value at every pixel centre
     const long4 along0 = ROW_X * ((long)(b.y - c.y) * SUBPIXEL);
     const long4 along1 = ROW_X * ((long)(c.y - a.y) * SUBPIXEL);
     const long4 along2 = ROW_X * ((long)(a.y - b.y) * SUBPIXEL);
+    const long right0 = (long)(b.y - c.y) * (BLOCK * SUBPIXEL);
+    const long right1 = (long)(c.y - a.y) * (BLOCK * SUBPIXEL);
+    const long right2 = (long)(a.y - b.y) * (BLOCK * SUBPIXEL);
+    const long down0 = (long)(c.x - b.x) * SUBPIXEL;
+    const long down1 = (long)(a.x - c.x) * SUBPIXEL;
+    const long down2 = (long)(b.x - a.x) * SUBPIXEL;
+    const int X0 = t->x0 * SUBPIXEL + HALF_PIXEL;
     long4 held = 0;
     for (int by = t->y0; by <= t->y1; by += BLOCK) {
+        const int Y0 = by * SUBPIXEL + HALF_PIXEL;
+        long4 block0 = edge_value(b, c, X0, Y0) + along0;
+        long4 block1 = edge_value(c, a, X0, Y0) + along1;
+        long4 block2 = edge_value(a, b, X0, Y0) + along2;
         for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
             const int X = bx * SUBPIXEL + HALF_PIXEL;
             const long4 in_box_x = ROW_X <= (long)(t->x1 - bx);
             // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
             const float4 dX = convert_float4((int4)(X - a.x) + INT_ROW_X * SUBPIXEL);
+            long4 e0 = block0, e1 = block1, e2 = block2;
 #pragma unroll
             for (int row = 0; row < BLOCK; ++row) {
                 const int Y = (by + row) * SUBPIXEL + HALF_PIXEL;
-                const long4 inside = (edge_value(b, c, X, Y) + along0 >= bias0)
-                                     & (edge_value(c, a, X, Y) + along1 >= bias1)
-                                     & (edge_value(a, b, X, Y) + along2 >= bias2)
+                const long4 inside = (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2)
                                      & in_box_x & (long4)-(long)(by + row <= t->y1);
                 const float4 w = (t->w_a + (float)(Y - a.y) * t->dw_dy) + dX * t->dw_dx;
                 const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);  // as depth_keys
                 const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
                 update_block_row(keys + key_index(bx, by + row, stride), candidate, inside);
                 held -= inside;
+                e0 += down0; e1 += down1; e2 += down2;
             }
+            block0 += right0; block1 += right1; block2 += right2;
         }
     }
     return (uint)(held.x + held.y + held.z + held.w);
