@@ -502,6 +502,17 @@ INLINE void rasterise_lanes(const __private FaceLanes *f, const int orthographic
                             __global ulong *keys, const int stride, __global uchar *marks,
                             const int tiles_x, __private KeptFaces *kept)
 {
+    // the large lanes' key rows, fetched ahead of their fine rasterisation (which waits on its
+    // key loads): the first and last key of each block row a face's blocks reach
+    for (uint lanes = f->large; lanes != 0; lanes &= lanes - 1) {
+        const int i = __builtin_ctz(lanes);
+        const int x0 = f->x0[i], x1 = x0 + (f->x1[i] - x0) / BLOCK * BLOCK + BLOCK - 1;
+        const int y1 = f->y0[i] + (f->y1[i] - f->y0[i]) / BLOCK * BLOCK + BLOCK - 1;
+        for (int y = f->y0[i]; y <= y1; ++y) {
+            __builtin_prefetch(keys + key_index(x0, y, stride), 1, 3);
+            __builtin_prefetch(keys + key_index(x1, y, stride), 1, 3);
+        }
+    }
     for (int s = 0; s < SAMPLES; ++s)
         for (uint lanes = f->covers_sample[s]; lanes != 0; lanes &= lanes - 1) {
             const int i = __builtin_ctz(lanes);
