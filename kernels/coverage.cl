@@ -93,16 +93,11 @@ INLINE uint lane_bits(const intf mask)
 }
 
 // Where pixel (x, y)'s key lies in a view's key buffer, per lane: every stage that reads or
-// writes a key goes through here. The keys of each BLOCK x KEY_TILE_ROWS screen tile are
-// contiguous, row by row, the tiles in rows of `stride` keys (a band of KEY_TILE_ROWS pixel
-// rows), so that a block's rows share cache lines and pages: a block row at x on the BLOCK
-// grid is the keys at key_indices(x, y) + 0 .. BLOCK - 1. (Row-major keys put a block's four
-// rows in four pages.) Separable: key_indices(x, y) = key_indices(x, 0) + key_indices(0, y).
-#define KEY_TILE_ROWS 16
+// writes a key goes through here. Rows of `stride` keys; a BLOCK-wide block row at x is the
+// keys at key_indices(x, y) + 0 .. BLOCK - 1.
 INLINE intf key_indices(const intf x, const intf y, const int stride)
 {
-    return (y / KEY_TILE_ROWS) * stride + (x / BLOCK) * (BLOCK * KEY_TILE_ROWS)
-           + (y % KEY_TILE_ROWS) * BLOCK + x % BLOCK;
+    return y * stride + x;
 }
 
 INLINE int key_index(const int x, const int y, const int stride)
@@ -110,11 +105,11 @@ INLINE int key_index(const int x, const int y, const int stride)
     return key_indices((intf)x, (intf)y, stride).s0;
 }
 
-// Keys in one worker's buffer for an image `height` rows high, with BLOCK - 1 spare rows for
-// blocks that reach past the image (`stride` holds the spare columns).
+// Keys in one worker's buffer for an image `height` rows high, with BLOCK - 1 spare rows (and
+// the spare columns in `stride`) for blocks that reach past the image.
 INLINE size_t key_buffer_keys(const int stride, const int height)
 {
-    return (size_t)stride * ((height + BLOCK - 1 + KEY_TILE_ROWS - 1) / KEY_TILE_ROWS);
+    return (size_t)stride * (height + BLOCK - 1);
 }
 
 // Keep the nearer (smaller) key in each of four neighbouring pixels where `inside` is set.
@@ -450,25 +445,19 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
     const long down0 = (long)(c.x - b.x) * SUBPIXEL;
     const long down1 = (long)(a.x - c.x) * SUBPIXEL;
     const long down2 = (long)(b.x - a.x) * SUBPIXEL;
-    const int x0 = t->x0 & -BLOCK;              // blocks on the BLOCK-column grid of the keys
-    const int X0 = x0 * SUBPIXEL + HALF_PIXEL;
+    const int X0 = t->x0 * SUBPIXEL + HALF_PIXEL;
     long4 held = 0;
     for (int by = t->y0; by <= t->y1; by += BLOCK) {
         const int Y0 = by * SUBPIXEL + HALF_PIXEL;
         long4 block0 = edge_value(b, c, X0, Y0) + along0;
         long4 block1 = edge_value(c, a, X0, Y0) + along1;
         long4 block2 = edge_value(a, b, X0, Y0) + along2;
-        int rows[BLOCK];                         // the block rows' key offsets (separable)
-#pragma unroll
-        for (int row = 0; row < BLOCK; ++row)
-            rows[row] = key_index(0, by + row, stride);
-        for (int bx = x0; bx <= t->x1; bx += BLOCK) {
+        for (int bx = t->x0; bx <= t->x1; bx += BLOCK) {
             const int X = bx * SUBPIXEL + HALF_PIXEL;
             const long4 in_box_x = ROW_X <= (long)(t->x1 - bx);
             // depth interpolant at each pixel centre: (w_a + dY dw_dy) + dX dw_dx
             const float4 dX = convert_float4((int4)(X - a.x) + INT_ROW_X * SUBPIXEL);
             long4 e0 = block0, e1 = block1, e2 = block2;
-            __global ulong *column = keys + key_index(bx, 0, stride);
 #pragma unroll
             for (int row = 0; row < BLOCK; ++row) {
                 const int Y = (by + row) * SUBPIXEL + HALF_PIXEL;
@@ -477,7 +466,7 @@ INLINE uint fine_rasterise(const __private Triangle *t, const uint o, const int 
                 const float4 w = (t->w_a + (float)(Y - a.y) * t->dw_dy) + dX * t->dw_dx;
                 const uint4 nearness = orthographic ? as_uint4(w) : ~as_uint4(w);  // as depth_keys
                 const ulong4 candidate = (convert_ulong4(nearness) << 32) | (ulong)o;
-                update_block_row(column + rows[row], candidate, inside);
+                update_block_row(keys + key_index(bx, by + row, stride), candidate, inside);
                 held -= inside;
                 e0 += down0; e1 += down1; e2 += down2;
             }
@@ -726,19 +715,16 @@ INLINE void resolve_tiles(__global ulong *keys, const int stride, __global uchar
         const int x0 = (tile % tiles_x) * TILE, y0 = (tile / tiles_x) * TILE;
         const int x1 = SMALLER(x0 + TILE, width), y1 = SMALLER(y0 + TILE, height);
         for (int y = y0; y < y1; ++y)
-            for (int bx = x0; bx < x1; bx += BLOCK) {     // TILE is a multiple of BLOCK
-                __global ulong *row = keys + key_index(bx, y, stride);
-                for (int i = 0; i < BLOCK && bx + i < x1; ++i) {
-                    const int x = bx + i;
-                    const ulong resolved = marked ? row[i] : EMPTY_KEY;
-                    const uint o = (uint)resolved;   // an empty key reads NO_FACE
-                    if (write_items == ITEM_FACES) items[y * width + x] = o;
-                    if (write_items == ITEM_KEYS) ((__global ulong *)items)[y * width + x] = resolved;
-                    if (!marked) continue;
-                    row[i] = EMPTY_KEY;
-                    const bool seen = o != NO_FACE;
-                    counts[seen ? o : 0] += seen;
-                }
+            for (int x = x0; x < x1; ++x) {
+                __global ulong *key = keys + key_index(x, y, stride);
+                const ulong resolved = marked ? *key : EMPTY_KEY;
+                const uint o = (uint)resolved;   // an empty key reads NO_FACE
+                if (write_items == ITEM_FACES) items[y * width + x] = o;
+                if (write_items == ITEM_KEYS) ((__global ulong *)items)[y * width + x] = resolved;
+                if (!marked) continue;
+                *key = EMPTY_KEY;
+                const bool seen = o != NO_FACE;
+                counts[seen ? o : 0] += seen;
             }
     }
 }
@@ -821,8 +807,8 @@ __kernel void rasterise_views(__global const double *vertices,      // [3][n_ver
                               const int orthographic,
                               __global Projected *projected,        // [workers][n_vertices]
                               __global int *status,                 // zeroed
-                              __global ulong *keys,                 // [workers][key_buffer_keys]
-                              const int stride,                     // keys per band (key_indices)
+                              __global ulong *keys,                 // [workers][height + 3][stride]
+                              const int stride,                     // >= width + 3
                               __global uchar *marks,                // [workers][tiles]
                               __global uint *counts,                // [workers][n_faces]
                               __global uint *nonzero_faces,         // [n_views][n_faces]

@@ -25,7 +25,6 @@ MAX_BATCH = 32            # views per launch, shared by one work-item per core
 BATCH_BYTES = 1 << 26     # device memory a batch's outputs may use (views x faces x 8 bytes)
 WORKER_BYTES = 2 << 30    # device memory the work-items' scratch buffers may use in all
 BLOCK = 4                 # fine rasterisation's block edge in pixels, as in the kernels
-KEY_TILE_ROWS = 16        # rows of a BLOCK-wide tile of contiguous keys, as in the kernels
 CAMERA_STRIDE = 16        # doubles per camera, as in the kernels
 EMPTY_KEY = 0xFF          # byte of a cleared depth key (all ones), as in the kernels
 GROUP = 64                # global sizes are padded to a multiple of this
@@ -141,10 +140,9 @@ class Rasteriser:
         self.cameras = cameras
         self.width, self.height = checked_resolution(cameras.resolution)
         self.n_tiles = -(-self.width // TILE) * -(-self.height // TILE)
-        # keys per band of KEY_TILE_ROWS rows (BLOCK-wide tiles of contiguous keys across the
-        # image) and keys per worker: blocks on the tiles' grid may reach rows past the image
-        self.key_stride = -(-self.width // BLOCK) * BLOCK * KEY_TILE_ROWS
-        self.key_count = self.key_stride * -(-(self.height + BLOCK - 1) // KEY_TILE_ROWS)
+        # keys per row (rows 64-byte aligned) and rows: blocks may reach past the image
+        self.key_stride = -(-(self.width + BLOCK - 1) // 8) * 8
+        self.key_rows = self.height + BLOCK - 1
         # the kernels walk faces in space-filling-curve order; keys and counts keep mesh indices
         order = spatial_order(vertices, faces)
         # they see only the vertices faces use, in the order the walked faces first use them,
@@ -196,7 +194,7 @@ class Rasteriser:
         """Work-items sharing a batch of `views`: one per compute unit, fewer when their
         scratch buffers (keys per pixel, a mark per tile, counts per face, screen data per
         vertex, kept sub-pixel faces) would exceed WORKER_BYTES."""
-        per_worker = (self.key_count * 8 + self.n_tiles + self.n_faces * 4
+        per_worker = (self.key_stride * self.key_rows * 8 + self.n_tiles + self.n_faces * 4
                       + self.n_vertices * 16 + self.walked_faces * CANDIDATE_BYTES * self.subpixel)
         return int(max(1, min(self.rt.compute_units, views, WORKER_BYTES // per_worker)))
 
@@ -333,7 +331,7 @@ class Rasteriser:
             next_view, np.int32(self.width), np.int32(self.height),
             np.int32(self.cameras.orthographic),
             scratch("projected", 16 * workers * self.n_vertices), status,
-            scratch("keys", 8 * workers * self.key_count, EMPTY_KEY),
+            scratch("keys", 8 * workers * self.key_stride * self.key_rows, EMPTY_KEY),
             np.int32(self.key_stride), scratch("marks", workers * self.n_tiles, 0),
             scratch("counts", per_worker_face, 0), launched.nonzero_faces,
             launched.nonzero_counts, launched.nonzeros, np.int32(items), launched.items,
