@@ -16,7 +16,6 @@ per-round ratios to the first tree, with their quartiles, and the load.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -31,15 +30,11 @@ from vbao_mesh.engine.raster import Rasteriser
 from vbao_mesh.engine.sphere import viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 
+from same_run import trees_parser   # benchmarks/ is the script's folder, first on sys.path
+
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mesh")
-    parser.add_argument("trees", nargs="+")
-    parser.add_argument("--subdivide", type=int, default=0)
-    parser.add_argument("--viewpoints", type=int, default=162)
-    parser.add_argument("--resolution", default="1280x960")
-    parser.add_argument("--rounds", type=int, default=20)
+    parser = trees_parser(__doc__.splitlines()[0], rounds=20)
     parser.add_argument("--perspective", action="store_true")
     args = parser.parse_args()
     width, height = (int(side) for side in args.resolution.lower().split("x"))

@@ -58,15 +58,22 @@ print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], device=used))
 """
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def trees_parser(description: str, rounds: int) -> argparse.ArgumentParser:
+    """The arguments of a comparison of source trees: MESH TREE [TREE ...] [--subdivide L]
+    [--rounds N] [--viewpoints V] [--resolution WxH]."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("mesh")
     parser.add_argument("trees", nargs="+")
     parser.add_argument("--subdivide", type=int, default=0)
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--device", default="")
+    parser.add_argument("--rounds", type=int, default=rounds)
     parser.add_argument("--viewpoints", type=int, default=162)
     parser.add_argument("--resolution", default="1280x960")
+    return parser
+
+
+def main() -> int:
+    parser = trees_parser(__doc__.splitlines()[0], rounds=2)
+    parser.add_argument("--device", default="")
     parser.add_argument("--counts", action="store_true",
                         help="time the rasteriser's counts of the views alone, not compute")
     args = parser.parse_args()
