@@ -53,6 +53,15 @@
 // PoCL leaves plain inline functions out of line, and a call per face or pixel costs dearly.
 #define INLINE static inline __attribute__((always_inline))
 
+// Fetch the cache line of a key ahead of a write to it: Clang's builtin (a CPU's prefetch
+// instruction) where the compiler is Clang, as PoCL's is; elsewhere OpenCL C's prefetch(), a
+// hint a compiler may ignore, so that every OpenCL compiler builds the kernel.
+#ifdef __clang__
+#define PREFETCH_KEY_FOR_WRITE(key) __builtin_prefetch((key), 1, 3)
+#else
+#define PREFETCH_KEY_FOR_WRITE(key) prefetch((key), 1)
+#endif
+
 #ifndef TILE
 #define TILE 8                  // edge of the tiles that resolve_tiles walks, in pixels
 #endif
@@ -509,8 +518,8 @@ INLINE void rasterise_lanes(const __private FaceLanes *f, const int orthographic
         const int x0 = f->x0[i], x1 = x0 + (f->x1[i] - x0) / BLOCK * BLOCK + BLOCK - 1;
         const int y1 = f->y0[i] + (f->y1[i] - f->y0[i]) / BLOCK * BLOCK + BLOCK - 1;
         for (int y = f->y0[i]; y <= y1; ++y) {
-            __builtin_prefetch(keys + key_index(x0, y, stride), 1, 3);
-            __builtin_prefetch(keys + key_index(x1, y, stride), 1, 3);
+            PREFETCH_KEY_FOR_WRITE(keys + key_index(x0, y, stride));
+            PREFETCH_KEY_FOR_WRITE(keys + key_index(x1, y, stride));
         }
     }
     for (int s = 0; s < SAMPLES; ++s)
