@@ -27,7 +27,7 @@ from vbao_mesh.engine import opencl
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.raster import Rasteriser
-from vbao_mesh.engine.sphere import viewpoint_directions
+from vbao_mesh.engine.sphere import COUNTS, viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 
 from same_run import trees_parser   # benchmarks/ is the script's folder, first on sys.path
@@ -40,7 +40,7 @@ def main() -> int:
     width, height = (int(side) for side in args.resolution.lower().split("x"))
     vertices, faces = subdivided(*read_arrays(args.mesh), args.subdivide)
     centre, radius = bounding_sphere(vertices, faces)
-    level = next(n for n in (12, 42, 162, 642, 2562, 10242) if n >= args.viewpoints)
+    level = next(n for n in COUNTS if n >= args.viewpoints)
     cameras = Cameras.around(centre, radius, viewpoint_directions(level)[:args.viewpoints], 3.0,
                              (width, height), orthographic=not args.perspective)
     rasteriser = Rasteriser(vertices, faces, cameras)
@@ -74,8 +74,9 @@ def main() -> int:
     for tree in args.trees:
         ratios = np.array(seconds[tree]) / base
         low, median, high = np.percentile(ratios, [25, 50, 75])
-        print(f"  {tree}: {sum(seconds[tree]):.2f} CPU s in all ({sum(seconds[tree]) / base.sum():.3f}"
-              f" of the first), per round {median:.3f} (quartiles {low:.2f}-{high:.2f})")
+        total = sum(seconds[tree])
+        print(f"  {tree}: {total:.2f} CPU s in all ({total / base.sum():.3f} of the first), "
+              f"per round {median:.3f} (quartiles {low:.2f}-{high:.2f})")
     return 0
 
 

@@ -31,14 +31,14 @@ from vbao_mesh import compute
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.raster import Rasteriser
-from vbao_mesh.engine.sphere import viewpoint_directions
+from vbao_mesh.engine.sphere import COUNTS, viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 vertices, faces = read_arrays(mesh)
 vertices, faces = subdivided(vertices, faces, int(level))
 resolution = (int(width), int(height))
 if counts_only == "1":
     centre, radius = bounding_sphere(vertices, faces)
-    level = next(n for n in (12, 42, 162, 642, 2562, 10242) if n >= int(views))
+    level = next(n for n in COUNTS if n >= int(views))
     directions = viewpoint_directions(level)[:int(views)]     # nested: the first views of all
     cameras = Cameras.around(centre, radius, directions, 3.0, resolution)
     rasteriser = Rasteriser(vertices, faces, cameras, device or None)

@@ -54,12 +54,12 @@ from vbao_mesh import compute
 from vbao_mesh.engine.mesh import subdivided
 from vbao_mesh.engine.cameras import Cameras, bounding_sphere
 from vbao_mesh.engine.raster import Rasteriser
-from vbao_mesh.engine.sphere import viewpoint_directions
+from vbao_mesh.engine.sphere import COUNTS, viewpoint_directions
 from vbao_mesh.meshlab.meshfile import read_arrays
 vertices, faces = subdivided(*read_arrays(mesh), int(level))
 if counts_only == "1":
     centre, radius = bounding_sphere(vertices, faces)
-    level = next(n for n in (12, 42, 162, 642, 2562, 10242) if n >= int(views))
+    level = next(n for n in COUNTS if n >= int(views))
     cameras = Cameras.around(centre, radius, viewpoint_directions(level)[:int(views)], 3.0,
                              (int(width), int(height)))
     rasteriser = Rasteriser(vertices, faces, cameras)
