@@ -113,6 +113,15 @@ def test_a_commands_help_loads_no_subcommand_module_but_its_own_and_those_it_imp
         assert heavy(loaded) == ["numpy", "pyopencl"]
 
 
+def test_devices_run_loads_only_the_opencl_layer():
+    """`vbao devices` itself (not its help) lists the devices through pyopencl alone: the
+    handling of SIGTERM and SIGHUP that every run is wrapped in loads no MeshLab."""
+    run, loaded = vbao("devices")
+    assert run.returncode == 0 and "default: " in run.stdout, run.stderr
+    assert heavy(loaded) == ["numpy", "pyopencl"]
+    assert subcommand_modules(loaded) == ["vbao_mesh.cli.devices"]
+
+
 @pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_a_commands_help_made_alone_is_what_the_parser_of_every_command_prints(
         name, monkeypatch, capsys):

@@ -957,7 +957,7 @@ def test_an_interrupt_the_instant_the_private_folder_is_made_removes_it_and_star
     removal is registered): the interrupt is raised, with the signal's name, the folder is
     gone, and no cluster was started."""
     from vbao_mesh.cluster import client
-    from vbao_mesh.meshlab.output import terminations_as_interrupts
+    from vbao_mesh.signals import terminations_as_interrupts
     made: list[str] = []
     real_mkdir = os.mkdir
 

@@ -1,6 +1,6 @@
 """Imports go one way, down (docs/developing.md):
 
-    files, shipped, settings  <-  engine  <-  applications  <-  meshlab, pictures, cluster
+    files, shipped, settings, signals  <-  engine  <-  applications  <-  meshlab, pictures, cluster
         <-  vbao_mesh (the package: its public names, the filter registered)  <-  cli  <-  __main__
 
 A module may import its own package and any layer below its own; never a layer above it nor a
@@ -16,7 +16,7 @@ import pytest
 import vbao_mesh
 
 PACKAGE = Path(vbao_mesh.__file__).parent
-LAYERS = {"files": 0, "shipped": 0, "settings": 0, "engine": 1, "applications": 2, "meshlab": 3,
+LAYERS = {"files": 0, "shipped": 0, "settings": 0, "signals": 0, "engine": 1, "applications": 2, "meshlab": 3,
           "pictures": 3, "cluster": 3, "": 4, "cli": 5, "__main__": 6}
 
 

@@ -17,6 +17,7 @@ from types import ModuleType
 
 from .. import __version__
 from ..settings import check_environment
+from ..signals import terminations_as_interrupts
 from .errors import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
@@ -150,8 +151,6 @@ def main(argv: list[str] | None = None) -> int:
     if not args.debug:
         warnings.simplefilter("ignore")  # library warnings are no errors of the user's
     try:
-        # pymeshlab's module, loaded after the parse: every subcommand but `devices` loaded it
-        from ..meshlab.output import terminations_as_interrupts
         with terminations_as_interrupts():   # SIGTERM and SIGHUP stop it as Ctrl-C does
             return args.run(args)
     except ValueError as error:

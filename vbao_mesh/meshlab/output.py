@@ -8,22 +8,20 @@ outright is removed by the next run on the same host in that folder (on a shared
 another host's pid says nothing here, so another host's folders are never touched)."""
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import errno
 import filecmp
 import os
 import re
 import shutil
-import signal
 import socket
 import tempfile
-import threading
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import pymeshlab
 
+from ..signals import terminations_as_interrupts
 from . import textures
 from .meshfile import is_utf8
 
@@ -39,7 +37,6 @@ WRITABLE_FORMATS = (*MESH_FORMATS, ".stl", ".wrl", ".x3d", ".dae", ".dxf", ".3ds
 STAGING_PREFIX = ".vbao-"
 HOST_CHARACTERS = 63  # a DNS label's length: the staging name stays short
 _RENAME_NOREPLACE = 1
-TERMINATIONS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def refuse_standard_output(output: Path) -> None:
@@ -242,24 +239,6 @@ def _alive(pid: int) -> bool:
     except PermissionError:  # another user's process
         return True
     return True
-
-
-@contextlib.contextmanager
-def terminations_as_interrupts() -> Iterator[None]:
-    """SIGTERM and SIGHUP raise KeyboardInterrupt inside the block (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(number: int, frame) -> None:
-        raise KeyboardInterrupt(signal.Signals(number).name)
-
-    saved = {number: signal.signal(number, interrupt) for number in TERMINATIONS}
-    try:
-        yield
-    finally:
-        for number, handler in saved.items():
-            signal.signal(number, handler)
 
 
 def carried_textures(meshset: pymeshlab.MeshSet,
