@@ -187,9 +187,13 @@ def rasterise(vertices: np.ndarray, faces: np.ndarray, cameras, view: int):
     px = np.arange(width, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     py = np.arange(height, dtype=np.int64) * SUBPIXEL + SUBPIXEL // 2
     X, Y = np.meshgrid(px, py)
+    # each face's cross product of its edges in space, the same float64 products per face as
+    # one face's np.cross, taken for all faces at once: zero area in space covers nothing
+    spans_area = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                          vertices[faces[:, 2]] - vertices[faces[:, 0]]).any(axis=1)
     small = []
     for o, (ia, ib, ic) in enumerate(faces):
-        if not np.cross(vertices[ib] - vertices[ia], vertices[ic] - vertices[ia]).any():
+        if not spans_area[o]:
             continue  # zero area in space: covers nothing
         a, b, c = fixed[ia], fixed[ib], fixed[ic]
         area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
