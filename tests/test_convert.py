@@ -25,6 +25,15 @@ def vbao(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True)
 
 
+def vbao_here(capsys, *args: str) -> tuple[int, str]:
+    """`vbao ARGS` run in this process (cli.main, what `python -m vbao_mesh` runs): its exit
+    code and what it wrote on stderr. For the checks that are not about the process itself
+    (those are `vbao`'s: one line on stderr, no traceback, test_bad_input_...)."""
+    capsys.readouterr()
+    code = cli.main([str(arg) for arg in args])
+    return code, capsys.readouterr().err
+
+
 def face_quality(path: Path) -> np.ndarray:
     meshset = pymeshlab.MeshSet()
     meshset.load_new_mesh(str(path))
@@ -94,18 +103,18 @@ def test_several_inputs_go_to_a_folder_with_a_json_summary(tmp_path, capsys):
     assert reports[0]["faces"] == 10000 and "mutual_information" in reports[0]
 
 
-def test_the_input_is_never_overwritten_and_outputs_need_force(tmp_path):
+def test_the_input_is_never_overwritten_and_outputs_need_force(tmp_path, capsys):
     source = tmp_path / "in.ply"
     source.write_bytes(default_mesh_path().read_bytes())
     original = source.read_bytes()
-    run = vbao("ao", source, source, "--force", *FAST)
-    assert run.returncode == 2 and "is an input" in run.stderr
+    code, err = vbao_here(capsys, "ao", source, source, "--force", *FAST)
+    assert code == 2 and "is an input" in err
     assert source.read_bytes() == original
     target = tmp_path / "out.ply"
     target.write_text("keep me")
-    run = vbao("ao", source, target, *FAST)
-    assert run.returncode == 2 and "--force" in run.stderr and target.read_text() == "keep me"
-    assert vbao("ao", source, target, "--force", *FAST).returncode == 0
+    code, err = vbao_here(capsys, "ao", source, target, *FAST)
+    assert code == 2 and "--force" in err and target.read_text() == "keep me"
+    assert vbao_here(capsys, "ao", source, target, "--force", *FAST)[0] == 0
     assert target.read_bytes()[:3] == b"ply"
 
 
@@ -150,14 +159,14 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, case):
     assert sorted(tmp_path.iterdir()) == before  # no output, no staging folder
 
 
-def test_nan_coordinates_are_named_even_where_the_reader_drops_them(tmp_path):
+def test_nan_coordinates_are_named_even_where_the_reader_drops_them(tmp_path, capsys):
     """pymeshlab silently drops NaN vertices and their faces; the declared count gives it away."""
     path = tmp_path / "nan.ply"
     path.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
                     "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
                     "end_header\n0 0 0\n1 0 0\n0 1 0\nnan 0 1\n3 0 1 2\n3 0 1 3\n")
-    run = vbao("ao", path, tmp_path / "out.ply", *FAST)
-    assert run.returncode == 2 and "1 of its 4 vertices have NaN" in run.stderr
+    code, err = vbao_here(capsys, "ao", path, tmp_path / "out.ply", *FAST)
+    assert code == 2 and "1 of its 4 vertices have NaN" in err
     assert not (tmp_path / "out.ply").exists()
 
 
@@ -166,7 +175,8 @@ def test_help_explains_every_option_with_units_and_defaults():
     for words in ("--viewpoints", "default 642", "pixels", "default 1280x960", "radii",
                   "--smooth", "--force", "--json", "--quiet", "-o DIR", "--device"):
         assert words in text, words
-    assert vbao("--help").returncode == 0 and "script" in vbao("--help").stdout
+    top = vbao("--help")
+    assert top.returncode == 0 and "script" in top.stdout
 
 
 def test_importance_and_colour_options_change_the_map(tmp_path):
@@ -339,11 +349,11 @@ def test_the_importance_option_gives_the_apis_reweighted_map(tmp_path, spec):
     assert np.abs(weighted.pmi[seen] - plain.pmi[seen]).mean() > 0.1  # bits: a different map
 
 
-def test_a_dangling_symlink_output_is_refused_and_nothing_is_created(tmp_path):
+def test_a_dangling_symlink_output_is_refused_and_nothing_is_created(tmp_path, capsys):
     link = tmp_path / "out.ply"
     link.symlink_to(tmp_path / "target.ply")
-    run = vbao("ao", default_mesh_path(), link, *FAST)
-    assert run.returncode == 2 and "symbolic link" in run.stderr, run.stderr
+    code, err = vbao_here(capsys, "ao", default_mesh_path(), link, *FAST)
+    assert code == 2 and "symbolic link" in err, err
     assert link.is_symlink() and not (tmp_path / "target.ply").exists()
 
 
@@ -356,13 +366,13 @@ def tetrahedron_with_texture(folder: Path, reference: str) -> Path:
     return mesh
 
 
-def test_a_jpeg_texture_is_kept_byte_for_byte_under_its_own_name(tmp_path):
+def test_a_jpeg_texture_is_kept_byte_for_byte_under_its_own_name(tmp_path, capsys):
     from PIL import Image
     mesh = tetrahedron_with_texture(tmp_path / "in", "photo.jpg")
     Image.fromarray(np.full((8, 8, 3), 77, np.uint8)).save(tmp_path / "in" / "photo.jpg")
     (tmp_path / "out").mkdir()
-    run = vbao("ao", mesh, tmp_path / "out" / "tet.obj", *FAST)
-    assert run.returncode == 0, run.stderr
+    code, err = vbao_here(capsys, "ao", mesh, tmp_path / "out" / "tet.obj", *FAST)
+    assert code == 0, err
     assert (tmp_path / "out" / "photo.jpg").read_bytes() == \
         (tmp_path / "in" / "photo.jpg").read_bytes()
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == \
@@ -370,11 +380,11 @@ def test_a_jpeg_texture_is_kept_byte_for_byte_under_its_own_name(tmp_path):
     assert "map_Kd photo.jpg" in (tmp_path / "out" / "tet.obj.mtl").read_text()
 
 
-def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path):
+def test_a_texture_reference_two_folders_up_never_writes_there(tmp_path, capsys):
     mesh = tetrahedron_with_texture(tmp_path / "a" / "b", "../../t.png")
     (tmp_path / "t.png").write_bytes(b"not to be touched")
-    run = vbao("ao", mesh, tmp_path / "a" / "b" / "out.ply", "--force", *FAST)
-    assert run.returncode == 2 and "not a plain file name" in run.stderr, run.stderr
+    code, err = vbao_here(capsys, "ao", mesh, tmp_path / "a" / "b" / "out.ply", "--force", *FAST)
+    assert code == 2 and "not a plain file name" in err, err
     assert (tmp_path / "t.png").read_bytes() == b"not to be touched"
     assert not (tmp_path / "a" / "b" / "out.ply").exists()
 
