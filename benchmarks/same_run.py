@@ -3,14 +3,17 @@ run in a fresh process, the trees interleaved, so that the machine's swings touc
 
     .venv/bin/python benchmarks/same_run.py MESH TREE [TREE ...] [--subdivide L] [--rounds N]
                                             [--device NAME] [--viewpoints 162] [--resolution WxH]
-                                            [--counts]
+                                            [--counts] [--keep-counts {none,true,false}]
+                                            [--view-measures]
 
 Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
 kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
 seconds (the best of a second and third compute in that process; the first builds the kernels)
 with its CPU seconds and the machine's load (1-minute average) as it ended. `--counts` times
 the rasteriser alone instead: the kept counts of the views (`--viewpoints 32` is one batch of
-views, one launch of the kernel), no channel.
+views, one launch of the kernel), no channel. `--keep-counts` is compute's (none: its default);
+a compute's time is that of its map (`ao_face`), or with `--view-measures` of its map and
+`vmi` (a streamed run's second pass, where the result makes it when first read).
 """
 from __future__ import annotations
 
@@ -23,7 +26,8 @@ import sys
 RUN_ONE = r"""
 import json, sys, time
 from pathlib import Path
-tree, mesh, level, device, views, width, height, counts_only = sys.argv[1:9]
+tree, mesh, level, device, views, width, height, counts_only, keep, measures = sys.argv[1:11]
+keep_counts = {"none": None, "true": True, "false": False}[keep]
 sys.path.insert(0, tree)
 import vbao_mesh.engine.opencl as opencl
 opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
@@ -49,8 +53,10 @@ for run in range(3):
         rasteriser.counts()
         used = rasteriser.rt.device_name
     else:
-        used = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
-                       device=device or None).device
+        result = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
+                         device=device or None, keep_counts=keep_counts)
+        result.ao_face if measures == "0" else result.vmi
+        used = result.device
     took = (time.perf_counter() - wall, time.process_time() - cpu)
     if run and (best is None or took[0] < best[0]):
         best = took
@@ -76,13 +82,18 @@ def main() -> int:
     parser.add_argument("--device", default="")
     parser.add_argument("--counts", action="store_true",
                         help="time the rasteriser's counts of the views alone, not compute")
+    parser.add_argument("--keep-counts", choices=("none", "true", "false"), default="none",
+                        help="compute's keep_counts (none: its default)")
+    parser.add_argument("--view-measures", action="store_true",
+                        help="time compute and the first read of its view measures (vmi)")
     args = parser.parse_args()
     width, height = args.resolution.split("x")
     for round_number in range(args.rounds):
         for tree in args.trees:
             done = subprocess.run([sys.executable, "-c", RUN_ONE, tree, args.mesh,
                                    str(args.subdivide), args.device, str(args.viewpoints),
-                                   width, height, str(int(args.counts))],
+                                   width, height, str(int(args.counts)), args.keep_counts,
+                                   str(int(args.view_measures))],
                                   capture_output=True, text=True)
             if done.returncode:
                 print(f"round {round_number + 1} {tree}: failed: {done.stderr.strip()}")

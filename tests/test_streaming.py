@@ -133,14 +133,6 @@ def test_runs_of_views_summed_apart_add_into_the_whole_bit_for_bit(soup):
         np.testing.assert_array_equal(getattr(total, name), getattr(whole, name), err_msg=name)
 
 
-def test_a_streamed_run_reports_progress_over_both_passes(soup):
-    calls = []
-    vbao_mesh.compute(*soup, keep_counts=False, progress=lambda *c: calls.append(c), **OPTIONS)
-    assert calls[-1] == (2 * 162, 2 * 162)
-    done = [d for d, _ in calls]
-    assert done == sorted(done) and calls[0][1] == 162
-
-
 def _rasteriser(mesh, orthographic: bool, subpixel: bool) -> raster.Rasteriser:
     from vbao_mesh.engine.cameras import Cameras, bounding_sphere
     from vbao_mesh.engine.sphere import viewpoint_directions

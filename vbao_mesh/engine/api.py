@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import inspect
 import numbers
 import time
@@ -38,9 +39,10 @@ class Result:
     units; radius R of the bounding sphere in mesh units; distance the factor k (eyes at k R from
     the target); fovy the vertical field of view in radians; resolution (W, H) in pixels;
     orthographic as asked. channel: the `Channel`, whose arrays (p_v, p_o, vmi, mi, pmi, pmi_v,
-    seen, a_v) are also properties here. visibility (F,) float64 in [0, 1]: formula (8)'s
-    cosine-weighted visible fraction of each face over the views (`engine.visibility`), 0 where
-    unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
+    seen, a_v) are also properties here (a streamed run makes vmi, mi and pmi_v, and so
+    best_view, when one is first read: a second pass over the views, `compute`'s keep_counts).
+    visibility (F,) float64 in [0, 1]: formula (8)'s cosine-weighted visible fraction of each
+    face over the views (`engine.visibility`), 0 where unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
     the run; `reweighted(..., measure="visibility")` computes it from kept counts). ao_face
     (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
     "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
@@ -211,13 +213,15 @@ def compute(vertices: np.ndarray, faces: np.ndarray, *, viewpoints: int | None =
     4x that at the 99th percentile), or at `viewpoints` (default 2562); the result is then, bit for
     bit, that of compute(viewpoints=<the level reached>) (no importance with quality); device a
     part of an OpenCL device's name as `vbao devices` prints it (default the newest PoCL that
-    passes the self-test); progress(views_done, views_total) after each batch (a streamed run goes
-    over the views twice, and counts 2V in all; with quality the total is the level's views).
+    passes the self-test); progress(views_done, views_total) after each batch (with quality the
+    total is the level's views; a streamed run on a cluster goes over the views twice, 2V in all).
     keep_counts: True keeps the counts for `Result.counts()`; False streams them into the channel's
-    sums and rasterises the views a second time for VMI and PMI(v), in memory that does not grow
-    with views x faces; None (default) keeps them while all the views' counts, extrapolated from
-    those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is the same, bit for bit,
-    either way.
+    sums, in memory that does not grow with views x faces: VMI, I(V, O) and PMI(v) (and best_view)
+    then take a second pass over the views, made when one of them is first read (on a cluster,
+    before compute returns; `channel.ViewMeasures`), so that a run read for its map alone
+    rasterises the views once; None (default) keeps them while all the views' counts,
+    extrapolated from those so far, fit KEEP_COUNTS_BYTES, and streams beyond. The result is the
+    same, bit for bit, either way.
     client: a `distributed.Client` whose workers rasterise spans of the views (the mesh goes to
     each worker once) and send back their counts; the result is the same, bit for bit.
     """
@@ -361,7 +365,9 @@ class _LevelRun:
 
     def channel(self, measures: FaceMeasures) -> Channel:
         """The channel of views 0..self.views-1 from their `measures`: the kept counts' view
-        sums, or those of a second pass over the views (only the faces each saw, when marked)."""
+        sums, or those of a second pass over the views (only the faces each saw, when marked),
+        made by the local rasteriser when the view measures are first read (`ViewMeasures`),
+        on a cluster now, while its workers hold the mesh."""
         per_face = measures.per_face
         if self.kept.batches is not None:
             return measures.channel(stacked_view_sums(self.kept.batches, per_face))
@@ -369,8 +375,11 @@ class _LevelRun:
         if self.marks is not None:  # a cluster keeps no marks
             passes["visible"] = (self.marks[0] if len(self.marks) == 1
                                  else np.concatenate(self.marks))
-        return measures.channel(self.rasteriser.view_sums(
-            per_face, _second_pass(self.progress), views=slice(0, self.views), **passes))
+        second_pass = functools.partial(self.rasteriser.view_sums, views=slice(0, self.views),
+                                        **passes)
+        if isinstance(self.rasteriser, Rasteriser):
+            return measures.channel(second_pass)
+        return measures.channel(second_pass(per_face, _second_pass(self.progress)))
 
 
 def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
@@ -398,7 +407,8 @@ def _visibility_masks(rasteriser, keep_counts: bool | None, views: int,
 
 
 def _second_pass(progress: Progress | None) -> Progress | None:
-    """Progress of a streamed run's second pass over the views: each view counts twice."""
+    """Progress of a streamed run's second pass over the views on a cluster: each view counts
+    twice."""
     if progress is None:
         return None
     return lambda done, total: progress(total + done, 2 * total)

@@ -13,7 +13,8 @@ import collections
 import concurrent.futures
 import functools
 import os
-from collections.abc import Iterable
+import threading
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,25 +29,75 @@ class Channel:
     """Channel measures for V views and F faces; NaN marks what is undefined.
 
     Arrays are float64 unless said: a_v (V,) pixels each view sees; p_v (V,) view
-    probabilities; p_o (F,) face probabilities; vmi (V,) viewpoint mutual information I(v, O) in
-    bits (NaN for blind views); mi = I(V, O) in bits, a float; pmi (F,) polygonal mutual
-    information I(o, V) in bits (NaN where unseen); pmi_v (V,) the PMI each view sees, formula
-    11, in bits; seen (F,) bool, faces with p(o) > 0.
+    probabilities; p_o (F,) face probabilities; pmi (F,) polygonal mutual information I(o, V)
+    in bits (NaN where unseen); seen (F,) bool, faces with p(o) > 0; view_measures, the
+    `ViewMeasures` of the views (vmi (V,) viewpoint mutual information I(v, O) in bits, NaN
+    for blind views; mi = I(V, O) in bits, a float; pmi_v (V,) the PMI each view sees, formula
+    11, in bits), also properties here: a streamed run makes them when first read.
     """
 
     a_v: np.ndarray
     p_v: np.ndarray
     p_o: np.ndarray
-    vmi: np.ndarray
-    mi: float
     pmi: np.ndarray
-    pmi_v: np.ndarray
     seen: np.ndarray
+    view_measures: "ViewMeasures"
+
+    vmi = property(lambda self: self.view_measures.made()[0],
+                   doc="VMI I(v, O) in bits, (V,) float64, NaN for blind views")
+    mi = property(lambda self: self.view_measures.made()[1], doc="I(V, O) in bits, a float")
+    pmi_v = property(lambda self: self.view_measures.made()[2],
+                     doc="PMI(v) (formula 11) in bits, (V,) float64")
 
     @property
     def blind_views(self) -> np.ndarray:
         """Indices (int64) of the views that see no face at all, ascending."""
         return np.flatnonzero(self.a_v == 0)
+
+
+_Made = tuple[np.ndarray, float, np.ndarray]  # vmi (V,), mi, pmi_v (V,)
+
+
+class ViewMeasures:
+    """VMI (V,), I(V, O) and PMI(v) (V,) of a channel's views (`Channel`), given or, for a
+    streamed run, made by `make()` when first asked for: its second pass over the views. That
+    pass runs once, one thread at a time (an interrupted one runs again when next asked for),
+    reads none of the caller's arrays and then lets go of what it held (the rasteriser with
+    the mesh on its device, about 33 bytes a face; 16 bytes a face of weights; the first
+    pass's marks, a bit a face a view, at most 256 MiB). A pickle or a deep copy holds the
+    values: the pass is made first."""
+
+    def __init__(self, make: Callable[[], _Made]):
+        self._make: Callable[[], _Made] | None = make
+        self._made: _Made | None = None
+        self._lock = threading.Lock()
+
+    @classmethod
+    def of(cls, vmi: np.ndarray, mi: float, pmi_v: np.ndarray) -> "ViewMeasures":
+        """The measures, given: nothing left to make."""
+        measures = cls(lambda: (vmi, mi, pmi_v))
+        measures.made()
+        return measures
+
+    @property
+    def pending(self) -> bool:
+        """Whether the measures are still to be made (a second pass not yet run)."""
+        return self._made is None
+
+    def made(self) -> _Made:
+        """(vmi, mi, pmi_v), made now if still pending."""
+        with self._lock:
+            if self._made is None:
+                self._made = self._make()
+                self._make = None
+        return self._made
+
+    def __reduce__(self):
+        return ViewMeasures.of, self.made()
+
+    def __repr__(self) -> str:
+        return ("ViewMeasures(pending)" if self.pending
+                else f"ViewMeasures(mi={self._made[1]!r})")
 
 
 BLOCK_VIEWS = 4  # views per block where `information_channel` cuts its counts
@@ -176,20 +227,33 @@ class FaceMeasures:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.stack([_log2(self.p_o), np.where(seen, self.pmi / self.p_o, 0.0)], axis=1)
 
-    def channel(self, view_sums: np.ndarray) -> Channel:
-        """The channel, from every view's `view_sums` (V, 2), in view order."""
-        a_v, seen = self.a_v, self.p_o > 0
-        a_log_p_o, a_pmi_per_p_o = view_sums.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            blind = a_v == 0
-            log_a_v = np.where(blind, 0.0, _log2(a_v))
-            # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero
-            # importance may see faces no weighted view sees: its VMI is infinite.
-            vmi = np.where(blind, np.nan, (self.sum_a_log_a - a_log_p_o) / a_v - log_a_v)
-        pmi_v = self.s * a_pmi_per_p_o
-        p_v = self.p_v
-        mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
-        return Channel(a_v, p_v, self.p_o, vmi, mi, self.pmi, pmi_v, seen)
+    def channel(self, view_sums: np.ndarray | Callable[[np.ndarray], np.ndarray]) -> Channel:
+        """The channel, from every view's `view_sums` (V, 2), in view order, or with the
+        `ViewMeasures` that the second pass `view_sums(per_face)` makes when first needed."""
+        if not callable(view_sums):
+            measures = ViewMeasures.of(*_view_measures(self.a_v, self.sum_a_log_a, self.p_v,
+                                                       self.s, view_sums))
+        else:  # copies of what the caller may change before the pass: the channel's arrays
+            views, per_face = (self.a_v.copy(), self.sum_a_log_a, self.p_v.copy(),
+                               self.s), self.per_face
+            measures = ViewMeasures(lambda: _view_measures(*views, view_sums(per_face)))
+        return Channel(self.a_v, self.p_v, self.p_o, self.pmi, self.p_o > 0, measures)
+
+
+def _view_measures(a_v: np.ndarray, sum_a_log_a: np.ndarray, p_v: np.ndarray, s: np.ndarray,
+                   view_sums: np.ndarray) -> _Made:
+    """VMI, I(V, O) and PMI(v) from `FaceMeasures`' arrays of the views and their `view_sums`
+    (V, 2)."""
+    a_log_p_o, a_pmi_per_p_o = view_sums.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        blind = a_v == 0
+        log_a_v = np.where(blind, 0.0, _log2(a_v))
+        # I(v, O) = sum_o p(o|v) (log a(v, o) - log a_v - log p(o)); a view of zero
+        # importance may see faces no weighted view sees: its VMI is infinite.
+        vmi = np.where(blind, np.nan, (sum_a_log_a - a_log_p_o) / a_v - log_a_v)
+    pmi_v = s * a_pmi_per_p_o
+    mi = float(np.sum(p_v[p_v > 0] * vmi[p_v > 0]))
+    return vmi, mi, pmi_v
 
 
 def view_sums(counts: scipy.sparse.csr_array, per_face: np.ndarray) -> np.ndarray:
