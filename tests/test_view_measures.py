@@ -9,11 +9,13 @@ import threading
 import weakref
 
 import numpy as np
+import pymeshlab
 import pytest
 
 import shapes
 import vbao_mesh
-from vbao_mesh.engine import raster
+from vbao_mesh.engine import api, raster
+from vbao_mesh.meshlab import filter as meshlab_filter
 
 OPTIONS = dict(viewpoints=42, resolution=(64, 48))
 VIEW_MEASURES = ("vmi", "pmi_v", "mi")
@@ -154,3 +156,33 @@ def test_a_streamed_run_reports_progress_over_its_one_pass(soup, second_passes):
     assert done == sorted(done) and {total for _, total in calls} == {42}
     streamed.vmi
     assert calls[-1] == (42, 42) and len(second_passes) == 1
+
+
+def test_the_filter_makes_a_streamed_runs_pass_with_its_progress_before_its_report(
+        monkeypatch, second_passes):
+    """The filter's report carries I(V, O) and the best view: a streamed run's second pass is
+    made inside `apply`, with its progress, views V..2V of 2V as on a run that made it in
+    compute (so `vbao ao`'s bar fills over both passes), before the report is read."""
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)  # keep_counts=None streams at once
+    calls, pending_at_summary = [], []
+    summary = meshlab_filter.summary
+
+    def spied_summary(result):
+        pending_at_summary.append(result.channel.view_measures.pending)
+        calls.append("summary")
+        return summary(result)
+
+    monkeypatch.setattr(meshlab_filter, "summary", spied_summary)
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*shapes.nested_cubes()))
+    report = meshlab_filter.apply(meshset, viewpoints=42, resolution=(64, 48),
+                                  progress=lambda *c: calls.append(c))
+    assert pending_at_summary == [False] and len(second_passes) == 1
+    assert calls[-1] == "summary" and calls[-2] == (84, 84)
+    views = calls[:-1]
+    assert {total for _, total in views} == {42, 84}
+    assert [d for d, _ in views] == sorted(d for d, _ in views)
+    assert [d for d, total in views if total == 84 and d < 42] == []  # the second pass from 42
+    assert report["best_viewpoint"] == int(np.argmax(
+        vbao_mesh.compute(*shapes.nested_cubes(), viewpoints=42, resolution=(64, 48),
+                          keep_counts=True).pmi_v))

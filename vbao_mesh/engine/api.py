@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import inspect
 import numbers
 import time
@@ -375,11 +374,13 @@ class _LevelRun:
         if self.marks is not None:  # a cluster keeps no marks
             passes["visible"] = (self.marks[0] if len(self.marks) == 1
                                  else np.concatenate(self.marks))
-        second_pass = functools.partial(self.rasteriser.view_sums, views=slice(0, self.views),
-                                        **passes)
-        if isinstance(self.rasteriser, Rasteriser):
+        rasteriser, views = self.rasteriser, slice(0, self.views)
+
+        def second_pass(per_face: np.ndarray, progress: Progress | None) -> np.ndarray:
+            return rasteriser.view_sums(per_face, _second_pass(progress), views=views, **passes)
+        if isinstance(rasteriser, Rasteriser):
             return measures.channel(second_pass)
-        return measures.channel(second_pass(per_face, _second_pass(self.progress)))
+        return measures.channel(second_pass(per_face, self.progress))
 
 
 def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
@@ -407,8 +408,8 @@ def _visibility_masks(rasteriser, keep_counts: bool | None, views: int,
 
 
 def _second_pass(progress: Progress | None) -> Progress | None:
-    """Progress of a streamed run's second pass over the views on a cluster: each view counts
-    twice."""
+    """Progress of a streamed run's second pass over the views (on a cluster in compute, else
+    when `ViewMeasures.made(progress)`): each view counts twice."""
     if progress is None:
         return None
     return lambda done, total: progress(total + done, 2 * total)

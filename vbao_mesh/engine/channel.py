@@ -16,12 +16,16 @@ import os
 import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse
 
 from .opencl import stop_waiting
 from .sums import add_block_sums, weighted_view_sums
+
+if TYPE_CHECKING:
+    from .raster import Progress
 
 
 @dataclass(frozen=True)
@@ -67,15 +71,15 @@ class ViewMeasures:
     pass's marks, a bit a face a view, at most 256 MiB). A pickle or a deep copy holds the
     values: the pass is made first."""
 
-    def __init__(self, make: Callable[[], _Made]):
-        self._make: Callable[[], _Made] | None = make
+    def __init__(self, make: Callable[[Progress | None], _Made]):
+        self._make: Callable[[Progress | None], _Made] | None = make
         self._made: _Made | None = None
         self._lock = threading.Lock()
 
     @classmethod
     def of(cls, vmi: np.ndarray, mi: float, pmi_v: np.ndarray) -> "ViewMeasures":
         """The measures, given: nothing left to make."""
-        measures = cls(lambda: (vmi, mi, pmi_v))
+        measures = cls(lambda progress: (vmi, mi, pmi_v))
         measures.made()
         return measures
 
@@ -84,11 +88,12 @@ class ViewMeasures:
         """Whether the measures are still to be made (a second pass not yet run)."""
         return self._made is None
 
-    def made(self) -> _Made:
-        """(vmi, mi, pmi_v), made now if still pending."""
+    def made(self, progress: Progress | None = None) -> _Made:
+        """(vmi, mi, pmi_v), made now if still pending, telling progress(views_done,
+        views_total) as the pass goes (views V..2V of 2V: the run's first pass counted V)."""
         with self._lock:
             if self._made is None:
-                self._made = self._make()
+                self._made = self._make(progress)
                 self._make = None
         return self._made
 
@@ -227,16 +232,19 @@ class FaceMeasures:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.stack([_log2(self.p_o), np.where(seen, self.pmi / self.p_o, 0.0)], axis=1)
 
-    def channel(self, view_sums: np.ndarray | Callable[[np.ndarray], np.ndarray]) -> Channel:
+    def channel(self, view_sums: np.ndarray | Callable[[np.ndarray, Progress | None],
+                                                       np.ndarray]) -> Channel:
         """The channel, from every view's `view_sums` (V, 2), in view order, or with the
-        `ViewMeasures` that the second pass `view_sums(per_face)` makes when first needed."""
+        `ViewMeasures` that the second pass `view_sums(per_face, progress)` makes when first
+        needed."""
         if not callable(view_sums):
             measures = ViewMeasures.of(*_view_measures(self.a_v, self.sum_a_log_a, self.p_v,
                                                        self.s, view_sums))
         else:  # copies of what the caller may change before the pass: the channel's arrays
             views, per_face = (self.a_v.copy(), self.sum_a_log_a, self.p_v.copy(),
                                self.s), self.per_face
-            measures = ViewMeasures(lambda: _view_measures(*views, view_sums(per_face)))
+            measures = ViewMeasures(lambda progress: _view_measures(
+                *views, view_sums(per_face, progress)))
         return Channel(self.a_v, self.p_v, self.p_o, self.pmi, self.p_o > 0, measures)
 
 

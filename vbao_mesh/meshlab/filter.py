@@ -189,7 +189,8 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
     the faces no view sees; device; progress(views_done, views_total); client, a Dask client
     whose workers rasterise spans of the views (`compute`). Wrong types or values raise
     ValueError before anything changes. Returns I(V, O), best viewpoint, unseen faces, the
-    sphere level reached and its estimated error, seconds and the like.
+    sphere level reached and its estimated error, seconds and the like (for I(V, O) and the
+    best viewpoint a streamed run makes its second pass over the views, with its progress).
     """
     progress: Progress | None = options.pop("progress", None)
     client: distributed.Client | None = options.pop("client", None)
@@ -211,6 +212,8 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      tone=value["tone"], measure=value["measure"], subpixel=value["subpixel"],
                      quality=value["quality"], device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
+    result.channel.view_measures.made(progress)  # the report's I(V, O) and best view: a
+    # streamed run's second pass, now, with its progress (views V..2V of 2V)
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     colour = value["colour"]
