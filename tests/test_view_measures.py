@@ -3,9 +3,11 @@ made only when they are first read (issue 34): a run used for its map (ao_face, 
 p(o)) rasterises the views once, and the measures read later are the kept run's, bit for bit."""
 from __future__ import annotations
 
+import contextlib
 import gc
 import pickle
 import threading
+import time
 import weakref
 
 import numpy as np
@@ -14,6 +16,8 @@ import pytest
 
 import shapes
 import vbao_mesh
+from vbao_mesh.cli import progress as cli_progress
+from vbao_mesh.cli.main import build_parser
 from vbao_mesh.engine import api, raster
 from vbao_mesh.meshlab import filter as meshlab_filter
 
@@ -186,3 +190,42 @@ def test_the_filter_makes_a_streamed_runs_pass_with_its_progress_before_its_repo
     assert report["best_viewpoint"] == int(np.argmax(
         vbao_mesh.compute(*shapes.nested_cubes(), viewpoints=42, resolution=(64, 48),
                           keep_counts=True).pmi_v))
+
+
+def test_the_filters_reported_seconds_include_a_streamed_runs_second_pass(monkeypatch):
+    """The report's seconds are the run's: a pass made after compute returned counts too."""
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)
+    view_sums = raster.Rasteriser.view_sums
+
+    def slow(self, *args, **kwargs):
+        time.sleep(0.5)
+        return view_sums(self, *args, **kwargs)
+
+    monkeypatch.setattr(raster.Rasteriser, "view_sums", slow)
+    results, summary = [], meshlab_filter.summary
+    monkeypatch.setattr(meshlab_filter, "summary", lambda r: summary(results.append(r) or r))
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(*shapes.nested_cubes()))
+    report = meshlab_filter.apply(meshset, **OPTIONS)
+    assert report["seconds"] >= results[0].seconds + 0.5
+
+
+@pytest.mark.parametrize("command, passes", [("sphere", 1), ("render", 0)])
+def test_the_commands_bar_counts_the_second_pass_where_the_command_reads_view_measures(
+        command, passes, monkeypatch, second_passes):
+    """`vbao sphere` draws PMI(v): a streamed run's second pass is made inside the bar (views
+    V..2V of 2V); `vbao render` of the default view reads the map alone and makes none."""
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 0)
+    calls = []
+
+    @contextlib.contextmanager
+    def recording_bar(enabled):
+        yield lambda done, total: calls.append((done, total))
+
+    monkeypatch.setattr(cli_progress, "progress_bar", recording_bar)
+    args = build_parser().parse_args([command, "mesh.ply", "out.png", "--viewpoints", "42",
+                                      "--resolution", "64x48"])
+    result = cli_progress.computed(*shapes.nested_cubes(), args,
+                                   view_measures=command == "sphere")
+    assert len(second_passes) == passes and result.channel.view_measures.pending == (passes == 0)
+    assert calls[-1] == ((84, 84) if passes else (42, 42))

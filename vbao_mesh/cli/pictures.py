@@ -104,7 +104,7 @@ def run_render(args: argparse.Namespace) -> int:
     result = None
     if (colours is None and texture is None) or needs_channel(args.view):
         with errors_named(args.mesh):
-            result = computed(vertices, faces, args)
+            result = computed(vertices, faces, args, view_measures=needs_channel(args.view))
     face_colours = None
     if colours is None and texture is None:
         colours, face_colours = grey(result.ao_vertex(args.smooth)), grey(result.ao_face)
@@ -125,7 +125,7 @@ def run_sphere(args: argparse.Namespace) -> int:
         source = load_result(args.source)
     else:
         with errors_named(args.source):
-            source = computed(*read_arrays(args.source), args)
+            source = computed(*read_arrays(args.source), args, view_measures=True)
     return save_png(sphere_picture(source.viewpoints, source.pmi_v, args.size), output, args)
 
 
@@ -133,7 +133,7 @@ def run_compare(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
     with errors_named(args.mesh):
         vertices, faces = read_arrays(args.mesh)
-        result = computed(vertices, faces, args)
+        result = computed(vertices, faces, args, view_measures=needs_channel(args.view))
     # the classic panel goes through our map's clip: none under the visibility measure
     clip = args.clip if result.measure == "pmi" else (0.0, 100.0)
     classic = clipped_like_ours(meshlab_ambient_occlusion(vertices, faces, args.rays), faces,

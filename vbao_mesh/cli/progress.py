@@ -97,9 +97,14 @@ def wants_bar(args: argparse.Namespace) -> bool:
     return not args.quiet and sys.stderr.isatty()
 
 
-def computed(vertices: np.ndarray, faces: np.ndarray, args: argparse.Namespace) -> Result:
+def computed(vertices: np.ndarray, faces: np.ndarray, args: argparse.Namespace, *,
+             view_measures: bool = False) -> Result:
     """`compute` with the shared options (and --clip where the subcommand has it), drawing a
-    progress bar unless --quiet."""
+    progress bar unless --quiet; with `view_measures` (the command reads VMI, PMI(v) or the
+    best view) a streamed run's second pass is made inside the same bar (views V..2V of 2V)."""
     options = map_options(args) if "clip" in args else compute_options(args)
     with progress_bar(wants_bar(args)) as progress:
-        return compute(vertices, faces, **options, progress=progress)
+        result = compute(vertices, faces, **options, progress=progress)
+        if view_measures:
+            result.channel.view_measures.made(progress)
+        return result

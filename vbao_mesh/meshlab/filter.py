@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -212,8 +213,9 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      tone=value["tone"], measure=value["measure"], subpixel=value["subpixel"],
                      quality=value["quality"], device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
-    result.channel.view_measures.made(progress)  # the report's I(V, O) and best view: a
-    # streamed run's second pass, now, with its progress (views V..2V of 2V)
+    second_pass = time.perf_counter()   # the report's I(V, O) and best view: a streamed run's
+    result.channel.view_measures.made(progress)  # second pass, now, with its progress (views
+    second_pass = time.perf_counter() - second_pass  # V..2V of 2V), in the report's seconds
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     colour = value["colour"]
@@ -228,7 +230,7 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                  unseen_colour=value["unseen_colour"] if value["mark_unseen"] else None)
     if value["select_unseen"]:
         meshset.compute_selection_by_condition_per_face(condselect="unseen > 0")
-    return summary(result)
+    return summary(result) | {"seconds": result.seconds + second_pass}
 
 
 def _distance_in_radii(distance: Any, mesh: pymeshlab.Mesh, vertices: np.ndarray,
