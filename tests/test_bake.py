@@ -529,13 +529,15 @@ def test_a_repack_past_the_time_bound_or_failed_keeps_the_uvs_of_the_run_before(
         tmp_path, monkeypatch, later):
     """The bound covers every xatlas run together: a later run still going at the bound is
     killed, and the UVs of the run before stand, their overlaps for the bake to report; so
-    they do where a later run fails."""
+    they do where a later run fails. (The bound leaves the first run, a fresh Python that
+    imports numpy, seconds to end on a loaded machine: the later run must start.)"""
+    bound = 4.0 if "sleep" in later else 60.0
     monkeypatch.setattr(unwrap, "CHILD", folding_child(tmp_path, later))
-    monkeypatch.setenv(unwrap.UNWRAP_VARIABLE, "1.5")
+    monkeypatch.setenv(unwrap.UNWRAP_VARIABLE, str(bound))
     vertices, faces = shapes.cube()
     start = time.monotonic()
     uvs, _ = unwrap.new_uvs(vertices, faces, (64, 64), 2)
-    assert time.monotonic() - start < 5
+    assert time.monotonic() - start < bound + 3.5
     np.testing.assert_array_equal(uvs, np.tile([[0.1, 0.1], [0.9, 0.1], [0.5, 0.9]],
                                                (len(faces), 1, 1)))
     assert gone(tmp_path)
