@@ -90,10 +90,26 @@ def test_counts_that_will_not_fit_are_streamed_from_the_first_batch(soup, monkey
         streamed.counts()
 
 
-def test_kept_counts_hold_their_own_non_zeros_not_views_of_larger_arrays(soup, monkeypatch):
-    """A kept view of a larger array keeps all of it alive: a block of views cut from its batch
-    held the whole batch beside the copies scipy makes of smaller views, 1.5 x the counts at the
-    peak of a 1 M-face run. Whole batches are kept, as the rasteriser made them."""
+def test_a_run_that_streams_reads_its_counts_into_arrays_of_their_own(soup, monkeypatch):
+    """Once a run streams, no batch is read into the host arrays kept counts fill (where it
+    would hold them until its last batch went): only the batch that decided it lies there."""
+    total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", (total.data.nbytes + total.indices.nbytes) // 2)
+    reserved = []
+
+    class Spy(api._Kept):
+        def passing(self, batches):
+            for batch in super().passing(batches):
+                reserved.append(raster._reserve_of(batch.data) is not None)
+                yield batch
+
+    monkeypatch.setattr(api, "_Kept", Spy)
+    vbao_mesh.compute(*soup, **OPTIONS)
+    assert len(reserved) > 2 and reserved == [True] + [False] * (len(reserved) - 1)
+
+
+def kept_batches(soup, monkeypatch, **options):
+    """The batches that compute(soup, keep_counts=True) kept, 8 views a batch, and its result."""
     monkeypatch.setattr(raster, "MAX_BATCH", 8)       # two blocks of views per batch
     kept = []
 
@@ -103,11 +119,112 @@ def test_kept_counts_hold_their_own_non_zeros_not_views_of_larger_arrays(soup, m
             kept.extend(self.batches)
 
     monkeypatch.setattr(api, "_Kept", Spy)
-    vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
+    result = vbao_mesh.compute(*soup, keep_counts=True, **{**OPTIONS, **options})
     assert len(kept) > 2
+    return kept, result
+
+
+def test_kept_counts_hold_their_own_non_zeros_not_views_of_larger_arrays(soup, monkeypatch):
+    """A kept view of a larger array keeps all of it alive: a block of views cut from its batch
+    held the whole batch beside the copies scipy makes of smaller views, 1.5 x the counts at the
+    peak of a 1 M-face run. Whole batches are kept, as the rasteriser made them: each array a
+    window of its own size, and the windows of the host arrays they were read into lie one after
+    another from their start (the rest of those arrays is never written, so holds no memory)."""
+    kept, _ = kept_batches(soup, monkeypatch)
     for batch in kept:
         for array in (batch.data, batch.indices):
             assert array.base is None or array.base.nbytes == array.nbytes
+    for part in ("data", "indices"):
+        arrays = [getattr(batch, part) for batch in kept]
+        reserve = raster._reserve_of(arrays[0])
+        assert np.shares_memory(reserve[:1], arrays[0])
+        assert all(raster._reserve_of(array) is reserve for array in arrays)
+        assert np.shares_memory(raster._joined(arrays), reserve)
+
+
+@pytest.mark.parametrize("subpixel", [True, False])
+def test_kept_counts_are_stacked_without_a_second_copy_of_their_non_zeros(soup, monkeypatch,
+                                                                          subpixel):
+    """Stacking the kept batches into one array copied every non-zero (fresh pages: 5 to 21 %
+    of a 4 M-face run); now the stacked counts are the batches' own memory, and equal to
+    scipy's stack of them, dtypes and all."""
+    kept, result = kept_batches(soup, monkeypatch, subpixel=subpixel)
+    want = scipy.sparse.vstack(kept, format="csr")
+    counts = result.counts()
+    for part in ("data", "indices", "indptr"):
+        assert getattr(counts, part).dtype == getattr(want, part).dtype, part
+        np.testing.assert_array_equal(getattr(counts, part), getattr(want, part), err_msg=part)
+    assert counts.dtype == (np.float32 if subpixel else np.uint32)
+    assert np.shares_memory(counts.data, kept[0].data)
+    assert np.shares_memory(counts.indices, kept[-1].indices)
+
+
+def test_the_rasterisers_counts_are_its_batches_stacked(soup):
+    cameras = vbao_mesh.compute(*soup, viewpoints=42, resolution=(96, 72)).cameras()
+    rasteriser = raster.Rasteriser(*soup, cameras)
+    counts = rasteriser.counts()
+    want = scipy.sparse.vstack(list(rasteriser.count_batches()), format="csr")
+    for part in ("data", "indices", "indptr"):
+        assert getattr(counts, part).dtype == getattr(want, part).dtype, part
+        np.testing.assert_array_equal(getattr(counts, part), getattr(want, part), err_msg=part)
+    assert raster._reserve_of(counts.data) is not None
+
+
+def host_batches(host, rows):
+    """Batches of `rows` (per batch, per view: its (face, count) pairs) read into `host` as the
+    rasteriser reads them, float32 counts."""
+    batches = []
+    for batch in rows:
+        indptr = np.cumsum([0, *(len(view) for view in batch)])
+        faces, words = host.take(int(indptr[-1]), len(batch))
+        pairs = [pair for view in batch for pair in view]
+        faces[:] = [face for face, _ in pairs]
+        words.view(np.float32)[:] = [count for _, count in pairs]
+        batches.append(scipy.sparse.csr_array(
+            (words.view(np.float32), faces.view(np.int32), indptr.astype(np.int32)),
+            shape=(len(batch), 5)))
+    return batches
+
+
+def test_stacked_counts_are_scipys_stack_wherever_the_batches_lie():
+    """Joined without a copy when one reserve holds them in order, copied by scipy otherwise
+    (a batch that outgrew the reserve, batches of arrays of their own, or out of order): the
+    same sparse array, dtypes and all, with empty views and empty batches too."""
+    rows = [[[(0, 1.0), (3, 2.5)], []], [], [[(4, 0.25)]], [[(1, 7.0), (2, 1.0), (4, 3.0)]]]
+    own = [scipy.sparse.csr_array((np.array([c for _, c in sum(b, [])], np.float32),
+                                   np.array([f for f, _ in sum(b, [])], np.int32),
+                                   np.cumsum([0, *map(len, b)]).astype(np.int32)),
+                                  shape=(len(b), 5)) for b in rows]
+    want = scipy.sparse.vstack(own, format="csr")
+    joined = host_batches(raster.HostCounts(len(sum(rows, [])), 5), rows)
+    outgrown = host_batches(raster.HostCounts(2, 5), rows)    # reserves for 2 views only
+    assert raster._joined([batch.data for batch in joined]) is not None
+    assert raster._joined([batch.data for batch in outgrown]) is None
+    for batches in (joined, outgrown, own, joined[:1] + own[1:]):
+        got = raster.stacked_counts(batches)
+        for part in ("data", "indices", "indptr"):
+            assert getattr(got, part).dtype == getattr(want, part).dtype, part
+            np.testing.assert_array_equal(getattr(got, part), getattr(want, part), err_msg=part)
+    swapped = [joined[3], joined[0], joined[1], joined[2]]
+    assert raster._joined([batch.data for batch in swapped]) is None
+    np.testing.assert_array_equal(raster.stacked_counts(swapped).toarray(),
+                                  scipy.sparse.vstack(swapped).toarray())
+
+
+def test_a_results_counts_stay_as_they_are_when_other_runs_follow(soup):
+    """The host arrays a run reads its counts into are its own: no later run, of the same mesh
+    or another, on the same device, writes into a Result's counts."""
+    first = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
+    counts = first.counts()
+    before = {part: getattr(counts, part).copy() for part in ("data", "indices", "indptr")}
+    other = shapes.triangle_soup(80, seed=5)
+    for mesh, views in ((soup, 162), (other, 162), (soup, 42)):
+        vbao_mesh.compute(*mesh, keep_counts=True, viewpoints=views,
+                          resolution=(96, 72)).counts()
+        cameras = first.cameras()
+        raster.Rasteriser(*soup, cameras).counts()
+    for part, values in before.items():
+        np.testing.assert_array_equal(getattr(first.counts(), part), values, err_msg=part)
 
 
 def test_keep_counts_must_be_a_bool_or_none(soup):
@@ -205,9 +322,9 @@ def test_kept_batches_are_stacked_once_when_the_counts_are_first_asked_for(soup,
     """compute holds the kept counts once (its batches): stacking them into one array, which
     holds them a second time, waits for `counts()`, and happens once."""
     stacked = []
-    vstack = scipy.sparse.vstack
-    monkeypatch.setattr(scipy.sparse, "vstack", lambda *a, **k: stacked.append(1) or
-                        vstack(*a, **k))
+    stack = api.stacked_counts
+    monkeypatch.setattr(api, "stacked_counts", lambda *a, **k: stacked.append(1) or
+                        stack(*a, **k))
     kept = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS)
     assert stacked == []
     counts = kept.counts()

@@ -21,7 +21,8 @@ from .levels import checked_quality, estimated_error, levels, map_change, settle
 from .mesh import checked_mesh, used_vertices
 from .occlusion import (DEFAULT_CLIP, DEFAULT_TONE, checked_clip, checked_tone, face_to_vertex,
                         occlusion_from_pmi, smooth_vertex_values)
-from .raster import Progress, Rasteriser, checked_flag, checked_resolution
+from .raster import (HostCounts, Progress, Rasteriser, checked_flag, checked_resolution,
+                     stacked_counts)
 from .sphere import COUNTS, viewpoint_directions
 from .texels import TexelChannel, TexelPass
 from .visibility import DEFAULT_MEASURE, VisibilitySums, checked_measure, face_visibility
@@ -319,7 +320,9 @@ class _LevelRun:
         self.texels = texels   # whose sums the first pass's keys feed (one level only)
         self.sums = OrderedSums(weights)
         self.visibility: VisibilitySums | None = None
-        self.kept = _Kept(keep_counts, 0)
+        self.kept = _Kept(keep_counts, 0, HostCounts(len(rasteriser.camera_table),
+                                                     rasteriser.n_faces)
+                          if isinstance(rasteriser, Rasteriser) and texels is None else None)
         self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
         self.views = 0
 
@@ -332,8 +335,10 @@ class _LevelRun:
         passes = {} if marks is None else {"visible": marks}
         progress = self.progress and (lambda done, total: self.progress(span.start + done,
                                                                         views))
+        reading = {} if self.kept.host is None else {"host": self.kept.host}
         batches = self.kept.passing(
-            self.rasteriser.count_batches(progress, views=span, **passes) if self.texels is None
+            self.rasteriser.count_batches(progress, views=span, **passes, **reading)
+            if self.texels is None
             else self.texels.tapped(self.rasteriser, self.weights, progress, **passes,
                                     face_sums=self.visibility))
         if self.visibility is not None:
@@ -417,19 +422,21 @@ class KeptCounts:
 
     def matrix(self) -> scipy.sparse.csr_array:
         if self._stacked is None:
-            self._stacked = scipy.sparse.vstack(self._batches, format="csr")
+            self._stacked = stacked_counts(self._batches)
             self._batches = None
         return self._stacked
 
 
 class _Kept:
     """The batches of counts that pass through, kept as `keep` says (None: while the counts of
-    all `views`, extrapolated from the batches so far, fit the budget). A batch owns its arrays:
-    kept, it holds no more memory than its counts."""
+    all `views`, extrapolated from the batches so far, fit the budget). A batch owns its arrays,
+    or lies in the `host` arrays (a local rasteriser's, while the counts are kept) right after
+    the batch before: kept, it holds no more memory than its counts."""
 
-    def __init__(self, keep: bool | None, views: int):
+    def __init__(self, keep: bool | None, views: int, host: HostCounts | None = None):
         self.keep, self.views = keep, views
         self.batches: list[scipy.sparse.csr_array] | None = [] if keep is not False else None
+        self.host = host if self.batches is not None else None
         self.nbytes = self.rows = 0
 
     def passing(self, batches: Iterator[scipy.sparse.csr_array]
@@ -441,4 +448,6 @@ class _Kept:
                 self.rows += batch.shape[0]
                 if self.keep is None and self.nbytes * self.views > KEEP_COUNTS_BYTES * self.rows:
                     self.batches = None
+                    if self.host is not None:
+                        self.host.stop()
             yield batch

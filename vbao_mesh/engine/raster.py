@@ -200,12 +200,13 @@ class Rasteriser:
 
     def batches(self, with_items: bool = False, progress: Progress | None = None,
                 views: slice = slice(None), visible: np.ndarray | None = None,
-                with_keys: bool = False
+                with_keys: bool = False, host: HostCounts | None = None
                 ) -> Iterator[tuple[scipy.sparse.csr_array, np.ndarray | None]]:
         """Per batch of the cameras' `views` (default all), yield its counts, a sparse (B, F)
         array of `counts_dtype`, and its item buffers (B, H, W) uint32, or with `with_keys` its
         resolved keys (B, H, W) uint64, or None; with `visible` (`visibility_masks`), each
-        view's faces of non-zero count are marked there.
+        view's faces of non-zero count are marked there; with `host`, the counts are read into
+        its arrays while it is `active` (so that `stacked_counts` joins them without a copy).
 
         An item-buffer pixel holds the index of the face it sees, or 0xFFFFFFFF for background.
         A key holds the pixel's depth interpolant (float32 bits, inverted in perspective: a
@@ -214,8 +215,8 @@ class Rasteriser:
         items = ITEM_KEYS if with_keys else ITEM_FACES if with_items else 0
         launch = functools.partial(self._launch, items=items, visible=visible,
                                    visibility=RECORD_VISIBLE if visible is not None else 0)
-        return self._pipelined(launch, self._read_back, self.batch_size(items), progress,
-                               views)
+        read = functools.partial(self._read_back, host=host)
+        return self._pipelined(launch, read, self.batch_size(items), progress, views)
 
     def visibility_masks(self, views: int) -> np.ndarray:
         """Zeroed marks (views, W) uint32 of the faces that `views` views see, a bit per face,
@@ -268,16 +269,18 @@ class Rasteriser:
                                           # stay cleared)
 
     def count_batches(self, progress: Progress | None = None, views: slice = slice(None),
-                      visible: np.ndarray | None = None) -> Iterator[scipy.sparse.csr_array]:
+                      visible: np.ndarray | None = None, host: HostCounts | None = None
+                      ) -> Iterator[scipy.sparse.csr_array]:
         """Per batch of the cameras' `views` (default all), its counts, a sparse (B, F) array
-        of `counts_dtype` (and the `visible` marks, as `batches` writes them)."""
+        of `counts_dtype` (and the `visible` marks, and the `host` arrays, as `batches` takes
+        them)."""
         return (counts for counts, _ in self.batches(progress=progress, views=views,
-                                                     visible=visible))
+                                                     visible=visible, host=host))
 
     def counts(self, progress: Progress | None = None) -> scipy.sparse.csr_array:
         """Counts a(v, o) of every view, a sparse (V, F) array of `counts_dtype`."""
-        blocks = list(self.count_batches(progress))
-        return scipy.sparse.vstack(blocks, format="csr")  # csr_array blocks stack to one
+        host = HostCounts(len(self.camera_table), self.n_faces)
+        return stacked_counts(list(self.count_batches(progress, host=host)))
 
     def _scratch(self, buffers: dict[str, cl.Buffer], name: str, nbytes: int,
                  cleared: int | None = None) -> cl.Buffer:
@@ -341,18 +344,22 @@ class Rasteriser:
             self.mesh_corners, np.int32(visibility), visible_marks)
         return launched
 
-    def _read_back(self, launched: _Launched) -> Callable[[], tuple[scipy.sparse.csr_array,
-                                                                      np.ndarray | None]]:
-        """Wait for a launched batch and enqueue the copies of its outputs, which run before
-        any batch launched after: its buffers are then free for that batch. Returns what
-        gives its counts and item buffers (or None) once copied."""
+    def _read_back(self, launched: _Launched, host: HostCounts | None = None
+                   ) -> Callable[[], tuple[scipy.sparse.csr_array, np.ndarray | None]]:
+        """Wait for a launched batch and enqueue the copies of its outputs (its counts into
+        `host`'s arrays while it is active), which run before any batch launched after: its
+        buffers are then free for that batch. Returns what gives its counts and item buffers
+        (or None) once copied."""
         queue = self.rt.queue
         self._finished(launched)
         nonzeros = np.empty(launched.views, np.uint32)
         cl.enqueue_copy(queue, nonzeros, launched.nonzeros)
         indptr = np.zeros(len(nonzeros) + 1, np.int64)
         np.cumsum(nonzeros, out=indptr[1:])
-        faces, words = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
+        if host is not None and host.active:
+            faces, words = host.take(int(indptr[-1]), launched.views)
+        else:
+            faces, words = np.empty(indptr[-1], np.uint32), np.empty(indptr[-1], np.uint32)
         copies = [cl.enqueue_copy(queue, host[first:last], device,
                                   src_offset=4 * view * self.n_faces, is_blocking=False)
                   for view, (first, last) in enumerate(zip(indptr[:-1], indptr[1:]))
@@ -438,6 +445,116 @@ class _ReadBack:
         if self.copies:
             self.rt.wait(self.copies[-1], "reading counts back", holding=self)
         return self.assemble(self.indptr, self.faces, self.words), self.items
+
+
+class HostCounts:
+    """Host arrays that consecutive batches of `views` views' counts of `n_faces` faces are read
+    into, one after another, so that `stacked_counts` joins the batches without copying their
+    non-zeros. A pair of arrays (faces, count words, uint32) is reserved at a time for
+    RESERVE x the non-zeros per view so far times the views left: the pages no batch writes
+    are never touched, and hold no memory. Each batch's arrays are windows of its own size
+    (`_window`): scipy copies an array that is a small view of a larger one, to let the larger
+    go. Once `stop`ped (a run that streams its counts from then on), batches take arrays of
+    their own."""
+
+    def __init__(self, views: int, n_faces: int):
+        self.views_left, self.n_faces, self.active = views, n_faces, True
+        self.taken = self.taken_views = self.used = 0
+        self.faces = self.words = _Reserve(0)
+
+    def stop(self) -> None:
+        """Batches read from now on take arrays of their own; the reserved arrays are let go
+        (the batches read into them hold them as long as they live)."""
+        self.active, self.used = False, 0
+        self.faces = self.words = _Reserve(0)
+
+    def take(self, nonzeros: int, views: int) -> tuple[np.ndarray, np.ndarray]:
+        """Two uint32 arrays (faces, words) of `nonzeros` for the next batch, of `views`."""
+        self.taken, self.taken_views = self.taken + nonzeros, self.taken_views + views
+        if self.used + nonzeros > len(self.faces):
+            self._reserve(nonzeros, self.views_left - views)
+        self.views_left -= views
+        span = slice(self.used, self.used + nonzeros)
+        self.used += nonzeros
+        return _window(self.faces, span), _window(self.words, span)
+
+    def _reserve(self, nonzeros: int, later_views: int) -> None:
+        """New arrays for `nonzeros` and the expected non-zeros of `later_views` views (at most
+        a face each); just `nonzeros` where the system will not reserve that much."""
+        per_view = RESERVE * self.taken / max(1, self.taken_views)
+        later = int(min(per_view, self.n_faces) * max(0, later_views))
+        for size in (nonzeros + later, nonzeros):
+            try:
+                self.faces, self.words = _Reserve(size), _Reserve(size)
+                break
+            except MemoryError:
+                if size == nonzeros:
+                    raise
+        self.used = 0
+
+
+RESERVE = 2  # how many times the non-zeros per view so far a `HostCounts` reserves per view
+
+
+class _Reserve(np.ndarray):
+    """A uint32 array that `HostCounts` hands out in windows: a view of it taken as a plain
+    ndarray has the window, not the whole reserve, as its base (numpy's chain of bases stops
+    where the type changes)."""
+
+    def __new__(cls, size: int) -> "_Reserve":
+        return np.empty(size, np.uint32).view(cls)
+
+
+def _window(reserve: _Reserve, span: slice) -> np.ndarray:
+    """reserve[span] as a plain ndarray whose base is of its own size."""
+    return reserve[span].view(np.ndarray)
+
+
+def _reserve_of(part: np.ndarray) -> _Reserve | None:
+    """The whole `_Reserve` that `part` is a window of (through its chain of bases), or None."""
+    base = part.base
+    while isinstance(base, np.ndarray) and not isinstance(base, _Reserve):
+        base = base.base
+    while isinstance(base, _Reserve) and isinstance(base.base, _Reserve):
+        base = base.base
+    return base if isinstance(base, _Reserve) else None
+
+
+def stacked_counts(batches: list[scipy.sparse.csr_array]) -> scipy.sparse.csr_array:
+    """Batches of counts of consecutive views, (B_i, F) each, as one sparse (V, F) array,
+    equal to scipy.sparse.vstack's of them, dtypes and all; without a copy of their non-zeros
+    where each batch's lie right after the batch before's in one reserve (`HostCounts`) and
+    the indices fit int32 (the result then holds that memory, and the batches share it)."""
+    nonzeros = sum(batch.nnz for batch in batches)
+    if batches and max(nonzeros, batches[0].shape[1]) < 2**31:
+        data = _joined([batch.data for batch in batches])
+        indices = _joined([batch.indices for batch in batches])
+        if data is not None and indices is not None and indices.dtype == np.int32:
+            indptr = np.zeros(sum(batch.shape[0] for batch in batches) + 1, np.int32)
+            np.cumsum(np.concatenate([np.diff(batch.indptr) for batch in batches]),
+                      out=indptr[1:])
+            return scipy.sparse.csr_array((data, indices, indptr),
+                                          shape=(len(indptr) - 1, batches[0].shape[1]))
+    return scipy.sparse.vstack(batches, format="csr")  # csr_array blocks stack to one
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray | None:
+    """The 1-D `parts` as one array without a copy, where the non-empty ones are windows of
+    one `_Reserve`, one right after another, of one dtype; else None."""
+    parts = [part for part in parts if len(part)]
+    reserve = _reserve_of(parts[0]) if parts else None
+    if reserve is None:
+        return None
+    dtype = parts[0].dtype
+    start = address = parts[0].__array_interface__["data"][0]
+    for part in parts:
+        if (_reserve_of(part) is not reserve or part.dtype != dtype
+                or not part.flags.c_contiguous or part.__array_interface__["data"][0] != address):
+            return None
+        address += part.nbytes
+    first = (start - reserve.__array_interface__["data"][0]) // reserve.itemsize
+    return _window(reserve, slice(first, first + (address - start) // reserve.itemsize)
+                   ).view(dtype)
 
 
 def _decoded(words: np.ndarray, dtype: np.dtype) -> np.ndarray:
