@@ -3,14 +3,16 @@ run in a fresh process, the trees interleaved, so that the machine's swings touc
 
     .venv/bin/python benchmarks/same_run.py MESH TREE [TREE ...] [--subdivide L] [--rounds N]
                                             [--device NAME] [--viewpoints 162] [--resolution WxH]
-                                            [--counts]
+                                            [--counts | --keep-counts]
 
 Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
 kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
 seconds (the best of a second and third compute in that process; the first builds the kernels)
-with its CPU seconds and the machine's load (1-minute average) as it ended. `--counts` times
-the rasteriser alone instead: the kept counts of the views (`--viewpoints 32` is one batch of
-views, one launch of the kernel), no channel.
+with its CPU seconds (and of those, the system's: page faults, threads) and the machine's load
+(1-minute average) as it ended. `--counts` times the rasteriser alone instead: the kept counts
+of the views (`--viewpoints 32` is one batch of views, one launch of the kernel), no channel;
+`--keep-counts` times compute with keep_counts=True and the stacked counts asked for
+(`Result.counts()`). Each row ends with the process's peak resident memory (ru_maxrss).
 """
 from __future__ import annotations
 
@@ -21,9 +23,9 @@ import subprocess
 import sys
 
 RUN_ONE = r"""
-import json, sys, time
+import json, resource, sys, time
 from pathlib import Path
-tree, mesh, level, device, views, width, height, counts_only = sys.argv[1:9]
+tree, mesh, level, device, views, width, height, counts_only, keep = sys.argv[1:10]
 sys.path.insert(0, tree)
 import vbao_mesh.engine.opencl as opencl
 opencl.shipped_file = lambda folder, name: Path(tree) / folder / name
@@ -45,16 +47,23 @@ if counts_only == "1":
 best = None
 for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
+    system = resource.getrusage(resource.RUSAGE_SELF).ru_stime
     if counts_only == "1":
         rasteriser.counts()
         used = rasteriser.rt.device_name
     else:
-        used = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
-                       device=device or None).device
-    took = (time.perf_counter() - wall, time.process_time() - cpu)
+        result = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
+                         device=device or None, keep_counts=True if keep == "1" else None)
+        if keep == "1":
+            result.counts()
+        used = result.device
+        del result
+    took = (time.perf_counter() - wall, time.process_time() - cpu,
+            resource.getrusage(resource.RUSAGE_SELF).ru_stime - system)
     if run and (best is None or took[0] < best[0]):
         best = took
-print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], device=used)))
+print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], system=best[2], device=used,
+                      rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
 """
 
 
@@ -76,21 +85,25 @@ def main() -> int:
     parser.add_argument("--device", default="")
     parser.add_argument("--counts", action="store_true",
                         help="time the rasteriser's counts of the views alone, not compute")
+    parser.add_argument("--keep-counts", action="store_true",
+                        help="compute with keep_counts=True, and its counts() asked for")
     args = parser.parse_args()
     width, height = args.resolution.split("x")
     for round_number in range(args.rounds):
         for tree in args.trees:
             done = subprocess.run([sys.executable, "-c", RUN_ONE, tree, args.mesh,
                                    str(args.subdivide), args.device, str(args.viewpoints),
-                                   width, height, str(int(args.counts))],
+                                   width, height, str(int(args.counts)),
+                                   str(int(args.keep_counts))],
                                   capture_output=True, text=True)
             if done.returncode:
                 print(f"round {round_number + 1} {tree}: failed: {done.stderr.strip()}")
                 continue
             row = json.loads(done.stdout.splitlines()[-1])
             print(f"round {round_number + 1} {tree}: {row['faces']} faces, {row['wall']:.3f} s "
-                  f"wall ({row['cpu']:.2f} s CPU) on {row['device']}, load "
-                  f"{os.getloadavg()[0]:.1f}", flush=True)
+                  f"wall ({row['cpu']:.2f} s CPU, {row['system']:.2f} in the system) on "
+                  f"{row['device']}, load "
+                  f"{os.getloadavg()[0]:.1f}, peak RSS {row['rss']:,.0f} MiB", flush=True)
     return 0
 
 
