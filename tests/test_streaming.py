@@ -211,6 +211,56 @@ def test_stacked_counts_are_scipys_stack_wherever_the_batches_lie():
                                   scipy.sparse.vstack(swapped).toarray())
 
 
+def reserve_ends(batches):
+    """Per reserve the batches were read into, in order: where it ends and where the batch
+    that made it ends, in non-zeros taken in all."""
+    ends, taken, last = [], 0, None
+    for batch in batches:
+        reserve = raster._reserve_of(batch.data)
+        if reserve is not None and reserve is not last:
+            ends.append((taken + len(reserve), taken + batch.nnz))
+            last = reserve
+        taken += batch.nnz
+    return ends
+
+
+def test_host_arrays_with_a_budget_never_reserve_past_it():
+    """A run that may stream keeps no more than its budget of non-zeros, so it reserves no
+    more either (at 4 M faces and 642 views the reserve asked for ~6 GB of address space per
+    array): no reserve ends past the budget, save by the batch that has to fit."""
+    rows = [[[(0, 1.0), (3, 2.5)], [(1, 1.0)]], [[(4, 0.25)]], [[(1, 7.0), (2, 1.0), (4, 3.0)]],
+            [[(0, 2.0), (2, 1.0)]]]
+    views = 40
+    unbudgeted = reserve_ends(host_batches(raster.HostCounts(views, 5), rows))
+    assert unbudgeted[0][0] > 6    # without a budget the first reserve is for all 40 views
+    for budget in (2, 4, 6):
+        ends = reserve_ends(host_batches(raster.HostCounts(views, 5, budget=budget), rows))
+        assert ends and all(end <= max(budget, batch) for end, batch in ends), (budget, ends)
+
+
+def test_a_run_that_may_stream_reserves_no_more_than_its_budget(soup, monkeypatch):
+    """keep_counts=None keeps at most KEEP_COUNTS_BYTES of non-zeros (8 bytes each), so its host
+    arrays reserve no more than that, where keep_counts=True, which keeps them all, reserves
+    for all the views; the counts it keeps are those of keep_counts=True, bit for bit."""
+    reserved = []
+
+    class Spy(raster.HostCounts):
+        def _reserve(self, nonzeros, later_views):
+            super()._reserve(nonzeros, later_views)
+            reserved.append(self.taken - nonzeros + len(self.faces))
+
+    monkeypatch.setattr(api, "HostCounts", Spy)
+    total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
+    assert max(reserved) > total.nnz         # it reserves past the counts it keeps
+    budget = (max(reserved) + total.nnz) // 2   # non-zeros: all the counts fit, with room
+    monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", 8 * budget)
+    reserved.clear()
+    kept = vbao_mesh.compute(*soup, **OPTIONS).counts()
+    assert reserved and max(reserved) <= budget
+    for part in ("data", "indices", "indptr"):
+        np.testing.assert_array_equal(getattr(kept, part), getattr(total, part), err_msg=part)
+
+
 def test_a_results_counts_stay_as_they_are_when_other_runs_follow(soup):
     """The host arrays a run reads its counts into are its own: no later run, of the same mesh
     or another, on the same device, writes into a Result's counts."""

@@ -320,9 +320,11 @@ class _LevelRun:
         self.texels = texels   # whose sums the first pass's keys feed (one level only)
         self.sums = OrderedSums(weights)
         self.visibility: VisibilitySums | None = None
-        self.kept = _Kept(keep_counts, 0, HostCounts(len(rasteriser.camera_table),
-                                                     rasteriser.n_faces)
-                          if isinstance(rasteriser, Rasteriser) and texels is None else None)
+        # a run that may stream keeps (so reserves) at most its budget, 8 bytes a non-zero
+        self.kept = _Kept(keep_counts, 0, HostCounts(
+            len(rasteriser.camera_table), rasteriser.n_faces,
+            KEEP_COUNTS_BYTES // 8 if keep_counts is None else None)
+            if isinstance(rasteriser, Rasteriser) and texels is None else None)
         self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
         self.views = 0
 

@@ -452,13 +452,14 @@ class HostCounts:
     into, one after another, so that `stacked_counts` joins the batches without copying their
     non-zeros. A pair of arrays (faces, count words, uint32) is reserved at a time for
     RESERVE x the non-zeros per view so far times the views left: the pages no batch writes
-    are never touched, and hold no memory. Each batch's arrays are windows of its own size
-    (`_window`): scipy copies an array that is a small view of a larger one, to let the larger
-    go. Once `stop`ped (a run that streams its counts from then on), batches take arrays of
+    are never touched, and hold no memory; with a `budget` (the non-zeros a run that may stream
+    keeps at most), no reserve ends past it, save for a batch that has to fit. Each batch's
+    arrays are windows of its own size (`_window`): scipy copies an array that is a small view
+    of a larger one, to let the larger go. Once `stop`ped (a run that streams its counts from then on), batches take arrays of
     their own."""
 
-    def __init__(self, views: int, n_faces: int):
-        self.views_left, self.n_faces, self.active = views, n_faces, True
+    def __init__(self, views: int, n_faces: int, budget: int | None = None):
+        self.views_left, self.n_faces, self.budget, self.active = views, n_faces, budget, True
         self.taken = self.taken_views = self.used = 0
         self.faces = self.words = _Reserve(0)
 
@@ -480,9 +481,12 @@ class HostCounts:
 
     def _reserve(self, nonzeros: int, later_views: int) -> None:
         """New arrays for `nonzeros` and the expected non-zeros of `later_views` views (at most
-        a face each); just `nonzeros` where the system will not reserve that much."""
+        a face each, and within the `budget` of non-zeros taken in all); just `nonzeros` where
+        the system will not reserve that much."""
         per_view = RESERVE * self.taken / max(1, self.taken_views)
         later = int(min(per_view, self.n_faces) * max(0, later_views))
+        if self.budget is not None:
+            later = min(later, max(0, self.budget - self.taken))
         for size in (nonzeros + later, nonzeros):
             try:
                 self.faces, self.words = _Reserve(size), _Reserve(size)
