@@ -9,11 +9,13 @@ run in a fresh process, the trees interleaved, so that the machine's swings touc
 Each TREE is a checkout (a `git worktree add` of another commit, say); its package and its
 kernels/*.cl are used, whatever this venv has installed. Prints, per tree, each round's warm
 seconds (the best of a second and third compute in that process; the first builds the kernels)
-with its CPU seconds and the machine's load (1-minute average) as it ended. `--counts` times
-the rasteriser alone instead: the kept counts of the views (`--viewpoints 32` is one batch of
-views, one launch of the kernel), no channel. `--keep-counts` is compute's (none: its default);
-a compute's time is that of its map (`ao_face`), or with `--view-measures` of its map and
-`vmi` (a streamed run's second pass, where the result makes it when first read).
+with its CPU seconds (and of those, the system's: page faults, threads) and the machine's load
+(1-minute average) as it ended. `--counts` times the rasteriser alone instead: the kept counts
+of the views (`--viewpoints 32` is one batch of views, one launch of the kernel), no channel.
+`--keep-counts` is compute's (none: its default; true: the stacked counts, `Result.counts()`,
+asked for too); a compute's time is that of its map (`ao_face`), or with `--view-measures` of
+its map and `vmi` (a streamed run's second pass, where the result makes it when first read).
+Each row ends with the process's peak resident memory (ru_maxrss).
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import subprocess
 import sys
 
 RUN_ONE = r"""
-import json, sys, time
+import json, resource, sys, time
 from pathlib import Path
 tree, mesh, level, device, views, width, height, counts_only, keep, measures = sys.argv[1:11]
 keep_counts = {"none": None, "true": True, "false": False}[keep]
@@ -49,6 +51,7 @@ if counts_only == "1":
 best = None
 for run in range(3):
     wall, cpu = time.perf_counter(), time.process_time()
+    system = resource.getrusage(resource.RUSAGE_SELF).ru_stime
     if counts_only == "1":
         rasteriser.counts()
         used = rasteriser.rt.device_name
@@ -56,11 +59,16 @@ for run in range(3):
         result = compute(vertices, faces, viewpoints=int(views), resolution=resolution,
                          device=device or None, keep_counts=keep_counts)
         result.ao_face if measures == "0" else result.vmi
+        if keep_counts:
+            result.counts()
         used = result.device
-    took = (time.perf_counter() - wall, time.process_time() - cpu)
+        del result
+    took = (time.perf_counter() - wall, time.process_time() - cpu,
+            resource.getrusage(resource.RUSAGE_SELF).ru_stime - system)
     if run and (best is None or took[0] < best[0]):
         best = took
-print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], device=used)))
+print(json.dumps(dict(faces=len(faces), wall=best[0], cpu=best[1], system=best[2], device=used,
+                      rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
 """
 
 
@@ -100,8 +108,9 @@ def main() -> int:
                 continue
             row = json.loads(done.stdout.splitlines()[-1])
             print(f"round {round_number + 1} {tree}: {row['faces']} faces, {row['wall']:.3f} s "
-                  f"wall ({row['cpu']:.2f} s CPU) on {row['device']}, load "
-                  f"{os.getloadavg()[0]:.1f}", flush=True)
+                  f"wall ({row['cpu']:.2f} s CPU, {row['system']:.2f} in the system) on "
+                  f"{row['device']}, load "
+                  f"{os.getloadavg()[0]:.1f}, peak RSS {row['rss']:,.0f} MiB", flush=True)
     return 0
 
 
