@@ -59,6 +59,21 @@ def test_counts_that_were_not_kept_are_a_clear_error(soup):
             method()
 
 
+def kept_batches_seen(monkeypatch, seen) -> list:
+    """What `seen(kept, batch)` says of each batch as a run's `api._Kept` passes it on, in
+    order (the list fills as the run goes)."""
+    said = []
+
+    class Spy(api._Kept):
+        def passing(self, batches):
+            for batch in super().passing(batches):
+                said.append(seen(self, batch))
+                yield batch
+
+    monkeypatch.setattr(api, "_Kept", Spy)
+    return said
+
+
 def test_by_default_counts_are_kept_within_the_memory_budget_and_streamed_beyond(soup,
                                                                                  monkeypatch):
     assert vbao_mesh.compute(*soup, **OPTIONS).counts().nnz > 0
@@ -75,15 +90,8 @@ def test_counts_that_will_not_fit_are_streamed_from_the_first_batch(soup, monkey
     (the peak memory of a 4 M-face run)."""
     total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
     monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", (total.data.nbytes + total.indices.nbytes) // 2)
-    held = []
-
-    class Spy(api._Kept):
-        def passing(self, batches):
-            for batch in super().passing(batches):
-                held.append(0 if self.batches is None else len(self.batches))
-                yield batch
-
-    monkeypatch.setattr(api, "_Kept", Spy)
+    held = kept_batches_seen(monkeypatch, lambda kept, batch: 0 if kept.batches is None
+                             else len(kept.batches))
     streamed = vbao_mesh.compute(*soup, **OPTIONS)
     assert len(held) > 2 and held == [0] * len(held)
     with pytest.raises(ValueError, match="keep_counts=True"):
@@ -95,15 +103,8 @@ def test_a_run_that_streams_reads_its_counts_into_arrays_of_their_own(soup, monk
     would hold them until its last batch went): only the batch that decided it lies there."""
     total = vbao_mesh.compute(*soup, keep_counts=True, **OPTIONS).counts()
     monkeypatch.setattr(api, "KEEP_COUNTS_BYTES", (total.data.nbytes + total.indices.nbytes) // 2)
-    reserved = []
-
-    class Spy(api._Kept):
-        def passing(self, batches):
-            for batch in super().passing(batches):
-                reserved.append(raster._reserve_of(batch.data) is not None)
-                yield batch
-
-    monkeypatch.setattr(api, "_Kept", Spy)
+    reserved = kept_batches_seen(monkeypatch,
+                                 lambda kept, batch: raster._reserve_of(batch.data) is not None)
     vbao_mesh.compute(*soup, **OPTIONS)
     assert len(reserved) > 2 and reserved == [True] + [False] * (len(reserved) - 1)
 
