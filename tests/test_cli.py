@@ -1,6 +1,8 @@
 """The `vbao` command line: the front door prints a summary, bad input is one line and exit 2."""
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -52,6 +54,38 @@ def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
     monkeypatch.setattr(vbao_mesh.cli.demo, "run", interrupted)
     assert main(["demo"]) == 130
     assert capsys.readouterr().err == "vbao: interrupted\n"
+
+
+# `vbao` whose command is over but for a thread the interpreter joins as it ends (a library's
+# worker, say): it prints "ended", and Ctrl-C comes while the interpreter waits on that thread
+ENDING = """
+import sys, threading, time
+import vbao_mesh.cli.main
+cli = sys.modules["vbao_mesh.cli.main"]
+def finished(argv):
+    threading.Thread(target=time.sleep, args=(30,)).start()
+    print("ended", flush=True)
+    return 0
+cli.main = finished
+sys.exit(cli.run(["demo"]))
+"""
+
+
+def test_ctrl_c_while_the_interpreter_ends_ends_it_at_once_and_silently():
+    """Once the command is over (its last line written, everything cleaned up), a Ctrl-C while
+    the interpreter ends stops it at once as interrupted (SIGINT, 130 to a shell), with no
+    "Exception ignored ... KeyboardInterrupt" traceback from the interpreter's shutdown (a
+    second Ctrl-C during a batch's shutdown met it)."""
+    child = subprocess.Popen([sys.executable, "-c", ENDING], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline() == "ended\n"
+        time.sleep(0.5)   # main has returned: the interpreter is joining the thread
+        child.send_signal(signal.SIGINT)
+        _, err = child.communicate(timeout=10)
+    finally:
+        child.kill()
+    assert child.returncode == -signal.SIGINT and err == "", (child.returncode, err)
 
 
 def test_a_bad_clip_is_one_line_and_exit_2(capsys):

@@ -124,13 +124,16 @@ def build_parser() -> argparse.ArgumentParser:
 def run(argv: list[str] | None = None) -> int:
     """`vbao` as a program: `main`'s exit status, and where a kernel was left running on a
     device (an interrupt, a kernel past its bound), the process ends at once with it
-    (os._exit, output flushed): neither PoCL's threads nor a waiting thread hold its end."""
+    (os._exit, output flushed): neither PoCL's threads nor a waiting thread hold its end.
+    Once the command is over, Ctrl-C ends the process at once, as interrupted (SIG_DFL:
+    no traceback from the interpreter's shutdown while it joins a library's threads)."""
     code = main(argv)
     opencl = opencl_module()
     if opencl is not None and opencl.kernels_left_running():
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
         os._exit(code)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     return code
 
 
