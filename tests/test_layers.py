@@ -16,8 +16,8 @@ import pytest
 import vbao_mesh
 
 PACKAGE = Path(vbao_mesh.__file__).parent
-LAYERS = {"files": 0, "shipped": 0, "settings": 0, "signals": 0, "engine": 1, "applications": 2, "meshlab": 3,
-          "pictures": 3, "cluster": 3, "": 4, "cli": 5, "__main__": 6}
+LAYERS = {"files": 0, "shipped": 0, "settings": 0, "signals": 0, "engine": 1, "applications": 2,
+          "meshlab": 3, "pictures": 3, "cluster": 3, "": 4, "cli": 5, "__main__": 6}
 
 
 def module_name(path: Path) -> str:

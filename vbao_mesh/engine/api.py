@@ -42,9 +42,10 @@ class Result:
     seen, a_v) are also properties here (a streamed run makes vmi, mi and pmi_v, and so
     best_view, when one is first read: a second pass over the views, `compute`'s keep_counts).
     visibility (F,) float64 in [0, 1]: formula (8)'s cosine-weighted visible fraction of each
-    face over the views (`engine.visibility`), 0 where unseen; None under measure "pmi", where it is not computed (it costs a tenth to a third of
-    the run; `reweighted(..., measure="visibility")` computes it from kept counts). ao_face
-    (F,) float64 in [0, 1] (1 open, 0 occluded or unseen) follows the measure:
+    face over the views (`engine.visibility`), 0 where unseen; None under measure "pmi", where
+    it is not computed (it costs a tenth to a third of the run; `reweighted(...,
+    measure="visibility")` computes it from kept counts). ao_face (F,) float64 in [0, 1] (1
+    open, 0 occluded or unseen) follows the measure:
     "pmi", PMI mapped with the percentiles clip = (low, high) and the tone ("linear" or
     "equalised", `occlusion_from_pmi`); "visibility", the visibility itself (no clip, no tone).
     quality: the target mean |dAO| asked for, or None; level: the sphere level of the views
@@ -323,11 +324,12 @@ class _LevelRun:
         self.texels = texels   # whose sums the first pass's keys feed (one level only)
         self.sums = OrderedSums(weights)
         self.visibility: VisibilitySums | None = None
-        # a run that may stream keeps (so reserves) at most its budget, 8 bytes a non-zero
-        self.kept = _Kept(keep_counts, 0, HostCounts(
-            len(rasteriser.camera_table), rasteriser.n_faces,
-            KEEP_COUNTS_BYTES // 8 if keep_counts is None else None)
-            if isinstance(rasteriser, Rasteriser) and texels is None else None)
+        host = None   # where a local rasteriser reads the counts it keeps
+        if isinstance(rasteriser, Rasteriser) and texels is None:
+            # a run that may stream keeps (so reserves) at most its budget, 8 bytes a non-zero
+            host = HostCounts(len(rasteriser.camera_table), rasteriser.n_faces,
+                              KEEP_COUNTS_BYTES // 8 if keep_counts is None else None)
+        self.kept = _Kept(keep_counts, 0, host)
         self.marks: list[np.ndarray] | None = []   # the first pass's visibility marks
         self.views = 0
 

@@ -455,8 +455,8 @@ class HostCounts:
     are never touched, and hold no memory; with a `budget` (the non-zeros a run that may stream
     keeps at most), no reserve ends past it, save for a batch that has to fit. Each batch's
     arrays are windows of its own size (`_window`): scipy copies an array that is a small view
-    of a larger one, to let the larger go. Once `stop`ped (a run that streams its counts from then on), batches take arrays of
-    their own."""
+    of a larger one, to let the larger go. Once `stop`ped (a run that streams its counts from
+    then on), batches take arrays of their own."""
 
     def __init__(self, views: int, n_faces: int, budget: int | None = None):
         self.views_left, self.n_faces, self.budget, self.active = views, n_faces, budget, True

@@ -213,9 +213,11 @@ def apply(meshset: pymeshlab.MeshSet, **options: Any) -> dict:
                      tone=value["tone"], measure=value["measure"], subpixel=value["subpixel"],
                      quality=value["quality"], device=value["device"], progress=progress,
                      keep_counts=needs_counts or None, client=client)
-    second_pass = time.perf_counter()   # the report's I(V, O) and best view: a streamed run's
-    result.channel.view_measures.made(progress)  # second pass, now, with its progress (views
-    second_pass = time.perf_counter() - second_pass  # V..2V of 2V), in the report's seconds
+    # the report's I(V, O) and best view: a streamed run's second pass, made now with its
+    # progress (views V..2V of 2V) and counted in the report's seconds
+    started = time.perf_counter()
+    result.channel.view_measures.made(progress)
+    second_pass = time.perf_counter() - started
     if isinstance(importance, str):
         result = result.reweighted(importance_preset(result, importance))
     colour = value["colour"]
