@@ -103,7 +103,8 @@ def work(tmp_path) -> Path:
 def pytest_runtest_makereport(item, call):
     """Where no OpenCL device builds kernels here (pip's PoCL alone on AMD Zen 5), a test that
     needed one, and got vbao's one-line refusal (DeviceError, raised or behind the error
-    raised), is skipped with that line."""
+    raised, or its line written by a `vbao` the test ran, in this process or a child, and
+    shown in the failure or the output captured), is skipped with that line."""
     outcome = yield
     report = outcome.get_result()
     if USABLE or call.excinfo is None or report.when == "teardown":
@@ -112,10 +113,16 @@ def pytest_runtest_makereport(item, call):
     error = call.excinfo.value
     while error is not None and not isinstance(error, DeviceError):
         error = error.__cause__ or error.__context__
+    if error is None:
+        shown = "\n".join([report.longreprtext, *(text for _, text in report.sections)])
+        error = next((line.strip() for line in shown.splitlines() if REFUSAL in line), None)
     if error is not None:
         report.outcome = "skipped"
         report.longrepr = (str(item.path), item.location[1] or 0,
                            f"Skipped: no OpenCL device builds kernels here: {error}")
+
+
+REFUSAL = "cannot build vbao's kernels"  # DeviceError's words for a device whose compiler fails
 
 
 @pytest.fixture(scope="session")
