@@ -127,3 +127,19 @@ def test_box_is_the_lowest_and_highest_coordinate_on_each_axis():
     low, high = mesh.box(points)
     np.testing.assert_array_equal(low, [-3.0, -5.0, -7.0])
     np.testing.assert_array_equal(high, [1.0, 4.0, 2.5])
+
+
+@pytest.mark.parametrize("top", [40, 2**32 - 1])
+def test_undirected_edges_are_numpys_unique_rows_of_the_sorted_sides(top):
+    """Edges, each side's edge and the uses equal np.unique(axis=0, return_inverse=True,
+    return_counts=True) of the sides sorted lower index first, with repeated edges, degenerate
+    faces and indices up to 2^32 - 1 (the 64-bit key must not overflow)."""
+    rng = np.random.default_rng(7)
+    faces = rng.integers(top - 40, top + 1, size=(300, 3), dtype=np.int64)
+    faces[:20, 2] = faces[:20, 1]  # a repeated vertex: a collapsed side
+    sides = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    expected = np.unique(sides, axis=0, return_inverse=True, return_counts=True)
+    got = mesh.undirected_edges(faces)
+    for g, e in zip(got, expected):
+        assert g.dtype == np.int64 and np.array_equal(g, e.reshape(g.shape))
+    assert np.array_equal(got[0][got[1]], sides)

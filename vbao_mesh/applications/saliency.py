@@ -13,6 +13,7 @@ import scipy.sparse
 from scipy.special import xlogy
 
 from ..engine.channel import joint_matrix, posterior_matrix
+from ..engine.mesh import undirected_edges
 
 if TYPE_CHECKING:
     from ..engine.api import Result
@@ -28,13 +29,12 @@ def edge_adjacent_pairs(faces: np.ndarray) -> np.ndarray:
     and the collapsed edges of degenerate faces join nothing.
     """
     faces = np.asarray(faces, dtype=np.int64)
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    edges, edge_id, _ = undirected_edges(faces)
     owner = np.repeat(np.arange(len(faces)), 3)
-    proper = edges[:, 0] != edges[:, 1]
-    _, edge_id = np.unique(edges[proper], axis=0, return_inverse=True)
+    proper = edges[edge_id, 0] != edges[edge_id, 1]
     incidence = scipy.sparse.csr_array(
-        (np.ones(len(edge_id)), (owner[proper], edge_id.ravel())),
-        shape=(len(faces), int(edge_id.max(initial=-1)) + 1))
+        (np.ones(int(proper.sum())), (owner[proper], edge_id[proper])),
+        shape=(len(faces), len(edges)))
     shared = scipy.sparse.triu(incidence @ incidence.T, k=1, format="csr")
     shared.sort_indices()
     shared = shared.tocoo()

@@ -1,6 +1,8 @@
 """Validation of triangle meshes given as arrays; every problem is one clear ValueError."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 MAX_FACES = 2**32 - 2  # face ids are 32-bit in the item buffer, one value marks the background
@@ -87,17 +89,37 @@ _SPREAD_BITS = np.array([sum(((i >> bit) & 1) << (3 * bit) for bit in range(MORT
                          for i in range(2**MORTON_BITS)], dtype=np.uint16)
 
 
-def subdivided(vertices: np.ndarray, faces: np.ndarray,
-               levels: int) -> tuple[np.ndarray, np.ndarray]:
-    """Midpoint subdivision, `levels` times: each triangle becomes four, each edge gets its
-    midpoint once (shared by both sides). Vertices (N, 3) float64 keep their indices first;
-    faces (4^levels F, 3) int64."""
+def undirected_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The edges of faces (F, 3), whose indices lie below 2^32, as np.unique(axis=0) gives
+    them from the sides sorted lower index first, but through one 64-bit key per side (numpy
+    sorts rows as records, 10 to 20 times slower): the edges (E, 2) int64 in lexicographic
+    order, the edge (3F,) of each side (sides 0-1, 1-2, 2-0 of each face in turn), and the
+    sides (E,) that use each edge."""
+    faces = np.asarray(faces, dtype=np.int64)
+    first, second = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    keys = (np.minimum(first, second).astype(np.uint64) << np.uint64(32)
+            | np.maximum(first, second).astype(np.uint64))
+    keys, edge_of, uses = np.unique(keys, return_inverse=True, return_counts=True)
+    edges = np.stack([keys >> np.uint64(32), keys & np.uint64(0xFFFFFFFF)], axis=1)
+    return edges.astype(np.int64), edge_of, uses
+
+
+def halfway(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The midpoints (M, 3) of the segments from a (M, 3) to b (M, 3)."""
+    return (a + b) / 2.0
+
+
+def subdivided(vertices: np.ndarray, faces: np.ndarray, levels: int,
+               midpoint: Callable[[np.ndarray, np.ndarray], np.ndarray] = halfway
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint subdivision, `levels` times: each triangle becomes four, each edge gets one new
+    vertex, `midpoint(a, b)` of its ends (M, 3) each, shared by both sides. Vertices (N, 3)
+    float64 keep their indices first; faces (4^levels F, 3) int64."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     for _ in range(levels):
-        edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-        unique_edges, edge_of = np.unique(edges, axis=0, return_inverse=True)
-        midpoints = (vertices[unique_edges[:, 0]] + vertices[unique_edges[:, 1]]) / 2.0
+        edges, edge_of, _ = undirected_edges(faces)
+        midpoints = midpoint(vertices[edges[:, 0]], vertices[edges[:, 1]])
         m = (edge_of.reshape(-1, 3) + len(vertices)).T  # m[0]: edge 0-1, m[1]: 1-2, m[2]: 2-0
         a, b, c = faces.T
         faces = np.stack([np.stack(t, axis=1) for t in

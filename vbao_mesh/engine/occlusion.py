@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.special
 
+from .mesh import undirected_edges
 
 DEFAULT_CLIP = (2.0, 98.0)  # percentiles of PMI over the seen faces, by face count (README)
 TONES = ("linear", "equalised")
@@ -223,7 +224,7 @@ def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
         faces = faces[seen]
     n = len(values)
     edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    undirected, uses = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
+    undirected, _, uses = undirected_edges(faces)
     border = undirected[uses == 1]
     on_border = np.zeros(n, dtype=bool)
     on_border[border.ravel()] = True

@@ -5,6 +5,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .mesh import subdivided
+
 MAX_LEVEL = 5
 COUNTS = tuple(10 * 4**level + 2 for level in range(MAX_LEVEL + 1))  # 12, 42, ..., 10242
 
@@ -38,18 +40,15 @@ def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
     if level == 0:
         points = _ICOSAHEDRON_VERTICES / np.linalg.norm(_ICOSAHEDRON_VERTICES, axis=1)[:, None]
         return _read_only(points), _read_only(_ICOSAHEDRON_FACES.copy())
-    points, faces = icosphere(level - 1)
-    # Each edge gets one new midpoint; old points keep their indices, so levels nest.
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    unique_edges, edge_of = np.unique(edges, axis=0, return_inverse=True)
-    midpoints = points[unique_edges[:, 0]] + points[unique_edges[:, 1]]
-    midpoints /= np.linalg.norm(midpoints, axis=1)[:, None]
-    m = (edge_of.reshape(-1, 3) + len(points)).T  # m[0]: edge 0-1, m[1]: 1-2, m[2]: 2-0
-    a, b, c = faces.T
-    finer = np.stack([np.stack(t, axis=1) for t in
-                      ((a, m[0], m[2]), (b, m[1], m[0]), (c, m[2], m[1]), (m[0], m[1], m[2]))],
-                     axis=1).reshape(-1, 3)
-    return _read_only(np.vstack([points, midpoints])), _read_only(finer)
+    # Each edge gets one new point; old points keep their indices, so levels nest.
+    points, faces = subdivided(*icosphere(level - 1), 1, midpoint=_on_sphere)
+    return _read_only(points), _read_only(faces)
+
+
+def _on_sphere(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The unit vectors (M, 3) halfway between unit vectors a (M, 3) and b (M, 3)."""
+    middle = a + b
+    return middle / np.linalg.norm(middle, axis=1)[:, None]
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
