@@ -76,6 +76,7 @@ MESHES = {"beast": "beast.ply", "lucy": "lucy.ply", "nefertiti": "nefertiti.ply"
 REFERENCE_VIEWS, REFERENCE_RESOLUTION, REFERENCE_RAYS = 642, (2560, 1920), 2048
 TARGET_MEAN, TARGET_P99 = 0.02, 0.08
 DEFAULTS = "defaults"  # the setting of `compute`'s defaults timed beside Embree's cast
+CENTRES = "defaults, pixel centres only"  # the same with subpixel=False
 GRIDS = {  # views, resolutions, MeshLab's rays
     "full": ((12, 42, 162, 642), ((320, 240), (640, 480), (1280, 960), (2560, 1920)),
              (16, 32, 64, 128, 256, 512)),
@@ -147,7 +148,9 @@ def embree_cells(name: str, vertices: np.ndarray, faces: np.ndarray,
     """`compute`'s defaults timed (best of `repeats`), then Embree casting one ray through every
     pixel centre of the same cameras (benchmarks.md's "Millions of faces"), both printed; where
     the defaults streamed the counts (and so rasterised the views twice), also with the counts
-    kept (one pass). Their cells carry no error (NaN)."""
+    kept (one pass); then the defaults with `subpixel=False`, the pixel-centre counts that
+    Embree's cast finds, without SPEC §3's areas of small faces. Their cells carry no error
+    (NaN)."""
     result, wall, cpu = timed(lambda: compute(vertices, faces), repeats)
     width, height = result.cameras().resolution
     streamed = result.pixel_counts is None
@@ -166,6 +169,10 @@ def embree_cells(name: str, vertices: np.ndarray, faces: np.ndarray,
         print(f"  vbao defaults, counts kept (one pass): {kept[0]:.2f} s ({kept[1]:.2f} s CPU), "
               f"load {load():.1f}", flush=True)
         timings.append(("vbao", "defaults, counts kept", kept))
+    centres = timed(lambda: compute(vertices, faces, subpixel=False), repeats)[1:]
+    print(f"  vbao defaults, pixel centres only (subpixel=False, what Embree's cast finds): "
+          f"{centres[0]:.2f} s ({centres[1]:.2f} s CPU), load {load():.1f}", flush=True)
+    timings.append(("vbao", CENTRES, centres))
     return [Cell(name, len(faces), method, setting, *seconds, float("nan"), float("nan"), load())
             for method, setting, seconds in timings]
 
@@ -223,10 +230,11 @@ def cheapest(cells: list[Cell], method: str, mean: float, p99: float) -> Cell | 
 
 
 def against_embree(cells: list[Cell]) -> None:
-    """Our defaults' seconds (and with the counts kept, where measured) over Embree's ray per
-    pixel, where `embree_cells` measured them (cells of one mesh)."""
+    """Our defaults' seconds (and with the counts kept, and with pixel centres only, where
+    measured) over Embree's ray per pixel, where `embree_cells` measured them (cells of one
+    mesh)."""
     cast = {c.setting: c for c in cells if c.method in ("vbao", "embree")
-            and c.setting in (DEFAULTS, "defaults, counts kept", "a ray per pixel")}
+            and c.setting in (DEFAULTS, "defaults, counts kept", CENTRES, "a ray per pixel")}
     embree = cast.pop("a ray per pixel", None)
     for setting, cell in cast.items() if embree else ():
         print(f"  our {setting} / Embree's ray per pixel of their cameras: "
