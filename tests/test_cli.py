@@ -127,11 +127,29 @@ def test_bench_prints_a_scale_series_of_subdivided_meshes(tmp_path):
     meshes.save_current_mesh(str(mesh))
     done = subprocess.run([sys.executable, "-m", "vbao_mesh", "bench", str(mesh), "--subdivide",
                            "0", "1", "--viewpoints", "12", "--resolutions", "64x48",
-                           "--repeats", "1"], capture_output=True, text=True, check=True)
+                           "--repeats", "1"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
     rows = [line.split() for line in done.stdout.splitlines() if line.split()[:1] in (["0"],
                                                                                      ["1"])]
     assert [(row[0], row[1]) for row in rows] == [("0", "12"), ("1", "48")], done.stdout
     assert all(float(row[2]) > 0 and float(row[3]) > 0 for row in rows)
+
+
+@pytest.mark.parametrize("series", [[], ["--subdivide", "0"]])
+def test_bench_on_a_device_it_cannot_use_is_one_line_and_exit_2(tmp_path, capsys, series):
+    """The grid and the scale series alike (whose levels run in processes of their own):
+    DeviceError's one line on stderr, exit 2, never an internal error without the reason."""
+    import pymeshlab
+    import shapes
+    mesh = tmp_path / "cube.ply"
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(*shapes.cube()))
+    meshes.save_current_mesh(str(mesh))
+    assert main(["bench", str(mesh), *series, "--device", "no such device", "--viewpoints", "12",
+                 "--resolutions", "32x24", "--repeats", "1"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and error.startswith(
+        "vbao: error: no OpenCL device matches 'no such device'"), error
 
 
 @pytest.mark.parametrize("command", [["views"], ["clean", "out.ply"], ["render", "out.png"],

@@ -75,7 +75,10 @@ def run_scale_series(vertices: np.ndarray, faces: np.ndarray, levels: list[int],
     """Per midpoint-subdivision level: faces, our warm seconds (best of `repeats` after a first
     run) and the computing process's peak resident memory, each level in a fresh process (its
     ru_maxrss, which counts OpenCL's buffers too); and, where Open3D is importable, the seconds
-    its Embree scene takes to cast one ray per pixel of the same cameras (rays built untimed)."""
+    its Embree scene takes to cast one ray per pixel of the same cameras (rays built untimed).
+    The device is checked here first: a level's process that cannot use it would hide
+    DeviceError's line behind its exit status."""
+    runtime(device)
     print(f"{viewpoints} views at {resolution[0]}x{resolution[1]}, warm = best of {repeats}; "
           f"each level in a fresh process", file=out)
     print(f"{'level':>5} {'faces':>10} {'ours s':>8} {'peak MiB':>9} {'Embree s':>9} "
