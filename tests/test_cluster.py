@@ -174,7 +174,7 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resume_finishes_only_
     assert run.returncode != 0 and "Traceback" not in err, err
     idle(client)
     done = {path.name for path in out.glob("*.ply")}
-    assert 2 <= len(done) < copies, "the run stopped part way"
+    assert 2 <= len(done) < copies, f"the run stopped part way; its stderr: {err}"
     assert not list(out.glob(".vbao-*")), "no staging folder is left"
 
     assert cli.main(options + ["--resume"]) == 0
@@ -895,10 +895,13 @@ def test_a_force_batch_records_ok_an_output_its_task_replaced_and_failed_one_it_
 
     def placed_then_gone(options: dict, source: str, target: str) -> dict:
         """On the worker (sent by value: a local function): the dragon's output placed, then
-        the worker and its nanny killed before either can say so; the cube's a failure."""
+        the worker and its nanny killed before either can say so; the cube's a failure. A
+        dragon that failed, placing nothing, is returned as it is: its record says why."""
         if Path(source).stem != "dragon":
             raise ValueError("the cube's planted failure")
-        batch.convert_task(options, True, source, target)
+        record = batch.convert_task(options, True, source, target)
+        if record["status"] != "ok":
+            return record
         os.killpg(os.getpgid(0), signal.SIGKILL)
     out = tmp_path / "out"
     out.mkdir()
