@@ -42,7 +42,7 @@ def test_version_module_entry_and_bare_vbao_prints_usage(capsys):
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "--version"], capture_output=True,
                          text=True)
     assert run.returncode == 0
-    assert run.stdout.startswith(f"vbao {vbao_mesh.__version__}; OpenCL device: ")
+    assert run.stdout.startswith(f"vbao {vbao_mesh.__version__}; OpenCL device: "), run.stdout
     assert main([]) == 2
     bare = capsys.readouterr()
     assert bare.out.startswith("usage: vbao") and "COMMAND" in bare.out and bare.err == ""
@@ -181,7 +181,8 @@ def test_script_errors_name_the_script_or_the_input_they_come_from(tmp_path, mon
         '</FilterScript>\n')
     assert main(["script", "ours.mlx", "flat.obj", "out.ply"]) == 2
     error = capsys.readouterr().err
-    assert error.startswith("vbao: error: ours.mlx: step 1 (") and error.endswith("zero area\n")
+    assert error.startswith("vbao: error: ours.mlx: step 1 (") and error.endswith("zero area\n"), \
+        error
     assert not (tmp_path / "out.ply").exists()
 
 

@@ -114,7 +114,8 @@ def test_the_input_is_never_overwritten_and_outputs_need_force(tmp_path, capsys)
     target.write_text("keep me")
     code, err = vbao_here(capsys, "ao", source, target, *FAST)
     assert code == 2 and "--force" in err and target.read_text() == "keep me"
-    assert vbao_here(capsys, "ao", source, target, "--force", *FAST)[0] == 0
+    code, err = vbao_here(capsys, "ao", source, target, "--force", *FAST)
+    assert code == 0, err
     assert target.read_bytes()[:3] == b"ply"
 
 
@@ -207,7 +208,7 @@ def test_on_a_terminal_a_progress_bar_counts_views_and_time_left(tmp_path):
     printed = b""
     while chunk := _read(terminal):
         printed += chunk
-    assert run.wait() == 0
+    assert run.wait() == 0, printed.decode(errors="replace")
     frames = printed.decode(errors="replace").split("\r")
     assert any("/42 [" in frame and "<" in frame for frame in frames)  # done/total [elapsed<left
     for step in ("reading dragon.ply", "writing the map into the mesh", "writing out.ply"):
@@ -235,7 +236,8 @@ def test_a_bad_input_in_a_batch_is_reported_and_the_others_are_written(tmp_path,
     captured = capsys.readouterr()
     import json
     records = json.loads(captured.out)
-    assert code == 2 and sorted(p.name for p in folder.iterdir()) == ["homer.ply", "spot.ply"]
+    assert code == 2 and sorted(p.name for p in folder.iterdir()) == ["homer.ply", "spot.ply"], \
+        captured.err
     assert [r["status"] for r in records] == ["ok", "failed", "ok"]
     assert captured.err.count("\n") == 1 and str(flat) in captured.err
     assert records[1]["error"].startswith(str(flat)) and records[1]["files"] == []
@@ -277,7 +279,8 @@ def test_face_quality_vertex_colour_clip_and_unseen_colour_reach_the_file(tmp_pa
 def test_a_mesh_goes_to_standard_output_and_standard_input_is_refused(tmp_path, capsys):
     run = subprocess.run([sys.executable, "-m", "vbao_mesh", "ao", str(default_mesh_path()), "-",
                           *FAST, "--format", "off"], capture_output=True)
-    assert run.returncode == 0 and run.stdout.startswith(b"NCOFF") and b"I(V,O)" in run.stderr
+    assert run.returncode == 0 and run.stdout.startswith(b"NCOFF") and b"I(V,O)" in run.stderr, \
+        run.stderr.decode(errors="replace")
     assert cli.main(["ao", "-", str(tmp_path / "out.ply")]) == 2
     assert "standard input" in capsys.readouterr().err
     assert cli.main(["clean", str(default_mesh_path()), "-"]) == 2
@@ -393,7 +396,7 @@ def test_an_obj_with_a_material_is_refused_on_standard_output_counting_its_compa
     assert cli.main(["ao", str(default_mesh_path()), "-", "--format", "obj", "--mark-unseen",
                      "--viewpoints", "12", "--resolution", "32x24"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "comes with 1 other file (.mtl" in error
+    assert error.count("\n") == 1 and "comes with 1 other file (.mtl" in error, error
     assert cli.main(["ao", str(TEXTURED), "-", "--format", "obj", "--viewpoints", "12",
                      "--resolution", "32x24"]) == 2
     assert capsys.readouterr().err == ("vbao: error: -: a .obj mesh comes with 2 other files "

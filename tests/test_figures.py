@@ -155,7 +155,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, arguments,
                  corrupt=tmp_path / "corrupt.npz", corrupt_mesh=tmp_path / "corrupt.ply")
     assert main([a.format(**names) for a in arguments]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupt.npz", "corrupt.ply"]
 
 

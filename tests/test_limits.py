@@ -124,7 +124,7 @@ def test_a_full_disk_while_writing_a_png_is_one_line_and_leaves_nothing(tmp_path
     code = main(["sphere", str(default_mesh_path()), str(tmp_path / "s.png"), *FAST])
     assert code == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "No space left on device" in error
+    assert error.count("\n") == 1 and "No space left on device" in error, error
     assert list(tmp_path.iterdir()) == []
 
 

@@ -432,7 +432,7 @@ def test_a_conversion_announces_each_step_and_times_itself(tmp_path):
     record = convert_one(source, tmp_path / "out.ply", filter_options(parsed(*TINY)),
                          inputs=[source], step=steps.append)
     wall = time.perf_counter() - start
-    assert record["status"] == "ok" and record["faces"] == 12
+    assert record["status"] == "ok" and record["faces"] == 12, str(record)
     assert steps == ["reading cube.obj", "rasterising the views", "writing out.ply"]
     assert 0 < record["seconds"] <= wall
 
