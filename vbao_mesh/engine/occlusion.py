@@ -66,7 +66,9 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     (`tied_within_tolerance`): they get the same AO, bit for bit, and a clip whose percentiles
     lie within it gives every seen face 1.
     """
-    return fitted_tone(pmi, clip, tone).occlusion(pmi)
+    seen = np.isfinite(pmi)
+    tied = tied_within_tolerance(pmi[seen])   # once, for the fit and the map alike
+    return _fitted_on_tied(tied, clip, tone).occlusion_of_tied(seen, tied)
 
 
 @dataclass(frozen=True)
@@ -86,10 +88,15 @@ class FittedTone:
         PMI_TOLERANCE of each other tied first (`tied_within_tolerance`); NaN (unseen) gets 0,
         and so does every value of a fit on no seen face."""
         seen = np.isfinite(pmi)
-        ao = np.zeros(len(pmi))
-        if not seen.any() or not np.isfinite(self.bottom):
+        return self.occlusion_of_tied(seen, tied_within_tolerance(pmi[seen]))
+
+    def occlusion_of_tied(self, seen: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """`occlusion` of PMI whose finite values, `seen` (n,) bool, are `values` (M,) tied
+        already (`tied_within_tolerance` of them)."""
+        ao = np.zeros(len(seen))
+        if not len(values) or not np.isfinite(self.bottom):
             return ao
-        values, bottom, top = tied_within_tolerance(pmi[seen]), self.bottom, self.top
+        bottom, top = self.bottom, self.top
         if top == bottom:
             ao[seen] = 1.0
         elif self.tone == "linear":
@@ -106,12 +113,15 @@ def fitted_tone(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP,
     """The clip's percentiles and the tone's parameters over the seen (finite) values of PMI
     (F,) in bits, tied within PMI_TOLERANCE, as `occlusion_from_pmi` computes them; ValueError
     for a bad clip or tone."""
+    return _fitted_on_tied(tied_within_tolerance(pmi[np.isfinite(pmi)]), clip, tone)
+
+
+def _fitted_on_tied(values: np.ndarray, clip: tuple[float, float], tone: str) -> FittedTone:
+    """`fitted_tone` of PMI whose finite values, tied already, are `values` (M,)."""
     low, high = checked_clip(clip)
     tone = checked_tone(tone)
-    values = pmi[np.isfinite(pmi)]
     if not len(values):
         return FittedTone(tone, math.nan, math.nan, None)
-    values = tied_within_tolerance(values)
     bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
     lattice = (equalised_lattice(values, bottom, top)
                if tone == "equalised" and top != bottom else None)
@@ -124,6 +134,8 @@ def tied_within_tolerance(values: np.ndarray) -> np.ndarray:
     group), and every value of a group becomes the group's smallest. Monotone (a larger value
     never becomes smaller than a smaller one), and the same values in any order give the same
     values, bit for bit. PMI_TOLERANCE says why 2^-30 bits."""
+    if not len(values):
+        return values.copy()
     order = np.argsort(values, kind="stable")
     ordered = values[order]
     starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
