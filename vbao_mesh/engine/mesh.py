@@ -95,13 +95,34 @@ def undirected_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     sorts rows as records, 10 to 20 times slower): the edges (E, 2) int64 in lexicographic
     order, the edge (3F,) of each side (sides 0-1, 1-2, 2-0 of each face in turn), and the
     sides (E,) that use each edge."""
+    keys, edge_of, uses = np.unique(_side_keys(*sides(faces)), return_inverse=True,
+                                    return_counts=True)
+    return _edges(keys), edge_of, uses
+
+
+def border_edges(faces: np.ndarray) -> np.ndarray:
+    """The edges (E, 2) int64 that one side alone of faces (F, 3) uses, lexicographic: those of
+    `undirected_edges` used once, from the sides' keys sorted alone (no inverse to find)."""
+    keys, uses = np.unique(_side_keys(*sides(faces)), return_counts=True)
+    return _edges(keys[uses == 1])
+
+
+def sides(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The first and second vertex (3F,) int64 of each side of faces (F, 3): sides 0-1, 1-2 and
+    2-0 of each face in turn."""
     faces = np.asarray(faces, dtype=np.int64)
-    first, second = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    keys = (np.minimum(first, second).astype(np.uint64) << np.uint64(32)
+    return faces.ravel(), faces[:, [1, 2, 0]].ravel()
+
+
+def _side_keys(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """One uint64 per side: its lower vertex index in the high 32 bits, the higher below."""
+    return (np.minimum(first, second).astype(np.uint64) << np.uint64(32)
             | np.maximum(first, second).astype(np.uint64))
-    keys, edge_of, uses = np.unique(keys, return_inverse=True, return_counts=True)
-    edges = np.stack([keys >> np.uint64(32), keys & np.uint64(0xFFFFFFFF)], axis=1)
-    return edges.astype(np.int64), edge_of, uses
+
+
+def _edges(keys: np.ndarray) -> np.ndarray:
+    """The edges (E, 2) int64 of side keys (E,)."""
+    return np.stack([keys >> np.uint64(32), keys & np.uint64(0xFFFFFFFF)], axis=1).astype(np.int64)
 
 
 def halfway(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.special
 
-from .mesh import undirected_edges
+from .mesh import border_edges, sides
 
 DEFAULT_CLIP = (2.0, 98.0)  # percentiles of PMI over the seen faces, by face count (README)
 TONES = ("linear", "equalised")
@@ -231,23 +231,24 @@ def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
     """
     if iterations < 0:
         raise ValueError(f"smoothing iterations must be >= 0, got {iterations}")
-    faces = np.asarray(faces, dtype=np.int64)
+    values = np.asarray(values, dtype=np.float64).copy()
+    if iterations == 0:
+        return values
+    faces = np.asarray(faces)
     if seen is not None:
         faces = faces[seen]
     n = len(values)
-    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    undirected, _, uses = undirected_edges(faces)
-    border = undirected[uses == 1]
+    first, second = sides(faces)
+    border = border_edges(faces)
     on_border = np.zeros(n, dtype=bool)
     on_border[border.ravel()] = True
-    # (target, source) pairs: face edges feed inner vertices, border edges feed border vertices
-    a = np.concatenate([edges[:, 0], edges[:, 1], border[:, 0], border[:, 1]])
-    b = np.concatenate([edges[:, 1], edges[:, 0], border[:, 1], border[:, 0]])
-    from_border = np.repeat([False, True], [2 * len(edges), 2 * len(border)])
-    keep = on_border[a] == from_border
-    a, b = a[keep], b[keep]
+    # (target, source) pairs, in this order: each side both ways, where its target is an inner
+    # vertex (face edges feed inner vertices), then border edges both ways (they feed border
+    # vertices)
+    inner_first, inner_second = ~on_border[first], ~on_border[second]
+    a = np.concatenate([first[inner_first], second[inner_second], border[:, 0], border[:, 1]])
+    b = np.concatenate([second[inner_first], first[inner_second], border[:, 1], border[:, 0]])
     count = np.bincount(a, minlength=n)
-    values = np.asarray(values, dtype=np.float64).copy()
     for _ in range(iterations):
         values = np.divide(np.bincount(a, values[b], n), count, out=values.copy(), where=count > 0)
     return values
