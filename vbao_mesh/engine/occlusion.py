@@ -210,13 +210,25 @@ def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
     """
     if seen is not None:
         faces, values = faces[seen], values[seen]
-    corners = vertices[faces]
-    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
-                          axis=1)
+    area = doubled_areas(vertices, faces)
     flat = faces.ravel()
     weight = np.bincount(flat, np.repeat(area, 3), len(vertices))
     total = np.bincount(flat, np.repeat(area * values, 3), len(vertices))
     return np.divide(total, weight, out=np.zeros(len(vertices)), where=weight > 0)
+
+
+def doubled_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """|(b - a) x (c - a)| of each face (a, b, c) (F,), twice its area in squared mesh units,
+    with the roundings of np.linalg.norm(np.cross(...), axis=1) (each product and difference of
+    the cross product, then (x^2 + y^2) + z^2), but a coordinate at a time: contiguous (F,)
+    arrays, not (F, 3, 3) corners."""
+    columns = np.asarray(vertices, dtype=np.float64).T
+    corners = faces.T
+    (ux, vx), (uy, vy), (uz, vz) = ((column[corners[1]] - column[corners[0]],
+                                     column[corners[2]] - column[corners[0]])
+                                    for column in columns)
+    x, y, z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
