@@ -281,7 +281,7 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
         raise ValueError("compute(client=...) needs the cluster layer: import vbao_mesh")
     else:
         views = _view_splitter(client, vertices, faces, cameras, device, subpixel)
-    used = used_vertices(faces, len(vertices))
+    used = None if quality is None else used_vertices(faces, len(vertices))  # the levels' maps
     previous = estimate = None
     moves: list[tuple[float, float]] = []
     with views as rasteriser:

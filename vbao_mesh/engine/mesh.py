@@ -29,10 +29,10 @@ def checked_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
         raise ValueError(f"face indices must lie in 0..{len(vertices) - 1}, "
                          f"found {faces.min()}..{faces.max()}")
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    used = used_vertices(faces, len(vertices))
-    if not np.isfinite(vertices[used]).all():
-        bad = int((~np.isfinite(vertices[used]).all(axis=1)).sum())
-        raise ValueError(f"{bad} vertices used by faces have NaN or infinite coordinates")
+    if not np.isfinite(vertices).all():   # only the vertices faces use must be finite
+        bad = int((~np.isfinite(vertices[used_vertices(faces, len(vertices))]).all(axis=1)).sum())
+        if bad:
+            raise ValueError(f"{bad} vertices used by faces have NaN or infinite coordinates")
     return vertices, np.ascontiguousarray(faces, dtype=np.uint32)
 
 
