@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from vbao_mesh.engine.mesh import subdivided
-from vbao_mesh.engine.occlusion import (TONES, face_to_vertex, fitted_tone, occlusion_from_pmi,
-                                        smooth_vertex_values)
+from vbao_mesh.engine.occlusion import (PMI_TOLERANCE, TONES, face_to_vertex, fitted_tone,
+                                        occlusion_from_pmi, smooth_vertex_values,
+                                        tied_within_tolerance)
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 
@@ -103,3 +104,27 @@ def test_the_map_is_the_fitted_tone_applied_to_the_faces_bit_for_bit(tone, clip)
     for name, pmi in pmi_samples().items():
         assert np.array_equal(occlusion_from_pmi(pmi, clip, tone),
                               fitted_tone(pmi, clip, tone).occlusion(pmi)), name
+
+
+def old_tied_within_tolerance(values):
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
+    tied = np.empty_like(ordered)
+    tied[order] = ordered[starts][np.cumsum(starts) - 1]
+    return tied
+
+
+def test_ties_within_the_tolerance_are_the_old_stable_sort_s_bit_for_bit():
+    """Equal values are one group whatever order a sort leaves them in, so each gets its
+    group's smallest value as the stable sort gave it; a signed zero, the one value whose bits
+    an order could change, gives the same map."""
+    rng = np.random.default_rng(17)
+    samples = [rng.normal(2.0, 0.5, 50000), np.repeat(rng.normal(2.0, 0.5, 300), 40),
+               np.round(rng.normal(0.0, 1.0, 20000), 3), np.array([1.0])]
+    for values in samples:
+        assert np.array_equal(tied_within_tolerance(values), old_tied_within_tolerance(values))
+    zeros = np.tile([0.0, -0.0, 0.5, 1.0, -0.0, 2.0], 500)
+    for tone in TONES:
+        assert np.array_equal(occlusion_from_pmi(zeros, (0.0, 100.0), tone),
+                              occlusion_from_pmi(np.abs(zeros), (0.0, 100.0), tone))

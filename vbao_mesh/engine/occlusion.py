@@ -136,7 +136,9 @@ def tied_within_tolerance(values: np.ndarray) -> np.ndarray:
     values, bit for bit. PMI_TOLERANCE says why 2^-30 bits."""
     if not len(values):
         return values.copy()
-    order = np.argsort(values, kind="stable")
+    # equal values are one group in whatever order the sort leaves them: no need for a stable
+    # sort, three times slower than numpy's default (vectorised) one
+    order = np.argsort(values)
     ordered = values[order]
     starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
     tied = np.empty_like(ordered)
