@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.special
 
-from .mesh import undirected_edges
+from .mesh import border_edges, sides
 
 DEFAULT_CLIP = (2.0, 98.0)  # percentiles of PMI over the seen faces, by face count (README)
 TONES = ("linear", "equalised")
@@ -66,7 +66,9 @@ def occlusion_from_pmi(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP
     (`tied_within_tolerance`): they get the same AO, bit for bit, and a clip whose percentiles
     lie within it gives every seen face 1.
     """
-    return fitted_tone(pmi, clip, tone).occlusion(pmi)
+    seen = np.isfinite(pmi)
+    tied = tied_within_tolerance(pmi[seen])   # once, for the fit and the map alike
+    return _fitted_on_tied(tied, clip, tone).occlusion_of_tied(seen, tied)
 
 
 @dataclass(frozen=True)
@@ -86,10 +88,15 @@ class FittedTone:
         PMI_TOLERANCE of each other tied first (`tied_within_tolerance`); NaN (unseen) gets 0,
         and so does every value of a fit on no seen face."""
         seen = np.isfinite(pmi)
-        ao = np.zeros(len(pmi))
-        if not seen.any() or not np.isfinite(self.bottom):
+        return self.occlusion_of_tied(seen, tied_within_tolerance(pmi[seen]))
+
+    def occlusion_of_tied(self, seen: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """`occlusion` of PMI whose finite values, `seen` (n,) bool, are `values` (M,) tied
+        already (`tied_within_tolerance` of them)."""
+        ao = np.zeros(len(seen))
+        if not len(values) or not np.isfinite(self.bottom):
             return ao
-        values, bottom, top = tied_within_tolerance(pmi[seen]), self.bottom, self.top
+        bottom, top = self.bottom, self.top
         if top == bottom:
             ao[seen] = 1.0
         elif self.tone == "linear":
@@ -106,12 +113,15 @@ def fitted_tone(pmi: np.ndarray, clip: tuple[float, float] = DEFAULT_CLIP,
     """The clip's percentiles and the tone's parameters over the seen (finite) values of PMI
     (F,) in bits, tied within PMI_TOLERANCE, as `occlusion_from_pmi` computes them; ValueError
     for a bad clip or tone."""
+    return _fitted_on_tied(tied_within_tolerance(pmi[np.isfinite(pmi)]), clip, tone)
+
+
+def _fitted_on_tied(values: np.ndarray, clip: tuple[float, float], tone: str) -> FittedTone:
+    """`fitted_tone` of PMI whose finite values, tied already, are `values` (M,)."""
     low, high = checked_clip(clip)
     tone = checked_tone(tone)
-    values = pmi[np.isfinite(pmi)]
     if not len(values):
         return FittedTone(tone, math.nan, math.nan, None)
-    values = tied_within_tolerance(values)
     bottom, top = np.percentile(values, [low, high], method="inverted_cdf")
     lattice = (equalised_lattice(values, bottom, top)
                if tone == "equalised" and top != bottom else None)
@@ -124,7 +134,11 @@ def tied_within_tolerance(values: np.ndarray) -> np.ndarray:
     group), and every value of a group becomes the group's smallest. Monotone (a larger value
     never becomes smaller than a smaller one), and the same values in any order give the same
     values, bit for bit. PMI_TOLERANCE says why 2^-30 bits."""
-    order = np.argsort(values, kind="stable")
+    if not len(values):
+        return values.copy()
+    # equal values are one group in whatever order the sort leaves them: no need for a stable
+    # sort, three times slower than numpy's default (vectorised) one
+    order = np.argsort(values)
     ordered = values[order]
     starts = np.concatenate([[True], np.diff(ordered) > PMI_TOLERANCE])
     tied = np.empty_like(ordered)
@@ -198,13 +212,25 @@ def face_to_vertex(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
     """
     if seen is not None:
         faces, values = faces[seen], values[seen]
-    corners = vertices[faces]
-    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
-                          axis=1)
+    area = doubled_areas(vertices, faces)
     flat = faces.ravel()
     weight = np.bincount(flat, np.repeat(area, 3), len(vertices))
     total = np.bincount(flat, np.repeat(area * values, 3), len(vertices))
     return np.divide(total, weight, out=np.zeros(len(vertices)), where=weight > 0)
+
+
+def doubled_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """|(b - a) x (c - a)| of each face (a, b, c) (F,), twice its area in squared mesh units,
+    with the roundings of np.linalg.norm(np.cross(...), axis=1) (each product and difference of
+    the cross product, then (x^2 + y^2) + z^2), but a coordinate at a time: contiguous (F,)
+    arrays, not (F, 3, 3) corners."""
+    columns = np.asarray(vertices, dtype=np.float64).T
+    corners = faces.T
+    (ux, vx), (uy, vy), (uz, vz) = ((column[corners[1]] - column[corners[0]],
+                                     column[corners[2]] - column[corners[0]])
+                                    for column in columns)
+    x, y, z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
@@ -219,23 +245,24 @@ def smooth_vertex_values(faces: np.ndarray, values: np.ndarray, iterations: int,
     """
     if iterations < 0:
         raise ValueError(f"smoothing iterations must be >= 0, got {iterations}")
-    faces = np.asarray(faces, dtype=np.int64)
+    values = np.asarray(values, dtype=np.float64).copy()
+    if iterations == 0:
+        return values
+    faces = np.asarray(faces)
     if seen is not None:
         faces = faces[seen]
     n = len(values)
-    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    undirected, _, uses = undirected_edges(faces)
-    border = undirected[uses == 1]
+    first, second = sides(faces)
+    border = border_edges(faces)
     on_border = np.zeros(n, dtype=bool)
     on_border[border.ravel()] = True
-    # (target, source) pairs: face edges feed inner vertices, border edges feed border vertices
-    a = np.concatenate([edges[:, 0], edges[:, 1], border[:, 0], border[:, 1]])
-    b = np.concatenate([edges[:, 1], edges[:, 0], border[:, 1], border[:, 0]])
-    from_border = np.repeat([False, True], [2 * len(edges), 2 * len(border)])
-    keep = on_border[a] == from_border
-    a, b = a[keep], b[keep]
+    # (target, source) pairs, in this order: each side both ways, where its target is an inner
+    # vertex (face edges feed inner vertices), then border edges both ways (they feed border
+    # vertices)
+    inner_first, inner_second = ~on_border[first], ~on_border[second]
+    a = np.concatenate([first[inner_first], second[inner_second], border[:, 0], border[:, 1]])
+    b = np.concatenate([second[inner_first], first[inner_second], border[:, 1], border[:, 0]])
     count = np.bincount(a, minlength=n)
-    values = np.asarray(values, dtype=np.float64).copy()
     for _ in range(iterations):
         values = np.divide(np.bincount(a, values[b], n), count, out=values.copy(), where=count > 0)
     return values
