@@ -61,12 +61,24 @@ def planned_outputs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
     return pairs
 
 
+class NotAlone(ValueError):
+    """A mesh for standard output that would come with other files: `companions_refused`."""
+
+
+def companions_refused(suffix: str, others: int) -> str:
+    """The error of a .`suffix` mesh for standard output that comes with `others` files."""
+    return (f"-: a .{suffix} mesh comes with {others} other file{'s' if others > 1 else ''} "
+            "(.mtl, textures); write it to a file instead")
+
+
 def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[Path],
                 force: bool = False, progress: Progress | None = None,
-                step: Callable[[str], None] | None = None) -> dict:
+                step: Callable[[str], None] | None = None, alone: bool = False) -> dict:
     """Read `source`, compute its map with meshlab.apply's `options`, write `target` through
     the output rules (never over any of `inputs`, over an existing file only with `force`).
     progress(views_done, views_total) follows the views; step(text) is told each step begun.
+    With `alone` (the mesh goes to standard output) a mesh that would come with other files,
+    an OBJ's .mtl (face colour, textures) and the textures, is refused before the work.
 
     Never raises for a bad input: the record says what happened. Its keys: input, output,
     files (every file written: the mesh, an OBJ's .mtl and textures), status ("ok" or
@@ -82,14 +94,19 @@ def convert_one(source: Path, target: Path, options: dict, *, inputs: Sequence[P
         check_target(target, inputs, force)
         announce(f"reading {source.name}")
         meshset = load_meshset(source)
-        carried_textures(meshset, source)  # a texture it cannot carry is refused before the work
-        announce("rasterising the views")
+        names, images = carried_textures(meshset, source)  # one it cannot carry is refused
         had_face_colour = meshset.current_mesh().has_face_color() or options.get("mark_unseen")
+        others = len(images) + (target.suffix.lower() == ".obj" and bool(had_face_colour or names))
+        if alone and others:
+            raise NotAlone(companions_refused(target.suffix[1:], others))
+        announce("rasterising the views")
         record.update(meshlab.apply(meshset, **options, progress=progress))
         announce(f"writing {target.name}")
         written = save_mesh(meshset, target, inputs=inputs, force=force,
                             face_colour=bool(had_face_colour), textures_from=source)
         record.update(files=[str(target.with_name(path.name)) for path in written], status="ok")
+    except NotAlone as error:
+        record["error"] = str(error)
     except ValueError as error:
         record["error"] = named(source, str(error))
     record["seconds"] = time.perf_counter() - start
@@ -103,13 +120,10 @@ def convert_to_stdout(source: Path, suffix: str, options: dict,
     with tempfile.TemporaryDirectory(prefix="vbao-") as folder:
         record = convert_one(source, Path(folder) / f"{source.stem}.{suffix}", options,
                              inputs=[source], progress=shown and shown.views,
-                             step=shown and shown.step)
+                             step=shown and shown.step, alone=True)
         others = len(record["files"]) - 1
-        if record["status"] == "ok" and others:
-            record.update(status="failed", files=[],
-                          error=f"-: a .{suffix} mesh comes with {others} other "
-                                f"file{'s' if others > 1 else ''} (.mtl, textures); write it "
-                                "to a file instead")
+        if record["status"] == "ok" and others:   # what pymeshlab wrote, past the forecast
+            record.update(status="failed", files=[], error=companions_refused(suffix, others))
         if record["status"] == "ok":
             sys.stdout.buffer.write(Path(record["files"][0]).read_bytes())
             sys.stdout.flush()

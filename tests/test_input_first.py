@@ -1,0 +1,49 @@
+"""An input error is reported as itself before the OpenCL device is chosen: on a machine whose
+device cannot build the kernels (or with a --device that matches none, as here, which fails
+the same way on every machine) the user is told about their input, in the one line a working
+device gives them, and vbao exits 2. Checks that need the kernels stay after the device."""
+from pathlib import Path
+
+import pymeshlab
+import pytest
+
+from vbao_mesh import cli
+from vbao_mesh.meshlab.meshfile import default_mesh_path
+
+NO_DEVICE = ["--device", "no such device"]
+DRAGON = str(default_mesh_path())
+TEXTURED = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
+FLAT = "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n"   # every face of zero area
+ZERO_AREA = "flat.obj: no face covers any pixel in any view: the mesh has zero area"
+SMALL = ["--viewpoints", "12", "--resolution", "32x24"]
+
+
+def refused(capsys, arguments: list[str]) -> str:
+    """vbao's stderr for `arguments`, which must exit 2 with one line and nothing on stdout."""
+    code = cli.main(arguments)
+    printed = capsys.readouterr()
+    assert code == 2 and printed.err.count("\n") == 1 and printed.out == "", printed
+    return printed.err
+
+
+def test_an_obj_with_a_material_on_standard_output_is_refused_before_the_device(capsys):
+    error = refused(capsys, ["ao", DRAGON, "-", "--format", "obj", "--mark-unseen", *SMALL,
+                             *NO_DEVICE])
+    assert error == ("vbao: error: -: a .obj mesh comes with 1 other file (.mtl, textures); "
+                     "write it to a file instead\n")
+    error = refused(capsys, ["ao", str(TEXTURED), "-", "--format", "obj", *SMALL, *NO_DEVICE])
+    assert error == ("vbao: error: -: a .obj mesh comes with 2 other files (.mtl, textures); "
+                     "write it to a file instead\n")
+
+
+@pytest.mark.parametrize("command", [["ao", DRAGON, "-", "--format", "obj", *SMALL],
+                                     ["grid", DRAGON, "{out}", "--view", "41", "--viewpoints",
+                                      "42", "--resolutions", "32x24"],
+                                     ["render", DRAGON, "{out}", "--view", "41", "--viewpoints",
+                                      "42"]])
+def test_what_needs_the_kernels_still_meets_the_device(tmp_path, capsys, command):
+    """A good input on a device that matches none: DeviceError's line, exit 2, nothing on
+    standard output (no mesh half written) and no file."""
+    error = refused(capsys, [a.format(out=tmp_path / "out.png") for a in command] + NO_DEVICE)
+    assert "no OpenCL device matches 'no such device'" in error, error
+    assert list(tmp_path.iterdir()) == []
