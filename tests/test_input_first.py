@@ -26,6 +26,34 @@ def refused(capsys, arguments: list[str]) -> str:
     return printed.err
 
 
+@pytest.mark.parametrize("command", [["views"], ["clean", "out.ply"], ["render", "out.png"],
+                                     ["sphere", "out.png"], ["compare", "out.png"],
+                                     ["grid", "out.png"], ["ao", "out.ply"]])
+def test_a_zero_area_mesh_is_named_before_the_device(tmp_path, monkeypatch, capsys, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "flat.obj").write_text(FLAT)
+    name, *output = command
+    small = ["--viewpoints", "12", "--resolution" + ("s" if name == "grid" else ""), "32x24"]
+    assert refused(capsys, [name, "flat.obj", *output, *small, *NO_DEVICE]) == \
+        f"vbao: error: {ZERO_AREA}\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["flat.obj"]
+
+
+def test_a_script_on_a_zero_area_mesh_names_its_step_before_the_device(tmp_path, monkeypatch,
+                                                                        capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "flat.obj").write_text(FLAT)
+    (tmp_path / "ours.mlx").write_text(
+        '<!DOCTYPE FilterScript>\n<FilterScript>\n <filter name="Viewpoint-Based Ambient '
+        'Occlusion">\n  <Param type="RichInt" name="viewpoints" value="12"/>\n'
+        '  <Param type="RichString" name="device" value="no such device"/>\n </filter>\n'
+        '</FilterScript>\n')
+    error = refused(capsys, ["script", "ours.mlx", "flat.obj", "out.ply"])
+    assert error.startswith("vbao: error: ours.mlx: step 1 (") and \
+        error.endswith(": the mesh has zero area\n"), error
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["flat.obj", "ours.mlx"]
+
+
 def test_an_obj_with_a_material_on_standard_output_is_refused_before_the_device(capsys):
     error = refused(capsys, ["ao", DRAGON, "-", "--format", "obj", "--mark-unseen", *SMALL,
                              *NO_DEVICE])

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, Any, ContextManager, Final
 import numpy as np
 import scipy.sparse
 
-from .cameras import Cameras, bounding_sphere
-from .channel import (Channel, FaceMeasures, OrderedSums, checked_importance,
+from .cameras import Cameras, UnitFrame, bounding_sphere
+from .channel import (ZERO_AREA, Channel, FaceMeasures, OrderedSums, checked_importance,
                       information_channel, stacked_view_sums)
 from .levels import checked_quality, estimated_error, levels, map_change, settled
 from .mesh import checked_mesh, used_vertices
@@ -273,6 +273,8 @@ def _computed(vertices, faces, viewpoints, resolution, distance, orthographic, i
     centre, radius = bounding_sphere(vertices, faces)
     if not radius > 0:
         raise ValueError("the mesh has zero extent: all its vertices coincide")
+    if not UnitFrame.around(centre, radius).spans_area(vertices, faces):
+        raise ValueError(ZERO_AREA)   # known before the device: no face can cover a pixel
     cameras = Cameras.around(centre, radius, directions, distance, resolution, orthographic)
     if client is None:
         views = contextlib.nullcontext(Rasteriser(vertices, faces, cameras, device,

@@ -36,8 +36,25 @@ class UnitFrame:
 
     @classmethod
     def of(cls, vertices: np.ndarray, faces: np.ndarray) -> "UnitFrame":
-        centre, radius = bounding_sphere(vertices, faces)
+        return cls.around(*bounding_sphere(vertices, faces))
+
+    @classmethod
+    def around(cls, centre: np.ndarray, radius: float) -> "UnitFrame":
+        """The frame of a bounding sphere (`bounding_sphere`'s centre and radius)."""
         return cls(centre, int(np.frexp(radius)[1]) if radius > 0 else 0)
+
+    def spans_area(self, vertices: np.ndarray, faces: np.ndarray) -> bool:
+        """Whether any face (F, 3) of vertices (N, 3) has area in this frame: its edges' cross
+        product, float64 as the kernels' flag_flat_faces takes it, is not zero (where all are,
+        no face covers a pixel). Runs of faces growing from the first: a mesh's first faces
+        usually answer."""
+        start, run = 0, 1024
+        while start < len(faces):
+            a, b, c = (self.points(vertices[faces[start:start + run, k]]) for k in range(3))
+            if np.cross(b - a, c - a).any():
+                return True
+            start, run = start + run, 8 * run
+        return False
 
     def points(self, points: np.ndarray) -> np.ndarray:
         """Points (..., 3) in mesh units, in this frame (float64)."""

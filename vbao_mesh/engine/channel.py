@@ -107,6 +107,7 @@ class ViewMeasures:
 
 BLOCK_VIEWS = 4  # views per block where `information_channel` cuts its counts
 RUN_VIEWS = 256  # views whose sums add up from zero before the run's sums join the total
+ZERO_AREA = "no face covers any pixel in any view: the mesh has zero area"
 
 
 def checked_importance(importance: np.ndarray | None, n_views: int) -> np.ndarray | None:
@@ -213,7 +214,7 @@ class FaceMeasures:
     def of(cls, sums: BlockSums, weights: np.ndarray | None) -> "FaceMeasures":
         a_v = sums.a_v
         if not a_v.any():
-            raise ValueError("no face covers any pixel in any view: the mesh has zero area")
+            raise ValueError(ZERO_AREA)
         total = _view_weights(a_v, weights).sum()
         p_v = _view_weights(a_v, weights) / total
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -2,6 +2,7 @@
 beside classic AO (Figure 3) and the resolutions x viewpoints grid (Figure 5)."""
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from typing import Literal
 
@@ -14,6 +15,7 @@ from .layout import captioned, colour_bar, colour_ramp, column, row
 from ..engine.mesh import used_vertices
 from ..engine.occlusion import DEFAULT_CLIP, DEFAULT_TONE
 from .npr import npr_image, palette_edges
+from ..engine.opencl import DeviceError
 from ..engine.probe import runtime
 from ..engine.visibility import DEFAULT_MEASURE
 from .render import Fragments, grey, rasterise
@@ -96,7 +98,8 @@ def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[
     the seconds `compute`
     took. The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
     measured, so unlike every other picture the labels differ from run to run."""
-    runtime(device)  # build the kernels before anything is timed
+    with contextlib.suppress(DeviceError):  # where they cannot be, compute names a bad input
+        runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
         [compute(vertices, faces, viewpoints=count, resolution=resolution, distance=distance,
                  orthographic=orthographic, clip=clip, tone=tone, measure=measure,
