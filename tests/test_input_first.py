@@ -54,6 +54,34 @@ def test_a_script_on_a_zero_area_mesh_names_its_step_before_the_device(tmp_path,
     assert sorted(path.name for path in tmp_path.iterdir()) == ["flat.obj", "ours.mlx"]
 
 
+@pytest.mark.parametrize("command", ["render", "compare", "grid"])
+def test_a_view_index_out_of_range_is_refused_before_the_device(tmp_path, capsys, command):
+    sizes = ["--resolution" + ("s" if command == "grid" else ""), "32x24"]
+    error = refused(capsys, [command, DRAGON, str(tmp_path / "out.png"), "--view", "1000",
+                             "--viewpoints", "42", *sizes, *NO_DEVICE])
+    named = f"{DRAGON}: " if command == "grid" else ""   # the grid resolves it with the mesh's
+    assert error == f"vbao: error: {named}viewpoint index 1000 is out of range 0..41\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_view_index_past_a_coloured_mesh_s_viewpoints_is_the_same_error(tmp_path, capsys):
+    """A mesh with vertex colours is drawn without computing AO: the index is checked against
+    --viewpoints before the picture's device, as before."""
+    mesh = tmp_path / "coloured.ply"
+    meshset = pymeshlab.MeshSet()
+    meshset.load_new_mesh(DRAGON)
+    meshset.apply_filter("compute_color_by_function_per_vertex")
+    meshset.save_current_mesh(str(mesh))
+    error = refused(capsys, ["render", str(mesh), str(tmp_path / "out.png"), "--view", "12",
+                             "--viewpoints", "12", *NO_DEVICE])
+    assert error == "vbao: error: viewpoint index 12 is out of range 0..11\n"
+
+
+def test_a_count_of_views_past_the_viewpoints_is_refused_before_the_device(capsys):
+    error = refused(capsys, ["views", DRAGON, "--n", "13", *SMALL, *NO_DEVICE])
+    assert error == "vbao: error: the number of views must be an integer in 1..12, got 13\n"
+
+
 def test_an_obj_with_a_material_on_standard_output_is_refused_before_the_device(capsys):
     error = refused(capsys, ["ao", DRAGON, "-", "--format", "obj", "--mark-unseen", *SMALL,
                              *NO_DEVICE])

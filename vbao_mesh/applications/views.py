@@ -14,6 +14,7 @@ from scipy.special import xlogy
 
 from ..engine.cameras import Cameras, bounding_sphere
 from ..engine.channel import joint_matrix
+from ..engine.sphere import COUNTS, level_of, viewpoint_directions
 from .saliency import viewpoint_saliency
 
 if TYPE_CHECKING:
@@ -52,6 +53,22 @@ def checked_count(n: int, views: int) -> int:
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not 1 <= n <= views:
         raise ValueError(f"the number of views must be an integer in 1..{views}, got {n!r}")
     return int(n)
+
+
+def sphere_size(viewpoints: int) -> int | None:
+    """The number of views of the sphere `viewpoints` names (a level or a count, as compute
+    takes it), None where it names none (compute says so)."""
+    try:
+        return COUNTS[level_of(viewpoints)]
+    except ValueError:
+        return None
+
+
+def check_index(view: View, viewpoints: int) -> None:
+    """ValueError, as `view_direction` words it, where `view` is an index out of range of the
+    sphere `viewpoints` names: known from the arguments, before any work (and the device)."""
+    if isinstance(view, int) and sphere_size(viewpoints) is not None:
+        view_direction(view, viewpoint_directions(viewpoints))
 
 
 def best_views(result: "Result", n: int = 1, by: str = "pmi") -> np.ndarray:

@@ -9,7 +9,8 @@ from pathlib import Path
 from PIL import Image
 
 from ..applications.resultfile import load_result
-from ..applications.views import needs_channel, parse_view, picture_camera, view_direction
+from ..applications.views import (check_index, needs_channel, parse_view, picture_camera,
+                                  view_direction)
 from ..engine import bench
 from ..engine.levels import DEFAULT_VIEWPOINTS
 from ..engine.sphere import viewpoint_directions
@@ -103,6 +104,7 @@ def run_render(args: argparse.Namespace) -> int:
         colours = None   # all white: what pymeshlab and MeshLab save for a mesh never coloured
     result = None
     if (colours is None and texture is None) or needs_channel(args.view):
+        check_index(args.view, args.viewpoints)
         with errors_named(args.mesh):
             result = computed(vertices, faces, args, view_measures=needs_channel(args.view))
     face_colours = None
@@ -133,6 +135,8 @@ def run_compare(args: argparse.Namespace) -> int:
     output = checked_png(args.output, [args.mesh], args.force)
     with errors_named(args.mesh):
         vertices, faces = read_arrays(args.mesh)
+    check_index(args.view, args.viewpoints)
+    with errors_named(args.mesh):
         result = computed(vertices, faces, args, view_measures=needs_channel(args.view))
     # the classic panel goes through our map's clip: none under the visibility measure
     clip = args.clip if result.measure == "pmi" else (0.0, 100.0)

@@ -7,7 +7,8 @@ import json
 import numpy as np
 
 from ..applications.saliency import viewpoint_saliency
-from ..applications.views import RANKINGS, best_views, view_camera
+from ..applications.views import (RANKINGS, best_views, checked_count, sphere_size,
+                                  view_camera)
 from ..engine.api import Result, compute
 from ..meshlab import summary
 from ..meshlab.meshfile import read_arrays
@@ -76,6 +77,9 @@ def views_table(records: list[dict], by: str) -> str:
 def run(args: argparse.Namespace) -> int:
     with errors_named(args.input):
         vertices, faces = read_arrays(args.input)
+    if sphere_size(args.viewpoints) is not None:  # before the work (and the device)
+        checked_count(args.n, sphere_size(args.viewpoints))
+    with errors_named(args.input):
         result = compute(vertices, faces, **compute_options(args), keep_counts=True)  # saliency
     records = view_records(result, best_views(result, args.n, args.by))
     if args.json:

@@ -20,8 +20,8 @@ from ..engine.probe import runtime
 from ..engine.visibility import DEFAULT_MEASURE
 from .render import Fragments, grey, rasterise
 from ..engine.sphere import icosphere, level_of
-from ..applications.views import (PICTURE_DISTANCE, View, direction_from_angles, picture_camera,
-                    view_direction)
+from ..applications.views import (PICTURE_DISTANCE, View, check_index, direction_from_angles,
+                                  picture_camera, view_direction)
 
 Shade = Literal["ao", "ao+lambert", "faces"]
 SHADES: tuple[Shade, ...] = ("ao", "ao+lambert", "faces")
@@ -98,6 +98,7 @@ def grid_picture(vertices: np.ndarray, faces: np.ndarray, resolutions: Sequence[
     the seconds `compute`
     took. The view is resolved against the last (finest) cell; size (W, H) per tile. Times are
     measured, so unlike every other picture the labels differ from run to run."""
+    check_index(view, viewpoint_counts[-1])
     with contextlib.suppress(DeviceError):  # where they cannot be, compute names a bad input
         runtime(device)  # build the kernels before anything is timed
     results: list[list[Result]] = [
