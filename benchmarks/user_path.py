@@ -15,7 +15,8 @@ other; `(rest)` is what a step spends outside the steps listed under it. "raster
 rasteriser's kernels and their reads (not the host's to cut), with the channel's sums of the
 counts running beside it on their own thread (listed on their own line, not nested: they
 overlap). With `--runs N`, each figure is the median of the N runs' (and `(rest)` the
-step's median less its steps' medians). Prints the machine and its load (1, 5 and 15 minutes) before and after.
+step's median less its steps' medians). Prints the machine and its load (1, 5 and 15
+minutes) before and after.
 Defaults are compute's (viewpoints, resolution); `--viewpoints 642 --resolution 320x240` is the
 setting that reaches MeshLab's default quality on beast.
 """
