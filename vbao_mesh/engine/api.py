@@ -402,7 +402,7 @@ def _occlusion(channel: Channel, visibility: np.ndarray | None, measure: str,
     return occlusion_from_pmi(channel.pmi, clip, tone)
 
 
-VISIBLE_BYTES = 256 << 20  # marks of the faces each view sees, a bit per face, that a run
+VISIBLE_BYTES = 512 << 20  # marks of the faces each view sees, a bit per face, that a run
 # that may stream keeps for its second pass, which then rasterises only those faces
 
 

@@ -68,7 +68,7 @@ class ViewMeasures:
     pass runs once, one thread at a time (an interrupted one runs again when next asked for),
     reads none of the caller's arrays and then lets go of what it held (the rasteriser with
     the mesh on its device, about 33 bytes a face; 16 bytes a face of weights; the first
-    pass's marks, a bit a face a view, at most 256 MiB). A pickle or a deep copy holds the
+    pass's marks, a bit a face a view, at most 512 MiB). A pickle or a deep copy holds the
     values: the pass is made first."""
 
     def __init__(self, make: Callable[[Progress | None], _Made]):
