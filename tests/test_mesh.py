@@ -143,3 +143,14 @@ def test_undirected_edges_are_numpys_unique_rows_of_the_sorted_sides(top):
     for g, e in zip(got, expected):
         assert g.dtype == np.int64 and np.array_equal(g, e.reshape(g.shape))
     assert np.array_equal(got[0][got[1]], sides)
+
+
+def test_border_edges_are_the_edges_exactly_one_face_side_uses():
+    """A lone triangle's border is its three edges; two triangles sharing an edge lose that one
+    from the border; a closed tetrahedron has none; an edge that three sides use is no border."""
+    assert mesh.border_edges(np.array([[2, 0, 1]])).tolist() == [[0, 1], [0, 2], [1, 2]]
+    assert mesh.border_edges(np.array([[0, 1, 2], [2, 1, 3]])).tolist() == [
+        [0, 1], [0, 2], [1, 3], [2, 3]]
+    assert mesh.border_edges(np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [0, 2, 3]])).shape == (0, 2)
+    fan = mesh.border_edges(np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
+    assert [0, 1] not in fan.tolist() and fan.dtype == np.int64 and len(fan) == 6
