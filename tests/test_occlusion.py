@@ -6,8 +6,9 @@ import pymeshlab
 import pytest
 
 import shapes
-from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, face_to_vertex, fitted_tone,
-                                        occlusion_from_pmi, smooth_vertex_values)
+from vbao_mesh.engine.occlusion import (DEFAULT_CLIP, PMI_TOLERANCE, face_to_vertex,
+                                        fitted_tone, occlusion_from_pmi, smooth_vertex_values,
+                                        tied_within_tolerance)
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 
 
@@ -154,3 +155,22 @@ def test_a_tone_fitted_on_the_faces_maps_other_pmi_values_on_the_faces_scale(ton
                                   [0.0, fit.occlusion(np.array([1.0]))[0]])
     np.testing.assert_array_equal(fitted_tone(np.full(3, np.nan), DEFAULT_CLIP, tone)
                                   .occlusion(np.array([0.5, np.nan])), [0.0, 0.0])
+
+
+def test_values_exactly_the_tolerance_apart_are_one_group_and_a_chain_of_them_too():
+    """'Within PMI_TOLERANCE' includes the tolerance itself: 1 and 1 + 2^-30 (exact in
+    float64, their difference exactly the tolerance) tie, and so does a chain of such steps,
+    while a step just past it starts a new group."""
+    chain = 1.0 + PMI_TOLERANCE * np.arange(4.0)
+    np.testing.assert_array_equal(tied_within_tolerance(chain[::-1]), np.ones(4))
+    past = np.array([1.0, 1.0 + 2 * PMI_TOLERANCE])
+    np.testing.assert_array_equal(tied_within_tolerance(past), past)
+
+
+def test_only_the_equalised_tone_carries_a_lattice():
+    """FittedTone's lattice is the equalised tone's (shares from 0, rising, at most 1); the
+    linear tone has none."""
+    pmi = np.random.default_rng(5).gamma(2.0, 0.3, 300)
+    assert fitted_tone(pmi, DEFAULT_CLIP, "linear").lattice is None
+    lattice = fitted_tone(pmi, DEFAULT_CLIP, "equalised").lattice
+    assert lattice[0] == 0.0 and (np.diff(lattice) >= 0).all() and lattice[-1] <= 1.0
