@@ -212,3 +212,22 @@ def test_at_exactly_the_pole_cosine_the_up_hint_is_still_plus_y():
     np.testing.assert_allclose(right, [0, 0, -1], atol=1e-15)
     np.testing.assert_allclose(reference.look_at(eye, np.zeros(3))[0], [0, 0, -1], atol=1e-15)
     assert up[1] > 0
+
+
+@pytest.mark.parametrize("where", [0, 1023, 1024, 9215, 9216, 9999])
+def test_a_frame_spans_area_where_any_one_face_has_area_and_not_where_none_has(where):
+    """10,000 flat faces (sides along one line, or a repeated corner) span no area in any frame,
+    whether centred on their line or not; one face of area among them spans it, wherever it
+    lies: first, last, or either side of the places where the faces are taken in runs."""
+    line = np.outer(np.arange(8.0), [1.0, 2.0, -0.5]) + [3.0, -1.0, 4.0]
+    vertices = np.vstack([line, [[3.0, 5.0, 4.0]]])
+    rng = np.random.default_rng(where)
+    flat = rng.integers(0, 8, size=(10_000, 3))
+    flat[::7, 2] = flat[::7, 0]
+    frames = [UnitFrame.of(vertices, flat), UnitFrame.around(np.array([5.0, -3.0, 2.0]), 10.0)]
+    one = flat.copy()
+    one[where] = [0, 1, 8]
+    for frame in frames:
+        assert not frame.spans_area(vertices, flat)
+        assert frame.spans_area(vertices, one)
+    assert not frames[0].spans_area(vertices, flat[:0])
