@@ -13,7 +13,7 @@ import vbao_mesh
 from vbao_mesh.cli import main
 from vbao_mesh.meshlab.meshfile import default_mesh_path, read_arrays
 from vbao_mesh.applications.saliency import viewpoint_saliency
-from vbao_mesh.applications.views import (best_views, parse_view, picture_camera,
+from vbao_mesh.applications.views import (best_views, check_index, parse_view, picture_camera,
                                           ranked_views, representative_views, view_camera,
                                           view_direction, view_scores, worst_views)
 from vbao_mesh.engine.channel import information_channel
@@ -260,3 +260,16 @@ def test_bad_picture_views_are_said_exactly(call, message):
     with pytest.raises(ValueError) as refused:
         call()
     assert str(refused.value) == message
+
+
+def test_a_view_index_is_checked_against_the_sphere_its_viewpoints_name_and_nothing_else():
+    """An index past the sphere --viewpoints names (a level or a count) is view_direction's
+    error before any work; the last index passes; best, worst and angles need no sphere, and
+    a --viewpoints that names no sphere is left for compute to name."""
+    with pytest.raises(ValueError, match=r"^viewpoint index 42 is out of range 0\.\.41$"):
+        check_index(42, 42)
+    with pytest.raises(ValueError, match=r"^viewpoint index 12 is out of range 0\.\.11$"):
+        check_index(12, 0)
+    for view, viewpoints in [(41, 1), (11, 12), ("best", 42), ("worst", 1), ((30.0, 10.0), 42),
+                             (0, 13), (50, 13)]:
+        assert check_index(view, viewpoints) is None
