@@ -1,4 +1,5 @@
 """SPEC §5: face values move to vertices exactly as MeshLab's own filters move them."""
+import dataclasses
 import warnings
 
 import numpy as np
@@ -174,3 +175,10 @@ def test_only_the_equalised_tone_carries_a_lattice():
     assert fitted_tone(pmi, DEFAULT_CLIP, "linear").lattice is None
     lattice = fitted_tone(pmi, DEFAULT_CLIP, "equalised").lattice
     assert lattice[0] == 0.0 and (np.diff(lattice) >= 0).all() and lattice[-1] <= 1.0
+
+
+def test_a_fitted_tone_cannot_be_changed_after_the_fit():
+    """A fit is applied to the faces and to texels alike: its fields are frozen."""
+    fit = fitted_tone(np.array([0.1, 0.5, 0.9]), DEFAULT_CLIP, "linear")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fit.bottom = 0.0
