@@ -756,8 +756,8 @@ def test_a_scheduler_killed_mid_batch_ends_it_in_lines_that_say_so(tmp_path):
                                     or "did not answer in 3 s" in last), err
     assert all(line.startswith("vbao: error: ") for line in err.splitlines()), err
     found = records(report)
-    assert len(found) > 1 and "NoneType" not in report.read_text()
-    assert all(r["error"] is None or "was lost" in r["error"] for r in found)
+    assert len(found) > 1 and "NoneType" not in report.read_text(), report.read_text()
+    assert all(r["error"] is None or "was lost" in r["error"] for r in found), report.read_text()
 
 
 def converted_here(argv: list[str], work, pairs: list[tuple[Path, Path]], report: Path,
