@@ -56,6 +56,33 @@ def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
     assert capsys.readouterr().err == "vbao: interrupted\n"
 
 
+def test_a_second_ctrl_c_while_the_first_is_answered_leaves_its_one_line(monkeypatch, capsys):
+    """A second Ctrl-C that comes while vbao answers the first (giving up its waits, writing
+    "vbao: interrupted") does not break that answer with a traceback: it exits 130 with the
+    one line. (`vbao batch`'s shutdown met it: a second Ctrl-C 0.05 s after the first landed
+    in the line's print, in one of two fresh-clone runs.)"""
+    class Waits:   # the OpenCL module as the interrupt finds it; a Ctrl-C as it gives up
+        @staticmethod
+        def stop_waiting():
+            signal.raise_signal(signal.SIGINT)
+
+        @staticmethod
+        def kernels_left_running():
+            return False
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(vbao_mesh.cli.demo, "run", interrupted)
+    monkeypatch.setattr(sys.modules["vbao_mesh.cli.main"], "opencl_module", lambda: Waits)
+    try:
+        code = main(["demo"])
+    except KeyboardInterrupt:
+        pytest.fail("the second Ctrl-C broke the answer to the first with a traceback")
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    assert code == 130 and capsys.readouterr().err == "vbao: interrupted\n"
+
+
 # `vbao` whose command is over but for a thread the interpreter joins as it ends (a library's
 # worker, say): it prints "ended", and Ctrl-C comes while the interpreter waits on that thread
 ENDING = """

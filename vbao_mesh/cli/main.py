@@ -162,10 +162,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt as interrupt:
-        opencl = opencl_module()
-        if opencl is not None:
-            opencl.stop_waiting()   # a thread still waiting on a device gives up
-        print("vbao: interrupted", file=sys.stderr)
+        # a second Ctrl-C must not break the answer to the first with a traceback
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            opencl = opencl_module()
+            if opencl is not None:
+                opencl.stop_waiting()   # a thread still waiting on a device gives up
+            print("vbao: interrupted", file=sys.stderr)
+        finally:
+            signal.signal(signal.SIGINT, previous)
         return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
             else EXIT_INTERRUPTED
     except Exception as error:  # noqa: BLE001 - one line for the user, traceback with --debug
