@@ -17,11 +17,10 @@ from types import ModuleType
 
 from .. import __version__
 from ..settings import check_environment
-from ..signals import terminations_as_interrupts
+from ..signals import interrupts_ignored, terminated_by, terminations_as_interrupts
 from .errors import EXIT_INPUT, EXIT_INTERNAL, one_line
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a process Ctrl-C stopped
-TERMINATIONS = ("SIGTERM", "SIGHUP")  # stop like Ctrl-C, with 128 + their number
 OPENCL = "vbao_mesh.engine.opencl"  # the module that runs kernels: none ran where it is not loaded
 
 # Every subcommand, in the order `vbao -h` lists it: the module of this package whose
@@ -162,17 +161,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vbao: error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt as interrupt:
-        # a second Ctrl-C must not break the answer to the first with a traceback
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
+        with interrupts_ignored():   # a second Ctrl-C must not break this answer to the first
             opencl = opencl_module()
             if opencl is not None:
                 opencl.stop_waiting()   # a thread still waiting on a device gives up
             print("vbao: interrupted", file=sys.stderr)
-        finally:
-            signal.signal(signal.SIGINT, previous)
-        return 128 + signal.Signals[str(interrupt)] if str(interrupt) in TERMINATIONS \
-            else EXIT_INTERRUPTED
+        terminated = terminated_by(interrupt)   # SIGTERM, SIGHUP: 128 + their number
+        return EXIT_INTERRUPTED if terminated is None else 128 + terminated
     except Exception as error:  # noqa: BLE001 - one line for the user, traceback with --debug
         if args.debug:
             traceback.print_exc()
