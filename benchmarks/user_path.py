@@ -163,7 +163,7 @@ def instrument(steps: Steps) -> None:
     wrap(channel.BlockSums, "of", "channel sums", classmethod)
     wrap(api._LevelRun, "channel", "channel (kept counts' view sums: kernel)")
     wrap(api, "_occlusion", "ao_face (clip, tone)")
-    wrap(occlusion, "fitted_tone", "fitted_tone")
+    wrap(occlusion, "_fitted_on_tied", "the tone's fit (percentiles, lattice)")
     wrap(occlusion, "tied_within_tolerance", "tied_within_tolerance")
 
 

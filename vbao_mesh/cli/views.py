@@ -77,8 +77,8 @@ def views_table(records: list[dict], by: str) -> str:
 def run(args: argparse.Namespace) -> int:
     with errors_named(args.input):
         vertices, faces = read_arrays(args.input)
-    if sphere_size(args.viewpoints) is not None:  # before the work (and the device)
-        checked_count(args.n, sphere_size(args.viewpoints))
+    if (size := sphere_size(args.viewpoints)) is not None:  # before the work (and the device)
+        checked_count(args.n, size)
     with errors_named(args.input):
         result = compute(vertices, faces, **compute_options(args), keep_counts=True)  # saliency
     records = view_records(result, best_views(result, args.n, args.by))
